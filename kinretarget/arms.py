@@ -1,0 +1,322 @@
+"""Arms: one shoulder + elbow chain of a robot, measured from its Pinocchio model, with its IK.
+
+An :class:`Arm` is built once from the model at a reference posture (the neutral one by default). Joint
+and frame names are resolved to indices here; the solver works on the constants of
+:class:`~kinretarget.ik.kernel.ArmGeometry` and never looks a name up again.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from kinretarget.errors import ArmStructureError, InvalidInputError, UnknownNameError
+from kinretarget.ik.kernel import ArmGeometry, KernelConstants, screw_forward
+from kinretarget.ik.solution import ArmSolution
+from kinretarget.specs import ArmSpec
+
+__all__ = ["Arm"]
+
+SPHERICAL_TOL = 1e-10  # [m] shoulder axes closer than this to one point make an exactly spherical shoulder
+_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
+
+
+def _axes_meeting_point(points: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares point nearest to the lines ``points[i] + t axes[i]`` and its largest distance [m]."""
+    A = np.zeros((3, 3))
+    rhs = np.zeros(3)
+    for p, a in zip(points, axes, strict=True):
+        M = np.eye(3) - np.outer(a, a)
+        A += M
+        rhs += M @ p
+    if np.linalg.cond(A) > 1e12:
+        raise ArmStructureError("the shoulder axes are parallel, so they do not define a shoulder centre")
+    S = np.linalg.solve(A, rhs)
+    # where the last two shoulder axes meet (talos: arm_1 alone is offset), their meeting point is the
+    # real shoulder joint and the nearest spherical idealisation moves only the first axis
+    p2, a2, p3, a3 = points[1], axes[1], points[2], axes[2]
+    c = np.cross(a2, a3)
+    if np.linalg.norm(c) > 1e-6:
+        t = np.linalg.solve(np.array([a2, -a3, c]).T, p3 - p2)
+        x2, x3 = p2 + t[0] * a2, p3 + t[1] * a3
+        if np.linalg.norm(x2 - x3) < SPHERICAL_TOL:
+            S = 0.5 * (x2 + x3)
+    dist = max(float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (S - p))) for p, a in zip(points, axes, strict=True))
+    return S, dist
+
+
+@dataclass(frozen=True, eq=False)
+class Arm:
+    """One arm chain: three shoulder rotations and an elbow, with lengths and limits from the model.
+
+    Attributes:
+        robot_name: the robot it belongs to.
+        side: ``"left"`` or ``"right"``.
+        joint_names: the four joints, shoulder first.
+        joint_ids: their Pinocchio joint indices.
+        q_index: their indices into the configuration vector ``q``.
+        v_index: their indices into the velocity vector.
+        wrist_frame: the frame the IK places; ``wrist_frame_id`` its Pinocchio index.
+        shoulder: shoulder centre in the world at the reference posture [m].
+        upper_arm_length: ``l1`` [m]; ``forearm_length``: ``l2`` [m].
+        elbow_offset: distance of the elbow point from the straight shoulder-wrist line at q = 0 [m].
+        shoulder_offset: largest distance of a shoulder axis from the shoulder centre [m].
+        spherical: whether the shoulder axes meet exactly (to 1e-10 m); if not, solutions are refined.
+        lower, upper: joint limits [rad].
+        q_reference: the full configuration the arm was measured at (arm joints at their neutral values).
+        geometry: the solver's constants.
+    """
+
+    robot_name: str
+    side: str
+    joint_names: tuple[str, ...]
+    joint_ids: tuple[int, ...]
+    q_index: np.ndarray
+    v_index: np.ndarray
+    wrist_frame: str
+    wrist_frame_id: int
+    shoulder: np.ndarray
+    upper_arm_length: float
+    forearm_length: float
+    elbow_offset: float
+    shoulder_offset: float
+    spherical: bool
+    lower: np.ndarray
+    upper: np.ndarray
+    q_reference: np.ndarray
+    geometry: ArmGeometry
+    model: pin.Model = field(repr=False)
+    constants: KernelConstants = field(repr=False)
+    _elbow_parent: int = field(repr=False)
+    _p_parent_elbow: np.ndarray = field(repr=False)
+
+    @staticmethod
+    def build(model: pin.Model, spec: ArmSpec, q_reference: np.ndarray, robot_name: str = "") -> Arm:
+        """Measure an arm on ``model`` at ``q_reference``.
+
+        Raises:
+            UnknownNameError: a joint or the wrist frame is not in the model (the message lists names).
+            ArmStructureError: the joints are not revolute, not one chain, or cannot form a shoulder.
+        """
+        names = [str(n) for n in model.names[1:]]
+        ids = []
+        for j in spec.joints:
+            if not model.existJointName(j):
+                raise UnknownNameError("joint", j, names, hint=f"robot {robot_name!r}, {spec.side} arm")
+            jid = int(model.getJointId(j))
+            short = model.joints[jid].shortname()
+            if short not in _REVOLUTE:
+                raise ArmStructureError(
+                    f"{robot_name} {spec.side} arm: joint {j!r} is a {short}, the elbow-circle IK needs revolute joints"
+                )
+            ids.append(jid)
+        for parent, child in itertools.pairwise(ids):
+            if parent not in list(model.supports[child]):
+                raise ArmStructureError(
+                    f"{robot_name} {spec.side} arm: joint {model.names[child]!r} does not come after "
+                    f"{model.names[parent]!r} in the kinematic chain; list the joints from the torso outwards"
+                )
+        if not model.existFrame(spec.wrist_frame):
+            raise UnknownNameError(
+                "frame",
+                spec.wrist_frame,
+                [f.name for f in model.frames],
+                hint=f"robot {robot_name!r} wrist frame",
+            )
+        fid = int(model.getFrameId(spec.wrist_frame))
+        if ids[3] not in list(model.supports[model.frames[fid].parentJoint]):
+            raise ArmStructureError(
+                f"{robot_name} {spec.side} arm: wrist frame {spec.wrist_frame!r} does not move with the elbow "
+                f"{spec.joints[3]!r}; choose a frame on the forearm or hand"
+            )
+
+        q_index = np.array([model.joints[j].idx_q for j in ids])
+        v_index = np.array([model.joints[j].idx_v for j in ids])
+        lower = model.lowerPositionLimit[q_index].astype(float)
+        upper = model.upperPositionLimit[q_index].astype(float)
+        q_ref = np.array(q_reference, dtype=float)
+        q_neutral_arm = q_ref[q_index].copy()
+        q0 = q_ref.copy()
+        q0[q_index] = 0.0  # products of exponentials start from the arm at zero
+        data = model.createData()
+        pin.forwardKinematics(model, data, q0)
+        pin.updateFramePlacements(model, data)
+        pin.computeJointJacobians(model, data, q0)
+        axes, points = [], []
+        for jid, vi in zip(ids, v_index, strict=True):
+            J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            a = J[3:, vi]
+            axes.append(a / np.linalg.norm(a))
+            points.append(data.oMi[jid].translation.copy())
+        axes_a = np.array(axes)
+        points_a = np.array(points)
+        S, shoulder_offset = _axes_meeting_point(points_a[:3], axes_a[:3])
+        for i, k in ((0, 1), (1, 2)):
+            if np.linalg.norm(np.cross(axes_a[i], axes_a[k])) < 1e-3:
+                raise ArmStructureError(
+                    f"{robot_name} {spec.side} arm: shoulder joints {spec.joints[i]!r} and {spec.joints[k]!r} "
+                    "have parallel axes, so they cannot form a three-axis shoulder"
+                )
+        a4, p4 = axes_a[3], points_a[3]
+        E = p4 + a4 * np.dot(S - p4, a4)  # foot of the perpendicular from S onto the elbow axis
+        W = data.oMf[fid].translation.copy()
+        l1 = float(np.linalg.norm(E - S))
+        w = W - E
+        h = float(np.dot(w, a4))
+        w_perp = w - h * a4
+        rho = float(np.linalg.norm(w_perp))
+        if l1 < 1e-4:
+            raise ArmStructureError(
+                f"{robot_name} {spec.side} arm: the elbow axis of {spec.joints[3]!r} passes through the shoulder "
+                "centre, so the elbow cannot change the reach; is the joint order right (3 shoulder, then elbow)?"
+            )
+        if rho < 1e-4:
+            raise ArmStructureError(
+                f"{robot_name} {spec.side} arm: wrist frame {spec.wrist_frame!r} lies on the elbow axis"
+            )
+        u_s = (E - S) / l1
+        phi0 = math.atan2(float(np.dot(a4, np.cross(u_s, w_perp))), float(np.dot(u_s, w_perp)))
+        line = (W - S) / np.linalg.norm(W - S)
+        elbow_offset = float(np.linalg.norm((E - S) - np.dot(E - S, line) * line))
+        geometry = ArmGeometry(
+            S=tuple(S.tolist()),
+            axes=tuple(tuple(a.tolist()) for a in axes_a),  # type: ignore[arg-type]
+            points=tuple(tuple(p.tolist()) for p in points_a),  # type: ignore[arg-type]
+            E=tuple(E.tolist()),
+            W=tuple(W.tolist()),
+            l1=l1,
+            l2=float(np.linalg.norm(w)),
+            h=h,
+            rho=rho,
+            phi0=phi0,
+            lower=tuple(lower.tolist()),
+            upper=tuple(upper.tolist()),
+            q_neutral=tuple(q_neutral_arm.tolist()),
+            shoulder_offset=shoulder_offset,
+        )
+        elbow_parent = int(model.parents[ids[3]])
+        return Arm(
+            robot_name=robot_name,
+            side=spec.side,
+            joint_names=tuple(spec.joints),
+            joint_ids=tuple(ids),
+            q_index=q_index,
+            v_index=v_index,
+            wrist_frame=spec.wrist_frame,
+            wrist_frame_id=fid,
+            shoulder=S,
+            upper_arm_length=l1,
+            forearm_length=geometry.l2,
+            elbow_offset=elbow_offset,
+            shoulder_offset=shoulder_offset,
+            spherical=shoulder_offset < SPHERICAL_TOL,
+            lower=lower,
+            upper=upper,
+            q_reference=q_ref,
+            geometry=geometry,
+            model=model,
+            constants=KernelConstants.of(geometry),
+            _elbow_parent=elbow_parent,
+            _p_parent_elbow=data.oMi[elbow_parent].actInv(E),
+        )
+
+    # -- configuration ----------------------------------------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        return 4
+
+    @property
+    def reach(self) -> tuple[float, float]:
+        """Smallest and largest shoulder-to-wrist distance [m]."""
+        return self.geometry.d_min, self.geometry.d_max
+
+    def configuration(self, q_arm: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
+        """Write arm values into full configurations.
+
+        Args:
+            q_arm: arm joint values ``(..., 4)`` [rad].
+            q: full configuration(s) to start from (default: the arm's reference posture).
+
+        Returns:
+            Full configurations ``(..., nq)``; the input ``q`` is not modified.
+        """
+        q_arm = self._check_q_arm(q_arm)
+        base = self.q_reference if q is None else np.asarray(q, dtype=float)
+        if base.shape[-1] != self.model.nq:
+            raise InvalidInputError(
+                f"q must have {self.model.nq} entries for robot {self.robot_name!r}, got {base.shape}"
+            )
+        out = np.broadcast_to(base, (*np.broadcast_shapes(q_arm.shape[:-1], base.shape[:-1]), self.model.nq)).copy()
+        out[..., self.q_index] = q_arm
+        return out
+
+    def _check_q_arm(self, q_arm: np.ndarray | Sequence[float]) -> np.ndarray:
+        a = np.asarray(q_arm, dtype=float)
+        if a.ndim == 0 or a.shape[-1] != 4:
+            raise InvalidInputError(f"arm joint values must have shape (..., 4) for {self.joint_names}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise InvalidInputError("arm joint values contain NaN or infinite entries")
+        return a
+
+    # -- kinematics -------------------------------------------------------------------------------------
+    def forward(self, q_arm: np.ndarray | Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """Wrist and elbow positions via Pinocchio forward kinematics (other joints at the reference posture).
+
+        Args:
+            q_arm: arm joint values ``(..., 4)`` [rad].
+
+        Returns:
+            ``(p_world_wrist, p_world_elbow)``, each ``(..., 3)`` [m].
+        """
+        a = self._check_q_arm(q_arm)
+        flat = a.reshape(-1, 4)
+        data = self.model.createData()
+        q = self.q_reference.copy()
+        wrist = np.empty((flat.shape[0], 3))
+        elbow = np.empty((flat.shape[0], 3))
+        for i, qa in enumerate(flat):
+            q[self.q_index] = qa
+            pin.forwardKinematics(self.model, data, q)
+            wrist[i] = pin.updateFramePlacement(self.model, data, self.wrist_frame_id).translation
+            elbow[i] = data.oMi[self._elbow_parent].act(self._p_parent_elbow)
+        return wrist.reshape(*a.shape[:-1], 3), elbow.reshape(*a.shape[:-1], 3)
+
+    def forward_fast(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised forward kinematics on the arm's screw model; equal to :meth:`forward` to ~1e-15 m."""
+        a = self._check_q_arm(q_arm)
+        W, E, _, _ = screw_forward(self.geometry, a.reshape(-1, 4))
+        return W.reshape(*a.shape[:-1], 3), E.reshape(*a.shape[:-1], 3)
+
+    def solve(
+        self,
+        p_world_wrist: np.ndarray | Sequence[float],
+        swivel: float | np.ndarray | None = None,
+        previous: np.ndarray | Sequence[float] | None = None,
+        refiner: object | None = None,
+    ) -> ArmSolution:
+        """Analytic elbow-circle IK (003 App. B), vectorised over leading dimensions.
+
+        Args:
+            p_world_wrist: wrist targets ``(..., 3)`` [m] in the world frame.
+            swivel: swivel angle(s) [rad], broadcast to the batch; 0 is the lowest elbow on the circle.
+            previous: previous arm joint values ``(..., 4)`` [rad]; without ``swivel`` the elbow axis is the
+                one closest to the previous one (003 step 3); they also pick between solution branches.
+            refiner: numeric refinement for non-spherical shoulders (default
+                :class:`~kinretarget.ik.refine.DampedLeastSquares`).
+
+        Returns:
+            An :class:`ArmSolution` with ``q (..., 4)`` and per-sample status.
+        """
+        from kinretarget.ik.solve import solve_arm
+
+        return solve_arm(self, p_world_wrist, swivel, previous, refiner)
+
+    def at(self, q_reference: np.ndarray) -> Arm:
+        """The same arm measured with the rest of the body at ``q_reference`` (e.g. a bent torso)."""
+        spec = ArmSpec(side=self.side, joints=self.joint_names, wrist_frame=self.wrist_frame)  # type: ignore[arg-type]
+        return Arm.build(self.model, spec, q_reference, self.robot_name)

@@ -1,0 +1,55 @@
+"""The result of an arm IK solve."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class Status(enum.IntFlag):
+    """Per-sample status flags of an IK solution; ``OK`` (0) means none applies."""
+
+    OK = 0
+    CLAMPED = 1  #: the target was out of reach and was moved onto the reachable shell
+    OUTSIDE_LIMITS = 2  #: some joint value is outside its limits (even after 2 pi shifts)
+    NOT_CONVERGED = 4  #: numeric refinement did not reach the tolerance
+
+
+@dataclass(frozen=True)
+class ArmSolution:
+    """Joint values and diagnostics for a batch of wrist targets; every field has the batch's shape.
+
+    Attributes:
+        q: arm joint values ``(..., 4)`` [rad], shoulder first.
+        elbow: elbow point ``(..., 3)`` [m], world frame.
+        wrist: the wrist position the solution reaches, i.e. the target after clamping ``(..., 3)`` [m].
+        swivel: swivel angle ``(...)`` [rad] in (-pi, pi]; 0 is the lowest elbow on the circle.
+        reached: the target was within reach (no clamping) ``(...)``.
+        within_limits: every joint value is inside its limits ``(...)``.
+        status: :class:`Status` flags ``(...)`` as ``uint8``.
+        iterations: numeric refinement iterations used ``(...)`` (0 for exactly spherical arms).
+        error: distance between the reached wrist and the (clamped) target ``(...)`` [m]; computed by the
+            refinement, 0 for the closed form (exact to rounding; the tests check it to 1e-9 m).
+    """
+
+    q: np.ndarray
+    elbow: np.ndarray
+    wrist: np.ndarray
+    swivel: np.ndarray
+    reached: np.ndarray
+    within_limits: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    error: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Samples with no status flag."""
+        return self.status == 0
+
+    def status_names(self) -> list[str]:
+        """Readable names of the flags present anywhere in the batch."""
+        present = int(np.bitwise_or.reduce(self.status.ravel())) if self.status.size else 0
+        return [f.name for f in Status if f and present & f and f.name]

@@ -1,0 +1,276 @@
+"""Robots: a Pinocchio model in the kinretarget world convention, its arms and its collision geometry.
+
+``load_robot(name)`` builds a bundled robot from its spec in ``robots/``; ``Robot.from_urdf`` builds a
+user's robot. Either way the model is re-oriented once, at load, so that Pinocchio's world frame *is* the
+kinretarget world (z up, x forward, y left, base at the origin): every layer above works in one frame.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from kinretarget.arms import Arm
+from kinretarget.errors import RobotModelError, RobotSpecError, UnknownNameError
+from kinretarget.specs import (
+    ArmSpec,
+    CapsuleSpec,
+    CollisionSpec,
+    RobotSpec,
+    bundled_specs,
+    example_robot_data_share,
+    get_spec,
+)
+
+__all__ = ["Robot", "list_robots", "load_robot"]
+
+
+def list_robots() -> list[str]:
+    """Names of the bundled robots, sorted."""
+    return list(bundled_specs())
+
+
+def load_robot(name: str) -> Robot:
+    """Build a bundled robot by name (see :func:`list_robots`).
+
+    Raises:
+        UnknownNameError: no bundled robot has that name.
+    """
+    return Robot.from_spec(get_spec(name))
+
+
+def _check_urdf(path: Path) -> None:
+    """Fail early and clearly on a URDF that is missing or not well-formed XML."""
+    if not path.is_file():
+        raise RobotModelError(f"URDF file {path} does not exist")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise RobotModelError(f"URDF file {path} is not well-formed XML: {exc}") from exc
+    if root.tag != "robot":
+        raise RobotModelError(f"URDF file {path} has root element <{root.tag}>, expected <robot>")
+
+
+def _reorient(model: pin.Model, T_world_model: pin.SE3) -> None:
+    """Pre-multiply everything attached to the universe by ``T_world_model`` (in place)."""
+    for j in range(1, model.njoints):
+        if model.parents[j] == 0:
+            model.jointPlacements[j] = T_world_model * model.jointPlacements[j]
+    for f in model.frames:
+        if f.parentJoint == 0 and f.name != "universe":
+            f.placement = T_world_model * f.placement
+
+
+def _reorient_geometry(geom: pin.GeometryModel, T_world_model: pin.SE3) -> None:
+    for g in geom.geometryObjects:
+        if g.parentJoint == 0:
+            g.placement = T_world_model * g.placement
+
+
+class Robot:
+    """A robot model: Pinocchio model and data in the kinretarget world, its arms, its collision model.
+
+    Attributes:
+        name: registry or user-given name.
+        spec: the metadata it was built from.
+        urdf_path: the URDF file.
+        package_dirs: folders where ``package://`` paths resolve.
+        model: Pinocchio model (world = kinretarget world at the neutral base pose).
+        data: Pinocchio data for ``model`` (scratch space of this Robot; not thread-safe).
+        q_neutral: neutral configuration, ``(nq,)``.
+        arms: the arms by side, built at the neutral posture.
+    """
+
+    def __init__(self, spec: RobotSpec, package_dirs: Sequence[Path] | None = None) -> None:
+        self.spec = spec
+        self.name = spec.name
+        self.urdf_path = spec.resolve(spec.urdf)
+        self.package_dirs = [Path(p) for p in package_dirs] if package_dirs else [example_robot_data_share()]
+        _check_urdf(self.urdf_path)
+        try:
+            if spec.base == "free":
+                model = pin.buildModelFromUrdf(str(self.urdf_path), pin.JointModelFreeFlyer())
+            else:
+                model = pin.buildModelFromUrdf(str(self.urdf_path))
+        except (RuntimeError, ValueError) as exc:
+            raise RobotModelError(f"Pinocchio cannot read URDF {self.urdf_path}: {exc}") from exc
+        self.T_world_model = pin.SE3(pin.rpy.rpyToMatrix(*spec.rpy_world_model), np.zeros(3))
+        _reorient(model, self.T_world_model)
+        self.model = model
+        self.data = model.createData()
+        self.q_neutral = self._neutral(spec.neutral)
+        self.arms: dict[str, Arm] = {
+            side: Arm.build(self.model, arm_spec, self.q_neutral, robot_name=self.name)
+            for side, arm_spec in spec.arms.items()
+        }
+
+    # -- construction ---------------------------------------------------------------------------------
+    @classmethod
+    def from_spec(cls, spec: RobotSpec, package_dirs: Sequence[Path] | None = None) -> Robot:
+        """Build a robot from a :class:`RobotSpec`."""
+        return cls(spec, package_dirs)
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        arms: Mapping[str, ArmSpec | Mapping[str, object]],
+        *,
+        srdf: str | Path | None = None,
+        package_dirs: Sequence[str | Path] | None = None,
+        base: str = "free",
+        rpy_world_model: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        neutral: Mapping[str, float] | None = None,
+        name: str | None = None,
+        capsules: Sequence[CapsuleSpec] = (),
+        margin: float = 0.0,
+    ) -> Robot:
+        """Build a user's robot from a URDF.
+
+        Args:
+            path: URDF file.
+            arms: per side, an :class:`ArmSpec` or a mapping with ``joints`` (four names: three shoulder
+                rotations then the elbow) and ``wrist_frame``. :func:`kinretarget.propose_arms` proposes one.
+            srdf: SRDF whose disabled collision pairs are removed.
+            package_dirs: folders for ``package://`` paths (default: example-robot-data's share folder).
+            base: ``"free"`` (a free-flyer root joint is added) or ``"fixed"``.
+            rpy_world_model: orientation [rad] of the model's root in the kinretarget world (z up, x forward).
+            neutral: joint values [rad] of the neutral posture.
+            name: the robot's name (default: the URDF's file stem).
+            capsules: extra capsule collision geometry.
+            margin: collision safety distance [m].
+        """
+        arm_specs: dict[str, ArmSpec] = {}
+        for side, a in arms.items():
+            if isinstance(a, ArmSpec):
+                arm_specs[side] = a
+            else:
+                try:
+                    joints = tuple(str(j) for j in a["joints"])  # type: ignore[attr-defined]
+                    wrist = str(a["wrist_frame"])
+                except (KeyError, TypeError) as exc:
+                    raise RobotSpecError(
+                        f"arm {side!r}: give an ArmSpec or a mapping with 'joints' (4 names) and 'wrist_frame'"
+                    ) from exc
+                arm_specs[side] = ArmSpec(side=side, joints=joints, wrist_frame=wrist)  # type: ignore[arg-type]
+        p = Path(path).resolve()
+        spec = RobotSpec(
+            name=name or p.stem,
+            description=f"user robot from {p.name}",
+            urdf=str(p),
+            base=base,
+            arms=arm_specs,
+            rpy_world_model=rpy_world_model,
+            neutral=dict(neutral or {}),
+            collision=CollisionSpec(
+                srdf=str(Path(srdf).resolve()) if srdf else None, capsules=tuple(capsules), margin=margin
+            ),
+        )
+        return cls(spec, [Path(d) for d in package_dirs] if package_dirs else None)
+
+    def _neutral(self, values: Mapping[str, float]) -> np.ndarray:
+        q = pin.neutral(self.model)
+        for joint, value in values.items():
+            jid = self.joint_id(joint)
+            jmodel = self.model.joints[jid]
+            if jmodel.nq != 1:
+                raise RobotSpecError(f"robot {self.name!r}: neutral value for {joint!r}, which is not a 1-dof joint")
+            lo = self.model.lowerPositionLimit[jmodel.idx_q]
+            hi = self.model.upperPositionLimit[jmodel.idx_q]
+            if not (math.isfinite(value) and lo <= value <= hi):
+                raise RobotSpecError(
+                    f"robot {self.name!r}: neutral value {value} for {joint!r} is outside its limits "
+                    f"[{lo:.4g}, {hi:.4g}]"
+                )
+            q[jmodel.idx_q] = value
+        return q
+
+    # -- names ----------------------------------------------------------------------------------------
+    @cached_property
+    def joint_names(self) -> list[str]:
+        """Names of the model's joints (without ``universe``), in Pinocchio order."""
+        return [str(n) for n in self.model.names[1:]]
+
+    def joint_id(self, name: str) -> int:
+        """Pinocchio joint index of ``name``.
+
+        Raises:
+            UnknownNameError: the model has no such joint (the message lists them).
+        """
+        if not self.model.existJointName(name):
+            raise UnknownNameError("joint", name, self.joint_names, hint=f"robot {self.name!r}")
+        return int(self.model.getJointId(name))
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame index of ``name``.
+
+        Raises:
+            UnknownNameError: the model has no such frame (the message lists them).
+        """
+        if not self.model.existFrame(name):
+            raise UnknownNameError("frame", name, [f.name for f in self.model.frames], hint=f"robot {self.name!r}")
+        return int(self.model.getFrameId(name))
+
+    def arm(self, side: str) -> Arm:
+        """The arm on ``side``.
+
+        Raises:
+            UnknownNameError: the robot has no such arm.
+        """
+        if side not in self.arms:
+            raise UnknownNameError("arm", side, self.arms, hint=f"robot {self.name!r}")
+        return self.arms[side]
+
+    # -- geometry -------------------------------------------------------------------------------------
+    @cached_property
+    def collision_model(self) -> pin.GeometryModel:
+        """Pinocchio collision model, re-oriented like the model, with the spec's capsules added.
+
+        Built on first use (meshes take time to load). Pair filtering is the collision checker's job.
+        """
+        try:
+            geom = pin.buildGeomFromUrdf(
+                self.model,
+                str(self.urdf_path),
+                pin.GeometryType.COLLISION,
+                [str(d) for d in self.package_dirs],
+            )
+        except (RuntimeError, ValueError) as exc:
+            raise RobotModelError(f"cannot load the collision geometry of {self.urdf_path}: {exc}") from exc
+        _reorient_geometry(geom, self.T_world_model)
+        for capsule in self.spec.collision.capsules:
+            geom.addGeometryObject(self._capsule(capsule))
+        return geom
+
+    def _capsule(self, c: CapsuleSpec) -> pin.GeometryObject:
+        """A capsule on ``c.link`` whose axis runs to frame ``c.to`` at the neutral posture."""
+        import coal
+
+        link_id = self.frame_id(c.link)
+        to_id = self.frame_id(c.to)
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, self.q_neutral)
+        frame = self.model.frames[link_id]
+        T_world_joint = data.oMi[frame.parentJoint]
+        p_joint_start = (T_world_joint.inverse() * data.oMf[link_id]).translation
+        p_joint_end = T_world_joint.inverse().act(data.oMf[to_id].translation)
+        axis = p_joint_end - p_joint_start
+        length = float(np.linalg.norm(axis))
+        R = np.eye(3)
+        if length > 1e-9:
+            z = axis / length
+            # any rotation taking z_hat onto the segment direction; the capsule is symmetric about it
+            R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), z).matrix()
+        placement = pin.SE3(R, 0.5 * (p_joint_start + p_joint_end))
+        return pin.GeometryObject(
+            f"{c.link}_capsule", frame.parentJoint, link_id, placement, coal.Capsule(c.radius, length)
+        )
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nq={self.model.nq}, arms={list(self.arms)})"
