@@ -27,6 +27,8 @@ import numpy as np
 import numpy.typing as npt
 from lxml import etree
 
+from kinretarget.errors import RobotModelError
+
 logger = logging.getLogger(__name__)
 
 FREE_JOINT_NAME = "root_joint"
@@ -49,7 +51,7 @@ _CACHE_FORMAT_VERSION = "1"
 _COLLADA_UNIT = re.compile(rb"<unit\b[^>]*\bmeter\s*=\s*[\"']([^\"']+)[\"']")
 
 
-class MujocoModelError(Exception):
+class MujocoModelError(RobotModelError):
     """A URDF, or a mesh it references, that cannot be turned into a MuJoCo model."""
 
 

@@ -160,14 +160,18 @@ def propose_arms(urdf_path: str | Path, package_dirs: Sequence[str | Path] | Non
             )
         i, off = found
         arm = revolute[i : i + 4]
-        after = revolute[i + 4 : i + 5]
         wrist = best[side]
-        if after:
-            child = [
-                fid for fid, f in enumerate(model.frames) if f.parentJoint == after[0] and f.type == pin.FrameType.BODY
-            ]
-            if child:
-                wrist = child[0]
+        p_elbow = data.oMi[arm[3]].translation
+        p_hand = data.oMf[best[side]].translation
+        # the wrist is the first later joint down the forearm (a forearm twist at the elbow is not it)
+        for j in revolute[i + 4 :]:
+            if np.linalg.norm(data.oMi[j].translation - p_elbow) > 0.5 * np.linalg.norm(p_hand - p_elbow):
+                body = [
+                    fid for fid, f in enumerate(model.frames) if f.parentJoint == j and f.type == pin.FrameType.BODY
+                ]
+                if body:
+                    wrist = body[0]
+                break
         proposals[side] = ArmProposal(
             side=side,
             joints=tuple(str(model.names[j]) for j in arm),  # type: ignore[arg-type]

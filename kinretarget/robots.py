@@ -239,7 +239,7 @@ class Robot:
                 self.model,
                 str(self.urdf_path),
                 pin.GeometryType.COLLISION,
-                [str(d) for d in self.package_dirs],
+                package_dirs=[str(d) for d in self.package_dirs],
             )
         except (RuntimeError, ValueError) as exc:
             raise RobotModelError(f"cannot load the collision geometry of {self.urdf_path}: {exc}") from exc

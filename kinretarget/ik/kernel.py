@@ -205,6 +205,7 @@ def solve_kernel(
     psi: Any | None,
     ref: tuple[Any, Any, Any, Any] | None,
     ref_is_previous: bool,
+    prefer_limits: bool = True,
 ) -> dict[str, Any]:
     """Solve the elbow-circle IK for targets ``P`` (component tuple; arrays or floats).
 
@@ -215,6 +216,8 @@ def solve_kernel(
         psi: swivel angles [rad], or ``None`` to take them from ``ref`` (if ``ref_is_previous``) or 0.
         ref: reference joint values for branch choice (previous values, or the neutral posture).
         ref_is_previous: whether ``ref`` are previous joint values (then they also set the swivel).
+        prefer_limits: pick branches inside the limits first; ``False`` picks the nearest to ``ref`` only
+            (for continuation, where a branch change would break the iteration).
 
     Returns:
         ``q`` (4 components), ``elbow`` (vec), ``psi``, ``clamped``, ``inside`` (all four in limits),
@@ -222,7 +225,6 @@ def solve_kernel(
     """
     g = K.g
     S = g.S
-    a1, a2, a3, a4 = g.axes
     lo, hi = g.lower, g.upper
     if ref is None:
         ref = g.q_neutral
@@ -240,68 +242,100 @@ def solve_kernel(
     # 2. elbow angle: two branches theta = phi0 + q4 = +-alpha
     kappa = xp.clip((d * d - K.l1sq_l2sq) / K.two_l1_rho, -1.0, 1.0)
     alpha = xp.arccos(kappa)
-    qa, in_a = wrap_to_limits(xp, alpha - g.phi0, lo[3], hi[3])
-    qb, in_b = wrap_to_limits(xp, -alpha - g.phi0, lo[3], hi[3])
+    s_alpha = xp.sqrt(xp.maximum(1.0 - kappa * kappa, 0.0))
     if ref_is_previous:
         r4 = ref[3]
-    else:  # without history prefer the elbow branch nearest the middle of its range
+    else:  # without history prefer the elbow nearest the middle of its range
         r4 = 0.5 * (lo[3] + hi[3]) if hi[3] - lo[3] < TWO_PI else ref[3]
-    da = xp.abs(qa - r4)
-    db = xp.abs(qb - r4)
-    pick_a = (in_a > in_b) | ((in_a == in_b) & (da <= db))
-    q4 = xp.where(pick_a, qa, qb)
-    sigma = xp.where(pick_a, 1.0, -1.0)
-    s_alpha = xp.sqrt(xp.maximum(1.0 - kappa * kappa, 0.0))
-
-    # 3. model frame at zero shoulder: u0 (shoulder->wrist), w0 (elbow axis, made perpendicular), k0
-    c4 = xp.cos(q4)
-    s4 = xp.sin(q4)
-    W4 = comb3(K.wp, c4, K.wq, s4, a4, g.h)
+    e1, e2 = circle_basis(xp, n)
     es = sub(g.E, S)
-    u0 = scale((W4[0] + es[0], W4[1] + es[1], W4[2] + es[2]), 1.0 / d)
-    ua = dot(u0, a4)
-    w0 = comb(a4, 1.0, u0, -ua)
-    inv_w0 = 1.0 / xp.sqrt(dot(w0, w0))
-    w0 = scale(w0, inv_w0)
-    k0 = cross(u0, w0)
     b = (d * d + g.l1 * g.l1 - g.l2 * g.l2) / (2.0 * d)
+
+    # each elbow branch (theta = +-alpha) gives two shoulder solutions: four candidates, of which the
+    # one with every joint inside its limits wins, then the one nearest the reference values
+    best: dict[str, Any] | None = None
+    for sigma in (1.0, -1.0):
+        q4, in4 = wrap_to_limits(xp, sigma * alpha - g.phi0, lo[3], hi[3])
+        d4 = (q4 - r4) ** 2
+        for cand in _shoulder_branches(xp, K, q4, sigma, s_alpha, d, b, n, e1, e2, es, psi, ref, ref_is_previous):
+            inside = cand["inside"] & in4
+            dist = cand["dist"] + d4
+            if best is None:
+                best = {**cand, "q4": q4, "inside": inside, "dist": dist}
+                continue
+            if prefer_limits:
+                take = (inside > best["inside"]) | ((inside == best["inside"]) & (dist < best["dist"]))
+            else:
+                take = dist < best["dist"]
+            for key in ("t1", "t2", "t3", "elbow_x", "elbow_y", "elbow_z", "psi"):
+                best[key] = xp.where(take, cand[key], best[key])
+            best["q4"] = xp.where(take, q4, best["q4"])
+            best["inside"] = xp.where(take, inside, best["inside"])
+            best["dist"] = xp.where(take, dist, best["dist"])
+    assert best is not None  # four candidates were compared
+    psi_out = best["psi"] - TWO_PI * xp.floor((best["psi"] + math.pi) / TWO_PI)
+    return {
+        "q": (best["t1"], best["t2"], best["t3"], best["q4"]),
+        "elbow": (best["elbow_x"] + S[0], best["elbow_y"] + S[1], best["elbow_z"] + S[2]),
+        "psi": psi_out,
+        "clamped": clamped,
+        "inside": best["inside"],
+        "target": target,
+    }
+
+
+def _shoulder_branches(
+    xp: Any,
+    K: KernelConstants,
+    q4: Any,
+    sigma: float,
+    s_alpha: Any,
+    d: Any,
+    b: Any,
+    n: Vec,
+    e1: Vec,
+    e2: Vec,
+    es: Vec,
+    psi: Any | None,
+    ref: tuple[Any, Any, Any, Any],
+    ref_is_previous: bool,
+) -> list[dict[str, Any]]:
+    """The two shoulder solutions for one elbow branch (steps 3 to 5 of the module docstring)."""
+    g = K.g
+    a1, a2, a3, a4 = g.axes
+    lo, hi = g.lower, g.upper
+    # model frame at zero shoulder: u0 (shoulder->wrist), w0 (elbow axis, made perpendicular), k0
+    W4 = comb3(K.wp, xp.cos(q4), K.wq, xp.sin(q4), a4, g.h)
+    u0 = scale((W4[0] + es[0], W4[1] + es[1], W4[2] + es[2]), 1.0 / d)
+    w0 = comb(a4, 1.0, u0, -dot(u0, a4))
+    w0 = scale(w0, 1.0 / xp.sqrt(dot(w0, w0)))
+    k0 = cross(u0, w0)
     # angle of the elbow's circle direction from w0 towards k0 (closed form; see the module docstring)
     tri = g.l1 * g.rho * s_alpha
     if not K.has_h:
         tri = xp.maximum(tri, 1e-300)  # keeps +-pi/2 at full stretch, where the elbow point is on the axis
     beta = xp.arctan2(sigma * tri, -b * g.h)
-
-    # 4. swivel and the target frame (n, w, k)
-    e1, e2 = circle_basis(xp, n)
+    # swivel and the target frame (n, w, k)
     if psi is None:
-        if ref_is_previous:
-            psi = _swivel_from_previous(xp, K, ref, n, e1, e2, beta)
-        else:
-            psi = 0.0 * d
+        psi = _swivel_from_previous(xp, K, ref, n, e1, e2, beta) if ref_is_previous else 0.0 * d
     ang = psi - beta
     ca = xp.cos(ang)
     sa = xp.sin(ang)
     w = comb(e1, ca, e2, sa)
     k = comb(e2, ca, e1, -sa)
-
-    # shoulder rotation R = [n w k][u0 w0 k0]^T applied to a3 and to p3
+    # shoulder rotation R = [n w k][u0 w0 k0]^T applied to a3, to p3 and to the elbow point
     y = comb3(n, dot(u0, a3), w, dot(w0, a3), k, dot(k0, a3))
     p3 = K.p3
     Rp3 = comb3(n, dot(u0, p3), w, dot(w0, p3), k, dot(k0, p3))
     elbow = comb3(n, dot(u0, es), w, dot(w0, es), k, dot(k0, es))
-    elbow = (elbow[0] + S[0], elbow[1] + S[1], elbow[2] + S[2])
-
-    # 5. Paden-Kahan 2: Rot(a1, t1) Rot(a2, t2) a3 = y, two solutions (+-gamma)
+    # Paden-Kahan 2: Rot(a1, t1) Rot(a2, t2) a3 = y, two solutions (+-gamma)
     a1y = dot(a1, y)
     al = (a1y - K.c12 * K.a2_x) * K.inv_1mc2
     be = (K.a2_x - K.c12 * a1y) * K.inv_1mc2
-    g2 = (1.0 - al * al - be * be - 2.0 * al * be * K.c12) * K.inv_1mc2
-    gam = xp.sqrt(xp.maximum(g2, 0.0))
+    gam = xp.sqrt(xp.maximum((1.0 - al * al - be * be - 2.0 * al * be * K.c12) * K.inv_1mc2, 0.0))
     # gimbal lock: y along a1 leaves t1 free; keep the reference value there
-    y_perp2 = dot(y, y) - a1y * a1y
-    locked = y_perp2 < 1e-18
-    best: list[Any] | None = None
-    cand = []
+    locked = dot(y, y) - a1y * a1y < 1e-18
+    out = []
     for sgn in (1.0, -1.0):
         z = comb3(a1, al, a2, be, K.a1xa2, sgn * gam)
         t1 = xp.where(locked, ref[0], _sp1(xp, a1, z, y))
@@ -313,22 +347,20 @@ def solve_kernel(
         t1, i1 = wrap_to_limits(xp, t1, lo[0], hi[0])
         t2, i2 = wrap_to_limits(xp, t2, lo[1], hi[1])
         t3, i3 = wrap_to_limits(xp, t3, lo[2], hi[2])
-        dist = (t1 - ref[0]) ** 2 + (t2 - ref[1]) ** 2 + (t3 - ref[2]) ** 2
-        cand.append((t1, t2, t3, i1 & i2 & i3, dist))
-    (x1, x2, x3, ia, da2), (y1, y2, y3, ib, db2) = cand
-    pick = (ia > ib) | ((ia == ib) & (da2 <= db2))
-    best = [xp.where(pick, x1, y1), xp.where(pick, x2, y2), xp.where(pick, x3, y3)]
-    inside_sh = xp.where(pick, ia, ib)
-    _, in4 = wrap_to_limits(xp, q4, lo[3], hi[3])
-    psi = psi - TWO_PI * xp.floor((psi + math.pi) / TWO_PI)
-    return {
-        "q": (best[0], best[1], best[2], q4),
-        "elbow": elbow,
-        "psi": psi,
-        "clamped": clamped,
-        "inside": inside_sh & in4,
-        "target": target,
-    }
+        out.append(
+            {
+                "t1": t1,
+                "t2": t2,
+                "t3": t3,
+                "inside": i1 & i2 & i3,
+                "dist": (t1 - ref[0]) ** 2 + (t2 - ref[1]) ** 2 + (t3 - ref[2]) ** 2,
+                "elbow_x": elbow[0],
+                "elbow_y": elbow[1],
+                "elbow_z": elbow[2],
+                "psi": psi,
+            }
+        )
+    return out
 
 
 def _swivel_from_previous(

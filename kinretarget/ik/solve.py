@@ -8,7 +8,7 @@ import numpy as np
 
 from kinretarget.errors import InvalidInputError
 from kinretarget.ik._vec import ScalarMath
-from kinretarget.ik.kernel import screw_forward, solve_kernel
+from kinretarget.ik.kernel import screw_forward, solve_kernel, wrap_to_limits
 from kinretarget.ik.refine import DampedLeastSquares, Refiner, _swivel_frame
 from kinretarget.ik.solution import ArmSolution, Status
 
@@ -90,7 +90,9 @@ def solve_arm(
     error = np.zeros(N)
     converged = np.ones(N, dtype=bool)
     if not arm.spherical:
-        q, elbow, target, iterations, error, converged, clamped = _refine(arm, refiner, q, P.reshape(N, 3), psi_out)
+        q, elbow, target, iterations, error, converged, clamped, psi_out = _refine(
+            arm, refiner, q, P.reshape(N, 3), psi_out
+        )
         inside = _within(arm, q)
     status = (
         clamped.astype(np.uint8) * np.uint8(Status.CLAMPED)
@@ -112,30 +114,41 @@ def solve_arm(
 
 def _refine(
     arm: Arm, refiner: Any, q: np.ndarray, P: np.ndarray, psi: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Refine towards the unclamped targets; a target the real arm cannot reach ends at full stretch
-    (or full fold), where the refinement stalls: that is reported as clamped, anything else as not
-    converged. The closed form's clamp is not used because it is the idealised arm's reach."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Refine an offset arm towards the unclamped targets.
+
+    The closed form's clamp is not used: it is the idealised arm's reach. A target the real arm cannot
+    reach leaves the wrist where no joint motion brings it closer; that is reported as clamped, any
+    other failure as not converged.
+
+    Returns:
+        ``q, elbow, wrist, iterations, error, converged, clamped, swivel`` (the swivel reached).
+    """
     r: Refiner = _DEFAULT_REFINER if refiner is None else refiner
     q, elbow, wrist, iterations, error, converged = _refine_from(arm, r, q, P, psi)
-    # near the reach limit an offset shoulder cannot hold every swivel and a seed may lie in the wrong
-    # basin: restart the few failures from closed-form seeds spread around the elbow circle; the
-    # refiner then slides from there towards the requested swivel as far as the arm allows
-    for shift in np.linspace(0.0, 2.0 * np.pi, RESTARTS, endpoint=False)[1:]:
-        bad = np.flatnonzero(~converged)
+    _wrap(arm, q)
+    # near the reach limit an offset shoulder cannot hold every swivel, and a seed may lie in the wrong
+    # basin (unreached, or outside the limits where a solution inside exists): restart those from
+    # closed-form seeds spread around the elbow circle, sliding back towards the requested swivel
+    rng = np.random.default_rng(0)  # fixed seed: the same input gives the same output
+    for k, shift in enumerate(np.linspace(0.0, 2.0 * np.pi, RESTARTS, endpoint=False)[1:]):
+        inside = _within(arm, q)
+        bad = np.flatnonzero(~converged | ~inside)
         if bad.size == 0:
             break
         Pb = P[bad]
-        out0 = solve_kernel(np, arm.constants, (Pb[:, 0], Pb[:, 1], Pb[:, 2]), psi[bad] + shift, None, False)
-        seed = np.stack(out0["q"], axis=1)
+        if k % 2 == 0:
+            out0 = solve_kernel(np, arm.constants, (Pb[:, 0], Pb[:, 1], Pb[:, 2]), psi[bad] + shift, None, False)
+            seed = np.stack(out0["q"], axis=1)
+        else:  # every other round a random posture inside the limits, to leave a stubborn basin
+            seed = rng.uniform(arm.lower, arm.upper, size=(bad.size, 4))
         out = _refine_from(arm, r, seed, Pb, psi[bad] + shift, psi_goal=psi[bad])
-        better = out[5]
+        _wrap(arm, out[0])
+        better = out[5] & (~converged[bad] | (_within(arm, out[0]) & ~inside[bad]))
         idx = bad[better]
         q[idx], elbow[idx], wrist[idx] = out[0][better], out[1][better], out[2][better]
         iterations[idx] += out[3][better]
         error[idx], converged[idx] = out[4][better], True
-    # the rest either cannot be reached (the wrist ended where the error is stationary: no joint
-    # motion brings it closer, the arm's reach limit) or did not converge
     bad = np.flatnonzero(~converged)
     clamped = np.zeros(len(q), dtype=bool)
     if bad.size:
@@ -151,7 +164,17 @@ def _refine(
         margin = 2.0 * sum(float(np.linalg.norm(np.cross(np.subtract(g.S, g.points[i]), g.axes[i]))) for i in range(3))
         d = np.linalg.norm(P[bad] - arm.shoulder, axis=1)
         clamped[bad] = stationary | (d > g.d_max + margin) | (d < g.d_min - margin)
-    return q, elbow, wrist, iterations, error, converged | clamped, clamped
+    S, e1, e2 = _swivel_frame(arm, wrist)
+    rel = elbow - S
+    swivel = np.arctan2(np.einsum("ij,ij->i", rel, e2), np.einsum("ij,ij->i", rel, e1))
+    return q, elbow, wrist, iterations, error, converged | clamped, clamped, swivel
+
+
+def _wrap(arm: Arm, q: np.ndarray) -> None:
+    """Shift joint values by 2 pi into their limits where that is possible (in place; the wrist stays)."""
+    g = arm.geometry
+    for i in range(4):
+        q[:, i], _ = wrap_to_limits(np, q[:, i], g.lower[i], g.upper[i])
 
 
 def _refine_from(
@@ -220,7 +243,8 @@ def _solve_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any, refiner: Any
     error = 0.0
     converged = True
     if not arm.spherical:
-        qr, er, tr, it, err, conv, cl = _refine(arm, refiner, q[None], P[None], np.array([out["psi"]]))
+        qr, er, tr, it, err, conv, cl, sw = _refine(arm, refiner, q[None], P[None], np.array([out["psi"]]))
+        out["psi"] = float(sw[0])
         q, elbow, target, iterations, error = qr[0], er[0], tr[0], int(it[0]), float(err[0])
         converged, clamped = bool(conv[0]), bool(cl[0])
         inside = bool(_within(arm, q))
