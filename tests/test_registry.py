@@ -98,14 +98,14 @@ def test_spec_with_unknown_joint_lists_real_names() -> None:
     spec = bundled_specs()["talos"]
     bad_arm = dataclasses.replace(spec.arms["left"], joints=("arm_left_1_joint", "nope", "arm_left_3_joint", "x"))
     bad = dataclasses.replace(spec, arms={"left": bad_arm})
-    with pytest.raises(UnknownNameError, match="unknown joint 'nope'.*'arm_left_2_joint'"):
+    with pytest.raises(UnknownNameError, match=r"unknown joint 'nope'.*'arm_left_2_joint'"):
         kr.Robot.from_spec(bad)
 
 
 def test_spec_with_unknown_wrist_frame() -> None:
     spec = bundled_specs()["icub"]
     bad = dataclasses.replace(spec, arms={"left": dataclasses.replace(spec.arms["left"], wrist_frame="l_hnd")})
-    with pytest.raises(UnknownNameError, match="unknown frame 'l_hnd'.*'l_hand'"):
+    with pytest.raises(UnknownNameError, match=r"unknown frame 'l_hnd'.*'l_hand'"):
         kr.Robot.from_spec(bad)
 
 
@@ -120,10 +120,14 @@ def test_joints_that_cannot_form_a_shoulder() -> None:
     # a wrist (arm 5, 6, 7) followed by nothing that bends the reach
     wrong_order = ("arm_left_2_joint", "arm_left_1_joint", "arm_left_3_joint", "arm_left_4_joint")
     with pytest.raises(ArmStructureError, match="does not come after"):
-        kr.Robot.from_spec(dataclasses.replace(spec, arms={"left": dataclasses.replace(spec.arms["left"], joints=wrong_order)}))
+        kr.Robot.from_spec(
+            dataclasses.replace(spec, arms={"left": dataclasses.replace(spec.arms["left"], joints=wrong_order)})
+        )
     no_elbow = ("arm_left_2_joint", "arm_left_3_joint", "arm_left_4_joint", "arm_left_5_joint")
     with pytest.raises(ArmStructureError):
-        kr.Robot.from_spec(dataclasses.replace(spec, arms={"left": dataclasses.replace(spec.arms["left"], joints=no_elbow)}))
+        kr.Robot.from_spec(
+            dataclasses.replace(spec, arms={"left": dataclasses.replace(spec.arms["left"], joints=no_elbow)})
+        )
 
 
 def test_missing_and_malformed_urdf(tmp_path) -> None:  # type: ignore[no-untyped-def]

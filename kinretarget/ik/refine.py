@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from kinretarget.arms import Arm
 
 REACHED_TOL = 1e-6  # [m] phase-1 error below which the target counts as reached
-SWIVEL_ITERATIONS = 40  # null-space steps towards the requested swivel
+SWIVEL_ITERATIONS = 60  # null-space steps towards the requested swivel
 POLISH_ITERATIONS = 12
 SWIVEL_STEP_TOL = 1e-9
 SWIVEL_DAMPING = 1e-3  # [m] damping of the null-space swivel step
@@ -45,6 +45,14 @@ def _swivel_frame(arm: Arm, target: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     n = v / np.linalg.norm(v, axis=1, keepdims=True)
     e1, e2 = circle_basis(np, (n[:, 0], n[:, 1], n[:, 2]))
     return S, np.stack(e1, axis=1), np.stack(e2, axis=1)
+
+
+def swivel_about(arm: Arm, elbow: np.ndarray, wrist: np.ndarray) -> np.ndarray:
+    """Swivel angles [rad] of elbow points ``(N, 3)`` about the lines from ``arm.shoulder`` to ``wrist (N, 3)``."""
+    S, e1, e2 = _swivel_frame(arm, wrist)
+    rel = elbow - S
+    result: np.ndarray = np.arctan2(np.einsum("ij,ij->i", rel, e2), np.einsum("ij,ij->i", rel, e1))
+    return result
 
 
 def _residual_rows(

@@ -15,6 +15,7 @@ class Status(enum.IntFlag):
     CLAMPED = 1  #: the target was out of reach and was moved onto the reachable shell
     OUTSIDE_LIMITS = 2  #: some joint value is outside its limits (even after 2 pi shifts)
     NOT_CONVERGED = 4  #: numeric refinement did not reach the tolerance
+    SWIVEL_MOVED = 8  #: (offset shoulders) the requested swivel could not be held; ``swivel`` is the one reached
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,8 @@ class ArmSolution:
         q: arm joint values ``(..., 4)`` [rad], shoulder first.
         elbow: elbow point ``(..., 3)`` [m], world frame.
         wrist: the wrist position the solution reaches, i.e. the target after clamping ``(..., 3)`` [m].
-        swivel: swivel angle ``(...)`` [rad] in (-pi, pi]; 0 is the lowest elbow on the circle.
+        swivel: swivel angle ``(...)`` [rad] in (-pi, pi]; 0 is the lowest elbow on the circle. For an
+            offset shoulder it is measured on the real elbow about the line from ``Arm.shoulder`` to the wrist.
         reached: the target was within reach (no clamping) ``(...)``.
         within_limits: every joint value is inside its limits ``(...)``.
         status: :class:`Status` flags ``(...)`` as ``uint8``.

@@ -9,13 +9,14 @@ import numpy as np
 from kinretarget.errors import InvalidInputError
 from kinretarget.ik._vec import ScalarMath
 from kinretarget.ik.kernel import screw_forward, solve_kernel, wrap_to_limits
-from kinretarget.ik.refine import DampedLeastSquares, Refiner, _swivel_frame
+from kinretarget.ik.refine import DampedLeastSquares, Refiner, _swivel_frame, swivel_about
 from kinretarget.ik.solution import ArmSolution, Status
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
 
 STATIONARY_TOL = 5e-2  # relative gradient below which an unreached target counts as out of reach
+SWIVEL_TOL = 1e-6  # [rad] an offset arm's swivel further than this from the request is flagged
 FIXED_POINT_ROUNDS = 6
 RESTARTS = 12  # closed-form seeds spread around the elbow circle for samples that did not converge
 CHUNK = 8192  # samples per kernel call: keeps the ~100 temporaries of a chunk in cache
@@ -73,6 +74,10 @@ def solve_arm(
     clamped = np.empty(N, dtype=bool)
     inside = np.empty(N, dtype=bool)
     K = arm.constants
+    if prev is not None and psi is None and not arm.spherical:
+        # an offset arm keeps the previous real elbow's swivel (its elbow axis is not the idealised one)
+        _, E_prev, _, _ = screw_forward(arm.geometry, np.ascontiguousarray(prev.T))
+        psi = swivel_about(arm, E_prev, P.reshape(N, 3))
     for s in range(0, N, CHUNK):
         e = min(s + CHUNK, N)
         Pc = (flat[0, s:e], flat[1, s:e], flat[2, s:e])
@@ -89,15 +94,19 @@ def solve_arm(
     iterations = np.zeros(N, dtype=np.int32)
     error = np.zeros(N)
     converged = np.ones(N, dtype=bool)
+    moved = np.zeros(N, dtype=bool)
     if not arm.spherical:
+        psi_asked = psi_out
         q, elbow, target, iterations, error, converged, clamped, psi_out = _refine(
-            arm, refiner, q, P.reshape(N, 3), psi_out
+            arm, refiner, q, P.reshape(N, 3), psi_out, None if prev is None else np.ascontiguousarray(prev.T)
         )
         inside = _within(arm, q)
+        moved = converged & ~clamped & (np.abs(_wrap_angle(psi_out - psi_asked)) > SWIVEL_TOL)
     status = (
         clamped.astype(np.uint8) * np.uint8(Status.CLAMPED)
         | (~inside).astype(np.uint8) * np.uint8(Status.OUTSIDE_LIMITS)
         | (~converged).astype(np.uint8) * np.uint8(Status.NOT_CONVERGED)
+        | moved.astype(np.uint8) * np.uint8(Status.SWIVEL_MOVED)
     )
     return ArmSolution(
         q=q.reshape(*shape, 4),
@@ -113,7 +122,7 @@ def solve_arm(
 
 
 def _refine(
-    arm: Arm, refiner: Any, q: np.ndarray, P: np.ndarray, psi: np.ndarray
+    arm: Arm, refiner: Any, q: np.ndarray, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Refine an offset arm towards the unclamped targets.
 
@@ -125,23 +134,30 @@ def _refine(
         ``q, elbow, wrist, iterations, error, converged, clamped, swivel`` (the swivel reached).
     """
     r: Refiner = _DEFAULT_REFINER if refiner is None else refiner
-    q, elbow, wrist, iterations, error, converged = _refine_from(arm, r, q, P, psi)
+    if previous is not None:
+        # tracking: the previous solution is the best seed (a frame away); the closed form might sit
+        # in another basin of the offset arm and make the joints jump
+        q, elbow, wrist, iterations, error, converged = r.refine(arm, previous.copy(), P, psi)
+    else:
+        q, elbow, wrist, iterations, error, converged = _refine_from(arm, r, q, P, psi, psi_goal=psi)
     _wrap(arm, q)
     # near the reach limit an offset shoulder cannot hold every swivel, and a seed may lie in the wrong
     # basin (unreached, or outside the limits where a solution inside exists): restart those from
     # closed-form seeds spread around the elbow circle, sliding back towards the requested swivel
-    rng = np.random.default_rng(0)  # fixed seed: the same input gives the same output
     for k, shift in enumerate(np.linspace(0.0, 2.0 * np.pi, RESTARTS, endpoint=False)[1:]):
         inside = _within(arm, q)
-        bad = np.flatnonzero(~converged | ~inside)
+        # when tracking (previous given) continuity wins over a branch change into the limits
+        bad = np.flatnonzero(~converged if previous is not None else ~converged | ~inside)
         if bad.size == 0:
             break
         Pb = P[bad]
         if k % 2 == 0:
             out0 = solve_kernel(np, arm.constants, (Pb[:, 0], Pb[:, 1], Pb[:, 2]), psi[bad] + shift, None, False)
             seed = np.stack(out0["q"], axis=1)
-        else:  # every other round a random posture inside the limits, to leave a stubborn basin
-            seed = rng.uniform(arm.lower, arm.upper, size=(bad.size, 4))
+        else:  # every other round a posture inside the limits, the same for every sample (so a
+            # sample's result does not depend on the batch it came in), to leave a stubborn basin
+            u = np.random.default_rng(k).uniform(size=4)
+            seed = np.broadcast_to(arm.lower + u * (arm.upper - arm.lower), (bad.size, 4)).copy()
         out = _refine_from(arm, r, seed, Pb, psi[bad] + shift, psi_goal=psi[bad])
         _wrap(arm, out[0])
         better = out[5] & (~converged[bad] | (_within(arm, out[0]) & ~inside[bad]))
@@ -168,6 +184,10 @@ def _refine(
     rel = elbow - S
     swivel = np.arctan2(np.einsum("ij,ij->i", rel, e2), np.einsum("ij,ij->i", rel, e1))
     return q, elbow, wrist, iterations, error, converged | clamped, clamped, swivel
+
+
+def _wrap_angle(a: Any) -> Any:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _wrap(arm: Arm, q: np.ndarray) -> None:
@@ -233,6 +253,9 @@ def _solve_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any, refiner: Any
         pv = _broadcast("previous", previous, (), (4,))
         ref = (float(pv[0]), float(pv[1]), float(pv[2]), float(pv[3]))
     x, y, z = P.tolist()
+    if ref is not None and psi is None and not arm.spherical:
+        _, E_prev, _, _ = screw_forward(arm.geometry, np.array([ref]))
+        psi = float(swivel_about(arm, E_prev, P[None])[0])
     out = solve_kernel(ScalarMath, arm.constants, (x, y, z), psi, ref, ref is not None)
     q = np.array(out["q"])
     elbow = np.array(out["elbow"])
@@ -243,13 +266,17 @@ def _solve_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any, refiner: Any
     error = 0.0
     converged = True
     if not arm.spherical:
-        qr, er, tr, it, err, conv, cl, sw = _refine(arm, refiner, q[None], P[None], np.array([out["psi"]]))
+        qr, er, tr, it, err, conv, cl, sw = _refine(
+            arm, refiner, q[None], P[None], np.array([out["psi"]]), None if ref is None else np.array([ref])
+        )
+        moved = bool(conv[0] and not cl[0] and abs(_wrap_angle(sw[0] - out["psi"])) > SWIVEL_TOL)
         out["psi"] = float(sw[0])
         q, elbow, target, iterations, error = qr[0], er[0], tr[0], int(it[0]), float(err[0])
         converged, clamped = bool(conv[0]), bool(cl[0])
         inside = bool(_within(arm, q))
     status = (Status.CLAMPED if clamped else 0) | (0 if inside else Status.OUTSIDE_LIMITS)
     status |= 0 if converged else Status.NOT_CONVERGED
+    status |= Status.SWIVEL_MOVED if not arm.spherical and moved else 0
     return ArmSolution(
         q=q,
         elbow=elbow,
