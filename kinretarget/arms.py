@@ -16,8 +16,11 @@ import numpy as np
 import pinocchio as pin
 
 from kinretarget.errors import ArmStructureError, InvalidInputError, UnknownNameError
-from kinretarget.ik.kernel import ArmGeometry, KernelConstants, screw_forward
+from kinretarget.ik.geometry import ArmGeometry, screw_forward
+from kinretarget.ik.kernel import pack
+from kinretarget.ik.refine import Refiner
 from kinretarget.ik.solution import ArmSolution
+from kinretarget.ik.solve import solve_arm
 from kinretarget.specs import ArmSpec
 
 __all__ = ["Arm"]
@@ -91,7 +94,7 @@ class Arm:
     q_reference: np.ndarray
     geometry: ArmGeometry
     model: pin.Model = field(repr=False)
-    constants: KernelConstants = field(repr=False)
+    constants: np.ndarray = field(repr=False)
     _elbow_parent: int = field(repr=False)
     _p_parent_elbow: np.ndarray = field(repr=False)
 
@@ -220,7 +223,7 @@ class Arm:
             q_reference=q_ref,
             geometry=geometry,
             model=model,
-            constants=KernelConstants.of(geometry),
+            constants=pack(geometry),
             _elbow_parent=elbow_parent,
             _p_parent_elbow=data.oMi[elbow_parent].actInv(E),
         )
@@ -297,7 +300,7 @@ class Arm:
         p_world_wrist: np.ndarray | Sequence[float],
         swivel: float | np.ndarray | None = None,
         previous: np.ndarray | Sequence[float] | None = None,
-        refiner: object | None = None,
+        refiner: Refiner | None = None,
     ) -> ArmSolution:
         """Analytic elbow-circle IK (003 App. B), vectorised over leading dimensions.
 
@@ -312,8 +315,6 @@ class Arm:
         Returns:
             An :class:`ArmSolution` with ``q (..., 4)`` and per-sample status.
         """
-        from kinretarget.ik.solve import solve_arm
-
         return solve_arm(self, p_world_wrist, swivel, previous, refiner)
 
     def at(self, q_reference: np.ndarray) -> Arm:

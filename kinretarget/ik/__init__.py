@@ -1,6 +1,6 @@
 """Analytic elbow-circle IK (seed 003, Appendix B), joint-angle extraction and numeric refinement."""
 
-from kinretarget.ik.kernel import ArmGeometry
+from kinretarget.ik.geometry import ArmGeometry
 from kinretarget.ik.refine import DampedLeastSquares, PinocchioDampedLeastSquares, Refiner
 from kinretarget.ik.solution import ArmSolution, Status
 

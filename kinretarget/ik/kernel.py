@@ -1,445 +1,431 @@
-"""The analytic elbow-circle IK of seed 003, Appendix B, as one kernel for batches and single targets.
+"""The analytic elbow-circle IK of seed 003, Appendix B: one scalar kernel, compiled with numba.
 
-Geometry (all in the world frame of the robot at its reference posture, arm joints at zero):
+The same function serves one target (called directly: a few microseconds) and a batch (a compiled
+loop over targets, spread over the cores). Its constants are packed once per arm into a flat array.
+The geometry (``S``, ``E``, ``W``, ``l1``, ``l2``, ``h``, ``rho``) is described in
+:mod:`kinretarget.ik.geometry`.
 
-- ``S``: shoulder centre, where the three shoulder axes ``a1, a2, a3`` meet (or their least-squares
-  meeting point for a non-spherical shoulder: the "nearest spherical idealisation").
-- ``E``: elbow point, the foot of the perpendicular from ``S`` onto the elbow axis ``a4``. It moves
-  with the upper arm only, so ``l1 = |E - S|`` is constant.
-- ``W``: wrist point. Relative to ``E`` it has a part ``h`` along ``a4`` and a part ``w_perp`` (length
-  ``rho``) that the elbow rotates; ``l2 = |W - E|`` is constant. ``h != 0`` or an elbow axis that misses
-  the upper-arm line is an "elbow offset" (icub, talos); the kernel needs no special case for it.
+Steps (003 App. B; the radius comes from the law of cosines, not the misprinted formula):
 
-Steps (003 App. B, with the radius derived from the law of cosines, not the misprinted formula):
-
-1. Clamp ``d = |P - S|`` into ``[d_min, d_max]`` with ``d_max^2 = l1^2 + l2^2 + 2 l1 rho`` (and
-   ``-`` for ``d_min``): the reach of this exact geometry, ``l1 + l2`` when there is no offset.
-2. The elbow joint angle follows from ``d`` alone (Paden-Kahan subproblem 3): ``cos(phi0 + q4) =
-   (d^2 - l1^2 - l2^2) / (2 l1 rho)``; two branches, ``+-``.
+1. Clamp ``d = |P - S|`` into ``[d_min, d_max]`` with ``d_max^2 = l1^2 + l2^2 + 2 l1 rho`` (and ``-``
+   for ``d_min``): the reach of this exact geometry, ``l1 + l2`` when there is no offset. Flag the clamp.
+2. The elbow angle follows from ``d`` alone (Paden-Kahan subproblem 3):
+   ``cos(phi0 + q4) = (d^2 - l1^2 - l2^2) / (2 l1 rho)``; two branches, ``+-``.
 3. The elbow circle: centre ``S + b n``, ``b = (d^2 + l1^2 - l2^2) / (2 d)``, radius ``sqrt(l1^2 - b^2)``,
    in the plane perpendicular to ``n = (P - S)/d``. The swivel angle ``psi`` places the elbow on it:
-   ``psi = 0`` is the lowest elbow (the circle direction closest to world -z), increasing
-   right-handedly about ``n``. When ``n`` is vertical "lowest" is undefined and ``psi = 0`` points the
-   elbow backward (world -x).
+   ``psi = 0`` is the lowest elbow (the circle direction closest to world -z), increasing right-handedly
+   about ``n``. Where ``n`` is vertical, "lowest" is undefined and ``psi = 0`` points the elbow backward
+   (world -x).
 4. The shoulder rotation maps the model's (shoulder-to-wrist direction, elbow axis) frame onto the
-   target's; it is then split into the three real joint rotations (Paden-Kahan subproblems 2 and 1),
-   whatever their order and orientation. Of the two solutions, the one inside the limits is taken,
-   then the one nearest the reference joint values (the previous ones, or the neutral posture).
-5. Joint values are shifted by multiples of 2 pi into their limit interval where that is possible.
+   target's. The elbow axis's angle ``beta`` from the circle direction has the closed form
+   ``atan2(sigma l1 rho sin(alpha), -b h)``, which stays defined at full stretch. The rotation is split
+   into the three real joint rotations, whatever their order and orientation (Paden-Kahan subproblems
+   2 and 1): two solutions.
+5. Of the four candidates (two elbow branches times two shoulder solutions), the one with every joint
+   inside its limits wins, then the one nearest the reference joint values (the previous ones, or the
+   neutral posture; the elbow's reference without history is the middle of its range). Joint values are
+   shifted by multiples of 2 pi into their limits where that is possible.
 
 Where the swivel is not given but previous joint values are, the new elbow axis is the previous one
-projected onto the plane perpendicular to ``n`` (003 step 3: ``x2' = (p x x2) x p``).
+projected onto the circle plane (003 step 3: ``x2' = (p x x2) x p``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from typing import NamedTuple
 
 import numpy as np
 
-from kinretarget.ik._vec import Vec, comb, comb3, cross, dot, rotate, scale, sub
+from kinretarget.ik._jit import njit, prange
+from kinretarget.ik.geometry import ArmGeometry
 
 TWO_PI = 2.0 * math.pi
 UNBOUNDED = 1e10  # a limit beyond this [rad] means "no limit": wrap to (-pi, pi] instead
 LIMIT_TOL = 1e-9  # [rad] slack when testing limits, so values on a limit count as inside
-Axis = tuple[float, float, float]
+
+# layout of the packed constants
+_S, _A1, _A2, _A3, _A4, _E, _WP, _WQ, _P3, _A12 = 0, 3, 6, 9, 12, 15, 18, 21, 24, 27
+_LO, _HI, _QN = 30, 34, 38
+_L1, _L2, _H, _RHO, _PHI0, _DMIN, _DMAX, _C12, _INV, _A2X, _HAS_H, _CPHI, _SPHI = range(42, 55)
+N_CONSTANTS = 55
 
 
-@dataclass(frozen=True)
-class ArmGeometry:
-    """The constants of one arm for the kernel (world frame, reference posture, arm joints at zero).
+def pack(g: ArmGeometry) -> np.ndarray:
+    """The arm's constants as one flat array for the compiled kernel."""
+    C = np.zeros(N_CONSTANTS)
+    a1, a2, a3, a4 = (np.asarray(a) for a in g.axes)
+    wp = np.asarray(g.wp)
+    C[_S : _S + 3] = g.S
+    C[_A1 : _A1 + 3] = a1
+    C[_A2 : _A2 + 3] = a2
+    C[_A3 : _A3 + 3] = a3
+    C[_A4 : _A4 + 3] = a4
+    C[_E : _E + 3] = g.E
+    C[_WP : _WP + 3] = wp
+    C[_WQ : _WQ + 3] = np.cross(a4, wp)
+    C[_P3 : _P3 + 3] = g.p3
+    C[_A12 : _A12 + 3] = np.cross(a1, a2)
+    C[_LO : _LO + 4] = g.lower
+    C[_HI : _HI + 4] = g.upper
+    C[_QN : _QN + 4] = g.q_neutral
+    c12 = float(a1 @ a2)
+    C[[_L1, _L2, _H, _RHO, _PHI0, _DMIN, _DMAX, _C12, _INV, _A2X, _HAS_H, _CPHI, _SPHI]] = [
+        g.l1,
+        g.l2,
+        g.h,
+        g.rho,
+        g.phi0,
+        g.d_min,
+        g.d_max,
+        c12,
+        1.0 / (1.0 - c12 * c12),
+        float(a2 @ a3),
+        1.0 if abs(g.h) > 1e-12 else 0.0,
+        math.cos(g.phi0),
+        math.sin(g.phi0),
+    ]
+    return C
 
-    Attributes:
-        S: shoulder centre [m].
-        axes: unit axes of the four joints.
-        points: a point on each joint axis [m].
-        E: elbow point (foot of the perpendicular from ``S`` onto the elbow axis) [m].
-        W: wrist point [m].
-        l1: upper-arm length ``|E - S|`` [m].
-        l2: forearm length ``|W - E|`` [m].
-        h: wrist displacement along the elbow axis [m].
-        rho: wrist distance from the elbow axis [m].
-        phi0: angle [rad] about ``a4`` from ``E - S`` to the wrist's perpendicular part, at ``q4 = 0``.
-        lower: lower joint limits [rad].
-        upper: upper joint limits [rad].
-        q_neutral: arm joint values of the neutral posture [rad] (branch tie-breaker).
-        shoulder_offset: largest distance of a shoulder axis from ``S`` [m] (0 for a spherical shoulder).
+
+@njit(cache=True)
+def _v(C: np.ndarray, i: int) -> tuple[float, float, float]:
+    return (C[i], C[i + 1], C[i + 2])
+
+
+@njit(cache=True)
+def _dot(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def _cross(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True)
+def _comb3(
+    a: tuple[float, float, float],
+    s: float,
+    b: tuple[float, float, float],
+    t: float,
+    c: tuple[float, float, float],
+    u: float,
+) -> tuple[float, float, float]:
+    return (a[0] * s + b[0] * t + c[0] * u, a[1] * s + b[1] * t + c[1] * u, a[2] * s + b[2] * t + c[2] * u)
+
+
+@njit(cache=True)
+def _rotate(
+    axis: tuple[float, float, float], v: tuple[float, float, float], c: float, s: float
+) -> tuple[float, float, float]:
+    """Rotate ``v`` about the unit ``axis`` by the angle of cosine ``c`` and sine ``s`` (Rodrigues)."""
+    return _comb3(v, c, _cross(axis, v), s, axis, _dot(axis, v) * (1.0 - c))
+
+
+@njit(cache=True)
+def _sp1(
+    k: tuple[float, float, float], u: tuple[float, float, float], v: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """Paden-Kahan subproblem 1: the angle about unit ``k`` that turns ``u`` onto ``v``'s half-plane.
+
+    Returns:
+        The angle and its cosine and sine (from the same two numbers: no further trigonometry).
     """
-
-    S: Axis
-    axes: tuple[Axis, Axis, Axis, Axis]
-    points: tuple[Axis, Axis, Axis, Axis]
-    E: Axis
-    W: Axis
-    l1: float
-    l2: float
-    h: float
-    rho: float
-    phi0: float
-    lower: tuple[float, float, float, float]
-    upper: tuple[float, float, float, float]
-    q_neutral: tuple[float, float, float, float]
-    shoulder_offset: float
-
-    def idealised(self) -> ArmGeometry:
-        """The nearest spherical idealisation: the same arm with every shoulder axis moved through ``S``."""
-        from dataclasses import replace
-
-        return replace(self, points=(self.S, self.S, self.S, self.points[3]), shoulder_offset=0.0)
-
-    @property
-    def d_max(self) -> float:
-        """Largest shoulder-to-wrist distance [m]."""
-        return math.sqrt(self.l1**2 + self.l2**2 + 2.0 * self.l1 * self.rho)
-
-    @property
-    def d_min(self) -> float:
-        """Smallest shoulder-to-wrist distance [m] (at least 1 um, where the direction is still defined)."""
-        return max(math.sqrt(max(self.l1**2 + self.l2**2 - 2.0 * self.l1 * self.rho, 0.0)), 1e-6)
-
-    @property
-    def c12(self) -> float:
-        return dot(self.axes[0], self.axes[1])
-
-    @property
-    def wp(self) -> Axis:
-        """The wrist's part perpendicular to the elbow axis, relative to ``E``, at ``q4 = 0`` [m]."""
-        w = sub(self.W, self.E)
-        return sub(w, scale(self.axes[3], dot(w, self.axes[3])))
-
-    @property
-    def p3(self) -> Axis:
-        """A fixed unit vector perpendicular to ``a3`` (reference for the third shoulder angle)."""
-        a = self.axes[2]
-        trial: Axis = (1.0, 0.0, 0.0) if abs(a[0]) < 0.9 else (0.0, 1.0, 0.0)
-        v = cross(a, trial)
-        n = math.sqrt(dot(v, v))
-        return (v[0] / n, v[1] / n, v[2] / n)
+    y = _dot(k, _cross(u, v))
+    x = _dot(u, v) - _dot(k, u) * _dot(k, v)
+    r = math.sqrt(x * x + y * y)
+    if r == 0.0:
+        return 0.0, 1.0, 0.0
+    return math.atan2(y, x), x / r, y / r
 
 
-@dataclass(frozen=True)
-class KernelConstants:
-    """Everything derived from :class:`ArmGeometry` that the kernel reads, computed once."""
-
-    g: ArmGeometry
-    d_min: float
-    d_max: float
-    wp: Axis
-    wq: Axis
-    p3: Axis
-    c12: float
-    inv_1mc2: float
-    a1xa2: Axis
-    a2_x: float  # a2 . a3
-    two_l1_rho: float
-    l1sq_l2sq: float
-    has_h: bool
-
-    @staticmethod
-    def of(g: ArmGeometry) -> KernelConstants:
-        wp = g.wp
-        c12 = g.c12
-        return KernelConstants(
-            g=g,
-            d_min=g.d_min,
-            d_max=g.d_max,
-            wp=wp,
-            wq=cross(g.axes[3], wp),
-            p3=g.p3,
-            c12=c12,
-            inv_1mc2=1.0 / (1.0 - c12 * c12),
-            a1xa2=cross(g.axes[0], g.axes[1]),
-            a2_x=dot(g.axes[1], g.axes[2]),
-            two_l1_rho=2.0 * g.l1 * g.rho,
-            l1sq_l2sq=g.l1**2 + g.l2**2,
-            has_h=abs(g.h) > 1e-12,
-        )
-
-
-def wrap_to_limits(xp: Any, q: Any, lo: float, hi: float) -> tuple[Any, Any]:
+@njit(cache=True)
+def wrap_one(q: float, lo: float, hi: float) -> tuple[float, bool]:
     """Shift ``q`` by multiples of 2 pi into ``[lo, hi]`` where possible.
 
     Returns:
         The shifted value (the representative nearest the interval when none is inside) and whether it
-        is inside the limits.
+        is inside.
     """
     if lo < -UNBOUNDED or hi > UNBOUNDED:
-        t = q - TWO_PI * xp.floor((q + math.pi) / TWO_PI)
-        return t, (t >= lo) & (t <= hi)
-    t = q - TWO_PI * xp.floor((q - lo) / TWO_PI)  # t in [lo, lo + 2 pi)
-    inside = t <= hi + LIMIT_TOL
-    below = t - TWO_PI  # the representative just below lo
-    use_below = (t - hi) > (lo - below)
-    t = xp.where(inside, t, xp.where(use_below, below, t))
-    return t, inside | (t >= lo - LIMIT_TOL) & (t <= hi + LIMIT_TOL)
+        t = q - TWO_PI * math.floor((q + math.pi) / TWO_PI)
+        return t, t >= lo and t <= hi
+    t = q - TWO_PI * math.floor((q - lo) / TWO_PI)  # t in [lo, lo + 2 pi)
+    if t <= hi + LIMIT_TOL:
+        return t, True
+    below = t - TWO_PI
+    if t - hi > lo - below:
+        t = below
+    return t, t >= lo - LIMIT_TOL and t <= hi + LIMIT_TOL
 
 
-def _sp1(xp: Any, k: Axis, u: Vec, v: Vec) -> Any:
-    """Paden-Kahan subproblem 1: the angle about unit ``k`` that turns ``u`` onto ``v``'s half-plane."""
-    ku = dot(k, u)
-    kv = dot(k, v)
-    return xp.arctan2(dot(k, cross(u, v)), dot(u, v) - ku * kv)
-
-
-def circle_basis(xp: Any, n: Vec) -> tuple[Vec, Vec]:
-    """Unit vectors ``e1`` (lowest elbow direction) and ``e2 = n x e1`` spanning the circle plane."""
-    # -z projected onto the plane; for a vertical n fall back to -x (elbow backward)
+@njit(cache=True)
+def circle_basis_one(n: tuple[float, float, float]) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Unit ``e1`` (lowest elbow direction: -z projected on the circle plane) and ``e2 = n x e1``."""
     gx, gy, gz = n[2] * n[0], n[2] * n[1], n[2] * n[2] - 1.0
-    norm2 = gx * gx + gy * gy + gz * gz
-    vertical = norm2 < 1e-18
-    fx, fy, fz = n[0] * n[0] - 1.0, n[0] * n[1], n[0] * n[2]  # -x projected
-    gx = xp.where(vertical, fx, gx)
-    gy = xp.where(vertical, fy, gy)
-    gz = xp.where(vertical, fz, gz)
-    inv = 1.0 / xp.sqrt(gx * gx + gy * gy + gz * gz)
+    if gx * gx + gy * gy + gz * gz < 1e-18:  # vertical n: the elbow backward, -x projected
+        gx, gy, gz = n[0] * n[0] - 1.0, n[0] * n[1], n[0] * n[2]
+    inv = 1.0 / math.sqrt(gx * gx + gy * gy + gz * gz)
     e1 = (gx * inv, gy * inv, gz * inv)
-    return e1, cross(n, e1)
+    return e1, _cross(n, e1)
 
 
-def solve_kernel(
-    xp: Any,
-    K: KernelConstants,
-    P: Vec,
-    psi: Any | None,
-    ref: tuple[Any, Any, Any, Any] | None,
+@njit(cache=True)
+def solve_one(
+    C: np.ndarray,
+    px: float,
+    py: float,
+    pz: float,
+    psi_in: float,
+    has_psi: bool,
+    r0: float,
+    r1: float,
+    r2: float,
+    r3: float,
+    ref_is_previous: bool,
+    prefer_limits: bool,
+) -> tuple[float, float, float, float, float, float, float, float, bool, bool, float, float, float]:
+    """Solve one wrist target ``(px, py, pz)``; see the module docstring.
+
+    Returns:
+        ``q1, q2, q3, q4, elbow_x, elbow_y, elbow_z, psi, clamped, inside, target_x, target_y, target_z``.
+    """
+    S = _v(C, _S)
+    a1, a2, a3, a4 = _v(C, _A1), _v(C, _A2), _v(C, _A3), _v(C, _A4)
+    l1, l2, h, rho, phi0 = C[_L1], C[_L2], C[_H], C[_RHO], C[_PHI0]
+    # 1. reach
+    vx, vy, vz = px - S[0], py - S[1], pz - S[2]
+    d = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if d < 1e-12:
+        n = (0.0, 0.0, -1.0)
+    else:
+        n = (vx / d, vy / d, vz / d)
+    clamped = d > C[_DMAX] * (1.0 + 1e-12) or d < C[_DMIN] * (1.0 - 1e-12)
+    d = min(max(d, C[_DMIN]), C[_DMAX])
+    # 2. elbow angle
+    kappa = min(max((d * d - l1 * l1 - l2 * l2) / (2.0 * l1 * rho), -1.0), 1.0)
+    alpha = math.acos(kappa)
+    s_alpha = math.sqrt(max(1.0 - kappa * kappa, 0.0))
+    lo4, hi4 = C[_LO + 3], C[_HI + 3]
+    if ref_is_previous or hi4 - lo4 >= TWO_PI:
+        ref4 = r3
+    else:
+        ref4 = 0.5 * (lo4 + hi4)
+    e1, e2 = circle_basis_one(n)
+    es = (C[_E] - S[0], C[_E + 1] - S[1], C[_E + 2] - S[2])
+    b = (d * d + l1 * l1 - l2 * l2) / (2.0 * d)
+    wp, wq, p3, a12 = _v(C, _WP), _v(C, _WQ), _v(C, _P3), _v(C, _A12)
+    c12, inv, a2x = C[_C12], C[_INV], C[_A2X]
+
+    cphi, sphi = C[_CPHI], C[_SPHI]
+    c_psi, s_psi = (math.cos(psi_in), math.sin(psi_in)) if has_psi else (1.0, 0.0)
+
+    best = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    best_in = False
+    best_dist = math.inf
+    for branch in range(2):
+        sigma = 1.0 if branch == 0 else -1.0
+        q4, in4 = wrap_one(sigma * alpha - phi0, lo4, hi4)
+        d4 = (q4 - ref4) ** 2
+        # cos and sin of q4 = sigma alpha - phi0 from cos(alpha) = kappa, without trigonometry
+        c4 = kappa * cphi + sigma * s_alpha * sphi
+        s4 = sigma * s_alpha * cphi - kappa * sphi
+        # 3. model frame at zero shoulder: u0 (shoulder->wrist), w0 (elbow axis, made perpendicular), k0
+        W4 = _comb3(wp, c4, wq, s4, a4, h)
+        u0 = ((W4[0] + es[0]) / d, (W4[1] + es[1]) / d, (W4[2] + es[2]) / d)
+        ua = _dot(u0, a4)
+        w0 = (a4[0] - ua * u0[0], a4[1] - ua * u0[1], a4[2] - ua * u0[2])
+        iw = 1.0 / math.sqrt(_dot(w0, w0))
+        w0 = (w0[0] * iw, w0[1] * iw, w0[2] * iw)
+        k0 = _cross(u0, w0)
+        tri = l1 * rho * s_alpha
+        if C[_HAS_H] == 0.0:
+            tri = max(tri, 1e-300)  # keeps +-pi/2 at full stretch, where the elbow point is on the axis
+        # beta = atan2(sigma tri, -b h), kept as its cosine and sine
+        by, bx = sigma * tri, -b * h
+        br = math.sqrt(bx * bx + by * by)
+        cb, sb = bx / br, by / br
+        # 4. swivel and the target frame (n, w, k); ca, sa = cos, sin of (psi - beta)
+        if has_psi:
+            psi = psi_in
+            ca, sa = c_psi * cb + s_psi * sb, s_psi * cb - c_psi * sb
+        elif ref_is_previous:  # 003 step 3: the previous elbow axis, projected on the circle plane
+            x = _rotate(a3, a4, math.cos(r2), math.sin(r2))
+            x = _rotate(a2, x, math.cos(r1), math.sin(r1))
+            x = _rotate(a1, x, math.cos(r0), math.sin(r0))
+            xe1, xe2 = _dot(x, e1), _dot(x, e2)
+            xr = math.sqrt(xe1 * xe1 + xe2 * xe2)
+            if xr < 1e-12:  # previous axis along the target: any swivel is as near; keep the lowest
+                ca, sa = cb, -sb
+                psi = 0.0
+            else:
+                ca, sa = xe1 / xr, xe2 / xr
+                psi = math.atan2(by, bx) + math.atan2(xe2, xe1)
+        else:
+            psi = 0.0
+            ca, sa = cb, -sb
+        w = (e1[0] * ca + e2[0] * sa, e1[1] * ca + e2[1] * sa, e1[2] * ca + e2[2] * sa)
+        k = (e2[0] * ca - e1[0] * sa, e2[1] * ca - e1[1] * sa, e2[2] * ca - e1[2] * sa)
+        # shoulder rotation R = [n w k][u0 w0 k0]^T applied to a3, p3 and the elbow point
+        y = _comb3(n, _dot(u0, a3), w, _dot(w0, a3), k, _dot(k0, a3))
+        Rp3 = _comb3(n, _dot(u0, p3), w, _dot(w0, p3), k, _dot(k0, p3))
+        el = _comb3(n, _dot(u0, es), w, _dot(w0, es), k, _dot(k0, es))
+        # 5. Paden-Kahan 2: Rot(a1, t1) Rot(a2, t2) a3 = y, two solutions (+-gamma)
+        a1y = _dot(a1, y)
+        al = (a1y - c12 * a2x) * inv
+        be = (a2x - c12 * a1y) * inv
+        gam = math.sqrt(max((1.0 - al * al - be * be - 2.0 * al * be * c12) * inv, 0.0))
+        locked = _dot(y, y) - a1y * a1y < 1e-18  # y along a1 leaves t1 free: keep the reference
+        for sgn in (1.0, -1.0):
+            z = _comb3(a1, al, a2, be, a12, sgn * gam)
+            if locked:
+                t1, ct1, st1 = r0, math.cos(r0), math.sin(r0)
+            else:
+                t1, ct1, st1 = _sp1(a1, z, y)
+            t2, ct2, st2 = _sp1(a2, a3, z)
+            # t3 from Rot(a3, t3) p3 = Rot(a2, -t2) Rot(a1, -t1) R p3
+            v3 = _rotate(a1, Rp3, ct1, -st1)
+            v3 = _rotate(a2, v3, ct2, -st2)
+            t3 = _sp1(a3, p3, v3)[0]
+            t1, i1 = wrap_one(t1, C[_LO], C[_HI])
+            t2, i2 = wrap_one(t2, C[_LO + 1], C[_HI + 1])
+            t3, i3 = wrap_one(t3, C[_LO + 2], C[_HI + 2])
+            inside = i1 and i2 and i3 and in4
+            dist = (t1 - r0) ** 2 + (t2 - r1) ** 2 + (t3 - r2) ** 2 + d4
+            if prefer_limits:
+                take = (inside and not best_in) or (inside == best_in and dist < best_dist)
+            else:
+                take = dist < best_dist
+            if take:
+                best = (t1, t2, t3, q4, el[0], el[1], el[2], psi)
+                best_in = inside
+                best_dist = dist
+    psi_out = best[7] - TWO_PI * math.floor((best[7] + math.pi) / TWO_PI)
+    return (
+        best[0],
+        best[1],
+        best[2],
+        best[3],
+        best[4] + S[0],
+        best[5] + S[1],
+        best[6] + S[2],
+        psi_out,
+        clamped,
+        best_in,
+        S[0] + n[0] * d,
+        S[1] + n[1] * d,
+        S[2] + n[2] * d,
+    )
+
+
+@njit(cache=True, parallel=True)
+def _solve_batch(
+    C: np.ndarray,
+    P: np.ndarray,
+    psi: np.ndarray,
+    has_psi: bool,
+    R: np.ndarray,
+    ref_is_previous: bool,
+    prefer_limits: bool,
+    q: np.ndarray,
+    elbow: np.ndarray,
+    psi_out: np.ndarray,
+    flags: np.ndarray,
+    target: np.ndarray,
+) -> None:
+    for i in prange(P.shape[0]):
+        out = solve_one(
+            C,
+            P[i, 0],
+            P[i, 1],
+            P[i, 2],
+            psi[i] if has_psi else 0.0,
+            has_psi,
+            R[i, 0],
+            R[i, 1],
+            R[i, 2],
+            R[i, 3],
+            ref_is_previous,
+            prefer_limits,
+        )
+        q[i, 0], q[i, 1], q[i, 2], q[i, 3] = out[0], out[1], out[2], out[3]
+        elbow[i, 0], elbow[i, 1], elbow[i, 2] = out[4], out[5], out[6]
+        psi_out[i] = out[7]
+        flags[i, 0] = out[8]
+        flags[i, 1] = out[9]
+        target[i, 0], target[i, 1], target[i, 2] = out[10], out[11], out[12]
+
+
+class ClosedForm(NamedTuple):
+    """Closed-form solutions of a batch: ``q (N, 4)``, ``elbow (N, 3)``, ``psi (N,)``, ``clamped (N,)``,
+    ``inside (N,)`` (all four joints in limits), ``target (N, 3)`` (the target after clamping)."""
+
+    q: np.ndarray
+    elbow: np.ndarray
+    psi: np.ndarray
+    clamped: np.ndarray
+    inside: np.ndarray
+    target: np.ndarray
+
+
+def solve_batch(
+    C: np.ndarray,
+    P: np.ndarray,
+    psi: np.ndarray | None,
+    ref: np.ndarray | None,
     ref_is_previous: bool,
     prefer_limits: bool = True,
-) -> dict[str, Any]:
-    """Solve the elbow-circle IK for targets ``P`` (component tuple; arrays or floats).
+) -> ClosedForm:
+    """Solve ``P (N, 3)`` with the compiled kernel.
 
     Args:
-        xp: ``numpy`` or :class:`~kinretarget.ik._vec.ScalarMath`.
-        K: the arm's constants.
-        P: wrist targets in the world frame [m].
-        psi: swivel angles [rad], or ``None`` to take them from ``ref`` (if ``ref_is_previous``) or 0.
-        ref: reference joint values for branch choice (previous values, or the neutral posture).
+        C: packed arm constants (:func:`pack`).
+        P: wrist targets [m].
+        psi: swivel angles ``(N,)`` [rad], or ``None`` (from ``ref`` if ``ref_is_previous``, else 0).
+        ref: reference joint values ``(N, 4)`` [rad], or ``None`` for the neutral posture.
         ref_is_previous: whether ``ref`` are previous joint values (then they also set the swivel).
-        prefer_limits: pick branches inside the limits first; ``False`` picks the nearest to ``ref`` only
-            (for continuation, where a branch change would break the iteration).
-
-    Returns:
-        ``q`` (4 components), ``elbow`` (vec), ``psi``, ``clamped``, ``inside`` (all four in limits),
-        ``target`` (the clamped target, vec).
+        prefer_limits: pick branches inside the limits first; ``False``: nearest ``ref`` only.
     """
-    g = K.g
-    S = g.S
-    lo, hi = g.lower, g.upper
-    if ref is None:
-        ref = g.q_neutral
-
-    # 1. reach
-    v = sub(P, S)
-    d = xp.sqrt(dot(v, v))
-    tiny = d < 1e-12
-    dd = xp.where(tiny, 1.0, d)
-    n = (xp.where(tiny, 0.0, v[0] / dd), xp.where(tiny, 0.0, v[1] / dd), xp.where(tiny, -1.0, v[2] / dd))
-    clamped = (d > K.d_max * (1.0 + 1e-12)) | (d < K.d_min * (1.0 - 1e-12))
-    d = xp.clip(d, K.d_min, K.d_max)
-    target = comb(S, 1.0, n, d)
-
-    # 2. elbow angle: two branches theta = phi0 + q4 = +-alpha
-    kappa = xp.clip((d * d - K.l1sq_l2sq) / K.two_l1_rho, -1.0, 1.0)
-    alpha = xp.arccos(kappa)
-    s_alpha = xp.sqrt(xp.maximum(1.0 - kappa * kappa, 0.0))
-    if ref_is_previous:
-        r4 = ref[3]
-    else:  # without history prefer the elbow nearest the middle of its range
-        r4 = 0.5 * (lo[3] + hi[3]) if hi[3] - lo[3] < TWO_PI else ref[3]
-    e1, e2 = circle_basis(xp, n)
-    es = sub(g.E, S)
-    b = (d * d + g.l1 * g.l1 - g.l2 * g.l2) / (2.0 * d)
-
-    # each elbow branch (theta = +-alpha) gives two shoulder solutions: four candidates, of which the
-    # one with every joint inside its limits wins, then the one nearest the reference values
-    best: dict[str, Any] | None = None
-    for sigma in (1.0, -1.0):
-        q4, in4 = wrap_to_limits(xp, sigma * alpha - g.phi0, lo[3], hi[3])
-        d4 = (q4 - r4) ** 2
-        for cand in _shoulder_branches(xp, K, q4, sigma, s_alpha, d, b, n, e1, e2, es, psi, ref, ref_is_previous):
-            inside = cand["inside"] & in4
-            dist = cand["dist"] + d4
-            if best is None:
-                best = {**cand, "q4": q4, "inside": inside, "dist": dist}
-                continue
-            if prefer_limits:
-                take = (inside > best["inside"]) | ((inside == best["inside"]) & (dist < best["dist"]))
-            else:
-                take = dist < best["dist"]
-            for key in ("t1", "t2", "t3", "elbow_x", "elbow_y", "elbow_z", "psi"):
-                best[key] = xp.where(take, cand[key], best[key])
-            best["q4"] = xp.where(take, q4, best["q4"])
-            best["inside"] = xp.where(take, inside, best["inside"])
-            best["dist"] = xp.where(take, dist, best["dist"])
-    assert best is not None  # four candidates were compared
-    psi_out = best["psi"] - TWO_PI * xp.floor((best["psi"] + math.pi) / TWO_PI)
-    return {
-        "q": (best["t1"], best["t2"], best["t3"], best["q4"]),
-        "elbow": (best["elbow_x"] + S[0], best["elbow_y"] + S[1], best["elbow_z"] + S[2]),
-        "psi": psi_out,
-        "clamped": clamped,
-        "inside": best["inside"],
-        "target": target,
-    }
+    N = P.shape[0]
+    P = np.ascontiguousarray(P, dtype=float)
+    R = np.broadcast_to(C[_QN : _QN + 4], (N, 4)) if ref is None else np.ascontiguousarray(ref, dtype=float)
+    has_psi = psi is not None
+    psi_arr = np.zeros(1) if psi is None else np.ascontiguousarray(psi, dtype=float)
+    q = np.empty((N, 4))
+    elbow = np.empty((N, 3))
+    psi_out = np.empty(N)
+    flags = np.empty((N, 2), dtype=np.bool_)
+    target = np.empty((N, 3))
+    _solve_batch(C, P, psi_arr, has_psi, R, ref_is_previous, prefer_limits, q, elbow, psi_out, flags, target)
+    return ClosedForm(q, elbow, psi_out, flags[:, 0].copy(), flags[:, 1].copy(), target)
 
 
-def _shoulder_branches(
-    xp: Any,
-    K: KernelConstants,
-    q4: Any,
-    sigma: float,
-    s_alpha: Any,
-    d: Any,
-    b: Any,
-    n: Vec,
-    e1: Vec,
-    e2: Vec,
-    es: Vec,
-    psi: Any | None,
-    ref: tuple[Any, Any, Any, Any],
-    ref_is_previous: bool,
-) -> list[dict[str, Any]]:
-    """The two shoulder solutions for one elbow branch (steps 3 to 5 of the module docstring)."""
-    g = K.g
-    a1, a2, a3, a4 = g.axes
-    lo, hi = g.lower, g.upper
-    # model frame at zero shoulder: u0 (shoulder->wrist), w0 (elbow axis, made perpendicular), k0
-    W4 = comb3(K.wp, xp.cos(q4), K.wq, xp.sin(q4), a4, g.h)
-    u0 = scale((W4[0] + es[0], W4[1] + es[1], W4[2] + es[2]), 1.0 / d)
-    w0 = comb(a4, 1.0, u0, -dot(u0, a4))
-    w0 = scale(w0, 1.0 / xp.sqrt(dot(w0, w0)))
-    k0 = cross(u0, w0)
-    # angle of the elbow's circle direction from w0 towards k0 (closed form; see the module docstring)
-    tri = g.l1 * g.rho * s_alpha
-    if not K.has_h:
-        tri = xp.maximum(tri, 1e-300)  # keeps +-pi/2 at full stretch, where the elbow point is on the axis
-    beta = xp.arctan2(sigma * tri, -b * g.h)
-    # swivel and the target frame (n, w, k)
-    if psi is None:
-        psi = _swivel_from_previous(xp, K, ref, n, e1, e2, beta) if ref_is_previous else 0.0 * d
-    ang = psi - beta
-    ca = xp.cos(ang)
-    sa = xp.sin(ang)
-    w = comb(e1, ca, e2, sa)
-    k = comb(e2, ca, e1, -sa)
-    # shoulder rotation R = [n w k][u0 w0 k0]^T applied to a3, to p3 and to the elbow point
-    y = comb3(n, dot(u0, a3), w, dot(w0, a3), k, dot(k0, a3))
-    p3 = K.p3
-    Rp3 = comb3(n, dot(u0, p3), w, dot(w0, p3), k, dot(k0, p3))
-    elbow = comb3(n, dot(u0, es), w, dot(w0, es), k, dot(k0, es))
-    # Paden-Kahan 2: Rot(a1, t1) Rot(a2, t2) a3 = y, two solutions (+-gamma)
-    a1y = dot(a1, y)
-    al = (a1y - K.c12 * K.a2_x) * K.inv_1mc2
-    be = (K.a2_x - K.c12 * a1y) * K.inv_1mc2
-    gam = xp.sqrt(xp.maximum((1.0 - al * al - be * be - 2.0 * al * be * K.c12) * K.inv_1mc2, 0.0))
-    # gimbal lock: y along a1 leaves t1 free; keep the reference value there
-    locked = dot(y, y) - a1y * a1y < 1e-18
-    out = []
-    for sgn in (1.0, -1.0):
-        z = comb3(a1, al, a2, be, K.a1xa2, sgn * gam)
-        t1 = xp.where(locked, ref[0], _sp1(xp, a1, z, y))
-        t2 = _sp1(xp, a2, a3, z)
-        # t3 from Rot(a3, t3) p3 = Rot(a2, -t2) Rot(a1, -t1) R p3
-        v3 = rotate(a1, Rp3, xp.cos(t1), -xp.sin(t1))
-        v3 = rotate(a2, v3, xp.cos(t2), -xp.sin(t2))
-        t3 = _sp1(xp, a3, p3, v3)
-        t1, i1 = wrap_to_limits(xp, t1, lo[0], hi[0])
-        t2, i2 = wrap_to_limits(xp, t2, lo[1], hi[1])
-        t3, i3 = wrap_to_limits(xp, t3, lo[2], hi[2])
-        out.append(
-            {
-                "t1": t1,
-                "t2": t2,
-                "t3": t3,
-                "inside": i1 & i2 & i3,
-                "dist": (t1 - ref[0]) ** 2 + (t2 - ref[1]) ** 2 + (t3 - ref[2]) ** 2,
-                "elbow_x": elbow[0],
-                "elbow_y": elbow[1],
-                "elbow_z": elbow[2],
-                "psi": psi,
-            }
-        )
-    return out
+@njit(cache=True)
+def _circle_basis_batch(n: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> None:
+    for i in range(n.shape[0]):
+        a, b = circle_basis_one((n[i, 0], n[i, 1], n[i, 2]))
+        e1[i, 0], e1[i, 1], e1[i, 2] = a
+        e2[i, 0], e2[i, 1], e2[i, 2] = b
 
 
-def _swivel_from_previous(
-    xp: Any, K: KernelConstants, prev: tuple[Any, Any, Any, Any], n: Vec, e1: Vec, e2: Vec, beta: Any
-) -> Any:
-    """Swivel whose elbow axis is the previous one projected onto the circle plane (003 step 3)."""
-    a1, a2, a3, a4 = K.g.axes
-    # previous elbow axis: R_prev a4 with R_prev = Rot(a1,q1) Rot(a2,q2) Rot(a3,q3)
-    x: Vec = a4
-    x = rotate(a3, x, xp.cos(prev[2]), xp.sin(prev[2]))
-    x = rotate(a2, x, xp.cos(prev[1]), xp.sin(prev[1]))
-    x = rotate(a1, x, xp.cos(prev[0]), xp.sin(prev[0]))
-    # w = cos(psi - beta) e1 + sin(psi - beta) e2 is the projected axis direction
-    return beta + xp.arctan2(dot(x, e2), dot(x, e1))
+def circle_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The swivel reference directions ``e1, e2 (N, 3)`` for unit shoulder-to-wrist directions ``n (N, 3)``."""
+    e1 = np.empty_like(n, dtype=float)
+    e2 = np.empty_like(n, dtype=float)
+    _circle_basis_batch(np.ascontiguousarray(n, dtype=float), e1, e2)
+    return e1, e2
 
 
-def screw_forward(
-    g: ArmGeometry, q: np.ndarray, jacobian: bool = False
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Exact forward kinematics of the arm chain by products of exponentials (vectorised).
-
-    Uses the true joint axes (not the spherical idealisation), so it equals Pinocchio's forward
-    kinematics with the other joints at the reference posture (the tests check this).
-
-    Args:
-        g: arm geometry.
-        q: arm joint values, ``(N, 4)`` [rad].
-        jacobian: also return the positional Jacobians.
-
-    Returns:
-        Wrist ``(N, 3)``, elbow point ``(N, 3)`` [m] and, when asked, their Jacobians ``(N, 3, 4)``.
-    """
-    N = q.shape[0]
-    R = np.broadcast_to(np.eye(3), (N, 3, 3))
-    t = np.zeros((N, 3))
-    axes_now = []
-    points_now = []
-    E = None
-    for i in range(4):
-        a = np.asarray(g.axes[i], dtype=float)
-        p = np.asarray(g.points[i], dtype=float)
-        # joint i's axis and a point on it, moved by joints 1..i-1
-        axes_now.append(R @ a)
-        points_now.append(np.einsum("nij,j->ni", R, p) + t)
-        if i == 3:
-            E = np.einsum("nij,j->ni", R, np.asarray(g.E, dtype=float)) + t
-        Ri = _rodrigues(a, q[:, i])
-        ti = p - np.einsum("nij,j->ni", Ri, p)  # rotation about the line through p
-        t = np.einsum("nij,nj->ni", R, ti) + t
-        R = R @ Ri
-    W = np.einsum("nij,j->ni", R, np.asarray(g.W, dtype=float)) + t
-    assert E is not None  # set at i == 3
-    if not jacobian:
-        return W, E, None, None
-    JW = np.empty((N, 3, 4))
-    JE = np.zeros((N, 3, 4))
-    for i in range(4):
-        JW[:, :, i] = _cross_rows(axes_now[i], W - points_now[i])
-        if i < 3:
-            JE[:, :, i] = _cross_rows(axes_now[i], E - points_now[i])
-    return W, E, JW, JE
+@njit(cache=True)
+def _wrap_batch(q: np.ndarray, lo: float, hi: float, out: np.ndarray, inside: np.ndarray) -> None:
+    for i in range(q.shape[0]):
+        out[i], inside[i] = wrap_one(q[i], lo, hi)
 
 
-def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(N, 3, 3)`` about one unit axis by angles ``(N,)``."""
-    c = np.cos(angle)[:, None, None]
-    s = np.sin(angle)[:, None, None]
-    x, y, z = axis
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    result: np.ndarray = c * np.eye(3) + s * K + (1.0 - c) * np.outer(axis, axis)
-    return result
-
-
-def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack(
-        [
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        ],
-        axis=1,
-    )
+def wrap_to_limits(q: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`wrap_one` over an array ``(N,)``: the shifted values and whether each is inside."""
+    out = np.empty(q.shape[0])
+    inside = np.empty(q.shape[0], dtype=np.bool_)
+    _wrap_batch(np.ascontiguousarray(q, dtype=float), lo, hi, out, inside)
+    return out, inside

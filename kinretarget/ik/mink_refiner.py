@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.ik.kernel import screw_forward
+from kinretarget.ik.geometry import screw_forward
 from kinretarget.ik.mink_backend import MinkPointIK
 from kinretarget.mujoco_model import FREE_JOINT_NAME, build_mujoco_model
 

@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.ik.kernel import circle_basis, screw_forward
+from kinretarget.ik.geometry import screw_forward
+from kinretarget.ik.kernel import circle_basis
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
@@ -43,8 +44,8 @@ def _swivel_frame(arm: Arm, target: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     S = arm.shoulder
     v = target - S
     n = v / np.linalg.norm(v, axis=1, keepdims=True)
-    e1, e2 = circle_basis(np, (n[:, 0], n[:, 1], n[:, 2]))
-    return S, np.stack(e1, axis=1), np.stack(e2, axis=1)
+    e1, e2 = circle_basis(n)
+    return S, e1, e2
 
 
 def swivel_about(arm: Arm, elbow: np.ndarray, wrist: np.ndarray) -> np.ndarray:

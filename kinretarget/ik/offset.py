@@ -1,0 +1,142 @@
+"""Solving arms whose shoulder axes do not meet (talos, g1): closed form on the idealisation, then refinement.
+
+The closed form solves the nearest spherical idealisation. An offset fixed point corrects its targets
+by the offset error, a refiner (:mod:`kinretarget.ik.refine`) then reaches the real target while holding
+the swivel, and the few samples that land in a wrong basin are restarted from other seeds.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from kinretarget.ik.geometry import screw_forward
+from kinretarget.ik.kernel import solve_batch, wrap_to_limits
+from kinretarget.ik.refine import DampedLeastSquares, Refiner, swivel_about
+
+if TYPE_CHECKING:
+    from kinretarget.arms import Arm
+
+STATIONARY_TOL = 5e-2  # relative gradient below which an unreached target counts as out of reach
+FIXED_POINT_ROUNDS = 6
+RESTARTS = 12  # seeds tried for samples that did not converge (or, without history, left the limits)
+DEFAULT_REFINER = DampedLeastSquares()
+
+
+class OffsetSolution(NamedTuple):
+    """Refined solutions of a batch; one row per sample.
+
+    Attributes: ``q (N, 4)`` [rad], ``elbow``/``wrist (N, 3)`` [m], ``iterations (N,)``, ``error (N,)`` [m],
+    ``converged``/``clamped (N,)`` and ``swivel (N,)`` [rad], the one the real elbow reached.
+    """
+
+    q: np.ndarray
+    elbow: np.ndarray
+    wrist: np.ndarray
+    iterations: np.ndarray
+    error: np.ndarray
+    converged: np.ndarray
+    clamped: np.ndarray
+    swivel: np.ndarray
+
+
+def within_limits(arm: Arm, q: np.ndarray) -> np.ndarray:
+    """Whether each row of ``q (N, 4)`` is inside the arm's limits (1e-9 rad slack)."""
+    result: np.ndarray = np.all((q >= arm.lower - 1e-9) & (q <= arm.upper + 1e-9), axis=-1)
+    return result
+
+
+def _wrap(arm: Arm, q: np.ndarray) -> None:
+    """Shift joint values by 2 pi into their limits where that is possible (in place; the wrist stays)."""
+    for i in range(4):
+        q[:, i], _ = wrap_to_limits(q[:, i], float(arm.lower[i]), float(arm.upper[i]))
+
+
+def solve_offset(
+    arm: Arm, refiner: Refiner | None, q: np.ndarray, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None
+) -> OffsetSolution:
+    """Refine closed-form solutions ``q (N, 4)`` of an offset arm towards the unclamped targets ``P (N, 3)``.
+
+    The closed form's clamp is not used: it is the idealised arm's reach. A target the real arm cannot
+    reach leaves the wrist where no joint motion brings it closer; that is reported as clamped, any
+    other failure as not converged.
+    """
+    r: Refiner = DEFAULT_REFINER if refiner is None else refiner
+    if previous is not None:
+        # tracking: the previous solution is the best seed (a frame away); the closed form might sit
+        # in another basin of the offset arm and make the joints jump
+        q, elbow, wrist, iterations, error, converged = r.refine(arm, previous.copy(), P, psi)
+    else:
+        q, elbow, wrist, iterations, error, converged = _refine_from(arm, r, q, P, psi, psi)
+    _wrap(arm, q)
+    # near the reach limit an offset shoulder cannot hold every swivel, and a seed may lie in the wrong
+    # basin (unreached, or outside the limits where a solution inside exists): restart those from
+    # closed-form seeds spread around the elbow circle, sliding back towards the requested swivel
+    for k, shift in enumerate(np.linspace(0.0, 2.0 * np.pi, RESTARTS, endpoint=False)[1:]):
+        inside = within_limits(arm, q)
+        # when tracking, continuity wins over a branch change into the limits
+        bad = np.flatnonzero(~converged if previous is not None else ~converged | ~inside)
+        if bad.size == 0:
+            break
+        if k % 2 == 0:
+            seed = solve_batch(arm.constants, P[bad], psi[bad] + shift, None, False).q
+        else:  # every other round a posture inside the limits, the same for every sample (so a
+            # sample's result does not depend on the batch it came in), to leave a stubborn basin
+            u = np.random.default_rng(k).uniform(size=4)
+            seed = np.broadcast_to(arm.lower + u * (arm.upper - arm.lower), (bad.size, 4)).copy()
+        out = _refine_from(arm, r, seed, P[bad], psi[bad] + shift, psi[bad])
+        _wrap(arm, out[0])
+        better = out[5] & (~converged[bad] | (within_limits(arm, out[0]) & ~inside[bad]))
+        idx = bad[better]
+        q[idx], elbow[idx], wrist[idx] = out[0][better], out[1][better], out[2][better]
+        iterations[idx] += out[3][better]
+        error[idx], converged[idx] = out[4][better], True
+    clamped = _out_of_reach(arm, q, P, converged)
+    return OffsetSolution(
+        q, elbow, wrist, iterations, error, converged | clamped, clamped, swivel_about(arm, elbow, wrist)
+    )
+
+
+def _out_of_reach(arm: Arm, q: np.ndarray, P: np.ndarray, converged: np.ndarray) -> np.ndarray:
+    """Which unconverged samples are out of reach rather than stuck."""
+    bad = np.flatnonzero(~converged)
+    clamped = np.zeros(len(q), dtype=bool)
+    if bad.size == 0:
+        return clamped
+    W, _, JW, _ = screw_forward(arm.geometry, q[bad], jacobian=True)
+    assert JW is not None  # jacobian=True returns it
+    res = W - P[bad]
+    grad = np.einsum("nij,ni->nj", JW, res)
+    scale = np.linalg.norm(JW, axis=(1, 2)) * np.linalg.norm(res, axis=1)
+    stationary = np.linalg.norm(grad, axis=1) <= STATIONARY_TOL * scale
+    # the real wrist is within 2 * (sum of axis offsets) of the idealised one: beyond that margin
+    # outside the idealised reach, the target is out of reach for certain
+    g = arm.geometry
+    margin = 2.0 * sum(float(np.linalg.norm(np.cross(np.subtract(g.S, g.points[i]), g.axes[i]))) for i in range(3))
+    d = np.linalg.norm(P[bad] - arm.shoulder, axis=1)
+    clamped[bad] = stationary | (d > g.d_max + margin) | (d < g.d_min - margin)
+    return clamped
+
+
+def _refine_from(
+    arm: Arm, r: Refiner, q: np.ndarray, P: np.ndarray, psi_seed: np.ndarray, psi_goal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Offset fixed point at ``psi_seed``, then the refiner towards ``psi_goal``."""
+    return r.refine(arm, _offset_fixed_point(arm, q, P, psi_seed), P, psi_goal)
+
+
+def _offset_fixed_point(arm: Arm, q: np.ndarray, P: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """Move the closed form's targets by the offset error so the real arm lands near the real target.
+
+    The real wrist differs from the idealised one by ``delta(q) = FK_real(q) - FK_ideal(q)``; solving
+    the closed form for ``P - delta(q)`` again and again converges to joint values whose real wrist is
+    at ``P`` (exactly, for an offset first axis as on talos, where ``delta`` depends on ``q1`` only).
+    A few rounds bring the seed within millimetres, and the targets' reach is judged on the real arm.
+    """
+    ideal = arm.geometry.idealised()
+    for _ in range(FIXED_POINT_ROUNDS):
+        W_real, _, _, _ = screw_forward(arm.geometry, q)
+        W_ideal, _, _, _ = screw_forward(ideal, q)
+        q = solve_batch(arm.constants, P - (W_real - W_ideal), psi, q, True).q
+    return q
