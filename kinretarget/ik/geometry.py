@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
+
+from kinretarget.ik._jit import njit
 
 Axis = tuple[float, float, float]
 
@@ -65,6 +68,11 @@ class ArmGeometry:
     q_neutral: tuple[float, float, float, float]
     shoulder_offset: float
 
+    @cached_property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``axes (4, 3)``, ``points (4, 3)``, ``E (3,)``, ``W (3,)`` as arrays, for the compiled loops."""
+        return (np.array(self.axes), np.array(self.points), np.array(self.E), np.array(self.W))
+
     def idealised(self) -> ArmGeometry:
         """The nearest spherical idealisation: the same arm with every shoulder axis moved through ``S``."""
         return replace(self, points=(self.S, self.S, self.S, self.points[3]), shoulder_offset=0.0)
@@ -104,7 +112,7 @@ class ArmGeometry:
 def screw_forward(
     g: ArmGeometry, q: np.ndarray, jacobian: bool = False
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Exact forward kinematics of the arm chain by products of exponentials (vectorised).
+    """Exact forward kinematics of the arm chain by products of exponentials (compiled loop).
 
     Uses the true joint axes (not the spherical idealisation), so it equals Pinocchio's forward
     kinematics with the other joints at the reference posture (the tests check this).
@@ -117,53 +125,82 @@ def screw_forward(
     Returns:
         Wrist ``(N, 3)``, elbow point ``(N, 3)`` [m] and, when asked, their Jacobians ``(N, 3, 4)``.
     """
+    axes, points, E0, W0 = g.arrays
     N = q.shape[0]
-    R = np.broadcast_to(np.eye(3), (N, 3, 3))
-    t = np.zeros((N, 3))
-    axes_now = []
-    points_now = []
-    E = None
-    for i in range(4):
-        a = np.asarray(g.axes[i], dtype=float)
-        p = np.asarray(g.points[i], dtype=float)
-        # joint i's axis and a point on it, moved by joints 1..i-1
-        axes_now.append(R @ a)
-        points_now.append(np.einsum("nij,j->ni", R, p) + t)
-        if i == 3:
-            E = np.einsum("nij,j->ni", R, np.asarray(g.E, dtype=float)) + t
-        Ri = _rodrigues(a, q[:, i])
-        ti = p - np.einsum("nij,j->ni", Ri, p)  # rotation about the line through p
-        t = np.einsum("nij,nj->ni", R, ti) + t
-        R = R @ Ri
-    W = np.einsum("nij,j->ni", R, np.asarray(g.W, dtype=float)) + t
-    assert E is not None  # set at i == 3
+    W = np.empty((N, 3))
+    E = np.empty((N, 3))
+    JW = np.zeros((N, 3, 4))
+    JE = np.zeros((N, 3, 4))
+    _screw_loop(axes, points, E0, W0, np.ascontiguousarray(q, dtype=float), jacobian, W, E, JW, JE)
     if not jacobian:
         return W, E, None, None
-    JW = np.empty((N, 3, 4))
-    JE = np.zeros((N, 3, 4))
-    for i in range(4):
-        JW[:, :, i] = _cross_rows(axes_now[i], W - points_now[i])
-        if i < 3:
-            JE[:, :, i] = _cross_rows(axes_now[i], E - points_now[i])
     return W, E, JW, JE
 
 
-def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(N, 3, 3)`` about one unit axis by angles ``(N,)``."""
-    c = np.cos(angle)[:, None, None]
-    s = np.sin(angle)[:, None, None]
-    x, y, z = axis
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    result: np.ndarray = c * np.eye(3) + s * K + (1.0 - c) * np.outer(axis, axis)
-    return result
-
-
-def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack(
-        [
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        ],
-        axis=1,
-    )
+@njit(cache=True)
+def _screw_loop(
+    axes: np.ndarray,
+    points: np.ndarray,
+    E0: np.ndarray,
+    W0: np.ndarray,
+    q: np.ndarray,
+    jacobian: bool,
+    W: np.ndarray,
+    E: np.ndarray,
+    JW: np.ndarray,
+    JE: np.ndarray,
+) -> None:
+    R = np.empty((3, 3))
+    Ri = np.empty((3, 3))
+    Rn = np.empty((3, 3))
+    t = np.empty(3)
+    a_now = np.empty((4, 3))
+    p_now = np.empty((4, 3))
+    for n in range(q.shape[0]):
+        for r in range(3):
+            t[r] = 0.0
+            for cc in range(3):
+                R[r, cc] = 1.0 if r == cc else 0.0
+        for i in range(4):
+            a = axes[i]
+            p = points[i]
+            # joint i's axis and a point on it, moved by joints 1..i-1
+            for r in range(3):
+                a_now[i, r] = R[r, 0] * a[0] + R[r, 1] * a[1] + R[r, 2] * a[2]
+                p_now[i, r] = R[r, 0] * p[0] + R[r, 1] * p[1] + R[r, 2] * p[2] + t[r]
+            if i == 3:
+                for r in range(3):
+                    E[n, r] = R[r, 0] * E0[0] + R[r, 1] * E0[1] + R[r, 2] * E0[2] + t[r]
+            # Rodrigues rotation about a, then about the line through p: x -> Ri x + (p - Ri p)
+            c = math.cos(q[n, i])
+            s = math.sin(q[n, i])
+            x, y, z = a[0], a[1], a[2]
+            Ri[0, 0], Ri[0, 1], Ri[0, 2] = c + x * x * (1 - c), x * y * (1 - c) - z * s, x * z * (1 - c) + y * s
+            Ri[1, 0], Ri[1, 1], Ri[1, 2] = y * x * (1 - c) + z * s, c + y * y * (1 - c), y * z * (1 - c) - x * s
+            Ri[2, 0], Ri[2, 1], Ri[2, 2] = z * x * (1 - c) - y * s, z * y * (1 - c) + x * s, c + z * z * (1 - c)
+            ti0 = p[0] - (Ri[0, 0] * p[0] + Ri[0, 1] * p[1] + Ri[0, 2] * p[2])
+            ti1 = p[1] - (Ri[1, 0] * p[0] + Ri[1, 1] * p[1] + Ri[1, 2] * p[2])
+            ti2 = p[2] - (Ri[2, 0] * p[0] + Ri[2, 1] * p[1] + Ri[2, 2] * p[2])
+            for r in range(3):
+                t[r] += R[r, 0] * ti0 + R[r, 1] * ti1 + R[r, 2] * ti2
+            for r in range(3):
+                for cc in range(3):
+                    Rn[r, cc] = R[r, 0] * Ri[0, cc] + R[r, 1] * Ri[1, cc] + R[r, 2] * Ri[2, cc]
+            R[:, :] = Rn
+        for r in range(3):
+            W[n, r] = R[r, 0] * W0[0] + R[r, 1] * W0[1] + R[r, 2] * W0[2] + t[r]
+        if jacobian:
+            for i in range(4):
+                dx = W[n, 0] - p_now[i, 0]
+                dy = W[n, 1] - p_now[i, 1]
+                dz = W[n, 2] - p_now[i, 2]
+                JW[n, 0, i] = a_now[i, 1] * dz - a_now[i, 2] * dy
+                JW[n, 1, i] = a_now[i, 2] * dx - a_now[i, 0] * dz
+                JW[n, 2, i] = a_now[i, 0] * dy - a_now[i, 1] * dx
+                if i < 3:
+                    ex = E[n, 0] - p_now[i, 0]
+                    ey = E[n, 1] - p_now[i, 1]
+                    ez = E[n, 2] - p_now[i, 2]
+                    JE[n, 0, i] = a_now[i, 1] * ez - a_now[i, 2] * ey
+                    JE[n, 1, i] = a_now[i, 2] * ex - a_now[i, 0] * ez
+                    JE[n, 2, i] = a_now[i, 0] * ey - a_now[i, 1] * ex

@@ -319,8 +319,7 @@ def solve_one(
     )
 
 
-@njit(cache=True, parallel=True)
-def _solve_batch(
+def _solve_loop(
     C: np.ndarray,
     P: np.ndarray,
     psi: np.ndarray,
@@ -355,6 +354,12 @@ def _solve_batch(
         flags[i, 0] = out[8]
         flags[i, 1] = out[9]
         target[i, 0], target[i, 1], target[i, 2] = out[10], out[11], out[12]
+
+
+# one loop, compiled twice: threads pay off only on large batches (their start costs ~1 ms)
+_solve_serial = njit(cache=True)(_solve_loop)
+_solve_parallel = njit(cache=True, parallel=True)(_solve_loop)
+PARALLEL_MIN = 4096
 
 
 class ClosedForm(NamedTuple):
@@ -397,7 +402,8 @@ def solve_batch(
     psi_out = np.empty(N)
     flags = np.empty((N, 2), dtype=np.bool_)
     target = np.empty((N, 3))
-    _solve_batch(C, P, psi_arr, has_psi, R, ref_is_previous, prefer_limits, q, elbow, psi_out, flags, target)
+    loop = _solve_parallel if N >= PARALLEL_MIN else _solve_serial
+    loop(C, P, psi_arr, has_psi, R, ref_is_previous, prefer_limits, q, elbow, psi_out, flags, target)
     return ClosedForm(q, elbow, psi_out, flags[:, 0].copy(), flags[:, 1].copy(), target)
 
 

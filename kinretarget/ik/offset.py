@@ -20,7 +20,8 @@ if TYPE_CHECKING:
 
 STATIONARY_TOL = 5e-2  # relative gradient below which an unreached target counts as out of reach
 FIXED_POINT_ROUNDS = 6
-RESTARTS = 12  # seeds tried for samples that did not converge (or, without history, left the limits)
+RESTARTS = 12  # seeds tried for samples that did not converge
+LIMIT_RESTARTS = 4  # of which, without history, for samples whose solution left the limits
 DEFAULT_REFINER = DampedLeastSquares()
 
 
@@ -75,8 +76,10 @@ def solve_offset(
     # closed-form seeds spread around the elbow circle, sliding back towards the requested swivel
     for k, shift in enumerate(np.linspace(0.0, 2.0 * np.pi, RESTARTS, endpoint=False)[1:]):
         inside = within_limits(arm, q)
-        # when tracking, continuity wins over a branch change into the limits
-        bad = np.flatnonzero(~converged if previous is not None else ~converged | ~inside)
+        # when tracking, continuity wins over a branch change into the limits; and a few rounds
+        # suffice to find a solution inside the limits where one exists at that swivel
+        look_inside = previous is None and k < LIMIT_RESTARTS
+        bad = np.flatnonzero(~converged | ~inside if look_inside else ~converged)
         if bad.size == 0:
             break
         if k % 2 == 0:
