@@ -27,10 +27,10 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _mink_baseline import time_mink  # noqa: E402
+from _mink_baseline import time_mink
 
-import kinretarget as kr  # noqa: E402
-from kinretarget.mujoco_model import build_mujoco_model  # noqa: E402
+import kinretarget as kr
+from kinretarget.mujoco_model import build_mujoco_model
 
 TOL = 1e-6  # [m] baselines stop here; the closed form is exact to ~1e-15 m
 
@@ -92,7 +92,7 @@ def pinocchio_dls(robot: kr.Robot, arm: kr.Arm, targets: np.ndarray, max_iters: 
     t0 = time.perf_counter()
     for target in targets:
         q = arm.q_reference.copy()
-        for it in range(max_iters):
+        for it in range(max_iters):  # noqa: B007 - the count is read after the loop
             pin.framesForwardKinematics(model, data, q)
             err = data.oMf[fid].translation - target
             if np.linalg.norm(err) < TOL:

@@ -74,7 +74,9 @@ def axis_distances(arm: kr.Arm) -> np.ndarray:
     """Distance [m] of each of the four joint axes from the shoulder centre (arm joints at zero)."""
     g = arm.geometry
     S = np.asarray(g.S)
-    return np.array([np.linalg.norm(np.cross(S - np.asarray(p), np.asarray(a))) for p, a in zip(g.points, g.axes)])
+    return np.array(
+        [np.linalg.norm(np.cross(S - np.asarray(p), np.asarray(a))) for p, a in zip(g.points, g.axes, strict=True)]
+    )
 
 
 def main() -> None:
@@ -143,8 +145,9 @@ def main() -> None:
     psis = np.linspace(-np.pi, np.pi, 13)
     sweep = human.solve(np.broadcast_to(target, (psis.size, 3)), swivel=psis)
     wrist, elbow = human.forward(sweep.q)
-    for psi, z, e in zip(psis, sweep.elbow[:, 2], np.linalg.norm(wrist - target, axis=1)):
-        bar = "#" * int(round(60 * (z - sweep.elbow[:, 2].min()) / np.ptp(sweep.elbow[:, 2])))
+    heights = sweep.elbow[:, 2]
+    for psi, z, e in zip(psis, heights, np.linalg.norm(wrist - target, axis=1), strict=True):
+        bar = "#" * int(60 * (z - heights.min()) / np.ptp(heights) + 0.5)
         print(f"  psi {psi:+.3f} rad: elbow z {z:.4f} m  |{bar:<60s}|  wrist error {e:.0e} m")
     lowest = float(psis[np.argmin(sweep.elbow[:, 2])])
     print(f"lowest elbow at psi = {lowest:+.3f}")
