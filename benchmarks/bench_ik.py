@@ -158,9 +158,10 @@ def main() -> None:
         rows.append((name, kind, rate, single, err, per_mink / ours, per_dls / ours, single * 1e-6 / per_mink))
     print("\nratios (seconds per solved target; higher = kinretarget faster)")
     print(
-        f"{'robot':8s} {'arm':16s} {'vs mink':>10s} {'vs Pinocchio DLS':>17s} {'single call vs mink':>20s} {'max FK err [m]':>15s}"
+        f"{'robot':8s} {'arm':16s} {'vs mink':>10s} {'vs Pinocchio DLS':>17s} "
+        f"{'single call vs mink':>20s} {'max FK err [m]':>15s}"
     )
-    for name, kind, rate, single, err, r_mink, r_dls, s_mink in rows:
+    for name, kind, _, _, err, r_mink, r_dls, s_mink in rows:
         print(f"{name:8s} {kind:16s} {r_mink:9,.0f}x {r_dls:16,.0f}x {1 / s_mink:19,.0f}x {err:15.1e}")
     print("\ngoals: spherical batched >= 2,000,000 solves/s, single call <= 20 us, >= 100x mink per solved target")
     for name, kind, rate, single, _, r_mink, _, _ in rows:
