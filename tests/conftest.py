@@ -33,6 +33,10 @@ def swivel_of(arm: kr.Arm, p_wrist: np.ndarray, p_elbow: np.ndarray) -> np.ndarr
     n = n / np.linalg.norm(n, axis=-1, keepdims=True)
     down = np.array([0.0, 0.0, -1.0])
     e1 = down - (n @ down)[..., None] * n
+    # straight up or down, "lowest" is undefined: the convention points the elbow backward (-x)
+    back = np.array([-1.0, 0.0, 0.0])
+    vertical = np.linalg.norm(e1, axis=-1, keepdims=True) < 1e-9
+    e1 = np.where(vertical, back - (n @ back)[..., None] * n, e1)
     e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
     e2 = np.cross(n, e1)
     rel = p_elbow - arm.shoulder

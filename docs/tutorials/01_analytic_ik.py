@@ -181,9 +181,13 @@ def main() -> None:
             f"largest joint step {np.abs(np.diff(q, axis=0)).max():.3f} rad, "
             f"swivel {min(swivels):+.2f} .. {max(swivels):+.2f} rad, status {status_counts(np.array(statuses))}"
         )
-    print("(without previous= every frame would drop the elbow to psi = 0)")
+        # the same path without history: every frame gets the lowest elbow
+        free = arm.solve(path)
+        print(f"       without previous=: swivel {free.swivel.min():+.2f} .. {free.swivel.max():+.2f} rad")
 
-    # 7. An unreachable target: the wrist goes as far as it can along the same line.
+    # 7. An unreachable target: the wrist goes as far as it can towards it. On a spherical shoulder
+    #    that is the point at full reach on the shoulder-target line; an offset shoulder reaches past
+    #    its idealised reach (arm.reach), and stops where no joint motion brings the wrist closer.
     print("\n== 5. A target out of reach")
     clamped: dict[str, kr.ArmSolution] = {}
     for name in ("human", "talos"):

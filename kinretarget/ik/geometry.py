@@ -84,8 +84,8 @@ class ArmGeometry:
 
     @property
     def d_min(self) -> float:
-        """Smallest shoulder-to-wrist distance [m] (at least 1 um, where the direction is still defined)."""
-        return max(math.sqrt(max(self.l1**2 + self.l2**2 - 2.0 * self.l1 * self.rho, 0.0)), 1e-6)
+        """Smallest shoulder-to-wrist distance [m]; at least 1 mm, so the folded arm stays well conditioned."""
+        return max(math.sqrt(max(self.l1**2 + self.l2**2 - 2.0 * self.l1 * self.rho, 0.0)), 1e-3)
 
     @property
     def c12(self) -> float:

@@ -42,7 +42,9 @@ from kinretarget.ik.geometry import ArmGeometry
 
 TWO_PI = 2.0 * math.pi
 UNBOUNDED = 1e10  # a limit beyond this [rad] means "no limit": wrap to (-pi, pi] instead
-LIMIT_TOL = 1e-9  # [rad] slack when testing limits, so values on a limit count as inside
+# [rad] a value this close beyond a limit is on it up to rounding (at full stretch, acos turns a 1e-16
+# relative error in the reach into ~1e-8 rad of elbow angle) and is set onto the limit
+LIMIT_TOL = 1e-7
 
 # layout of the packed constants
 _S, _A1, _A2, _A3, _A4, _E, _WP, _WQ, _P3, _A12 = 0, 3, 6, 9, 12, 15, 18, 21, 24, 27
@@ -152,12 +154,16 @@ def wrap_one(q: float, lo: float, hi: float) -> tuple[float, bool]:
         t = q - TWO_PI * math.floor((q + math.pi) / TWO_PI)
         return t, t >= lo and t <= hi
     t = q - TWO_PI * math.floor((q - lo) / TWO_PI)  # t in [lo, lo + 2 pi)
-    if t <= hi + LIMIT_TOL:
+    if t <= hi:
         return t, True
+    if t <= hi + LIMIT_TOL:
+        return hi, True  # on the limit up to rounding: at the limit exactly
     below = t - TWO_PI
+    if below >= lo - LIMIT_TOL:
+        return lo, True
     if t - hi > lo - below:
         t = below
-    return t, t >= lo - LIMIT_TOL and t <= hi + LIMIT_TOL
+    return t, False
 
 
 @njit(cache=True)
@@ -239,13 +245,16 @@ def solve_one(
         iw = 1.0 / math.sqrt(_dot(w0, w0))
         w0 = (w0[0] * iw, w0[1] * iw, w0[2] * iw)
         k0 = _cross(u0, w0)
-        tri = l1 * rho * s_alpha
-        if C[_HAS_H] == 0.0:
-            tri = max(tri, 1e-300)  # keeps +-pi/2 at full stretch, where the elbow point is on the axis
-        # beta = atan2(sigma tri, -b h), kept as its cosine and sine
-        by, bx = sigma * tri, -b * h
+        # beta = atan2(sigma l1 rho sin(alpha), -b h), kept as its cosine and sine; without an offset
+        # along the elbow axis it is +-pi/2 exactly, also at full stretch where the elbow is on the axis
+        by, bx = sigma * l1 * rho * s_alpha, -b * h
         br = math.sqrt(bx * bx + by * by)
-        cb, sb = bx / br, by / br
+        if C[_HAS_H] == 0.0:
+            by, bx, cb, sb = sigma, 0.0, 0.0, sigma
+        elif br > 0.0:
+            cb, sb = bx / br, by / br
+        else:
+            cb, sb = 1.0, 0.0
         # 4. swivel and the target frame (n, w, k); ca, sa = cos, sin of (psi - beta)
         if has_psi:
             psi = psi_in

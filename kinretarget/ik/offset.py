@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from kinretarget.ik.geometry import screw_forward
-from kinretarget.ik.kernel import solve_batch, wrap_to_limits
+from kinretarget.ik.kernel import LIMIT_TOL, solve_batch, wrap_to_limits
 from kinretarget.ik.refine import DampedLeastSquares, Refiner, swivel_about
 
 if TYPE_CHECKING:
@@ -43,8 +43,8 @@ class OffsetSolution(NamedTuple):
 
 
 def within_limits(arm: Arm, q: np.ndarray) -> np.ndarray:
-    """Whether each row of ``q (N, 4)`` is inside the arm's limits (1e-9 rad slack)."""
-    result: np.ndarray = np.all((q >= arm.lower - 1e-9) & (q <= arm.upper + 1e-9), axis=-1)
+    """Whether each row of ``q (N, 4)`` is inside the arm's limits (``LIMIT_TOL`` slack)."""
+    result: np.ndarray = np.all((q >= arm.lower - LIMIT_TOL) & (q <= arm.upper + LIMIT_TOL), axis=-1)
     return result
 
 

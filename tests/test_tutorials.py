@@ -1,0 +1,53 @@
+"""The documentation runs: every numbered tutorial script, and every ```python block of the guides."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("[0-9][0-9]_*.py"))
+DOCUMENTS = [ROOT / "README.md", ROOT / "docs" / "getting_started.md", ROOT / "docs" / "ik.md"]
+TIMEOUT = 120.0  # [s] per tutorial
+_FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
+
+
+def python_blocks(path: Path) -> list[str]:
+    """The contents of the ```python fenced blocks of a Markdown file, in order."""
+    return _FENCE.findall(path.read_text(encoding="utf-8")) if path.is_file() else []
+
+
+def _block_cases() -> list[tuple[Path, int, str]]:
+    return [(path, i, code) for path in DOCUMENTS for i, code in enumerate(python_blocks(path))]
+
+
+def test_there_is_something_to_test() -> None:
+    assert TUTORIALS, "no docs/tutorials/NN_*.py found"
+    assert python_blocks(ROOT / "README.md"), "README.md has no ```python block"
+    assert python_blocks(ROOT / "docs" / "getting_started.md"), "getting_started.md has no ```python block"
+
+
+@pytest.mark.parametrize("script", TUTORIALS, ids=[p.name for p in TUTORIALS])
+def test_tutorial_runs(script: Path) -> None:
+    try:
+        proc = subprocess.run(
+            [sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT, check=False
+        )
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"{script.name} took longer than {TIMEOUT:.0f} s: {exc}")
+    assert proc.returncode == 0, f"{script.name} exited with {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr}"
+    assert proc.stdout.strip(), f"{script.name} printed nothing"
+
+
+@pytest.mark.parametrize(
+    ("path", "index", "code"),
+    _block_cases(),
+    ids=[f"{p.name}-{i}" for p, i, _ in _block_cases()],
+)
+def test_documented_python_block_runs(path: Path, index: int, code: str) -> None:
+    namespace: dict[str, object] = {"__name__": f"docs_block_{index}"}
+    exec(compile(code, f"{path.name}[python block {index}]", "exec"), namespace)
