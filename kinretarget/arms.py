@@ -29,8 +29,14 @@ SPHERICAL_TOL = 1e-10  # [m] shoulder axes closer than this to one point make an
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
 
 
-def _axes_meeting_point(points: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares point nearest to the lines ``points[i] + t axes[i]`` and its largest distance [m]."""
+def shoulder_centre(points: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, float]:
+    """The shoulder centre of three axis lines ``points[i] + t axes[i]`` and their largest distance from it [m].
+
+    The least-squares point nearest to the lines, or, where the last two axes meet, their meeting point.
+
+    Raises:
+        ArmStructureError: the axes are parallel.
+    """
     A = np.zeros((3, 3))
     rhs = np.zeros(3)
     for p, a in zip(points, axes, strict=True):
@@ -158,7 +164,7 @@ class Arm:
             points.append(data.oMi[jid].translation.copy())
         axes_a = np.array(axes)
         points_a = np.array(points)
-        S, shoulder_offset = _axes_meeting_point(points_a[:3], axes_a[:3])
+        S, shoulder_offset = shoulder_centre(points_a[:3], axes_a[:3])
         for i, k in ((0, 1), (1, 2)):
             if np.linalg.norm(np.cross(axes_a[i], axes_a[k])) < 1e-3:
                 raise ArmStructureError(
@@ -235,7 +241,8 @@ class Arm:
 
     @property
     def reach(self) -> tuple[float, float]:
-        """Smallest and largest shoulder-to-wrist distance [m]."""
+        """Smallest and largest shoulder-to-wrist distance [m] (of the idealised arm for an offset shoulder,
+        which reaches up to twice its axis offsets further)."""
         return self.geometry.d_min, self.geometry.d_max
 
     def configuration(self, q_arm: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
@@ -308,7 +315,8 @@ class Arm:
             p_world_wrist: wrist targets ``(..., 3)`` [m] in the world frame.
             swivel: swivel angle(s) [rad], broadcast to the batch; 0 is the lowest elbow on the circle.
             previous: previous arm joint values ``(..., 4)`` [rad]; without ``swivel`` the elbow axis is the
-                one closest to the previous one (003 step 3); they also pick between solution branches.
+                one closest to the previous one (003 step 3); they also pick between solution branches. On an
+                offset shoulder the previous real elbow's swivel is kept and the refinement starts from them.
             refiner: numeric refinement for non-spherical shoulders (default
                 :class:`~kinretarget.ik.refine.DampedLeastSquares`).
 

@@ -18,22 +18,43 @@ from kinretarget.robots import Robot, list_robots, load_robot
 
 
 def arm_table(robots: Sequence[Robot]) -> str:
-    """One line per arm: joints, lengths, offsets, reach."""
+    """One line per arm: joints, wrist frame, lengths [m], offsets, reach [m]."""
     header = (
-        f"{'robot':16s} {'arm':5s} {'joints (3 shoulder + elbow)':62s} {'wrist frame':24s} "
-        f"{'upper':>6s} {'fore':>6s} {'elbow off':>9s} {'shoulder':>9s} {'reach':>6s}"
+        "robot",
+        "arm",
+        "joints (3 shoulder + elbow)",
+        "wrist frame",
+        "upper",
+        "fore",
+        "elbow off",
+        "shoulder",
+        "reach",
     )
-    lines = [header, "-" * len(header)]
+    rows = []
     for robot in robots:
         for side, arm in robot.arms.items():
-            joints = ", ".join(arm.joint_names)
-            shoulder = "spherical" if arm.spherical else f"{arm.shoulder_offset * 1000:.1f} mm"
-            lines.append(
-                f"{robot.name:16s} {side:5s} {joints:62s} {arm.wrist_frame:24s} "
-                f"{arm.upper_arm_length:6.3f} {arm.forearm_length:6.3f} {arm.elbow_offset * 1000:6.1f} mm "
-                f"{shoulder:>9s} {arm.reach[1]:6.3f}"
+            rows.append(
+                (
+                    robot.name,
+                    side,
+                    ", ".join(arm.joint_names),
+                    arm.wrist_frame,
+                    f"{arm.upper_arm_length:.3f}",
+                    f"{arm.forearm_length:.3f}",
+                    f"{arm.elbow_offset * 1000:.1f} mm",
+                    "spherical" if arm.spherical else f"{arm.shoulder_offset * 1000:.1f} mm",
+                    f"{arm.reach[1]:.3f}",
+                )
             )
-    return "\n".join(lines)
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    right = {4, 5, 6, 7, 8}
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(
+            c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        )
+
+    return "\n".join([line(header), "-" * (sum(widths) + 2 * (len(widths) - 1)), *(line(r) for r in rows)])
 
 
 def wave_path(robot: Robot, side: str, n: int = 120) -> np.ndarray:
@@ -88,8 +109,8 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     arm = load_robot(args.robot).arm(args.side)
     sol = arm.solve(np.array([args.x, args.y, args.z]), swivel=args.swivel)
     names = sol.status_names() or ["OK"]
-    print(f"q [rad] = {np.array2string(sol.q, precision=6)}  ({', '.join(arm.joint_names)})")
-    print(f"elbow [m] = {np.array2string(sol.elbow, precision=4)}  swivel = {float(sol.swivel):.4f} rad")
+    print(f"q = {np.array2string(sol.q, precision=6)} rad  ({', '.join(arm.joint_names)})")
+    print(f"elbow = {np.array2string(sol.elbow, precision=4)} m, swivel = {float(sol.swivel):.4f} rad")
     print(f"status: {', '.join(names)}; refinement iterations: {int(sol.iterations)}")
     return 0
 

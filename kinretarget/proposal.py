@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from kinretarget.arms import shoulder_centre
 from kinretarget.errors import ArmStructureError, RobotModelError
 from kinretarget.specs import ArmSpec, example_robot_data_share
 
@@ -65,24 +66,20 @@ def _side(name: str, y: float) -> str:
 
 
 def _offset(model: pin.Model, data: pin.Data, ids: Sequence[int]) -> tuple[np.ndarray, float]:
-    A = np.zeros((3, 3))
-    rhs = np.zeros(3)
+    """Shoulder centre and axis offset of three joints (as :class:`kinretarget.Arm` measures them)."""
     lines = []
     for j in ids:
         J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         a = J[3:, model.joints[j].idx_v]
-        a = a / np.linalg.norm(a)
-        p = data.oMi[j].translation
-        M = np.eye(3) - np.outer(a, a)
-        A += M
-        rhs += M @ p
-        lines.append((p, a))
-    axes = [a for _, a in lines]
-    parallel = any(np.linalg.norm(np.cross(axes[i], axes[i + 1])) < 1e-3 for i in range(2))
-    if parallel or np.linalg.cond(A) > 1e12:
+        lines.append((data.oMi[j].translation.copy(), a / np.linalg.norm(a)))
+    points = np.array([p for p, _ in lines])
+    axes = np.array([a for _, a in lines])
+    if any(np.linalg.norm(np.cross(axes[i], axes[i + 1])) < 1e-3 for i in range(2)):
         return np.zeros(3), np.inf  # consecutive parallel axes cannot form a three-axis shoulder
-    S = np.linalg.solve(A, rhs)
-    return S, max(float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (S - p))) for p, a in lines)
+    try:
+        return shoulder_centre(points, axes)
+    except ArmStructureError:
+        return np.zeros(3), np.inf
 
 
 def propose_arms(urdf_path: str | Path, package_dirs: Sequence[str | Path] | None = None) -> dict[str, ArmProposal]:

@@ -219,6 +219,17 @@ def test_pinocchio_and_mink_refiners_agree(robots: dict[str, kr.Robot], name: st
         np.testing.assert_allclose(wrist, targets[ok], atol=REFINED)
 
 
+@pytest.mark.parametrize(("name", "side"), arm_cases())
+def test_screw_model_equals_pinocchio(robots: dict[str, kr.Robot], name: str, side: str) -> None:
+    # the compiled forward kinematics the refinement runs on is Pinocchio's, to rounding
+    arm = robots[name].arms[side]
+    q = random_arm_q(arm, 300, seed=13)
+    w_fast, e_fast = arm.forward_fast(q)
+    w_pin, e_pin = arm.forward(q)
+    np.testing.assert_allclose(w_fast, w_pin, atol=1e-12)
+    np.testing.assert_allclose(e_fast, e_pin, atol=1e-12)
+
+
 def test_configuration_writes_arm_values(robots: dict[str, kr.Robot]) -> None:
     robot = robots["talos"]
     arm = robot.arms["left"]

@@ -160,6 +160,7 @@ def main() -> None:
     t = np.linspace(0.0, 2.0 * np.pi, 60)
     circle = np.stack([np.zeros_like(t), np.cos(t), np.sin(t)], axis=1)
     tracking: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]] = {}
+    lowest_tracked_swivel: dict[str, float] = {}
     for name in ("human", "talos"):
         arm = arms[name]
         path = arm.shoulder + np.array([0.25, 0.05, -0.25]) + 0.06 * circle
@@ -176,6 +177,7 @@ def main() -> None:
         q = np.array(qs)
         wrist, _ = arm.forward(q)
         tracking[name] = (path, wrist, q, statuses)
+        lowest_tracked_swivel[name] = min(swivels)
         print(
             f"{name:6s} {dt * 1e6:8.0f} us/frame, max FK error {np.abs(wrist - path).max():.1e} m, "
             f"largest joint step {np.abs(np.diff(q, axis=0)).max():.3f} rad, "
@@ -234,6 +236,7 @@ def main() -> None:
         assert np.abs(wrist - path).max() < REFINED, name
         assert np.abs(np.diff(q, axis=0)).max() < 0.1, name  # no branch jump
         assert all(s & (Status.CLAMPED | Status.NOT_CONVERGED) == 0 for s in statuses), name
+        assert lowest_tracked_swivel[name] > 0.3, name  # previous= kept the raised elbow
     for name, sol in clamped.items():
         assert not bool(sol.reached) and "CLAMPED" in sol.status_names(), name
     assert abs(np.linalg.norm(clamped["human"].wrist - human.shoulder) - human.reach[1]) < 1e-12

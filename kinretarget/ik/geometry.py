@@ -150,57 +150,74 @@ def _screw_loop(
     JW: np.ndarray,
     JE: np.ndarray,
 ) -> None:
-    R = np.empty((3, 3))
+    for n in range(q.shape[0]):
+        screw_one(axes, points, E0, W0, q[n], jacobian, W[n], E[n], JW[n], JE[n])
+
+
+@njit(cache=True)
+def screw_one(
+    axes: np.ndarray,
+    points: np.ndarray,
+    E0: np.ndarray,
+    W0: np.ndarray,
+    q: np.ndarray,
+    jacobian: bool,
+    W: np.ndarray,
+    E: np.ndarray,
+    JW: np.ndarray,
+    JE: np.ndarray,
+) -> None:
+    """Forward kinematics of one arm configuration ``q (4,)`` into ``W, E (3,)`` and ``JW, JE (3, 4)``."""
+    R = np.eye(3)
     Ri = np.empty((3, 3))
     Rn = np.empty((3, 3))
-    t = np.empty(3)
+    t = np.zeros(3)
     a_now = np.empty((4, 3))
     p_now = np.empty((4, 3))
-    for n in range(q.shape[0]):
+    for i in range(4):
+        a = axes[i]
+        p = points[i]
+        # joint i's axis and a point on it, moved by joints 1..i-1
         for r in range(3):
-            t[r] = 0.0
+            a_now[i, r] = R[r, 0] * a[0] + R[r, 1] * a[1] + R[r, 2] * a[2]
+            p_now[i, r] = R[r, 0] * p[0] + R[r, 1] * p[1] + R[r, 2] * p[2] + t[r]
+        if i == 3:
+            for r in range(3):
+                E[r] = R[r, 0] * E0[0] + R[r, 1] * E0[1] + R[r, 2] * E0[2] + t[r]
+        # Rodrigues rotation about a, then about the line through p: x -> Ri x + (p - Ri p)
+        c = math.cos(q[i])
+        s = math.sin(q[i])
+        x, y, z = a[0], a[1], a[2]
+        Ri[0, 0], Ri[0, 1], Ri[0, 2] = c + x * x * (1 - c), x * y * (1 - c) - z * s, x * z * (1 - c) + y * s
+        Ri[1, 0], Ri[1, 1], Ri[1, 2] = y * x * (1 - c) + z * s, c + y * y * (1 - c), y * z * (1 - c) - x * s
+        Ri[2, 0], Ri[2, 1], Ri[2, 2] = z * x * (1 - c) - y * s, z * y * (1 - c) + x * s, c + z * z * (1 - c)
+        ti0 = p[0] - (Ri[0, 0] * p[0] + Ri[0, 1] * p[1] + Ri[0, 2] * p[2])
+        ti1 = p[1] - (Ri[1, 0] * p[0] + Ri[1, 1] * p[1] + Ri[1, 2] * p[2])
+        ti2 = p[2] - (Ri[2, 0] * p[0] + Ri[2, 1] * p[1] + Ri[2, 2] * p[2])
+        for r in range(3):
+            t[r] += R[r, 0] * ti0 + R[r, 1] * ti1 + R[r, 2] * ti2
+        for r in range(3):
             for cc in range(3):
-                R[r, cc] = 1.0 if r == cc else 0.0
+                Rn[r, cc] = R[r, 0] * Ri[0, cc] + R[r, 1] * Ri[1, cc] + R[r, 2] * Ri[2, cc]
+        R[:, :] = Rn
+    for r in range(3):
+        W[r] = R[r, 0] * W0[0] + R[r, 1] * W0[1] + R[r, 2] * W0[2] + t[r]
+    if jacobian:
         for i in range(4):
-            a = axes[i]
-            p = points[i]
-            # joint i's axis and a point on it, moved by joints 1..i-1
-            for r in range(3):
-                a_now[i, r] = R[r, 0] * a[0] + R[r, 1] * a[1] + R[r, 2] * a[2]
-                p_now[i, r] = R[r, 0] * p[0] + R[r, 1] * p[1] + R[r, 2] * p[2] + t[r]
-            if i == 3:
-                for r in range(3):
-                    E[n, r] = R[r, 0] * E0[0] + R[r, 1] * E0[1] + R[r, 2] * E0[2] + t[r]
-            # Rodrigues rotation about a, then about the line through p: x -> Ri x + (p - Ri p)
-            c = math.cos(q[n, i])
-            s = math.sin(q[n, i])
-            x, y, z = a[0], a[1], a[2]
-            Ri[0, 0], Ri[0, 1], Ri[0, 2] = c + x * x * (1 - c), x * y * (1 - c) - z * s, x * z * (1 - c) + y * s
-            Ri[1, 0], Ri[1, 1], Ri[1, 2] = y * x * (1 - c) + z * s, c + y * y * (1 - c), y * z * (1 - c) - x * s
-            Ri[2, 0], Ri[2, 1], Ri[2, 2] = z * x * (1 - c) - y * s, z * y * (1 - c) + x * s, c + z * z * (1 - c)
-            ti0 = p[0] - (Ri[0, 0] * p[0] + Ri[0, 1] * p[1] + Ri[0, 2] * p[2])
-            ti1 = p[1] - (Ri[1, 0] * p[0] + Ri[1, 1] * p[1] + Ri[1, 2] * p[2])
-            ti2 = p[2] - (Ri[2, 0] * p[0] + Ri[2, 1] * p[1] + Ri[2, 2] * p[2])
-            for r in range(3):
-                t[r] += R[r, 0] * ti0 + R[r, 1] * ti1 + R[r, 2] * ti2
-            for r in range(3):
-                for cc in range(3):
-                    Rn[r, cc] = R[r, 0] * Ri[0, cc] + R[r, 1] * Ri[1, cc] + R[r, 2] * Ri[2, cc]
-            R[:, :] = Rn
-        for r in range(3):
-            W[n, r] = R[r, 0] * W0[0] + R[r, 1] * W0[1] + R[r, 2] * W0[2] + t[r]
-        if jacobian:
-            for i in range(4):
-                dx = W[n, 0] - p_now[i, 0]
-                dy = W[n, 1] - p_now[i, 1]
-                dz = W[n, 2] - p_now[i, 2]
-                JW[n, 0, i] = a_now[i, 1] * dz - a_now[i, 2] * dy
-                JW[n, 1, i] = a_now[i, 2] * dx - a_now[i, 0] * dz
-                JW[n, 2, i] = a_now[i, 0] * dy - a_now[i, 1] * dx
-                if i < 3:
-                    ex = E[n, 0] - p_now[i, 0]
-                    ey = E[n, 1] - p_now[i, 1]
-                    ez = E[n, 2] - p_now[i, 2]
-                    JE[n, 0, i] = a_now[i, 1] * ez - a_now[i, 2] * ey
-                    JE[n, 1, i] = a_now[i, 2] * ex - a_now[i, 0] * ez
-                    JE[n, 2, i] = a_now[i, 0] * ey - a_now[i, 1] * ex
+            dx = W[0] - p_now[i, 0]
+            dy = W[1] - p_now[i, 1]
+            dz = W[2] - p_now[i, 2]
+            JW[0, i] = a_now[i, 1] * dz - a_now[i, 2] * dy
+            JW[1, i] = a_now[i, 2] * dx - a_now[i, 0] * dz
+            JW[2, i] = a_now[i, 0] * dy - a_now[i, 1] * dx
+            if i < 3:
+                ex = E[0] - p_now[i, 0]
+                ey = E[1] - p_now[i, 1]
+                ez = E[2] - p_now[i, 2]
+                JE[0, i] = a_now[i, 1] * ez - a_now[i, 2] * ey
+                JE[1, i] = a_now[i, 2] * ex - a_now[i, 0] * ez
+                JE[2, i] = a_now[i, 0] * ey - a_now[i, 1] * ex
+            else:
+                JE[0, i] = 0.0
+                JE[1, i] = 0.0
+                JE[2, i] = 0.0

@@ -41,7 +41,7 @@ from kinretarget.ik._jit import njit, prange
 from kinretarget.ik.geometry import ArmGeometry
 
 TWO_PI = 2.0 * math.pi
-UNBOUNDED = 1e10  # a limit beyond this [rad] means "no limit": wrap to (-pi, pi] instead
+UNBOUNDED = 1e10  # a limit beyond this [rad] means "no limit": wrap to [-pi, pi) instead
 # [rad] a value this close beyond a limit is on it up to rounding (at full stretch, acos turns a 1e-16
 # relative error in the reach into ~1e-8 rad of elbow angle) and is set onto the limit
 LIMIT_TOL = 1e-7

@@ -20,8 +20,8 @@ if TYPE_CHECKING:
 
 STATIONARY_TOL = 5e-2  # relative gradient below which an unreached target counts as out of reach
 FIXED_POINT_ROUNDS = 6
-RESTARTS = 12  # seeds tried for samples that did not converge
-LIMIT_RESTARTS = 4  # of which, without history, for samples whose solution left the limits
+RESTARTS = 12  # seed positions around the circle: 11 restart rounds for samples that did not converge
+LIMIT_RESTARTS = 4  # of which the first, without history, also for samples that left the limits
 DEFAULT_REFINER = DampedLeastSquares()
 
 

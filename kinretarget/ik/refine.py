@@ -1,34 +1,44 @@
 """Numeric refinement for arms whose shoulder axes do not meet (talos, g1).
 
 The closed form solves the nearest spherical idealisation; a refiner then moves the four real joints
-until the wrist is on the target while the swivel angle stays the requested one. The task has exactly
-four equations for four joints: wrist position (3) and swivel (1, weighted by the circle radius so that
-it is in metres and fades out at full stretch, where the swivel means nothing).
+until the wrist is on the target while the swivel angle stays the requested one. The task has four
+equations for four joints: wrist position (3) and swivel (1, weighted by the elbow circle's radius so
+that it is in metres and fades out at full stretch, where the swivel means nothing). Position comes
+first: near the reach limit an offset shoulder cannot hold every swivel, and the wrist must still land.
+
+Three phases, per sample:
+
+1. Levenberg-Marquardt on the position alone, accepting only steps that lower the error (robust from a
+   seed centimetres away);
+2. prioritised damped least squares: the position step, plus a swivel step inside the position's
+   one-dimensional null space, damped and capped on its own (it slides along the self-motion manifold
+   towards the requested swivel, as far as the arm allows);
+3. minimum-norm Newton steps on the position (quadratic convergence to the tolerance).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.ik.geometry import screw_forward
+from kinretarget.ik._jit import njit, prange
+from kinretarget.ik.geometry import screw_forward, screw_one
 from kinretarget.ik.kernel import circle_basis
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
 
-REACHED_TOL = 1e-6  # [m] phase-1 error below which the target counts as reached
-SWIVEL_ITERATIONS = 60  # null-space steps towards the requested swivel
-POLISH_ITERATIONS = 12
-SWIVEL_STEP_TOL = 1e-9
+REACHED_TOL = 1e-6  # [m] phase-1 error below which the target counts as reached (and phases 2-3 run)
+SWIVEL_ITERATIONS = 60  # phase 2 steps at most
+POLISH_ITERATIONS = 12  # phase 3 steps at most
+SWIVEL_STEP_TOL = 1e-9  # [rad] a swivel step below this has settled
 SWIVEL_DAMPING = 1e-3  # [m] damping of the null-space swivel step
-SWIVEL_MAX_STEP = (
-    0.05  # [rad] largest null-space swivel step per iteration  # [rad] joint step below which the swivel has settled
-)
+SWIVEL_MAX_STEP = 0.1  # [rad] largest null-space swivel step per iteration
+PARALLEL_MIN = 256  # samples from which the compiled loop spreads over the cores
 RefineResult = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
@@ -40,9 +50,10 @@ class Refiner(Protocol):
         ...
 
 
-def _swivel_frame(arm: Arm, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def swivel_frame(arm: Arm, wrist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The shoulder centre and the swivel reference directions ``e1, e2 (N, 3)`` for wrists ``(N, 3)``."""
     S = arm.shoulder
-    v = target - S
+    v = wrist - S
     n = v / np.linalg.norm(v, axis=1, keepdims=True)
     e1, e2 = circle_basis(n)
     return S, e1, e2
@@ -50,141 +61,240 @@ def _swivel_frame(arm: Arm, target: np.ndarray) -> tuple[np.ndarray, np.ndarray,
 
 def swivel_about(arm: Arm, elbow: np.ndarray, wrist: np.ndarray) -> np.ndarray:
     """Swivel angles [rad] of elbow points ``(N, 3)`` about the lines from ``arm.shoulder`` to ``wrist (N, 3)``."""
-    S, e1, e2 = _swivel_frame(arm, wrist)
+    S, e1, e2 = swivel_frame(arm, wrist)
     rel = elbow - S
     result: np.ndarray = np.arctan2(np.einsum("ij,ij->i", rel, e2), np.einsum("ij,ij->i", rel, e1))
     return result
 
 
-def _residual_rows(
+@njit(cache=True)
+def task_rows(
     W: np.ndarray,
     E: np.ndarray,
     JW: np.ndarray,
     JE: np.ndarray,
     target: np.ndarray,
-    psi: np.ndarray,
+    psi: float,
     S: np.ndarray,
     e1: np.ndarray,
     e2: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Stack the 4-row residual and Jacobian (position; radius-weighted swivel)."""
-    rel = E - S
-    x = np.einsum("ij,ij->i", rel, e1)
-    y = np.einsum("ij,ij->i", rel, e2)
-    radius = np.sqrt(x * x + y * y)
-    dpsi = np.arctan2(y, x) - psi
-    dpsi = (dpsi + np.pi) % (2.0 * np.pi) - np.pi
-    dx = np.einsum("ij,ijk->ik", e1, JE)
-    dy = np.einsum("ij,ijk->ik", e2, JE)
-    safe = np.maximum(radius, 1e-12)[:, None]
-    row = (x[:, None] * dy - y[:, None] * dx) / safe  # radius * d(psi)/dq
-    r = np.concatenate([W - target, (radius * dpsi)[:, None]], axis=1)
-    J = np.concatenate([JW, row[:, None, :]], axis=1)
-    return r, J
+    r: np.ndarray,
+    J: np.ndarray,
+) -> None:
+    """Fill the 4-row residual ``r`` and Jacobian ``J (4, 4)``: position, then radius-weighted swivel."""
+    x = (E[0] - S[0]) * e1[0] + (E[1] - S[1]) * e1[1] + (E[2] - S[2]) * e1[2]
+    y = (E[0] - S[0]) * e2[0] + (E[1] - S[1]) * e2[1] + (E[2] - S[2]) * e2[2]
+    radius = math.sqrt(x * x + y * y)
+    dpsi = math.atan2(y, x) - psi
+    dpsi = dpsi - 2.0 * math.pi * math.floor((dpsi + math.pi) / (2.0 * math.pi))
+    safe = max(radius, 1e-12)
+    for k in range(3):
+        r[k] = W[k] - target[k]
+    r[3] = radius * dpsi
+    for j in range(4):
+        for k in range(3):
+            J[k, j] = JW[k, j]
+        dx = e1[0] * JE[0, j] + e1[1] * JE[1, j] + e1[2] * JE[2, j]
+        dy = e2[0] * JE[0, j] + e2[1] * JE[1, j] + e2[2] * JE[2, j]
+        J[3, j] = (x * dy - y * dx) / safe  # radius * d(psi)/dq
 
 
-def _step(r: np.ndarray, J: np.ndarray, damping: float, max_step: float) -> np.ndarray:
-    """Prioritised damped least squares: the wrist position first, the swivel in its null space.
-
-    With four joints and three position equations the null space is one-dimensional, so the swivel is
-    kept exactly where the real arm can keep it and as near as possible where it cannot (near the reach
-    limits an offset shoulder cannot hold every swivel), without ever spoiling the position.
-    """
-    Jp = J[:, :3, :]
-    js = J[:, 3, :]
-    JpT = np.swapaxes(Jp, 1, 2)
-    A = Jp @ JpT + damping**2 * np.eye(3)
-    Jp_pinv = JpT @ np.linalg.inv(A)  # (N, 4, 3)
-    dq_p = -(Jp_pinv @ r[:, :3, None])[:, :, 0]
-    Nmat = np.eye(J.shape[2]) - Jp_pinv @ Jp
-    jn = (js[:, None, :] @ Nmat)[:, 0, :]  # swivel row restricted to the null space
-    rs = r[:, 3] + np.einsum("ij,ij->i", js, dq_p)
-    # the swivel step is damped and capped on its own: where the null space barely moves the swivel
-    # (near full stretch) it must not swamp the position step
-    denom = np.einsum("ij,ij->i", jn, jn) + SWIVEL_DAMPING**2
-    dq_s = -jn * (rs / denom)[:, None]
-    big_s = np.max(np.abs(dq_s), axis=1, keepdims=True)
-    dq_s *= np.minimum(1.0, SWIVEL_MAX_STEP / np.maximum(big_s, 1e-300))
-    big = np.max(np.abs(dq_p), axis=1, keepdims=True)
-    dq_p *= np.minimum(1.0, max_step / np.maximum(big, 1e-300))
-    return dq_p + dq_s
+@njit(cache=True)
+def _inv3(A: np.ndarray, out: np.ndarray) -> None:
+    """Inverse of a symmetric positive-definite 3x3 matrix (adjugate over determinant)."""
+    a, b, c = A[0, 0], A[0, 1], A[0, 2]
+    d, e, f = A[1, 0], A[1, 1], A[1, 2]
+    g, h, i = A[2, 0], A[2, 1], A[2, 2]
+    c0, c1, c2 = e * i - f * h, f * g - d * i, d * h - e * g
+    inv = 1.0 / (a * c0 + b * c1 + c * c2)
+    out[0, 0], out[0, 1], out[0, 2] = c0 * inv, (c * h - b * i) * inv, (b * f - c * e) * inv
+    out[1, 0], out[1, 1], out[1, 2] = c1 * inv, (a * i - c * g) * inv, (c * d - a * f) * inv
+    out[2, 0], out[2, 1], out[2, 2] = c2 * inv, (b * g - a * h) * inv, (a * e - b * d) * inv
 
 
-ResidualFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+@njit(cache=True)
+def _position_step(r: np.ndarray, J: np.ndarray, lam: float, dq: np.ndarray) -> None:
+    """Minimum-norm damped step on the position rows: ``dq = -Jp^T (Jp Jp^T + lam I)^-1 rp``."""
+    A = np.empty((3, 3))
+    Ai = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            s = 0.0
+            for j in range(4):
+                s += J[a, j] * J[b, j]
+            A[a, b] = s + (lam if a == b else 0.0)
+    _inv3(A, Ai)
+    for j in range(4):
+        s = 0.0
+        for a in range(3):
+            for b in range(3):
+                s += J[a, j] * Ai[a, b] * r[b]
+        dq[j] = -s
 
 
-def _lm_position(residual: ResidualFn, q: np.ndarray, iterations: np.ndarray, max_iter: int, tol: float) -> np.ndarray:
-    """Levenberg-Marquardt on the wrist position only, in place; accepts only steps that lower the error.
+@njit(cache=True)
+def prioritised_step(r: np.ndarray, J: np.ndarray, damping: float, max_step: float, dq: np.ndarray) -> None:
+    """Position step, plus the swivel step inside the position's null space (damped and capped on its own)."""
+    A = np.empty((3, 3))
+    Ai = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            s = 0.0
+            for j in range(4):
+                s += J[a, j] * J[b, j]
+            A[a, b] = s + (damping * damping if a == b else 0.0)
+    _inv3(A, Ai)
+    P = np.empty((4, 3))  # pseudo-inverse Jp^T A^-1
+    for j in range(4):
+        for b in range(3):
+            s = 0.0
+            for a in range(3):
+                s += J[a, j] * Ai[a, b]
+            P[j, b] = s
+    dq_p = np.empty(4)
+    for j in range(4):
+        dq_p[j] = -(P[j, 0] * r[0] + P[j, 1] * r[1] + P[j, 2] * r[2])
+    jn = np.empty(4)  # swivel row restricted to the null space: js (I - P Jp)
+    for j in range(4):
+        s = J[3, j]
+        for i in range(4):
+            s -= J[3, i] * (P[i, 0] * J[0, j] + P[i, 1] * J[1, j] + P[i, 2] * J[2, j])
+        jn[j] = s
+    rs = r[3]
+    for j in range(4):
+        rs += J[3, j] * dq_p[j]
+    denom = SWIVEL_DAMPING * SWIVEL_DAMPING
+    for j in range(4):
+        denom += jn[j] * jn[j]
+    big_s = 0.0
+    big_p = 0.0
+    for j in range(4):
+        big_s = max(big_s, abs(jn[j] * rs / denom))
+        big_p = max(big_p, abs(dq_p[j]))
+    fs = min(1.0, SWIVEL_MAX_STEP / max(big_s, 1e-300))
+    fp = min(1.0, max_step / max(big_p, 1e-300))
+    for j in range(4):
+        dq[j] = dq_p[j] * fp - jn[j] * (rs / denom) * fs
 
-    Returns:
-        The final position error per sample [m].
-    """
-    all_cost = np.zeros(q.shape[0])
-    active = np.arange(q.shape[0])
-    lam = np.full(q.shape[0], 1e-4)
-    r, J = residual(active, q)
-    cost = np.sum(r[:, :3] ** 2, axis=1)
-    all_cost[active] = cost
-    for _ in range(max_iter):
-        keep = cost > tol * tol
-        active, r, J, cost = active[keep], r[keep], J[keep], cost[keep]
-        if active.size == 0:
-            break
-        Jp = J[:, :3, :]
-        JpT = np.swapaxes(Jp, 1, 2)
-        # minimum-norm damped step: (J^T J + lam I)^-1 J^T r == J^T (J J^T + lam I)^-1 r
-        dq = -(JpT @ np.linalg.solve(Jp @ JpT + lam[active, None, None] * np.eye(3), r[:, :3, None]))[:, :, 0]
-        q_try = q[active] + dq
-        r_try, J_try = residual(active, q_try)
-        cost_try = np.sum(r_try[:, :3] ** 2, axis=1)
-        better = cost_try < cost
-        q[active[better]] = q_try[better]
-        r[better], J[better], cost[better] = r_try[better], J_try[better], cost_try[better]
-        lam[active] = np.where(better, np.maximum(lam[active] / 4.0, 1e-12), lam[active] * 8.0)
-        all_cost[active] = cost
-        iterations[active] += 1
-    result: np.ndarray = np.sqrt(all_cost)
-    return result
 
-
-def _newton_position(
-    residual: ResidualFn,
+@njit(cache=True)
+def _refine_one(
+    axes: np.ndarray,
+    points: np.ndarray,
+    E0: np.ndarray,
+    W0: np.ndarray,
+    S: np.ndarray,
     q: np.ndarray,
-    active: np.ndarray,
-    iterations: np.ndarray,
-    max_iter: int,
+    target: np.ndarray,
+    psi: float,
+    e1: np.ndarray,
+    e2: np.ndarray,
     tol: float,
+    max_iterations: int,
     damping: float,
     max_step: float,
+) -> int:
+    """The three phases for one sample, ``q`` in place; returns the iterations used."""
+    W = np.empty(3)
+    E = np.empty(3)
+    JW = np.empty((3, 4))
+    JE = np.empty((3, 4))
+    r = np.empty(4)
+    J = np.empty((4, 4))
+    dq = np.empty(4)
+    q_try = np.empty(4)
+    it = 0
+    # phase 1: Levenberg-Marquardt on the position, accepting only improving steps
+    screw_one(axes, points, E0, W0, q, True, W, E, JW, JE)
+    task_rows(W, E, JW, JE, target, psi, S, e1, e2, r, J)
+    cost = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    lam = 1e-4
+    for _ in range(max_iterations):
+        if cost <= tol * tol:
+            break
+        _position_step(r, J, lam, dq)
+        for j in range(4):
+            q_try[j] = q[j] + dq[j]
+        screw_one(axes, points, E0, W0, q_try, False, W, E, JW, JE)
+        c_try = (W[0] - target[0]) ** 2 + (W[1] - target[1]) ** 2 + (W[2] - target[2]) ** 2
+        it += 1
+        if c_try < cost:
+            q[:] = q_try
+            screw_one(axes, points, E0, W0, q, True, W, E, JW, JE)
+            task_rows(W, E, JW, JE, target, psi, S, e1, e2, r, J)
+            cost = c_try
+            lam = max(lam / 4.0, 1e-12)
+        else:
+            lam *= 8.0
+    if math.sqrt(cost) >= REACHED_TOL:
+        return it  # out of reach, or stuck: the arm rests at its closest point
+    # phase 2: slide towards the swivel along the self-motion manifold, holding the position
+    for _ in range(SWIVEL_ITERATIONS):
+        screw_one(axes, points, E0, W0, q, True, W, E, JW, JE)
+        task_rows(W, E, JW, JE, target, psi, S, e1, e2, r, J)
+        prioritised_step(r, J, damping, max_step, dq)
+        err = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+        big = max(abs(dq[0]), abs(dq[1]), abs(dq[2]), abs(dq[3]))
+        if err < tol and big < SWIVEL_STEP_TOL:
+            break
+        for j in range(4):
+            q[j] += dq[j]
+        it += 1
+    # phase 3: minimum-norm Newton steps on the position
+    for _ in range(POLISH_ITERATIONS):
+        screw_one(axes, points, E0, W0, q, True, W, E, JW, JE)
+        task_rows(W, E, JW, JE, target, psi, S, e1, e2, r, J)
+        if math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) < tol:
+            break
+        _position_step(r, J, damping * damping, dq)
+        big = max(abs(dq[0]), abs(dq[1]), abs(dq[2]), abs(dq[3]))
+        f = min(1.0, max_step / max(big, 1e-300))
+        for j in range(4):
+            q[j] += dq[j] * f
+        it += 1
+    return it
+
+
+def _refine_loop(
+    axes: np.ndarray,
+    points: np.ndarray,
+    E0: np.ndarray,
+    W0: np.ndarray,
+    S: np.ndarray,
+    q: np.ndarray,
+    target: np.ndarray,
+    psi: np.ndarray,
+    e1: np.ndarray,
+    e2: np.ndarray,
+    tol: float,
+    max_iterations: int,
+    damping: float,
+    max_step: float,
+    iterations: np.ndarray,
 ) -> None:
-    """Minimum-norm Newton steps on the wrist position of the ``active`` samples, in place."""
-    for _ in range(max_iter):
-        r, J = residual(active, q[active])
-        keep = np.linalg.norm(r[:, :3], axis=1) >= tol
-        active, r, J = active[keep], r[keep], J[keep]
-        if active.size == 0:
-            return
-        Jp = J[:, :3, :]
-        JpT = np.swapaxes(Jp, 1, 2)
-        dq = -(JpT @ np.linalg.solve(Jp @ JpT + damping**2 * np.eye(3), r[:, :3, None]))[:, :, 0]
-        big = np.max(np.abs(dq), axis=1, keepdims=True)
-        q[active] += dq * np.minimum(1.0, max_step / np.maximum(big, 1e-300))
-        iterations[active] += 1
+    for n in prange(q.shape[0]):
+        iterations[n] = _refine_one(
+            axes, points, E0, W0, S, q[n], target[n], psi[n], e1[n], e2[n], tol, max_iterations, damping, max_step
+        )
+
+
+_refine_serial = njit(cache=True)(_refine_loop)
+_refine_parallel = njit(cache=True, parallel=True)(_refine_loop)
 
 
 @dataclass(frozen=True)
 class DampedLeastSquares:
-    """Batched damped least squares (Levenberg-Marquardt) on the arm's exact screw model.
+    """The three-phase damped least squares of the module docstring, compiled, on the arm's screw model.
 
     The screw model is the arm's Pinocchio kinematics (axes and points read from Pinocchio once, with
     the rest of the body at the reference posture); the tests check it against Pinocchio's forward
-    kinematics. All samples iterate together in numpy.
+    kinematics.
 
     Attributes:
         tol: wrist position tolerance [m].
-        max_iterations: iteration cap; samples still above ``tol`` are flagged not converged.
-        damping: Levenberg-Marquardt damping [m].
-        max_step: largest joint step per iteration [rad].
+        max_iterations: Levenberg-Marquardt iterations at most (phase 1).
+        damping: damping of the prioritised and Newton steps [m].
+        max_step: largest joint step of the position part per iteration [rad].
     """
 
     tol: float = 1e-10
@@ -194,34 +304,17 @@ class DampedLeastSquares:
 
     def refine(self, arm: Arm, q0: np.ndarray, target: np.ndarray, psi: np.ndarray) -> RefineResult:
         q = np.array(q0, dtype=float)
+        target = np.ascontiguousarray(target, dtype=float)
         N = q.shape[0]
-        S, e1, e2 = _swivel_frame(arm, target)
+        S, e1, e2 = swivel_frame(arm, target)
+        axes, points, E0, W0 = arm.geometry.arrays
         iterations = np.zeros(N, dtype=np.int32)
-
-        def residual(idx: np.ndarray, qa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            W, E, JW, JE = screw_forward(arm.geometry, qa, jacobian=True)
-            assert JW is not None and JE is not None  # jacobian=True returns them
-            return _residual_rows(W, E, JW, JE, target[idx], psi[idx], S, e1[idx], e2[idx])
-
-        # phase 1: any exact wrist position, by Levenberg-Marquardt with adaptive damping on the
-        # position alone (a requested swivel may be impossible near the reach limit of an offset arm)
-        err1 = _lm_position(residual, q, iterations, self.max_iterations, self.tol)
-        # phase 2: slide along the self-motion manifold towards the swivel, holding the position;
-        # only where phase 1 reached the target (elsewhere the arm rests at its closest point)
-        reached = np.flatnonzero(err1 < REACHED_TOL)
-        active = reached
-        for _ in range(SWIVEL_ITERATIONS):
-            r, J = residual(active, q[active])
-            dq = _step(r, J, self.damping, self.max_step)
-            err = np.linalg.norm(r[:, :3], axis=1)
-            done = (err < self.tol) & (np.max(np.abs(dq), axis=1) < SWIVEL_STEP_TOL)
-            active, dq = active[~done], dq[~done]
-            if active.size == 0:
-                break
-            q[active] += dq
-            iterations[active] += 1
-        # phase 3: position-only minimum-norm Newton steps; quadratic from phase 2's result
-        _newton_position(residual, q, reached, iterations, POLISH_ITERATIONS, self.tol, self.damping, self.max_step)
+        loop = _refine_parallel if N >= PARALLEL_MIN else _refine_serial
+        loop(
+            axes, points, E0, W0, np.ascontiguousarray(S, dtype=float), q, target,
+            np.ascontiguousarray(psi, dtype=float), e1, e2, self.tol, self.max_iterations, self.damping,
+            self.max_step, iterations,
+        )  # fmt: skip
         wrist, elbow, _, _ = screw_forward(arm.geometry, q)
         error = np.linalg.norm(wrist - target, axis=1)
         return q, elbow, wrist, iterations, error, error < max(self.tol, 1e-9)
@@ -229,15 +322,16 @@ class DampedLeastSquares:
 
 @dataclass(frozen=True)
 class PinocchioDampedLeastSquares:
-    """The same damped least squares, one sample at a time, on Pinocchio's own Jacobians.
+    """Phases 2 and 3 of the same refinement, one sample at a time, on Pinocchio's own Jacobians.
 
-    Slower than :class:`DampedLeastSquares`; it exists as the reference implementation and for models
-    whose arm kinematics the screw model cannot express (joints between the arm joints that move).
+    Slower than :class:`DampedLeastSquares`; it is the reference implementation (the tests check that
+    both agree) and serves models whose arm kinematics the screw model cannot express. It starts from
+    the closed form's seed without phase 1's safeguards, so use it on seeds that are already close.
 
     Attributes:
         tol: wrist position tolerance [m].
         max_iterations: iteration cap.
-        damping: Levenberg-Marquardt damping [m].
+        damping: damping [m].
         max_step: largest joint step per iteration [rad].
     """
 
@@ -250,7 +344,7 @@ class PinocchioDampedLeastSquares:
         model = arm.model
         data = model.createData()
         N = q0.shape[0]
-        S, e1, e2 = _swivel_frame(arm, target)
+        S, e1, e2 = swivel_frame(arm, target)
         q_out = np.array(q0, dtype=float)
         elbow = np.zeros((N, 3))
         wrist = np.zeros((N, 3))
@@ -259,6 +353,9 @@ class PinocchioDampedLeastSquares:
         q = arm.q_reference.copy()
         parent = arm._elbow_parent
         p_local = arm._p_parent_elbow
+        r = np.empty(4)
+        J = np.empty((4, 4))
+        dq = np.empty(4)
         for i in range(N):
             q[arm.q_index] = q_out[i]
             for it in range(self.max_iterations + 1):
@@ -270,19 +367,12 @@ class PinocchioDampedLeastSquares:
                 Jp = pin.getJointJacobian(model, data, parent, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
                 offset = E - data.oMi[parent].translation
                 JE = Jp[:3] - np.cross(offset, Jp[3:].T).T  # shift the reference point to the elbow
-                r, J = _residual_rows(
-                    W[None],
-                    E[None],
-                    JW[:3, arm.v_index][None],
-                    JE[:, arm.v_index][None],
-                    target[i : i + 1],
-                    psi[i : i + 1],
-                    S,
-                    e1[i : i + 1],
-                    e2[i : i + 1],
-                )
-                error[i] = float(np.linalg.norm(r[0, :3]))
-                dq = _step(r, J, self.damping, self.max_step)[0]
+                task_rows(
+                    W, E, np.ascontiguousarray(JW[:3, arm.v_index]), np.ascontiguousarray(JE[:, arm.v_index]),
+                    target[i], float(psi[i]), S, e1[i], e2[i], r, J,
+                )  # fmt: skip
+                error[i] = float(np.linalg.norm(r[:3]))
+                prioritised_step(r, J, self.damping, self.max_step, dq)
                 if (error[i] < self.tol and np.max(np.abs(dq)) < SWIVEL_STEP_TOL) or it == self.max_iterations:
                     break
                 q[arm.q_index] += dq

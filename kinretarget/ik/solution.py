@@ -26,7 +26,7 @@ class ArmSolution:
         q: arm joint values ``(..., 4)`` [rad], shoulder first.
         elbow: elbow point ``(..., 3)`` [m], world frame.
         wrist: the wrist position the solution reaches, i.e. the target after clamping ``(..., 3)`` [m].
-        swivel: swivel angle ``(...)`` [rad] in (-pi, pi]; 0 is the lowest elbow on the circle. For an
+        swivel: swivel angle ``(...)`` [rad] in [-pi, pi]; 0 is the lowest elbow on the circle. For an
             offset shoulder it is measured on the real elbow about the line from ``Arm.shoulder`` to the wrist.
         reached: the target was within reach (no clamping) ``(...)``.
         within_limits: every joint value is inside its limits ``(...)``.
