@@ -53,8 +53,9 @@ def targets_for(arm: kr.Arm, n: int, seed: int) -> np.ndarray:
     return p
 
 
-def bench_batched(arm: kr.Arm, targets: np.ndarray, repeats: int) -> tuple[float, float]:
-    """Best-of-``repeats`` throughput [solves/s] and the max FK error of the last run [m]."""
+def bench_batched(arm: kr.Arm, targets: np.ndarray, repeats: int) -> tuple[float, float, int]:
+    """Best-of-``repeats`` throughput [solves/s], the max FK error of the last run [m] and its failures
+    (targets not reached: all come from reachable configurations)."""
     arm.solve(targets[:1000])  # compile and start the thread pool outside the clock
     best = np.inf
     sol = None
@@ -67,7 +68,8 @@ def bench_batched(arm: kr.Arm, targets: np.ndarray, repeats: int) -> tuple[float
     wrist, _ = arm.forward(sol.q[check])
     ok = sol.status[check] & int(kr.Status.NOT_CONVERGED) == 0
     err = float(np.linalg.norm(wrist[ok] - targets[check][ok], axis=1).max())
-    return len(targets) / best, err
+    failures = int(np.count_nonzero(sol.status & int(kr.Status.NOT_CONVERGED | kr.Status.CLAMPED)))
+    return len(targets) / best, err, failures
 
 
 def bench_single(arm: kr.Arm, targets: np.ndarray) -> float:
@@ -133,14 +135,15 @@ def main() -> None:
         robot = kr.load_robot(name)
         arm = robot.arms["left"]
         big = targets_for(arm, n_batch if arm.spherical else n_batch // 100, seed=1)
-        rate, err = bench_batched(arm, big, repeats=3 if arm.spherical else 1)
+        rate, err, fails = bench_batched(arm, big, repeats=3 if arm.spherical else 1)
         single = bench_single(arm, big[:2000] if arm.spherical else big[:200])
         small = big[:n_base]
         dls = pinocchio_dls(robot, arm, small)
         mk = mink_loop(robot, arm, small)
         kind = "spherical" if arm.spherical else "offset, refined"
         print(
-            f"{name:8s} {'kinretarget batched (' + kind + ')':34s} {rate:12,.0f} {1e6 / rate:10.3f} {'0':>10s} {'':>7s}"
+            f"{name:8s} {'kinretarget batched (' + kind + ')':34s} {rate:12,.0f} {1e6 / rate:10.3f} "
+            f"{fails:>4d}/{len(big):<5d}"
         )
         print(f"{'':8s} {'kinretarget single call':34s} {1e6 / single:12,.0f} {single:10.2f} {'':>10s} {'':>7s}")
         print(
