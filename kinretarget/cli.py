@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from kinretarget.errors import KinRetargetError
+from kinretarget.ik.solution import Status
 from kinretarget.robots import Robot, list_robots, load_robot
 
 
@@ -78,6 +79,7 @@ def wave_path(robot: Robot, side: str, n: int = 120) -> np.ndarray:
 def solve_path(robot: Robot, side: str, path: np.ndarray) -> str:
     """Solve a path frame by frame with the previous solution, and summarise it."""
     arm = robot.arm(side)
+    arm.solve(path[0], previous=arm.geometry.q_neutral)  # compile outside the clock (cached on disk)
     t0 = time.perf_counter()
     q_prev = None
     qs = []
@@ -92,11 +94,15 @@ def solve_path(robot: Robot, side: str, path: np.ndarray) -> str:
     wrist, _ = arm.forward(q)
     err = np.linalg.norm(wrist - path, axis=1).max()
     jump = np.abs(np.diff(q, axis=0)).max()
-    ok = sum(s == 0 for s in statuses)
+    counts: dict[str, int] = {}
+    for s in statuses:
+        key = "|".join(f.name for f in Status if f and s & f and f.name) or "OK"
+        counts[key] = counts.get(key, 0) + 1
+    summary = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
     return (
         f"{robot.name} {side} arm: {len(path)} frames in {dt * 1e3:.1f} ms "
         f"({dt / len(path) * 1e6:.1f} us/frame), max FK error {err:.2e} m, "
-        f"largest joint step {jump:.3f} rad, {ok}/{len(path)} frames ok (others: clamped or outside limits)"
+        f"largest joint step {jump:.3f} rad; frames: {summary}"
     )
 
 
@@ -119,7 +125,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     robots = [load_robot(n) for n in list_robots()]
     print("kinretarget demo: the arms of every bundled robot\n")
     print(arm_table(robots))
-    print("\nA waving wrist path solved with the analytic elbow-circle IK (swivel from the previous frame):")
+    print("\nA waving wrist path solved with the analytic elbow-circle IK (swivel from the previous frame;")
+    print("the first run compiles the kernels with numba, some seconds, cached afterwards):")
     by_name = {r.name: r for r in robots}
     for name in ("talos", "hoap"):
         for side in ("left", "right"):

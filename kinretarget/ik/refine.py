@@ -113,8 +113,8 @@ def _inv3(A: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _position_step(r: np.ndarray, J: np.ndarray, lam: float, dq: np.ndarray) -> None:
-    """Minimum-norm damped step on the position rows: ``dq = -Jp^T (Jp Jp^T + lam I)^-1 rp``."""
+def _damped_pinv(J: np.ndarray, lam: float, P: np.ndarray) -> None:
+    """Damped pseudo-inverse of the position rows into ``P (4, 3)``: ``Jp^T (Jp Jp^T + lam I)^-1``."""
     A = np.empty((3, 3))
     Ai = np.empty((3, 3))
     for a in range(3):
@@ -125,32 +125,24 @@ def _position_step(r: np.ndarray, J: np.ndarray, lam: float, dq: np.ndarray) -> 
             A[a, b] = s + (lam if a == b else 0.0)
     _inv3(A, Ai)
     for j in range(4):
-        s = 0.0
-        for a in range(3):
-            for b in range(3):
-                s += J[a, j] * Ai[a, b] * r[b]
-        dq[j] = -s
+        for b in range(3):
+            P[j, b] = J[0, j] * Ai[0, b] + J[1, j] * Ai[1, b] + J[2, j] * Ai[2, b]
+
+
+@njit(cache=True)
+def _position_step(r: np.ndarray, J: np.ndarray, lam: float, dq: np.ndarray) -> None:
+    """Minimum-norm damped step on the position rows: ``dq = -Jp^T (Jp Jp^T + lam I)^-1 rp``."""
+    P = np.empty((4, 3))
+    _damped_pinv(J, lam, P)
+    for j in range(4):
+        dq[j] = -(P[j, 0] * r[0] + P[j, 1] * r[1] + P[j, 2] * r[2])
 
 
 @njit(cache=True)
 def prioritised_step(r: np.ndarray, J: np.ndarray, damping: float, max_step: float, dq: np.ndarray) -> None:
     """Position step, plus the swivel step inside the position's null space (damped and capped on its own)."""
-    A = np.empty((3, 3))
-    Ai = np.empty((3, 3))
-    for a in range(3):
-        for b in range(3):
-            s = 0.0
-            for j in range(4):
-                s += J[a, j] * J[b, j]
-            A[a, b] = s + (damping * damping if a == b else 0.0)
-    _inv3(A, Ai)
-    P = np.empty((4, 3))  # pseudo-inverse Jp^T A^-1
-    for j in range(4):
-        for b in range(3):
-            s = 0.0
-            for a in range(3):
-                s += J[a, j] * Ai[a, b]
-            P[j, b] = s
+    P = np.empty((4, 3))
+    _damped_pinv(J, damping * damping, P)
     dq_p = np.empty(4)
     for j in range(4):
         dq_p[j] = -(P[j, 0] * r[0] + P[j, 1] * r[1] + P[j, 2] * r[2])
