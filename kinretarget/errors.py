@@ -45,3 +45,7 @@ class RobotSpecError(KinRetargetError):
 
 class ArmStructureError(RobotSpecError):
     """An arm whose joints cannot form a shoulder + elbow chain for the elbow-circle IK."""
+
+
+class MotionFileError(KinRetargetError):
+    """A motion file (BVH, C3D, arrays) that is missing or malformed."""

@@ -1,0 +1,1 @@
+"""Readers of motion files: BVH (more formats with the retargeting work)."""
