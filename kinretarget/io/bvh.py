@@ -148,7 +148,7 @@ def read_bvh(path: str | Path) -> BvhMotion:
             k += 2
             pending_end = False
         elif tok == "End":
-            need(k + 1 < len(tokens) and tokens[k + 1] == "Site" and stack, "End Site outside a joint")
+            need(k + 1 < len(tokens) and tokens[k + 1] == "Site" and bool(stack), "End Site outside a joint")
             names.append(f"{names[stack[-1]]}_end")
             parents.append(stack[-1])
             offsets.append([0.0, 0.0, 0.0])
