@@ -8,6 +8,7 @@ kinretarget world (z up, x forward, y left, base at the origin): every layer abo
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from functools import cached_property
@@ -71,6 +72,31 @@ def _reorient_geometry(geom: pin.GeometryModel, T_world_model: pin.SE3) -> None:
     for g in geom.geometryObjects:
         if g.parentJoint == 0:
             g.placement = T_world_model * g.placement
+
+
+_Y_UP = re.compile(rb"<up_axis>\s*Y_UP\s*</up_axis>")
+
+
+def _fix_collada_up_axis(geom: pin.GeometryModel) -> None:
+    """Turn Collada meshes that declare a y-up frame into the z-up frame URDF expects (in place).
+
+    The mesh loader ignores the file's ``<up_axis>``; iCub's ``.dae`` files are y-up, so without this
+    its limbs would point the wrong way and collide where the robot does not.
+    """
+    R_zup_yup = pin.SE3(pin.rpy.rpyToMatrix(np.pi / 2, 0.0, 0.0), np.zeros(3))
+    seen: dict[str, bool] = {}
+    for g in geom.geometryObjects:
+        path = str(g.meshPath)
+        if not path.lower().endswith(".dae"):
+            continue
+        if path not in seen:
+            try:
+                with open(path, "rb") as f:
+                    seen[path] = bool(_Y_UP.search(f.read(4096)))
+            except OSError:
+                seen[path] = False
+        if seen[path]:
+            g.placement = g.placement * R_zup_yup
 
 
 class Robot:
@@ -244,6 +270,7 @@ class Robot:
         except (RuntimeError, ValueError) as exc:
             raise RobotModelError(f"cannot load the collision geometry of {self.urdf_path}: {exc}") from exc
         _reorient_geometry(geom, self.T_world_model)
+        _fix_collada_up_axis(geom)
         for capsule in self.spec.collision.capsules:
             geom.addGeometryObject(self._capsule(capsule))
         return geom

@@ -32,15 +32,23 @@ def test_there_is_something_to_test() -> None:
 
 
 @pytest.mark.parametrize("script", TUTORIALS, ids=[p.name for p in TUTORIALS])
-def test_tutorial_runs(script: Path) -> None:
+def test_tutorial_runs(script: Path, tmp_path: Path) -> None:
+    # tutorials that write files (figures) take their output folder as the first argument
     try:
         proc = subprocess.run(
-            [sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT, check=False
+            [sys.executable, str(script), str(tmp_path)],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT,
+            check=False,
         )
     except subprocess.TimeoutExpired as exc:
         pytest.fail(f"{script.name} took longer than {TIMEOUT:.0f} s: {exc}")
     assert proc.returncode == 0, f"{script.name} exited with {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr}"
     assert proc.stdout.strip(), f"{script.name} printed nothing"
+    for png in tmp_path.glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f"{png.name} is not a whole PNG"
 
 
 @pytest.mark.parametrize(

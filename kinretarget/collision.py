@@ -1,0 +1,708 @@
+"""Self-collision checking of the arms (003 App. B, "Collision detection").
+
+The seed checks every IK answer for collisions between the model's links (RAPID on triangle meshes)
+before the arm is moved, and searches the elbow circle for an alternative when a pose collides. This
+module is that check, on Pinocchio and coal.
+
+Pairs. Only the pairs that matter for the arms are checked: every geometry on an arm (on the links moved
+by the arm's first shoulder joint) against every geometry of the rest of the body (torso, head, legs,
+base, the other arm), and against the links of its own arm that the arm's four joints move it relative
+to (the hand against the upper arm, across the elbow; pairs inside the hand or the forearm do not depend
+on the arm). Removed: pairs of adjacent links (same joint, or one joint the parent of the other, skipping
+joints that carry no geometry, so that a 2-dof elbow or a 3-dof shoulder made of 1-dof joints with
+massless links in between still counts as one joint), the SRDF's ``disable_collisions`` pairs, and the
+pairs closer than the margin at the neutral posture (permanent contacts of the model; see ``notes``).
+
+Checkers. One Pinocchio ``GeometryModel``/``GeometryData`` per arm side, so
+:meth:`SelfCollision.arm_in_collision` checks only that arm's pairs (the other arm included, at its pose
+in ``q``) and stops at the first collision, and one over every arm's pairs for :meth:`~SelfCollision.in_collision`.
+
+Shapes (:class:`Shapes`, chosen once at build time). The exact meshes, their convex hulls (qhull, via
+coal's ``buildConvexHull``; ``buildConvexRepresentation`` only wraps the mesh's points as a "convex"
+without computing a hull, which misses real mesh collisions on g1, icub, romeo and talos), or one capsule
+per geometry containing all its vertices. Hulls contain the meshes and capsules contain the vertices,
+so both approximations are conservative: a pair that collides with meshes collides with hulls and with
+capsules. A pair whose approximations touch at the neutral posture while its meshes do not is checked
+with the next finer shapes (capsule, then hull, then mesh), which keeps the neutral posture free and the
+check conservative (``fallback``).
+
+Note: coal detects mesh-mesh collisions by triangle intersection, so a mesh entirely inside another one
+without crossing its surface is not a MESH collision (a hull or a capsule does see it).
+
+Example:
+    >>> robot = kr.load_robot("talos")
+    >>> checker = SelfCollision.build(robot, Shapes.CAPSULE)
+    >>> checker.arm_in_collision("left", q)        # bool, q (nq,)
+    >>> checker.colliding_pairs(q)                 # [("arm_left_5_link", "torso_2_link"), ...]
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import os
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
+from kinretarget.robots import Robot
+
+__all__ = [
+    "CollisionPair",
+    "SelfCollision",
+    "Shapes",
+    "fit_capsule",
+    "sample_configurations",
+    "shape_points",
+]
+
+BOTH = "both"  # key of the checker over the pairs of every arm
+_CONTAIN_EPS = 1e-6  # [m] fitted capsules are grown by this much so that no vertex sits on the surface
+_RIM_POINTS = 32  # points on each rim circle of a cylinder or cone before fitting a capsule
+
+
+class Shapes(enum.Enum):
+    """The collision shapes a :class:`SelfCollision` checks, chosen once at build time.
+
+    Attributes:
+        MESH: the model's exact collision geometry (triangle meshes and URDF primitives).
+        CONVEX: the convex hull of every mesh (computed with qhull); primitives stay as they are.
+        CAPSULE: one capsule per geometry containing all its vertices (axis along a principal direction
+            of the points, radius the largest distance from the axis, length from the extent).
+    """
+
+    MESH = "mesh"
+    CONVEX = "convex"
+    CAPSULE = "capsule"
+
+
+@dataclass(frozen=True)
+class CollisionPair:
+    """One checked pair of geometries.
+
+    Attributes:
+        link_a: the link (Pinocchio body frame) of the first geometry; it is on an arm.
+        link_b: the link of the second geometry.
+        geom_a: index of the first geometry in ``robot.collision_model``.
+        geom_b: index of the second geometry in ``robot.collision_model``.
+    """
+
+    link_a: str
+    link_b: str
+    geom_a: int
+    geom_b: int
+
+
+# -- shapes ---------------------------------------------------------------------------------------------
+def shape_points(geometry: coal.CollisionGeometry) -> np.ndarray | None:
+    """Points whose convex hull contains ``geometry``, in its own frame ``(n, 3)`` [m].
+
+    Mesh and convex vertices; box corners; for a cylinder or cone, polygons circumscribing its rim
+    circles; for an ellipsoid, its bounding box corners. ``None`` for shapes without a finite point set
+    (sphere, capsule, half-space, ...).
+    """
+    if isinstance(geometry, coal.BVHModelBase):
+        return np.asarray(geometry.vertices(), dtype=float).reshape(-1, 3)
+    if isinstance(geometry, coal.ConvexBase):
+        return np.asarray(geometry.points(), dtype=float).reshape(-1, 3)
+    if isinstance(geometry, (coal.Box, coal.Ellipsoid)):
+        h = np.asarray(geometry.halfSide if isinstance(geometry, coal.Box) else geometry.radii, dtype=float)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+        return signs * h
+    if isinstance(geometry, (coal.Cylinder, coal.Cone)):
+        a = 2.0 * np.pi * np.arange(_RIM_POINTS) / _RIM_POINTS
+        r = geometry.radius / np.cos(np.pi / _RIM_POINTS)  # the polygon circumscribes the circle
+        rim = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)], axis=1)
+        h = geometry.halfLength
+        bottom, top = rim + np.array([0.0, 0.0, -h]), rim + np.array([0.0, 0.0, h])
+        return np.concatenate([bottom, top] if isinstance(geometry, coal.Cylinder) else [bottom, [[0.0, 0.0, h]]])
+    return None
+
+
+def _capsule_along(points: np.ndarray, axis: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """The smallest capsule with axis direction ``axis`` and radius the points' largest axis distance.
+
+    Returns:
+        ``(radius, length, centre)``: radius [m], segment length [m], centre of the segment [m].
+    """
+    u = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(axis, u)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    P2 = np.stack([points @ e1, points @ e2], axis=1)
+    c2 = 0.5 * (P2.min(axis=0) + P2.max(axis=0))  # axis through the middle of the 2-D bounding box
+    d = np.linalg.norm(P2 - c2, axis=1)
+    radius = float(d.max()) + _CONTAIN_EPS
+    t = points @ axis
+    s = np.sqrt(np.maximum(radius**2 - d**2, 0.0))
+    # every point is inside the capsule iff the segment [t_lo, t_hi] reaches t_i - s_i and t_i + s_i
+    t_hi = float(np.max(t - s))
+    t_lo = float(np.min(t + s))
+    if t_hi >= t_lo:
+        length, t_mid = t_hi - t_lo, 0.5 * (t_hi + t_lo)
+    else:  # a sphere of that radius already contains every point
+        length, t_mid = 0.0, 0.5 * (t_hi + t_lo)
+    centre = c2[0] * e1 + c2[1] * e2 + t_mid * axis
+    return radius, length, centre
+
+
+def fit_capsule(points: np.ndarray) -> tuple[float, float, pin.SE3]:
+    """A capsule containing every point: the smallest over the three principal directions as axis.
+
+    Args:
+        points: ``(n, 3)`` points [m], ``n >= 1``.
+
+    Returns:
+        ``(radius, length, placement)``: radius [m], segment length [m] (``coal.Capsule(radius, length)``)
+        and the capsule's placement in the points' frame (its z axis is the capsule axis).
+    """
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    if P.shape[0] == 0 or not np.all(np.isfinite(P)):
+        raise InvalidInputError("fit_capsule needs at least one finite point")
+    mean = P.mean(axis=0)
+    _, _, Vt = np.linalg.svd(P - mean, full_matrices=False)
+    if Vt.shape[0] < 3:  # fewer than three points: complete the basis
+        Vt = np.linalg.svd(np.vstack([P - mean, np.zeros((3, 3))]), full_matrices=False)[2]
+    best: tuple[float, float, float, np.ndarray, np.ndarray] | None = None
+    for axis in Vt:
+        radius, length, centre = _capsule_along(P, axis)
+        volume = np.pi * radius**2 * length + 4.0 / 3.0 * np.pi * radius**3
+        if best is None or volume < best[0]:
+            best = (volume, radius, length, centre, axis)
+    assert best is not None
+    _, radius, length, centre, axis = best
+    R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis).matrix()
+    return radius, length, pin.SE3(R, centre)
+
+
+def _convex_hull(geometry: coal.CollisionGeometry) -> coal.CollisionGeometry | None:
+    """The convex hull of a mesh (``None`` if qhull cannot build it); other shapes are returned as is."""
+    if not isinstance(geometry, coal.BVHModelBase):
+        return geometry
+    mesh = geometry.clone()
+    for command in ("Qt", "Qt QJ"):  # QJ joggles flat inputs by ~1e-11 relative
+        try:
+            mesh.buildConvexHull(True, command)
+        except (RuntimeError, ValueError):
+            continue
+        if mesh.convex is not None:
+            return mesh.convex
+    return None
+
+
+def _capsule_object(obj: pin.GeometryObject) -> tuple[coal.CollisionGeometry, pin.SE3] | None:
+    """The capsule containing ``obj`` and its placement in the parent joint; spheres and capsules as is."""
+    geometry = obj.geometry
+    if isinstance(geometry, (coal.Sphere, coal.Capsule)):
+        return geometry, obj.placement
+    points = shape_points(geometry)
+    if points is None or points.shape[0] == 0:
+        return None
+    radius, length, placement = fit_capsule(points)
+    return coal.Capsule(radius, length), obj.placement * placement
+
+
+# -- helpers --------------------------------------------------------------------------------------------
+def sample_configurations(robot: Robot, n: int, seed: int | np.random.Generator | None = 0) -> np.ndarray:
+    """Random in-limit configurations ``(n, nq)``: every one-dof joint uniform within its limits.
+
+    The base (free flyer) and joints without finite limits stay at the neutral posture.
+    """
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    model = robot.model
+    Q = np.tile(robot.q_neutral, (n, 1))
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq != 1:
+            continue
+        i = jm.idx_q
+        lo, hi = model.lowerPositionLimit[i], model.upperPositionLimit[i]
+        if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+            Q[:, i] = rng.uniform(lo, hi, size=n)
+    return Q
+
+
+def _srdf_disabled(path: str, model: pin.Model) -> tuple[set[frozenset[str]], int, list[str], list[str]]:
+    """The SRDF's ``disable_collisions`` pairs whose two links are in ``model``.
+
+    Returns:
+        ``(pairs, n_entries, missing, commented)``: link-name pairs, number of entries read, link names the
+        model lacks, link names of ``disable_collisions`` entries that are commented out.
+
+    Raises:
+        RobotModelError: the file is missing or is not well-formed XML.
+    """
+    try:
+        parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
+        root = ET.parse(path, parser=parser).getroot()
+    except FileNotFoundError as exc:
+        raise RobotModelError(f"SRDF file {path} does not exist") from exc
+    except ET.ParseError as exc:
+        raise RobotModelError(f"SRDF file {path} is not well-formed XML: {exc}") from exc
+    pairs: set[frozenset[str]] = set()
+    missing: set[str] = set()
+    commented: set[str] = set()
+    n = 0
+    for element in root.iter():
+        if element.tag is ET.Comment:
+            for entry in re.findall(r"<disable_collisions[^>]*>", element.text or ""):
+                commented.update(re.findall(r'link[12]="([^"]+)"', entry))
+            continue
+        if element.tag != "disable_collisions":
+            continue
+        n += 1
+        a, b = element.get("link1", ""), element.get("link2", "")
+        absent = [name for name in (a, b) if not model.existFrame(name)]
+        missing.update(absent)
+        if not absent:
+            pairs.add(frozenset((a, b)))
+    return pairs, n, sorted(missing), sorted(commented)
+
+
+def _names(names: Sequence[str], limit: int = 6) -> str:
+    return ", ".join(names[:limit]) + (", ..." if len(names) > limit else "")
+
+
+def _requests(geom_data: pin.GeometryData, margin: float) -> None:
+    for request in geom_data.collisionRequests:
+        request.security_margin = margin
+        # with contacts off, coal's GJK (warm-started from the pair's previous call) occasionally reported
+        # a penetrating cylinder-hull pair of the G1 as free; with contacts on (EPA runs only on a hit, so
+        # the cost is the same) no such miss was seen in 8000 configurations
+        request.enable_contact = True
+
+
+class _Checker:
+    """One GeometryModel/GeometryData over a list of pairs (its own geometry objects, shared shapes).
+
+    Yes/no checks of meshes and hulls go through Pinocchio's broad phase (an AABB tree, AABBs inflated by
+    the margin), which skips the narrow phase of far-apart pairs; capsule pairs are cheap enough to test
+    one by one. Every-pair queries (:meth:`colliding`, :meth:`distances`) test each pair.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]],
+        margin: float,
+        broadphase: bool,
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.geom_model = pin.GeometryModel()
+        self.pairs: list[CollisionPair] = []
+        index: dict[int, int] = {}  # id of a geometry object -> its index in geom_model
+        for pair, obj_a, obj_b in pairs:
+            ids = []
+            for obj in (obj_a, obj_b):
+                if id(obj) not in index:
+                    index[id(obj)] = int(self.geom_model.addGeometryObject(obj))
+                ids.append(index[id(obj)])
+            self.geom_model.addCollisionPair(pin.CollisionPair(ids[0], ids[1]))
+            self.pairs.append(pair)
+        self.geom_data = self._new_geom_data(margin)
+        self.margin = margin
+        self._manager: pin.BroadPhaseManager_DynamicAABBTreeCollisionManager | None = None
+        if broadphase and self.pairs:
+            self._manager_data = self.model.createData()
+            self._manager_geom_data = self._new_geom_data(margin)
+            self._manager = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
+                self.model, self.geom_model, self._manager_geom_data
+            )
+        self._pool: pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager | None = None
+
+    def _new_geom_data(self, margin: float) -> pin.GeometryData:
+        geom_data = self.geom_model.createData()
+        _requests(geom_data, margin)
+        # placements start uninitialised; the broad phase computes bounding boxes from them at once
+        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, geom_data, pin.neutral(self.model))
+        return geom_data
+
+    def in_collision(self, q: np.ndarray) -> bool:
+        if not self.pairs:
+            return False
+        if self._manager is not None:
+            return bool(pin.computeCollisions(self.model, self._manager_data, self._manager, q, True))
+        return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, True))
+
+    def in_collision_batch(self, Q: np.ndarray, threads: int) -> np.ndarray:
+        if not self.pairs:
+            return np.zeros(Q.shape[0], dtype=bool)
+        if self._pool is None or self._pool.size() != threads:
+            self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(self.model, self.geom_model, threads)
+            self._pool.update(self.geom_data)  # the margins
+        out = pin.computeCollisionsInParallel(threads, self._pool, np.asfortranarray(Q.T), True, False)
+        return np.asarray(out, dtype=bool).reshape(Q.shape[0])
+
+    def colliding(self, q: np.ndarray) -> list[CollisionPair]:
+        if not self.pairs:
+            return []
+        pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, False)
+        return [p for p, r in zip(self.pairs, self.geom_data.collisionResults, strict=True) if r.isCollision()]
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        if not self.pairs:
+            return np.zeros(0)
+        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
+        return np.array([r.min_distance for r in self.geom_data.distanceResults])
+
+
+class SelfCollision:
+    """Self-collision checker of a robot's arms (003 App. B). Build it with :meth:`build` or :meth:`exact`.
+
+    Not thread-safe: it keeps Pinocchio data for its checks. Build one per thread.
+
+    Attributes:
+        robot: the robot.
+        shapes: the shape set checked.
+        margin: security distance [m]; pairs closer than this count as colliding.
+        sides: the arms, e.g. ``("left", "right")``.
+        notes: what the build decided that a user should know (SRDF entries ignored, neutral contacts
+            removed, pairs checked with finer shapes).
+        removed: number of candidate pairs removed, by reason (``"same_arm"``: within the hand or forearm,
+            ``"adjacent"``, ``"srdf"``, ``"neutral"``).
+        fallback: the pairs checked with finer shapes than ``shapes``, and those shapes.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        shapes: Shapes,
+        margin: float,
+        checkers: dict[str, _Checker],
+        notes: list[str],
+        removed: dict[str, int],
+        fallback: dict[CollisionPair, Shapes],
+    ) -> None:
+        self.robot = robot
+        self.shapes = shapes
+        self.margin = margin
+        self.sides = tuple(s for s in checkers if s != BOTH)
+        self.notes = notes
+        self.removed = removed
+        self.fallback = fallback
+        self._checkers = checkers
+
+    # -- construction -----------------------------------------------------------------------------------
+    @classmethod
+    def exact(cls, robot: Robot) -> SelfCollision:
+        """The exact checker: collision meshes, zero margin (what the guarantees are tested against)."""
+        return cls.build(robot, Shapes.MESH, margin=0.0)
+
+    @classmethod
+    def build(cls, robot: Robot, shapes: Shapes = Shapes.CONVEX, margin: float | None = None) -> SelfCollision:
+        """Select the arm pairs of ``robot`` and build the checkers.
+
+        Args:
+            robot: the robot; its ``collision_model`` is loaded if it is not yet.
+            shapes: the shape set to check (:class:`Shapes`).
+            margin: security distance [m] (default ``robot.spec.collision.margin``).
+
+        Raises:
+            RobotModelError: an arm has no collision geometry (its spec must supply capsules), or the
+                SRDF cannot be read.
+            InvalidInputError: ``margin`` is negative or not finite, or ``shapes`` is not a :class:`Shapes`.
+        """
+        if not isinstance(shapes, Shapes):
+            raise InvalidInputError(f"shapes must be one of {[s.name for s in Shapes]}, got {shapes!r}")
+        margin = float(robot.spec.collision.margin if margin is None else margin)
+        if not (np.isfinite(margin) and margin >= 0.0):
+            raise InvalidInputError(f"margin must be a finite distance >= 0 [m], got {margin}")
+        model = robot.model
+        geom = robot.collision_model
+        objects = list(geom.geometryObjects)
+        link = [str(model.frames[o.parentFrame].name) for o in objects]
+        notes: list[str] = []
+
+        # which geometries are on which arm
+        arm_of: list[str | None] = [None] * len(objects)
+        for side, arm in robot.arms.items():
+            first = arm.joint_ids[0]
+            moved = {j for j in range(model.njoints) if first in list(model.supports[j])}
+            on_arm = [k for k, o in enumerate(objects) if o.parentJoint in moved]
+            if not on_arm:
+                raise RobotModelError(
+                    f"robot {robot.name!r} has no collision geometry on its {side} arm (joints "
+                    f"{', '.join(arm.joint_names)} and after), so its self-collisions cannot be checked; its "
+                    "spec must supply capsules: add [[collision.capsules]] entries (link, to, radius) for the "
+                    "upper arm, forearm and hand and for the torso, or pass capsules=... to Robot.from_urdf"
+                )
+            for k in on_arm:
+                arm_of[k] = side
+
+        # SRDF
+        disabled: set[frozenset[str]] = set()
+        if robot.spec.collision.srdf:
+            srdf = str(robot.spec.resolve(robot.spec.collision.srdf))
+            disabled, n_entries, missing, commented = _srdf_disabled(srdf, model)
+            if missing:
+                notes.append(
+                    f"SRDF {srdf}: {len(missing)} link names the model lacks ({_names(missing)}); the "
+                    f"disable_collisions entries naming them were ignored"
+                )
+            if not disabled:
+                why = (
+                    f"its {n_entries} disable_collisions entries name links the model lacks"
+                    if n_entries
+                    else ("it has no disable_collisions entry")
+                )
+                if commented:
+                    lacking = [c for c in commented if not model.existFrame(c)]
+                    why += f"; the ones in comments name {_names(commented)}"
+                    if len(lacking) == len(commented):
+                        why += ", links the model lacks (another robot's)"
+                    elif lacking:
+                        why += f" ({len(lacking)} of them links the model lacks)"
+                notes.append(f"SRDF {srdf} removed nothing: {why}")
+
+        # candidate pairs: arm geometry against everything not on the same arm, and against the links of
+        # its own arm that the arm's four joints move it relative to (the hand against the upper arm, across
+        # the elbow); pairs within the hand or the forearm (fingers, wrist) do not depend on the arm.
+        # Adjacency skips the joints that carry no geometry, so that links joined by a chain of one-dof
+        # joints with massless links in between (a 2-dof elbow, a 3-dof shoulder) count as adjacent
+        carrying = {int(o.parentJoint) for o in objects}
+
+        def geometric_parent(j: int) -> int:
+            j = int(model.parents[j])
+            while j != 0 and j not in carrying:
+                j = int(model.parents[j])
+            return j
+
+        gparent = [0] + [geometric_parent(j) for j in range(1, model.njoints)]
+        removed = {"same_arm": 0, "adjacent": 0, "srdf": 0, "neutral": 0}
+        arm_joints = {side: set(arm.joint_ids) for side, arm in robot.arms.items()}
+
+        def moved_by_arm(side: str, ja: int, jb: int) -> bool:
+            sa, sb = set(model.supports[ja]), set(model.supports[jb])
+            return bool((sa ^ sb) & arm_joints[side])  # the joints on the path between the two links
+
+        candidates: list[CollisionPair] = []
+        for a in range(len(objects)):
+            if arm_of[a] is None:
+                continue
+            for b in range(len(objects)):
+                if b == a or (arm_of[b] is not None and b < a):
+                    continue  # pairs of two arm geometries are made once, from the lower index
+                ja, jb = objects[a].parentJoint, objects[b].parentJoint
+                side_a = arm_of[a]
+                if side_a == arm_of[b] and side_a is not None and not moved_by_arm(side_a, ja, jb):
+                    removed["same_arm"] += 1
+                    continue
+                if ja == jb or gparent[ja] == jb or gparent[jb] == ja:
+                    removed["adjacent"] += 1
+                    continue
+                if frozenset((link[a], link[b])) in disabled:
+                    removed["srdf"] += 1
+                    continue
+                candidates.append(CollisionPair(link[a], link[b], a, b))
+
+        # the exact shapes, then the pairs in contact at the neutral posture
+        exact_objects = {k: objects[k] for k in range(len(objects))}
+        neutral = robot.q_neutral
+        exact = _Checker(
+            model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in candidates], margin, False
+        )
+        touching = set(exact.colliding(neutral))
+        if touching:
+            removed["neutral"] = len(touching)
+            names = sorted({f"{p.link_a}-{p.link_b}" for p in touching})
+            notes.append(
+                f"{len(touching)} pairs in contact at the neutral posture (closer than the {margin:g} m margin) "
+                f"were removed as permanent contacts of the model: {', '.join(names)}"
+            )
+        kept = [p for p in candidates if p not in touching]
+
+        # the approximate shapes, with a finer shape for pairs whose approximations touch at neutral
+        shape_objects: dict[Shapes, dict[int, pin.GeometryObject]] = {Shapes.MESH: exact_objects}
+        order = [s for s in (Shapes.CAPSULE, Shapes.CONVEX, Shapes.MESH) if _finer_or_equal(s, shapes)]
+        for s in order[:-1]:
+            shape_objects[s] = cls._convert(objects, sorted({k for p in kept for k in (p.geom_a, p.geom_b)}), s, notes)
+        fallback: dict[CollisionPair, Shapes] = {}
+        choice: dict[CollisionPair, Shapes] = {}
+        pending = kept
+        for s in order:
+            if s is Shapes.MESH:
+                for p in pending:
+                    choice[p] = Shapes.MESH
+                break
+            objs = shape_objects[s]
+            usable = [p for p in pending if p.geom_a in objs and p.geom_b in objs]
+            trial = _Checker(model, [(p, objs[p.geom_a], objs[p.geom_b]) for p in usable], margin, False)
+            bad = set(trial.colliding(neutral))
+            for p in usable:
+                if p not in bad:
+                    choice[p] = s
+            pending = [p for p in pending if p not in choice]
+        for p, s in choice.items():
+            if s is not shapes:
+                fallback[p] = s
+        if fallback:
+            counts = {s: sum(1 for v in fallback.values() if v is s) for s in Shapes}
+            what = ", ".join(f"{n} with {s.name}" for s, n in counts.items() if n)
+            notes.append(
+                f"{len(fallback)} pairs whose {shapes.name} shapes touch at the neutral posture while their meshes "
+                f"do not are checked with finer shapes ({what}), which keeps the check conservative"
+            )
+
+        def triple(p: CollisionPair) -> tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]:
+            objs = shape_objects[choice[p]]
+            return p, objs[p.geom_a], objs[p.geom_b]
+
+        checkers: dict[str, _Checker] = {}
+        for side in [*robot.arms, BOTH]:
+            mine = [triple(p) for p in kept if side == BOTH or side in (arm_of[p.geom_a], arm_of[p.geom_b])]
+            checkers[side] = _Checker(model, mine, margin, _broadphase_pays(mine))
+        return cls(robot, shapes, margin, checkers, notes, removed, fallback)
+
+    @staticmethod
+    def _convert(
+        objects: Sequence[pin.GeometryObject], indices: Iterable[int], shapes: Shapes, notes: list[str]
+    ) -> dict[int, pin.GeometryObject]:
+        """The geometry objects ``indices`` in ``shapes`` form (missing where no such form exists)."""
+        out: dict[int, pin.GeometryObject] = {}
+        failed: list[str] = []
+        for k in indices:
+            obj = objects[k]
+            if shapes is Shapes.CONVEX:
+                hull = _convex_hull(obj.geometry)
+                if hull is None:
+                    failed.append(obj.name)
+                    continue
+                geometry, placement = hull, obj.placement
+            else:
+                fitted = _capsule_object(obj)
+                if fitted is None:
+                    failed.append(obj.name)
+                    continue
+                geometry, placement = fitted
+            out[k] = pin.GeometryObject(
+                f"{obj.name}_{shapes.value}", obj.parentJoint, obj.parentFrame, placement, geometry
+            )
+        if failed:
+            notes.append(f"no {shapes.name} form for {', '.join(failed)}: checked with a finer shape")
+        return out
+
+    # -- queries ----------------------------------------------------------------------------------------
+    def _q(self, q: np.ndarray | Sequence[float]) -> np.ndarray:
+        nq = self.robot.model.nq
+        if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (nq,):
+            a = q  # the common case, checked in well under a microsecond
+        else:
+            try:
+                a = np.asarray(q, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise InvalidInputError(f"q must be an array of {nq} numbers, got {type(q).__name__}") from exc
+            if a.shape != (nq,):
+                raise InvalidInputError(f"q must have shape ({nq},) for robot {self.robot.name!r}, got {a.shape}")
+        if not math.isfinite(a @ a) and not np.all(np.isfinite(a)):
+            raise InvalidInputError("q contains NaN or infinite values")
+        return a
+
+    def _checker(self, side: str | None) -> _Checker:
+        key = BOTH if side is None else side
+        if key not in self._checkers or (key == BOTH and side is not None):
+            raise UnknownNameError("arm", str(side), self.sides, hint=f"robot {self.robot.name!r}")
+        return self._checkers[key]
+
+    def pairs(self, side: str | None = None) -> list[CollisionPair]:
+        """The checked pairs of arm ``side`` (every arm's if ``None``)."""
+        return list(self._checker(side).pairs)
+
+    def arm_in_collision(self, side: str, q: np.ndarray | Sequence[float]) -> bool:
+        """Whether arm ``side`` collides at ``q`` (the other arm at its pose in ``q``); stops at the first hit.
+
+        Args:
+            side: the arm.
+            q: full configuration ``(nq,)``.
+        """
+        return self._checker(side).in_collision(self._q(q))
+
+    def in_collision(self, q: np.ndarray | Sequence[float]) -> bool:
+        """Whether any arm collides at ``q`` ``(nq,)``; stops at the first hit."""
+        return self._checkers[BOTH].in_collision(self._q(q))
+
+    def in_collision_batch(self, Q: np.ndarray, side: str | None = None, threads: int | None = None) -> np.ndarray:
+        """:meth:`in_collision` (or :meth:`arm_in_collision` of ``side``) for each row of ``Q`` ``(N, nq)``.
+
+        Args:
+            Q: configurations ``(N, nq)``.
+            side: check only this arm's pairs (default: every arm).
+            threads: worker threads (default: the machine's cores); 1 checks the rows one by one in Python.
+
+        Returns:
+            ``(N,)`` booleans.
+        """
+        nq = self.robot.model.nq
+        try:
+            A = np.asarray(Q, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(f"Q must be an (N, {nq}) array, got {type(Q).__name__}") from exc
+        if A.ndim != 2 or A.shape[1] != nq:
+            raise InvalidInputError(f"Q must have shape (N, {nq}) for robot {self.robot.name!r}, got {A.shape}")
+        if not np.all(np.isfinite(A)):
+            raise InvalidInputError("Q contains NaN or infinite values")
+        n_threads = max(1, int(os.cpu_count() or 1) if threads is None else int(threads))
+        return self._checker(side).in_collision_batch(np.ascontiguousarray(A), n_threads)
+
+    def colliding_pairs(self, q: np.ndarray | Sequence[float], side: str | None = None) -> list[tuple[str, str]]:
+        """The link pairs in collision at ``q`` (arm link first), for diagnostics; checks every pair."""
+        seen: list[tuple[str, str]] = []
+        for p in self._checker(side).colliding(self._q(q)):
+            if (p.link_a, p.link_b) not in seen:
+                seen.append((p.link_a, p.link_b))
+        return seen
+
+    def min_distance(self, q: np.ndarray | Sequence[float], side: str | None = None) -> float:
+        """Smallest distance [m] over the checked pairs at ``q`` (coal's ``computeDistances``).
+
+        Zero or negative in collision (a penetration depth for convex shapes); ``inf`` without pairs.
+        """
+        d = self._checker(side).distances(self._q(q))
+        return float(d.min()) if d.size else float("inf")
+
+    def pair_distances(
+        self, q: np.ndarray | Sequence[float], side: str | None = None
+    ) -> list[tuple[CollisionPair, float]]:
+        """Each checked pair with its distance [m] at ``q``."""
+        checker = self._checker(side)
+        d = checker.distances(self._q(q))
+        return list(zip(checker.pairs, (float(x) for x in d), strict=True))
+
+    def __repr__(self) -> str:
+        counts = ", ".join(f"{s}={len(self._checkers[s].pairs)}" for s in self.sides)
+        return (
+            f"SelfCollision({self.robot.name!r}, {self.shapes.name}, margin={self.margin:g} m, "
+            f"pairs: {counts}, total={len(self._checkers[BOTH].pairs)})"
+        )
+
+
+def _broadphase_pays(pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]]) -> bool:
+    """Whether Pinocchio's broad phase is expected to beat testing every pair (a rough cost model [µs]).
+
+    Either way gives the same answers; measured on the bundled robots, a capsule pair costs about 0.1 µs,
+    another primitive pair 0.3 µs, a pair with a mesh or a hull about 1 µs, and the broad phase about
+    10 µs plus 1 µs per geometry.
+    """
+
+    def cost(a: coal.CollisionGeometry, b: coal.CollisionGeometry) -> float:
+        heavy = (coal.BVHModelBase, coal.ConvexBase)
+        if isinstance(a, heavy) or isinstance(b, heavy):
+            return 1.0
+        cheap = (coal.Capsule, coal.Sphere)
+        return 0.1 if isinstance(a, cheap) and isinstance(b, cheap) else 0.3
+
+    plain = sum(cost(oa.geometry, ob.geometry) for _, oa, ob in pairs)
+    n_geometries = len({id(o) for _, oa, ob in pairs for o in (oa, ob)})
+    return 10.0 + 1.0 * n_geometries < plain
+
+
+def _finer_or_equal(candidate: Shapes, shapes: Shapes) -> bool:
+    """Whether ``candidate`` is ``shapes`` or finer (MESH finer than CONVEX finer than CAPSULE)."""
+    rank = {Shapes.CAPSULE: 0, Shapes.CONVEX: 1, Shapes.MESH: 2}
+    return rank[candidate] >= rank[shapes]
