@@ -145,9 +145,14 @@ def main() -> None:
         rng = np.random.default_rng(2)
         typical = []
         for q in qs:
-            q_prev = q.copy()
-            for arm in robot.arms.values():
-                q_prev[arm.q_index] = np.clip(q[arm.q_index] + rng.normal(0.0, 0.05, 4), arm.lower, arm.upper)
+            q_prev = q
+            for _ in range(20):  # a valid neighbour (the pose a frame holds must itself be valid)
+                trial = q.copy()
+                for arm in robot.arms.values():
+                    trial[arm.q_index] = np.clip(q[arm.q_index] + rng.normal(0.0, 0.05, 4), arm.lower, arm.upper)
+                if not exact.in_collision(trial):
+                    q_prev = trial
+                    break
             typical.append(({side: arm.forward(q[arm.q_index])[0] for side, arm in robot.arms.items()}, q_prev))
         chest = 0.5 * (robot.arms["left"].shoulder + robot.arms["right"].shoulder)
         drop = np.array([0.02, 0.0, -0.12]) * robot.arms["left"].reach[1] / 0.5

@@ -257,6 +257,10 @@ class Arm:
         """
         q_arm = self._check_q_arm(q_arm)
         base = self.q_reference if q is None else np.asarray(q, dtype=float)
+        if q_arm.shape == (4,) and base.shape == (self.model.nq,):
+            one = base.copy()
+            one[self.q_index] = q_arm
+            return one
         if base.shape[-1] != self.model.nq:
             raise InvalidInputError(
                 f"q must have {self.model.nq} entries for robot {self.robot_name!r}, got {base.shape}"

@@ -21,17 +21,18 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.ik.kernel import solve_batch
+from kinretarget.ik.offset import refine_candidates
 from kinretarget.ik.solution import Status
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
     from kinretarget.collision import SelfCollision
-    from kinretarget.ik.solution import ArmSolution
     from kinretarget.robots import Robot
 
 _UNUSABLE = int(Status.OUTSIDE_LIMITS | Status.NOT_CONVERGED)
@@ -40,6 +41,14 @@ _UNUSABLE = int(Status.OUTSIDE_LIMITS | Status.NOT_CONVERGED)
 def _usable(status: int) -> bool:
     """An IK answer inside the limits whose refinement (if any) converged."""
     return status & _UNUSABLE == 0
+
+
+class _Candidates(NamedTuple):
+    """Alternative poses of one arm: ``q (n, 4)``, ``elbow (n, 3)``, ``usable (n,)`` (limits, convergence)."""
+
+    q: np.ndarray
+    elbow: np.ndarray
+    usable: np.ndarray
 
 
 def _wrap(a: float) -> float:
@@ -138,16 +147,26 @@ class PoseSelector:
 
     @staticmethod
     def _candidates(
-        arm: Arm, wrist: np.ndarray, psi0: float, offsets: np.ndarray, q_prev_arm: np.ndarray
-    ) -> ArmSolution:
-        # a spherical arm uses the previous values to choose among branches; an offset arm would seed its
-        # refinement from them and stay in their basin, so its alternatives start from the closed form
-        previous = q_prev_arm if arm.spherical else None
-        return arm.solve(np.broadcast_to(wrist, (offsets.size, 3)), swivel=psi0 + offsets, previous=previous)
+        arm: Arm, wrist: np.ndarray, psi0: float, offsets: np.ndarray, q_prev_arm: np.ndarray, near: bool
+    ) -> _Candidates:
+        n = offsets.size
+        targets = np.ascontiguousarray(np.broadcast_to(wrist, (n, 3)))
+        ref = np.ascontiguousarray(np.broadcast_to(q_prev_arm, (n, 4)))
+        if arm.spherical:
+            # the compiled closed form directly: a few candidates do not need the general entry point
+            cf = solve_batch(arm.constants, targets, psi0 + offsets, ref, True)
+            return _Candidates(cf.q, cf.elbow, cf.inside)
+        # an offset arm refines each candidate: from the previous pose for the two nearest ones, from
+        # the closed form for the alternatives (seeded from the previous pose they would stay in its basin)
+        q, elbow, usable = refine_candidates(arm, targets, psi0 + offsets, ref if near else None)
+        return _Candidates(q, elbow, usable)
 
-    def _valid(self, side: str, q_full: np.ndarray) -> bool:
+    def _valid(self, side: str, q: np.ndarray, q_arm: np.ndarray) -> bool:
+        """Whether ``q`` with this arm at ``q_arm`` is free of collision for the arm."""
         assert self.checker is not None  # set in __post_init__
-        return not self.checker.arm_in_collision(side, q_full)
+        q_try = q.copy()
+        q_try[self.robot.arms[side].q_index] = q_arm
+        return not self.checker.arm_in_collision(side, q_try)
 
     def solve(
         self,
@@ -180,23 +199,23 @@ class PoseSelector:
             psi0 = float(first.swivel)
             chosen_q: np.ndarray | None = None
             chosen_psi = psi0
-            if _usable(int(first.status)) and self._valid(side, arm.configuration(first.q, q)):
+            if _usable(int(first.status)) and self._valid(side, q, first.q):
                 chosen_q = first.q
                 if self.lower_elbow:
                     # the two nearest alternatives: move to the lower one if it is valid
-                    near = self._candidates(arm, first.wrist, psi0, self._offsets[:2], q_prev_arm)
+                    near = self._candidates(arm, first.wrist, psi0, self._offsets[:2], first.q, near=True)
                     for k in np.argsort(near.elbow[:, 2]):
                         if near.elbow[k, 2] >= first.elbow[2] - 1e-9:
                             break
-                        if _usable(int(near.status[k])) and self._valid(side, arm.configuration(near.q[k], q)):
+                        if near.usable[k] and self._valid(side, q, near.q[k]):
                             chosen_q, chosen_psi = near.q[k], psi0 + self._offsets[k]
                             flags |= PoseStatus.LOWERED
                             break
             else:
                 # all N alternatives in one batched solve (limits come with it), nearest first
-                cands = self._candidates(arm, first.wrist, psi0, self._offsets, q_prev_arm)
+                cands = self._candidates(arm, first.wrist, psi0, self._offsets, q_prev_arm, near=False)
                 for k in range(self._offsets.size):
-                    if _usable(int(cands.status[k])) and self._valid(side, arm.configuration(cands.q[k], q)):
+                    if cands.usable[k] and self._valid(side, q, cands.q[k]):
                         chosen_q, chosen_psi = cands.q[k], psi0 + self._offsets[k]
                         flags |= PoseStatus.ALTERNATIVE
                         break

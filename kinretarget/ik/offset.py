@@ -101,6 +101,28 @@ def solve_offset(
     )
 
 
+def refine_candidates(
+    arm: Arm, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Candidate poses of an offset arm at given swivels, without restarts (for pose selection).
+
+    Seeds from ``previous`` (a candidate near the previous pose) or from the closed form; a candidate
+    whose refinement does not converge is simply not usable, the next one is tried instead.
+
+    Returns:
+        ``q (N, 4)``, ``elbow (N, 3)`` and ``usable (N,)``: converged, inside the limits, swivel held.
+    """
+    r = DEFAULT_REFINER
+    if previous is not None:
+        q, elbow, wrist, _, _, converged = r.refine(arm, previous.copy(), P, psi)
+    else:
+        seed = solve_batch(arm.constants, P, psi, None, False).q
+        q, elbow, wrist, _, _, converged = _refine_from(arm, r, seed, P, psi, psi)
+    _wrap(arm, q)
+    held = np.abs((swivel_about(arm, elbow, wrist) - psi + np.pi) % (2.0 * np.pi) - np.pi) < 1e-6
+    return q, elbow, converged & within_limits(arm, q) & held
+
+
 def _out_of_reach(arm: Arm, q: np.ndarray, P: np.ndarray, converged: np.ndarray) -> np.ndarray:
     """Which unconverged samples are out of reach rather than stuck."""
     bad = np.flatnonzero(~converged)
