@@ -179,7 +179,7 @@ def main() -> None:
         print(
             f"  valid frames (exact meshes; mink also needs wrists within 1 mm): kinretarget {ours_valid:.1%}, "
             f"mink {mink_ok:.1%}; "
-            f"time per frame, mink / kinretarget: {t_mink / t_typ:.0f}x"
+            f"time per frame, mink / kinretarget: {t_mink / t_typ:.2f}x"
         )
         goals = (
             f"typical {'met' if 1 / t_typ >= 2000 else 'NOT met'}, worst {'met' if 1 / t_worst >= 200 else 'NOT met'}"

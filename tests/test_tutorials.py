@@ -11,7 +11,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("[0-9][0-9]_*.py"))
-DOCUMENTS = [ROOT / "README.md", ROOT / "docs" / "getting_started.md", ROOT / "docs" / "ik.md"]
+DOCUMENTS = [
+    ROOT / "README.md",
+    ROOT / "docs" / "getting_started.md",
+    ROOT / "docs" / "ik.md",
+    ROOT / "docs" / "poses.md",
+]
 TIMEOUT = 120.0  # [s] per tutorial
 _FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
 
