@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.ik.kernel import solve_batch
+from kinretarget.ik.kernel import elbow_feasible, solve_batch
 from kinretarget.ik.offset import refine_candidates
 from kinretarget.ik.solution import Status
 
@@ -211,6 +211,8 @@ class PoseSelector:
                             chosen_q, chosen_psi = near.q[k], psi0 + self._offsets[k]
                             flags |= PoseStatus.LOWERED
                             break
+            elif arm.spherical and not elbow_feasible(arm.constants, *first.wrist.tolist()):
+                pass  # the elbow angle is outside its limits whatever the swivel: hold, testing nothing
             else:
                 # all N alternatives in one batched solve (limits come with it), nearest first
                 cands = self._candidates(arm, first.wrist, psi0, self._offsets, q_prev_arm, near=False)

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 import kinretarget as kr
 from kinretarget.collision import SelfCollision, Shapes
 from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.ik.kernel import elbow_feasible
 from kinretarget.io.bvh import read_bvh
 from kinretarget.poses import PoseSelector, PoseStatus, alternative_offsets
 
@@ -105,6 +106,22 @@ def test_lower_elbow_moves_down_when_valid() -> None:
     _, elbow = arm.forward(res.q[arm.q_index])
     assert elbow[2] < high.elbow[2]
     _assert_valid(robot, exact, res.q)
+
+
+@pytest.mark.parametrize("name", ["hoap", "human", "icub"])
+def test_elbow_feasibility_is_exact(name: str) -> None:
+    # the closed-form elbow test agrees with solving every swivel: where it says no, nothing is inside
+    # the limits; where it says yes, some swivel gives an elbow inside its limits
+    robot, _, _ = _setup(name)
+    arm = robot.arms["left"]
+    rng = np.random.default_rng(5)
+    psis = np.linspace(-np.pi, np.pi, 73)
+    for d in rng.uniform(0.0, 1.1, 40) * arm.reach[1]:
+        n = rng.normal(size=3)
+        target = arm.shoulder + d * n / np.linalg.norm(n)
+        sol = arm.solve(np.broadcast_to(target, (psis.size, 3)), swivel=psis)
+        q4_inside = (sol.q[:, 3] >= arm.lower[3] - 1e-7) & (sol.q[:, 3] <= arm.upper[3] + 1e-7)
+        assert elbow_feasible(arm.constants, *target.tolist()) == bool(q4_inside.any())
 
 
 def test_bad_input() -> None:

@@ -167,6 +167,21 @@ def wrap_one(q: float, lo: float, hi: float) -> tuple[float, bool]:
 
 
 @njit(cache=True)
+def elbow_feasible(C: np.ndarray, px: float, py: float, pz: float) -> bool:
+    """Whether some elbow branch reaches the (clamped) target inside the elbow's limits.
+
+    The elbow angle depends on the shoulder-to-wrist distance alone, not on the swivel: when neither
+    branch is inside the limits, no swivel can help (the closed-form part of limit checking that pays).
+    """
+    d = math.sqrt((px - C[_S]) ** 2 + (py - C[_S + 1]) ** 2 + (pz - C[_S + 2]) ** 2)
+    d = min(max(d, C[_DMIN]), C[_DMAX])
+    l1, l2, rho = C[_L1], C[_L2], C[_RHO]
+    alpha = math.acos(min(max((d * d - l1 * l1 - l2 * l2) / (2.0 * l1 * rho), -1.0), 1.0))
+    lo, hi, phi0 = C[_LO + 3], C[_HI + 3], C[_PHI0]
+    return wrap_one(alpha - phi0, lo, hi)[1] or wrap_one(-alpha - phi0, lo, hi)[1]
+
+
+@njit(cache=True)
 def circle_basis_one(n: tuple[float, float, float]) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """Unit ``e1`` (lowest elbow direction: -z projected on the circle plane) and ``e2 = n x e1``."""
     gx, gy, gz = n[2] * n[0], n[2] * n[1], n[2] * n[2] - 1.0
