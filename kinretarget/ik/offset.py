@@ -71,6 +71,9 @@ def solve_offset(
     else:
         q, elbow, wrist, iterations, error, converged = _refine_from(arm, r, q, P, psi, psi)
     _wrap(arm, q)
+    if converged.all() and (previous is not None or within_limits(arm, q).all()):
+        return OffsetSolution(q, elbow, wrist, iterations, error, converged, np.zeros(len(q), dtype=bool),
+                              swivel_about(arm, elbow, wrist))  # fmt: skip
     # near the reach limit an offset shoulder cannot hold every swivel, and a seed may lie in the wrong
     # basin (unreached, or outside the limits where a solution inside exists): restart those from
     # closed-form seeds spread around the elbow circle, sliding back towards the requested swivel
