@@ -4,8 +4,8 @@ For talos and hoap, in one run:
 
 - (a) typical frames: both wrists at targets of random valid configurations, each frame starting
   from a neighbouring pose (0.05 rad away): mostly the first pose is kept, after the lower-elbow check;
-- (b) worst case: both wrists inside the chest, where every one of the N alternatives collides and the
-  arms hold;
+- (b) worst case: both wrists deep across the chest, where every one of the N alternatives is tested
+  and collides, and the arms hold;
 - mink on the typical targets: two position tasks, joint limits and its ``CollisionAvoidanceLimit``
   between each arm's geoms and the rest of the body, iterated from the previous pose until both wrists
   are within 1 mm (at most 50 QP steps); its result is then checked with kinretarget's exact-mesh
@@ -154,9 +154,15 @@ def main() -> None:
                     q_prev = trial
                     break
             typical.append(({side: arm.forward(q[arm.q_index])[0] for side, arm in robot.arms.items()}, q_prev))
-        chest = 0.5 * (robot.arms["left"].shoulder + robot.arms["right"].shoulder)
-        drop = np.array([0.02, 0.0, -0.12]) * robot.arms["left"].reach[1] / 0.5
-        worst = [({"left": chest + drop, "right": chest + drop}, robot.q_neutral)] * max(args.frames // 4, 20)
+        # each wrist deep across the chest, at 0.7 of its reach: the elbow angle is inside its limits (so
+        # the closed-form elbow test does not cut the search short) and all N alternatives collide
+        worst_targets = {}
+        for side, other in (("left", "right"), ("right", "left")):
+            arm = robot.arms[side]
+            v = robot.arms[other].shoulder - arm.shoulder
+            v = v / np.linalg.norm(v) + np.array([0.1, 0.0, -0.2])
+            worst_targets[side] = arm.shoulder + 0.7 * arm.reach[1] * v / np.linalg.norm(v)
+        worst = [(worst_targets, robot.q_neutral)] * max(args.frames // 4, 20)
         selector.solve(*typical[0])  # compile outside the clock
         t_typ, c_typ = time_selector(selector, typical)
         t_worst, c_worst = time_selector(selector, worst)
