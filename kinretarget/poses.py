@@ -66,7 +66,7 @@ class PoseStatus(enum.IntFlag):
     HELD = 2  #: no alternative was valid: the arm holds its last valid pose
     CLAMPED = 4  #: the target was out of reach and was moved onto the reachable shell
     LOWERED = 8  #: the pose was valid and the elbow moved to the lower neighbouring swivel
-    JUMPED = 16  #: the swivel changed by more than ``max_swivel_step`` since the previous frame
+    JUMPED = 16  #: the swivel had to change by more than ``max_swivel_step`` since the previous frame
 
 
 def alternative_offsets(n_alternatives: int) -> np.ndarray:
@@ -123,7 +123,10 @@ class PoseSelector:
         checker: self-collision checker (default: convex hulls with the spec's margin).
         alternatives: ``N``, swivels tested when a pose is invalid (even).
         lower_elbow: try the two nearest alternatives of a valid pose and take the lower one if valid.
-        max_swivel_step: swivel change per frame [rad] beyond which a frame is flagged ``JUMPED``.
+        max_swivel_step: largest swivel change per frame [rad] when tracking: a larger change of the IK's
+            swivel is capped to it if the capped pose is valid; a frame that must change more (beyond the
+            lower-elbow nudge of one smallest offset) is flagged
+            ``JUMPED``.
     """
 
     robot: Robot
@@ -196,6 +199,15 @@ class PoseSelector:
             q_prev_arm = q[arm.q_index].copy()
             first = arm.solve(np.asarray(target, dtype=float), previous=q_prev_arm)
             flags = PoseStatus.CLAMPED if not bool(first.reached) else PoseStatus.OK
+            psi_prev = None if swivel_previous is None else swivel_previous.get(side)
+            if psi_prev is not None and np.isfinite(psi_prev):
+                # continuity: the swivel moves by at most max_swivel_step per frame unless it must
+                step = _wrap(float(first.swivel) - psi_prev)
+                if abs(step) > self.max_swivel_step:
+                    capped = psi_prev + np.clip(step, -self.max_swivel_step, self.max_swivel_step)
+                    alt = self._candidates(arm, first.wrist, capped, np.zeros(1), q_prev_arm, near=True)
+                    if alt.usable[0] and self._valid(side, q, alt.q[0]):
+                        first = arm.solve(first.wrist, swivel=capped, previous=q_prev_arm)
             psi0 = float(first.swivel)
             chosen_q: np.ndarray | None = None
             chosen_psi = psi0
@@ -231,7 +243,7 @@ class PoseSelector:
                 offset[side] = float(chosen_psi - psi0)
                 if swivel_previous is not None and side in swivel_previous and np.isfinite(swivel_previous[side]):
                     step = abs((swivel[side] - swivel_previous[side] + np.pi) % (2 * np.pi) - np.pi)
-                    if step > self.max_swivel_step:
+                    if step > self.max_swivel_step + abs(self._offsets[0]):  # a lowering nudge on top is fine
                         flags |= PoseStatus.JUMPED
             status[side] = int(flags)
         return PoseResult(q=q, status=status, swivel=swivel, offset=offset)

@@ -124,6 +124,19 @@ def test_elbow_feasibility_is_exact(name: str) -> None:
         assert elbow_feasible(arm.constants, *target.tolist()) == bool(q4_inside.any())
 
 
+def test_swivel_change_is_capped_unless_it_must() -> None:
+    robot, selector, exact = _setup("human")
+    arm = robot.arms["left"]
+    target = arm.shoulder + np.array([0.30, 0.15, -0.15])
+    q_prev = arm.configuration(arm.solve(target, swivel=0.2).q)
+    # the previous swivel is said to be 1.0 rad away: the new one moves towards it by one step at most
+    res = selector.solve({"left": target}, q_prev, swivel_previous={"left": 1.2})
+    step = abs((res.swivel["left"] - 1.2 + np.pi) % (2 * np.pi) - np.pi)
+    assert step <= selector.max_swivel_step + float(alternative_offsets(2)[0]) + 1e-9
+    assert not res.status["left"] & PoseStatus.JUMPED
+    _assert_valid(robot, exact, res.q)
+
+
 def test_bad_input() -> None:
     robot, selector, _ = _setup("hoap")
     with pytest.raises(UnknownNameError, match="'left', 'right'"):
