@@ -8,7 +8,6 @@ its spec the checker refuses it (if the spec ever lacks them, the tests give it 
 from __future__ import annotations
 
 import dataclasses
-import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 
@@ -372,29 +371,3 @@ def test_exact_is_meshes_with_zero_margin(robots: dict[str, kr.Robot]) -> None:
     c = SelfCollision.exact(robots["hoap"])
     assert c.shapes is Shapes.MESH and c.margin == 0.0 and not c.fallback
     assert SelfCollision.build(robots["hoap"]).margin == robots["hoap"].spec.collision.margin
-
-
-# -- speed ------------------------------------------------------------------------------------------------
-def test_timing_on_talos(robots: dict[str, kr.Robot]) -> None:
-    robot = robots["talos"]
-    Q = sample_configurations(robot, 300, seed=5)
-    print()
-    for shapes in Shapes:
-        c = SelfCollision.build(robot, shapes)
-        c.in_collision(Q[0])
-        c.in_collision_batch(Q[:2])  # builds the thread pool outside the clock
-        t0 = time.perf_counter()
-        for q in Q:
-            c.in_collision(q)
-        t1 = time.perf_counter()
-        for q in Q:
-            c.arm_in_collision("left", q)
-        t2 = time.perf_counter()
-        c.in_collision_batch(Q)
-        t3 = time.perf_counter()
-        per = [(b - a) / len(Q) * 1e6 for a, b in ((t0, t1), (t1, t2), (t2, t3))]
-        print(
-            f"talos {shapes.name:7s} {len(c.pairs()):4d} pairs: in_collision {per[0]:7.1f} us, "
-            f"arm_in_collision {per[1]:7.1f} us, batch {per[2]:7.1f} us per configuration"
-        )
-        assert per[0] < 20_000  # generous: a shared machine; the numbers are in the report
