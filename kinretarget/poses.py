@@ -159,9 +159,18 @@ class PoseSelector:
             # the compiled closed form directly: a few candidates do not need the general entry point
             cf = solve_batch(arm.constants, targets, psi0 + offsets, ref, True)
             return _Candidates(cf.q, cf.elbow, cf.inside)
-        # an offset arm refines each candidate: from the previous pose for the two nearest ones, from
-        # the closed form for the alternatives (seeded from the previous pose they would stay in its basin)
-        q, elbow, usable = refine_candidates(arm, targets, psi0 + offsets, ref if near else None)
+        # an offset arm refines each candidate: from the previous pose for the two nearest ones (the
+        # compiled tracking path, one call each), from the closed form for the alternatives (seeded from
+        # the previous pose they would stay in its basin)
+        if near:
+            sols = [arm.solve(wrist, swivel=psi0 + o, previous=q_prev_arm) for o in offsets]
+            bad = _UNUSABLE | int(Status.SWIVEL_MOVED | Status.CLAMPED)
+            return _Candidates(
+                np.array([x.q for x in sols]),
+                np.array([x.elbow for x in sols]),
+                np.array([int(x.status) & bad == 0 for x in sols]),
+            )
+        q, elbow, usable = refine_candidates(arm, targets, psi0 + offsets, None)
         return _Candidates(q, elbow, usable)
 
     def _valid(self, side: str, q: np.ndarray, q_arm: np.ndarray) -> bool:

@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from kinretarget.ik._jit import njit, prange
 from kinretarget.ik.geometry import screw_forward, screw_one
-from kinretarget.ik.kernel import circle_basis
+from kinretarget.ik.kernel import circle_basis, circle_basis_one, wrap_one
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
@@ -373,3 +373,65 @@ class PinocchioDampedLeastSquares:
             elbow[i] = data.oMi[parent].act(p_local)
             wrist[i] = data.oMf[arm.wrist_frame_id].translation
         return q_out, elbow, wrist, iterations, error, error < max(self.tol, 1e-9)
+
+
+@njit(cache=True)
+def _swivel_basis(S: np.ndarray, p: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> None:
+    """The swivel reference directions ``e1, e2`` for the line from ``S`` to ``p`` (in place)."""
+    v0, v1, v2 = p[0] - S[0], p[1] - S[1], p[2] - S[2]
+    d = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    a, b = circle_basis_one((v0 / d, v1 / d, v2 / d))
+    e1[0], e1[1], e1[2] = a
+    e2[0], e2[1], e2[2] = b
+
+
+@njit(cache=True)
+def track_one(
+    axes: np.ndarray,
+    points: np.ndarray,
+    E0: np.ndarray,
+    W0: np.ndarray,
+    S: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    q_previous: np.ndarray,
+    target: np.ndarray,
+    psi: float,
+    keep_previous_swivel: bool,
+    tol: float,
+    max_iterations: int,
+    damping: float,
+    max_step: float,
+    q: np.ndarray,
+    elbow: np.ndarray,
+    wrist: np.ndarray,
+) -> tuple[int, float, float, float]:
+    """One offset-arm target refined from the previous pose, all compiled (the tracking fast path).
+
+    The swivel is ``psi``, or with ``keep_previous_swivel`` that of the previous real elbow about the new
+    shoulder-to-target line. ``q``, ``elbow`` and ``wrist`` are filled in place; joint values are shifted
+    by 2 pi into their limits where possible.
+
+    Returns:
+        Iterations used, the wrist error [m], the swivel asked for and the swivel reached [rad].
+    """
+    e1 = np.empty(3)
+    e2 = np.empty(3)
+    JW = np.empty((3, 4))
+    JE = np.empty((3, 4))
+    _swivel_basis(S, target, e1, e2)
+    q[:] = q_previous
+    if keep_previous_swivel:
+        screw_one(axes, points, E0, W0, q, False, wrist, elbow, JW, JE)
+        x = (elbow[0] - S[0]) * e1[0] + (elbow[1] - S[1]) * e1[1] + (elbow[2] - S[2]) * e1[2]
+        y = (elbow[0] - S[0]) * e2[0] + (elbow[1] - S[1]) * e2[1] + (elbow[2] - S[2]) * e2[2]
+        psi = math.atan2(y, x)
+    it = _refine_one(axes, points, E0, W0, S, q, target, psi, e1, e2, tol, max_iterations, damping, max_step)
+    for j in range(4):
+        q[j] = wrap_one(q[j], lower[j], upper[j])[0]
+    screw_one(axes, points, E0, W0, q, False, wrist, elbow, JW, JE)
+    err = math.sqrt((wrist[0] - target[0]) ** 2 + (wrist[1] - target[1]) ** 2 + (wrist[2] - target[2]) ** 2)
+    _swivel_basis(S, wrist, e1, e2)
+    x = (elbow[0] - S[0]) * e1[0] + (elbow[1] - S[1]) * e1[1] + (elbow[2] - S[2]) * e1[2]
+    y = (elbow[0] - S[0]) * e2[0] + (elbow[1] - S[1]) * e2[1] + (elbow[2] - S[2]) * e2[2]
+    return it, err, psi, math.atan2(y, x)

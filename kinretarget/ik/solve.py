@@ -9,9 +9,9 @@ import numpy as np
 
 from kinretarget.errors import InvalidInputError
 from kinretarget.ik.geometry import screw_forward
-from kinretarget.ik.kernel import solve_batch, solve_one
-from kinretarget.ik.offset import solve_offset, within_limits
-from kinretarget.ik.refine import Refiner, swivel_about
+from kinretarget.ik.kernel import LIMIT_TOL, solve_batch, solve_one
+from kinretarget.ik.offset import DEFAULT_REFINER, solve_offset, within_limits
+from kinretarget.ik.refine import Refiner, swivel_about, track_one
 from kinretarget.ik.solution import ArmSolution, Status
 
 if TYPE_CHECKING:
@@ -70,6 +70,10 @@ def solve_arm(
     shape = P.shape[:-1]
     if arm.spherical and shape == () and _scalar_ok(swivel, previous):
         return _solve_one(arm, P, swivel, previous)
+    if not arm.spherical and shape == () and previous is not None and refiner is None and _scalar_ok(swivel, previous):
+        tracked = _track_one(arm, P, swivel, previous)
+        if tracked is not None:
+            return tracked
     N = int(np.prod(shape)) if shape else 1
     flat = P.reshape(N, 3)
     psi = None if swivel is None else _broadcast("swivel", swivel, shape, ()).reshape(N)
@@ -106,6 +110,45 @@ def solve_arm(
         status=status.reshape(shape),
         iterations=iterations.reshape(shape),
         error=error.reshape(shape),
+    )
+
+
+def _track_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any) -> ArmSolution | None:
+    """One target on an offset arm, refined from the previous pose in one compiled call.
+
+    Returns ``None`` when the refinement does not converge, so that the general path (with its
+    restarts and its out-of-reach test) decides.
+    """
+    prev = _broadcast("previous", previous, (), (4,))
+    psi = 0.0
+    if swivel is not None:
+        psi = float(swivel)
+        if not math.isfinite(psi):
+            raise InvalidInputError("swivel is NaN or infinite")
+    axes, points, E0, W0 = arm.geometry.arrays
+    q = np.empty(4)
+    elbow = np.empty(3)
+    wrist = np.empty(3)
+    r = DEFAULT_REFINER
+    it, err, psi_asked, psi_reached = track_one(
+        axes, points, E0, W0, arm.shoulder, arm.lower, arm.upper, np.array(prev, dtype=float), P, psi,
+        swivel is None, r.tol, r.max_iterations, r.damping, r.max_step, q, elbow, wrist,
+    )  # fmt: skip
+    if not err < max(r.tol, 1e-9):
+        return None
+    inside = bool(np.all((q >= arm.lower - LIMIT_TOL) & (q <= arm.upper + LIMIT_TOL)))
+    moved = abs((psi_reached - psi_asked + math.pi) % (2.0 * math.pi) - math.pi) > SWIVEL_TOL
+    status = (0 if inside else _OUTSIDE) | (int(Status.SWIVEL_MOVED) if moved else 0)
+    return ArmSolution(
+        q=q,
+        elbow=elbow,
+        wrist=wrist,
+        swivel=np.array(psi_reached),
+        reached=np.array(True),
+        within_limits=np.array(inside),
+        status=np.array(status, dtype=np.uint8),
+        iterations=np.array(it, dtype=np.int32),
+        error=np.array(err),
     )
 
 
