@@ -236,10 +236,6 @@ class Arm:
 
     # -- configuration ----------------------------------------------------------------------------------
     @property
-    def n_joints(self) -> int:
-        return 4
-
-    @property
     def reach(self) -> tuple[float, float]:
         """Smallest and largest shoulder-to-wrist distance [m] (of the idealised arm for an offset shoulder,
         which reaches up to twice its axis offsets further)."""

@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from kinretarget.arms import shoulder_centre
 from kinretarget.errors import ArmStructureError, RobotModelError
-from kinretarget.specs import ArmSpec, example_robot_data_share
+from kinretarget.specs import ArmSpec
 
 __all__ = ["ArmProposal", "propose_arms"]
 
@@ -82,7 +82,7 @@ def _offset(model: pin.Model, data: pin.Data, ids: Sequence[int]) -> tuple[np.nd
         return np.zeros(3), np.inf
 
 
-def propose_arms(urdf_path: str | Path, package_dirs: Sequence[str | Path] | None = None) -> dict[str, ArmProposal]:
+def propose_arms(urdf_path: str | Path) -> dict[str, ArmProposal]:
     """Propose a left and a right arm for the URDF at ``urdf_path``.
 
     Raises:
@@ -92,7 +92,6 @@ def propose_arms(urdf_path: str | Path, package_dirs: Sequence[str | Path] | Non
     path = Path(urdf_path)
     if not path.is_file():
         raise RobotModelError(f"URDF file {path} does not exist")
-    del package_dirs  # kinematics only: meshes are not needed
     try:
         model = pin.buildModelFromUrdf(str(path))
     except (RuntimeError, ValueError) as exc:
@@ -179,8 +178,3 @@ def propose_arms(urdf_path: str | Path, package_dirs: Sequence[str | Path] | Non
             chain=tuple(str(model.names[j]) for j in revolute),
         )
     return proposals
-
-
-def default_package_dirs() -> list[Path]:
-    """Package folders used when none are given (example-robot-data's share folder)."""
-    return [example_robot_data_share()]
