@@ -214,9 +214,10 @@ class PoseSelector:
                 step = _wrap(float(first.swivel) - psi_prev)
                 if abs(step) > self.max_swivel_step:
                     capped = psi_prev + np.clip(step, -self.max_swivel_step, self.max_swivel_step)
-                    alt = self._candidates(arm, first.wrist, capped, np.zeros(1), q_prev_arm, near=True)
-                    if alt.usable[0] and self._valid(side, q, alt.q[0]):
-                        first = arm.solve(first.wrist, swivel=capped, previous=q_prev_arm)
+                    alt = arm.solve(first.wrist, swivel=capped, previous=q_prev_arm)
+                    bad = _UNUSABLE | int(Status.SWIVEL_MOVED)
+                    if int(alt.status) & bad == 0 and self._valid(side, q, alt.q):
+                        first = alt
             psi0 = float(first.swivel)
             chosen_q: np.ndarray | None = None
             chosen_psi = psi0

@@ -82,17 +82,24 @@ def solve_arm(
         # an offset arm keeps the previous real elbow's swivel (its elbow axis is not the idealised one)
         _, E_prev, _, _ = screw_forward(arm.geometry, prev)
         psi = swivel_about(arm, E_prev, flat)
-    cf = solve_batch(arm.constants, flat, psi, prev, prev is not None)
-    q, elbow, target, swivel_out, clamped, inside = cf.q, cf.elbow, cf.target, cf.psi, cf.clamped, cf.inside
     iterations = np.zeros(N, dtype=np.int32)
     error = np.zeros(N)
     converged = np.ones(N, dtype=bool)
     moved = np.zeros(N, dtype=bool)
-    if not arm.spherical:
-        off = solve_offset(arm, refiner, q, flat, cf.psi, prev)
+    if arm.spherical:
+        cf = solve_batch(arm.constants, flat, psi, prev, prev is not None)
+        q, elbow, target, swivel_out, clamped, inside = cf.q, cf.elbow, cf.target, cf.psi, cf.clamped, cf.inside
+    else:
+        # with previous values the refinement starts from them and the closed form is not needed
+        if prev is None or psi is None:
+            cf = solve_batch(arm.constants, flat, psi, prev, prev is not None)
+            q0, asked = cf.q, cf.psi
+        else:
+            q0, asked = prev, np.asarray(psi, dtype=float)
+        off = solve_offset(arm, refiner, q0, flat, asked, prev)
         q, elbow, target, iterations, error = off.q, off.elbow, off.wrist, off.iterations, off.error
         converged, clamped, inside = off.converged, off.clamped, within_limits(arm, off.q)
-        moved = converged & ~clamped & (np.abs(_wrap_angle(off.swivel - cf.psi)) > SWIVEL_TOL)
+        moved = converged & ~clamped & (np.abs(_wrap_angle(off.swivel - asked)) > SWIVEL_TOL)
         swivel_out = off.swivel
     status = (
         clamped.astype(np.uint8) * np.uint8(Status.CLAMPED)
