@@ -43,7 +43,7 @@ import math
 import os
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import coal
@@ -622,6 +622,14 @@ class SelfCollision:
             q: full configuration ``(nq,)``.
         """
         return self._checker(side).in_collision(self._q(q))
+
+    def arm_query(self, side: str) -> Callable[[np.ndarray], bool]:
+        """The yes/no check of arm ``side`` without input checks, for hot loops that check their inputs once.
+
+        Returns:
+            A function of a float64 configuration ``(nq,)`` that is true where the arm collides.
+        """
+        return self._checker(side).in_collision
 
     def in_collision(self, q: np.ndarray | Sequence[float]) -> bool:
         """Whether any arm collides at ``q`` ``(nq,)``; stops at the first hit."""

@@ -19,15 +19,18 @@ free. Both arms are handled in each frame; each is checked against the other arm
 from __future__ import annotations
 
 import enum
-from collections.abc import Mapping
+import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.ik.kernel import elbow_feasible, solve_batch
+from kinretarget.ik.intervals import intervals_one, nearest_inside
+from kinretarget.ik.kernel import solve_batch
 from kinretarget.ik.offset import refine_candidates
+from kinretarget.ik.single import OnePose, solve_single
 from kinretarget.ik.solution import Status
 
 if TYPE_CHECKING:
@@ -35,13 +38,9 @@ if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
 
-_UNUSABLE = int(Status.OUTSIDE_LIMITS | Status.NOT_CONVERGED)
-
-
-def _usable(status: int) -> bool:
-    """An IK answer inside the limits whose refinement (if any) converged."""
-    return status & _UNUSABLE == 0
-
+_UNUSABLE = int(Status.OUTSIDE_LIMITS | Status.NOT_CONVERGED)  # outside the limits, or refinement failed
+_MOVED, _CLAMPED = int(Status.SWIVEL_MOVED), int(Status.CLAMPED)
+_NEAR_ONE_BY_ONE = 4  # offset arms: alternatives solved one at a time before the rest are batched
 
 class _Candidates(NamedTuple):
     """Alternative poses of one arm: ``q (n, 4)``, ``elbow (n, 3)``, ``usable (n,)`` (limits, convergence)."""
@@ -52,7 +51,7 @@ class _Candidates(NamedTuple):
 
 
 def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2.0 * np.pi) - np.pi)
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 __all__ = ["PoseResult", "PoseSelector", "PoseStatus", "TrackResult", "alternative_offsets"]
@@ -67,6 +66,10 @@ class PoseStatus(enum.IntFlag):
     CLAMPED = 4  #: the target was out of reach and was moved onto the reachable shell
     LOWERED = 8  #: the pose was valid and the elbow moved to the lower neighbouring swivel
     JUMPED = 16  #: the swivel had to change by more than ``max_swivel_step`` since the previous frame
+
+
+_F_ALTERNATIVE, _F_HELD, _F_CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)
+_F_LOWERED, _F_JUMPED = int(PoseStatus.LOWERED), int(PoseStatus.JUMPED)
 
 
 def alternative_offsets(n_alternatives: int) -> np.ndarray:
@@ -135,50 +138,50 @@ class PoseSelector:
     lower_elbow: bool = True
     max_swivel_step: float = 0.2
     _offsets: np.ndarray = field(init=False, repr=False)
+    _query: dict[str, Callable[[np.ndarray], bool]] = field(init=False, repr=False)
+    _scratch: np.ndarray = field(init=False, repr=False)
+    _arcs: np.ndarray = field(init=False, repr=False)
+    _nearest: float = field(init=False, repr=False)
+    _jump: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.checker is None:
             from kinretarget.collision import SelfCollision
 
             self.checker = SelfCollision.build(self.robot)
+        if not (math.isfinite(self.max_swivel_step) and self.max_swivel_step > 0.0):
+            raise InvalidInputError(f"max_swivel_step must be a positive angle [rad], got {self.max_swivel_step}")
         self._offsets = alternative_offsets(self.alternatives)
+        # resolved once: the per-arm checks without input checks (the selector checks its inputs itself)
+        self._query = {side: self.checker.arm_query(side) for side in self.robot.arms}
+        self._scratch = np.empty(self.robot.model.nq)
+        self._arcs = np.empty((24, 2))
+        self._nearest = float(self._offsets[0])
+        self._jump = self.max_swivel_step + self._nearest
 
-    def _check_targets(self, targets: Mapping[str, np.ndarray]) -> None:
-        for side in targets:
+    def _check_targets(self, targets: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out = {}
+        for side, target in targets.items():
             if side not in self.robot.arms:
                 raise UnknownNameError("arm", side, self.robot.arms, hint=f"robot {self.robot.name!r}")
+            try:
+                p = np.array(target, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise InvalidInputError(f"the {side} target must be numbers [m]: {exc}") from exc
+            if p.ndim == 0 or p.shape[-1] != 3:
+                raise InvalidInputError(f"the {side} target must have shape (..., 3) [m], got {p.shape}")
+            if not np.isfinite(p).all():
+                raise InvalidInputError(f"the {side} target contains NaN or infinite values")
+            out[side] = p
+        return out
 
-    @staticmethod
-    def _candidates(
-        arm: Arm, wrist: np.ndarray, psi0: float, offsets: np.ndarray, q_prev_arm: np.ndarray, near: bool
-    ) -> _Candidates:
-        n = offsets.size
-        targets = np.ascontiguousarray(np.broadcast_to(wrist, (n, 3)))
-        ref = np.ascontiguousarray(np.broadcast_to(q_prev_arm, (n, 4)))
-        if arm.spherical:
-            # the compiled closed form directly: a few candidates do not need the general entry point
-            cf = solve_batch(arm.constants, targets, psi0 + offsets, ref, True)
-            return _Candidates(cf.q, cf.elbow, cf.inside)
-        # an offset arm refines each candidate: from the previous pose for the two nearest ones (the
-        # compiled tracking path, one call each), from the closed form for the alternatives (seeded from
-        # the previous pose they would stay in its basin)
-        if near:
-            sols = [arm.solve(wrist, swivel=psi0 + o, previous=q_prev_arm) for o in offsets]
-            bad = _UNUSABLE | int(Status.SWIVEL_MOVED | Status.CLAMPED)
-            return _Candidates(
-                np.array([x.q for x in sols]),
-                np.array([x.elbow for x in sols]),
-                np.array([int(x.status) & bad == 0 for x in sols]),
-            )
-        q, elbow, usable = refine_candidates(arm, targets, psi0 + offsets, None)
-        return _Candidates(q, elbow, usable)
-
-    def _valid(self, side: str, q: np.ndarray, q_arm: np.ndarray) -> bool:
-        """Whether ``q`` with this arm at ``q_arm`` is free of collision for the arm."""
-        assert self.checker is not None  # set in __post_init__
-        q_try = q.copy()
-        q_try[self.robot.arms[side].q_index] = q_arm
-        return not self.checker.arm_in_collision(side, q_try)
+    def _check_q(self, q: np.ndarray, name: str) -> np.ndarray:
+        a = np.array(q, dtype=float)
+        if a.shape != (self.robot.model.nq,):
+            raise InvalidInputError(f"{name} must have shape ({self.robot.model.nq},), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise InvalidInputError(f"{name} contains NaN or infinite values")
+        return a
 
     def solve(
         self,
@@ -189,74 +192,152 @@ class PoseSelector:
         """Select a valid pose for one frame.
 
         Args:
-            targets: wrist target [m] per arm side (arms not named keep their values from ``q_previous``).
+            targets: wrist target ``(3,)`` [m] per arm side (arms not named keep their values from ``q_previous``).
             q_previous: the previous full configuration ``(nq,)`` (the pose held when nothing is valid).
-            swivel_previous: previous swivel per arm [rad], to flag jumps.
+            swivel_previous: previous swivel per arm [rad], to cap the swivel change and flag jumps.
 
         Returns:
             The frame's configuration and per-arm status.
         """
-        self._check_targets(targets)
-        q = np.array(q_previous, dtype=float)
-        if q.shape != (self.robot.model.nq,):
-            raise InvalidInputError(f"q_previous must have shape ({self.robot.model.nq},), got {q.shape}")
+        P = self._check_targets(targets)
+        for side, p in P.items():
+            if p.shape != (3,):
+                raise InvalidInputError(f"solve takes one target (3,) per arm; the {side} one has shape {p.shape}")
+        return self._frame(P, self._check_q(q_previous, "q_previous"), swivel_previous or {})
+
+    def _frame(self, targets: dict[str, np.ndarray], q: np.ndarray, swivel_previous: Mapping[str, float]) -> PoseResult:
+        """One frame on checked inputs; ``q`` (a copy the caller gives away) becomes the result."""
         status: dict[str, int] = {}
         swivel: dict[str, float] = {}
         offset: dict[str, float] = {}
         for side, target in targets.items():
-            arm = self.robot.arms[side]
-            q_prev_arm = q[arm.q_index].copy()
-            first = arm.solve(np.asarray(target, dtype=float), previous=q_prev_arm)
-            flags = PoseStatus.CLAMPED if not bool(first.reached) else PoseStatus.OK
-            psi_prev = None if swivel_previous is None else swivel_previous.get(side)
-            if psi_prev is not None and np.isfinite(psi_prev):
-                # continuity: the swivel moves by at most max_swivel_step per frame unless it must
-                step = _wrap(float(first.swivel) - psi_prev)
-                if abs(step) > self.max_swivel_step:
-                    capped = psi_prev + np.clip(step, -self.max_swivel_step, self.max_swivel_step)
-                    alt = arm.solve(first.wrist, swivel=capped, previous=q_prev_arm)
-                    bad = _UNUSABLE | int(Status.SWIVEL_MOVED)
-                    if int(alt.status) & bad == 0 and self._valid(side, q, alt.q):
-                        first = alt
-            psi0 = float(first.swivel)
-            chosen_q: np.ndarray | None = None
-            chosen_psi = psi0
-            if _usable(int(first.status)) and self._valid(side, q, first.q):
-                chosen_q = first.q
-                if self.lower_elbow:
-                    # the two nearest alternatives: move to the lower one if it is valid
-                    near = self._candidates(arm, first.wrist, psi0, self._offsets[:2], first.q, near=True)
-                    for k in np.argsort(near.elbow[:, 2]):
-                        if near.elbow[k, 2] >= first.elbow[2] - 1e-9:
-                            break
-                        if near.usable[k] and self._valid(side, q, near.q[k]):
-                            chosen_q, chosen_psi = near.q[k], psi0 + self._offsets[k]
-                            flags |= PoseStatus.LOWERED
-                            break
-            elif arm.spherical and not elbow_feasible(arm.constants, *first.wrist.tolist()):
-                pass  # the elbow angle is outside its limits whatever the swivel: hold, testing nothing
-            else:
-                # all N alternatives in one batched solve (limits come with it), nearest first
-                cands = self._candidates(arm, first.wrist, psi0, self._offsets, q_prev_arm, near=False)
-                for k in range(self._offsets.size):
-                    if cands.usable[k] and self._valid(side, q, cands.q[k]):
-                        chosen_q, chosen_psi = cands.q[k], psi0 + self._offsets[k]
-                        flags |= PoseStatus.ALTERNATIVE
-                        break
-            if chosen_q is None:
-                flags |= PoseStatus.HELD
-                swivel[side] = float("nan") if swivel_previous is None else swivel_previous.get(side, float("nan"))
-                offset[side] = 0.0
-            else:
-                q[arm.q_index] = chosen_q
-                swivel[side] = _wrap(chosen_psi)
-                offset[side] = float(chosen_psi - psi0)
-                if swivel_previous is not None and side in swivel_previous and np.isfinite(swivel_previous[side]):
-                    step = abs((swivel[side] - swivel_previous[side] + np.pi) % (2 * np.pi) - np.pi)
-                    if step > self.max_swivel_step + abs(self._offsets[0]):  # a lowering nudge on top is fine
-                        flags |= PoseStatus.JUMPED
-            status[side] = int(flags)
+            psi_prev = swivel_previous.get(side)
+            if psi_prev is not None and not math.isfinite(psi_prev):
+                psi_prev = None
+            status[side], swivel[side], offset[side] = self._arm(side, target, q, psi_prev)
         return PoseResult(q=q, status=status, swivel=swivel, offset=offset)
+
+    def _solve(self, arm: Arm, p: np.ndarray, psi: float | None, previous: np.ndarray) -> OnePose:
+        """One target: the compiled path, or the general one where an offset arm's tracking does not converge."""
+        one = solve_single(arm, p, psi, previous)
+        if one is None:
+            s = arm.solve(p, swivel=psi, previous=previous)
+            one = OnePose(s.q, s.elbow, s.wrist, float(s.swivel), int(s.status), int(s.iterations), float(s.error))
+        return one
+
+    def _free(self, side: str, q: np.ndarray, q_arm: np.ndarray) -> bool:
+        """Whether ``q`` with arm ``side`` at ``q_arm`` is free of collision for that arm."""
+        scratch = self._scratch
+        scratch[:] = q
+        scratch[self.robot.arms[side].q_index] = q_arm
+        return not self._query[side](scratch)
+
+    def _arm(self, side: str, target: np.ndarray, q: np.ndarray, psi_prev: float | None) -> tuple[int, float, float]:
+        """Select arm ``side``'s pose in ``q`` (in place); return its status flags, swivel and offset [rad]."""
+        arm = self.robot.arms[side]
+        q_prev_arm = q[arm.q_index]  # a copy (fancy indexing)
+        first = self._solve(arm, target, None, q_prev_arm)
+        flags = _F_CLAMPED if first.status & _CLAMPED else 0  # plain ints: enum arithmetic costs microseconds
+        if psi_prev is not None:
+            # continuity: the swivel moves by at most max_swivel_step per frame unless it must
+            step = _wrap(first.swivel - psi_prev)
+            if abs(step) > self.max_swivel_step:
+                capped = psi_prev + math.copysign(self.max_swivel_step, step)
+                alt = self._solve(arm, first.wrist, capped, q_prev_arm)
+                if alt.status & (_UNUSABLE | _MOVED) == 0 and self._free(side, q, alt.q):
+                    first = alt
+        psi0 = first.swivel
+        chosen_q: np.ndarray | None = None
+        chosen_psi = psi0
+        if first.status & _UNUSABLE == 0 and self._free(side, q, first.q):
+            chosen_q = first.q
+            if self.lower_elbow:
+                for o in self._lower_offsets(psi0):
+                    near = self._solve(arm, first.wrist, psi0 + o, first.q)
+                    if near.elbow[2] >= first.elbow[2] - 1e-9:
+                        continue
+                    if near.status & (_UNUSABLE | _MOVED | _CLAMPED) == 0 and self._free(side, q, near.q):
+                        chosen_q, chosen_psi = near.q, psi0 + o
+                        flags |= _F_LOWERED
+                        break
+        else:
+            chosen_q, chosen_psi = self._alternative(side, arm, first, q, q_prev_arm)
+            if chosen_q is not None:
+                flags |= _F_ALTERNATIVE
+        if chosen_q is None:
+            return flags | _F_HELD, float("nan") if psi_prev is None else psi_prev, 0.0
+        q[arm.q_index] = chosen_q
+        psi = _wrap(chosen_psi)
+        if psi_prev is not None and abs(_wrap(psi - psi_prev)) > self._jump:
+            flags |= _F_JUMPED  # a lowering nudge on top of a capped step is no jump
+        return flags, psi, chosen_psi - psi0
+
+    def _lower_offsets(self, psi0: float) -> tuple[float, ...]:
+        """Of the two nearest alternatives, those nearer the lowest elbow (swivel 0), nearest it first.
+
+        On the elbow circle the elbow's height grows with ``|psi|`` (``psi = 0`` is the lowest elbow), so
+        only these can be lower; the caller still compares the solved heights (offset shoulders).
+        """
+        o = self._nearest
+        now = abs(psi0)
+        up, down = abs(_wrap(psi0 + o)), abs(_wrap(psi0 - o))
+        if up > down:
+            up, down, o = down, up, -o
+        if down < now:
+            return (o, -o)
+        return (o,) if up < now else ()
+
+    def _alternative(
+        self, side: str, arm: Arm, first: OnePose, q: np.ndarray, q_prev_arm: np.ndarray
+    ) -> tuple[np.ndarray | None, float]:
+        """The nearest valid alternative swivel of an invalid pose (003 eq. 9), or ``None``."""
+        psi0 = first.swivel
+        arcs = np.zeros((0, 2))
+        if arm.spherical:
+            # closed form: the arcs of the circle where every joint is inside its limits; none, and no
+            # swivel can help (nothing is tested)
+            arcs = self._arcs
+            k = intervals_one(arm.constants, first.wrist[0], first.wrist[1], first.wrist[2], arcs)
+            if k == 0:
+                return None, psi0
+            arcs = arcs[:k]
+        offsets = self._offsets
+        start = 0
+        if not arm.spherical:
+            # the nearest few one by one from the previous pose (the compiled tracking path: most invalid
+            # poses are repaired by one of them); the rest in one batch only if they are needed
+            start = min(_NEAR_ONE_BY_ONE, offsets.size)
+            for k in range(start):
+                one = self._solve(arm, first.wrist, psi0 + float(offsets[k]), q_prev_arm)
+                if one.status & (_UNUSABLE | _MOVED | _CLAMPED) == 0 and self._free(side, q, one.q):
+                    return one.q, psi0 + float(offsets[k])
+        if start < offsets.size:
+            cands = self._candidates(arm, first.wrist, psi0, offsets[start:], q_prev_arm)
+            for k in range(offsets.size - start):
+                if cands.usable[k] and self._free(side, q, cands.q[k]):
+                    return cands.q[k], psi0 + float(offsets[start + k])
+        # the samples of eq. 9 can step over a narrow arc inside the limits: try each arc's nearest point
+        for psi in nearest_inside(arcs, psi0, inset=1e-4):
+            one = self._solve(arm, first.wrist, float(psi), q_prev_arm)
+            if one.status & _UNUSABLE == 0 and self._free(side, q, one.q):
+                return one.q, psi0 + _wrap(float(psi) - psi0)
+        return None, psi0
+
+    @staticmethod
+    def _candidates(
+        arm: Arm, wrist: np.ndarray, psi0: float, offsets: np.ndarray, q_prev_arm: np.ndarray
+    ) -> _Candidates:
+        """All alternatives of one arm in one batched solve (limits and convergence come with it)."""
+        n = offsets.size
+        targets = np.ascontiguousarray(np.broadcast_to(wrist, (n, 3)))
+        if arm.spherical:
+            ref = np.ascontiguousarray(np.broadcast_to(q_prev_arm, (n, 4)))
+            cf = solve_batch(arm.constants, targets, psi0 + offsets, ref, True)
+            return _Candidates(cf.q, cf.elbow, cf.inside)
+        # an offset arm refines each from the closed form (seeded from the previous pose, the alternatives
+        # far from it would stay in its basin)
+        q, elbow, usable = refine_candidates(arm, targets, psi0 + offsets, None)
+        return _Candidates(q, elbow, usable)
 
     def track(self, target_paths: Mapping[str, np.ndarray], q_start: np.ndarray) -> TrackResult:
         """Select valid poses along whole paths, frame by frame, with continuity.
@@ -269,20 +350,19 @@ class PoseSelector:
         Returns:
             Configurations ``(T, nq)`` and per-arm ``(T,)`` status, swivel and offset.
         """
-        self._check_targets(target_paths)
-        paths = {side: np.asarray(p, dtype=float) for side, p in target_paths.items()}
+        paths = self._check_targets(target_paths)
         lengths = {p.shape[0] for p in paths.values()}
         if len(lengths) != 1 or any(p.ndim != 2 or p.shape[1] != 3 for p in paths.values()):
             raise InvalidInputError(f"target paths must all have shape (T, 3); got {[p.shape for p in paths.values()]}")
         T = lengths.pop()
-        q = np.array(q_start, dtype=float)
+        q = self._check_q(q_start, "q_start")
         out_q = np.empty((T, q.size))
         status = {side: np.zeros(T, dtype=np.int32) for side in paths}
         swivel = {side: np.zeros(T) for side in paths}
         offset = {side: np.zeros(T) for side in paths}
         prev_swivel: dict[str, float] = {}
         for t in range(T):
-            res = self.solve({side: p[t] for side, p in paths.items()}, q, prev_swivel)
+            res = self._frame({side: p[t] for side, p in paths.items()}, q.copy(), prev_swivel)
             q = res.q
             out_q[t] = q
             for side in paths:

@@ -193,6 +193,49 @@ def circle_basis_one(n: tuple[float, float, float]) -> tuple[tuple[float, float,
 
 
 @njit(cache=True)
+def _branch_frame(
+    C: np.ndarray,
+    sigma: float,
+    d: float,
+    kappa: float,
+    s_alpha: float,
+    b: float,
+    es: tuple[float, float, float],
+) -> tuple[
+    tuple[float, float, float], tuple[float, float, float], tuple[float, float, float], float, float, float, float
+]:
+    """Steps 3-4 for one elbow branch ``sigma`` (+-1): the model frame at zero shoulder and ``beta``.
+
+    Returns:
+        ``u0`` (shoulder->wrist), ``w0`` (elbow axis, made perpendicular), ``k0 = u0 x w0``, the cosine and
+        sine of ``beta``, and the two numbers ``beta = atan2(by, bx)`` comes from.
+    """
+    wp, wq, a4 = _v(C, _WP), _v(C, _WQ), _v(C, _A4)
+    l1, h, rho, cphi, sphi = C[_L1], C[_H], C[_RHO], C[_CPHI], C[_SPHI]
+    # cos and sin of q4 = sigma alpha - phi0 from cos(alpha) = kappa, without trigonometry
+    c4 = kappa * cphi + sigma * s_alpha * sphi
+    s4 = sigma * s_alpha * cphi - kappa * sphi
+    W4 = _comb3(wp, c4, wq, s4, a4, h)
+    u0 = ((W4[0] + es[0]) / d, (W4[1] + es[1]) / d, (W4[2] + es[2]) / d)
+    ua = _dot(u0, a4)
+    w0 = (a4[0] - ua * u0[0], a4[1] - ua * u0[1], a4[2] - ua * u0[2])
+    iw = 1.0 / math.sqrt(_dot(w0, w0))
+    w0 = (w0[0] * iw, w0[1] * iw, w0[2] * iw)
+    k0 = _cross(u0, w0)
+    # beta = atan2(sigma l1 rho sin(alpha), -b h), kept as its cosine and sine; without an offset
+    # along the elbow axis it is +-pi/2 exactly, also at full stretch where the elbow is on the axis
+    by, bx = sigma * l1 * rho * s_alpha, -b * h
+    br = math.sqrt(bx * bx + by * by)
+    if C[_HAS_H] == 0.0:
+        by, bx, cb, sb = sigma, 0.0, 0.0, sigma
+    elif br > 0.0:
+        cb, sb = bx / br, by / br
+    else:
+        cb, sb = 1.0, 0.0
+    return u0, w0, k0, cb, sb, by, bx
+
+
+@njit(cache=True)
 def solve_one(
     C: np.ndarray,
     px: float,
@@ -214,7 +257,7 @@ def solve_one(
     """
     S = _v(C, _S)
     a1, a2, a3, a4 = _v(C, _A1), _v(C, _A2), _v(C, _A3), _v(C, _A4)
-    l1, l2, h, rho, phi0 = C[_L1], C[_L2], C[_H], C[_RHO], C[_PHI0]
+    l1, l2, rho, phi0 = C[_L1], C[_L2], C[_RHO], C[_PHI0]
     # 1. reach
     vx, vy, vz = px - S[0], py - S[1], pz - S[2]
     d = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -236,10 +279,8 @@ def solve_one(
     e1, e2 = circle_basis_one(n)
     es = (C[_E] - S[0], C[_E + 1] - S[1], C[_E + 2] - S[2])
     b = (d * d + l1 * l1 - l2 * l2) / (2.0 * d)
-    wp, wq, p3, a12 = _v(C, _WP), _v(C, _WQ), _v(C, _P3), _v(C, _A12)
+    p3, a12 = _v(C, _P3), _v(C, _A12)
     c12, inv, a2x = C[_C12], C[_INV], C[_A2X]
-
-    cphi, sphi = C[_CPHI], C[_SPHI]
     c_psi, s_psi = (math.cos(psi_in), math.sin(psi_in)) if has_psi else (1.0, 0.0)
 
     best = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -249,27 +290,7 @@ def solve_one(
         sigma = 1.0 if branch == 0 else -1.0
         q4, in4 = wrap_one(sigma * alpha - phi0, lo4, hi4)
         d4 = (q4 - ref4) ** 2
-        # cos and sin of q4 = sigma alpha - phi0 from cos(alpha) = kappa, without trigonometry
-        c4 = kappa * cphi + sigma * s_alpha * sphi
-        s4 = sigma * s_alpha * cphi - kappa * sphi
-        # 3. model frame at zero shoulder: u0 (shoulder->wrist), w0 (elbow axis, made perpendicular), k0
-        W4 = _comb3(wp, c4, wq, s4, a4, h)
-        u0 = ((W4[0] + es[0]) / d, (W4[1] + es[1]) / d, (W4[2] + es[2]) / d)
-        ua = _dot(u0, a4)
-        w0 = (a4[0] - ua * u0[0], a4[1] - ua * u0[1], a4[2] - ua * u0[2])
-        iw = 1.0 / math.sqrt(_dot(w0, w0))
-        w0 = (w0[0] * iw, w0[1] * iw, w0[2] * iw)
-        k0 = _cross(u0, w0)
-        # beta = atan2(sigma l1 rho sin(alpha), -b h), kept as its cosine and sine; without an offset
-        # along the elbow axis it is +-pi/2 exactly, also at full stretch where the elbow is on the axis
-        by, bx = sigma * l1 * rho * s_alpha, -b * h
-        br = math.sqrt(bx * bx + by * by)
-        if C[_HAS_H] == 0.0:
-            by, bx, cb, sb = sigma, 0.0, 0.0, sigma
-        elif br > 0.0:
-            cb, sb = bx / br, by / br
-        else:
-            cb, sb = 1.0, 0.0
+        u0, w0, k0, cb, sb, by, bx = _branch_frame(C, sigma, d, kappa, s_alpha, b, es)
         # 4. swivel and the target frame (n, w, k); ca, sa = cos, sin of (psi - beta)
         if has_psi:
             psi = psi_in

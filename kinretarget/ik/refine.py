@@ -405,7 +405,7 @@ def track_one(
     q: np.ndarray,
     elbow: np.ndarray,
     wrist: np.ndarray,
-) -> tuple[int, float, float, float]:
+) -> tuple[int, float, float, float, bool]:
     """One offset-arm target refined from the previous pose, all compiled (the tracking fast path).
 
     The swivel is ``psi``, or with ``keep_previous_swivel`` that of the previous real elbow about the new
@@ -413,7 +413,8 @@ def track_one(
     by 2 pi into their limits where possible.
 
     Returns:
-        Iterations used, the wrist error [m], the swivel asked for and the swivel reached [rad].
+        Iterations used, the wrist error [m], the swivel asked for and the swivel reached [rad], and
+        whether every joint is inside its limits.
     """
     e1 = np.empty(3)
     e2 = np.empty(3)
@@ -427,11 +428,13 @@ def track_one(
         y = (elbow[0] - S[0]) * e2[0] + (elbow[1] - S[1]) * e2[1] + (elbow[2] - S[2]) * e2[2]
         psi = math.atan2(y, x)
     it = _refine_one(axes, points, E0, W0, S, q, target, psi, e1, e2, tol, max_iterations, damping, max_step)
+    inside = True
     for j in range(4):
-        q[j] = wrap_one(q[j], lower[j], upper[j])[0]
+        q[j], ok = wrap_one(q[j], lower[j], upper[j])
+        inside = inside and ok
     screw_one(axes, points, E0, W0, q, False, wrist, elbow, JW, JE)
     err = math.sqrt((wrist[0] - target[0]) ** 2 + (wrist[1] - target[1]) ** 2 + (wrist[2] - target[2]) ** 2)
     _swivel_basis(S, wrist, e1, e2)
     x = (elbow[0] - S[0]) * e1[0] + (elbow[1] - S[1]) * e1[1] + (elbow[2] - S[2]) * e1[2]
     y = (elbow[0] - S[0]) * e2[0] + (elbow[1] - S[1]) * e2[1] + (elbow[2] - S[2]) * e2[2]
-    return it, err, psi, math.atan2(y, x)
+    return it, err, psi, math.atan2(y, x), inside

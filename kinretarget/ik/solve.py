@@ -9,15 +9,15 @@ import numpy as np
 
 from kinretarget.errors import InvalidInputError
 from kinretarget.ik.geometry import screw_forward
-from kinretarget.ik.kernel import LIMIT_TOL, solve_batch, solve_one
-from kinretarget.ik.offset import DEFAULT_REFINER, solve_offset, within_limits
-from kinretarget.ik.refine import Refiner, swivel_about, track_one
+from kinretarget.ik.kernel import solve_batch
+from kinretarget.ik.offset import solve_offset, within_limits
+from kinretarget.ik.refine import Refiner, swivel_about
+from kinretarget.ik.single import SWIVEL_TOL, OnePose, solve_single
 from kinretarget.ik.solution import ArmSolution, Status
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
 
-SWIVEL_TOL = 1e-6  # [rad] an offset arm's swivel further than this from the request is flagged
 
 
 _CLAMPED, _OUTSIDE = int(Status.CLAMPED), int(Status.OUTSIDE_LIMITS)
@@ -126,36 +126,31 @@ def _track_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any) -> ArmSoluti
     Returns ``None`` when the refinement does not converge, so that the general path (with its
     restarts and its out-of-reach test) decides.
     """
-    prev = _broadcast("previous", previous, (), (4,))
-    psi = 0.0
-    if swivel is not None:
-        psi = float(swivel)
-        if not math.isfinite(psi):
-            raise InvalidInputError("swivel is NaN or infinite")
-    axes, points, E0, W0 = arm.geometry.arrays
-    q = np.empty(4)
-    elbow = np.empty(3)
-    wrist = np.empty(3)
-    r = DEFAULT_REFINER
-    it, err, psi_asked, psi_reached = track_one(
-        axes, points, E0, W0, arm.shoulder, arm.lower, arm.upper, np.array(prev, dtype=float), P, psi,
-        swivel is None, r.tol, r.max_iterations, r.damping, r.max_step, q, elbow, wrist,
-    )  # fmt: skip
-    if not err < max(r.tol, 1e-9):
+    prev = np.array(_broadcast("previous", previous, (), (4,)), dtype=float)
+    one = solve_single(arm, P, _checked_swivel(swivel), prev)
+    return None if one is None else _as_solution(one)
+
+
+def _checked_swivel(swivel: Any) -> float | None:
+    if swivel is None:
         return None
-    inside = bool(np.all((q >= arm.lower - LIMIT_TOL) & (q <= arm.upper + LIMIT_TOL)))
-    moved = abs((psi_reached - psi_asked + math.pi) % (2.0 * math.pi) - math.pi) > SWIVEL_TOL
-    status = (0 if inside else _OUTSIDE) | (int(Status.SWIVEL_MOVED) if moved else 0)
+    psi = float(swivel)
+    if not math.isfinite(psi):
+        raise InvalidInputError("swivel is NaN or infinite")
+    return psi
+
+
+def _as_solution(one: OnePose) -> ArmSolution:
     return ArmSolution(
-        q=q,
-        elbow=elbow,
-        wrist=wrist,
-        swivel=np.array(psi_reached),
-        reached=np.array(True),
-        within_limits=np.array(inside),
-        status=np.array(status, dtype=np.uint8),
-        iterations=np.array(it, dtype=np.int32),
-        error=np.array(err),
+        q=one.q,
+        elbow=one.elbow,
+        wrist=one.wrist,
+        swivel=np.array(one.swivel),
+        reached=np.array(not one.status & _CLAMPED),
+        within_limits=np.array(not one.status & _OUTSIDE),
+        status=np.array(one.status, dtype=np.uint8),
+        iterations=np.array(one.iterations, dtype=np.int32),
+        error=np.array(one.error),
     )
 
 
@@ -167,33 +162,15 @@ def _scalar_ok(swivel: Any, previous: Any) -> bool:
 
 def _solve_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any) -> ArmSolution:
     """One target on a spherical arm: the compiled kernel, called directly."""
-    has_psi = swivel is not None
-    psi = 0.0
-    if has_psi:
-        psi = float(swivel)
-        if not np.isfinite(psi):
-            raise InvalidInputError("swivel is NaN or infinite")
-    C = arm.constants
-    if previous is None:
-        r0, r1, r2, r3 = arm.geometry.q_neutral
-    else:
+    psi = _checked_swivel(swivel)
+    prev = None
+    if previous is not None:
         pv = previous if type(previous) is np.ndarray and previous.dtype == np.float64 else None
         if pv is None or not (math.isfinite(pv[0]) and math.isfinite(pv[1]) and math.isfinite(pv[2])):
             pv = _broadcast("previous", previous, (), (4,))
-        r0, r1, r2, r3 = pv.tolist()
-        if not math.isfinite(r3):
+        if not math.isfinite(pv[3]):
             raise InvalidInputError("previous contains NaN or infinite values")
-    out = solve_one(C, P[0], P[1], P[2], psi, has_psi, r0, r1, r2, r3, previous is not None, True)
-    clamped, inside = bool(out[8]), bool(out[9])
-    status = (_CLAMPED if clamped else 0) | (0 if inside else _OUTSIDE)
-    return ArmSolution(
-        q=np.array(out[0:4]),
-        elbow=np.array(out[4:7]),
-        wrist=np.array(out[10:13]),
-        swivel=np.array(out[7]),
-        reached=np.array(not clamped),
-        within_limits=np.array(inside),
-        status=np.array(status, dtype=np.uint8),
-        iterations=np.array(0, dtype=np.int32),
-        error=np.array(0.0),
-    )
+        prev = pv
+    one = solve_single(arm, P, psi, prev)
+    assert one is not None  # a spherical arm always has a closed-form answer
+    return _as_solution(one)
