@@ -205,7 +205,13 @@ class PoseSelector:
                 raise InvalidInputError(f"solve takes one target (3,) per arm; the {side} one has shape {p.shape}")
         return self._frame(P, self._check_q(q_previous, "q_previous"), swivel_previous or {})
 
-    def _frame(self, targets: dict[str, np.ndarray], q: np.ndarray, swivel_previous: Mapping[str, float]) -> PoseResult:
+    def _frame(
+        self,
+        targets: dict[str, np.ndarray],
+        q: np.ndarray,
+        swivel_previous: Mapping[str, float],
+        swivel_wanted: Mapping[str, float] | None = None,
+    ) -> PoseResult:
         """One frame on checked inputs; ``q`` (a copy the caller gives away) becomes the result."""
         status: dict[str, int] = {}
         swivel: dict[str, float] = {}
@@ -214,7 +220,10 @@ class PoseSelector:
             psi_prev = swivel_previous.get(side)
             if psi_prev is not None and not math.isfinite(psi_prev):
                 psi_prev = None
-            status[side], swivel[side], offset[side] = self._arm(side, target, q, psi_prev)
+            wanted = None if swivel_wanted is None else swivel_wanted.get(side)
+            if wanted is not None and not math.isfinite(wanted):
+                wanted = None
+            status[side], swivel[side], offset[side] = self._arm(side, target, q, psi_prev, wanted)
         return PoseResult(q=q, status=status, swivel=swivel, offset=offset)
 
     def _solve(self, arm: Arm, p: np.ndarray, psi: float | None, previous: np.ndarray) -> OnePose:
@@ -232,11 +241,19 @@ class PoseSelector:
         scratch[self.robot.arms[side].q_index] = q_arm
         return not self._query[side](scratch)
 
-    def _arm(self, side: str, target: np.ndarray, q: np.ndarray, psi_prev: float | None) -> tuple[int, float, float]:
-        """Select arm ``side``'s pose in ``q`` (in place); return its status flags, swivel and offset [rad]."""
+    def _arm(
+        self, side: str, target: np.ndarray, q: np.ndarray, psi_prev: float | None, wanted: float | None
+    ) -> tuple[int, float, float]:
+        """Select arm ``side``'s pose in ``q`` (in place); return its status flags, swivel and offset [rad].
+
+        ``wanted`` is the swivel the IK pose should have (e.g. the demonstrator's); ``None``: the one
+        nearest the previous pose (003 step 3).
+        """
         arm = self.robot.arms[side]
         q_prev_arm = q[arm.q_index]  # a copy (fancy indexing)
-        first = self._solve(arm, target, None, q_prev_arm)
+        first = self._solve(arm, target, wanted, q_prev_arm)
+        if first.status & _MOVED:
+            first = self._solve(arm, target, None, q_prev_arm)  # the wanted swivel cannot be held there
         flags = _F_CLAMPED if first.status & _CLAMPED else 0  # plain ints: enum arithmetic costs microseconds
         if psi_prev is not None:
             # continuity: the swivel moves by at most max_swivel_step per frame unless it must
@@ -339,13 +356,21 @@ class PoseSelector:
         q, elbow, usable = refine_candidates(arm, targets, psi0 + offsets, None)
         return _Candidates(q, elbow, usable)
 
-    def track(self, target_paths: Mapping[str, np.ndarray], q_start: np.ndarray) -> TrackResult:
+    def track(
+        self,
+        target_paths: Mapping[str, np.ndarray],
+        q_start: np.ndarray,
+        swivels: Mapping[str, np.ndarray] | None = None,
+    ) -> TrackResult:
         """Select valid poses along whole paths, frame by frame, with continuity.
 
         Args:
             target_paths: wrist paths ``(T, 3)`` [m] per arm side, all of the same length.
             q_start: configuration before the first frame ``(nq,)``; it should be valid (it is held
                 when the first frame has no valid pose).
+            swivels: wanted swivel ``(T,)`` [rad] per arm (e.g. the demonstrator's elbow, measured with
+                :func:`kinretarget.ik.refine.swivel_angles`); NaN or a missing arm: the swivel nearest the
+                previous pose. Alternatives, the lower-elbow move and the per-frame cap work as without.
 
         Returns:
             Configurations ``(T, nq)`` and per-arm ``(T,)`` status, swivel and offset.
@@ -355,6 +380,14 @@ class PoseSelector:
         if len(lengths) != 1 or any(p.ndim != 2 or p.shape[1] != 3 for p in paths.values()):
             raise InvalidInputError(f"target paths must all have shape (T, 3); got {[p.shape for p in paths.values()]}")
         T = lengths.pop()
+        wanted: dict[str, np.ndarray] = {}
+        for side, psi in (swivels or {}).items():
+            if side not in paths:
+                raise UnknownNameError("arm", side, paths, hint="swivels are given for arms that have target paths")
+            a = np.asarray(psi, dtype=float)
+            if a.shape != (T,):
+                raise InvalidInputError(f"the {side} swivels must have shape ({T},) like the paths, got {a.shape}")
+            wanted[side] = a
         q = self._check_q(q_start, "q_start")
         out_q = np.empty((T, q.size))
         status = {side: np.zeros(T, dtype=np.int32) for side in paths}
@@ -362,7 +395,8 @@ class PoseSelector:
         offset = {side: np.zeros(T) for side in paths}
         prev_swivel: dict[str, float] = {}
         for t in range(T):
-            res = self._frame({side: p[t] for side, p in paths.items()}, q.copy(), prev_swivel)
+            want = {side: float(a[t]) for side, a in wanted.items()} if wanted else None
+            res = self._frame({side: p[t] for side, p in paths.items()}, q.copy(), prev_swivel, want)
             q = res.q
             out_q[t] = q
             for side in paths:

@@ -6,7 +6,7 @@ from functools import cache
 
 import numpy as np
 import pytest
-from conftest import SHARED
+from conftest import SHARED, swivel_of
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -135,6 +135,29 @@ def test_swivel_change_is_capped_unless_it_must() -> None:
     assert step <= selector.max_swivel_step + float(alternative_offsets(2)[0]) + 1e-9
     assert not res.status["left"] & PoseStatus.JUMPED
     _assert_valid(robot, exact, res.q)
+
+
+@pytest.mark.parametrize("name", ["hoap", "talos"])
+def test_wanted_swivels_are_followed_where_valid(name: str) -> None:
+    """A demonstrator's swivel path is followed exactly where it is valid (and reachable by the cap)."""
+    robot, _, exact = _setup(name)
+    selector = PoseSelector(robot, lower_elbow=False)
+    arm = robot.arms["left"]
+    q0 = robot.q_neutral.copy()
+    q0[arm.q_index] = np.clip([-0.4, 0.3, 0.0, -0.9], arm.lower, arm.upper)
+    wrist, elbow = arm.forward(q0[arm.q_index])
+    T = 30
+    path = np.broadcast_to(wrist, (T, 3))
+    psi0 = float(swivel_of(arm, wrist, elbow))
+    wanted = psi0 + 0.15 * np.sin(np.linspace(0.0, np.pi, T))  # a slow elbow motion: 0.02 rad per frame at most
+    track = selector.track({"left": path}, q0, swivels={"left": wanted})
+    ok = track.status["left"] == 0
+    assert ok.mean() > 0.9
+    np.testing.assert_allclose(track.swivel["left"][ok], wanted[ok], atol=1e-6)
+    for q in track.q:
+        _assert_valid(robot, exact, q)
+    with pytest.raises(InvalidInputError, match=r"shape \(30,\)"):
+        selector.track({"left": path}, q0, swivels={"left": wanted[:5]})
 
 
 def test_bad_input() -> None:

@@ -61,8 +61,23 @@ def swivel_frame(arm: Arm, wrist: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
 
 def swivel_about(arm: Arm, elbow: np.ndarray, wrist: np.ndarray) -> np.ndarray:
     """Swivel angles [rad] of elbow points ``(N, 3)`` about the lines from ``arm.shoulder`` to ``wrist (N, 3)``."""
-    S, e1, e2 = swivel_frame(arm, wrist)
-    rel = elbow - S
+    return swivel_angles(np.broadcast_to(arm.shoulder, wrist.shape), elbow, wrist)
+
+
+def swivel_angles(p_shoulder: np.ndarray, p_elbow: np.ndarray, p_wrist: np.ndarray) -> np.ndarray:
+    """Swivel angles [rad] of elbows about their shoulder-to-wrist lines, by the IK's convention.
+
+    ``0`` is the lowest elbow (the circle direction nearest -z), increasing right-handedly about the
+    shoulder-to-wrist direction; points in any frame whose z is up (a robot's world, a person's body frame).
+
+    Args:
+        p_shoulder, p_elbow, p_wrist: points ``(N, 3)`` [m].
+    """
+    v = p_wrist - p_shoulder
+    norm = np.linalg.norm(v, axis=1, keepdims=True)
+    n = v / np.where(norm > 0.0, norm, 1.0)
+    e1, e2 = circle_basis(np.ascontiguousarray(n))
+    rel = p_elbow - p_shoulder
     result: np.ndarray = np.arctan2(np.einsum("ij,ij->i", rel, e2), np.einsum("ij,ij->i", rel, e1))
     return result
 
