@@ -9,14 +9,21 @@ offset (the Bandai files have position channels on every joint).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kinretarget.errors import MotionFileError
 
-__all__ = ["BvhMotion", "read_bvh"]
+if TYPE_CHECKING:
+    from kinretarget.io.skeletons import Skeleton
+    from kinretarget.trajectory import Demonstration
+
+__all__ = ["BvhMotion", "read_bvh", "read_bvh_demonstration"]
 
 _ROT = {"Xrotation": 0, "Yrotation": 1, "Zrotation": 2}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -102,98 +109,224 @@ def _axis_rotation(axis: int, angle: np.ndarray) -> np.ndarray:
     return R
 
 
+_KEYWORDS = frozenset({"HIERARCHY", "ROOT", "JOINT", "End", "Site", "OFFSET", "CHANNELS", "MOTION", "{", "}"})
+_LIMIT = 1e9  # no motion value (degrees, file units) is this large; it keeps forward kinematics finite
+
+
+class _Tokens:
+    """The hierarchy's tokens with their line numbers, and error messages that name the file and line."""
+
+    def __init__(self, path: Path, lines: list[str]) -> None:
+        self.path = path
+        self.tokens: list[str] = []
+        self.lines: list[int] = []
+        self.motion_line = -1  # index into ``lines`` of the line that holds MOTION
+        for n, line in enumerate(lines):
+            parts = line.split()
+            if parts and parts[0] == "MOTION":
+                self.motion_line = n
+                break
+            self.tokens.extend(parts)
+            self.lines.extend([n + 1] * len(parts))
+        self.n_lines = len(lines)
+        self.k = 0
+
+    def fail(self, what: str, k: int | None = None) -> MotionFileError:
+        k = self.k if k is None else k
+        if k < len(self.tokens):
+            where = f"line {self.lines[k]}"
+            found = f", found {self.tokens[k]!r}"
+        else:
+            where = f"line {self.motion_line + 1}" if self.motion_line >= 0 else f"end of file (line {self.n_lines})"
+            found = ", found MOTION" if self.motion_line >= 0 else ", found the end of the file (truncated?)"
+        return MotionFileError(f"{self.path}, {where}: malformed BVH: expected {what}{found}")
+
+    def peek(self) -> str | None:
+        return self.tokens[self.k] if self.k < len(self.tokens) else None
+
+    def take(self, what: str) -> str:
+        tok = self.peek()
+        if tok is None:
+            raise self.fail(what)
+        self.k += 1
+        return tok
+
+    def expect(self, word: str) -> None:
+        if self.peek() != word:
+            raise self.fail(repr(word))
+        self.k += 1
+
+    def number(self, what: str) -> float:
+        tok = self.take(what)
+        try:
+            value = float(tok)
+        except ValueError:
+            raise self.fail(f"{what} (a number)", self.k - 1) from None
+        if not (math.isfinite(value) and abs(value) <= _LIMIT):
+            raise self.fail(f"{what} (a finite number of magnitude <= {_LIMIT:g})", self.k - 1)
+        return value
+
+    def count(self, what: str) -> int:
+        tok = self.take(what)
+        if not (tok.isascii() and tok.isdigit()):
+            raise self.fail(f"{what} (a whole number)", self.k - 1)
+        return int(tok)
+
+
 def read_bvh(path: str | Path) -> BvhMotion:
     """Read a BVH file.
 
     Raises:
-        MotionFileError: the file is missing or malformed (the message names the line).
+        MotionFileError: the file is missing or malformed (the message names the file, the line and what
+            was expected there).
     """
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
         raise MotionFileError(f"cannot read BVH file {p}: {exc}") from exc
-    tokens = text.split()
+    lines = text.lstrip("\ufeff").splitlines()
+    t = _Tokens(p, lines)
     names: list[str] = []
     parents: list[int] = []
     offsets: list[list[float]] = []
     channels: list[tuple[str, ...]] = []
+    is_end: list[bool] = []
     stack: list[int] = []
-    k = 0
 
-    def need(cond: bool, what: str) -> None:
-        if not cond:
-            raise MotionFileError(f"{p}: malformed BVH ({what}, near token {k}: {' '.join(tokens[k : k + 4])!r})")
+    if t.peek() != "HIERARCHY":
+        raise t.fail("the file to start with HIERARCHY")
+    t.k = 1
 
-    def number(tok: str) -> float:
-        try:
-            value = float(tok)
-        except ValueError:
-            need(False, f"expected a number, got {tok!r}")
-        need(np.isfinite(value), f"non-finite number {tok!r}")
-        return value
+    def open_block(name: str, end: bool) -> None:
+        names.append(name)
+        parents.append(stack[-1] if stack else -1)
+        offsets.append([0.0, 0.0, 0.0])
+        channels.append(())
+        is_end.append(end)
+        t.expect("{")
+        stack.append(len(names) - 1)
 
-    need(len(tokens) > 0 and tokens[0] == "HIERARCHY", "it must start with HIERARCHY")
-    k = 1
-    pending_end = False
-    while k < len(tokens) and tokens[k] != "MOTION":
-        tok = tokens[k]
+    while True:
+        tok = t.peek()
+        if tok is None:
+            if not names:
+                raise t.fail("a ROOT joint (the hierarchy is empty)")
+            if stack:
+                raise t.fail(f"'}}' closing joint {names[stack[-1]]!r} (the braces do not close)")
+            break
         if tok in ("ROOT", "JOINT"):
-            need(k + 1 < len(tokens), "a joint without a name")
-            need((tok == "ROOT") == (not stack), "ROOT must be the outermost joint and the only one")
-            names.append(tokens[k + 1])
-            parents.append(stack[-1] if stack else -1)
-            offsets.append([0.0, 0.0, 0.0])
-            channels.append(())
-            k += 2
-            pending_end = False
+            if tok == "ROOT" and names:
+                raise t.fail("a single ROOT: a second hierarchy is not supported" if not stack else "JOINT, not ROOT")
+            if tok == "JOINT" and not stack:
+                raise t.fail("ROOT before any JOINT" if not names else "MOTION after the root's closing brace")
+            if stack and is_end[stack[-1]]:
+                raise t.fail("'}' (an End Site cannot contain joints)")
+            t.k += 1
+            name = t.take(f"the name of the {tok}")
+            if name in _KEYWORDS:
+                raise t.fail(f"a name after {tok}", t.k - 1)
+            if name in names:
+                raise t.fail(f"a new joint name ({name!r} is used twice)", t.k - 1)
+            open_block(name, False)
         elif tok == "End":
-            need(k + 1 < len(tokens) and tokens[k + 1] == "Site" and bool(stack), "End Site outside a joint")
-            names.append(f"{names[stack[-1]]}_end")
-            parents.append(stack[-1])
-            offsets.append([0.0, 0.0, 0.0])
-            channels.append(())
-            k += 2
-            pending_end = True
-        elif tok == "{":
-            need(bool(names), "a brace before any joint")
-            stack.append(len(names) - 1)
-            k += 1
+            if not stack or is_end[stack[-1]]:
+                raise t.fail("End Site inside a joint")
+            t.k += 1
+            t.expect("Site")
+            open_block(f"{names[stack[-1]]}_end", True)
         elif tok == "}":
-            need(bool(stack), "an unmatched closing brace")
+            if not stack:
+                raise t.fail("ROOT" if not names else "MOTION after the root's closing brace")
             stack.pop()
-            k += 1
+            t.k += 1
         elif tok == "OFFSET":
-            need(k + 3 < len(tokens) and bool(stack), "OFFSET needs three numbers inside a joint")
-            offsets[stack[-1]] = [number(t) for t in tokens[k + 1 : k + 4]]
-            k += 4
+            if not stack:
+                raise t.fail("ROOT" if not names else "OFFSET inside a joint")
+            t.k += 1
+            offsets[stack[-1]] = [t.number("an OFFSET coordinate") for _ in range(3)]
         elif tok == "CHANNELS":
-            need(k + 1 < len(tokens) and bool(stack) and not pending_end, "CHANNELS outside a joint")
-            n = int(number(tokens[k + 1]))
-            chans = tuple(tokens[k + 2 : k + 2 + n])
-            need(n >= 0 and len(chans) == n and all(c in _ROT or c in _POS for c in chans), "unknown channels")
+            if not stack or is_end[stack[-1]]:
+                raise t.fail("CHANNELS inside a joint (an End Site has none)")
+            t.k += 1
+            n = t.count("the number of CHANNELS")
+            if n > 6:
+                raise t.fail("at most 6 channels (3 positions, 3 rotations)", t.k - 1)
+            chans = tuple(t.take(f"{n} channel names") for _ in range(n))
+            for c, chan in enumerate(chans):
+                if chan not in _ROT and chan not in _POS:
+                    raise t.fail(f"channel names among {', '.join([*_POS, *_ROT])} (unknown channels)", t.k - n + c)
+            if len(set(chans)) != n:
+                raise t.fail("distinct channel names (a repeated channel)", t.k - n)
             channels[stack[-1]] = chans
-            k += 2 + n
         else:
-            need(False, f"unexpected token {tok!r}")
-    need(bool(names) and not stack, "the hierarchy is empty or its braces do not close")
-    need(k + 5 < len(tokens) and tokens[k + 1] == "Frames:", "MOTION must be followed by 'Frames: N'")
-    n_frames = int(number(tokens[k + 2]))
-    need(tokens[k + 3] == "Frame" and tokens[k + 4] == "Time:", "'Frame Time: dt' must follow the frame count")
-    frame_time = number(tokens[k + 5])
-    need(frame_time > 0 and n_frames > 0, "frame count and frame time must be positive")
+            expected = "ROOT" if not names else "JOINT, End Site, OFFSET, CHANNELS, '}' or MOTION"
+            raise t.fail(expected)
+
+    # -- MOTION ----------------------------------------------------------------------------------------
+    if t.motion_line < 0:
+        raise MotionFileError(f"{p}, end of file (line {len(lines)}): malformed BVH: no MOTION section (truncated?)")
+    motion = lines[t.motion_line :]
+    m = _Tokens(p, [])
+    for n, line in enumerate(motion):
+        parts = line.split()
+        m.tokens.extend(parts)
+        m.lines.extend([t.motion_line + n + 1] * len(parts))
+        if len(m.tokens) >= 6:
+            data_start = t.motion_line + n + 1
+            break
+    else:
+        data_start = len(lines)
+    m.n_lines = len(lines)
+    m.k = 1
+    m.expect("Frames:")
+    n_frames = m.count("the frame count after 'Frames:'")
+    frames_line = m.lines[m.k - 1]
+    m.expect("Frame")
+    m.expect("Time:")
+    frame_time = m.number("the frame time [s] after 'Frame Time:'")
+    if frame_time <= 0:
+        raise m.fail("a positive frame time [s]", m.k - 1)
+    if n_frames < 1:
+        raise m.fail("at least one frame", 2)
+    if len(m.tokens) > 6:
+        raise m.fail("the first frame on the line after 'Frame Time:'", 6)
     n_channels = sum(len(c) for c in channels)
-    data = tokens[k + 6 :]
-    need(
-        len(data) == n_frames * n_channels,
-        f"{n_frames} frames of {n_channels} channels expected, found {len(data)} values",
-    )
+    if n_channels == 0:
+        raise MotionFileError(f"{p}: malformed BVH: the hierarchy has no CHANNELS, so the file holds no motion")
+    rows = lines[data_start:]
+    data = " ".join(rows).split()
+    if len(data) != n_frames * n_channels:
+        counts = [(data_start + i + 1, len(r.split())) for i, r in enumerate(rows) if r.strip()]
+        wrong = next(((ln, c) for ln, c in counts if c != n_channels), None)
+        detail = (
+            f"line {wrong[0]} has {wrong[1]} values, expected one frame of {n_channels} channels"
+            + (" (truncated?)" if wrong[0] == counts[-1][0] else "")
+            if wrong
+            else f"{len(counts)} frame lines of {n_channels} values follow"
+        )
+        raise MotionFileError(
+            f"{p}: malformed BVH: 'Frames: {n_frames}' (line {frames_line}) declares {n_frames} frames of "
+            f"{n_channels} channels ({n_frames * n_channels} values), found {len(data)} values: {detail}"
+        )
     try:
-        values = np.array(data, dtype=float).reshape(n_frames, n_channels)
-    except ValueError as exc:
-        raise MotionFileError(f"{p}: malformed BVH motion values: {exc}") from exc
-    if not np.isfinite(values).all():
-        raise MotionFileError(f"{p}: BVH motion values contain NaN or infinite numbers")
+        values = np.array(data, dtype=float)
+    except ValueError:
+        values = np.array([float(v) if _is_float(v) else math.nan for v in data])
+    values = values.reshape(n_frames, n_channels)
+    ok = np.isfinite(values) & (np.abs(values) <= _LIMIT)
+    if not ok.all():
+        frame, c = (int(i) for i in np.argwhere(~ok)[0])
+        bad_line = data_start + 1 + _row_of_frame(rows, frame, n_channels)
+        bad = data[frame * n_channels + c]
+        if not _is_float(bad):
+            kind = "not a number"
+        else:
+            kind = "NaN or infinite" if not math.isfinite(float(bad)) else "implausibly large"
+        raise MotionFileError(
+            f"{p}, line {bad_line}: malformed BVH motion values: frame {frame}, channel {c} is {bad!r} ({kind}); "
+            f"expected a finite number of magnitude <= {_LIMIT:g}"
+        )
     return BvhMotion(
         path=p,
         names=tuple(names),
@@ -203,3 +336,50 @@ def read_bvh(path: str | Path) -> BvhMotion:
         frame_time=frame_time,
         values=values,
     )
+
+
+def _is_float(tok: str) -> bool:
+    try:
+        float(tok)
+    except ValueError:
+        return False
+    return True
+
+
+def _row_of_frame(rows: list[str], frame: int, n_channels: int) -> int:
+    """Index in ``rows`` of the line holding frame ``frame``'s values (lines may be blank)."""
+    seen = 0
+    target = frame * n_channels
+    for i, r in enumerate(rows):
+        seen += len(r.split())
+        if seen > target:
+            return i
+    return len(rows) - 1
+
+
+def read_bvh_demonstration(
+    path: str | Path,
+    skeleton: Skeleton | str | Mapping[str, str | Sequence[str]] | None = None,
+    *,
+    scale: float | None = None,
+    up: str | None = None,
+    face_forward: bool = True,
+) -> Demonstration:
+    """Read a BVH file as a :class:`~kinretarget.trajectory.Demonstration` (metres, z up, facing +x).
+
+    Args:
+        path: the BVH file.
+        skeleton: a :class:`~kinretarget.io.skeletons.Skeleton`, a preset name, a mapping keypoint ->
+            joint name(s), or None to detect the preset from the joint names.
+        scale: file units -> metres (required with a mapping; overrides a preset's).
+        up: the file's up axis, ``"y"`` or ``"z"`` (required with a mapping; overrides a preset's).
+        face_forward: turn about z so that the demonstrator faces +x in the first frame.
+
+    Raises:
+        MotionFileError: a malformed file, or a skeleton whose joints the file lacks.
+    """
+    from kinretarget.io.skeletons import resolve_skeleton
+
+    motion = read_bvh(path)
+    skel = resolve_skeleton(skeleton, motion.names, scale=scale, up=up, source=str(motion.path))
+    return skel.convert(motion.names, motion.positions(), motion.times, str(motion.path), face_forward=face_forward)
