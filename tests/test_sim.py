@@ -1,0 +1,524 @@
+"""Physical execution in PyBullet (DIRECT), on the real models: frames, joint matching, control, reports.
+
+No mocks: every simulation loads the robot's real URDF into its own PyBullet client, trajectories come from
+``PoseSelector.track`` on real Bandai gestures (when ``../shared/data`` is there) and on a mocap-free wrist
+circle, and hand errors are checked against Pinocchio's forward kinematics.
+
+Tracking bounds for the default control (``PositionControl()``: PyBullet's position servo with the URDF's
+effort and velocity limits), fixed base, self-collision on, plans slowed to the robot's velocity limits.
+Measured on this machine (largest RMS error over the arm joints, and over the two hands):
+
+| clip                    | talos joint / hand  | hoap joint / hand   |
+|-------------------------|---------------------|---------------------|
+| wrist circle (3 s)      | 0.0013 rad / 0.5 mm | 0.0020 rad / 0.2 mm |
+| Bandai wave (first 4 s) | 0.0142 rad / 5.3 mm | 0.0076 rad / 1.5 mm |
+| Bandai bye              | 0.0036 rad / 0.9 mm | 0.0052 rad / 0.8 mm |
+
+The bounds below are about three times the worst of these: ``JOINT_RMS`` on every joint, ``HAND_RMS`` per
+arm. (At the gestures' own speed talos' arms exceed their velocity limits 1.7 to 5 times and lag by up to
+1 rad RMS; a free-base talos waving both arms at its velocity limits falls over.)
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pybullet as pb
+import pytest
+import trimesh
+from conftest import SHARED
+
+import kinretarget as kr
+from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
+from kinretarget.poses import PoseSelector
+from kinretarget.sim import (
+    Execution,
+    PositionControl,
+    Simulation,
+    SpringDamperControl,
+    execute,
+    min_jerk,
+    prepare_urdf,
+)
+from kinretarget.trajectory import JointTrajectory
+
+BANDAI = SHARED / "data" / "mocap" / "bandai"
+ROOT = Path(__file__).resolve().parents[1]
+JOINT_RMS = 0.045  # [rad] about three times the worst measured (0.0142 rad, talos waving)
+HAND_RMS = 0.016  # [m] three times the worst measured (5.3 mm, talos waving)
+SAG_FREQUENCY = 3.0  # [Hz] a soft arm: realised hands well below the plan under gravity
+STIFF_FREQUENCY = 12.0  # [Hz] a stiff one (near the stability limit of the explicit law at 240 Hz)
+
+
+@cache
+def _robot(name: str) -> kr.Robot:
+    return kr.load_robot(name)
+
+
+@cache
+def _selector(name: str) -> PoseSelector:
+    return PoseSelector(_robot(name))
+
+
+def _velocity_limits(robot: kr.Robot, names: tuple[str, ...]) -> np.ndarray:
+    return np.array([robot.model.velocityLimit[robot.model.joints[robot.joint_id(n)].idx_v] for n in names])
+
+
+def _within_velocity_limits(robot: kr.Robot, traj: JointTrajectory) -> JointTrajectory:
+    """The same poses, slowed uniformly so that no joint moves faster than its URDF velocity limit."""
+    speed = np.abs(np.diff(traj.positions, axis=0)) / np.diff(traj.time)[:, None]
+    scale = max(1.0, float((speed / _velocity_limits(robot, traj.joint_names)).max()))
+    return JointTrajectory(traj.time * scale, traj.joint_names, traj.positions, traj.robot, traj.arms, traj.status)
+
+
+@cache
+def _circle(name: str, frames: int = 90) -> JointTrajectory:
+    """Both wrists drawing a circle in front of the chest (30 fps), through PoseSelector.track."""
+    robot = _robot(name)
+    t = np.arange(frames) / 30.0
+    angle = 2.0 * np.pi * t / t[-1]
+    paths = {}
+    for side, arm in robot.arms.items():
+        reach, sign = arm.reach[1], (1.0 if side == "left" else -1.0)
+        centre = arm.shoulder + reach * np.array([0.5, -0.1 * sign, -0.35])
+        circle = np.stack([np.zeros_like(angle), sign * np.cos(angle), np.sin(angle)], axis=1)
+        paths[side] = centre + 0.1 * reach * circle
+    track = _selector(name).track(paths, robot.q_neutral)
+    traj = JointTrajectory.from_configurations(robot, t, track.q, track.status)
+    return _within_velocity_limits(robot, traj)
+
+
+@cache
+def _bandai(name: str, file: str, frames: int | None) -> JointTrajectory:
+    from test_poses import _bandai_hand_paths  # the real gestures, scaled into the robot's reach
+
+    robot = _robot(name)
+    paths = {side: p[:frames:2] for side, p in _bandai_hand_paths(BANDAI / file, robot).items()}
+    t = np.arange(len(paths["left"])) * 2.0 / 30.0  # the files are at 30 fps
+    track = _selector(name).track(paths, robot.q_neutral)
+    return _within_velocity_limits(robot, JointTrajectory.from_configurations(robot, t, track.q, track.status))
+
+
+def _arm_columns(robot: kr.Robot, traj: JointTrajectory) -> list[int]:
+    return [traj.joint_names.index(j) for arm in robot.arms.values() for j in arm.joint_names]
+
+
+def _check_tracking(robot: kr.Robot, report: Execution) -> None:
+    assert report.feasible, report.summary()
+    assert not report.contacts and not report.limit_violations
+    worst = int(np.argmax(report.joint_rms))
+    assert report.joint_rms[worst] < JOINT_RMS, f"{report.planned.joint_names[worst]}: {report.summary()}"
+    for side in robot.arms:
+        assert report.hand_rms[side] < HAND_RMS, report.summary()
+
+
+# ------------------------------------------------------------------------------------------------ world frame
+@pytest.mark.parametrize(("name", "base"), [("talos", "free"), ("talos", "fixed"), ("hoap", "free"), ("g1", "free")])
+def test_pybullet_world_is_the_kinretarget_world(name: str, base: str) -> None:
+    robot = _robot(name)
+    rng = np.random.default_rng(7)
+    with Simulation(robot, base=base) as sim:
+        for _ in range(4):
+            q = pin.randomConfiguration(robot.model)
+            if base == "free":
+                q[:7] = pin.SE3ToXYZQUAT(pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3)))
+            else:
+                q[:7] = robot.q_neutral[:7]
+            sim.reset(q)
+            data = robot.model.createData()
+            pin.framesForwardKinematics(robot.model, data, q)
+            for side, p_world_wrist in sim.wrist_positions().items():
+                expected = data.oMf[robot.arms[side].wrist_frame_id].translation
+                np.testing.assert_allclose(p_world_wrist, expected, atol=1e-6)
+            np.testing.assert_allclose(sim.configuration()[7:], q[7:], atol=1e-9)
+            if base == "free":
+                T = pin.XYZQUATToSE3(sim.configuration()[:7])
+                assert np.allclose(T.homogeneous, pin.XYZQUATToSE3(q[:7]).homogeneous, atol=1e-9)
+
+
+def test_each_simulation_owns_its_client() -> None:
+    robot = _robot("hoap")
+    a = Simulation(robot, base="fixed")
+    b = Simulation(robot, base="fixed")
+    try:
+        assert a.client != b.client
+        a.step(10)
+        b.close()
+        assert not b.connected and a.connected
+        a.step(1)  # closing one client leaves the other running
+    finally:
+        a.close()
+        b.close()
+    assert not a.connected
+
+
+# ------------------------------------------------------------------------------------------------ models
+def test_pybullet_makes_a_link_without_inertial_a_1_kg_body() -> None:
+    # the reason the human model is refused: PyBullet itself does not complain
+    urdf = _robot("human").urdf_path
+    client = pb.connect(pb.DIRECT)
+    try:
+        body = pb.loadURDF(str(urdf), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
+        links = [pb.getJointInfo(body, j, physicsClientId=client)[12].decode() for j in range(19)]
+        j = links.index("left_upperleg_virtual")
+        assert pb.getDynamicsInfo(body, j, physicsClientId=client)[0] == pytest.approx(1.0)
+    finally:
+        pb.disconnect(client)
+
+
+def test_the_human_model_is_refused_with_the_links_and_the_fix(tmp_path: Path) -> None:
+    robot = _robot("human")
+    with pytest.raises(RobotModelError, match=r"left_upperleg_virtual \(no <inertial>\)") as info:
+        Simulation(robot, cache_dir=tmp_path)
+    assert "repair_inertia=True" in str(info.value) and "1 kg" in str(info.value)
+    with Simulation(robot, repair_inertia=True, cache_dir=tmp_path) as sim:
+        assert len(sim.model.repaired_inertias) == 19
+        assert any("repair_inertia=True" in note for note in sim.notes)
+        j = sim.link_index("left_upperleg_virtual")
+        assert pb.getDynamicsInfo(sim.body, j, physicsClientId=sim.client)[0] < 1e-4
+
+
+def test_package_uris_and_ascii_stl_are_rewritten_for_pybullet(tmp_path: Path) -> None:
+    package = tmp_path / "share" / "toy_description"
+    (package / "meshes").mkdir(parents=True)
+    box = trimesh.creation.box(extents=(0.1, 0.2, 0.3))
+    (package / "meshes" / "box.stl").write_text(str(box.export(file_type="stl_ascii")), encoding="ascii")
+    urdf = tmp_path / "toy.urdf"
+    urdf.write_text(
+        """<robot name="toy">
+  <link name="base">
+    <inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <link name="arm">
+    <inertial><mass value="0.5"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision>
+      <geometry><mesh filename="package://toy_description/meshes/box.stl" scale="2 2 2"/></geometry>
+    </collision>
+  </link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="fixed_tool" type="fixed"><parent link="arm"/><child link="tool"/></joint>
+</robot>""",
+        encoding="utf-8",
+    )
+    prepared = prepare_urdf(urdf, [tmp_path / "share"], robot_name="toy", free_base=False, cache_dir=tmp_path / "c")
+    assert prepared.converted_meshes == ((package / "meshes" / "box.stl").resolve(),)
+    assert prepared.zero_inertials == ("tool",)
+    text = prepared.path.read_text(encoding="utf-8")
+    assert "package://" not in text and str(tmp_path / "c" / "meshes") in text
+    assert not list((tmp_path / "c").rglob("*.tmp"))
+    client = pb.connect(pb.DIRECT)
+    try:
+        body = pb.loadURDF(str(prepared.path), useFixedBase=True, physicsClientId=client)
+        lo, hi = pb.getAABB(body, 0, physicsClientId=client)
+        # the scaled box (0.2 x 0.4 x 0.6 m), give or take PyBullet's AABB margin
+        np.testing.assert_allclose(np.subtract(hi, lo), [0.2, 0.4, 0.6], atol=0.05)
+        assert pb.getDynamicsInfo(body, 1, physicsClientId=client)[0] == 0.0  # not the 1 kg default
+    finally:
+        pb.disconnect(client)
+    # the same source and options reuse the cached files
+    again = prepare_urdf(urdf, [tmp_path / "share"], robot_name="toy", free_base=False, cache_dir=tmp_path / "c")
+    assert again.path == prepared.path
+
+
+def test_a_tensor_pybullet_would_zero_is_refused_or_made_physical(tmp_path: Path) -> None:
+    urdf = tmp_path / "rod.urdf"
+    urdf.write_text(
+        """<robot name="rod">
+  <link name="base">
+    <inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <link name="rod">
+    <inertial><mass value="0.5"/><inertia ixx="0.01" iyy="0.004" izz="0.004" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="rod"/><axis xyz="1 0 0"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>""",
+        encoding="utf-8",
+    )
+    # 0.01 > 0.004 + 0.004: PyBullet would zero this tensor, with only a printed warning
+    with pytest.raises(RobotModelError, match=r"rod \(inertia .* triangle inequality"):
+        prepare_urdf(urdf, [], robot_name="rod", free_base=False, cache_dir=tmp_path)
+    prepared = prepare_urdf(urdf, [], robot_name="rod", free_base=False, repair_inertia=True, cache_dir=tmp_path)
+    assert [r.split(":")[0] for r in prepared.repaired_inertias] == ["rod"]
+    client = pb.connect(pb.DIRECT)
+    try:
+        body = pb.loadURDF(
+            str(prepared.path), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client
+        )
+        mass, _, inertia = pb.getDynamicsInfo(body, 0, physicsClientId=client)[:3]
+        assert mass == pytest.approx(0.5)
+        # the largest moment is kept, the two others raised just enough
+        np.testing.assert_allclose(sorted(inertia), [0.005, 0.005, 0.01], rtol=1e-4)
+    finally:
+        pb.disconnect(client)
+
+
+def test_a_free_base_needs_a_free_flyer_model() -> None:
+    with pytest.raises(InvalidInputError, match="fixed base"):
+        Simulation(_robot("human"), base="free", repair_inertia=True)
+    with pytest.raises(InvalidInputError, match="'fixed' or 'free'"):
+        Simulation(_robot("hoap"), base="floating")
+
+
+# ------------------------------------------------------------------------------------------------ execution
+@pytest.mark.parametrize("name", ["talos", "hoap"])
+def test_a_wrist_circle_is_tracked_without_contact_and_the_fixed_base_stays(name: str) -> None:
+    robot = _robot(name)
+    traj = _circle(name)
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        T_before = sim.base_pose()
+        report = execute(sim, traj)
+        T_after = sim.base_pose()
+    _check_tracking(robot, report)
+    assert report.base_drift == 0.0
+    np.testing.assert_allclose(T_after.homogeneous, T_before.homogeneous, atol=1e-12)
+    np.testing.assert_allclose(T_before.rotation, robot.T_world_model.rotation, atol=1e-9)
+    # the realised hands come from Pinocchio on the realised joints: they follow the planned circle
+    assert report.realised.joint_names == traj.joint_names
+    for side in robot.arms:
+        radius = np.linalg.norm(report.hand_realised[side] - report.hand_realised[side].mean(axis=0), axis=1)
+        assert np.ptp(radius) < 0.2 * radius.mean()
+
+
+@pytest.mark.parametrize("name", ["talos", "hoap"])
+def test_a_free_base_robot_stands_through_the_circle(name: str) -> None:
+    robot = _robot(name)
+    with Simulation(robot, self_collision=True) as sim:
+        assert sim.base == "free" and sim.ground_height is not None and sim.ground_height < 0.0
+        report = execute(sim, _circle(name))
+    _check_tracking(robot, report)
+    assert report.fall is None and report.base_drift < 0.02
+
+
+@pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
+@pytest.mark.parametrize("name", ["talos", "hoap"])
+@pytest.mark.parametrize(
+    ("file", "frames"),
+    [("dataset-2/dataset-2_wave-both-hands_normal_001.bvh", 120), ("dataset-1/dataset-1_bye_normal_001.bvh", None)],
+    ids=["wave", "bye"],
+)
+def test_real_gestures_are_tracked_without_contact(name: str, file: str, frames: int | None) -> None:
+    robot = _robot(name)
+    traj = _bandai(name, file, frames)
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        report = execute(sim, traj, approach=1.5)
+    _check_tracking(robot, report)
+    assert report.base_drift == 0.0
+
+
+def test_position_control_keeps_the_urdf_velocity_limit() -> None:
+    robot = _robot("talos")
+    # the elbow asked to jump 1.2 rad in 10 ms: the servo moves it at its 4.58 rad/s limit, no faster
+    t = np.arange(0.0, 0.8, 0.01)
+    elbow = np.where(t < 0.2, -0.3, -1.5)
+    traj = JointTrajectory(t, ("arm_left_4_joint",), elbow[:, None], "talos", ())
+    limit = _velocity_limits(robot, traj.joint_names)[0]
+    with Simulation(robot, base="fixed") as sim:
+        report = execute(sim, traj, approach=0.2, hold=0.0, return_to_neutral=False)
+    speed = np.abs(np.diff(report.realised.positions[:, 0])) / np.diff(t)
+    assert limit == pytest.approx(4.58)
+    assert speed.max() <= limit * 1.01 and speed.max() > 0.9 * limit
+    assert report.realised.positions[-1, 0] == pytest.approx(-1.5, abs=0.01)
+
+
+def test_joints_are_matched_by_name_not_by_position() -> None:
+    robot = _robot("hoap")
+    traj = _circle("hoap", frames=30)
+    order = np.random.default_rng(0).permutation(len(traj.joint_names))
+    shuffled = JointTrajectory(
+        traj.time,
+        tuple(traj.joint_names[i] for i in order),
+        traj.positions[:, order],
+        traj.robot,
+        traj.arms,
+        traj.status,
+    )
+    reports = []
+    for t in (traj, shuffled):
+        with Simulation(robot, base="fixed") as sim:
+            reports.append(execute(sim, t, approach=0.3, hold=0.0, return_to_neutral=False))
+    a, b = reports
+    assert b.realised.joint_names == shuffled.joint_names
+    np.testing.assert_allclose(b.realised.positions, a.realised.positions[:, order], atol=1e-9)
+    np.testing.assert_allclose(b.joint_rms, a.joint_rms[order], atol=1e-9)
+    for side in robot.arms:
+        np.testing.assert_allclose(b.hand_realised[side], a.hand_realised[side], atol=1e-9)
+
+
+def test_joints_not_in_the_trajectory_hold_their_neutral_values() -> None:
+    robot = _robot("hoap")
+    full = _circle("hoap", frames=30)
+    arm = robot.arms["left"]
+    cols = [full.joint_names.index(j) for j in arm.joint_names]
+    left_only = JointTrajectory(full.time, arm.joint_names, full.positions[:, cols], robot.name, ("left",))
+    with Simulation(robot, base="fixed") as sim:
+        report = execute(sim, left_only, return_to_neutral=False)
+        q, _ = sim.joint_state()
+    others = [i for i, n in enumerate(sim.joints.names) if n not in arm.joint_names]
+    np.testing.assert_allclose(q[others], sim.joints.q_neutral[others], atol=0.01)
+    assert report.joint_rms.shape == (4,)
+
+
+def test_a_trajectory_for_another_robot_or_an_unknown_joint_is_refused() -> None:
+    talos_traj = _circle("talos", frames=10)
+    with Simulation(_robot("hoap"), base="fixed") as sim:
+        with pytest.raises(InvalidInputError, match=r"for robot 'talos'.*runs 'hoap'"):
+            execute(sim, talos_traj)
+        hoap = _circle("hoap", frames=10)
+        for bad in ("no_such_joint", "root_joint"):
+            names = (*hoap.joint_names[:-1], bad)
+            traj = JointTrajectory(hoap.time, names, hoap.positions, "hoap")
+            with pytest.raises(UnknownNameError, match=bad) as info:
+                execute(sim, traj)
+            assert "left_elbow_pitch" in str(info.value)  # the message lists the valid joints
+
+
+def test_min_jerk_starts_and_ends_at_rest() -> None:
+    s, ds = min_jerk(np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(s, [0.0, 0.5, 1.0])
+    np.testing.assert_allclose(ds[[0, 2]], 0.0)
+    assert ds[1] == pytest.approx(1.875)
+
+
+def test_the_robot_returns_to_neutral_after_the_trajectory() -> None:
+    robot = _robot("hoap")
+    with Simulation(robot, base="fixed") as sim:
+        execute(sim, _circle("hoap", frames=30), return_to_neutral=True, return_duration=1.0)
+        q, _ = sim.joint_state()
+        np.testing.assert_allclose(q, sim.joints.q_neutral, atol=0.01)
+        execute(sim, _circle("hoap", frames=30), return_to_neutral=False)
+        q, _ = sim.joint_state()
+        assert np.abs(q - sim.joints.q_neutral).max() > 0.05
+
+
+# ------------------------------------------------------------------------------------------------ spring-damper
+@pytest.mark.parametrize("name", ["talos", "hoap"])
+def test_soft_joints_sag_under_gravity_and_stiff_ones_do_not(name: str) -> None:
+    robot = _robot(name)
+    traj = _circle(name, frames=45)
+
+    def sag(gravity: bool, frequency: float) -> float:
+        with Simulation(robot, base="fixed", gravity=gravity) as sim:
+            report = execute(sim, traj, SpringDamperControl.from_frequency(sim, frequency), return_to_neutral=False)
+        assert report.settings["control"]["mode"] == "spring_damper"
+        return float(np.mean([report.hand_offset(side)[2] for side in robot.arms]))
+
+    soft = sag(True, SAG_FREQUENCY)
+    weightless = sag(False, SAG_FREQUENCY)
+    stiff = sag(True, STIFF_FREQUENCY)
+    # measured: talos -150 / -1.5 / -9 mm, hoap -104 / -0.5 / -11 mm
+    assert soft < -0.02, f"soft arms hang {1000 * soft:.1f} mm below the plan"
+    assert abs(weightless) < 0.1 * abs(soft)
+    assert abs(stiff) < 0.25 * abs(soft) and stiff < 0.0
+
+
+def test_spring_damper_gains_are_by_joint_name_and_checked() -> None:
+    robot = _robot("hoap")
+    with Simulation(robot, base="fixed") as sim:
+        names = sim.joints.names
+        with pytest.raises(UnknownNameError, match="not_a_joint"):
+            SpringDamperControl({"not_a_joint": 1.0}, 0.01).bind(sim)
+        with pytest.raises(InvalidInputError, match="missing"):
+            SpringDamperControl({names[0]: 1.0}, 0.01).bind(sim)
+        with pytest.raises(InvalidInputError, match=">= 0"):
+            SpringDamperControl(-1.0, 0.01).bind(sim)
+        with pytest.raises(InvalidInputError, match="diverge"):
+            SpringDamperControl(1e4, 10.0).bind(sim)  # far too stiff for hoap's light links at 240 Hz
+        report = execute(sim, _circle("hoap", frames=30), SpringDamperControl(2.0, 0.02), return_to_neutral=False)
+        assert report.settings["control"] == {"mode": "spring_damper", "stiffness": 2.0, "damping": 0.02}
+        assert np.isfinite(report.joint_rms).all()
+
+
+def test_a_limp_free_base_robot_falls_and_the_fall_is_timed() -> None:
+    robot = _robot("hoap")
+    hold = JointTrajectory.from_configurations(robot, np.array([0.0, 1.0]), np.tile(robot.q_neutral, (2, 1)))
+    with Simulation(robot) as sim:
+        report = execute(sim, hold, SpringDamperControl.from_frequency(sim, 0.5), approach=0.5, hold=0.0)
+    assert report.fall is not None and not report.feasible
+    assert report.fall.height_drop > 0.1 or report.fall.tilt > 0.5
+    assert -0.5 <= report.fall.time <= 2.0 and report.fall.phase in ("approach", "trajectory", "return")
+    with Simulation(robot) as sim:
+        assert execute(sim, hold, approach=0.5, hold=0.0).fall is None  # the position servo holds it up
+
+
+# ------------------------------------------------------------------------------------------------ reports
+def test_self_collision_is_reported_with_time_links_and_depth() -> None:
+    robot = _robot("hoap")
+    arm = robot.arms["left"]
+    # the left hand swept through the torso: a plan no selector would make
+    q_arm = np.array([[0.0, 0.1, 0.0, -0.3], [-1.4, -0.45, 0.0, -2.0], [-1.4, -0.45, 0.0, -2.0]])
+    traj = JointTrajectory(np.array([0.0, 1.0, 1.5]), arm.joint_names, q_arm, robot.name, ("left",))
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        assert sim.self_collision and any("self-collision" in n for n in sim.notes)
+        report = execute(sim, traj, approach=0.2, hold=0.0)
+    assert report.contacts and not report.feasible, report.summary()
+    c = report.contacts[0]
+    assert c.penetration > 0.0 and c.duration > 0.0 and c.phase in ("trajectory", "return")
+    assert any(link.startswith("left_") for link in (c.link_a, c.link_b)), c
+    with Simulation(robot, base="fixed") as sim:  # without self-collision, nothing is checked
+        assert not execute(sim, traj, approach=0.2, hold=0.0).contacts
+
+
+def test_joint_limit_violations_are_reported() -> None:
+    robot = _robot("hoap")
+    # the elbow commanded 0.3 rad past its upper limit (0): PyBullet's limit constraint, a soft one, holds it
+    # a few milliradians past the limit, which the default tolerance (0.01 rad) does not report
+    traj = JointTrajectory(np.array([0.0, 1.0]), ("left_elbow_pitch",), np.array([[-0.3], [0.3]]), "hoap", ())
+    with Simulation(robot, base="fixed") as sim:
+        exact = execute(sim, traj, approach=0.2, hold=0.0, limit_tolerance=0.0)
+    with Simulation(robot, base="fixed") as sim:
+        tolerant = execute(sim, traj, approach=0.2, hold=0.0)
+    assert exact.limit_violations and not exact.feasible
+    v = exact.limit_violations[0]
+    assert (v.joint, v.limit, v.phase) == ("left_elbow_pitch", 0.0, "trajectory")
+    assert 0.0 < v.value < 0.01 and 0.4 < v.time < 1.0 and v.duration > 0.0
+    assert not tolerant.limit_violations
+    assert tolerant.realised["left_elbow_pitch"].max() < 0.01  # the plan beyond the limit is not followed
+
+
+def test_the_report_saves_as_json_and_plots(tmp_path: Path) -> None:
+    robot = _robot("hoap")
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        report = execute(sim, _circle("hoap", frames=30))
+    text = report.summary()
+    assert "feasible" in text and "left hand" in text
+    saved = report.save_json(tmp_path / "out" / "report.json")
+    data = json.loads(saved.read_text(encoding="utf-8"))
+    assert data["robot"] == "hoap" and data["feasible"] is True
+    assert set(data["joint_rms"]) == set(report.planned.joint_names)
+    assert data["settings"]["control"]["mode"] == "position"
+    png = report.plot(tmp_path / "out" / "tracking.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["report.json", "tracking.png"]
+    with pytest.raises(UnknownNameError, match="nope"):
+        report.plot(tmp_path / "x.png", joints=["nope"])
+
+
+def test_invalid_arguments_are_refused() -> None:
+    with Simulation(_robot("hoap"), base="fixed") as sim:
+        traj = _circle("hoap", frames=10)
+        with pytest.raises(InvalidInputError, match="approach"):
+            execute(sim, traj, approach=-1.0)
+        with pytest.raises(InvalidInputError, match="position_gain"):
+            PositionControl(position_gain=0.0)
+    with pytest.raises(InvalidInputError, match="closed"):
+        execute(sim, traj)
+    with pytest.raises(InvalidInputError, match="time_step"):
+        Simulation(_robot("hoap"), time_step=0.0)
+
+
+# ------------------------------------------------------------------------------------------------ docs
+def test_the_simulation_guide_runs() -> None:
+    text = (ROOT / "docs" / "simulation.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"^```python[ \t]*\n(.*?)^```[ \t]*$", text, re.MULTILINE | re.DOTALL)
+    assert blocks, "docs/simulation.md has no ```python block"
+    namespace: dict[str, object] = {"__name__": "docs_simulation"}
+    for i, code in enumerate(blocks):  # the blocks build on each other, like a session
+        exec(compile(code, f"simulation.md[python block {i}]", "exec"), namespace)
