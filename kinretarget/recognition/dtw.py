@@ -1,0 +1,475 @@
+r"""Dynamic time warping (Sakoe & Chiba 1978) of behaviours, offline and online (003 §5.3).
+
+Definitions (``x`` the observed sequence, frames ``i = 0..n-1``; ``y`` a memorised one, ``j = 0..m-1``;
+both ``(·, A, 3)`` [m]):
+
+- local cost, ``metric="euclidean"`` (the default): :math:`c(i, j) = \sum_a \lVert x_{i,a} - y_{j,a}\rVert_2`
+  [m], the wrist distances summed over arms; ``metric="sqeuclidean"``: :math:`\sum_a \lVert x_{i,a} -
+  y_{j,a}\rVert_2^2` [m²] (dtaidistance's default, kept to compare with it).
+- accumulated cost: :math:`D(0, 0) = c(0, 0)`,
+  :math:`D(i, j) = c(i, j) + \min\{D(i-1, j-1), D(i-1, j), D(i, j-1)\}` (steps (1,1), (1,0), (0,1), weight 1),
+  with :math:`D = \infty` outside the band. ``K(i, j)`` is the number of aligned pairs on the path that
+  gives ``D(i, j)`` (predecessor ties go to the diagonal, then to ``(i-1, j)``, then to ``(i, j-1)``).
+- band (optional, Sakoe-Chiba): cell ``(i, j)`` is allowed when :math:`|i - j| \le w`, with
+  :math:`w = \lceil \text{band} \cdot m\rceil` per memorised behaviour, so the band scales with the
+  behaviour's length. The diagonal ``j = i`` assumes the performance runs at the memorised speed; a copy
+  played ``s`` times slower ends at ``i = s m``, so the full distance needs ``band >= |s - 1|``.
+  ``band=None`` is no band; a band of ``max(n, m) / m`` or more is the same.
+- full distance: :math:`D(n-1, m-1)` (the whole of ``y``); normalised: :math:`D(n-1, m-1) / K(n-1, m-1)`.
+- open-end distance (the observed prefix against the best prefix of ``y``):
+  :math:`\min_j D(n-1, j) / K(n-1, j)`.
+
+Normalisation is by the path length ``K``: the normalised distance is the mean local cost along the
+alignment, in metres (per arm sum), whatever the lengths, so a long behaviour is not penalised for being
+long and thresholds read as distances. It is path-dependent (unlike dividing by ``n + m``), which is why
+``K`` rides along with ``D``. The DP minimises ``D``, not ``D / K``, the usual approximation.
+
+dtaidistance's ``dtw_ndim.distance(x, y)`` (``inner_dist="squared euclidean"``) is
+:math:`\sqrt{D}` of our ``sqeuclidean`` metric on the arms flattened to ``(n, 3A)``; with
+``inner_dist="euclidean"`` it is our ``euclidean`` ``D`` for one arm (for several arms it takes the norm
+of the concatenated vector, not the sum of per-arm norms).
+
+The online engine keeps, for every memorised behaviour, the last column ``D(i, ·)`` of length ``m`` (and
+``K``) in one buffer over the whole repertoire (an offsets array marks each behaviour), and one compiled
+kernel updates them all per frame in ``O(sum m)``: a vectorised pass for the local costs of the new frame
+against the whole buffer (stored coordinate-major), the recurrence down each column in place (branch-free
+selects), then a vectorised pass for the open end. About 7 ns per memorised element and frame on a 2-core
+AMD EPYC (``benchmarks/bench_recognition.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from kinretarget.errors import InvalidInputError
+from kinretarget.ik._jit import njit
+from kinretarget.recognition.behaviour import as_sequence
+
+__all__ = ["DtwResult", "DtwTrace", "Metric", "OnlineDtw", "band_widths", "dtw_distance", "pairwise_distances"]
+
+Metric = Literal["euclidean", "sqeuclidean"]
+_METRICS = ("euclidean", "sqeuclidean")
+
+
+@njit(cache=True, error_model="numpy")
+def _costs(x: np.ndarray, cols: np.ndarray, start: int, sq: bool, cost: np.ndarray) -> None:
+    """Local costs of frame ``x (A, 3)`` against every row ``r >= start`` of the buffer ``cols (3A, N)``."""
+    # slices indexed from 0: numba then knows every index is non-negative, drops its wrap-around check
+    # and vectorises the loops (twice as fast as indexing from ``start``)
+    out = cost[start:]
+    n = out.shape[0]
+    for r in range(n):
+        out[r] = 0.0
+    for a in range(x.shape[0]):
+        x0 = x[a, 0]
+        x1 = x[a, 1]
+        x2 = x[a, 2]
+        c0 = cols[3 * a, start:]
+        c1 = cols[3 * a + 1, start:]
+        c2 = cols[3 * a + 2, start:]
+        if sq:
+            for r in range(n):
+                dx = x0 - c0[r]
+                dy = x1 - c1[r]
+                dz = x2 - c2[r]
+                out[r] += dx * dx + dy * dy + dz * dz
+        else:
+            for r in range(n):
+                dx = x0 - c0[r]
+                dy = x1 - c1[r]
+                dz = x2 - c2[r]
+                out[r] += math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, error_model="numpy")
+def _step(
+    x: np.ndarray,
+    cols: np.ndarray,
+    offsets: np.ndarray,
+    widths: np.ndarray,
+    first: int,
+    i: int,
+    D: np.ndarray,
+    K: np.ndarray,
+    cost: np.ndarray,
+    sq: bool,
+    open_d: np.ndarray,
+    full_d: np.ndarray,
+    full_k: np.ndarray,
+) -> None:
+    """Advance the columns of behaviours ``first..n-1`` from observed frame ``i - 1`` to ``i`` (in place)."""
+    inf = np.inf
+    _costs(x, cols, offsets[first], sq, cost)
+    for b in range(first, offsets.shape[0] - 1):
+        o = offsets[b]
+        m = offsets[b + 1] - o
+        w = widths[b]
+        lo = 0
+        hi = m - 1
+        if w >= 0:
+            lo = max(0, i - w)
+            hi = min(m - 1, i + w)
+        Db = D[o : o + m]
+        Kb = K[o : o + m]
+        cb = cost[o : o + m]
+        if i == 0:
+            acc = 0.0
+            for j in range(m):
+                if j <= hi:
+                    acc += cb[j]
+                    Db[j] = acc
+                    Kb[j] = j + 1.0
+                else:
+                    Db[j] = inf
+                    Kb[j] = 0.0
+        else:
+            diag_d = inf  # D(i-1, j-1)
+            diag_k = 0.0
+            left_d = inf  # D(i, j-1)
+            left_k = 0.0
+            for j in range(m):
+                up_d = Db[j]  # D(i-1, j), about to be overwritten
+                up_k = Kb[j]
+                # selects, not branches: the winner is data-dependent and would mispredict
+                t1 = up_d < diag_d
+                p_d = up_d if t1 else diag_d
+                p_k = up_k if t1 else diag_k
+                t2 = left_d < p_d
+                p_d = left_d if t2 else p_d
+                p_k = left_k if t2 else p_k
+                new_d = p_d + cb[j]
+                new_k = p_k + 1.0
+                if j < lo or j > hi:
+                    new_d = inf
+                    new_k = 0.0
+                Db[j] = new_d
+                Kb[j] = new_k
+                diag_d = up_d
+                diag_k = up_k
+                left_d = new_d
+                left_k = new_k
+        # the open end in its own pass: inside the recurrence it would lengthen the dependency chain
+        best = inf
+        for j in range(m):
+            best = min(best, Db[j] / Kb[j])  # inf / 0 = inf outside the band
+        open_d[b] = best
+        full_d[b] = Db[m - 1]
+        full_k[b] = Kb[m - 1]
+
+
+@njit(cache=True, error_model="numpy")
+def _run(
+    xs: np.ndarray,
+    cols: np.ndarray,
+    offsets: np.ndarray,
+    widths: np.ndarray,
+    first: int,
+    sq: bool,
+    D: np.ndarray,
+    K: np.ndarray,
+    cost: np.ndarray,
+    open_trace: np.ndarray,
+    full_d: np.ndarray,
+    full_k: np.ndarray,
+) -> None:
+    """Feed all frames ``xs (T, A, 3)`` from a fresh state; open-end distances per frame into ``open_trace (T, n)``."""
+    for i in range(xs.shape[0]):
+        _step(xs[i], cols, offsets, widths, first, i, D, K, cost, sq, open_trace[i], full_d, full_k)
+
+
+@njit(cache=True)
+def _pair(x: np.ndarray, y: np.ndarray, w: int, sq: bool) -> tuple[float, int]:
+    """Offline full DTW of ``x (n, A, 3)`` against ``y (m, A, 3)`` by rows of ``x``: ``(D(n-1, m-1), K(n-1, m-1))``."""
+    n = x.shape[0]
+    m = y.shape[0]
+    inf = np.inf
+    prev_d = np.full(m, inf)
+    prev_k = np.zeros(m, dtype=np.int64)
+    cur_d = np.full(m, inf)
+    cur_k = np.zeros(m, dtype=np.int64)
+    for i in range(n):
+        lo = 0
+        hi = m - 1
+        if w >= 0:
+            lo = max(0, i - w)
+            hi = min(m - 1, i + w)
+        for j in range(m):
+            cur_d[j] = inf
+            cur_k[j] = 0
+        for j in range(lo, hi + 1):
+            c = 0.0
+            for a in range(x.shape[1]):
+                s2 = 0.0
+                for k in range(3):
+                    diff = x[i, a, k] - y[j, a, k]
+                    s2 += diff * diff
+                c += s2 if sq else math.sqrt(s2)
+            if i == 0 and j == 0:
+                cur_d[j] = c
+                cur_k[j] = 1
+                continue
+            p_d = inf
+            p_k = 0
+            if i > 0 and j > 0:
+                p_d = prev_d[j - 1]
+                p_k = prev_k[j - 1]
+            if i > 0 and prev_d[j] < p_d:
+                p_d = prev_d[j]
+                p_k = prev_k[j]
+            if j > 0 and cur_d[j - 1] < p_d:
+                p_d = cur_d[j - 1]
+                p_k = cur_k[j - 1]
+            if p_d < inf:
+                cur_d[j] = p_d + c
+                cur_k[j] = p_k + 1
+        prev_d, cur_d = cur_d, prev_d
+        prev_k, cur_k = cur_k, prev_k
+    return prev_d[m - 1], prev_k[m - 1]
+
+
+def _check_metric(metric: str) -> bool:
+    if metric not in _METRICS:
+        raise InvalidInputError(f"unknown DTW metric {metric!r}; valid metrics: {list(_METRICS)}")
+    return metric == "sqeuclidean"
+
+
+def band_widths(lengths: Any, band: float | None) -> np.ndarray:
+    """Band half-widths ``ceil(band * m)`` [frames] per memorised length ``m``, or ``-1`` (no band) for ``None``.
+
+    Raises:
+        InvalidInputError: a band that is not a positive finite number.
+    """
+    m = np.asarray(lengths, dtype=np.int64)
+    if band is None:
+        return np.full(m.shape, -1, dtype=np.int64)
+    if not (isinstance(band, (int, float)) and math.isfinite(band) and band > 0):
+        raise InvalidInputError(f"band must be a positive fraction of the memorised length (or None), got {band!r}")
+    out: np.ndarray = np.ceil(band * m - 1e-9).astype(np.int64)
+    return out
+
+
+@dataclass(frozen=True)
+class DtwResult:
+    """Full DTW of two sequences.
+
+    Attributes:
+        distance: ``D(n-1, m-1)``, [m] for ``euclidean`` ([m²] for ``sqeuclidean``); ``inf`` if the band
+            excludes the end.
+        path_length: ``K(n-1, m-1)``, aligned pairs on the optimal path (0 if excluded).
+        normalised: ``distance / path_length``, the mean local cost [m] (``inf`` if excluded).
+    """
+
+    distance: float
+    path_length: int
+    normalised: float
+
+
+def dtw_distance(x: Any, y: Any, metric: Metric = "euclidean", band: float | None = None) -> DtwResult:
+    """Offline full DTW of an observed sequence ``x`` against a memorised one ``y`` (see the module docstring).
+
+    Args:
+        x: ``(n, A, 3)`` [m] (``(n, 3)`` for one arm).
+        y: ``(m, A, 3)`` [m], the same number of arms.
+        metric: ``"euclidean"`` or ``"sqeuclidean"``.
+        band: Sakoe-Chiba half-width as a fraction of ``m``, or ``None``.
+
+    Raises:
+        InvalidInputError: bad sequences, different arm counts, unknown metric, bad band.
+    """
+    sq = _check_metric(metric)
+    xa = as_sequence(x, "x")
+    ya = as_sequence(y, "y", arms=xa.shape[1])
+    w = int(band_widths([ya.shape[0]], band)[0])
+    d, k = _pair(xa, ya, w, sq)
+    return DtwResult(float(d), int(k), float(d / k) if k > 0 else math.inf)
+
+
+def _buffer(sequences: Sequence[Any], arms: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    if len(sequences) == 0:
+        return np.zeros((0, arms or 1, 3)), np.zeros(1, dtype=np.int64)
+    arrays = [as_sequence(s, f"sequence {k}", arms=arms) for k, s in enumerate(sequences)]
+    A = arrays[0].shape[1]
+    for k, a in enumerate(arrays):
+        if a.shape[1] != A:
+            raise InvalidInputError(f"sequence {k} has {a.shape[1]} arm(s), sequence 0 has {A}: they must agree")
+    offsets = np.zeros(len(arrays) + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum([a.shape[0] for a in arrays])
+    return np.ascontiguousarray(np.concatenate(arrays, axis=0)), offsets
+
+
+def pairwise_distances(
+    sequences: Sequence[Any], metric: Metric = "euclidean", band: float | None = None
+) -> np.ndarray:
+    """Normalised full DTW distances ``(n, n)`` [m] between sequences: entry ``[a, b]`` is ``a`` observed against ``b``.
+
+    The diagonal is 0 (each row is one compiled pass of ``a`` against all the others).
+
+    Raises:
+        InvalidInputError: bad sequences, mixed arm counts, unknown metric, bad band.
+    """
+    dtw = OnlineDtw(sequences, metric, band)
+    out = np.zeros((dtw.n, dtw.n))
+    for a in range(dtw.n):
+        out[a] = dtw.evaluate(dtw.sequence(a)).normalised
+        out[a, a] = 0.0
+    return out
+
+
+@dataclass(frozen=True)
+class DtwTrace:
+    """An observed sequence run through the online DTW against every memorised one.
+
+    Attributes:
+        open_trace: ``(T, n)`` open-end normalised distances after each observed frame [m].
+        full: ``(n,)`` full distances ``D(T-1, m-1)`` (unnormalised).
+        path_length: ``(n,)`` their path lengths ``K``.
+        normalised: ``(n,)`` ``full / path_length`` [m] (``inf`` where the band excludes the end).
+    """
+
+    open_trace: np.ndarray
+    full: np.ndarray
+    path_length: np.ndarray
+    normalised: np.ndarray
+
+    @property
+    def open_end(self) -> np.ndarray:
+        """``(n,)`` open-end normalised distances after the last frame [m]."""
+        out: np.ndarray = self.open_trace[-1]
+        return out
+
+
+def _normalise(full: np.ndarray, k: np.ndarray) -> np.ndarray:
+    out = np.full(full.shape, np.inf)
+    ok = k > 0
+    out[ok] = full[ok] / k[ok]
+    return out
+
+
+class OnlineDtw:
+    """Open-end, start-anchored DTW of one observed stream against many memorised sequences at once.
+
+    Each memorised sequence ``b`` keeps its last DTW column ``D(i, ·)`` (and path lengths ``K``) in one
+    concatenated buffer (``offsets[b]:offsets[b+1]``, stored coordinate-major so that the local costs of
+    a frame against the whole repertoire are one vectorised pass); :meth:`update` advances them all by one
+    observed frame in one compiled call, ``O(sum of lengths)``.
+
+    Args:
+        sequences: memorised ``(m_b, A, 3)`` arrays [m], all with the same ``A``.
+        metric: ``"euclidean"`` or ``"sqeuclidean"`` (see the module docstring).
+        band: Sakoe-Chiba half-width as a fraction of each memorised length, or ``None``.
+        arms: the number of arms ``A``, needed when ``sequences`` is empty (default 1 then).
+
+    Raises:
+        InvalidInputError: bad sequences, mixed arm counts, unknown metric, bad band.
+    """
+
+    def __init__(
+        self, sequences: Sequence[Any], metric: Metric = "euclidean", band: float | None = None, arms: int | None = None
+    ) -> None:
+        self._sq = _check_metric(metric)
+        self.metric: Metric = metric
+        self.band = band
+        seq, self._offsets = _buffer(sequences, arms)
+        self._seq = seq
+        self.n_arms = int(seq.shape[1])
+        self._cols = np.ascontiguousarray(seq.reshape(seq.shape[0], 3 * self.n_arms).T)  # (3A, N)
+        self.lengths: np.ndarray = np.diff(self._offsets)
+        self._widths = band_widths(self.lengths, band)
+        N, n = seq.shape[0], len(self.lengths)
+        self._D = np.full(N, np.inf)
+        self._K = np.zeros(N)
+        self._cost = np.zeros(N)
+        self._open = np.full(n, np.inf)
+        self._full = np.full(n, np.inf)
+        self._full_k = np.zeros(n)
+        self.t = 0
+
+    @property
+    def n(self) -> int:
+        """Number of memorised sequences."""
+        return len(self.lengths)
+
+    def sequence(self, b: int) -> np.ndarray:
+        """Memorised sequence ``b`` ``(m_b, A, 3)`` [m] (a read-only view of the buffer)."""
+        view = self._seq[self._offsets[b] : self._offsets[b + 1]]
+        view.setflags(write=False)
+        return view
+
+    def reset(self) -> None:
+        """Forget the observed stream (the next frame is frame 0)."""
+        self._D.fill(np.inf)
+        self._K.fill(0.0)
+        self._open.fill(np.inf)
+        self._full.fill(np.inf)
+        self._full_k.fill(0.0)
+        self.t = 0
+
+    def check_frame(self, frame: Any) -> np.ndarray:
+        """``frame`` as a float ``(A, 3)`` array [m]; raises InvalidInputError on a wrong shape or non-finite values."""
+        try:
+            x = np.ascontiguousarray(frame, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(f"a frame must be numbers of shape ({self.n_arms}, 3) [m]: {exc}") from exc
+        if x.shape == (3,) and self.n_arms == 1:
+            x = x[None, :]
+        if x.shape != (self.n_arms, 3):
+            raise InvalidInputError(f"a frame must have shape ({self.n_arms}, 3) (arms, xyz) [m], got {x.shape}")
+        # a finite sum proves every entry finite, and is cheaper than isfinite on a 6-element array
+        if not math.isfinite(float(x.sum())) and not np.isfinite(x).all():
+            raise InvalidInputError(f"frame {self.t} has NaN or infinite values: {x.tolist()}")
+        return x
+
+    def update(self, frame: Any) -> np.ndarray:
+        """Advance by one observed frame ``(A, 3)`` [m]; returns the open-end normalised distances ``(n,)`` [m]."""
+        x = self.check_frame(frame)
+        _step(x, self._cols, self._offsets, self._widths, 0, self.t, self._D, self._K, self._cost, self._sq,
+              self._open, self._full, self._full_k)
+        self.t += 1
+        return self._open.copy()
+
+    @property
+    def open_end(self) -> np.ndarray:
+        """``(n,)`` open-end normalised distances after the last frame [m] (``inf`` before any)."""
+        return self._open.copy()
+
+    @property
+    def full(self) -> np.ndarray:
+        """``(n,)`` full distances ``D(t-1, m-1)`` (unnormalised)."""
+        return self._full.copy()
+
+    @property
+    def path_length(self) -> np.ndarray:
+        """``(n,)`` path lengths ``K(t-1, m-1)`` (integers)."""
+        out: np.ndarray = self._full_k.astype(np.int64)
+        return out
+
+    @property
+    def normalised(self) -> np.ndarray:
+        """``(n,)`` normalised full distances [m] (``inf`` where the band excludes the end)."""
+        return _normalise(self._full, self._full_k)
+
+    def evaluate(self, xs: Any, first: int = 0) -> DtwTrace:
+        """Run a whole observed sequence ``(T, A, 3)`` [m] from a fresh state; the online state is untouched.
+
+        Args:
+            xs: the observed sequence.
+            first: compare with memorised sequences ``first..n-1`` only (the others are left ``inf``).
+        """
+        x = as_sequence(xs, "observed sequence", arms=self.n_arms)
+        if not (isinstance(first, (int, np.integer)) and 0 <= first <= self.n):
+            raise InvalidInputError(f"first must be in [0, {self.n}], got {first!r}")
+        N = self._seq.shape[0]
+        D = np.full(N, np.inf)
+        K = np.zeros(N)
+        cost = np.zeros(N)
+        trace = np.full((x.shape[0], self.n), np.inf)
+        full = np.full(self.n, np.inf)
+        full_k = np.zeros(self.n)
+        if first < self.n:
+            _run(x, self._cols, self._offsets, self._widths, int(first), self._sq, D, K, cost, trace, full, full_k)
+        return DtwTrace(trace, full, full_k.astype(np.int64), _normalise(full, full_k))
