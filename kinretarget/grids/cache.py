@@ -1,0 +1,225 @@
+"""The grid cache: keys, atomic ``.npz`` files, and :func:`reach_grid` (load, or build and store).
+
+Grids live in ``platformdirs.user_cache_dir("kinretarget")/grids``, or under ``$KINRETARGET_CACHE``, as
+``<robot>_<side>_<key>.npz``. The key hashes everything a grid depends on; a file that cannot be read,
+is inconsistent or was built for another key is rebuilt, never trusted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import tempfile
+import zipfile
+import zlib
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from kinretarget.errors import InvalidInputError
+from kinretarget.grids.build import build_reach_grid
+from kinretarget.grids.reach import BuildStats, ReachGrid
+from kinretarget.grids.spec import GridSpec
+
+if TYPE_CHECKING:
+    from kinretarget.arms import Arm
+    from kinretarget.collision import SelfCollision
+    from kinretarget.robots import Robot
+
+__all__ = ["CACHE_ENV", "FORMAT_VERSION", "atomic_savez", "cache_dir", "grid_key", "reach_grid"]
+
+FORMAT_VERSION = 1  # bump when the build or the file layout changes: old cache files are then ignored
+CACHE_ENV = "KINRETARGET_CACHE"
+_log = logging.getLogger(__name__)
+
+
+def cache_dir() -> Path:
+    """The folder of kinretarget's cached artefacts: ``$KINRETARGET_CACHE`` or the user's cache directory."""
+    env = os.environ.get(CACHE_ENV, "").strip()
+    if env:
+        return Path(env)
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("kinretarget"))
+
+
+def _file_hash(path: Path) -> str:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return "missing"
+
+
+def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", margin: float | None = None) -> str:
+    """The cache key of a grid: a hash of everything the grid depends on.
+
+    Robot name, the URDF file's content, the arm's joints, limits and wrist frame, the neutral posture (the
+    other arm sits there), the collision checker's shapes and margin and the spec's capsules and SRDF, the
+    :class:`GridSpec` and the format version.
+    """
+    arm = robot.arm(side)
+    col = robot.spec.collision
+    fields_: dict[str, Any] = {
+        "format": FORMAT_VERSION,
+        "robot": robot.name,
+        "urdf_sha256": _file_hash(robot.urdf_path),
+        "side": side,
+        "joints": list(arm.joint_names),
+        "wrist_frame": arm.wrist_frame,
+        "lower": [float(x).hex() for x in arm.lower],
+        "upper": [float(x).hex() for x in arm.upper],
+        "q_neutral": [float(x).hex() for x in robot.q_neutral],
+        "shapes": shapes,
+        "margin": float(col.margin if margin is None else margin).hex(),
+        "capsules": [[c.link, c.to, float(c.radius).hex()] for c in col.capsules],
+        "srdf_sha256": _file_hash(robot.spec.resolve(col.srdf)) if col.srdf else None,
+        "spec": spec.key_fields(),
+    }
+    return hashlib.sha256(json.dumps(fields_, sort_keys=True).encode()).hexdigest()
+
+
+def _cache_path(robot_name: str, side: str, key: str) -> Path:
+    return cache_dir() / "grids" / f"{robot_name}_{side}_{key[:24]}.npz"
+
+
+def atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write a compressed ``.npz`` atomically: to a temporary file beside ``path``, then ``os.replace``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+_CORRUPT = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error)
+
+
+def _save(grid: ReachGrid, path: Path) -> None:
+    s = grid.stats
+    atomic_savez(
+        path,
+        {
+            "format": np.array(FORMAT_VERSION),
+            "key": np.array(grid.key),
+            "robot_name": np.array(grid.robot_name),
+            "side": np.array(grid.side),
+            "origin": grid.origin,
+            "shape": np.array(grid.shape),
+            "reachable": np.packbits(grid.reachable.ravel()),
+            "witness": grid.witness,
+            "lengths": np.array([grid.upper_arm_length, grid.forearm_length, grid.max_reach]),
+            "stats": np.array(
+                [0, 0, 0, 0, 0.0]
+                if s is None
+                else [s.samples, s.refine_samples, s.rounds, s.collision_checks, s.seconds]
+            ),
+        },
+    )
+
+
+def _load(path: Path, key: str, spec: GridSpec, arm: Arm) -> ReachGrid | None:
+    """The grid cached at ``path`` if the file is whole, was built for ``key`` and fits ``arm``, else ``None``."""
+    if not path.is_file():
+        return None
+    origin_expected, shape_expected = spec.layout(arm)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if int(z["format"]) != FORMAT_VERSION or str(z["key"]) != key:
+                return None
+            shape = tuple(int(n) for n in z["shape"])
+            n_cells = int(np.prod(shape))
+            bits = z["reachable"]
+            if shape != shape_expected or bits.dtype != np.uint8 or bits.size != (n_cells + 7) // 8:
+                raise ValueError("reachable array has the wrong size")
+            reachable = np.unpackbits(bits, count=n_cells).astype(bool).reshape(shape)
+            witness = np.asarray(z["witness"], dtype=float)
+            origin = np.asarray(z["origin"], dtype=float)
+            lengths = np.asarray(z["lengths"], dtype=float)
+            stats = np.asarray(z["stats"], dtype=float)
+            if witness.shape != (int(reachable.sum()), 4) or lengths.shape != (3,) or stats.shape != (5,):
+                raise ValueError("arrays of inconsistent shapes")
+            if origin.shape != (3,) or not np.allclose(origin, origin_expected, rtol=0.0, atol=1e-12):
+                raise ValueError("the grid's origin does not fit the spec")
+            if not (np.all(np.isfinite(witness)) and np.all(np.isfinite(lengths))):
+                raise ValueError("non-finite values")
+            if np.any((witness < arm.lower - 1e-9) | (witness > arm.upper + 1e-9)):
+                raise ValueError("witness poses outside the joint limits")
+            return ReachGrid(
+                robot_name=str(z["robot_name"]),
+                side=str(z["side"]),
+                spec=spec,
+                origin=origin,
+                shape=shape_expected,
+                reachable=reachable,
+                witness=witness,
+                upper_arm_length=float(lengths[0]),
+                forearm_length=float(lengths[1]),
+                max_reach=float(lengths[2]),
+                key=key,
+                stats=BuildStats(int(stats[0]), int(stats[1]), int(stats[2]), int(stats[3]), float(stats[4])),
+            )
+    except _CORRUPT as exc:
+        _log.warning("cached grid %s is unreadable (%s); rebuilding it", path, exc)
+        return None
+
+
+def reach_grid(
+    robot: Robot,
+    side: str,
+    spec: GridSpec | None = None,
+    cache: bool = True,
+    progress: bool = True,
+    checker: SelfCollision | None = None,
+    threads: int | None = None,
+) -> ReachGrid:
+    """The reachable-space grid of one arm: loaded from the cache, or built (and cached).
+
+    Args:
+        robot: the robot.
+        side: the arm.
+        spec: layout and sampling (default :class:`GridSpec`: 2 cm cells).
+        cache: read and write the cache (``$KINRETARGET_CACHE`` or the user's cache directory).
+        progress: show a progress bar on stderr while building.
+        checker: the self-collision checker (default ``SelfCollision.build(robot)``: convex hulls, the
+            spec's margin); its shapes and margin enter the cache key.
+        threads: collision-checking threads (default: every core).
+
+    Raises:
+        UnknownNameError: the robot has no arm ``side``.
+        InvalidInputError: the spec's grid would be too large, or ``checker`` is another robot's.
+    """
+    arm = robot.arm(side)
+    spec = GridSpec() if spec is None else spec
+    if not isinstance(spec, GridSpec):
+        raise InvalidInputError(f"spec must be a GridSpec, got {type(spec).__name__}")
+    if checker is not None and checker.robot is not robot:
+        raise InvalidInputError(
+            f"the collision checker is for robot {checker.robot.name!r}, not for {robot.name!r}; build one with "
+            "SelfCollision.build(robot)"
+        )
+    spec.layout(arm)  # fail on a too-large grid before anything else
+    shapes = "convex" if checker is None else checker.shapes.value
+    key = grid_key(robot, side, spec, shapes, None if checker is None else checker.margin)
+    path = _cache_path(robot.name, side, key)
+    if cache:
+        found = _load(path, key, spec, arm)
+        if found is not None:
+            return found
+    if checker is None:
+        from kinretarget.collision import SelfCollision
+
+        checker = SelfCollision.build(robot)
+    grid = build_reach_grid(robot, side, spec, checker, threads=threads, progress=progress, key=key)
+    if cache:
+        try:
+            _save(grid, path)
+        except OSError as exc:  # a read-only cache must not stop the work
+            _log.warning("cannot write the grid cache %s: %s", path, exc)
+    return grid
