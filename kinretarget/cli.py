@@ -1,21 +1,27 @@
 """The ``kinretarget`` command.
 
-``kinretarget robots`` prints the arm table of every bundled robot; ``kinretarget ik ROBOT SIDE X Y Z``
-solves one wrist target; ``kinretarget demo`` is what ``make demo`` runs.
+- ``kinretarget robots``: the arm table of every bundled robot;
+- ``kinretarget ik ROBOT SIDE X Y Z``: one wrist target through the elbow-circle IK;
+- ``kinretarget retarget INPUT --robot NAME``: a motion-capture file to a joint trajectory, a report and
+  a plot of the hand paths (``--simulate``: then executed in PyBullet);
+- ``kinretarget simulate TRAJECTORY.npz``: a trajectory executed in PyBullet, with its report and plot;
+- ``kinretarget demo``: what ``make demo`` runs (the bundled CMU clip, retargeted and executed).
+
+Errors are one line (``--debug`` shows the traceback).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from kinretarget.errors import KinRetargetError
-from kinretarget.ik.solution import Status
 from kinretarget.robots import Robot, list_robots, load_robot
+from kinretarget.trajectory import JointTrajectory
 
 
 def arm_table(robots: Sequence[Robot]) -> str:
@@ -58,54 +64,6 @@ def arm_table(robots: Sequence[Robot]) -> str:
     return "\n".join([line(header), "-" * (sum(widths) + 2 * (len(widths) - 1)), *(line(r) for r in rows)])
 
 
-def wave_path(robot: Robot, side: str, n: int = 120) -> np.ndarray:
-    """A waving wrist path in front of the shoulder, scaled to the arm: ``(n, 3)`` [m]."""
-    arm = robot.arm(side)
-    reach = arm.upper_arm_length + arm.forearm_length
-    t = np.linspace(0.0, 2.0 * np.pi, n)
-    sign = 1.0 if side == "left" else -1.0
-    offset = np.stack(
-        [
-            0.45 * reach + 0.1 * reach * np.sin(2 * t),
-            sign * (0.25 * reach + 0.2 * reach * np.sin(t)),
-            0.15 * reach * np.cos(t) - 0.1 * reach,
-        ],
-        axis=1,
-    )
-    result: np.ndarray = arm.shoulder + offset
-    return result
-
-
-def solve_path(robot: Robot, side: str, path: np.ndarray) -> str:
-    """Solve a path frame by frame with the previous solution, and summarise it."""
-    arm = robot.arm(side)
-    arm.solve(path[0], previous=arm.geometry.q_neutral)  # compile outside the clock (cached on disk)
-    t0 = time.perf_counter()
-    q_prev = None
-    qs = []
-    statuses = []
-    for p in path:
-        sol = arm.solve(p, previous=q_prev)
-        q_prev = sol.q
-        qs.append(sol.q)
-        statuses.append(int(sol.status))
-    dt = time.perf_counter() - t0
-    q = np.array(qs)
-    wrist, _ = arm.forward(q)
-    err = np.linalg.norm(wrist - path, axis=1).max()
-    jump = np.abs(np.diff(q, axis=0)).max()
-    counts: dict[str, int] = {}
-    for s in statuses:
-        key = "|".join(f.name for f in Status if f and s & f and f.name) or "OK"
-        counts[key] = counts.get(key, 0) + 1
-    summary = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
-    return (
-        f"{robot.name} {side} arm: {len(path)} frames in {dt * 1e3:.1f} ms "
-        f"({dt / len(path) * 1e6:.1f} us/frame), max FK error {err:.2e} m, "
-        f"largest joint step {jump:.3f} rad; frames: {summary}"
-    )
-
-
 def _cmd_robots(args: argparse.Namespace) -> int:
     print(arm_table([load_robot(n) for n in (args.names or list_robots())]))
     return 0
@@ -121,21 +79,94 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     return 0
 
 
+def _retarget_files(
+    input_path: str | None, robot_name: str, mapping: str, snap: bool, out: Path, skeleton: str | None, progress: bool
+) -> tuple[JointTrajectory, Path]:
+    """Read, retarget, save (trajectory npz + csv, report json, hand-path plot); print what was written."""
+    from kinretarget.io import bundled_clip, read_demonstration
+    from kinretarget.retarget import Retargeter
+    from kinretarget.viz import plot_hand_paths
+
+    source = bundled_clip() if input_path is None else Path(input_path)
+    demo = read_demonstration(source, skeleton)
+    if input_path is None:
+        demo = demo.slice(1).face_forward()  # frame 0 of the CMU clip is a T-pose
+    print(f"read {source.name}: {demo.n_frames} frames at {demo.frame_rate:.0f} fps ({demo.skeleton} skeleton)")
+    robot = load_robot(robot_name)
+    print(f"building (or loading) the reachable grids of human -> {robot.name} ...", flush=True)
+    retargeter = Retargeter(robot, mapping=mapping, snap=snap, progress=progress)
+    trajectory, report = retargeter.retarget(demo)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"{source.stem}_{robot.name}"
+    trajectory.save(stem.with_suffix(".npz"))
+    trajectory.save(stem.with_suffix(".csv"))
+    report.save_json(stem.parent / f"{stem.name}_report.json")
+    plot_hand_paths(report, stem.parent / f"{stem.name}_hands.png")
+    print(
+        f"retargeted onto {robot.name} with {mapping.upper()}: {report.frames_per_second:,.0f} frames/s, "
+        f"inside the reachable space {report.share('inside'):.1%}, alternatives {report.share('alternative'):.1%}, "
+        f"held {report.share('held'):.1%}, max joint speed {report.max_joint_speed:.1f} rad/s"
+    )
+    for suffix in (".npz", ".csv", "_report.json", "_hands.png"):
+        print(f"  wrote {stem.parent / (stem.name + suffix)}")
+    return trajectory, stem
+
+
+def _simulate(trajectory: JointTrajectory, robot: Robot, mode: str, gui: bool, stem: Path, slow: bool) -> bool:
+    """Execute in PyBullet, write the execution report and plot; print the feasibility summary."""
+    from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute
+
+    if slow:
+        before = float(trajectory.time[-1] - trajectory.time[0])
+        trajectory = trajectory.retimed_to_limits(robot)
+        after = float(trajectory.time[-1] - trajectory.time[0])
+        if after > before:
+            print(f"retimed {before:.1f} s -> {after:.1f} s: the steps too fast for a joint's velocity limit slowed")
+    with Simulation(robot, base="fixed", self_collision=True, gui=gui) as sim:
+        controller = PositionControl() if mode == "position" else SpringDamperControl.from_frequency(sim, 6.0)
+        execution = execute(sim, trajectory, controller)
+    execution.save_json(stem.parent / f"{stem.name}_execution.json")
+    execution.plot(stem.parent / f"{stem.name}_execution.png")
+    print(execution.summary())
+    print(f"  wrote {stem.parent / (stem.name + '_execution.json')}")
+    print(f"  wrote {stem.parent / (stem.name + '_execution.png')}")
+    return bool(execution.feasible)
+
+
+def _cmd_retarget(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    trajectory, stem = _retarget_files(
+        args.input, args.robot, args.mapping, args.snap, out, args.skeleton, not args.quiet
+    )
+    if args.simulate:
+        _simulate(trajectory, load_robot(args.robot), args.mode, args.gui, stem, args.slow)
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    trajectory = JointTrajectory.load(args.trajectory)
+    robot = load_robot(args.robot or trajectory.robot)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    stem = Path(args.out) / Path(args.trajectory).stem
+    _simulate(trajectory, robot, args.mode, args.gui, stem, args.slow)
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
-    robots = [load_robot(n) for n in list_robots()]
-    print("kinretarget demo: the arms of every bundled robot\n")
-    print(arm_table(robots))
-    print("\nA waving wrist path solved with the analytic elbow-circle IK (swivel from the previous frame;")
-    print("the first run compiles the kernels with numba, some seconds, cached afterwards):")
-    by_name = {r.name: r for r in robots}
-    for name in ("talos", "hoap"):
-        for side in ("left", "right"):
-            print("  " + solve_path(by_name[name], side, wave_path(by_name[name], side)))
+    print("kinretarget demo: the bundled CMU clip 13_26 ('direct traffic, wave', 120 fps) retargeted onto")
+    print(f"{args.robot} with the non-uniform scale mapping, then executed in PyBullet.\n")
+    out = Path(args.out)
+    trajectory, stem = _retarget_files(None, args.robot, "nusm", False, out, None, True)
+    print()
+    _simulate(trajectory, load_robot(args.robot), "position", False, stem, True)
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="kinretarget", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="kinretarget", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("robots", help="print the arm table of the bundled robots")
     p.add_argument("names", nargs="*", help="robot names (default: all)")
@@ -148,9 +179,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("z", type=float)
     p.add_argument("--swivel", type=float, default=None, help="swivel angle [rad]; 0 = lowest elbow")
     p.set_defaults(func=_cmd_ik)
-    p = sub.add_parser("demo", help="what `make demo` runs")
+    p = sub.add_parser("retarget", help="retarget a motion-capture file (BVH, C3D, npz, csv) onto a robot")
+    p.add_argument("input", help="the demonstration file")
+    p.add_argument("--robot", default="hoap", help="the imitator (default: hoap)")
+    p.add_argument("--mapping", choices=["nusm", "usm"], default="nusm", help="grid mapping (default: nusm)")
+    p.add_argument("--snap", action="store_true", help="snap targets to grid cell centres (003's look-up tables)")
+    p.add_argument("--skeleton", default=None, help="skeleton preset (default: detected from the joint names)")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _simulation_options(p)
+    p.add_argument("--simulate", action="store_true", help="then execute the trajectory in PyBullet")
+    p.set_defaults(func=_cmd_retarget)
+    p = sub.add_parser("simulate", help="execute a joint trajectory (.npz) in PyBullet")
+    p.add_argument("trajectory", help="a trajectory written by `kinretarget retarget` (.npz or .csv)")
+    p.add_argument("--robot", default=None, help="the robot (default: the one the trajectory names)")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    _simulation_options(p)
+    p.set_defaults(func=_cmd_simulate)
+    p = sub.add_parser("demo", help="what `make demo` runs: the bundled clip retargeted and executed")
+    p.add_argument("--robot", default="hoap", help="the imitator (default: hoap)")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
     p.set_defaults(func=_cmd_demo)
     return parser
+
+
+def _simulation_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--mode", choices=["position", "pd"], default="position", help="joint control in PyBullet")
+    p.add_argument("--gui", action="store_true", help="show PyBullet's window")
+    p.add_argument(
+        "--slow",
+        action="store_true",
+        help="slow the steps that exceed a joint's velocity limit (the others keep their timing)",
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -158,7 +218,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         code: int = args.func(args)
-    except KinRetargetError as exc:
+    except (KinRetargetError, OSError) as exc:
+        if args.debug:
+            raise
         print(f"kinretarget: error: {exc}", file=sys.stderr)
         return 2
     return code

@@ -624,6 +624,46 @@ class JointTrajectory:
         v = self.velocities()
         return float(np.abs(v).max()) if v.size else 0.0
 
+    def _step_ratios(self, robot: Robot) -> np.ndarray:
+        """Per step ``(T-1,)``: the largest ratio of a joint's speed to its URDF velocity limit."""
+        if self.n_frames < 2:
+            return np.zeros(0)
+        model = robot.model
+        limits = np.array([model.velocityLimit[model.joints[robot.joint_id(n)].idx_v] for n in self.joint_names])
+        limited = np.isfinite(limits) & (limits > 0.0)
+        if not limited.any():
+            return np.zeros(self.n_frames - 1)
+        speed = np.abs(np.diff(self.positions[:, limited], axis=0)) / np.diff(self.time)[:, None]
+        ratios: np.ndarray = (speed / limits[limited]).max(axis=1)
+        return ratios
+
+    def speed_ratio(self, robot: Robot) -> float:
+        """The largest ratio of a joint's step speed to its URDF velocity limit (> 1: too fast for the robot)."""
+        r = self._step_ratios(robot)
+        return float(r.max()) if r.size else 0.0
+
+    def retimed_to_limits(self, robot: Robot, fraction: float = 1.0) -> JointTrajectory:
+        """The same poses, each step slowed only as much as it must be so that no joint steps faster than
+        ``fraction`` of its velocity limit; steps that already do keep their duration."""
+        if not (math.isfinite(fraction) and fraction > 0.0):
+            raise InvalidInputError(f"fraction must be a positive number, got {fraction}")
+        if self.n_frames < 2:
+            return self
+        dt = np.diff(self.time) * np.maximum(1.0, self._step_ratios(robot) / fraction)
+        time = self.time[0] + np.concatenate([[0.0], np.cumsum(dt)])
+        return JointTrajectory(time, self.joint_names, self.positions, self.robot, self.arms, self.status)
+
+    def slowed_to_limits(self, robot: Robot, fraction: float = 1.0) -> JointTrajectory:
+        """The same poses, slowed uniformly so that no joint steps faster than ``fraction`` of its velocity
+        limit (returned unchanged when it already does)."""
+        if not (math.isfinite(fraction) and fraction > 0.0):
+            raise InvalidInputError(f"fraction must be a positive number, got {fraction}")
+        scale = max(1.0, self.speed_ratio(robot) / fraction)
+        t0 = self.time[0]
+        return JointTrajectory(
+            t0 + (self.time - t0) * scale, self.joint_names, self.positions, self.robot, self.arms, self.status
+        )
+
     def __repr__(self) -> str:
         return (
             f"JointTrajectory(robot={self.robot!r}, n_frames={self.n_frames}, n_joints={len(self.joint_names)}, "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,9 @@ import pytest
 import kinretarget as kr
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
+ROOT = Path(__file__).resolve().parents[1]
+# grids built by the tests (and the tutorials they start) stay in the checkout, not in the user's cache
+os.environ.setdefault("KINRETARGET_CACHE", str(ROOT / ".cache"))
 
 
 @pytest.fixture(scope="session")

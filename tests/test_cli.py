@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import kinretarget as kr
 from kinretarget.cli import main
+from kinretarget.io import bundled_clip, read_demonstration
+from kinretarget.trajectory import JointTrajectory
 
 
 def test_robots_table_lists_every_arm(capsys: pytest.CaptureFixture[str]) -> None:
@@ -45,10 +49,40 @@ def test_errors_are_clear_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None
     assert "NaN" in capsys.readouterr().err
 
 
-def test_demo_runs_as_a_command() -> None:
+def test_demo_runs_as_a_command(tmp_path: Path) -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "kinretarget.cli", "demo"], capture_output=True, text=True, timeout=300, check=False
+        [sys.executable, "-m", "kinretarget.cli", "demo", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
     )
     assert result.returncode == 0, result.stderr
-    assert "talos left arm" in result.stdout and "hoap right arm" in result.stdout
-    assert "max FK error" in result.stdout
+    assert "retargeted onto hoap with NUSM" in result.stdout and "execution on 'hoap'" in result.stdout
+    for suffix in (".npz", ".csv", "_report.json", "_hands.png", "_execution.json", "_execution.png"):
+        assert (tmp_path / f"cmu_13_26_hoap{suffix}").stat().st_size > 0
+    report = json.loads((tmp_path / "cmu_13_26_hoap_report.json").read_text())
+    assert report["frames"] == 3028 and report["share_inside"] >= 0.99
+    execution = json.loads((tmp_path / "cmu_13_26_hoap_execution.json").read_text())
+    assert execution["feasible"] is True
+
+
+def test_retarget_and_simulate_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # a short clip of the bundled demonstration, written as arrays: the command reads any supported file
+    demo = read_demonstration(bundled_clip()).slice(1, 121, 2).face_forward()
+    clip = demo.save(tmp_path / "clip.npz")
+    assert main(["retarget", str(clip), "--robot", "talos", "--mapping", "usm", "--out", str(tmp_path), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "retargeted onto talos with USM" in out
+    traj = JointTrajectory.load(tmp_path / "clip_talos.npz")
+    assert traj.robot == "talos" and traj.n_frames == 60
+    assert main(["simulate", str(tmp_path / "clip_talos.npz"), "--out", str(tmp_path), "--slow"]) == 0
+    out = capsys.readouterr().out
+    assert "execution on 'talos'" in out
+    assert json.loads((tmp_path / "clip_talos_execution.json").read_text())["robot"] == "talos"
+    # a trajectory for another robot fails with one clear line
+    assert main(["simulate", str(tmp_path / "clip_talos.npz"), "--robot", "hoap", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("kinretarget: error:") and "talos" in err and err.count("\n") == 1
+    assert main(["retarget", str(tmp_path / "missing.bvh"), "--out", str(tmp_path)]) == 2
+    assert "missing.bvh" in capsys.readouterr().err

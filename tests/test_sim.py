@@ -71,9 +71,7 @@ def _velocity_limits(robot: kr.Robot, names: tuple[str, ...]) -> np.ndarray:
 
 def _within_velocity_limits(robot: kr.Robot, traj: JointTrajectory) -> JointTrajectory:
     """The same poses, slowed uniformly so that no joint moves faster than its URDF velocity limit."""
-    speed = np.abs(np.diff(traj.positions, axis=0)) / np.diff(traj.time)[:, None]
-    scale = max(1.0, float((speed / _velocity_limits(robot, traj.joint_names)).max()))
-    return JointTrajectory(traj.time * scale, traj.joint_names, traj.positions, traj.robot, traj.arms, traj.status)
+    return traj.slowed_to_limits(robot)
 
 
 @cache

@@ -463,3 +463,37 @@ def test_corrupted_csv_files_parse_or_raise_motion_file_error(
         path.write_text(text[:cut] + junk + text[cut + len(junk) :])
         with contextlib.suppress(MotionFileError):
             JointTrajectory.load(path) if name == "t.csv" else read_demonstration(path)
+
+
+def test_slowed_to_limits_keeps_the_poses_and_respects_the_limits() -> None:
+    robot = kr.load_robot("hoap")
+    arm = robot.arms["left"]
+    t = np.linspace(0.0, 0.2, 26)
+    Q = np.broadcast_to(robot.q_neutral, (t.size, robot.model.nq)).copy()
+    Q[:, arm.q_index[3]] = np.linspace(arm.lower[3], arm.upper[3], t.size)  # the elbow, fast
+    traj = JointTrajectory.from_configurations(robot, t, Q)
+    assert traj.speed_ratio(robot) > 1.0
+    slow = traj.slowed_to_limits(robot, fraction=0.5)
+    np.testing.assert_array_equal(slow.positions, traj.positions)
+    assert slow.speed_ratio(robot) == pytest.approx(0.5)
+    assert slow.time[0] == traj.time[0]
+    assert slow.slowed_to_limits(robot, fraction=0.5).time[-1] == pytest.approx(slow.time[-1])
+    with pytest.raises(InvalidInputError, match="fraction"):
+        traj.slowed_to_limits(robot, fraction=0.0)
+
+
+def test_retimed_to_limits_slows_only_the_fast_steps() -> None:
+    robot = kr.load_robot("hoap")
+    arm = robot.arms["left"]
+    t = np.arange(40) / 30.0
+    Q = np.broadcast_to(robot.q_neutral, (t.size, robot.model.nq)).copy()
+    elbow = np.full(t.size, -0.5)
+    elbow[20:] = -1.0  # one jump of 0.5 rad between frames 19 and 20
+    Q[:, arm.q_index[3]] = elbow
+    traj = JointTrajectory.from_configurations(robot, t, Q)
+    fast = traj.retimed_to_limits(robot, fraction=0.5)
+    np.testing.assert_array_equal(fast.positions, traj.positions)
+    dt_old, dt_new = np.diff(traj.time), np.diff(fast.time)
+    np.testing.assert_allclose(np.delete(dt_new, 19), np.delete(dt_old, 19), rtol=1e-12)  # untouched
+    assert fast.speed_ratio(robot) == pytest.approx(0.5)
+    assert dt_new[19] > dt_old[19]

@@ -11,12 +11,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("[0-9][0-9]_*.py"))
-DOCUMENTS = [
-    ROOT / "README.md",
-    ROOT / "docs" / "getting_started.md",
-    ROOT / "docs" / "ik.md",
-    ROOT / "docs" / "poses.md",
-]
+# every guide: a page added to docs/ is run without anyone having to remember to list it
+DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 TIMEOUT = 120.0  # [s] per tutorial
 _FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
 
