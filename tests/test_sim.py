@@ -520,3 +520,58 @@ def test_the_simulation_guide_runs() -> None:
     namespace: dict[str, object] = {"__name__": "docs_simulation"}
     for i, code in enumerate(blocks):  # the blocks build on each other, like a session
         exec(compile(code, f"simulation.md[python block {i}]", "exec"), namespace)
+
+
+@cache
+def _retargeted(name: str, source: str) -> JointTrajectory:
+    """A real clip through the whole pipeline (Retargeter), retimed to the robot's velocity limits."""
+    from kinretarget.io import bundled_clip, read_demonstration
+    from kinretarget.retarget import Retargeter
+
+    robot = _robot(name)
+    if source == "cmu":
+        demo = read_demonstration(bundled_clip()).slice(1, 601, 4).face_forward()  # 5 s at 30 fps
+    else:
+        demo = read_demonstration(BANDAI / source).slice(0, 150)  # 5 s
+    plan, _ = Retargeter(robot).retarget(demo)
+    return plan.retimed_to_limits(robot)
+
+
+# bow is left out on purpose: its hands hang beside the thighs, where frames are held or jump to a far
+# swivel, and the straight joint-space move between two valid frames can graze the thigh (found here)
+RETARGETED = [
+    ("hoap", "cmu"),
+    ("hoap", "dataset-1/dataset-1_guide_normal_001.bvh"),
+    ("hoap", "dataset-1/dataset-1_bye_normal_001.bvh"),
+    ("talos", "dataset-1/dataset-1_guide_normal_001.bvh"),
+    ("talos", "dataset-1/dataset-1_bye_normal_001.bvh"),
+]  # a talos wave raises the arm above the shoulder: effort-limited, see the next test
+
+
+@pytest.mark.parametrize(("name", "source"), RETARGETED)
+def test_retargeted_clips_execute_without_contact_and_within_the_bounds(name: str, source: str) -> None:
+    if source != "cmu" and not BANDAI.is_dir():
+        pytest.skip("../shared/data (the Bandai gestures) is not beside this checkout")
+    robot = _robot(name)
+    plan = _retargeted(name, source)
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        report = execute(sim, plan, PositionControl())
+    _check_tracking(robot, report)
+    assert report.base_drift == 0.0  # a fixed base does not move
+
+
+def test_talos_cannot_hold_the_cmu_clip_arms_up_and_the_report_says_so() -> None:
+    """The CMU demonstrator raises its arms sideways: talos' shoulder abduction joint (22.3 N m effort limit)
+    cannot carry the stretched arm against gravity (about 23 N m at 1 rad, 27 N m at 1.5 rad). The plan is
+    valid; the execution falls short, and would not if the effort limits were ignored."""
+    robot = _robot("talos")
+    plan = _retargeted("talos", "cmu")
+    with Simulation(robot, base="fixed") as sim:
+        report = execute(sim, plan, PositionControl())
+    worst = int(np.argmax(report.joint_rms))
+    assert report.planned.joint_names[worst] in {"arm_left_2_joint", "arm_right_2_joint"}
+    assert report.joint_rms[worst] > 0.1
+    assert min(report.hand_offset(side)[2] for side in robot.arms) < -0.05  # the hands hang below the plan
+    with Simulation(robot, base="fixed") as sim:
+        strong = execute(sim, plan, PositionControl(effort_scale=10.0))
+    assert strong.joint_rms[worst] < 0.1 * report.joint_rms[worst]

@@ -1,0 +1,63 @@
+"""From plan to physics: retarget a clip, execute it in PyBullet, compare planned and realised motion.
+
+A retargeted trajectory is valid on paper: inside the joint limits and free of self-collision. Whether a
+body can follow it is another question (seed 004 §5.4, Fig. 5-13): motors have effort and speed limits,
+soft joints sag under gravity. This tutorial, for the HOAP-like robot of seed 003 and for talos,
+
+1. retargets 6 s of the bundled CMU clip (NUSM, the demonstrator's elbow followed);
+2. retimes it so that no joint has to move faster than its URDF velocity limit (only the steps that are
+   too fast are slowed);
+3. executes it in PyBullet with position control and self-collision detection, fixed base, and prints the
+   execution report (tracking errors, contacts, limit violations);
+4. executes hoap's again with soft spring-damper joints (004 eq. 2.1, 3 Hz) to show the gravity sag;
+5. plots planned against realised joints and hands (like 004 Fig. 5-13) as PNGs.
+
+Run it with an output folder:
+
+    python docs/tutorials/05_plan_to_physics.py [OUT_DIR]
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import kinretarget as kr
+from kinretarget.io import bundled_clip, read_demonstration
+from kinretarget.retarget import Retargeter
+from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute
+
+out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="kinretarget-"))
+out.mkdir(parents=True, exist_ok=True)
+
+# 1.-3. for the HOAP-like robot of seed 003 and for talos: plan, retime, execute with stiff servos
+demo = read_demonstration(bundled_clip()).slice(1, 721, 4).face_forward()  # 6 s at 30 fps
+plans = {}
+for name in ("hoap", "talos"):
+    robot = kr.load_robot(name)
+    plan, report = Retargeter(robot).retarget(demo)
+    print(
+        f"1. {name}: {plan.n_frames} frames, inside {report.share('inside'):.1%}, held {report.share('held'):.1%}"
+    )
+    ratio = plan.speed_ratio(robot)
+    plan = plan.retimed_to_limits(robot)
+    print(f"2. {name}: fastest joint at {ratio:.1f}x its velocity limit; retimed to {plan.time[-1]:.1f} s")
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        stiff = execute(sim, plan, PositionControl())
+    print("3. " + stiff.summary().replace("\n", "\n   "))
+    print(f"   wrote {stiff.plot(out / f'plan_vs_physics_{name}.png')}")
+    plans[name] = (robot, plan)
+# talos' plan is valid but its shoulder motors (22 N m on the abduction joint) cannot hold the arms up at
+# the demonstrator's heights: the report says so (hands far below the plan), as 004 §5.4.2 found on Cog
+
+# 4. soft joints: the hands sag below the plan under gravity, and do not without it (004 eq. 2.1)
+robot, plan = plans["hoap"]
+for gravity in (True, False):
+    with Simulation(robot, base="fixed", gravity=gravity) as sim:
+        soft = execute(sim, plan, SpringDamperControl.from_frequency(sim, 3.0))
+    offsets = ", ".join(f"{side} {soft.hand_offset(side)[2] * 1000:+.1f} mm" for side in robot.arms)
+    print(f"4. hoap, spring-damper joints at 3 Hz, gravity {'on ' if gravity else 'off'}: mean hand height {offsets}")
+    if gravity:
+        # 5. the planned-vs-realised figure of the soft joints (like 004 Fig. 5-13)
+        print(f"5. wrote {soft.plot(out / 'plan_vs_physics_hoap_spring_damper.png')}")
