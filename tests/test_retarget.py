@@ -116,7 +116,7 @@ def test_nusm_keeps_more_inside_than_usm_on_icub() -> None:
 
 def test_snapped_targets_are_cell_centres() -> None:
     rt = _retargeter("hoap", snap=True)
-    traj, report = rt.retarget(_clip().slice(0, 60))
+    _, report = rt.retarget(_clip().slice(0, 60))
     for side in report.arms:
         _, imit = rt.grids(side)
         np.testing.assert_allclose(report.p_target[side], imit.centre_of(report.imitator_cells[side]), atol=1e-12)
