@@ -1,0 +1,80 @@
+"""Kinematic spaces and the gestural language (seed 004, Chapter 3): see ``docs/spaces.md``.
+
+The pieces, in the order a language is built:
+
+- :mod:`~kinretarget.spaces.segment`: strokes (zero-velocity crossing, sum-of-squares velocity,
+  zero-acceleration crossing), duration limits, continuity;
+- :mod:`~kinretarget.spaces.encode`: strokes as via-point vectors on unit time (cubic splines) and back;
+- :mod:`~kinretarget.spaces.spaces`: the binary hierarchy of kinematic spaces of a chain;
+- :mod:`~kinretarget.spaces.cluster`: cluster trees (Fig. 3-6 with KD-trees, UPGMA) and lookup (Fig. 3-8);
+- :mod:`~kinretarget.spaces.language`: :class:`GesturalLanguage` (validity, reconstruction, links,
+  transition graphs, ``.npz`` files);
+- :mod:`~kinretarget.spaces.analysis`: PCA reconstruction error and LLE/PCA topology (scikit-learn).
+"""
+
+from kinretarget.spaces.analysis import (
+    PcaCurve,
+    TopologyComparison,
+    lle_vs_pca,
+    pca_reconstruction_error,
+    topological_error,
+)
+from kinretarget.spaces.cluster import Clusterer, Forest, NearestPairs, Upgma, node_values
+from kinretarget.spaces.encode import column, decode, encode, encode_stroke, spline_range, via_times
+from kinretarget.spaces.language import (
+    FORMAT_VERSION,
+    GesturalLanguage,
+    LanguageParams,
+    Links,
+    TransitionGraph,
+    chain_limits,
+)
+from kinretarget.spaces.segment import (
+    DEFAULT_CUTOFF,
+    Segmenter,
+    Strokes,
+    SumOfSquares,
+    ZeroAcceleration,
+    ZeroVelocity,
+    chain_positions,
+    filtered_velocities,
+    segment,
+)
+from kinretarget.spaces.spaces import KinematicSpace, SpaceHierarchy, cog_chain
+
+__all__ = [
+    "DEFAULT_CUTOFF",
+    "FORMAT_VERSION",
+    "Clusterer",
+    "Forest",
+    "GesturalLanguage",
+    "KinematicSpace",
+    "LanguageParams",
+    "Links",
+    "NearestPairs",
+    "PcaCurve",
+    "Segmenter",
+    "SpaceHierarchy",
+    "Strokes",
+    "SumOfSquares",
+    "TopologyComparison",
+    "TransitionGraph",
+    "Upgma",
+    "ZeroAcceleration",
+    "ZeroVelocity",
+    "chain_limits",
+    "chain_positions",
+    "cog_chain",
+    "column",
+    "decode",
+    "encode",
+    "encode_stroke",
+    "filtered_velocities",
+    "lle_vs_pca",
+    "node_values",
+    "pca_reconstruction_error",
+    "segment",
+    "spline_range",
+    "topological_error",
+    "via_times",
+]

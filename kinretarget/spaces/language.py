@@ -1,0 +1,768 @@
+"""The gestural language (004 §3.4): primitives of every kinematic space, linked back together.
+
+:meth:`GesturalLanguage.build` takes joint trajectories, a chain, its grouping and :class:`LanguageParams`:
+
+1. **strokes** (:func:`~kinretarget.spaces.segment.segment`) and their vectors M
+   (:func:`~kinretarget.spaces.encode.encode`);
+2. **validity**: a stroke is kept only when its decoded motion (the cubic spline through its via points,
+   what a primitive executes) stays inside the chain's joint limits on every joint, checked exactly
+   (:func:`~kinretarget.spaces.encode.spline_range`, tolerance 1e-9 rad). The decoding is linear in the
+   via points and the limits are a box, one interval per joint, so *every node of every tree (a mean of
+   valid strokes) and every combination of valid parts of different joints is valid too*: that is the
+   meaning of "valid" for the new combinations of §3.4.4, and it holds by construction;
+3. **primitives**: in every space of the hierarchy, the space's block of M is clustered
+   (:mod:`~kinretarget.spaces.cluster`) at ε̂ = ε · d;
+4. **reconstruction** (§3.4.4, Fig. 3-7): each stroke is mapped, in every space, to the top-most node
+   within ζ̂ = ζ · d on its own path in that space's trees (``assignment``, see
+   :meth:`~kinretarget.spaces.cluster.Forest.path_search`); in every compound space J(x:z) with halves
+   J(x:y), J(y+1:z), the pair (the stroke's primitive in J(x:y), its primitive in J(y+1:z)) is a
+   **link**, a primitive of J(x:z) ⟨P_j, P_k⟩. A link stands for every combination of a node under P_j
+   with a node under P_k (the generalisation: motions not in the data), and the strokes that made it are
+   among them (each stroke's own leaves lie under its primitives);
+5. **transition graphs** (§3.4.6, Fig. 3-9): in every space, an edge from the primitive of stroke i to
+   that of stroke i + 1 for every continuous pair, weighted by how often it occurs; cycles and self-loops
+   are allowed. The thesis divides every weight by the number of edges of the graph
+   (:attr:`TransitionGraph.thesis_weight`); :attr:`TransitionGraph.probability` normalises per source
+   node instead, so that each node's outgoing weights sum to 1 (the chance of what follows it).
+
+Queries (:meth:`GesturalLanguage.lookup`, Fig. 3-8) are separate from the build. ``save``/``load`` use
+one ``.npz`` file (module :data:`FORMAT`, documented in :meth:`GesturalLanguage.save`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
+
+import numpy as np
+
+from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
+from kinretarget.io.arrays import atomic_write
+from kinretarget.spaces.cluster import Clusterer, Forest, NearestPairs, clusterer_from_dict
+from kinretarget.spaces.encode import check_n_via, decode, encode, spline_range
+from kinretarget.spaces.segment import Segmenter, Strokes, ZeroVelocity, segment, segmenter_from_dict
+from kinretarget.spaces.spaces import KinematicSpace, SpaceHierarchy
+from kinretarget.trajectory import JointTrajectory, robot_joints
+
+if TYPE_CHECKING:
+    from kinretarget.robots import Robot
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "LIMIT_TOL",
+    "GesturalLanguage",
+    "LanguageParams",
+    "Links",
+    "TransitionGraph",
+    "chain_limits",
+]
+
+FORMAT = "kinretarget-gestural-language"
+FORMAT_VERSION = 1
+LIMIT_TOL = 1e-9  # [rad] a decoded motion may pass a joint limit by this much (rounding)
+
+
+def _number(value: object, what: str, unit: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidInputError(f"{what} must be a number [{unit}], got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < 0.0 or (positive and v == 0.0):
+        raise InvalidInputError(
+            f"{what} must be a {'positive' if positive else 'non-negative'} finite number [{unit}], got {value!r}"
+        )
+    return v
+
+
+@dataclass(frozen=True)
+class LanguageParams:
+    """How a language is built.
+
+    Attributes:
+        epsilon: clustering threshold ε per dimension [rad]; a space of dimension d clusters at ε̂ = ε · d.
+        zeta: reconstruction threshold ζ per dimension [rad]; ζ̂ = ζ · d.
+        n_via: via points per joint (004: 3 to 5).
+        segmenter: the stroke criterion (:mod:`~kinretarget.spaces.segment`).
+        clusterer: :class:`~kinretarget.spaces.cluster.NearestPairs` (Fig. 3-6) or
+            :class:`~kinretarget.spaces.cluster.Upgma`.
+        min_duration: shorter strokes are dropped [s].
+        max_duration: longer strokes are dropped [s].
+        continuity_tol: joint tolerance for consecutive strokes to be continuous [rad].
+    """
+
+    epsilon: float = 0.02
+    zeta: float = 0.02
+    n_via: int = 5
+    segmenter: Segmenter = field(default_factory=ZeroVelocity)
+    clusterer: Clusterer = field(default_factory=NearestPairs)
+    min_duration: float = 0.2
+    max_duration: float = 4.0
+    continuity_tol: float = 0.05
+
+    def __post_init__(self) -> None:
+        _number(self.epsilon, "epsilon", "rad")
+        _number(self.zeta, "zeta", "rad")
+        check_n_via(self.n_via)
+        if not isinstance(self.segmenter, Segmenter):
+            raise InvalidInputError(f"segmenter must be a Segmenter (ZeroVelocity, ...), got {self.segmenter!r}")
+        if not isinstance(self.clusterer, Clusterer):
+            raise InvalidInputError(f"clusterer must be a Clusterer (NearestPairs, Upgma), got {self.clusterer!r}")
+        lo = _number(self.min_duration, "min_duration", "s", positive=True)
+        hi = _number(self.max_duration, "max_duration", "s", positive=True)
+        if lo >= hi:
+            raise InvalidInputError(f"min_duration ({lo:g} s) must be below max_duration ({hi:g} s)")
+        _number(self.continuity_tol, "continuity_tol", "rad")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values for JSON."""
+        return {
+            "epsilon": self.epsilon,
+            "zeta": self.zeta,
+            "n_via": self.n_via,
+            "segmenter": self.segmenter.to_dict(),
+            "clusterer": self.clusterer.to_dict(),
+            "min_duration": self.min_duration,
+            "max_duration": self.max_duration,
+            "continuity_tol": self.continuity_tol,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> LanguageParams:
+        """The parameters :meth:`to_dict` described."""
+        return cls(
+            epsilon=d["epsilon"],
+            zeta=d["zeta"],
+            n_via=d["n_via"],
+            segmenter=segmenter_from_dict(d["segmenter"]),
+            clusterer=clusterer_from_dict(d["clusterer"]),
+            min_duration=d["min_duration"],
+            max_duration=d["max_duration"],
+            continuity_tol=d["continuity_tol"],
+        )
+
+
+def chain_limits(robot: Robot, chain: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper position limits ``(J,)`` [rad] of the chain's joints of ``robot``.
+
+    A continuous (unbounded revolute) joint gets ``(-inf, inf)``.
+
+    Raises:
+        UnknownNameError: a chain joint the robot does not have.
+    """
+    joints = {name: (i, n) for name, i, n in robot_joints(robot)}
+    lower, upper = np.empty(len(chain)), np.empty(len(chain))
+    for k, name in enumerate(chain):
+        if name not in joints:
+            raise UnknownNameError("joint", name, joints, hint=f"robot {robot.name!r}")
+        i, n = joints[name]
+        if n == 2:
+            lower[k], upper[k] = -np.inf, np.inf
+        else:
+            lower[k], upper[k] = robot.model.lowerPositionLimit[i], robot.model.upperPositionLimit[i]
+    return lower, upper
+
+
+def _limits(limits: object, chain: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    J = len(chain)
+    if limits is None:
+        return np.full(J, -np.inf), np.full(J, np.inf)
+    if hasattr(limits, "model") and hasattr(limits, "name"):
+        return chain_limits(limits, chain)  # type: ignore[arg-type]
+    try:
+        lower, upper = (np.asarray(a, dtype=float) for a in limits)  # type: ignore[attr-defined]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(
+            f"limits must be a Robot, a pair (lower (J,), upper (J,)) [rad] or None: {exc}"
+        ) from exc
+    if lower.shape != (J,) or upper.shape != (J,):
+        raise InvalidInputError(
+            f"limits must have shape ({J},) each for the chain's {J} joints, got {lower.shape}, {upper.shape}"
+        )
+    if np.isnan(lower).any() or np.isnan(upper).any() or (lower > upper).any():
+        bad = [chain[k] for k in np.flatnonzero(~(lower <= upper))]
+        raise InvalidInputError(f"limits need lower <= upper (no NaN); not so for {', '.join(bad)}")
+    return lower, upper
+
+
+@dataclass(frozen=True, eq=False)
+class Links:
+    """The linked primitives ⟨P_j, P_k⟩ of one compound space (§3.4.4), one row per distinct pair.
+
+    Attributes:
+        space: the compound space's index; ``halves``: the indices of its two sub-spaces.
+        left: ``(L,)`` node in the first half's forest; ``right``: in the second half's.
+        count: ``(L,)`` strokes that made each link.
+    """
+
+    space: int
+    halves: tuple[int, int]
+    left: np.ndarray
+    right: np.ndarray
+    count: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.left.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class TransitionGraph:
+    """The weighted transition graph Λ of one space (Fig. 3-9): primitive -> following primitive.
+
+    Attributes:
+        space: the space's index.
+        source: ``(E,)`` node of the first stroke of each edge; ``target``: of the next one.
+        count: ``(E,)`` how many continuous pairs of strokes gave the edge.
+    """
+
+    space: int
+    source: np.ndarray
+    target: np.ndarray
+    count: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.source.shape[0])
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """The primitives on the graph, sorted."""
+        return np.union1d(self.source, self.target)
+
+    @property
+    def probability(self) -> np.ndarray:
+        """``(E,)`` count / (total count out of the edge's source): each node's out-weights sum to 1."""
+        if not len(self):
+            return np.zeros(0)
+        _, inv = np.unique(self.source, return_inverse=True)
+        out: np.ndarray = self.count / np.bincount(inv, weights=self.count)[inv]
+        return out
+
+    @property
+    def thesis_weight(self) -> np.ndarray:
+        """``(E,)`` count / number of edges, Fig. 3-9 step (b)."""
+        return self.count / max(len(self), 1)
+
+    def successors(self, node: int) -> tuple[np.ndarray, np.ndarray]:
+        """The primitives that follow ``node`` and their probabilities (most likely first)."""
+        rows = np.flatnonzero(self.source == node)
+        p = self.probability[rows]
+        order = np.argsort(-p, kind="stable")
+        return self.target[rows][order], p[order]
+
+    def matrix(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(nodes (n,), P (n, n))``: the row-stochastic matrix over :attr:`nodes` (zero rows for sinks)."""
+        nodes = self.nodes
+        P = np.zeros((nodes.size, nodes.size))
+        np.add.at(P, (np.searchsorted(nodes, self.source), np.searchsorted(nodes, self.target)), self.probability)
+        return nodes, P
+
+
+def _unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distinct rows (sorted), the row of each input and the counts."""
+    if not rows.shape[0]:
+        return rows.reshape(0, rows.shape[1]), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    uniq, inv, count = np.unique(rows, axis=0, return_inverse=True, return_counts=True)
+    return uniq, np.asarray(inv, dtype=np.int64).reshape(-1), count.astype(np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class GesturalLanguage:
+    """Primitives, links and transition graphs of a chain's kinematic spaces (see the module docstring).
+
+    Build with :meth:`build` (from trajectories) or :meth:`from_vectors` (from encoded strokes); read
+    with :meth:`load`.
+
+    Attributes:
+        hierarchy: the kinematic spaces.
+        params: the build parameters.
+        lower: ``(J,)`` lower joint limits [rad] used for validity; ``upper``: upper.
+        data: ``(N, J * n_via)`` the encoded (valid) strokes, joint-major: every space's leaves.
+        strokes: where each of them comes from.
+        forests: per space, its cluster trees.
+        assignment: ``(N, S)`` each stroke's primitive (node) in each space.
+        links: per space, its :class:`Links` (None for single joints).
+        link_of: ``(N, S)`` each stroke's link in each compound space (-1 in single-joint spaces).
+        graphs: per space, its :class:`TransitionGraph`.
+        rejected: strokes dropped because their decoded motion leaves the joint limits, per chain joint
+            (a stroke can count for several joints); ``n_rejected``: how many strokes in all.
+        robots: the robots of the trajectories.
+    """
+
+    hierarchy: SpaceHierarchy
+    params: LanguageParams
+    lower: np.ndarray
+    upper: np.ndarray
+    data: np.ndarray
+    strokes: Strokes
+    forests: tuple[Forest, ...]
+    assignment: np.ndarray
+    links: tuple[Links | None, ...]
+    link_of: np.ndarray
+    graphs: tuple[TransitionGraph, ...]
+    rejected: dict[str, int] = field(default_factory=dict)
+    n_rejected: int = 0
+    robots: tuple[str, ...] = ()
+
+    # -- build ----------------------------------------------------------------------------------------
+    @classmethod
+    def build(
+        cls,
+        trajectories: Sequence[JointTrajectory],
+        chain: Sequence[str],
+        *,
+        grouping: Sequence[int] | Sequence[Sequence[str]] | None = None,
+        params: LanguageParams | None = None,
+        limits: Robot | tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> GesturalLanguage:
+        """Learn a language from joint trajectories.
+
+        Args:
+            trajectories: any robot's trajectories that have every chain joint (uniformly sampled).
+            chain: the joint names, base to tip.
+            grouping: morphological groups (sizes or name lists; see :class:`SpaceHierarchy`).
+            params: thresholds, via points, segmentation and clustering (default :class:`LanguageParams`).
+            limits: the joint limits that define validity: a Robot (its limits for the chain), a pair
+                ``(lower (J,), upper (J,))`` [rad], or None (no limits: every stroke is valid).
+
+        Raises:
+            InvalidInputError: no trajectories, bad parameters or limits, no stroke found.
+            UnknownNameError: a chain joint that a trajectory or the robot lacks.
+        """
+        p = LanguageParams() if params is None else params
+        if not isinstance(p, LanguageParams):
+            raise InvalidInputError(f"params must be LanguageParams, got {type(p).__name__}")
+        hierarchy = SpaceHierarchy.build(chain, grouping)
+        bounds = _limits(limits, hierarchy.chain)
+        if isinstance(trajectories, JointTrajectory) or not isinstance(trajectories, Sequence) or not trajectories:
+            raise InvalidInputError("trajectories must be a non-empty sequence of JointTrajectory")
+        strokes = segment(
+            trajectories,
+            hierarchy.chain,
+            p.segmenter,
+            min_duration=p.min_duration,
+            max_duration=p.max_duration,
+            continuity_tol=p.continuity_tol,
+        )
+        if not len(strokes):
+            raise InvalidInputError(
+                f"no stroke found in {len(trajectories)} trajectories ({strokes.n_short} too short, "
+                f"{strokes.n_long} too long); lower the segmenter's epsilon or widen the duration limits"
+            )
+        vectors = encode(trajectories, hierarchy.chain, strokes, p.n_via)
+        robots = tuple(sorted({t.robot for t in trajectories}))
+        return cls._from_encoded(vectors, hierarchy, p, bounds, strokes, robots)
+
+    @classmethod
+    def from_vectors(
+        cls,
+        vectors: np.ndarray,
+        chain: Sequence[str],
+        *,
+        grouping: Sequence[int] | Sequence[Sequence[str]] | None = None,
+        params: LanguageParams | None = None,
+        limits: Robot | tuple[np.ndarray, np.ndarray] | None = None,
+        strokes: Strokes | None = None,
+    ) -> GesturalLanguage:
+        """Learn a language from encoded strokes ``(N, J * n_via)`` (joint-major, ``params.n_via``).
+
+        ``strokes`` (one per row) gives continuity for the transition graphs; None: isolated strokes.
+
+        Raises:
+            InvalidInputError: vectors of the wrong shape or with NaN, strokes that do not match.
+        """
+        p = LanguageParams() if params is None else params
+        if not isinstance(p, LanguageParams):
+            raise InvalidInputError(f"params must be LanguageParams, got {type(p).__name__}")
+        hierarchy = SpaceHierarchy.build(chain, grouping)
+        bounds = _limits(limits, hierarchy.chain)
+        M = np.asarray(vectors, dtype=float)
+        width = len(hierarchy.chain) * p.n_via
+        if M.ndim != 2 or M.shape[1] != width or not M.shape[0]:
+            raise InvalidInputError(
+                f"vectors must have shape (N >= 1, {width}) for {len(hierarchy.chain)} joints x {p.n_via} via "
+                f"points, got {M.shape}"
+            )
+        if not np.isfinite(M).all():
+            raise InvalidInputError("vectors contain NaN or infinite values")
+        if strokes is None:
+            n = M.shape[0]
+            zeros = np.zeros(n, dtype=np.int64)
+            strokes = Strokes(np.arange(n), zeros, zeros + 1, np.ones(n), np.zeros(n, dtype=bool))
+        if len(strokes) != M.shape[0]:
+            raise InvalidInputError(f"{len(strokes)} strokes for {M.shape[0]} vectors")
+        return cls._from_encoded(M, hierarchy, p, bounds, strokes, ())
+
+    @classmethod
+    def _from_encoded(
+        cls,
+        M: np.ndarray,
+        hierarchy: SpaceHierarchy,
+        p: LanguageParams,
+        limits: tuple[np.ndarray, np.ndarray],
+        strokes: Strokes,
+        robots: tuple[str, ...],
+    ) -> GesturalLanguage:
+        lower, upper = limits
+        lo, hi = spline_range(M, p.n_via)  # (N, J)
+        outside = (lo < lower - LIMIT_TOL) | (hi > upper + LIMIT_TOL)
+        bad: np.ndarray = np.asarray(outside.any(axis=1))
+        rejected = {name: int(c) for name, c in zip(hierarchy.chain, outside.sum(axis=0), strict=True) if c}
+        if bad.all():
+            raise InvalidInputError(
+                f"all {M.shape[0]} strokes leave the joint limits (per joint: {rejected}); check the limits"
+            )
+        M = np.ascontiguousarray(M[~bad])
+        strokes = strokes.select(~bad)
+        N, n = M.shape[0], p.n_via
+        S = len(hierarchy)
+        forests = []
+        assignment = np.empty((N, S), dtype=np.int64)
+        leaves = np.arange(N)
+        for s in hierarchy:
+            d = s.dimension(n)
+            forest = p.clusterer.cluster(M[:, s.columns(n)], p.epsilon * d)
+            forests.append(forest)
+            assignment[:, s.index] = forest.path_search(leaves, p.zeta * d)
+        links, link_of = cls._link(hierarchy, assignment)
+        graphs = cls._graphs(hierarchy, assignment, strokes)
+        return cls(
+            hierarchy,
+            p,
+            lower,
+            upper,
+            M,
+            strokes,
+            tuple(forests),
+            assignment,
+            links,
+            link_of,
+            graphs,
+            rejected,
+            int(bad.sum()),
+            robots,
+        )
+
+    @staticmethod
+    def _link(hierarchy: SpaceHierarchy, assignment: np.ndarray) -> tuple[tuple[Links | None, ...], np.ndarray]:
+        links: list[Links | None] = []
+        link_of = np.full(assignment.shape, -1, dtype=np.int64)
+        for s in hierarchy:
+            if s.children is None:
+                links.append(None)
+                continue
+            a, b = s.children
+            uniq, inv, count = _unique_rows(assignment[:, [a, b]])
+            links.append(Links(s.index, (a, b), uniq[:, 0].copy(), uniq[:, 1].copy(), count))
+            link_of[:, s.index] = inv
+        return tuple(links), link_of
+
+    @staticmethod
+    def _graphs(hierarchy: SpaceHierarchy, assignment: np.ndarray, strokes: Strokes) -> tuple[TransitionGraph, ...]:
+        pairs = strokes.pairs()
+        graphs = []
+        for s in hierarchy:
+            rows = np.stack([assignment[pairs[:, 0], s.index], assignment[pairs[:, 1], s.index]], axis=1)
+            uniq, _, count = _unique_rows(rows)
+            graphs.append(TransitionGraph(s.index, uniq[:, 0].copy(), uniq[:, 1].copy(), count))
+        return tuple(graphs)
+
+    # -- access ---------------------------------------------------------------------------------------
+    def space(self, key: int | str) -> KinematicSpace:
+        """A space by index or name (``"J(4:6)"``).
+
+        Raises:
+            UnknownNameError: no such space.
+        """
+        return self.hierarchy[key]
+
+    def forest(self, key: int | str) -> Forest:
+        """The cluster trees of a space."""
+        return self.forests[self.space(key).index]
+
+    def threshold(self, key: int | str) -> tuple[float, float]:
+        """``(ε̂, ζ̂)`` of a space."""
+        d = self.space(key).dimension(self.params.n_via)
+        return self.params.epsilon * d, self.params.zeta * d
+
+    def project(self, key: int | str, vectors: np.ndarray) -> np.ndarray:
+        """The block of a space in whole-chain vectors ``(..., J * n_via)``."""
+        V = np.asarray(vectors, dtype=float)
+        width = len(self.hierarchy.chain) * self.params.n_via
+        if V.shape[-1] != width:
+            raise InvalidInputError(f"whole-chain vectors have {width} columns, got shape {V.shape}")
+        out: np.ndarray = V[..., self.space(key).columns(self.params.n_via)]
+        return out
+
+    @property
+    def n_strokes(self) -> int:
+        """N, the strokes the language was learnt from."""
+        return int(self.data.shape[0])
+
+    def summary(self) -> list[dict[str, Any]]:
+        """Per space: name, dimension, thresholds, nodes, roots, links, graph edges."""
+        out = []
+        for s, f, lk, g in zip(self.hierarchy, self.forests, self.links, self.graphs, strict=True):
+            eh, zh = self.threshold(s.index)
+            out.append(
+                {
+                    "space": s.name,
+                    "joints": list(s.joints),
+                    "dimension": f.dimension,
+                    "epsilon_hat": eh,
+                    "zeta_hat": zh,
+                    "nodes": f.n_nodes,
+                    "roots": int(f.roots.size),
+                    "primitives_used": int(np.unique(self.assignment[:, s.index]).size),
+                    "links": len(lk) if lk is not None else 0,
+                    "edges": len(g),
+                }
+            )
+        return out
+
+    # -- queries --------------------------------------------------------------------------------------
+    def lookup(self, key: int | str, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fig. 3-8 in one space: the primitive (node) of each vector ``(Q, d)`` and its distance.
+
+        Vectors may also be whole-chain ``(Q, J * n_via)``: the space's block is taken.
+        """
+        s = self.space(key)
+        V = np.asarray(vectors, dtype=float)
+        if (
+            V.ndim >= 1
+            and V.shape[-1] == len(self.hierarchy.chain) * self.params.n_via
+            and s is not self.hierarchy.root
+        ):
+            V = self.project(s.index, V)
+        return self.forests[s.index].search(V, self.threshold(s.index)[1])
+
+    def primitive(self, key: int | str, node: int) -> np.ndarray:
+        """The vector ``(d,)`` of a node of a space."""
+        f = self.forest(key)
+        f._check_node(node)
+        out: np.ndarray = f.values[int(node)]
+        return out
+
+    def motion(self, key: int | str, node: int, u: np.ndarray | int = 50) -> np.ndarray:
+        """The joint motion ``(len(u), joints)`` [rad] of a node, on unit time (the cubic spline)."""
+        return decode(self.primitive(key, node), self.params.n_via, u)
+
+    def compose(self, key: int | str, link: int, left: int | None = None, right: int | None = None) -> np.ndarray:
+        """A combination of a link of a compound space: ⟨left, right⟩ ``(d,)``.
+
+        Args:
+            key: the compound space.
+            link: the link's row in ``links[space]``.
+            left: a node under the link's left primitive (default: the primitive itself).
+            right: a node under its right primitive (default: the primitive itself).
+
+        Raises:
+            InvalidInputError: a single-joint space, a link out of range, a node not under the primitive.
+        """
+        s = self.space(key)
+        lk = self.links[s.index]
+        if lk is None or s.children is None:
+            raise InvalidInputError(f"{s.name} is a single-joint space: it has no links")
+        if isinstance(link, bool) or not isinstance(link, (int, np.integer)) or not 0 <= int(link) < len(lk):
+            raise InvalidInputError(f"link must be an integer in 0..{len(lk) - 1} for {s.name}, got {link!r}")
+        parts = []
+        for half, top, node in ((s.children[0], lk.left[link], left), (s.children[1], lk.right[link], right)):
+            f = self.forests[half]
+            q = int(top) if node is None else node
+            f._check_node(q)
+            if int(top) not in f.ancestors(q):
+                raise InvalidInputError(
+                    f"node {q} of {self.hierarchy[half].name} is not under the link's primitive {int(top)}"
+                )
+            parts.append(f.values[q])
+        return np.concatenate(parts)
+
+    def members(self, key: int | str, link: int) -> tuple[np.ndarray, np.ndarray]:
+        """The strokes (leaves) under the two primitives of a link: any pair of them is a combination."""
+        s = self.space(key)
+        lk = self.links[s.index]
+        if lk is None or s.children is None:
+            raise InvalidInputError(f"{s.name} is a single-joint space: it has no links")
+        a, b = s.children
+        return self.forests[a].leaves(int(lk.left[link])), self.forests[b].leaves(int(lk.right[link]))
+
+    def n_combinations(self, key: int | str) -> int:
+        """Leaf-level combinations all links of a compound space stand for (pairs may repeat across links)."""
+        s = self.space(key)
+        lk = self.links[s.index]
+        if lk is None or s.children is None:
+            return 0
+        a, b = s.children
+        return int(np.sum(self.forests[a].size[lk.left] * self.forests[b].size[lk.right]))
+
+    def is_valid(self, key: int | str, vectors: np.ndarray) -> np.ndarray:
+        """Whether each vector's decoded motion stays inside the joint limits of the space's joints."""
+        s = self.space(key)
+        lo, hi = spline_range(np.atleast_2d(np.asarray(vectors, dtype=float)), self.params.n_via)
+        lower, upper = self.lower[s.first : s.last + 1], self.upper[s.first : s.last + 1]
+        if lo.shape[-1] != s.n_joints:
+            raise InvalidInputError(f"{s.name} vectors have {s.dimension(self.params.n_via)} columns")
+        out: np.ndarray = np.asarray(((lo >= lower - LIMIT_TOL) & (hi <= upper + LIMIT_TOL)).all(axis=-1))
+        return out
+
+    # -- files ----------------------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the language to ``path`` (``.npz``), atomically.
+
+        The file (read with ``np.load(path, allow_pickle=False)``; no pickles) holds:
+
+        - ``metadata``: a 0-d unicode array with one JSON object: ``format``
+          (``"kinretarget-gestural-language"``), ``version`` (1), ``chain``, ``groups``, ``params``
+          (:meth:`LanguageParams.to_dict`), ``spaces`` (names, in order), ``robots``, ``rejected``,
+          ``n_rejected``, ``strokes`` ({``n_short``, ``n_long``, ``continuity_tol``});
+        - ``data (N, J * n_via)`` float64: the encoded strokes; ``lower``, ``upper`` ``(J,)`` float64;
+        - ``stroke_source``, ``stroke_start``, ``stroke_stop`` ``(N,)`` int64, ``stroke_duration`` float64,
+          ``stroke_continues`` bool;
+        - ``assignment``, ``link_of`` ``(N, S)`` int64;
+        - per space ``k`` (two digits): ``merges_k (M, 2)`` int64, the children of nodes ``N..N+M-1``
+          (node values are recomputed from ``data`` by the same operations: bit-identical);
+          ``links_k (L, 3)`` int64 (left, right, count; absent for single joints);
+          ``edges_k (E, 3)`` int64 (source, target, count).
+
+        Raises:
+            MotionFileError: the file cannot be written.
+        """
+        p = Path(path)
+        meta = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            **self.hierarchy.to_dict(),
+            "params": self.params.to_dict(),
+            "spaces": list(self.hierarchy.names),
+            "robots": list(self.robots),
+            "rejected": self.rejected,
+            "n_rejected": self.n_rejected,
+            "strokes": {
+                "n_short": self.strokes.n_short,
+                "n_long": self.strokes.n_long,
+                "continuity_tol": self.strokes.continuity_tol,
+            },
+        }
+        arrays: dict[str, np.ndarray] = {
+            "metadata": np.array(json.dumps(meta, ensure_ascii=False)),
+            "data": self.data,
+            "lower": self.lower,
+            "upper": self.upper,
+            "stroke_source": self.strokes.source,
+            "stroke_start": self.strokes.start,
+            "stroke_stop": self.strokes.stop,
+            "stroke_duration": self.strokes.duration,
+            "stroke_continues": self.strokes.continues,
+            "assignment": self.assignment,
+            "link_of": self.link_of,
+        }
+        for s, f, lk, g in zip(self.hierarchy, self.forests, self.links, self.graphs, strict=True):
+            arrays[f"merges_{s.index:02d}"] = f.children[f.n_leaves :]
+            if lk is not None:
+                arrays[f"links_{s.index:02d}"] = np.stack([lk.left, lk.right, lk.count], axis=1)
+            arrays[f"edges_{s.index:02d}"] = np.stack([g.source, g.target, g.count], axis=1)
+
+        def write(f: IO[bytes]) -> None:
+            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
+
+        return atomic_write(p, write)
+
+    @classmethod
+    def load(cls, path: str | Path) -> GesturalLanguage:
+        """Read a language written by :meth:`save`.
+
+        Raises:
+            MotionFileError: a missing, corrupt or foreign file, a newer format version, inconsistent arrays.
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise MotionFileError(f"gestural language file {p} does not exist")
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                if "metadata" not in z.files:
+                    raise MotionFileError(f"{p} is not a kinretarget gestural language (no 'metadata' entry)")
+                meta = json.loads(str(z["metadata"][()]))
+                if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+                    fmt = meta.get("format") if isinstance(meta, dict) else None
+                    raise MotionFileError(
+                        f"{p} is not a kinretarget gestural language (format {fmt!r}, not {FORMAT!r})"
+                    )
+                version = meta.get("version")
+                if not isinstance(version, int) or not 1 <= version <= FORMAT_VERSION:
+                    raise MotionFileError(
+                        f"{p} has format version {version!r}; this kinretarget reads 1..{FORMAT_VERSION}"
+                    )
+                arrays = {name: np.asarray(z[name]) for name in z.files if name != "metadata"}
+        except MotionFileError:
+            raise
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+            raise MotionFileError(f"cannot read gestural language {p}: {type(exc).__name__}: {exc}") from exc
+        try:
+            return cls._from_file(meta, arrays)
+        except MotionFileError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError, InvalidInputError) as exc:
+            raise MotionFileError(f"{p}: inconsistent gestural language file: {type(exc).__name__}: {exc}") from exc
+
+    @classmethod
+    def _from_file(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> GesturalLanguage:
+        hierarchy = SpaceHierarchy.from_dict(meta)
+        params = LanguageParams.from_dict(meta["params"])
+        if list(hierarchy.names) != list(meta["spaces"]):
+            raise MotionFileError(f"the file's spaces {meta['spaces']} are not those of its chain and groups")
+        M = arrays["data"]
+        N, S, n = M.shape[0], len(hierarchy), params.n_via
+        if M.dtype != np.float64 or M.shape != (N, len(hierarchy.chain) * n):
+            raise MotionFileError(f"data must be float64 (N, {len(hierarchy.chain) * n}), got {M.dtype} {M.shape}")
+        sm = meta["strokes"]
+        strokes = Strokes(
+            arrays["stroke_source"],
+            arrays["stroke_start"],
+            arrays["stroke_stop"],
+            arrays["stroke_duration"],
+            arrays["stroke_continues"],
+            int(sm["n_short"]),
+            int(sm["n_long"]),
+            float(sm["continuity_tol"]),
+        )
+        assignment, link_of = arrays["assignment"].astype(np.int64), arrays["link_of"].astype(np.int64)
+        if len(strokes) != N or assignment.shape != (N, S) or link_of.shape != (N, S):
+            raise MotionFileError(f"strokes, assignment and link_of must have {N} rows and {S} spaces")
+        forests: list[Forest] = []
+        links: list[Links | None] = []
+        graphs: list[TransitionGraph] = []
+        for s in hierarchy:
+            merges = arrays[f"merges_{s.index:02d}"].astype(np.int64).reshape(-1, 2)
+            d = s.dimension(n)
+            forest = Forest.from_merges(
+                M[:, s.columns(n)], merges, params.epsilon * d, params.clusterer.name, params.clusterer.weighted
+            )
+            if (assignment[:, s.index] < 0).any() or (assignment[:, s.index] >= forest.n_nodes).any():
+                raise MotionFileError(f"assignment of {s.name} refers to nodes outside its forest")
+            forests.append(forest)
+            e = arrays[f"edges_{s.index:02d}"].astype(np.int64).reshape(-1, 3)
+            graphs.append(TransitionGraph(s.index, e[:, 0].copy(), e[:, 1].copy(), e[:, 2].copy()))
+            if s.children is None:
+                links.append(None)
+                continue
+            lk = arrays[f"links_{s.index:02d}"].astype(np.int64).reshape(-1, 3)
+            links.append(Links(s.index, s.children, lk[:, 0].copy(), lk[:, 1].copy(), lk[:, 2].copy()))
+        return cls(
+            hierarchy,
+            params,
+            arrays["lower"].astype(float),
+            arrays["upper"].astype(float),
+            M,
+            strokes,
+            tuple(forests),
+            assignment,
+            tuple(links),
+            link_of,
+            tuple(graphs),
+            {str(k): int(v) for k, v in meta["rejected"].items()},
+            int(meta["n_rejected"]),
+            tuple(meta["robots"]),
+        )
