@@ -132,9 +132,10 @@ class MinkTwoArms:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--robots", nargs="+", default=["hoap", "talos"])
     args = parser.parse_args()
     print(f"machine: {machine()}\n")
-    for name in ("hoap", "talos"):
+    for name in args.robots:
         robot = kr.load_robot(name)
         checker = SelfCollision.build(robot)
         exact = SelfCollision.build(robot, Shapes.MESH)
@@ -163,7 +164,8 @@ def main() -> None:
             v = v / np.linalg.norm(v) + np.array([0.1, 0.0, -0.2])
             worst_targets[side] = arm.shoulder + 0.7 * arm.reach[1] * v / np.linalg.norm(v)
         worst = [(worst_targets, robot.q_neutral)] * max(args.frames // 4, 20)
-        selector.solve(*typical[0])  # compile outside the clock
+        time_selector(selector, typical)  # compile and load every path once, outside the clock
+        time_selector(selector, worst[:5])
         t_typ, c_typ = time_selector(selector, typical)
         t_worst, c_worst = time_selector(selector, worst)
         print(
