@@ -47,5 +47,9 @@ class ArmStructureError(RobotSpecError):
     """An arm whose joints cannot form a shoulder + elbow chain for the elbow-circle IK."""
 
 
+class FileWriteError(KinRetargetError):
+    """An output file that cannot be written (missing folder, no permission, full disk)."""
+
+
 class MotionFileError(KinRetargetError):
     """A motion file (BVH, C3D, arrays) that is missing or malformed."""

@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import os
 import re
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 from lxml import etree
 
+from kinretarget.atomic import atomic_write_bytes
 from kinretarget.errors import RobotModelError
 
 logger = logging.getLogger(__name__)
@@ -189,25 +188,6 @@ def mesh_scale(
     if len(values) != 3 or not all(np.isfinite(values)) or any(v == 0.0 for v in values):
         raise error(f"{urdf_path}: mesh {mesh.get('filename')!r} has an invalid scale {text!r}")
     return (values[0], values[1], values[2])
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
-
-    A reader (another process building the same model) never sees a half-written file.
-
-    Raises:
-        OSError: the folder cannot be created or written.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=f"{path.suffix}.tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
 
 
 def convert_mesh(

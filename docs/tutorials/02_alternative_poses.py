@@ -17,9 +17,7 @@ draws the circle, the tested alternatives and the chosen elbow like 003 Fig. 10b
 
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -31,6 +29,7 @@ import numpy as np
 import kinretarget as kr
 from kinretarget.collision import SelfCollision, Shapes
 from kinretarget.poses import PoseSelector, PoseStatus, alternative_offsets
+from kinretarget.viz import save_figure
 
 
 def main(out_dir: Path) -> Path:
@@ -103,14 +102,8 @@ def main(out_dir: Path) -> Path:
     fig.suptitle(
         f"HOAP-like left arm: {res.names('left')[0].lower()} pose, swivel offset {res.offset['left']:+.2f} rad"
     )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    out = out_dir / "alternative_poses.png"
-    # write to a temporary file, then rename: never a half-written figure
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=out_dir)
-    os.close(fd)
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, out)
+    # written to a temporary file, then renamed: never a half-written figure
+    out = save_figure(fig, out_dir / "alternative_poses.png")
     print(f"figure written to {out}")
     assert res.status["left"] & (PoseStatus.ALTERNATIVE | PoseStatus.LOWERED) or res.status["left"] == 0
     return out

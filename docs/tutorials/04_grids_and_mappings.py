@@ -21,7 +21,6 @@ Run it with an output folder (grids are cached in the user's cache directory, or
 
 from __future__ import annotations
 
-import os
 import sys
 import tempfile
 import time
@@ -36,6 +35,7 @@ import numpy as np
 import kinretarget as kr
 from kinretarget.grids import LookupTable, NonUniformScaleMapping, ReachGrid, load_pair, mapping, reach_grid
 from kinretarget.io.bvh import read_bvh
+from kinretarget.viz import save_figure
 
 CLIP = Path(__file__).resolve().parents[2] / "kinretarget" / "data" / "cmu_13_26.bvh"
 JOINTS = {"left": ("LeftArm", "LeftForeArm", "LeftHand"), "right": ("RightArm", "RightForeArm", "RightHand")}
@@ -64,13 +64,7 @@ def shoulder_frame_wrists(path: Path, arm_length: float) -> dict[str, np.ndarray
 
 def save(fig: plt.Figure, out_dir: Path, name: str) -> Path:
     """Write a figure atomically (temporary file, then rename): never a half-written PNG."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    out = out_dir / name
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=out_dir)
-    os.close(fd)
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    os.replace(tmp, out)
+    out = save_figure(fig, out_dir / name, dpi=100)
     print(f"figure written to {out}")
     return out
 

@@ -11,7 +11,6 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from kinretarget.atomic import atomic_savez
 from kinretarget.errors import InvalidInputError
 from kinretarget.grids.build import build_reach_grid
 from kinretarget.grids.reach import BuildStats, ReachGrid
@@ -83,19 +83,6 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
 
 def _cache_path(robot_name: str, side: str, key: str) -> Path:
     return cache_dir() / "grids" / f"{robot_name}_{side}_{key[:24]}.npz"
-
-
-def atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write a compressed ``.npz`` atomically: to a temporary file beside ``path``, then ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 _CORRUPT = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error)

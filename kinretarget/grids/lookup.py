@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from kinretarget.atomic import atomic_savez
 from kinretarget.errors import InvalidInputError
-from kinretarget.grids.cache import atomic_savez
 from kinretarget.grids.mappings import GridMapping, MappedPoints
 from kinretarget.grids.reach import as_points
 

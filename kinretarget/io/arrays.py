@@ -22,11 +22,8 @@ sees a half-written file, and a failed write leaves the old file as it was.
 
 from __future__ import annotations
 
-import contextlib
 import io
-import os
 import re
-import tempfile
 import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -34,6 +31,7 @@ from typing import IO
 
 import numpy as np
 
+from kinretarget.atomic import atomic_write as _atomic_write
 from kinretarget.errors import InvalidInputError, MotionFileError
 from kinretarget.trajectory import Demonstration, JointTrajectory
 
@@ -57,44 +55,14 @@ def _suffix(path: Path, what: str) -> str:
     return suffix
 
 
-def _umask() -> int:
-    # os.umask can only be read by setting it; restore it at once
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def atomic_write(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path:
-    """Write ``path`` through ``write(file)`` on a temporary file of the same folder, then rename it.
+    """:func:`kinretarget.atomic.atomic_write` for motion files: the folder must exist.
 
     Raises:
         MotionFileError: the folder does not exist or the file cannot be written. Any exception of
             ``write`` propagates; either way no temporary file is left and ``path`` is unchanged.
     """
-    p = Path(path)
-    if not p.parent.is_dir():
-        raise MotionFileError(f"cannot write {p}: folder {p.parent} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise MotionFileError(f"cannot write {p}: {exc}") from exc
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp makes the file private; give it the permissions a plain open() would
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, p)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise MotionFileError(f"cannot write {p}: {exc}") from exc
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return p
+    return _atomic_write(path, write, error=MotionFileError)
 
 
 def _write_npz(arrays: Mapping[str, np.ndarray]) -> Callable[[IO[bytes]], None]:

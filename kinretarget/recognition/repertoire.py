@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -33,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from kinretarget.atomic import atomic_savez
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.recognition.behaviour import Behaviour, Encoding, as_sequence
 
@@ -235,16 +234,7 @@ class Repertoire:
         arrays: dict[str, np.ndarray] = {"metadata": np.array(json.dumps(meta, ensure_ascii=False))}
         for k, b in enumerate(behaviours):
             arrays[f"b{k:04d}"] = np.ascontiguousarray(b.sequence, dtype=np.float64)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return atomic_savez(path, arrays)
 
     @classmethod
     def load(

@@ -16,8 +16,6 @@ from __future__ import annotations
 import json
 import math
 import numbers
-import os
-import tempfile
 import time as wallclock
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -27,6 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 import pinocchio as pin
 
+from kinretarget.atomic import atomic_write_text
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.sim.control import BoundController, Controller, PositionControl
 from kinretarget.sim.world import Simulation
@@ -251,17 +250,7 @@ class Execution:
 
     def save_json(self, path: str | Path) -> Path:
         """Write :meth:`to_json` atomically (a temporary file in the same folder, then a rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(self.to_json())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return atomic_write_text(path, self.to_json())
 
     def plot(self, path: str | Path, joints: Sequence[str] | None = None) -> Path:
         """Planned vs realised joints and hands as a PNG (see :func:`kinretarget.sim.plot.plot_execution`)."""

@@ -7,8 +7,6 @@ realised: gravity sag and the compressed vertical range of a soft arm show here.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.viz import save_figure
 
 if TYPE_CHECKING:
     from kinretarget.sim.execute import Execution
@@ -109,14 +108,4 @@ def plot_execution(
         fontsize=10,
     )
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return save_figure(fig, path)
