@@ -5,39 +5,50 @@ See ``docs/recognition.md``. The pieces, from the bottom:
 - :mod:`~kinretarget.recognition.behaviour`: :class:`Behaviour` and the two encodings (grid cells, wrist paths);
 - :mod:`~kinretarget.recognition.dtw`: offline and online (open-end) DTW, one compiled kernel for a whole repertoire;
 - :mod:`~kinretarget.recognition.repertoire`: :class:`Repertoire` and its ``.npz`` file format;
-- :mod:`~kinretarget.recognition.recognizer`: :class:`Recognizer` (confidences, novelty, learning).
+- :mod:`~kinretarget.recognition.recognizer`: :class:`Recognizer` (confidences, novelty, learning);
+- :mod:`~kinretarget.recognition.frontend`: :class:`FrontEnd`, demonstrations retargeted into behaviours.
 """
 
 from kinretarget.recognition.behaviour import (
     Behaviour,
     Encoding,
     clean_cells,
+    clean_cells_frames,
     encode_cells,
     encode_paths,
     outlier_frames,
+    paths_frames,
     shoulder_frame_paths,
 )
 from kinretarget.recognition.dtw import DtwResult, DtwTrace, OnlineDtw, dtw_distance, pairwise_distances
+from kinretarget.recognition.frontend import DEFAULT_RATE, FrontEnd, Observation, behaviour_from_report, grid_id
 from kinretarget.recognition.recognizer import Recognition, Recognizer, confidences_of, repertoire_tau
 from kinretarget.recognition.repertoire import FORMAT_VERSION, Repertoire
 
 __all__ = [
+    "DEFAULT_RATE",
     "FORMAT_VERSION",
     "Behaviour",
     "DtwResult",
     "DtwTrace",
     "Encoding",
+    "FrontEnd",
+    "Observation",
     "OnlineDtw",
     "Recognition",
     "Recognizer",
     "Repertoire",
+    "behaviour_from_report",
     "clean_cells",
+    "clean_cells_frames",
     "confidences_of",
     "dtw_distance",
     "encode_cells",
     "encode_paths",
+    "grid_id",
     "outlier_frames",
     "pairwise_distances",
+    "paths_frames",
     "repertoire_tau",
     "shoulder_frame_paths",
 ]

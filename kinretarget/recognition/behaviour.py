@@ -28,9 +28,11 @@ __all__ = [
     "Behaviour",
     "Encoding",
     "clean_cells",
+    "clean_cells_frames",
     "encode_cells",
     "encode_paths",
     "outlier_frames",
+    "paths_frames",
     "shoulder_frame_paths",
 ]
 
@@ -256,11 +258,27 @@ def clean_cells(cells: Any, window: int = DEFAULT_WINDOW, tolerance: int = DEFAU
         can do that), the raw sequence is kept rather than nothing.
     """
     c = _as_cells(cells)
-    keep = ~outlier_frames(c, window, tolerance)
-    kept = c[keep] if np.any(keep) else c
+    out: np.ndarray = c[clean_cells_frames(c, window, tolerance)]
+    return out
+
+
+def clean_cells_frames(cells: Any, window: int = DEFAULT_WINDOW, tolerance: int = DEFAULT_TOLERANCE) -> np.ndarray:
+    """The frames :func:`clean_cells` keeps, as increasing indices ``(K,)`` into ``cells``.
+
+    Of each run of equal consecutive kept frames the first is kept, so ``cells[index]`` is
+    :func:`clean_cells` and the time stamps of the elements are ``time[index]``.
+
+    Raises:
+        InvalidInputError: bad cells, an even or non-positive window, a negative tolerance.
+    """
+    c = _as_cells(cells)
+    keep = np.flatnonzero(~outlier_frames(c, window, tolerance))
+    if keep.size == 0:  # a guard: the end frames are their own window, so never outliers
+        keep = np.arange(c.shape[0])
+    kept = c[keep]
     change = np.ones(kept.shape[0], dtype=bool)
     change[1:] = np.any(kept[1:] != kept[:-1], axis=(1, 2))
-    out: np.ndarray = kept[change]
+    out: np.ndarray = keep[change]
     return out
 
 
@@ -312,16 +330,28 @@ def encode_paths(p_shoulder_wrist: Any, min_step: float = 0.0) -> np.ndarray:
         InvalidInputError: bad paths or a negative ``min_step``.
     """
     p = as_sequence(p_shoulder_wrist, "p_shoulder_wrist")
+    if min_step == 0:
+        return p
+    out: np.ndarray = p[paths_frames(p, min_step)]
+    return out
+
+
+def paths_frames(p_shoulder_wrist: Any, min_step: float = 0.0) -> np.ndarray:
+    """The frames :func:`encode_paths` keeps, as increasing indices ``(K,)``, the first always kept.
+
+    Raises:
+        InvalidInputError: bad paths or a negative ``min_step``.
+    """
+    p = as_sequence(p_shoulder_wrist, "p_shoulder_wrist")
     if not (isinstance(min_step, (int, float)) and math.isfinite(min_step) and min_step >= 0):
         raise InvalidInputError(f"min_step must be a distance [m] >= 0, got {min_step!r}")
     if min_step == 0:
-        return p
+        return np.arange(p.shape[0])
     keep = [0]
     for t in range(1, p.shape[0]):
         if np.max(np.linalg.norm(p[t] - p[keep[-1]], axis=-1)) > min_step:
             keep.append(t)
-    out: np.ndarray = p[keep]
-    return out
+    return np.asarray(keep, dtype=np.int64)
 
 
 def shoulder_frame_paths(
