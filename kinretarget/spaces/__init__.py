@@ -9,7 +9,9 @@ The pieces, in the order a language is built:
 - :mod:`~kinretarget.spaces.cluster`: cluster trees (Fig. 3-6 with KD-trees, UPGMA) and lookup (Fig. 3-8);
 - :mod:`~kinretarget.spaces.language`: :class:`GesturalLanguage` (validity, reconstruction, links,
   transition graphs, ``.npz`` files);
-- :mod:`~kinretarget.spaces.analysis`: PCA reconstruction error and LLE/PCA topology (scikit-learn).
+- :mod:`~kinretarget.spaces.analysis`: PCA reconstruction error and LLE/PCA topology (scikit-learn);
+- :mod:`~kinretarget.spaces.search`: feature search and motor mimicry (activation, projection, F, ``mimic``);
+- :mod:`~kinretarget.spaces.data`: motion files as torso-arm trajectories, 2-D paths from files.
 """
 
 from kinretarget.spaces.analysis import (
@@ -29,6 +31,7 @@ from kinretarget.spaces.language import (
     TransitionGraph,
     chain_limits,
 )
+from kinretarget.spaces.search import MimicResponse, SearchParams, mimic, search
 from kinretarget.spaces.segment import (
     DEFAULT_CUTOFF,
     Segmenter,
@@ -51,8 +54,10 @@ __all__ = [
     "KinematicSpace",
     "LanguageParams",
     "Links",
+    "MimicResponse",
     "NearestPairs",
     "PcaCurve",
+    "SearchParams",
     "Segmenter",
     "SpaceHierarchy",
     "Strokes",
@@ -71,8 +76,10 @@ __all__ = [
     "encode_stroke",
     "filtered_velocities",
     "lle_vs_pca",
+    "mimic",
     "node_values",
     "pca_reconstruction_error",
+    "search",
     "segment",
     "spline_range",
     "topological_error",

@@ -1,0 +1,226 @@
+"""Real motion files as joint trajectories of a torso-arm chain, for building languages (004 §3.2).
+
+The library's copy of the recipe ``benchmarks/_spaces_data.py`` uses (the library must not import the
+benchmarks): a clip (BVH/C3D/... readable by :func:`kinretarget.io.read_demonstration`) becomes a
+trajectory of a robot with a 3-joint torso (``torso_yaw, torso_pitch, torso_roll``) by
+
+1. the demonstrator's **chest frame** per frame (z from the pelvis to the neck, y along the shoulder line
+   made perpendicular to z) and **hips frame** (y along the hip line made horizontal, z up);
+2. the **torso** angles: the chest frame in the hips frame as yaw, pitch, roll (z, y, x), clipped to the
+   robot's torso limits;
+3. the **arms**: each wrist relative to its shoulder in the chest frame, scaled by ``reach_share`` · (the
+   robot's reach) / (the demonstrator's arm length), placed at the robot's shoulder and tracked by
+   :meth:`kinretarget.poses.PoseSelector.track` from the neutral posture;
+
+and ``both_arms`` adds the clip mirrored through the sagittal plane (left ↔ right), so that the left arm's
+motion drives the right-arm chain too. Trajectories are cached per file in the user's cache folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from kinretarget.errors import InvalidInputError
+from kinretarget.trajectory import Demonstration, JointTrajectory
+
+if TYPE_CHECKING:
+    from kinretarget.poses import PoseSelector
+    from kinretarget.robots import Robot
+
+__all__ = ["REACH_SHARE", "TORSO", "clip_trajectories", "file_trajectories", "mirrored", "read_clip", "read_path"]
+
+TORSO = ("torso_yaw", "torso_pitch", "torso_roll")
+REACH_SHARE = 0.95  # of the robot's reach: the demonstrator's stretched arm stays just inside it
+_HIPS = {"cmu": ("LeftUpLeg", "RightUpLeg"), "bandai": ("UpperLeg_L", "UpperLeg_R")}
+
+
+def read_clip(path: str | Path, preset: str | None = None) -> Demonstration:
+    """A clip with two extra keypoints, ``left_hip`` and ``right_hip``; preset ``cmu`` or ``bandai``.
+
+    None guesses the preset from the skeleton's joint names.
+
+    Raises:
+        MotionFileError: an unreadable file.
+        InvalidInputError: a skeleton that is neither preset.
+    """
+    from kinretarget.io import get_skeleton, read_demonstration
+
+    if preset is None:
+        text = Path(path).read_text(errors="replace")[:20000] if Path(path).is_file() else ""
+        preset = "bandai" if "UpperLeg_L" in text else "cmu"
+    if preset not in _HIPS:
+        raise InvalidInputError(f"preset must be one of {sorted(_HIPS)}, got {preset!r}")
+    skeleton = get_skeleton(preset)
+    keypoints = dict(skeleton.keypoints)
+    keypoints["left_hip"], keypoints["right_hip"] = ((name,) for name in _HIPS[preset])
+    demo = read_demonstration(path, dataclasses.replace(skeleton, keypoints=keypoints))
+    if preset == "cmu":  # frame 0 of the CMU clips is a T-pose
+        demo = demo.slice(1).face_forward()
+    return demo
+
+
+def mirrored(demo: Demonstration) -> Demonstration:
+    """The clip mirrored through the x-z plane: y -> -y and left <-> right keypoints."""
+    flip = np.array([1.0, -1.0, 1.0])
+    swap = {"left": "right", "right": "left"}
+    keypoints = {}
+    for name, p in demo.keypoints.items():
+        side, _, part = name.partition("_")
+        keypoints[f"{swap[side]}_{part}" if side in swap else name] = p * flip
+    return Demonstration.from_arrays(demo.time, keypoints, source=f"{demo.source} (mirrored)", skeleton=demo.skeleton)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    out: np.ndarray = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return out
+
+
+def clip_trajectory(
+    demo: Demonstration, robot: Robot, selector: PoseSelector, reach_share: float = REACH_SHARE
+) -> JointTrajectory:
+    """The robot trajectory of a clip read by :func:`read_clip` (see the module docstring)."""
+    z_chest = _unit(demo["neck"] - demo["pelvis"])
+    y_chest = demo["left_shoulder"] - demo["right_shoulder"]
+    y_chest = _unit(y_chest - np.sum(y_chest * z_chest, axis=1, keepdims=True) * z_chest)
+    R_world_chest = np.stack([np.cross(y_chest, z_chest), y_chest, z_chest], axis=-1)
+    y_hips = demo["left_hip"] - demo["right_hip"]
+    y_hips[:, 2] = 0.0
+    y_hips = _unit(y_hips)
+    z_hips = np.broadcast_to([0.0, 0.0, 1.0], y_hips.shape)
+    R_world_hips = np.stack([np.cross(y_hips, z_hips), y_hips, z_hips], axis=-1)
+    R_hips_chest = np.einsum("tji,tjk->tik", R_world_hips, R_world_chest)
+    yaw_pitch_roll = Rotation.from_matrix(R_hips_chest).as_euler("ZYX")
+    paths = {}
+    for side, arm in robot.arms.items():
+        p_chest = np.einsum("tji,tj->ti", R_world_chest, demo[f"{side}_wrist"] - demo[f"{side}_shoulder"])
+        upper, fore = demo.arm_lengths(side)
+        paths[side] = arm.shoulder + p_chest * (reach_share * arm.reach[1] / (upper + fore))
+    track = selector.track(paths, robot.q_neutral)
+    Q = track.q.copy()
+    model = robot.model
+    for k, name in enumerate(TORSO):
+        if not model.existJointName(name):
+            continue  # a robot without this torso joint keeps its arms only
+        i = model.joints[model.getJointId(name)].idx_q
+        Q[:, i] = np.clip(yaw_pitch_roll[:, k], model.lowerPositionLimit[i], model.upperPositionLimit[i])
+    return JointTrajectory.from_configurations(robot, demo.time, Q, track.status)
+
+
+def clip_trajectories(
+    path: str | Path,
+    robot: Robot,
+    selector: PoseSelector,
+    *,
+    preset: str | None = None,
+    both_arms: bool = True,
+    rate: float | None = 30.0,
+    reach_share: float = REACH_SHARE,
+) -> list[JointTrajectory]:
+    """The trajectory of a clip for the right-arm chain, and with ``both_arms`` its mirror (the left arm)."""
+    demo = read_clip(path, preset)
+    if rate is not None:
+        demo = demo.resample(rate)
+    demos = [demo, mirrored(demo)] if both_arms else [demo]
+    return [clip_trajectory(d, robot, selector, reach_share) for d in demos]
+
+
+def _cache_dir() -> Path:
+    from kinretarget.grids.cache import cache_dir
+
+    return cache_dir() / "language-data"  # the user's cache, or $KINRETARGET_CACHE
+
+
+def file_trajectories(
+    files: Sequence[str | Path],
+    robot: Robot,
+    *,
+    rate: float = 30.0,
+    reach_share: float = REACH_SHARE,
+    cache: bool = True,
+) -> list[JointTrajectory]:
+    """:func:`clip_trajectories` of every file (both arms), cached per file in the user's cache folder
+    (``$KINRETARGET_CACHE`` when set).
+
+    A ``.npz`` file is read as a saved :class:`JointTrajectory` as it is.
+    """
+    from kinretarget.poses import PoseSelector
+
+    folder = _cache_dir()
+    code = hashlib.sha1(Path(__file__).read_bytes()).hexdigest()[:10]  # a changed recipe invalidates the cache
+    selector: PoseSelector | None = None
+    out: list[JointTrajectory] = []
+    for path in files:
+        p = Path(path)
+        if p.suffix == ".npz":
+            out.append(JointTrajectory.load(p))
+            continue
+        key = hashlib.sha1(f"{p.resolve()}|{p.stat().st_size if p.exists() else 0}".encode()).hexdigest()[:12]
+        names = [folder / f"{p.stem}-{key}-{robot.name}-{rate:g}-{reach_share:g}-{code}-{i}.npz" for i in range(2)]
+        if cache and all(n.is_file() for n in names):
+            out += [JointTrajectory.load(n) for n in names]
+            continue
+        if selector is None:
+            selector = PoseSelector(robot)
+        trajectories = clip_trajectories(p, robot, selector, rate=rate, reach_share=reach_share)
+        if cache:
+            folder.mkdir(parents=True, exist_ok=True)
+            for traj, name in zip(trajectories, names, strict=True):
+                traj.save(name)
+        out += trajectories
+    return out
+
+
+def read_path(path: str | Path, hand: str = "right") -> tuple[np.ndarray, np.ndarray | None]:
+    """A perceived 2-D path from a file: ``(T, 2)`` points and ``(T,)`` time stamps [s] or None.
+
+    - ``.npy``: an array ``(T, 2)`` (uniform time) or ``(T, 3)`` (t, y, z);
+    - ``.csv`` with 2 or 3 numeric columns (an optional header line): the same;
+    - any other file (or a ``.csv`` demonstration with keypoint columns): a motion file read by
+      :func:`kinretarget.io.read_demonstration`; the ``hand`` wrist's path in the demonstrator's body frame
+      (x forward, y left, z up), its (y, z) columns: the frontal plane of a viewer behind the performer,
+      the convention of :func:`kinretarget.spaces.search.gaze_plane`.
+
+    Raises:
+        MotionFileError: an unreadable file.
+        InvalidInputError: an array of the wrong shape, an unknown hand.
+    """
+    from kinretarget.errors import MotionFileError
+    from kinretarget.io import read_demonstration
+
+    if hand not in ("left", "right"):
+        raise InvalidInputError(f"hand must be 'left' or 'right', got {hand!r}")
+    p = Path(path)
+    if not p.is_file():
+        raise MotionFileError(f"{p}: no such file")
+    table: np.ndarray | None = None
+    if p.suffix == ".npy":
+        try:
+            table = np.asarray(np.load(p, allow_pickle=False), dtype=float)
+        except (OSError, ValueError) as exc:
+            raise MotionFileError(f"{p}: not a numeric .npy array: {exc}") from exc
+    elif p.suffix == ".csv":
+        first = p.read_text(errors="replace").splitlines()[:1]
+        columns = first[0].count(",") + 1 if first else 0
+        if columns in (2, 3):
+            try:
+                table = np.loadtxt(p, delimiter=",", ndmin=2)
+            except ValueError:
+                try:
+                    table = np.loadtxt(p, delimiter=",", ndmin=2, skiprows=1)
+                except ValueError as exc:
+                    raise MotionFileError(f"{p}: not a numeric 2-D path csv: {exc}") from exc
+    if table is not None:
+        if table.ndim != 2 or table.shape[1] not in (2, 3):
+            raise InvalidInputError(f"{p}: a path must be (T, 2) or (T, 3) = (t, y, z), got {table.shape}")
+        if table.shape[1] == 3:
+            return table[:, 1:].copy(), table[:, 0].copy()
+        return table, None
+    demo = read_demonstration(p)
+    return demo.in_body_frame(f"{hand}_wrist")[:, 1:].copy(), np.asarray(demo.time)

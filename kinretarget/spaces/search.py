@@ -1,0 +1,798 @@
+"""Feature search and motor mimicry (004 §3.4.7, §4.3, Fig. 4-1): a 2-D path answered by a primitive.
+
+The pieces, each usable alone:
+
+- **Activation** (:func:`activate`): in a kinematic space, the strokes whose start configuration is within
+  ``activation`` (RMS over the space's joints [rad]) of the robot's current one activate their primitives
+  (the reconstruction's ``assignment``); activation trickles up the trees (every ancestor of an active
+  primitive is active) and spreads across spaces through the links (a link of a compound space is active
+  when both of its primitives are active in the two halves). ``source="transitions"`` instead takes the
+  targets of the transition-graph edges leaving the state-activated primitives.
+- **Projection** (Fig. 4-1, :class:`ChainKinematics`, :func:`gaze_plane`): a primitive of J(x:y) is lifted
+  to the whole chain with the other joints held at the current state, decoded at ``n_samples`` unit
+  times and put through the forward kinematics of the chain up to the arm's wrist frame (the kinematic
+  parameters of the robot's Pinocchio model, evaluated in batch with numpy: Rodrigues rotations of the
+  point from the wrist up the chain). The 3-D path is projected onto the **frontal plane of the gaze**: the
+  y-z plane of the frame the shoulders hang from (cog: the ``chest`` link, after torso roll), taken at the
+  current state; 2-D coordinates (y: the robot's left, z: up) [m].
+- **Normalisation** (:func:`normalise`): time normalised to unit time (a cubic spline through the input,
+  ``n_samples`` even samples), the mean removed, scaled so that the farthest sample lies on the unit
+  circle. The scale factor is **α = 1 / (largest distance from the mean)** [1/m].
+- **Metric** (:func:`metric`): **F = sqrt(mean_t ‖a(t) − z(t)‖²)**, the RMS distance between the normalised
+  input and projected curves at the same unit times (dimensionless, 0 ≤ F ≤ 2; invariant to translation
+  and scaling of either curve).
+- **Heuristics of §4.3** (:class:`SearchParams`): (1) bias to larger spaces: the search ranks by
+  score = F · (1 + ``bias`` · (1 − J_s / J)) with J_s the space's joints, J the chain's; (2) α filter:
+  primitives whose projected path is smaller than ``min_extent`` [m] (α > 1 / min_extent) are dropped;
+  (3) limits on the spaces searched: by default the whole chain and its two halves (cog: full body J(1:8),
+  full torso J(1:3), full arm J(4:8)); ``max_candidates`` per space and side keeps the nearest starts.
+- **Bilateral symmetry** (:func:`mirror_signs`): a language learnt on one arm's chain drives the other arm
+  too: each joint is matched with its mirror (``left`` ↔ ``right`` in its name, torso joints with
+  themselves) and its angle negated when the mirror (y → −y) maps its axis onto the mirror joint's axis,
+  kept when it maps it onto the opposite axis.
+
+:func:`mimic` puts them together and returns a :class:`MimicResponse` whose ``trajectory`` (interpolation
+from the state to the primitive's start, the primitive, return to neutral) plays in PyBullet through
+:func:`kinretarget.sim.execute`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.ik._jit import njit
+from kinretarget.spaces.encode import decode, spline_range
+from kinretarget.spaces.language import LIMIT_TOL, GesturalLanguage
+from kinretarget.trajectory import JointTrajectory, robot_joints
+
+if TYPE_CHECKING:
+    from kinretarget.robots import Robot
+
+__all__ = [
+    "Candidates",
+    "ChainKinematics",
+    "Match",
+    "MimicResponse",
+    "SearchParams",
+    "activate",
+    "chain_side",
+    "gaze_plane",
+    "metric",
+    "mimic",
+    "mirror_signs",
+    "normalise",
+    "project_path",
+    "search",
+    "time_normalise",
+]
+
+_MIN_EXTENT = 1e-9  # [input units] a path smaller than this has no shape
+
+
+@dataclass(frozen=True)
+class SearchParams:
+    """How the feature search activates, limits and ranks primitives (004 §3.4.7, §4.3).
+
+    Attributes:
+        activation: a stroke activates its primitives when its start is within this RMS distance over the
+            space's joints of the current state [rad] (004 §5.4.1 found it had to be high).
+        source: ``"state"`` (activation by the state) or ``"transitions"`` (the transition-graph
+            successors of the state-activated primitives).
+        spaces: names of the spaces searched; None: the whole chain and its two halves.
+        sides: the arms used (a language learnt on one arm also drives the other).
+        bias: larger-space bias; score = F · (1 + bias · (1 − J_s / J)).
+        min_extent: α filter: projected paths whose largest distance from their mean is below this are
+            dropped [m] (α ≤ 1 / min_extent).
+        n_samples: samples of the time-normalised curves.
+        max_candidates: per space and side, at most this many primitives (the nearest starts first).
+        links: also search the links of compound spaces (new combinations of their halves' primitives).
+    """
+
+    activation: float = 0.6
+    source: str = "state"
+    spaces: tuple[str, ...] | None = None
+    sides: tuple[str, ...] = ("right", "left")
+    bias: float = 0.25
+    min_extent: float = 0.03
+    n_samples: int = 32
+    max_candidates: int = 1500
+    links: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("activation", "bias", "min_extent"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise InvalidInputError(f"{name} must be a non-negative finite number, got {v!r}")
+        if self.source not in ("state", "transitions"):
+            raise UnknownNameError("activation source", str(self.source), ("state", "transitions"))
+        for name, lo in (("n_samples", 4), ("max_candidates", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise InvalidInputError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if not self.sides or any(s not in ("left", "right") for s in self.sides):
+            raise InvalidInputError(f"sides must be a non-empty subset of ('left', 'right'), got {self.sides!r}")
+
+
+# -- curves -----------------------------------------------------------------------------------------
+def _check_path(path: object, what: str = "trajectory_2d") -> np.ndarray:
+    try:
+        P = np.asarray(path, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{what} must be an array of numbers (T, 2): {exc}") from exc
+    if P.ndim != 2 or P.shape[1] != 2 or P.shape[0] < 4:
+        raise InvalidInputError(f"{what} must have shape (T >= 4, 2), got {P.shape}")
+    if not np.isfinite(P).all():
+        raise InvalidInputError(f"{what} contains NaN or infinite values")
+    if np.max(np.linalg.norm(P - P.mean(axis=0), axis=1)) < _MIN_EXTENT:
+        raise InvalidInputError(f"{what} does not move: a point has no shape to mimic")
+    return P
+
+
+def time_normalise(path: np.ndarray, n_samples: int = 32, time: np.ndarray | None = None) -> np.ndarray:
+    """A path ``(T, k)`` on unit time: a cubic spline through its samples, at ``n_samples`` even times.
+
+    Args:
+        path: the samples.
+        n_samples: samples out.
+        time: ``(T,)`` strictly increasing time stamps [s]; None: uniformly sampled.
+
+    Raises:
+        InvalidInputError: time stamps of the wrong shape or not increasing.
+    """
+    P = np.asarray(path, dtype=float)
+    if time is None:
+        u = np.linspace(0.0, 1.0, P.shape[0])
+    else:
+        t = np.asarray(time, dtype=float)
+        if t.shape != (P.shape[0],) or not (np.diff(t) > 0).all():
+            raise InvalidInputError(f"time must be ({P.shape[0]},) strictly increasing, got shape {t.shape}")
+        u = (t - t[0]) / (t[-1] - t[0])
+    out: np.ndarray = CubicSpline(u, P, axis=0)(np.linspace(0.0, 1.0, n_samples))
+    return out
+
+
+def normalise(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean removed and scaled into the unit circle: curves ``(..., T, 2)`` and their factors α ``(...)``.
+
+    α = 1 / (largest distance of a sample from the curve's mean) [1 / the curve's unit]; a curve that does
+    not move gets α = inf and stays at the origin.
+    """
+    C = np.asarray(curves, dtype=float)
+    centred = C - C.mean(axis=-2, keepdims=True)
+    radius = np.linalg.norm(centred, axis=-1).max(axis=-1)
+    with np.errstate(divide="ignore"):
+        alpha = np.where(radius > 0.0, 1.0 / np.maximum(radius, 1e-300), np.inf)
+    scaled: np.ndarray = centred * np.where(np.isfinite(alpha), alpha, 0.0)[..., None, None]
+    return scaled, alpha
+
+
+def metric(a: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """F: the RMS distance between normalised curves ``(..., T, 2)`` at the same unit times (broadcast)."""
+    d2 = np.sum((np.asarray(a) - np.asarray(z)) ** 2, axis=-1)
+    out: np.ndarray = np.sqrt(d2.mean(axis=-1))
+    return out
+
+
+def project_path(points: np.ndarray, plane: np.ndarray) -> np.ndarray:
+    """3-D points ``(..., 3)`` [m] in the plane's 2-D coordinates ``(..., 2)``: ``points @ plane``."""
+    out: np.ndarray = np.asarray(points, dtype=float) @ plane
+    return out
+
+
+# -- kinematics -------------------------------------------------------------------------------------
+def _local_axis(model: Any, j: int) -> np.ndarray:
+    jm = model.joints[j]
+    short = jm.shortname()
+    for tag, axis in (("RX", (1.0, 0.0, 0.0)), ("RY", (0.0, 1.0, 0.0)), ("RZ", (0.0, 0.0, 1.0))):
+        if short.endswith(tag) or short.endswith("RUB" + tag[1]):
+            return np.array(axis)
+    if "RevoluteUnaligned" in short:
+        return np.asarray(jm.extract().axis, dtype=float).copy()
+    raise InvalidInputError(f"joint {model.names[j]!r} ({short}) is not a revolute joint")
+
+
+def chain_side(robot: Robot, chain: Sequence[str]) -> str:
+    """The arm whose joints the chain holds (``"left"`` or ``"right"``).
+
+    Raises:
+        InvalidInputError: the chain holds no arm joint of ``robot``.
+    """
+    for side, arm in robot.arms.items():
+        if arm.joint_names[0] in chain:
+            return side
+    raise InvalidInputError(f"the chain {list(chain)} holds none of {robot.name!r}'s arm joints")
+
+
+def _swap_side(name: str) -> str:
+    for a, b in (("left", "right"), ("right", "left")):
+        if name.startswith(f"{a}_"):
+            return f"{b}_{name[len(a) + 1 :]}"
+    return name
+
+
+def mirror_signs(robot: Robot, chain: Sequence[str]) -> tuple[tuple[str, ...], np.ndarray]:
+    """The mirror chain of ``chain`` (``left`` ↔ ``right`` names) and the sign of each joint's angle ``(J,)``.
+
+    θ_mirror = sign · θ: through the sagittal mirror (y → −y, an improper map) a rotation about axis a
+    by θ becomes one about M a by −θ, so the sign is −1 where the mirror joint's world axis (at the
+    neutral posture) is M a and +1 where it is −M a.
+
+    Raises:
+        UnknownNameError: a mirror joint the robot lacks.
+        InvalidInputError: a joint whose mirror has an unrelated axis (the robot is not symmetric).
+    """
+    import pinocchio as pin
+
+    model, data = robot.model, robot.data
+    pin.forwardKinematics(model, data, robot.q_neutral)
+    names = [model.names[j] for j in range(model.njoints)]
+    M = np.diag([1.0, -1.0, 1.0])
+    mirror = tuple(_swap_side(n) for n in chain)
+    signs = np.empty(len(chain))
+    for k, (a, b) in enumerate(zip(chain, mirror, strict=True)):
+        for n in (a, b):
+            if n not in names:
+                raise UnknownNameError("joint", n, names[1:], hint=f"robot {robot.name!r}")
+        ja, jb = names.index(a), names.index(b)
+        axis_a = M @ (data.oMi[ja].rotation @ _local_axis(model, ja))
+        axis_b = data.oMi[jb].rotation @ _local_axis(model, jb)
+        dot = float(axis_a @ axis_b)
+        if abs(abs(dot) - 1.0) > 1e-6:
+            raise InvalidInputError(f"joints {a!r} and {b!r} are not mirror images (axes at {dot:+.3f})")
+        signs[k] = -1.0 if dot > 0 else 1.0
+    return mirror, signs
+
+
+def gaze_plane(robot: Robot, state: np.ndarray, side: str = "right") -> np.ndarray:
+    """The frontal plane of the gaze at ``state``: ``(3, 2)`` world directions of its y and z axes.
+
+    The plane is the y-z plane of the frame the arm's shoulder hangs from (the parent joint frame of its
+    first joint; cog: the chest, after torso roll): the robot looks along that frame's x axis.
+    """
+    import pinocchio as pin
+
+    arm = robot.arm(side)
+    model, data = robot.model, robot.data
+    pin.forwardKinematics(model, data, np.asarray(state, dtype=float))
+    R = data.oMi[int(model.parents[arm.joint_ids[0]])].rotation
+    out: np.ndarray = np.array(R[:, 1:3])
+    return out
+
+
+@njit(cache=True)
+def _chain_points(
+    A: np.ndarray,
+    cols: np.ndarray,
+    axes: np.ndarray,
+    Rs: np.ndarray,
+    ps: np.ndarray,
+    tip: np.ndarray,
+    Rb: np.ndarray,
+    pb: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``out[i]``: the tip carried through the steps (tip to base) for angles ``A[i]``, then the base pose."""
+    for i in range(A.shape[0]):
+        x, y, z = tip[0], tip[1], tip[2]
+        for s in range(cols.shape[0]):
+            c = cols[s]
+            if c >= 0:  # Rodrigues: rotate about the joint axis by its angle
+                th = A[i, c]
+                co, si = math.cos(th), math.sin(th)
+                ax, ay, az = axes[s, 0], axes[s, 1], axes[s, 2]
+                dot = (ax * x + ay * y + az * z) * (1.0 - co)
+                cx, cy, cz = ay * z - az * y, az * x - ax * z, ax * y - ay * x
+                x, y, z = x * co + cx * si + ax * dot, y * co + cy * si + ay * dot, z * co + cz * si + az * dot
+            R = Rs[s]
+            x, y, z = (
+                R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + ps[s, 0],
+                R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + ps[s, 1],
+                R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + ps[s, 2],
+            )
+        out[i, 0] = Rb[0, 0] * x + Rb[0, 1] * y + Rb[0, 2] * z + pb[0]
+        out[i, 1] = Rb[1, 0] * x + Rb[1, 1] * y + Rb[1, 2] * z + pb[1]
+        out[i, 2] = Rb[2, 0] * x + Rb[2, 1] * y + Rb[2, 2] * z + pb[2]
+
+
+class ChainKinematics:
+    """Batch forward kinematics of one frame along a chain, from the robot's Pinocchio model.
+
+    The chain's joints vary per sample; every other joint on the frame's path is held at a state. The
+    frame's position is carried down the path tip to base: in joint j's frame v becomes
+    ``R_j (Rot(a_j, θ_j) v) + p_j`` (``jointPlacements[j]`` and the joint axis a_j) for a chain joint and
+    ``liMi[j] v`` at the state for a held one (a numba kernel, one point at a time). Only the stretch
+    between the deepest and the top-most joint that moves is evaluated per sample: the frame starts in the
+    deepest one's frame and ends through ``oMi`` at the state.
+    Equal to ``pinocchio.updateFramePlacement`` to rounding (tested).
+    """
+
+    def __init__(self, robot: Robot, chain: Sequence[str], frame: str) -> None:
+        """Kinematics of ``frame`` of ``robot`` as a function of the ``chain`` joints.
+
+        Raises:
+            UnknownNameError: a frame or joint the robot lacks.
+            InvalidInputError: a chain joint that does not move the frame, or not revolute.
+        """
+        model = robot.model
+        if not model.existFrame(frame):
+            raise UnknownNameError("frame", frame, [f.name for f in model.frames], hint=f"robot {robot.name!r}")
+        self.robot = robot
+        self.frame_id = int(model.getFrameId(frame))
+        path = []
+        j = int(model.frames[self.frame_id].parentJoint)
+        while j > 0:
+            path.append(j)
+            j = int(model.parents[j])
+        path.reverse()
+        names = [model.names[j] for j in path]
+        missing = [n for n in chain if n not in names]
+        if missing:
+            raise InvalidInputError(f"chain joints {missing} do not move frame {frame!r}")
+        first = min(names.index(n) for n in chain)
+        self.path = path[first:]
+        self.base_joint = int(model.parents[path[first]])
+        self.column = [list(chain).index(model.names[j]) if model.names[j] in chain else -1 for j in self.path]
+        self.axes = [
+            _local_axis(model, j) if c >= 0 else np.zeros(3) for j, c in zip(self.path, self.column, strict=True)
+        ]
+        self.placements = [
+            (np.array(model.jointPlacements[j].rotation), np.array(model.jointPlacements[j].translation))
+            for j in self.path
+        ]
+        self.q_cols = np.array([model.joints[model.getJointId(n)].idx_q for n in chain])
+
+    def positions(self, state: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """World positions ``(..., 3)`` [m] of the frame for chain angles ``(..., J)`` [rad], the rest at ``state``."""
+        import pinocchio as pin
+
+        model, data = self.robot.model, self.robot.data
+        pin.forwardKinematics(model, data, np.asarray(state, dtype=float))
+        A = np.asarray(angles, dtype=float)
+        shape = A.shape[:-1]
+        A = A.reshape(-1, A.shape[-1])
+        q = np.asarray(state, dtype=float)
+        # only the joints between the deepest and the top-most one that moves need the batch: below, the
+        # frame is fixed in the deepest moving joint's frame; above, Pinocchio's oMi at the state holds
+        moving = np.any(q[self.q_cols] != A, axis=0)
+        steps = [i for i, c in enumerate(self.column) if c >= 0 and moving[c]]
+        pin.updateFramePlacement(model, data, self.frame_id)
+        if not steps:
+            return np.broadcast_to(np.array(data.oMf[self.frame_id].translation), (*shape, 3)).copy()
+        top, bottom = steps[0], steps[-1]
+        tip = np.array(data.oMi[self.path[bottom]].actInv(data.oMf[self.frame_id]).translation)
+        rows = range(bottom, top - 1, -1)  # tip to base
+        cols = np.array([self.column[i] if self.column[i] >= 0 else -1 for i in rows], dtype=np.int64)
+        axes = np.array([self.axes[i] for i in rows]).reshape(-1, 3)
+        # a moving joint: its placement in its parent, then the rotation; a held one: liMi at the state
+        Rs = np.array(
+            [self.placements[i][0] if self.column[i] >= 0 else data.liMi[self.path[i]].rotation for i in rows]
+        ).reshape(-1, 3, 3)
+        ps = np.array(
+            [self.placements[i][1] if self.column[i] >= 0 else data.liMi[self.path[i]].translation for i in rows]
+        ).reshape(-1, 3)
+        base = data.oMi[int(model.parents[self.path[top]])]
+        v = np.empty((A.shape[0], 3))
+        _chain_points(
+            np.ascontiguousarray(A), cols, axes, Rs, ps, tip, np.array(base.rotation), np.array(base.translation), v
+        )
+        return v.reshape(*shape, 3)
+
+
+# -- activation -------------------------------------------------------------------------------------
+def _starts(values: np.ndarray, n_via: int) -> np.ndarray:
+    return values[:, ::n_via]  # via point 0 of every joint (joint-major blocks)
+
+
+def activate(
+    language: GesturalLanguage,
+    space: int | str,
+    theta: np.ndarray,
+    activation: float,
+    source: str = "state",
+) -> np.ndarray:
+    """The active primitives (nodes) of one space for the chain state ``theta (J,)`` [rad].
+
+    Strokes starting within ``activation`` (RMS over the space's joints) of ``theta`` activate their
+    primitive, and activation trickles up to every ancestor; ``source="transitions"``: the targets of the
+    transition-graph edges leaving those primitives instead.
+    """
+    s = language.space(space)
+    f = language.forests[s.index]
+    n = language.params.n_via
+    th = np.asarray(theta, dtype=float)[s.first : s.last + 1]
+    starts = _starts(f.values[: f.n_leaves], n)
+    dist = np.sqrt(np.mean((starts - th) ** 2, axis=1))
+    mark = np.zeros(f.n_nodes, dtype=bool)
+    cur = language.assignment[dist <= activation, s.index]
+    mark[cur] = True
+    while cur.size:  # trickle up; a node already marked has had its ancestors marked
+        cur = f.parent[cur]
+        cur = cur[cur >= 0]
+        cur = np.unique(cur[~mark[cur]])
+        mark[cur] = True
+    active = np.flatnonzero(mark)
+    if source == "transitions":
+        g = language.graphs[s.index]
+        active = np.unique(g.target[np.isin(g.source, active)])
+    return active
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Primitives of one space as whole-chain angle vectors, ready to project.
+
+    Attributes:
+        space: the space's index; ``kind``: ``(C,)`` 0 for a node of its forest, 1 for a link.
+        index: ``(C,)`` the node or the link's row; ``vectors``: ``(C, d)`` the space's block [rad].
+    """
+
+    space: int
+    kind: np.ndarray
+    index: np.ndarray
+    vectors: np.ndarray
+
+
+def _candidates(language: GesturalLanguage, space: int, theta: np.ndarray, p: SearchParams) -> Candidates:
+    s = language.space(space)
+    f = language.forests[s.index]
+    nodes = activate(language, s.index, theta, p.activation, p.source)
+    kinds = [np.zeros(nodes.size, dtype=np.int64)]
+    index = [nodes]
+    vectors = [f.values[nodes]]
+    lk = language.links[s.index]
+    if p.links and lk is not None and s.children is not None:
+        a, b = s.children
+        left = activate(language, a, theta, p.activation, p.source)
+        right = activate(language, b, theta, p.activation, p.source)
+        rows = np.flatnonzero(np.isin(lk.left, left) & np.isin(lk.right, right))
+        kinds.append(np.ones(rows.size, dtype=np.int64))
+        index.append(rows)
+        vectors.append(
+            np.concatenate([language.forests[a].values[lk.left[rows]], language.forests[b].values[lk.right[rows]]], 1)
+        )
+    V = np.concatenate(vectors)
+    K, rows_all = np.concatenate(kinds), np.concatenate(index)
+    if V.shape[0] > p.max_candidates:
+        th = np.asarray(theta)[s.first : s.last + 1]
+        keep = np.argsort(np.linalg.norm(_starts(V, language.params.n_via) - th, axis=1), kind="stable")
+        keep = np.sort(keep[: p.max_candidates])
+        V, K, rows_all = V[keep], K[keep], rows_all[keep]
+    return Candidates(s.index, K, rows_all, V)
+
+
+_CACHE: OrderedDict[tuple[Any, ...], tuple[Any, ...]] = OrderedDict()
+_CACHE_SIZE = 64  # (language, robot, side, space, state, parameters) entries kept
+
+
+def _side(language: GesturalLanguage, robot: Robot, side: str) -> _Side:
+    key = ("side", id(language), id(robot), side)
+    hit = _CACHE.get(key)
+    if hit is None or hit[0] is not language or hit[1] is not robot:
+        hit = (language, robot, _Side(language, robot, side))
+        _remember(key, hit)
+    out: _Side = hit[2]
+    return out
+
+
+def _remember(key: tuple[Any, ...], value: tuple[Any, ...]) -> None:
+    _CACHE[key] = value
+    _CACHE.move_to_end(key)
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+
+
+def _decode(vectors: np.ndarray, n_via: int, n_samples: int) -> np.ndarray:
+    """:func:`decode` at ``n_samples`` even unit times as one matrix product ``(C, n_samples, J_s)``."""
+    B = _basis_matrix(n_via, n_samples)  # (n_samples, n_via)
+    V = vectors.reshape(vectors.shape[0], -1, n_via)  # (C, J_s, n_via)
+    out: np.ndarray = np.swapaxes(V @ B.T, 1, 2)
+    return out
+
+
+@cache
+def _basis_matrix(n_via: int, n_samples: int) -> np.ndarray:
+    out: np.ndarray = decode(np.eye(n_via), n_via, n_samples)[:, :, 0].T  # (n_samples, n_via)
+    return out
+
+
+def _projected(
+    language: GesturalLanguage,
+    robot: Robot,
+    arm: _Side,
+    space: int,
+    q: np.ndarray,
+    plane: np.ndarray,
+    p: SearchParams,
+) -> tuple[Candidates, np.ndarray, np.ndarray]:
+    """The active candidates of a space on one arm, their normalised projected paths and α (cached by state).
+
+    The projection depends on the state only through the held joints and the gaze plane, so a robot that
+    searches again from the same configuration (e.g. neutral, between gestures) reuses it.
+    """
+    key = (
+        id(language),
+        id(robot),
+        arm.side,
+        space,
+        q.tobytes(),
+        p.activation,
+        p.source,
+        p.links,
+        p.max_candidates,
+        p.n_samples,
+    )
+    hit = _CACHE.get(key)
+    if hit is not None and hit[0] is language and hit[1] is robot:
+        _CACHE.move_to_end(key)
+        return hit[2], hit[3], hit[4]
+    s = language.hierarchy[space]
+    n, J = language.params.n_via, len(language.hierarchy.chain)
+    theta = q[arm.q_index] * arm.signs  # the state in the language's coordinates
+    c = _candidates(language, space, theta, p)
+    if c.vectors.shape[0] and arm.side != chain_side(robot, language.hierarchy.chain):
+        # the mirrored motion must respect this arm's limits too (exact: spline extremes)
+        lo, hi = spline_range(c.vectors, n)
+        ok = (lo >= arm.lower[s.first : s.last + 1] - LIMIT_TOL).all(1) & (
+            hi <= arm.upper[s.first : s.last + 1] + LIMIT_TOL
+        ).all(1)
+        c = Candidates(space, c.kind[ok], c.index[ok], c.vectors[ok])
+    if c.vectors.shape[0]:
+        motion = _decode(c.vectors, n, p.n_samples)  # (C, n_samples, J_s)
+        angles = np.broadcast_to(theta * arm.signs, (*motion.shape[:2], J)).copy()
+        angles[..., s.first : s.last + 1] = motion * arm.signs[s.first : s.last + 1]
+        curves, alpha = normalise(project_path(arm.kin.positions(q, angles), plane))
+    else:
+        curves, alpha = np.zeros((0, p.n_samples, 2)), np.zeros(0)
+    _remember(key, (language, robot, c, curves, alpha))
+    return c, curves, alpha
+
+
+# -- search -----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Match:
+    """One answer of the search.
+
+    Attributes:
+        space: the space's name; ``kind``: ``"node"`` or ``"link"``; ``index``: the node or link row.
+        side: the arm that executes it.
+        F: the metric (dimensionless); ``score``: F with the larger-space bias (the ranking).
+        alpha: the projected path's scale factor [1/m].
+        vector: ``(d,)`` the primitive in the language's chain coordinates [rad].
+        curve: ``(n_samples, 2)`` its normalised projected path.
+    """
+
+    space: str
+    kind: str
+    index: int
+    side: str
+    F: float
+    score: float
+    alpha: float
+    vector: np.ndarray = field(repr=False)
+    curve: np.ndarray = field(repr=False)
+
+
+class _Side:
+    """One arm: its chain (mirrored when needed), signs, kinematics and limits."""
+
+    def __init__(self, language: GesturalLanguage, robot: Robot, side: str) -> None:
+        chain = language.hierarchy.chain
+        native = chain_side(robot, chain)
+        if side == native:
+            self.chain, self.signs = tuple(chain), np.ones(len(chain))
+        else:
+            self.chain, self.signs = mirror_signs(robot, chain)
+        self.side = side
+        self.kin = ChainKinematics(robot, self.chain, robot.arm(side).wrist_frame)
+        joints = {name: (i, n) for name, i, n in robot_joints(robot)}
+        for name in self.chain:
+            if name not in joints:
+                raise UnknownNameError("joint", name, joints, hint=f"robot {robot.name!r}")
+            if joints[name][1] != 1:
+                raise InvalidInputError(f"chain joint {name!r} is continuous; mimicry needs bounded revolute joints")
+        self.q_index = np.array([joints[n][0] for n in self.chain])
+        lo = robot.model.lowerPositionLimit[self.q_index]
+        hi = robot.model.upperPositionLimit[self.q_index]
+        # limits in the language's (canonical) coordinates: a negated joint swaps its bounds
+        self.lower = np.where(self.signs > 0, lo, -hi)
+        self.upper = np.where(self.signs > 0, hi, -lo)
+
+
+def _state(robot: Robot, state: object) -> np.ndarray:
+    try:
+        q = np.asarray(state, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"state must be a configuration (nq,): {exc}") from exc
+    if q.shape != (robot.model.nq,) or not np.isfinite(q).all():
+        raise InvalidInputError(f"state must be a finite configuration ({robot.model.nq},) of {robot.name!r}")
+    return q
+
+
+def _searched(language: GesturalLanguage, p: SearchParams) -> list[int]:
+    h = language.hierarchy
+    if p.spaces is None:
+        root = h.root
+        return [root.index, *(root.children or ())]
+    return [h[name].index for name in p.spaces]
+
+
+def search(
+    trajectory_2d: np.ndarray,
+    language: GesturalLanguage,
+    robot: Robot,
+    state: np.ndarray,
+    params: SearchParams | None = None,
+    *,
+    time: np.ndarray | None = None,
+    top: int = 5,
+) -> tuple[list[Match], np.ndarray, dict[str, np.ndarray]]:
+    """Feature search: the best ``top`` primitives for a 2-D path, ranked by biased F.
+
+    Args:
+        trajectory_2d: ``(T, 2)`` the perceived path in the gaze plane's (y, z) convention (any unit).
+        language: the gestural language.
+        robot: the robot (its Pinocchio model; the language's chain joints, both arms for symmetry).
+        state: ``(nq,)`` the robot's current configuration.
+        params: activation, heuristics (default :class:`SearchParams`).
+        time: ``(T,)`` the input's time stamps [s]; None: uniform.
+        top: how many matches to return.
+
+    Returns:
+        The matches (best first), the normalised input curve ``(n_samples, 2)``, the gaze plane per side.
+
+    Raises:
+        InvalidInputError: a bad path or state; no primitive activated or left by the α filter.
+    """
+    p = SearchParams() if params is None else params
+    P = _check_path(trajectory_2d)
+    q = _state(robot, state)
+    target, _ = normalise(time_normalise(P, p.n_samples, time))
+    J = len(language.hierarchy.chain)
+    best: list[tuple[float, int, Match]] = []
+    planes: dict[str, np.ndarray] = {}
+    counter = 0
+    for side in p.sides:
+        arm = _side(language, robot, side)
+        plane = gaze_plane(robot, q, side)
+        planes[side] = plane
+        for si in _searched(language, p):
+            s = language.hierarchy[si]
+            c, curves, alpha = _projected(language, robot, arm, si, q, plane, p)
+            keep = alpha <= 1.0 / max(p.min_extent, 1e-300)
+            if not keep.any():
+                continue
+            F = metric(target, curves)
+            score = F * (1.0 + p.bias * (1.0 - s.n_joints / J))
+            score = np.where(keep, score, np.inf)
+            for k in np.argsort(score, kind="stable")[:top]:
+                if not np.isfinite(score[k]):
+                    break
+                m = Match(
+                    s.name,
+                    "node" if c.kind[k] == 0 else "link",
+                    int(c.index[k]),
+                    side,
+                    float(F[k]),
+                    float(score[k]),
+                    float(alpha[k]),
+                    c.vectors[k].copy(),
+                    curves[k],
+                )
+                best.append((m.score, counter, m))
+                counter += 1
+    if not best:
+        raise InvalidInputError(
+            "no primitive was activated near the current state or passed the α filter; raise "
+            "SearchParams.activation or lower min_extent"
+        )
+    best.sort(key=lambda x: (x[0], x[1]))
+    return [m for _, _, m in best[:top]], target, planes
+
+
+# -- response ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MimicResponse:
+    """The answer to a perceived 2-D path.
+
+    Attributes:
+        best: the primitive executed; ``matches``: the best ones, best first (``matches[0] is best``).
+        trajectory: the whole motion (state → primitive start, the primitive, → neutral), every joint.
+        interval: ``(t0, t1)`` [s] the primitive's part of ``trajectory``.
+        input_curve: ``(n_samples, 2)`` the normalised input.
+        plane: ``(3, 2)`` the gaze plane's world y and z directions of the executing arm's side.
+    """
+
+    best: Match
+    matches: tuple[Match, ...]
+    trajectory: JointTrajectory
+    interval: tuple[float, float]
+    input_curve: np.ndarray = field(repr=False)
+    plane: np.ndarray = field(repr=False)
+
+    def evaluate(self, time: np.ndarray, hand: np.ndarray) -> float:
+        """F of a realised hand path ``hand (T, 3)`` [m] at ``time (T,)`` [s], over the primitive's interval.
+
+        E.g. ``Execution.hand_realised[side]`` at ``Execution.planned.time`` of :func:`kinretarget.sim.execute`.
+
+        Raises:
+            InvalidInputError: fewer than 4 samples inside the interval.
+        """
+        t = np.asarray(time, dtype=float)
+        H = np.asarray(hand, dtype=float)
+        inside = (t >= self.interval[0] - 1e-9) & (t <= self.interval[1] + 1e-9)
+        if inside.sum() < 4 or H.shape != (t.size, 3):
+            raise InvalidInputError("hand must be (T, 3) with at least 4 samples inside the primitive's interval")
+        curve, _ = normalise(time_normalise(project_path(H[inside], self.plane), self.input_curve.shape[0], t[inside]))
+        return float(metric(self.input_curve, curve))
+
+
+def _min_jerk(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    tau = np.linspace(0.0, 1.0, n)[1:, None]
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    out: np.ndarray = a + (b - a) * s
+    return out
+
+
+def mimic(
+    trajectory_2d: np.ndarray,
+    language: GesturalLanguage,
+    robot: Robot,
+    state: np.ndarray,
+    params: SearchParams | None = None,
+    *,
+    time: np.ndarray | None = None,
+    rate: float = 50.0,
+    speed: float = 1.0,
+    top: int = 5,
+) -> MimicResponse:
+    """Answer a 2-D path with the best primitive and the joint trajectory that executes it (004 §5.4.1).
+
+    The trajectory starts at ``state``, moves (minimum jerk, at most ``speed`` rad/s on average, at least
+    0.5 s) to the primitive's start (its space's joints; the other chain joints stay at the state),
+    plays the primitive over the mean duration of the strokes under it, and returns to the robot's
+    neutral posture the same way. Sampled at ``rate`` [Hz].
+
+    Raises:
+        InvalidInputError: see :func:`search`; a non-positive rate or speed.
+    """
+    for name, v in (("rate", rate), ("speed", speed)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise InvalidInputError(f"{name} must be a positive number, got {v!r}")
+    matches, target, planes = search(trajectory_2d, language, robot, state, params, time=time, top=top)
+    m = matches[0]
+    q0 = _state(robot, state)
+    arm = _side(language, robot, m.side)
+    s = language.space(m.space)
+    n = language.params.n_via
+    if m.kind == "node":
+        leaves = language.forests[s.index].leaves(m.index)
+    else:
+        leaves = np.concatenate(language.members(s.index, m.index))
+    duration = float(np.mean(language.strokes.duration[leaves]))
+    steps = max(round(duration * rate), 4)
+    motion = decode(m.vector, n, np.linspace(0.0, 1.0, steps + 1))  # (steps + 1, J_s)
+    cols = arm.q_index[s.first : s.last + 1]
+    signs = arm.signs[s.first : s.last + 1]
+    Q_prim = np.tile(q0, (steps + 1, 1))
+    Q_prim[:, cols] = motion * signs
+
+    def move(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        k = max(round(max(float(np.max(np.abs(b - a))) / speed, 0.5) * rate), 2)
+        return _min_jerk(a, b, k + 1)
+
+    approach = move(q0, Q_prim[0])
+    back = move(Q_prim[-1], np.asarray(robot.q_neutral, dtype=float))
+    Q = np.concatenate([q0[None], approach, Q_prim[1:], back])
+    t = np.arange(Q.shape[0]) / rate
+    t0 = approach.shape[0] / rate
+    traj = JointTrajectory.from_configurations(robot, t, Q)
+    return MimicResponse(m, tuple(matches), traj, (t0, t0 + steps / rate), target, planes[m.side])

@@ -1,0 +1,233 @@
+"""Feature search and motor mimicry (issue 7 §3): kinretarget.spaces.search, on the real CMU clip."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import kinretarget as kr
+from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.io import bundled_clip
+from kinretarget.spaces import GesturalLanguage, LanguageParams, ZeroAcceleration, cog_chain
+from kinretarget.spaces.data import file_trajectories
+from kinretarget.spaces.encode import decode
+from kinretarget.spaces.search import (
+    ChainKinematics,
+    SearchParams,
+    activate,
+    gaze_plane,
+    metric,
+    mimic,
+    mirror_signs,
+    normalise,
+    project_path,
+    search,
+)
+
+
+@pytest.fixture(scope="module")
+def cog() -> kr.Robot:
+    return kr.load_robot("cog")
+
+
+@pytest.fixture(scope="module")
+def language(cog: kr.Robot) -> GesturalLanguage:
+    trajectories = file_trajectories([bundled_clip()], cog)
+    chain, grouping = cog_chain("right")
+    params = LanguageParams(epsilon=0.02, zeta=0.02, segmenter=ZeroAcceleration(epsilon=1.0))
+    return GesturalLanguage.build(trajectories, chain, grouping=grouping, params=params, limits=cog)
+
+
+def _projection(language: GesturalLanguage, cog: kr.Robot, node: int, side: str = "right") -> np.ndarray:
+    """The raw 2-D path of a root-space node on the right arm at the neutral state (32 samples)."""
+    chain, _ = cog_chain(side)
+    q = cog.q_neutral
+    kin = ChainKinematics(cog, chain, cog.arms[side].wrist_frame)
+    angles = decode(language.primitive(-1, node), language.params.n_via, 32)
+    return project_path(kin.positions(q, angles), gaze_plane(cog, q, side))
+
+
+def test_batch_kinematics_equals_pinocchio(cog: kr.Robot) -> None:
+    rng = np.random.default_rng(3)
+    for side in ("left", "right"):
+        chain, _ = cog_chain(side)
+        kin = ChainKinematics(cog, chain, cog.arms[side].wrist_frame)
+        idx = [cog.model.joints[cog.model.getJointId(n)].idx_q for n in chain]
+        state = cog.q_neutral + rng.uniform(-0.3, 0.3, cog.model.nq)  # held joints (wrist roll) away from 0
+        A = rng.uniform(-0.8, 0.8, (7, 8))
+        P = kin.positions(state, A)
+        for b in range(7):
+            q = state.copy()
+            q[idx] = A[b]
+            pin.framesForwardKinematics(cog.model, cog.data, q)
+            np.testing.assert_allclose(P[b], cog.data.oMf[cog.arms[side].wrist_frame_id].translation, atol=1e-12)
+        # only some joints moving (the others at the state), as for a primitive of a sub-space
+        for first, last in ((0, 2), (3, 7), (4, 5), (1, 1)):
+            B = np.tile(state[idx], (4, 1))
+            B[:, first : last + 1] = rng.uniform(-0.8, 0.8, (4, last - first + 1))
+            P = kin.positions(state, B)
+            for b in range(4):
+                q = state.copy()
+                q[idx] = B[b]
+                pin.framesForwardKinematics(cog.model, cog.data, q)
+                np.testing.assert_allclose(P[b], cog.data.oMf[cog.arms[side].wrist_frame_id].translation, atol=1e-12)
+        pin.framesForwardKinematics(cog.model, cog.data, state)  # nothing moves: the state's position
+        np.testing.assert_allclose(
+            kin.positions(state, np.tile(state[idx], (2, 1))),
+            np.tile(cog.data.oMf[cog.arms[side].wrist_frame_id].translation, (2, 1)),
+            atol=1e-12,
+        )
+
+
+def test_mirror_signs_follow_the_axes(cog: kr.Robot) -> None:
+    mirror, signs = mirror_signs(cog, cog_chain("right")[0])
+    assert mirror == cog_chain("left")[0]
+    # yaw and roll (about z and x) flip through y -> -y, pitch (about y) does not
+    assert signs.tolist() == [-1, 1, -1, 1, -1, -1, 1, 1]
+
+
+def test_normalise_and_metric() -> None:
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    c = np.c_[np.cos(t), 0.5 * np.sin(t)]
+    n, alpha = normalise(3.0 * c + [2.0, -1.0])
+    assert np.isclose(alpha, 1 / 3.0)
+    assert np.isclose(np.linalg.norm(n, axis=1).max(), 1.0) and np.allclose(n.mean(axis=0), 0.0, atol=1e-12)
+    assert metric(n, normalise(c)[0]) < 1e-12
+    assert np.isclose(metric(n, -n), 2 * np.sqrt(np.mean(np.sum(n**2, axis=1))))
+
+
+def test_projection_of_a_primitive_finds_it(language: GesturalLanguage, cog: kr.Robot) -> None:
+    theta = cog.q_neutral[[cog.model.joints[cog.model.getJointId(n)].idx_q for n in language.hierarchy.chain]]
+    node = int(activate(language, -1, theta, 0.6)[0])
+    path = _projection(language, cog, node)
+    params = SearchParams(sides=("right",), links=False, spaces=("J(1:8)",))
+    best = search(path, language, cog, cog.q_neutral, params)[0][0]
+    assert best.F < 1e-9 and best.side == "right"
+    assert best.index == node or np.allclose(best.vector, language.primitive(-1, node))
+
+
+def test_mirrored_input_is_answered_by_the_other_arm(language: GesturalLanguage, cog: kr.Robot) -> None:
+    theta = cog.q_neutral[[cog.model.joints[cog.model.getJointId(n)].idx_q for n in language.hierarchy.chain]]
+    nodes = activate(language, -1, theta, 0.6)
+    path = _projection(language, cog, int(nodes[len(nodes) // 2]))
+    right = search(path, language, cog, cog.q_neutral)[0][0]
+    left = search(path * [-1.0, 1.0], language, cog, cog.q_neutral)[0][0]
+    assert right.side == "right" and right.F < 1e-9
+    assert left.side == "left" and left.F < 1e-9 and left.index == right.index and left.space == right.space
+
+
+def test_F_is_invariant_to_scale_and_translation(language: GesturalLanguage, cog: kr.Robot) -> None:
+    u = np.linspace(0, 1, 60)
+    path = np.c_[0.2 * np.sin(2 * np.pi * u), 0.1 * u]  # a wave drawn while rising
+    a = search(path, language, cog, cog.q_neutral)[0]
+    b = search(40.0 * path + [300.0, -120.0], language, cog, cog.q_neutral)[0]
+    assert [(m.space, m.index, m.side) for m in a] == [(m.space, m.index, m.side) for m in b]
+    np.testing.assert_allclose([m.F for m in a], [m.F for m in b], atol=1e-9)
+
+
+def test_heuristics(language: GesturalLanguage, cog: kr.Robot) -> None:
+    u = np.linspace(0, 1, 30)
+    path = np.c_[u, u**2]
+    matches = search(path, language, cog, cog.q_neutral, SearchParams(bias=0.5), top=50)[0]
+    J = len(language.hierarchy.chain)
+    for m in matches:
+        assert np.isclose(m.score, m.F * (1 + 0.5 * (1 - language.space(m.space).n_joints / J)))
+        assert m.alpha <= 1 / SearchParams().min_extent
+    assert [m.score for m in matches] == sorted(m.score for m in matches)
+    assert {m.space for m in matches} <= {"J(1:8)", "J(1:3)", "J(4:8)"}  # the default spaces searched
+    only = search(path, language, cog, cog.q_neutral, SearchParams(spaces=("J(4:6)",)))[0]
+    assert {m.space for m in only} == {"J(4:6)"}
+    with pytest.raises(InvalidInputError, match="α filter"):
+        search(path, language, cog, cog.q_neutral, SearchParams(min_extent=5.0))
+
+
+def test_transition_activation_is_graph_successors(language: GesturalLanguage, cog: kr.Robot) -> None:
+    theta = cog.q_neutral[[cog.model.joints[cog.model.getJointId(n)].idx_q for n in language.hierarchy.chain]]
+    state_nodes = activate(language, -1, theta, 0.6)
+    after = activate(language, -1, theta, 0.6, source="transitions")
+    g = language.graphs[-1]
+    assert set(after.tolist()) == set(g.target[np.isin(g.source, state_nodes)].tolist())
+
+
+def test_response_trajectory(language: GesturalLanguage, cog: kr.Robot) -> None:
+    state = cog.q_neutral.copy()
+    state[cog.arms["right"].q_index[0]] = -0.4  # not at neutral: the response must start here
+    u = np.linspace(0, 1, 40)
+    r = mimic(np.c_[np.cos(3 * u), np.sin(3 * u)], language, cog, state)
+    Q = r.trajectory.configurations(cog)
+    np.testing.assert_allclose(Q[0], state, atol=1e-12)
+    np.testing.assert_allclose(Q[-1], cog.q_neutral, atol=1e-12)
+    assert r.matches[0] is r.best
+    # the primitive's part plays the primitive: its start configuration at t0
+    k0 = int(np.argmin(np.abs(r.trajectory.time - r.interval[0])))
+    s = language.space(r.best.space)
+    chain = cog_chain(r.best.side)[0][s.first : s.last + 1]
+    _, signs = mirror_signs(cog, language.hierarchy.chain)
+    start = r.best.vector[:: language.params.n_via] * (signs[s.first : s.last + 1] if r.best.side == "left" else 1)
+    np.testing.assert_allclose([r.trajectory[n][k0] for n in chain], start, atol=1e-9)
+    assert np.all(np.abs(np.diff(Q, axis=0)).max(axis=0) < 0.2)  # no jumps at 50 Hz
+
+
+def test_response_executes_in_pybullet(language: GesturalLanguage, cog: kr.Robot) -> None:
+    from kinretarget.sim import PositionControl, Simulation, execute
+
+    u = np.linspace(0, 1, 40)
+    r = mimic(np.c_[np.sin(2 * np.pi * u), 0.3 * np.cos(2 * np.pi * u)], language, cog, cog.q_neutral)
+    with Simulation(cog, base="fixed") as sim:
+        report = execute(sim, r.trajectory, PositionControl(), return_to_neutral=False)
+    assert report.feasible
+    planned = r.evaluate(report.planned.time, report.hand_planned[r.best.side])
+    realised = r.evaluate(report.planned.time, report.hand_realised[r.best.side])
+    assert abs(planned - r.best.F) < 0.05  # the plan's hand path is the one searched
+    assert realised < planned + 0.2
+
+
+def test_bad_inputs(language: GesturalLanguage, cog: kr.Robot) -> None:
+    q = cog.q_neutral
+    good = np.c_[np.linspace(0, 1, 10), np.linspace(0, 1, 10) ** 2]
+    for bad in (np.zeros((10, 3)), np.zeros((3, 2)), np.full((10, 2), np.nan), np.ones((10, 2)), "abc"):
+        with pytest.raises(InvalidInputError):
+            search(bad, language, cog, q)  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError):
+        search(good, language, cog, q[:5])
+    with pytest.raises(InvalidInputError):
+        mimic(good, language, cog, q, rate=0.0)
+    with pytest.raises(InvalidInputError):
+        SearchParams(activation=-1.0)
+    with pytest.raises(UnknownNameError):
+        SearchParams(source="graph")
+    with pytest.raises(UnknownNameError):
+        search(good, language, cog, q, SearchParams(spaces=("J(9:9)",)))
+    with pytest.raises(InvalidInputError, match="activated"):
+        state = q.copy()
+        state[cog.arms["right"].q_index[0]] = -2.7
+        state[cog.arms["left"].q_index[0]] = -2.7
+        search(good, language, cog, state, SearchParams(activation=0.01))
+
+
+def test_cli_language_build_and_mimic(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from kinretarget.cli import main
+
+    out = tmp_path / "lang.npz"
+    assert main(["language", "build", str(bundled_clip()), "--robot", "cog", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "J(1:8)" in text and out.is_file()
+    u = np.linspace(0, 1, 30)
+    csv = tmp_path / "path.csv"
+    np.savetxt(csv, np.c_[np.cos(3 * u), np.sin(3 * u)], delimiter=",", header="y,z", comments="")
+    assert main(["mimic", str(csv), "--language", str(out), "--out", str(tmp_path), "--simulate"]) == 0
+    text = capsys.readouterr().out
+    assert "best primitive: J(" in text and "executed in PyBullet: F = " in text
+    saved = kr.trajectory.JointTrajectory.load(tmp_path / "path-mimic.npz")
+    assert saved.robot == "cog"
+    # a motion file: its right wrist's frontal-plane path
+    assert main(["mimic", str(bundled_clip()), "--language", str(out), "--out", str(tmp_path)]) == 0
+    # errors are one line, exit code 2
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.zeros((5, 4)))
+    assert main(["mimic", str(bad), "--language", str(out)]) == 2
+    assert main(["mimic", str(csv), "--language", str(tmp_path / "missing.npz")]) == 2
+    assert "kinretarget: error:" in capsys.readouterr().err
