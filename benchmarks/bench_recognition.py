@@ -25,13 +25,12 @@ Goal: at most 1 ms per frame for 50 behaviours on this machine. Run:
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
 
 import numpy as np
+from bench_ik import machine
 from dtaidistance import dtw_ndim
 
 from kinretarget.io.bvh import read_bvh
@@ -42,18 +41,6 @@ BANDAI = ROOT.parent / "shared" / "data" / "mocap" / "bandai"
 CMU = ROOT / "kinretarget" / "data" / "cmu_13_26.bvh"
 RESOLUTION = 0.02  # [m] cell edge of the stand-in grid
 SIZES = (10, 50, 200)
-
-
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
 
 
 def wrist_paths(path: Path, shoulders: tuple[str, str], hands: tuple[str, str], scale: float) -> np.ndarray:

@@ -27,8 +27,6 @@ Goal: at most 60 s to build on this machine. Run: ``python benchmarks/bench_spac
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import tempfile
 import time
@@ -36,6 +34,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from bench_ik import machine
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _spaces_data as sd
@@ -59,18 +58,6 @@ GOAL = 60.0  # [s]
 N_STROKES = 10_000
 SHARES = (0.95, 0.85, 0.75, 0.65)
 SEGMENTER = ZeroAcceleration(1.0)
-
-
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
 
 
 def best_of(f: Callable[[], object], repeats: int) -> tuple[float, object]:
