@@ -162,7 +162,8 @@ def test_bandai_wave_left_hand() -> None:
     assert demo.skeleton == "bandai"
     assert demo.frame_rate == pytest.approx(30.0, rel=1e-4)
     # centimetres: a standing adult, human arms
-    assert 1.3 < float(np.median(demo["head"][:, 2])) < 1.9
+    head_height = float(np.median(demo["head"][:, 2]))
+    assert head_height > 1.3 and head_height < 1.9
     for side in ("left", "right"):
         upper, fore = demo.arm_lengths(side)
         assert 0.2 < upper < 0.35 and 0.18 < fore < 0.3, (side, upper, fore)

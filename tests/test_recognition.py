@@ -302,7 +302,7 @@ def test_encode_paths_thins_still_frames() -> None:
     p = cmu_paths()[:200]
     np.testing.assert_array_equal(encode_paths(p), p)
     thin = encode_paths(p, min_step=0.02)
-    assert 1 < len(thin) < len(p)
+    assert len(p) > len(thin) > 1
     assert np.all(np.max(np.linalg.norm(np.diff(thin, axis=0), axis=-1), axis=-1) > 0.02)
 
 
