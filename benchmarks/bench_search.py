@@ -29,7 +29,7 @@ from bench_spaces import N_STROKES, SEGMENTER, SHARES, machine
 
 import kinretarget as kr
 from kinretarget.spaces import GesturalLanguage, LanguageParams, chain_limits, encode, segment, spline_range
-from kinretarget.spaces.search import _CACHE, SearchParams, _candidates, _searched, mimic, search
+from kinretarget.spaces.search import FeatureSearch, SearchParams, _candidates, _searched
 
 GOAL = 0.050  # [s]
 
@@ -77,7 +77,7 @@ def main() -> None:
     )
     paths = inputs(args.inputs)
     q = cog.q_neutral
-    search(paths[0], language, cog, q)  # warm imports and caches
+    FeatureSearch(language, cog).search(paths[0], q)  # compile and import outside the clock
     all_spaces = SearchParams(spaces=language.hierarchy.names)
     for label, params in (("default (3 spaces)", SearchParams()), ("all 15 spaces", all_spaces)):
         n_cand = sum(
@@ -88,24 +88,28 @@ def main() -> None:
         )
         cold, times, mtimes, Fs = [], [], [], []
         for p in paths:
-            _CACHE.clear()  # cold: activation and projection of every candidate from scratch
+            fresh = FeatureSearch(language, cog)  # cold: activation and projection of every candidate
             t1 = time.perf_counter()
-            search(p, language, cog, q, params)
+            fresh.search(p, q, params)
             cold.append(time.perf_counter() - t1)
-        for p in paths:  # warm: the projections at this state are cached (the robot at rest, at neutral)
+        searcher = FeatureSearch(language, cog)
+        searcher.search(paths[0], q, params)
+        for p in paths:  # warm: one searcher, the projections at this state kept (the robot at rest, at neutral)
             t1 = time.perf_counter()
-            best = search(p, language, cog, q, params)[0][0]
+            best = searcher.search(p, q, params)[0][0]
             times.append(time.perf_counter() - t1)
             t1 = time.perf_counter()
-            mimic(p, language, cog, q, params)
+            searcher.mimic(p, q, params)
             mtimes.append(time.perf_counter() - t1)
             Fs.append(best.F)
         med = float(np.median(times))
+        med_cold = float(np.median(cold))
         print(
             f"  {label:20} {n_cand:6} primitives per side; search cold median {1000 * float(np.median(cold)):.1f} ms, "
             f"warm median {1000 * med:.1f} ms (max {1000 * max(times):.1f} ms), mimic warm median "
             f"{1000 * float(np.median(mtimes)):.1f} ms over {len(paths)} real inputs; best F median "
-            f"{np.median(Fs):.3f}; goal <= {1000 * GOAL:.0f} ms (warm): {'met' if med <= GOAL else 'MISSED'}"
+            f"{np.median(Fs):.3f}; goal <= {1000 * GOAL:.0f} ms: cold {'met' if med_cold <= GOAL else 'MISSED'}, "
+            f"warm {'met' if med <= GOAL else 'MISSED'}"
         )
 
 

@@ -31,7 +31,7 @@ from kinretarget.spaces.language import (
     TransitionGraph,
     chain_limits,
 )
-from kinretarget.spaces.search import MimicResponse, SearchParams, mimic, search
+from kinretarget.spaces.search import FeatureSearch, MimicResponse, SearchParams, mimic, search
 from kinretarget.spaces.segment import (
     DEFAULT_CUTOFF,
     Segmenter,
@@ -49,6 +49,7 @@ __all__ = [
     "DEFAULT_CUTOFF",
     "FORMAT_VERSION",
     "Clusterer",
+    "FeatureSearch",
     "Forest",
     "GesturalLanguage",
     "KinematicSpace",

@@ -60,6 +60,7 @@ if TYPE_CHECKING:
 __all__ = [
     "Candidates",
     "ChainKinematics",
+    "FeatureSearch",
     "Match",
     "MimicResponse",
     "SearchParams",
@@ -469,27 +470,6 @@ def _candidates(language: GesturalLanguage, space: int, theta: np.ndarray, p: Se
     return Candidates(s.index, K, rows_all, V)
 
 
-_CACHE: OrderedDict[tuple[Any, ...], tuple[Any, ...]] = OrderedDict()
-_CACHE_SIZE = 64  # (language, robot, side, space, state, parameters) entries kept
-
-
-def _side(language: GesturalLanguage, robot: Robot, side: str) -> _Side:
-    key = ("side", id(language), id(robot), side)
-    hit = _CACHE.get(key)
-    if hit is None or hit[0] is not language or hit[1] is not robot:
-        hit = (language, robot, _Side(language, robot, side))
-        _remember(key, hit)
-    out: _Side = hit[2]
-    return out
-
-
-def _remember(key: tuple[Any, ...], value: tuple[Any, ...]) -> None:
-    _CACHE[key] = value
-    _CACHE.move_to_end(key)
-    while len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
-
-
 def _decode(vectors: np.ndarray, n_via: int, n_samples: int) -> np.ndarray:
     """:func:`decode` at ``n_samples`` even unit times as one matrix product ``(C, n_samples, J_s)``."""
     B = _basis_matrix(n_via, n_samples)  # (n_samples, n_via)
@@ -513,27 +493,7 @@ def _projected(
     plane: np.ndarray,
     p: SearchParams,
 ) -> tuple[Candidates, np.ndarray, np.ndarray]:
-    """The active candidates of a space on one arm, their normalised projected paths and α (cached by state).
-
-    The projection depends on the state only through the held joints and the gaze plane, so a robot that
-    searches again from the same configuration (e.g. neutral, between gestures) reuses it.
-    """
-    key = (
-        id(language),
-        id(robot),
-        arm.side,
-        space,
-        q.tobytes(),
-        p.activation,
-        p.source,
-        p.links,
-        p.max_candidates,
-        p.n_samples,
-    )
-    hit = _CACHE.get(key)
-    if hit is not None and hit[0] is language and hit[1] is robot:
-        _CACHE.move_to_end(key)
-        return hit[2], hit[3], hit[4]
+    """The active candidates of a space on one arm, their normalised projected paths and α."""
     s = language.hierarchy[space]
     n, J = language.params.n_via, len(language.hierarchy.chain)
     theta = q[arm.q_index] * arm.signs  # the state in the language's coordinates
@@ -552,7 +512,6 @@ def _projected(
         curves, alpha = normalise(project_path(arm.kin.positions(q, angles), plane))
     else:
         curves, alpha = np.zeros((0, p.n_samples, 2)), np.zeros(0)
-    _remember(key, (language, robot, c, curves, alpha))
     return c, curves, alpha
 
 
@@ -625,80 +584,6 @@ def _searched(language: GesturalLanguage, p: SearchParams) -> list[int]:
     return [h[name].index for name in p.spaces]
 
 
-def search(
-    trajectory_2d: np.ndarray,
-    language: GesturalLanguage,
-    robot: Robot,
-    state: np.ndarray,
-    params: SearchParams | None = None,
-    *,
-    time: np.ndarray | None = None,
-    top: int = 5,
-) -> tuple[list[Match], np.ndarray, dict[str, np.ndarray]]:
-    """Feature search: the best ``top`` primitives for a 2-D path, ranked by biased F.
-
-    Args:
-        trajectory_2d: ``(T, 2)`` the perceived path in the gaze plane's (y, z) convention (any unit).
-        language: the gestural language.
-        robot: the robot (its Pinocchio model; the language's chain joints, both arms for symmetry).
-        state: ``(nq,)`` the robot's current configuration.
-        params: activation, heuristics (default :class:`SearchParams`).
-        time: ``(T,)`` the input's time stamps [s]; None: uniform.
-        top: how many matches to return.
-
-    Returns:
-        The matches (best first), the normalised input curve ``(n_samples, 2)``, the gaze plane per side.
-
-    Raises:
-        InvalidInputError: a bad path or state; no primitive activated or left by the α filter.
-    """
-    p = SearchParams() if params is None else params
-    P = _check_path(trajectory_2d)
-    q = _state(robot, state)
-    target, _ = normalise(time_normalise(P, p.n_samples, time))
-    J = len(language.hierarchy.chain)
-    best: list[tuple[float, int, Match]] = []
-    planes: dict[str, np.ndarray] = {}
-    counter = 0
-    for side in p.sides:
-        arm = _side(language, robot, side)
-        plane = gaze_plane(robot, q, side)
-        planes[side] = plane
-        for si in _searched(language, p):
-            s = language.hierarchy[si]
-            c, curves, alpha = _projected(language, robot, arm, si, q, plane, p)
-            keep = alpha <= 1.0 / max(p.min_extent, 1e-300)
-            if not keep.any():
-                continue
-            F = metric(target, curves)
-            score = F * (1.0 + p.bias * (1.0 - s.n_joints / J))
-            score = np.where(keep, score, np.inf)
-            for k in np.argsort(score, kind="stable")[:top]:
-                if not np.isfinite(score[k]):
-                    break
-                m = Match(
-                    s.name,
-                    "node" if c.kind[k] == 0 else "link",
-                    int(c.index[k]),
-                    side,
-                    float(F[k]),
-                    float(score[k]),
-                    float(alpha[k]),
-                    c.vectors[k].copy(),
-                    curves[k],
-                )
-                best.append((m.score, counter, m))
-                counter += 1
-    if not best:
-        raise InvalidInputError(
-            "no primitive was activated near the current state or passed the α filter; raise "
-            "SearchParams.activation or lower min_extent"
-        )
-    best.sort(key=lambda x: (x[0], x[1]))
-    return [m for _, _, m in best[:top]], target, planes
-
-
-# -- response ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class MimicResponse:
     """The answer to a perceived 2-D path.
@@ -742,6 +627,186 @@ def _min_jerk(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+class FeatureSearch:
+    """Feature search and motor mimicry for one language and robot (004 §3.4.7, §4.3, Fig. 4-1).
+
+    Build it once and search many times: it keeps each arm's kinematics and, for the last
+    ``cache_size`` states searched from, the projected candidates of every space (the projection depends on
+    the state only through the held joints and the gaze plane, so a robot that searches again from the
+    same configuration, e.g. neutral between gestures, reuses it). The module functions :func:`search` and
+    :func:`mimic` build a fresh one per call.
+    """
+
+    def __init__(self, language: GesturalLanguage, robot: Robot, cache_size: int = 64) -> None:
+        if isinstance(cache_size, bool) or not isinstance(cache_size, int) or cache_size < 0:
+            raise InvalidInputError(f"cache_size must be an integer >= 0, got {cache_size!r}")
+        self.language = language
+        self.robot = robot
+        self.cache_size = cache_size
+        self._sides: dict[str, _Side] = {}
+        self._cache: OrderedDict[tuple[Any, ...], tuple[Candidates, np.ndarray, np.ndarray]] = OrderedDict()
+
+    def _arm(self, side: str) -> _Side:
+        if side not in self._sides:
+            self._sides[side] = _Side(self.language, self.robot, side)
+        return self._sides[side]
+
+    def _project(
+        self, arm: _Side, space: int, q: np.ndarray, plane: np.ndarray, p: SearchParams
+    ) -> tuple[Candidates, np.ndarray, np.ndarray]:
+        key = (arm.side, space, q.tobytes(), p.activation, p.source, p.links, p.max_candidates, p.n_samples)
+        hit = self._cache.get(key)
+        if hit is not None:
+            self._cache.move_to_end(key)
+            return hit
+        out = _projected(self.language, self.robot, arm, space, q, plane, p)
+        if self.cache_size:
+            self._cache[key] = out
+            while len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
+        return out
+
+    def search(
+        self,
+        trajectory_2d: np.ndarray,
+        state: np.ndarray,
+        params: SearchParams | None = None,
+        *,
+        time: np.ndarray | None = None,
+        top: int = 5,
+    ) -> tuple[list[Match], np.ndarray, dict[str, np.ndarray]]:
+        """Feature search: the best ``top`` primitives for a 2-D path, ranked by biased F.
+
+        Args:
+            trajectory_2d: ``(T, 2)`` the perceived path in the gaze plane's (y, z) convention (any unit).
+            state: ``(nq,)`` the robot's current configuration.
+            params: activation, heuristics (default :class:`SearchParams`).
+            time: ``(T,)`` the input's time stamps [s]; None: uniform.
+            top: how many matches to return.
+
+        Returns:
+            The matches (best first), the normalised input curve ``(n_samples, 2)``, the gaze plane per side.
+
+        Raises:
+            InvalidInputError: a bad path or state; no primitive activated or left by the α filter.
+        """
+        language, robot = self.language, self.robot
+        p = SearchParams() if params is None else params
+        P = _check_path(trajectory_2d)
+        q = _state(robot, state)
+        target, _ = normalise(time_normalise(P, p.n_samples, time))
+        J = len(language.hierarchy.chain)
+        best: list[tuple[float, int, Match]] = []
+        planes: dict[str, np.ndarray] = {}
+        counter = 0
+        for side in p.sides:
+            arm = self._arm(side)
+            plane = gaze_plane(robot, q, side)
+            planes[side] = plane
+            for si in _searched(language, p):
+                s = language.hierarchy[si]
+                c, curves, alpha = self._project(arm, si, q, plane, p)
+                keep = alpha <= 1.0 / max(p.min_extent, 1e-300)
+                if not keep.any():
+                    continue
+                F = metric(target, curves)
+                score = F * (1.0 + p.bias * (1.0 - s.n_joints / J))
+                score = np.where(keep, score, np.inf)
+                for k in np.argsort(score, kind="stable")[:top]:
+                    if not np.isfinite(score[k]):
+                        break
+                    m = Match(
+                        s.name,
+                        "node" if c.kind[k] == 0 else "link",
+                        int(c.index[k]),
+                        side,
+                        float(F[k]),
+                        float(score[k]),
+                        float(alpha[k]),
+                        c.vectors[k].copy(),
+                        curves[k],
+                    )
+                    best.append((m.score, counter, m))
+                    counter += 1
+        if not best:
+            raise InvalidInputError(
+                "no primitive was activated near the current state or passed the α filter; raise "
+                "SearchParams.activation or lower min_extent"
+            )
+        best.sort(key=lambda x: (x[0], x[1]))
+        return [m for _, _, m in best[:top]], target, planes
+
+    # -- response ---------------------------------------------------------------------------------------
+    def mimic(
+        self,
+        trajectory_2d: np.ndarray,
+        state: np.ndarray,
+        params: SearchParams | None = None,
+        *,
+        time: np.ndarray | None = None,
+        rate: float = 50.0,
+        speed: float = 1.0,
+        top: int = 5,
+    ) -> MimicResponse:
+        """Answer a 2-D path with the best primitive and the joint trajectory that executes it (004 §5.4.1).
+
+        The trajectory starts at ``state``, moves (minimum jerk, at most ``speed`` rad/s on average, at least
+        0.5 s) to the primitive's start (its space's joints; the other chain joints stay at the state),
+        plays the primitive over the mean duration of the strokes under it, and returns to the robot's
+        neutral posture the same way. Sampled at ``rate`` [Hz].
+
+        Raises:
+            InvalidInputError: see :meth:`search`; a non-positive rate or speed.
+        """
+        for name, v in (("rate", rate), ("speed", speed)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise InvalidInputError(f"{name} must be a positive number, got {v!r}")
+        language, robot = self.language, self.robot
+        matches, target, planes = self.search(trajectory_2d, state, params, time=time, top=top)
+        m = matches[0]
+        q0 = _state(robot, state)
+        arm = self._arm(m.side)
+        s = language.space(m.space)
+        n = language.params.n_via
+        if m.kind == "node":
+            leaves = language.forests[s.index].leaves(m.index)
+        else:
+            leaves = np.concatenate(language.members(s.index, m.index))
+        duration = float(np.mean(language.strokes.duration[leaves]))
+        steps = max(round(duration * rate), 4)
+        motion = decode(m.vector, n, np.linspace(0.0, 1.0, steps + 1))  # (steps + 1, J_s)
+        cols = arm.q_index[s.first : s.last + 1]
+        signs = arm.signs[s.first : s.last + 1]
+        Q_prim = np.tile(q0, (steps + 1, 1))
+        Q_prim[:, cols] = motion * signs
+
+        def move(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            k = max(round(max(float(np.max(np.abs(b - a))) / speed, 0.5) * rate), 2)
+            return _min_jerk(a, b, k + 1)
+
+        approach = move(q0, Q_prim[0])
+        back = move(Q_prim[-1], np.asarray(robot.q_neutral, dtype=float))
+        Q = np.concatenate([q0[None], approach, Q_prim[1:], back])
+        t = np.arange(Q.shape[0]) / rate
+        t0 = approach.shape[0] / rate
+        traj = JointTrajectory.from_configurations(robot, t, Q)
+        return MimicResponse(m, tuple(matches), traj, (t0, t0 + steps / rate), target, planes[m.side])
+
+
+def search(
+    trajectory_2d: np.ndarray,
+    language: GesturalLanguage,
+    robot: Robot,
+    state: np.ndarray,
+    params: SearchParams | None = None,
+    *,
+    time: np.ndarray | None = None,
+    top: int = 5,
+) -> tuple[list[Match], np.ndarray, dict[str, np.ndarray]]:
+    """:meth:`FeatureSearch.search` on a fresh :class:`FeatureSearch` (nothing is kept between calls)."""
+    return FeatureSearch(language, robot, cache_size=0).search(trajectory_2d, state, params, time=time, top=top)
+
+
 def mimic(
     trajectory_2d: np.ndarray,
     language: GesturalLanguage,
@@ -754,45 +819,7 @@ def mimic(
     speed: float = 1.0,
     top: int = 5,
 ) -> MimicResponse:
-    """Answer a 2-D path with the best primitive and the joint trajectory that executes it (004 §5.4.1).
-
-    The trajectory starts at ``state``, moves (minimum jerk, at most ``speed`` rad/s on average, at least
-    0.5 s) to the primitive's start (its space's joints; the other chain joints stay at the state),
-    plays the primitive over the mean duration of the strokes under it, and returns to the robot's
-    neutral posture the same way. Sampled at ``rate`` [Hz].
-
-    Raises:
-        InvalidInputError: see :func:`search`; a non-positive rate or speed.
-    """
-    for name, v in (("rate", rate), ("speed", speed)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise InvalidInputError(f"{name} must be a positive number, got {v!r}")
-    matches, target, planes = search(trajectory_2d, language, robot, state, params, time=time, top=top)
-    m = matches[0]
-    q0 = _state(robot, state)
-    arm = _side(language, robot, m.side)
-    s = language.space(m.space)
-    n = language.params.n_via
-    if m.kind == "node":
-        leaves = language.forests[s.index].leaves(m.index)
-    else:
-        leaves = np.concatenate(language.members(s.index, m.index))
-    duration = float(np.mean(language.strokes.duration[leaves]))
-    steps = max(round(duration * rate), 4)
-    motion = decode(m.vector, n, np.linspace(0.0, 1.0, steps + 1))  # (steps + 1, J_s)
-    cols = arm.q_index[s.first : s.last + 1]
-    signs = arm.signs[s.first : s.last + 1]
-    Q_prim = np.tile(q0, (steps + 1, 1))
-    Q_prim[:, cols] = motion * signs
-
-    def move(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        k = max(round(max(float(np.max(np.abs(b - a))) / speed, 0.5) * rate), 2)
-        return _min_jerk(a, b, k + 1)
-
-    approach = move(q0, Q_prim[0])
-    back = move(Q_prim[-1], np.asarray(robot.q_neutral, dtype=float))
-    Q = np.concatenate([q0[None], approach, Q_prim[1:], back])
-    t = np.arange(Q.shape[0]) / rate
-    t0 = approach.shape[0] / rate
-    traj = JointTrajectory.from_configurations(robot, t, Q)
-    return MimicResponse(m, tuple(matches), traj, (t0, t0 + steps / rate), target, planes[m.side])
+    """:meth:`FeatureSearch.mimic` on a fresh :class:`FeatureSearch` (nothing is kept between calls)."""
+    return FeatureSearch(language, robot, cache_size=0).mimic(
+        trajectory_2d, state, params, time=time, rate=rate, speed=speed, top=top
+    )
