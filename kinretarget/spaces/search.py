@@ -49,7 +49,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.ik._jit import njit
+from kinretarget.ik._jit import njit, prange
 from kinretarget.spaces.encode import decode, spline_range
 from kinretarget.spaces.language import LIMIT_TOL, GesturalLanguage
 from kinretarget.trajectory import JointTrajectory, robot_joints
@@ -189,6 +189,36 @@ def project_path(points: np.ndarray, plane: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True, parallel=True)
+def _project_normalise(
+    points: np.ndarray, n_samples: int, plane: np.ndarray, curves: np.ndarray, alpha: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """:func:`project_path` then :func:`normalise` of ``(C * n_samples, 3)`` points, in one pass per curve."""
+    for c in prange(curves.shape[0]):
+        mx, my = 0.0, 0.0
+        for t in range(n_samples):
+            i = c * n_samples + t
+            x = points[i, 0] * plane[0, 0] + points[i, 1] * plane[1, 0] + points[i, 2] * plane[2, 0]
+            y = points[i, 0] * plane[0, 1] + points[i, 1] * plane[1, 1] + points[i, 2] * plane[2, 1]
+            curves[c, t, 0], curves[c, t, 1] = x, y
+            mx += x
+            my += y
+        mx /= n_samples
+        my /= n_samples
+        radius = 0.0
+        for t in range(n_samples):
+            dx, dy = curves[c, t, 0] - mx, curves[c, t, 1] - my
+            curves[c, t, 0], curves[c, t, 1] = dx, dy
+            radius = max(radius, math.sqrt(dx * dx + dy * dy))
+        # as normalise: a curve that does not move gets alpha = inf and stays at the origin
+        a = 1.0 / radius if radius > 0.0 else math.inf
+        k = a if radius > 0.0 else 0.0
+        alpha[c] = a
+        for t in range(n_samples):
+            curves[c, t, 0] *= k
+            curves[c, t, 1] *= k
+
+
 # -- kinematics -------------------------------------------------------------------------------------
 def _local_axis(model: Any, j: int) -> np.ndarray:
     jm = model.joints[j]
@@ -269,7 +299,7 @@ def gaze_plane(robot: Robot, state: np.ndarray, side: str = "right") -> np.ndarr
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _chain_points(
     A: np.ndarray,
     cols: np.ndarray,
@@ -282,7 +312,7 @@ def _chain_points(
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """``out[i]``: the tip carried through the steps (tip to base) for angles ``A[i]``, then the base pose."""
-    for i in range(A.shape[0]):
+    for i in prange(A.shape[0]):
         x, y, z = tip[0], tip[1], tip[2]
         for s in range(cols.shape[0]):
             c = cols[s]
@@ -509,7 +539,9 @@ def _projected(
         motion = _decode(c.vectors, n, p.n_samples)  # (C, n_samples, J_s)
         angles = np.broadcast_to(theta * arm.signs, (*motion.shape[:2], J)).copy()
         angles[..., s.first : s.last + 1] = motion * arm.signs[s.first : s.last + 1]
-        curves, alpha = normalise(project_path(arm.kin.positions(q, angles), plane))
+        points = arm.kin.positions(q, angles).reshape(-1, 3)
+        curves, alpha = np.empty((motion.shape[0], p.n_samples, 2)), np.empty(motion.shape[0])
+        _project_normalise(np.ascontiguousarray(points), p.n_samples, np.ascontiguousarray(plane), curves, alpha)
     else:
         curves, alpha = np.zeros((0, p.n_samples, 2)), np.zeros(0)
     return c, curves, alpha
