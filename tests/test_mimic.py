@@ -7,15 +7,19 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import kinretarget as kr
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.io import bundled_clip
 from kinretarget.spaces import GesturalLanguage, LanguageParams, ZeroAcceleration, cog_chain
+from kinretarget.spaces._kernels import sincos
 from kinretarget.spaces.data import file_trajectories
-from kinretarget.spaces.encode import decode
+from kinretarget.spaces.encode import decode, spline_range
 from kinretarget.spaces.search import (
     ChainKinematics,
+    FeatureSearch,
     SearchParams,
     activate,
     gaze_plane,
@@ -80,6 +84,107 @@ def test_batch_kinematics_equals_pinocchio(cog: kr.Robot) -> None:
             np.tile(cog.data.oMf[cog.arms[side].wrist_frame_id].translation, (2, 1)),
             atol=1e-12,
         )
+
+
+@settings(max_examples=3000, deadline=None)
+@given(st.floats(-1e5, 1e5, allow_nan=False))
+def test_sincos_matches_libm(theta: float) -> None:
+    s, c = sincos(theta)
+    assert abs(s - np.sin(theta)) <= 2.3e-16 and abs(c - np.cos(theta)) <= 2.3e-16
+
+
+def test_sincos_at_quadrant_boundaries() -> None:
+    # where the reduction switches quarter turns (odd multiples of π/4) and on the axes
+    for k in range(-40, 41):
+        for theta in (k * np.pi / 4, np.nextafter(k * np.pi / 4, np.inf), np.nextafter(k * np.pi / 4, -np.inf)):
+            s, c = sincos(theta)
+            assert abs(s - np.sin(theta)) <= 2.3e-16 and abs(c - np.cos(theta)) <= 2.3e-16
+
+
+def test_activation_is_the_plain_rule(language: GesturalLanguage, cog: kr.Robot) -> None:
+    """Strokes starting within the RMS radius activate their primitive and every ancestor (a transcription)."""
+    rng = np.random.default_rng(5)
+    n = language.params.n_via
+    theta0 = cog.q_neutral[[cog.model.joints[cog.model.getJointId(j)].idx_q for j in language.hierarchy.chain]]
+    for s in language.hierarchy:
+        f = language.forests[s.index]
+        for theta in (theta0, theta0 + rng.uniform(-0.4, 0.4, theta0.size)):
+            for radius in (0.1, 0.6):
+                starts = f.values[: f.n_leaves, ::n]
+                near = np.sqrt(np.mean((starts - theta[s.first : s.last + 1]) ** 2, axis=1)) <= radius
+                want: set[int] = set()
+                for node in language.assignment[near, s.index]:
+                    node = int(node)
+                    while node >= 0 and node not in want:
+                        want.add(node)
+                        node = int(f.parent[node])
+                got = activate(language, s.name, theta, radius)
+                assert got.tolist() == sorted(want)
+
+
+def test_projected_candidates_are_pinocchio_paths(language: GesturalLanguage, cog: kr.Robot) -> None:
+    """The compiled decode-FK-project-normalise pass equals Pinocchio, sample by sample, on both arms."""
+    rng = np.random.default_rng(8)
+    state = cog.q_neutral + rng.uniform(-0.2, 0.2, cog.model.nq)
+    n = language.params.n_via
+    u = np.linspace(0.0, 1.0, SearchParams().n_samples)
+    checked = 0
+    for side, name, cand, curves, alpha in FeatureSearch(language, cog).candidates(state, SearchParams(activation=2.0)):
+        s = language.space(name)
+        chain, signs = (
+            (language.hierarchy.chain, np.ones(8)) if side == "right" else mirror_signs(cog, language.hierarchy.chain)
+        )
+        idx = [cog.model.joints[cog.model.getJointId(j)].idx_q for j in chain][s.first : s.last + 1]
+        plane = gaze_plane(cog, state, side)
+        frame = cog.arms[side].wrist_frame_id
+        assert curves.shape == (cand.vectors.shape[0], u.size, 2) and cand.vectors.shape[0] > 0
+        for k in rng.choice(cand.vectors.shape[0], 4, replace=False):
+            motion = decode(cand.vectors[k], n, u) * signs[s.first : s.last + 1]
+            P = np.empty((u.size, 3))
+            for t in range(u.size):
+                q = state.copy()
+                q[idx] = motion[t]
+                pin.framesForwardKinematics(cog.model, cog.data, q)
+                P[t] = cog.data.oMf[frame].translation
+            want, a = normalise(project_path(P, plane))
+            np.testing.assert_allclose(curves[k], want, atol=1e-9)
+            np.testing.assert_allclose(alpha[k], a, rtol=1e-9)
+            checked += 1
+    assert checked == 4 * 2 * 3
+
+
+def test_mirrored_arm_keeps_its_own_limits(language: GesturalLanguage) -> None:
+    """Where the other arm's limits are narrower, its candidates are the ones whose motion keeps inside them."""
+    lopsided = kr.load_robot("cog")  # a fresh model: its left shoulder's range narrowed
+    chain, signs = mirror_signs(lopsided, language.hierarchy.chain)
+    j = lopsided.model.joints[lopsided.model.getJointId(chain[4])].idx_q
+    upper = lopsided.model.upperPositionLimit.copy()
+    upper[j] = 0.5 * (lopsided.model.lowerPositionLimit[j] + upper[j])
+    lopsided.model.upperPositionLimit = upper
+    params = SearchParams(activation=2.0, max_candidates=10**6)
+    got = {
+        (side, name): c
+        for side, name, c, _, _ in FeatureSearch(language, lopsided).candidates(lopsided.q_neutral, params)
+    }
+    ref = {
+        (side, name): c
+        for side, name, c, _, _ in FeatureSearch(language, kr.load_robot("cog")).candidates(lopsided.q_neutral, params)
+    }
+    lo_j = signs[4] * lopsided.model.lowerPositionLimit[j]
+    hi_j = signs[4] * upper[j]
+    lower, upper_c = min(lo_j, hi_j), max(lo_j, hi_j)  # the narrowed range in the language's coordinates
+    dropped = 0
+    for (side, name), c in got.items():
+        r = ref[(side, name)]
+        s = language.space(name)
+        if side == "right" or not s.first <= 4 <= s.last:
+            assert c.vectors.shape == r.vectors.shape  # untouched
+            continue
+        lo, hi = spline_range(r.vectors, language.params.n_via)
+        inside = (lo[:, 4 - s.first] >= lower - 1e-9) & (hi[:, 4 - s.first] <= upper_c + 1e-9)
+        np.testing.assert_array_equal(c.vectors, r.vectors[inside])
+        dropped += int((~inside).sum())
+    assert dropped > 0
 
 
 def test_mirror_signs_follow_the_axes(cog: kr.Robot) -> None:

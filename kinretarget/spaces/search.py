@@ -11,8 +11,9 @@ The pieces, each usable alone:
 - **Projection** (Fig. 4-1, :class:`ChainKinematics`, :func:`gaze_plane`): a primitive of J(x:y) is lifted
   to the whole chain with the other joints held at the current state, decoded at ``n_samples`` unit
   times and put through the forward kinematics of the chain up to the arm's wrist frame (the kinematic
-  parameters of the robot's Pinocchio model, evaluated in batch with numpy: Rodrigues rotations of the
-  point from the wrist up the chain). The 3-D path is projected onto the **frontal plane of the gaze**: the
+  parameters of the robot's Pinocchio model; Rodrigues rotations of the point from the wrist up the
+  chain, compiled: decoding, kinematics, projection and normalisation of every candidate in one pass over
+  both cores, equal to Pinocchio to 1e-12 m). The 3-D path is projected onto the **frontal plane of the gaze**: the
   y-z plane of the frame the shoulders hang from (cog: the ``chest`` link, after torso roll), taken at the
   current state; 2-D coordinates (y: the robot's left, z: up) [m].
 - **Normalisation** (:func:`normalise`): time normalised to unit time (a cubic spline through the input,
@@ -50,6 +51,7 @@ from scipy.interpolate import CubicSpline
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.ik._jit import njit, prange
+from kinretarget.spaces._kernels import mark_active, project_candidates, rms_distance, sincos
 from kinretarget.spaces.encode import decode, spline_range
 from kinretarget.spaces.language import LIMIT_TOL, GesturalLanguage
 from kinretarget.trajectory import JointTrajectory, robot_joints
@@ -189,36 +191,6 @@ def project_path(points: np.ndarray, plane: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, parallel=True)
-def _project_normalise(
-    points: np.ndarray, n_samples: int, plane: np.ndarray, curves: np.ndarray, alpha: np.ndarray
-) -> None:  # pragma: no cover - compiled
-    """:func:`project_path` then :func:`normalise` of ``(C * n_samples, 3)`` points, in one pass per curve."""
-    for c in prange(curves.shape[0]):
-        mx, my = 0.0, 0.0
-        for t in range(n_samples):
-            i = c * n_samples + t
-            x = points[i, 0] * plane[0, 0] + points[i, 1] * plane[1, 0] + points[i, 2] * plane[2, 0]
-            y = points[i, 0] * plane[0, 1] + points[i, 1] * plane[1, 1] + points[i, 2] * plane[2, 1]
-            curves[c, t, 0], curves[c, t, 1] = x, y
-            mx += x
-            my += y
-        mx /= n_samples
-        my /= n_samples
-        radius = 0.0
-        for t in range(n_samples):
-            dx, dy = curves[c, t, 0] - mx, curves[c, t, 1] - my
-            curves[c, t, 0], curves[c, t, 1] = dx, dy
-            radius = max(radius, math.sqrt(dx * dx + dy * dy))
-        # as normalise: a curve that does not move gets alpha = inf and stays at the origin
-        a = 1.0 / radius if radius > 0.0 else math.inf
-        k = a if radius > 0.0 else 0.0
-        alpha[c] = a
-        for t in range(n_samples):
-            curves[c, t, 0] *= k
-            curves[c, t, 1] *= k
-
-
 # -- kinematics -------------------------------------------------------------------------------------
 def _local_axis(model: Any, j: int) -> np.ndarray:
     jm = model.joints[j]
@@ -317,8 +289,7 @@ def _chain_points(
         for s in range(cols.shape[0]):
             c = cols[s]
             if c >= 0:  # Rodrigues: rotate about the joint axis by its angle
-                th = A[i, c]
-                co, si = math.cos(th), math.sin(th)
+                si, co = sincos(A[i, c])
                 ax, ay, az = axes[s, 0], axes[s, 1], axes[s, 2]
                 dot = (ax * x + ay * y + az * z) * (1.0 - co)
                 cx, cy, cz = ay * z - az * y, az * x - ax * z, ax * y - ay * x
@@ -383,44 +354,98 @@ class ChainKinematics:
 
     def positions(self, state: np.ndarray, angles: np.ndarray) -> np.ndarray:
         """World positions ``(..., 3)`` [m] of the frame for chain angles ``(..., J)`` [rad], the rest at ``state``."""
-        import pinocchio as pin
-
-        model, data = self.robot.model, self.robot.data
-        pin.forwardKinematics(model, data, np.asarray(state, dtype=float))
         A = np.asarray(angles, dtype=float)
         shape = A.shape[:-1]
         A = A.reshape(-1, A.shape[-1])
         q = np.asarray(state, dtype=float)
         # only the joints between the deepest and the top-most one that moves need the batch: below, the
         # frame is fixed in the deepest moving joint's frame; above, Pinocchio's oMi at the state holds
-        moving = np.any(q[self.q_cols] != A, axis=0)
-        steps = [i for i, c in enumerate(self.column) if c >= 0 and moving[c]]
+        moving = np.flatnonzero(np.any(q[self.q_cols] != A, axis=0))
+        steps = self.steps(q, moving)
+        if steps is None:  # steps() left the robot's data at the state
+            fixed = np.array(self.robot.data.oMf[self.frame_id].translation)
+            return np.broadcast_to(fixed, (*shape, 3)).copy()
+        v = np.empty((A.shape[0], 3))
+        _chain_points(np.ascontiguousarray(A), *steps, v)
+        return v.reshape(*shape, 3)
+
+    def steps(
+        self, state: np.ndarray, moving: Sequence[int] | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The kinematics with the chain columns ``moving`` free and every other joint at ``state``.
+
+        Returns:
+            ``(cols, axes, Rs, ps, tip, Rb, pb)``, tip to base: per step the chain column of the joint's
+            angle (``-1``: held at the state), its axis, its placement in its parent (for a held joint: at
+            the state); the frame's position in the deepest moving joint's frame; the world pose of the
+            top-most moving joint's parent. None when nothing moves. The robot's data is left at ``state``.
+        """
+        import pinocchio as pin
+
+        model, data = self.robot.model, self.robot.data
+        pin.forwardKinematics(model, data, np.asarray(state, dtype=float))
         pin.updateFramePlacement(model, data, self.frame_id)
-        if not steps:
-            return np.broadcast_to(np.array(data.oMf[self.frame_id].translation), (*shape, 3)).copy()
-        top, bottom = steps[0], steps[-1]
+        free = set(int(k) for k in moving)
+        rows_moving = [i for i, c in enumerate(self.column) if c >= 0 and c in free]
+        if not rows_moving:
+            return None
+        top, bottom = rows_moving[0], rows_moving[-1]
         tip = np.array(data.oMi[self.path[bottom]].actInv(data.oMf[self.frame_id]).translation)
         rows = range(bottom, top - 1, -1)  # tip to base
-        cols = np.array([self.column[i] if self.column[i] >= 0 else -1 for i in rows], dtype=np.int64)
+        free_col = [self.column[i] if self.column[i] in free else -1 for i in rows]
+        cols = np.array(free_col, dtype=np.int64)
         axes = np.array([self.axes[i] for i in rows]).reshape(-1, 3)
         # a moving joint: its placement in its parent, then the rotation; a held one: liMi at the state
         Rs = np.array(
-            [self.placements[i][0] if self.column[i] >= 0 else data.liMi[self.path[i]].rotation for i in rows]
+            [
+                self.placements[i][0] if c >= 0 else data.liMi[self.path[i]].rotation
+                for i, c in zip(rows, free_col, strict=True)
+            ]
         ).reshape(-1, 3, 3)
         ps = np.array(
-            [self.placements[i][1] if self.column[i] >= 0 else data.liMi[self.path[i]].translation for i in rows]
+            [
+                self.placements[i][1] if c >= 0 else data.liMi[self.path[i]].translation
+                for i, c in zip(rows, free_col, strict=True)
+            ]
         ).reshape(-1, 3)
         base = data.oMi[int(model.parents[self.path[top]])]
-        v = np.empty((A.shape[0], 3))
-        _chain_points(
-            np.ascontiguousarray(A), cols, axes, Rs, ps, tip, np.array(base.rotation), np.array(base.translation), v
-        )
-        return v.reshape(*shape, 3)
+        return cols, axes, Rs, ps, tip, np.array(base.rotation), np.array(base.translation)
 
 
 # -- activation -------------------------------------------------------------------------------------
 def _starts(values: np.ndarray, n_via: int) -> np.ndarray:
     return values[:, ::n_via]  # via point 0 of every joint (joint-major blocks)
+
+
+def _state_mask(language: GesturalLanguage, space: int, theta: np.ndarray, activation: float) -> np.ndarray:
+    """``(n_nodes,)`` the state-activated primitives of a space and their ancestors, as a mask."""
+    s = language.hierarchy[space]
+    f = language.forests[s.index]
+    mark = np.zeros(f.n_nodes, dtype=np.bool_)
+    th = np.ascontiguousarray(theta[s.first : s.last + 1], dtype=float)
+    mark_active(
+        f.values,
+        f.n_leaves,
+        language.params.n_via,
+        th,
+        float(activation),
+        language.assignment[:, s.index],
+        f.parent,
+        mark,
+    )
+    return mark
+
+
+def _active_mask(
+    language: GesturalLanguage, space: int, theta: np.ndarray, activation: float, source: str
+) -> np.ndarray:
+    mark = _state_mask(language, space, theta, activation)
+    if source == "transitions":
+        g = language.graphs[space]
+        after = np.zeros_like(mark)
+        after[g.target[mark[g.source]]] = True
+        return after
+    return mark
 
 
 def activate(
@@ -430,31 +455,19 @@ def activate(
     activation: float,
     source: str = "state",
 ) -> np.ndarray:
-    """The active primitives (nodes) of one space for the chain state ``theta (J,)`` [rad].
+    """The active primitives (nodes, sorted) of one space for the chain state ``theta (J,)`` [rad].
 
     Strokes starting within ``activation`` (RMS over the space's joints) of ``theta`` activate their
     primitive, and activation trickles up to every ancestor; ``source="transitions"``: the targets of the
     transition-graph edges leaving those primitives instead.
     """
     s = language.space(space)
-    f = language.forests[s.index]
-    n = language.params.n_via
-    th = np.asarray(theta, dtype=float)[s.first : s.last + 1]
-    starts = _starts(f.values[: f.n_leaves], n)
-    dist = np.sqrt(np.mean((starts - th) ** 2, axis=1))
-    mark = np.zeros(f.n_nodes, dtype=bool)
-    cur = language.assignment[dist <= activation, s.index]
-    mark[cur] = True
-    while cur.size:  # trickle up; a node already marked has had its ancestors marked
-        cur = f.parent[cur]
-        cur = cur[cur >= 0]
-        cur = np.unique(cur[~mark[cur]])
-        mark[cur] = True
-    active = np.flatnonzero(mark)
-    if source == "transitions":
-        g = language.graphs[s.index]
-        active = np.unique(g.target[np.isin(g.source, active)])
-    return active
+    th = np.asarray(theta, dtype=float)
+    if th.shape != (len(language.hierarchy.chain),):
+        raise InvalidInputError(f"theta must be the chain's state ({len(language.hierarchy.chain)},), got {th.shape}")
+    if source not in ("state", "transitions"):
+        raise UnknownNameError("activation source", str(source), ("state", "transitions"))
+    return np.flatnonzero(_active_mask(language, s.index, th, activation, source))
 
 
 @dataclass(frozen=True)
@@ -475,16 +488,16 @@ class Candidates:
 def _candidates(language: GesturalLanguage, space: int, theta: np.ndarray, p: SearchParams) -> Candidates:
     s = language.space(space)
     f = language.forests[s.index]
-    nodes = activate(language, s.index, theta, p.activation, p.source)
+    nodes = np.flatnonzero(_active_mask(language, s.index, theta, p.activation, p.source))
     kinds = [np.zeros(nodes.size, dtype=np.int64)]
     index = [nodes]
     vectors = [f.values[nodes]]
     lk = language.links[s.index]
     if p.links and lk is not None and s.children is not None:
         a, b = s.children
-        left = activate(language, a, theta, p.activation, p.source)
-        right = activate(language, b, theta, p.activation, p.source)
-        rows = np.flatnonzero(np.isin(lk.left, left) & np.isin(lk.right, right))
+        left = _active_mask(language, a, theta, p.activation, p.source)
+        right = _active_mask(language, b, theta, p.activation, p.source)
+        rows = np.flatnonzero(left[lk.left] & right[lk.right])
         kinds.append(np.ones(rows.size, dtype=np.int64))
         index.append(rows)
         vectors.append(
@@ -498,14 +511,6 @@ def _candidates(language: GesturalLanguage, space: int, theta: np.ndarray, p: Se
         keep = np.sort(keep[: p.max_candidates])
         V, K, rows_all = V[keep], K[keep], rows_all[keep]
     return Candidates(s.index, K, rows_all, V)
-
-
-def _decode(vectors: np.ndarray, n_via: int, n_samples: int) -> np.ndarray:
-    """:func:`decode` at ``n_samples`` even unit times as one matrix product ``(C, n_samples, J_s)``."""
-    B = _basis_matrix(n_via, n_samples)  # (n_samples, n_via)
-    V = vectors.reshape(vectors.shape[0], -1, n_via)  # (C, J_s, n_via)
-    out: np.ndarray = np.swapaxes(V @ B.T, 1, 2)
-    return out
 
 
 @cache
@@ -525,25 +530,32 @@ def _projected(
 ) -> tuple[Candidates, np.ndarray, np.ndarray]:
     """The active candidates of a space on one arm, their normalised projected paths and α."""
     s = language.hierarchy[space]
-    n, J = language.params.n_via, len(language.hierarchy.chain)
+    n, block = language.params.n_via, slice(s.first, s.last + 1)
     theta = q[arm.q_index] * arm.signs  # the state in the language's coordinates
     c = _candidates(language, space, theta, p)
-    if c.vectors.shape[0] and arm.side != chain_side(robot, language.hierarchy.chain):
-        # the mirrored motion must respect this arm's limits too (exact: spline extremes)
+    # every primitive keeps inside the limits the language was built with; the mirrored motion must keep
+    # inside this arm's too, which needs a check (exact: spline extremes) only where they are narrower
+    narrower = (arm.lower[block] > language.lower[block]) | (arm.upper[block] < language.upper[block])
+    if c.vectors.shape[0] and narrower.any():
         lo, hi = spline_range(c.vectors, n)
-        ok = (lo >= arm.lower[s.first : s.last + 1] - LIMIT_TOL).all(1) & (
-            hi <= arm.upper[s.first : s.last + 1] + LIMIT_TOL
-        ).all(1)
+        ok = (lo >= arm.lower[block] - LIMIT_TOL).all(1) & (hi <= arm.upper[block] + LIMIT_TOL).all(1)
         c = Candidates(space, c.kind[ok], c.index[ok], c.vectors[ok])
-    if c.vectors.shape[0]:
-        motion = _decode(c.vectors, n, p.n_samples)  # (C, n_samples, J_s)
-        angles = np.broadcast_to(theta * arm.signs, (*motion.shape[:2], J)).copy()
-        angles[..., s.first : s.last + 1] = motion * arm.signs[s.first : s.last + 1]
-        points = arm.kin.positions(q, angles).reshape(-1, 3)
-        curves, alpha = np.empty((motion.shape[0], p.n_samples, 2)), np.empty(motion.shape[0])
-        _project_normalise(np.ascontiguousarray(points), p.n_samples, np.ascontiguousarray(plane), curves, alpha)
-    else:
-        curves, alpha = np.zeros((0, p.n_samples, 2)), np.zeros(0)
+    C = c.vectors.shape[0]
+    curves, alpha = np.zeros((C, p.n_samples, 2)), np.full(C, np.inf)
+    steps = arm.kin.steps(q, range(s.first, s.last + 1)) if C else None
+    if steps is not None:
+        cols, *rest = steps
+        cols = np.where(cols >= 0, cols - s.first, -1)  # columns of the space's block
+        project_candidates(
+            np.ascontiguousarray(c.vectors),
+            _basis_matrix(n, p.n_samples),
+            np.ascontiguousarray(arm.signs[block]),
+            cols,
+            *rest,
+            np.ascontiguousarray(plane),
+            curves,
+            alpha,
+        )
     return c, curves, alpha
 
 
@@ -698,6 +710,30 @@ class FeatureSearch:
                 self._cache.popitem(last=False)
         return out
 
+    def candidates(
+        self, state: np.ndarray, params: SearchParams | None = None
+    ) -> list[tuple[str, str, Candidates, np.ndarray, np.ndarray]]:
+        """What a search from ``state`` compares the input with, per arm and space searched.
+
+        Returns:
+            ``(side, space name, candidates, curves (C, n_samples, 2), alpha (C,))`` per arm and space, in
+            search order: the activated primitives (after the mirrored arm's limit check), their normalised
+            projected paths and scale factors [1/m] (before the α filter).
+
+        Raises:
+            InvalidInputError: a bad state.
+        """
+        p = SearchParams() if params is None else params
+        q = _state(self.robot, state)
+        out = []
+        for side in p.sides:
+            arm = self._arm(side)
+            plane = gaze_plane(self.robot, q, side)
+            for si in _searched(self.language, p):
+                c, curves, alpha = self._project(arm, si, q, plane, p)
+                out.append((side, self.language.hierarchy[si].name, c, curves, alpha))
+        return out
+
     def search(
         self,
         trajectory_2d: np.ndarray,
@@ -729,37 +765,30 @@ class FeatureSearch:
         target, _ = normalise(time_normalise(P, p.n_samples, time))
         J = len(language.hierarchy.chain)
         best: list[tuple[float, int, Match]] = []
-        planes: dict[str, np.ndarray] = {}
-        counter = 0
-        for side in p.sides:
-            arm = self._arm(side)
-            plane = gaze_plane(robot, q, side)
-            planes[side] = plane
-            for si in _searched(language, p):
-                s = language.hierarchy[si]
-                c, curves, alpha = self._project(arm, si, q, plane, p)
-                keep = alpha <= 1.0 / max(p.min_extent, 1e-300)
-                if not keep.any():
-                    continue
-                F = metric(target, curves)
-                score = F * (1.0 + p.bias * (1.0 - s.n_joints / J))
-                score = np.where(keep, score, np.inf)
-                for k in np.argsort(score, kind="stable")[:top]:
-                    if not np.isfinite(score[k]):
-                        break
-                    m = Match(
-                        s.name,
-                        "node" if c.kind[k] == 0 else "link",
-                        int(c.index[k]),
-                        side,
-                        float(F[k]),
-                        float(score[k]),
-                        float(alpha[k]),
-                        c.vectors[k].copy(),
-                        curves[k],
-                    )
-                    best.append((m.score, counter, m))
-                    counter += 1
+        planes = {side: gaze_plane(robot, q, side) for side in p.sides}
+        for counter, (side, name, c, curves, alpha) in enumerate(self.candidates(q, p)):
+            s = language.space(name)
+            keep = alpha <= 1.0 / max(p.min_extent, 1e-300)
+            if not keep.any():
+                continue
+            F = np.empty(curves.shape[0])
+            rms_distance(target, curves, F)
+            score = np.where(keep, F * (1.0 + p.bias * (1.0 - s.n_joints / J)), np.inf)
+            for rank, k in enumerate(np.argsort(score, kind="stable")[:top]):
+                if not np.isfinite(score[k]):
+                    break
+                m = Match(
+                    s.name,
+                    "node" if c.kind[k] == 0 else "link",
+                    int(c.index[k]),
+                    side,
+                    float(F[k]),
+                    float(score[k]),
+                    float(alpha[k]),
+                    c.vectors[k].copy(),
+                    curves[k],
+                )
+                best.append((m.score, counter * top + rank, m))  # ties: the earlier arm, space and rank
         if not best:
             raise InvalidInputError(
                 "no primitive was activated near the current state or passed the α filter; raise "
