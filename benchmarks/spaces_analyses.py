@@ -13,6 +13,9 @@ cog's torso-arm chain by ``_spaces_data.py`` (both arms, the left one mirrored o
    the inputs are 0.6-s right-wrist paths (body frame y, z, at the clip's highest window) of 12 data set 2
    clips (6 gestures x 2 styles), never seen by the language; F of the plan and of the PyBullet execution
    (``PositionControl``, fixed base).
+6. Sequences: 3-s paths of the same clips answered by one primitive (``FeatureSearch.mimic``) and by a
+   sequence (``mimic_sequence``, default cutting and beam), both judged by F over the whole path, planned
+   and executed.
 
 Run: ``python benchmarks/spaces_analyses.py [--out docs/figures]`` (about 2 minutes).
 """
@@ -33,11 +36,13 @@ from bench_search import language_10k
 import kinretarget as kr
 from kinretarget.sim import PositionControl, Simulation, execute
 from kinretarget.spaces import (
+    FeatureSearch,
     GesturalLanguage,
     LanguageParams,
     ZeroAcceleration,
     lle_vs_pca,
     mimic,
+    mimic_sequence,
     pca_reconstruction_error,
 )
 from kinretarget.spaces.search import normalise, project_path, time_normalise
@@ -62,7 +67,7 @@ HELD_OUT = [
 def held_out_path(path: Path, seconds: float = 0.6) -> np.ndarray:
     demo = sd.read_clip(path, "bandai").resample(30)
     yz = demo.in_body_frame("right_wrist")[:, 1:]
-    n = int(seconds * 30)
+    n = min(int(seconds * 30), yz.shape[0])
     height = np.convolve(yz[:, 1], np.ones(n) / n, mode="valid")
     start = int(np.argmax(height))
     return yz[start : start + n]
@@ -212,6 +217,35 @@ def main() -> None:
     )
     fig.tight_layout()
     save_figure(fig, out / "spaces_mimicry.png", dpi=90)
+
+    # 6. longer held-out paths: one primitive against a sequence (kinretarget.spaces.sequence)
+    print("6. 3-s held-out paths: one primitive for the whole path against a sequence, F over the whole path:")
+    searcher = FeatureSearch(lang, cog)
+    rows = []
+    for gesture, style in HELD_OUT:
+        path = held_out_path(sd.BANDAI / "dataset-2" / f"dataset-2_{gesture}_{style}_001.bvh", seconds=3.0)
+        one = searcher.mimic(path, cog.q_neutral)
+        t0 = time.perf_counter()
+        seq = mimic_sequence(searcher, path, cog.q_neutral)
+        t_seq = time.perf_counter() - t0
+        with Simulation(cog, base="fixed") as sim:
+            rep_one = execute(sim, one.trajectory, PositionControl(), return_to_neutral=False)
+            rep_seq = execute(sim, seq.trajectory, PositionControl(), return_to_neutral=False)
+        F1 = one.evaluate(rep_one.planned.time, rep_one.hand_planned[one.best.side])
+        F1x = one.evaluate(rep_one.planned.time, rep_one.hand_realised[one.best.side])
+        Fs = seq.evaluate(rep_seq.planned.time, rep_seq.hand_planned)
+        Fsx = seq.evaluate(rep_seq.planned.time, rep_seq.hand_realised)
+        rows.append((len(seq.pieces), F1, F1x, Fs, Fsx))
+        print(
+            f"   {gesture:20} {style:9} {len(seq.pieces)} pieces: one primitive F plan {F1:.3f} executed {F1x:.3f}; "
+            f"sequence F plan {Fs:.3f} executed {Fsx:.3f} ({1000 * t_seq:.0f} ms)"
+        )
+    R = np.array(rows)
+    print(
+        f"   median F: one primitive {np.median(R[:, 1]):.3f} planned, {np.median(R[:, 2]):.3f} executed; sequence "
+        f"{np.median(R[:, 3]):.3f} planned, {np.median(R[:, 4]):.3f} executed; the sequence is better in "
+        f"{int((R[:, 3] < R[:, 1]).sum())} of {len(R)} (planned), {int((R[:, 4] < R[:, 2]).sum())} (executed)"
+    )
     print(f"figures in {out}")
 
 

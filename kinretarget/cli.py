@@ -13,7 +13,8 @@
 - ``kinretarget language build INPUT... --robot cog --out FILE``: a gestural language (004) learnt from
   motion files;
 - ``kinretarget mimic INPUT --language FILE``: a 2-D hand path answered by the primitive that mimics it
-  best (``--simulate``: executed in PyBullet).
+  best (``--sequence``: a sequence of primitives, one per piece of the path; ``--simulate``: executed in
+  PyBullet).
 
 Errors are one line (``--debug`` shows the traceback).
 """
@@ -303,18 +304,32 @@ def _cmd_mimic(args: argparse.Namespace) -> int:
         raise MotionFileError(f"{args.language} names no robot: give --robot")
     robot = load_robot(robot_name)
     path, time = read_path(Path(args.input), args.hand)
-    response = mimic(path, language, robot, robot.q_neutral, time=time)
-    best = response.best
-    print(f"best primitive: {best.space} {best.kind} {best.index} on the {best.side} arm, F = {best.F:.3f}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"wrote {response.trajectory.save(out / f'{Path(args.input).stem}-mimic.npz')}")
+    if args.sequence:
+        from kinretarget.spaces.search import FeatureSearch
+        from kinretarget.spaces.sequence import mimic_sequence
+
+        answer = mimic_sequence(FeatureSearch(language, robot), path, robot.q_neutral, time=time)
+        for k, (m, (a, b)) in enumerate(zip(answer.steps, answer.pieces, strict=True)):
+            print(f"piece {k} (samples {a}..{b}): {m.space} {m.kind} {m.index} on the {m.side} arm, F = {m.F:.3f}")
+        print(f"sequence of {len(answer.steps)} primitives: F over the whole path = {answer.F:.3f}")
+        trajectory, side = answer.trajectory, answer.steps[0].side
+    else:
+        response = mimic(path, language, robot, robot.q_neutral, time=time)
+        best = response.best
+        print(f"best primitive: {best.space} {best.kind} {best.index} on the {best.side} arm, F = {best.F:.3f}")
+        trajectory, side = response.trajectory, best.side
+    print(f"wrote {trajectory.save(out / f'{Path(args.input).stem}-mimic.npz')}")
     if args.simulate:
         from kinretarget.sim import PositionControl, Simulation, execute
 
         with Simulation(robot, base="fixed") as sim:
-            report = execute(sim, response.trajectory, PositionControl(), return_to_neutral=False)
-        realised = response.evaluate(report.planned.time, report.hand_realised[best.side])
+            report = execute(sim, trajectory, PositionControl(), return_to_neutral=False)
+        if args.sequence:
+            realised = answer.evaluate(report.planned.time, report.hand_realised)
+        else:
+            realised = response.evaluate(report.planned.time, report.hand_realised[side])
         print(f"executed in PyBullet: F = {realised:.3f} ({'feasible' if report.feasible else 'NOT feasible'})")
     return 0
 
@@ -395,6 +410,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hand", choices=["left", "right"], default="right", help="the wrist of a motion file")
     p.add_argument("--out", default="out", help="output folder for the trajectory .npz (default: out)")
     p.add_argument("--simulate", action="store_true", help="execute the response in PyBullet and report F")
+    p.add_argument(
+        "--sequence", action="store_true", help="cut the path where the hand slows and answer each piece in turn"
+    )
     p.set_defaults(func=_cmd_mimic)
     return parser
 

@@ -30,6 +30,7 @@ from kinretarget.spaces.search import (
     project_path,
     search,
 )
+from kinretarget.spaces.sequence import mimic_sequence, split_path
 
 
 @pytest.fixture(scope="module")
@@ -266,6 +267,7 @@ def test_response_trajectory(language: GesturalLanguage, cog: kr.Robot) -> None:
     np.testing.assert_allclose(Q[0], state, atol=1e-12)
     np.testing.assert_allclose(Q[-1], cog.q_neutral, atol=1e-12)
     assert r.matches[0] is r.best
+    assert r.trajectory.speed_ratio(cog) <= 1.0 + 1e-9  # primitives slowed to the joints' velocity limits
     # the primitive's part plays the primitive: its start configuration at t0
     k0 = int(np.argmin(np.abs(r.trajectory.time - r.interval[0])))
     s = language.space(r.best.space)
@@ -336,3 +338,94 @@ def test_cli_language_build_and_mimic(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["mimic", str(bad), "--language", str(out)]) == 2
     assert main(["mimic", str(csv), "--language", str(tmp_path / "missing.npz")]) == 2
     assert "kinretarget: error:" in capsys.readouterr().err
+
+
+# -- sequences of primitives (kinretarget.spaces.sequence) --------------------------------------------
+def _two_strokes(n: int = 40) -> np.ndarray:
+    """Two arcs with a full stop between them: speed ∝ sin² within each, zero at the junction."""
+    s = np.linspace(0.0, 1.0, n)
+    g = s - np.sin(2 * np.pi * s) / (2 * np.pi)  # 0 -> 1 with zero speed at both ends
+    first = np.c_[np.cos(np.pi * g), np.sin(np.pi * g)]  # the upper half circle, right to left
+    second = np.c_[-1.0 + 0.5 * g, -0.8 * np.sin(np.pi * g)][1:]  # then a dip
+    return np.concatenate([first, second])
+
+
+def test_split_path_cuts_where_the_hand_stops() -> None:
+    P = _two_strokes()
+    pieces = split_path(P)
+    assert len(pieces) == 2 and pieces[0][0] == 0 and pieces[-1][1] == P.shape[0] - 1
+    assert abs(pieces[0][1] - 39) <= 2 and pieces[1][0] == pieces[0][1]
+    u = np.linspace(0, 2 * np.pi, 60)
+    assert split_path(np.c_[np.cos(u), np.sin(u)]) == [(0, 59)]  # constant speed: one piece
+    assert split_path(P, max_pieces=1) == [(0, P.shape[0] - 1)]
+    for a, b in split_path(np.concatenate([P, P[::-1][1:], P[1:]]), min_samples=20):
+        assert b - a + 1 >= 20
+    # time stamps count: even steps in space, but the hand lingers around sample 30 (dt 10 times longer)
+    circle = np.c_[np.cos(u), np.sin(u)]
+    dt = np.where(np.abs(np.arange(59) - 29.5) < 3, 10.0, 1.0) / 30.0
+    cut = split_path(circle, np.r_[0.0, np.cumsum(dt)])
+    assert len(cut) == 2 and abs(cut[0][1] - 30) <= 2
+    for bad in ({"slow": 0.0}, {"slow": 2.0}, {"min_samples": 3}, {"max_pieces": 0}):
+        with pytest.raises(InvalidInputError):
+            split_path(P, **bad)  # type: ignore[arg-type]
+
+
+def test_one_piece_sequence_is_the_search(language: GesturalLanguage, cog: kr.Robot) -> None:
+    """The whole-path F of a one-piece sequence is the search's F of its best primitive."""
+    u = np.linspace(0, 1, 40)
+    path = np.c_[np.sin(2 * np.pi * u), 0.3 * np.cos(2 * np.pi * u)]
+    params = SearchParams(sides=("right",))
+    searcher = FeatureSearch(language, cog)
+    best = searcher.search(path, cog.q_neutral, params)[0][0]
+    r = mimic_sequence(searcher, path, cog.q_neutral, params, pieces=[(0, 39)], beam=1)
+    assert len(r.steps) == 1 and (r.steps[0].space, r.steps[0].index) == (best.space, best.index)
+    assert abs(r.F - best.F) < 1e-9
+
+
+def test_sequence_plays_each_piece_from_where_the_last_ended(language: GesturalLanguage, cog: kr.Robot) -> None:
+    from kinretarget.sim import PositionControl, Simulation, execute
+
+    P = 0.2 * _two_strokes()
+    searcher = FeatureSearch(language, cog)
+    r = mimic_sequence(searcher, P, cog.q_neutral)
+    assert len(r.steps) == len(r.pieces) == 2 and len({m.side for m in r.steps}) == 1  # one hand, one arm
+    Q = r.trajectory.configurations(cog)
+    time = r.trajectory.time
+    np.testing.assert_allclose(Q[0], cog.q_neutral, atol=1e-12)
+    np.testing.assert_allclose(Q[-1], cog.q_neutral, atol=1e-12)
+    playing = np.zeros(Q.shape[0] - 1, dtype=bool)
+    for t0, t1 in r.intervals:
+        playing |= (time[:-1] >= t0 - 1e-9) & (time[1:] <= t1 + 1e-9)
+    # the moves between primitives: minimum jerk at 1 rad/s on average, so no step above 1.875 * 0.02 rad
+    assert np.abs(np.diff(Q, axis=0))[~playing].max() < 0.04
+    start = cog.q_neutral
+    for m, (t0, t1) in zip(r.steps, r.intervals, strict=True):
+        # each primitive is played, from the configuration where the previous one ended
+        k0, k1 = int(np.argmin(np.abs(time - t0))), int(np.argmin(np.abs(time - t1)))
+        want = searcher.motion(m, start, 50.0)
+        np.testing.assert_allclose(Q[k0 : k1 + 1], want, atol=1e-9)
+        start = want[-1]
+    assert r.intervals[0][1] < r.intervals[1][0]
+    assert r.trajectory.speed_ratio(cog) <= 1.0 + 1e-9
+    with Simulation(cog, base="fixed") as sim:
+        report = execute(sim, r.trajectory, PositionControl(), return_to_neutral=False)
+    assert report.feasible
+    assert abs(r.evaluate(report.planned.time, report.hand_planned) - r.F) < 0.05  # the plan is what was scored
+    assert r.evaluate(report.planned.time, report.hand_realised) < r.F + 0.2
+
+
+def test_sequence_bad_inputs(language: GesturalLanguage, cog: kr.Robot) -> None:
+    searcher = FeatureSearch(language, cog)
+    P = _two_strokes()
+    for pieces in ([(0, 50)], [(0, 39), (40, 78)], [(0, 2), (2, 78)], [], [(0, 39, 78)], [(0, 'x')]):
+        with pytest.raises(InvalidInputError, match="pieces"):
+            mimic_sequence(searcher, P, cog.q_neutral, pieces=pieces)
+    with pytest.raises(InvalidInputError, match="beam"):
+        mimic_sequence(searcher, P, cog.q_neutral, beam=0)
+    with pytest.raises(InvalidInputError, match="time"):
+        mimic_sequence(searcher, P, cog.q_neutral, time=np.zeros(P.shape[0]))
+    with pytest.raises(InvalidInputError, match="activation"):
+        state = cog.q_neutral.copy()
+        for side in ("left", "right"):
+            state[cog.arms[side].q_index[0]] = -2.7
+        mimic_sequence(searcher, P, state, SearchParams(activation=0.01))

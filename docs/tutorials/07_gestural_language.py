@@ -13,7 +13,10 @@ seen in the frontal plane of the robot's gaze, looks most like it (§3.4.7, §4.
    (:func:`~kinretarget.spaces.mimic`);
 4. executes the response in PyBullet (DIRECT) and prints F, the distance between the normalised input
    and hand paths, for the plan and for what the simulated body did;
-5. writes ``07_mimicry.png`` (input, response, execution; like 004 Fig. 5-14) into the output folder.
+5. writes ``07_mimicry.png`` (input, response, execution; like 004 Fig. 5-14) into the output folder;
+6. takes 3 s of the same performance (several movements), cuts it where the hand slows down and answers
+   it with a sequence of primitives (:func:`~kinretarget.spaces.mimic_sequence`), against one primitive
+   for the whole path, both judged by F over the whole path, planned and executed.
 
     python docs/tutorials/07_gestural_language.py [OUT_DIR]
 
@@ -31,7 +34,15 @@ import numpy as np
 import kinretarget as kr
 from kinretarget.io import bundled_clip
 from kinretarget.sim import PositionControl, Simulation, execute
-from kinretarget.spaces import GesturalLanguage, LanguageParams, ZeroAcceleration, cog_chain, mimic
+from kinretarget.spaces import (
+    FeatureSearch,
+    GesturalLanguage,
+    LanguageParams,
+    ZeroAcceleration,
+    cog_chain,
+    mimic,
+    mimic_sequence,
+)
 from kinretarget.spaces.data import file_trajectories, read_clip
 from kinretarget.spaces.search import normalise, project_path, time_normalise
 from kinretarget.viz import save_figure
@@ -116,6 +127,24 @@ def main(out_dir: Path) -> None:
     axes[0].set_ylabel("z (normalised)")
     fig.tight_layout()
     print(f"wrote {save_figure(fig, out_dir / '07_mimicry.png', dpi=100)}")
+
+    # 6. a longer path: one primitive for all of it, or one per movement
+    demo = read_clip(held_out).resample(30)
+    long_path = demo.in_body_frame("right_wrist")[:90, 1:]  # 3 s
+    searcher = FeatureSearch(language, cog)
+    single = searcher.mimic(long_path, cog.q_neutral)
+    answer = mimic_sequence(searcher, long_path, cog.q_neutral, slow=0.35)  # cut at each turn of the wave
+    steps = ", ".join(f"{m.space} {m.kind} {m.index}" for m in answer.steps)
+    print(f"3 s of {held_out.name}: {len(answer.pieces)} pieces -> {steps} on the {answer.steps[0].side} arm")
+    with Simulation(cog, base="fixed") as sim:
+        one = execute(sim, single.trajectory, PositionControl(), return_to_neutral=False)
+        seq = execute(sim, answer.trajectory, PositionControl(), return_to_neutral=False)
+    side = single.best.side
+    print(
+        f"F over the whole path: one primitive {single.best.F:.3f} planned, "
+        f"{single.evaluate(one.planned.time, one.hand_realised[side]):.3f} executed; sequence {answer.F:.3f} "
+        f"planned, {answer.evaluate(seq.planned.time, seq.hand_realised):.3f} executed"
+    )
 
 
 if __name__ == "__main__":

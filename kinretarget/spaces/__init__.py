@@ -11,6 +11,7 @@ The pieces, in the order a language is built:
   transition graphs, ``.npz`` files);
 - :mod:`~kinretarget.spaces.analysis`: PCA reconstruction error and LLE/PCA topology (scikit-learn);
 - :mod:`~kinretarget.spaces.search`: feature search and motor mimicry (activation, projection, F, ``mimic``);
+- :mod:`~kinretarget.spaces.sequence`: paths of several movements answered by sequences of primitives;
 - :mod:`~kinretarget.spaces.data`: motion files as torso-arm trajectories, 2-D paths from files.
 """
 
@@ -43,6 +44,7 @@ from kinretarget.spaces.segment import (
     filtered_velocities,
     segment,
 )
+from kinretarget.spaces.sequence import SequenceResponse, mimic_sequence, split_path
 from kinretarget.spaces.spaces import KinematicSpace, SpaceHierarchy, cog_chain
 
 __all__ = [
@@ -60,6 +62,7 @@ __all__ = [
     "PcaCurve",
     "SearchParams",
     "Segmenter",
+    "SequenceResponse",
     "SpaceHierarchy",
     "Strokes",
     "SumOfSquares",
@@ -78,11 +81,13 @@ __all__ = [
     "filtered_velocities",
     "lle_vs_pca",
     "mimic",
+    "mimic_sequence",
     "node_values",
     "pca_reconstruction_error",
     "search",
     "segment",
     "spline_range",
+    "split_path",
     "topological_error",
     "via_times",
 ]

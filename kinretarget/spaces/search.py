@@ -76,9 +76,11 @@ __all__ = [
     "project_path",
     "search",
     "time_normalise",
+    "transition",
 ]
 
 _MIN_EXTENT = 1e-9  # [input units] a path smaller than this has no shape
+_DENSE = 201  # unit-time samples for a primitive's peak joint speed
 
 
 @dataclass(frozen=True)
@@ -608,6 +610,9 @@ class _Side:
         # limits in the language's (canonical) coordinates: a negated joint swaps its bounds
         self.lower = np.where(self.signs > 0, lo, -hi)
         self.upper = np.where(self.signs > 0, hi, -lo)
+        model = robot.model
+        v = np.array([model.velocityLimit[model.joints[model.getJointId(n)].idx_v] for n in self.chain])
+        self.velocity = np.where(np.isfinite(v) & (v > 0), v, np.inf)  # [rad/s]; none given: no limit
 
 
 def _state(robot: Robot, state: object) -> np.ndarray:
@@ -664,8 +669,13 @@ class MimicResponse:
         return float(metric(self.input_curve, curve))
 
 
-def _min_jerk(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
-    tau = np.linspace(0.0, 1.0, n)[1:, None]
+def transition(a: np.ndarray, b: np.ndarray, rate: float, speed: float) -> np.ndarray:
+    """A minimum-jerk move from configuration ``a`` to ``b``, without ``a``: ``(k, nq)`` at ``rate`` [Hz].
+
+    It lasts the largest joint displacement over ``speed`` [rad/s] (an average speed), at least 0.5 s.
+    """
+    k = max(round(max(float(np.max(np.abs(b - a))) / speed, 0.5) * rate), 2)
+    tau = np.linspace(0.0, 1.0, k + 1)[1:, None]
     s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
     out: np.ndarray = a + (b - a) * s
     return out
@@ -798,6 +808,63 @@ class FeatureSearch:
         return [m for _, _, m in best[:top]], target, planes
 
     # -- response ---------------------------------------------------------------------------------------
+    def motion(self, match: Match, state: np.ndarray, rate: float = 50.0) -> np.ndarray:
+        """The configurations ``(steps + 1, nq)`` that play a primitive of this search from ``state``.
+
+        The primitive's space's joints follow its decoded motion over the mean duration of the strokes
+        under it, or longer where a joint would pass its velocity limit (slowed uniformly, so the path keeps
+        its shape), sampled at ``rate`` [Hz] (at least 4 steps); every other joint stays at ``state``.
+
+        Raises:
+            InvalidInputError: a bad state or rate; a match of another language.
+        """
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
+            raise InvalidInputError(f"rate must be a positive number, got {rate!r}")
+        language = self.language
+        q0 = _state(self.robot, state)
+        arm = self._arm(match.side)
+        s = language.space(match.space)
+        n = language.params.n_via
+        if match.vector.shape != (s.dimension(n),):
+            raise InvalidInputError(f"match {match.space} {match.kind} {match.index} is not of this language")
+        if match.kind == "node":
+            leaves = language.forests[s.index].leaves(match.index)
+        else:
+            leaves = np.concatenate(language.members(s.index, match.index))
+        block = slice(s.first, s.last + 1)
+        # the strokes' mean duration, stretched (uniformly: the path keeps its shape) where a joint would
+        # pass its velocity limit
+        dense = decode(match.vector, n, _DENSE)  # (_DENSE, J_s) on unit time
+        peak = np.abs(np.diff(dense, axis=0)).max(axis=0) * (_DENSE - 1)  # [rad per unit time]
+        natural = float(np.mean(language.strokes.duration[leaves]))  # [s]
+        slowest = float(np.max(peak / arm.velocity[block]))  # [s] the shortest duration the limits allow
+        steps = max(round(natural * rate), math.ceil(slowest * rate - 1e-9), 4)
+        Q = np.tile(q0, (steps + 1, 1))
+        Q[:, arm.q_index[block]] = decode(match.vector, n, np.linspace(0.0, 1.0, steps + 1)) * arm.signs[block]
+        return Q
+
+    def hand_path(self, match: Match, state: np.ndarray, n_samples: int) -> np.ndarray:
+        """World positions ``(n_samples, 3)`` [m] of the executing arm's wrist along a primitive from ``state``.
+
+        The primitive is decoded at ``n_samples`` even unit times (as the search projects it); every joint
+        outside its space stays at ``state``.
+
+        Raises:
+            InvalidInputError: a bad state or ``n_samples`` < 2; a match of another language.
+        """
+        if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 2:
+            raise InvalidInputError(f"n_samples must be an integer >= 2, got {n_samples!r}")
+        q = _state(self.robot, state)
+        arm = self._arm(match.side)
+        s = self.language.space(match.space)
+        n = self.language.params.n_via
+        if match.vector.shape != (s.dimension(n),):
+            raise InvalidInputError(f"match {match.space} {match.kind} {match.index} is not of this language")
+        angles = np.tile(q[arm.q_index], (int(n_samples), 1))
+        block = slice(s.first, s.last + 1)
+        angles[:, block] = decode(match.vector, n, int(n_samples)) * arm.signs[block]
+        return arm.kin.positions(q, angles)
+
     def mimic(
         self,
         trajectory_2d: np.ndarray,
@@ -822,31 +889,14 @@ class FeatureSearch:
         for name, v in (("rate", rate), ("speed", speed)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise InvalidInputError(f"{name} must be a positive number, got {v!r}")
-        language, robot = self.language, self.robot
+        robot = self.robot
         matches, target, planes = self.search(trajectory_2d, state, params, time=time, top=top)
         m = matches[0]
         q0 = _state(robot, state)
-        arm = self._arm(m.side)
-        s = language.space(m.space)
-        n = language.params.n_via
-        if m.kind == "node":
-            leaves = language.forests[s.index].leaves(m.index)
-        else:
-            leaves = np.concatenate(language.members(s.index, m.index))
-        duration = float(np.mean(language.strokes.duration[leaves]))
-        steps = max(round(duration * rate), 4)
-        motion = decode(m.vector, n, np.linspace(0.0, 1.0, steps + 1))  # (steps + 1, J_s)
-        cols = arm.q_index[s.first : s.last + 1]
-        signs = arm.signs[s.first : s.last + 1]
-        Q_prim = np.tile(q0, (steps + 1, 1))
-        Q_prim[:, cols] = motion * signs
-
-        def move(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            k = max(round(max(float(np.max(np.abs(b - a))) / speed, 0.5) * rate), 2)
-            return _min_jerk(a, b, k + 1)
-
-        approach = move(q0, Q_prim[0])
-        back = move(Q_prim[-1], np.asarray(robot.q_neutral, dtype=float))
+        Q_prim = self.motion(m, q0, rate)
+        steps = Q_prim.shape[0] - 1
+        approach = transition(q0, Q_prim[0], rate, speed)
+        back = transition(Q_prim[-1], np.asarray(robot.q_neutral, dtype=float), rate, speed)
         Q = np.concatenate([q0[None], approach, Q_prim[1:], back])
         t = np.arange(Q.shape[0]) / rate
         t0 = approach.shape[0] / rate

@@ -1,0 +1,292 @@
+"""Sequences of primitives for paths longer than one movement (004 §3.4.7: "the primitive, or sequence of
+primitives, that best match the perceptual input").
+
+- :func:`split_path`: a perceived 2-D path is cut where the hand slows down, the 2-D analogue of the
+  zero-velocity crossing of eq. 3.2: at local minima of its speed below ``slow`` times the median speed,
+  slowest first, keeping every piece at least ``min_samples`` long.
+- :func:`mimic_sequence`: each piece is answered by :meth:`FeatureSearch.search` from the configuration
+  the previous primitive ends in, so that every primitive starts near where the last one stopped (with
+  ``SearchParams(source="transitions")`` the candidates are the transition-graph successors of the
+  primitives active there, Fig. 3-9); the primitives are played one after another with minimum-jerk moves
+  between them, from the state and back to neutral.
+- The whole answer is judged by **F over the whole path** (:class:`SequenceResponse`): the input and the
+  primitives' projected hand paths, each piece on its share of the samples (proportional to its
+  duration), concatenated and normalised together, so that the pieces' relative sizes and places count,
+  which searching the pieces one by one ignores. A one-piece sequence has the F of :func:`search`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from itertools import pairwise
+
+import numpy as np
+
+from kinretarget.errors import InvalidInputError
+from kinretarget.spaces.search import (
+    FeatureSearch,
+    Match,
+    SearchParams,
+    _check_path,
+    _state,
+    gaze_plane,
+    metric,
+    normalise,
+    project_path,
+    time_normalise,
+    transition,
+)
+from kinretarget.trajectory import JointTrajectory
+
+__all__ = ["SequenceResponse", "mimic_sequence", "split_path"]
+
+
+def _times(time: np.ndarray | None, T: int) -> np.ndarray:
+    if time is None:
+        return np.arange(T, dtype=float)
+    t = np.asarray(time, dtype=float)
+    if t.shape != (T,) or not np.isfinite(t).all() or not (np.diff(t) > 0).all():
+        raise InvalidInputError(f"time must be ({T},) finite and strictly increasing, got shape {t.shape}")
+    return t
+
+
+def split_path(
+    trajectory_2d: np.ndarray,
+    time: np.ndarray | None = None,
+    *,
+    slow: float = 0.25,
+    min_samples: int = 8,
+    max_pieces: int | None = None,
+) -> list[tuple[int, int]]:
+    """Pieces ``[(first, last), ...]`` (sample indices, inclusive; consecutive pieces share a sample).
+
+    Args:
+        trajectory_2d: ``(T, 2)`` the perceived path (any unit).
+        time: ``(T,)`` its time stamps [s]; None: uniform.
+        slow: a cut is a local minimum of the speed (3-sample moving average) below ``slow`` times the
+            median speed.
+        min_samples: every piece keeps at least this many samples (>= 4, what a search needs).
+        max_pieces: at most this many pieces (None: no limit).
+
+    Raises:
+        InvalidInputError: a bad path or time, ``slow`` not in (0, 1], ``min_samples`` < 4, ``max_pieces`` < 1.
+    """
+    P = _check_path(trajectory_2d)
+    t = _times(time, P.shape[0])
+    if isinstance(slow, bool) or not isinstance(slow, (int, float)) or not 0.0 < slow <= 1.0:
+        raise InvalidInputError(f"slow must be a fraction in (0, 1], got {slow!r}")
+    if isinstance(min_samples, bool) or not isinstance(min_samples, (int, np.integer)) or min_samples < 4:
+        raise InvalidInputError(f"min_samples must be an integer >= 4, got {min_samples!r}")
+    if max_pieces is not None and (isinstance(max_pieces, bool) or not isinstance(max_pieces, int) or max_pieces < 1):
+        raise InvalidInputError(f"max_pieces must be a positive integer or None, got {max_pieces!r}")
+    T = P.shape[0]
+    speed = np.linalg.norm(np.gradient(P, t, axis=0), axis=1)
+    speed = np.convolve(np.pad(speed, 1, mode="edge"), np.full(3, 1.0 / 3.0), mode="valid")
+    threshold = slow * float(np.median(speed))
+    inner = np.arange(1, T - 1)
+    minima = inner[(speed[inner] <= speed[inner - 1]) & (speed[inner] <= speed[inner + 1]) & (speed[inner] < threshold)]
+    cuts: list[int] = []
+    for i in minima[np.argsort(speed[minima], kind="stable")]:  # the slowest first
+        if max_pieces is not None and len(cuts) + 1 >= max_pieces:
+            break
+        bounds = sorted([0, T - 1, *cuts])
+        k = int(np.searchsorted(bounds, i))
+        if i - bounds[k - 1] + 1 >= min_samples and bounds[k] - i + 1 >= min_samples:
+            cuts.append(int(i))
+    bounds = sorted([0, T - 1, *cuts])
+    return list(pairwise(bounds))
+
+
+def _check_pieces(pieces: Sequence[tuple[int, int]], T: int) -> list[tuple[int, int]]:
+    try:
+        out = [(int(a), int(b)) for a, b in pieces]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"pieces must be (first, last) pairs of sample indices: {exc}") from exc
+    if not out or out[0][0] != 0 or out[-1][1] != T - 1:
+        raise InvalidInputError(f"pieces must cover the path's samples 0..{T - 1}, got {out}")
+    for (a, b), nxt in zip(out, [*out[1:], None], strict=True):
+        if b - a + 1 < 4 or (nxt is not None and nxt[0] != b):
+            raise InvalidInputError(
+                f"pieces must be consecutive (each starts where the last ends) with >= 4 samples each, got {out}"
+            )
+    return out
+
+
+def _shares(t: np.ndarray, pieces: list[tuple[int, int]], n_samples: int) -> list[int]:
+    """Samples per piece: ``n_samples`` per piece on average, in proportion to its duration (>= 4 each)."""
+    total = n_samples * len(pieces)
+    durations = np.array([t[b] - t[a] for a, b in pieces])
+    return [max(4, round(total * d / durations.sum())) for d in durations]
+
+
+@dataclass(frozen=True)
+class SequenceResponse:
+    """The answer to a path of several movements: one primitive per piece, played in turn.
+
+    Attributes:
+        steps: the primitive answering each piece (one of the ``beam`` best of its search).
+        pieces: ``(first, last)`` the input's samples of each piece.
+        trajectory: the whole motion (state → first primitive → ... → last → neutral), every joint.
+        intervals: ``(t0, t1)`` [s] each primitive's part of ``trajectory``.
+        F: the metric over the whole path (see the module docstring) of the plan.
+        input_curve: ``(N, 2)`` the normalised input, each piece on its share of the samples.
+        shares: samples of each piece in ``input_curve``.
+        planes: ``(3, 2)`` per piece, the gaze plane at the configuration its search started from.
+    """
+
+    steps: tuple[Match, ...]
+    pieces: tuple[tuple[int, int], ...]
+    trajectory: JointTrajectory
+    intervals: tuple[tuple[float, float], ...]
+    F: float
+    input_curve: np.ndarray = field(repr=False)
+    shares: tuple[int, ...] = ()
+    planes: tuple[np.ndarray, ...] = field(default=(), repr=False)
+
+    def evaluate(self, time: np.ndarray, hands: Mapping[str, np.ndarray]) -> float:
+        """F over the whole path of realised hand paths ``hands[side] (T, 3)`` [m] at ``time (T,)`` [s].
+
+        E.g. ``Execution.hand_realised`` at ``Execution.planned.time`` of :func:`kinretarget.sim.execute`.
+
+        Raises:
+            InvalidInputError: a side missing from ``hands``, shapes that do not match, or fewer than 4
+                samples inside a primitive's interval.
+        """
+        t = np.asarray(time, dtype=float)
+        parts = []
+        for k, (m, (t0, t1)) in enumerate(zip(self.steps, self.intervals, strict=True)):
+            if m.side not in hands:
+                raise InvalidInputError(f"hands has no {m.side!r} hand path; step {k} is played by that arm")
+            H = np.asarray(hands[m.side], dtype=float)
+            inside = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+            if H.shape != (t.size, 3) or inside.sum() < 4:
+                raise InvalidInputError(
+                    f"hands[{m.side!r}] must be (T, 3) with >= 4 samples inside step {k}'s interval [{t0}, {t1}] s"
+                )
+            parts.append(project_path(time_normalise(H[inside], self.shares[k], t[inside]), self.planes[k]))
+        curve, _ = normalise(np.concatenate(parts))
+        return float(metric(self.input_curve, curve))
+
+
+@dataclass(frozen=True)
+class _Partial:
+    """A beam entry: the steps so far, the configuration each started from, the projected paths."""
+
+    steps: tuple[Match, ...]
+    starts: tuple[np.ndarray, ...]
+    end: np.ndarray
+    answers: tuple[np.ndarray, ...]
+    planes: tuple[np.ndarray, ...]
+    F: float
+
+
+def mimic_sequence(
+    searcher: FeatureSearch,
+    trajectory_2d: np.ndarray,
+    state: np.ndarray,
+    params: SearchParams | None = None,
+    *,
+    time: np.ndarray | None = None,
+    pieces: Sequence[tuple[int, int]] | None = None,
+    beam: int = 4,
+    rate: float = 50.0,
+    speed: float = 1.0,
+    slow: float = 0.25,
+    min_samples: int = 8,
+) -> SequenceResponse:
+    """Answer a 2-D path with a sequence of primitives, one per piece, played by one arm.
+
+    A beam search: for each arm of ``params.sides``, the ``beam`` best partial sequences (by F over the
+    pieces so far) are each extended by the ``beam`` best primitives of the next piece, searched from the
+    configuration the partial sequence ends in; the sequence with the lowest F over the whole path wins.
+    ``beam=1`` is the greedy answer (each piece's best primitive).
+
+    Args:
+        searcher: the feature search of a language and robot.
+        trajectory_2d: ``(T, 2)`` the perceived path in the gaze plane's (y, z) convention (any unit).
+        state: ``(nq,)`` the robot's configuration at the start.
+        params: the search parameters of every piece.
+        time: ``(T,)`` the input's time stamps [s]; None: uniform.
+        pieces: the pieces (as :func:`split_path` gives); None: :func:`split_path` with ``slow`` and
+            ``min_samples``.
+        beam: partial sequences kept, and primitives tried per piece and partial sequence.
+        rate: sampling rate of the trajectory [Hz]; ``speed``: average joint speed of the moves [rad/s].
+        slow: see :func:`split_path`.
+        min_samples: see :func:`split_path`.
+
+    Raises:
+        InvalidInputError: a bad path, state, time, pieces, beam, rate or speed; a piece for which nothing
+            was activated near any configuration it could start from (the message names it).
+    """
+    for name, v in (("rate", rate), ("speed", speed)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise InvalidInputError(f"{name} must be a positive number, got {v!r}")
+    if isinstance(beam, bool) or not isinstance(beam, (int, np.integer)) or beam < 1:
+        raise InvalidInputError(f"beam must be an integer >= 1, got {beam!r}")
+    p = SearchParams() if params is None else params
+    P = _check_path(trajectory_2d)
+    t = _times(time, P.shape[0])
+    cut = (
+        _check_pieces(pieces, P.shape[0])
+        if pieces is not None
+        else split_path(P, t, slow=slow, min_samples=min_samples)
+    )
+    shares = _shares(t, cut, p.n_samples)
+    robot = searcher.robot
+    q0 = _state(robot, state)
+    targets = [
+        time_normalise(P[a : b + 1], share, None if time is None else t[a : b + 1])
+        for (a, b), share in zip(cut, shares, strict=True)
+    ]
+    best: _Partial | None = None
+    for side in p.sides:
+        one_arm = replace(p, sides=(side,))
+        entries = [_Partial((), (), q0, (), (), 0.0)]
+        for k, ((a, b), share) in enumerate(zip(cut, shares, strict=True)):
+            target, _ = normalise(np.concatenate(targets[: k + 1]))
+            grown: list[_Partial] = []
+            for e in entries:
+                try:
+                    matches = searcher.search(
+                        P[a : b + 1], e.end, one_arm, time=None if time is None else t[a : b + 1], top=beam
+                    )[0]
+                except InvalidInputError:
+                    continue  # nothing activated from here: this partial sequence ends
+                plane = gaze_plane(robot, e.end, side)
+                for m in matches:
+                    path = project_path(searcher.hand_path(m, e.end, share), plane)
+                    answer, _ = normalise(np.concatenate([*e.answers, path]))
+                    end = searcher.motion(m, e.end, rate)[-1]
+                    F = float(metric(target, answer))
+                    grown.append(
+                        _Partial((*e.steps, m), (*e.starts, e.end), end, (*e.answers, path), (*e.planes, plane), F)
+                    )
+            entries = sorted(grown, key=lambda x: x.F)[:beam]
+            if not entries:
+                break
+        if entries and len(entries[0].steps) == len(cut) and (best is None or entries[0].F < best.F):
+            best = entries[0]
+    if best is None:
+        raise InvalidInputError(
+            f"no sequence of primitives answers all {len(cut)} pieces: nothing was activated near the "
+            "configurations some piece would start from; raise SearchParams.activation"
+        )
+    blocks, intervals, clock = [q0[None]], [], 0
+    q = q0
+    for m, start in zip(best.steps, best.starts, strict=True):
+        Q = searcher.motion(m, start, rate)
+        move = transition(q, Q[0], rate, speed)
+        blocks += [move, Q[1:]]
+        clock += move.shape[0]
+        intervals.append((clock / rate, (clock + Q.shape[0] - 1) / rate))
+        clock += Q.shape[0] - 1
+        q = Q[-1]
+    blocks.append(transition(q, np.asarray(robot.q_neutral, dtype=float), rate, speed))
+    Qall = np.concatenate(blocks)
+    trajectory = JointTrajectory.from_configurations(robot, np.arange(Qall.shape[0]) / rate, Qall)
+    target, _ = normalise(np.concatenate(targets))
+    return SequenceResponse(
+        best.steps, tuple(cut), trajectory, tuple(intervals), best.F, target, tuple(shares), best.planes
+    )
