@@ -15,7 +15,8 @@ projection, normalisation, F, heuristics):
   real stroke, where the robot stands after a gesture): every candidate activated and projected anew;
 - *warm*: a later search from the same state (the projections are kept, keyed by the state);
 
-and ``mimic`` (search plus the response trajectory). Baseline in the same run: the same projection done
+and ``mimic`` (search plus the response trajectory, checked for self-collision: convex hulls, no
+margin). Baseline in the same run: the same projection done
 with Pinocchio (``framesForwardKinematics`` per sample of every candidate), timed on a subset and scaled
 to the candidates of one search. Goal: at most 50 ms per search.
 Run: ``python benchmarks/bench_search.py [--inputs 20]``.
@@ -35,6 +36,7 @@ import _spaces_data as sd
 from bench_spaces import N_STROKES, SEGMENTER, SHARES, machine
 
 import kinretarget as kr
+from kinretarget.collision import SelfCollision
 from kinretarget.spaces import GesturalLanguage, LanguageParams, chain_limits, encode, segment, spline_range
 from kinretarget.spaces.encode import decode
 from kinretarget.spaces.search import FeatureSearch, SearchParams, mirror_signs
@@ -127,6 +129,7 @@ def main() -> None:
     FeatureSearch(language, cog).search(paths[0], states[0])
     print(f"first search of a fresh FeatureSearch (arms, kinematics): {1000 * (time.perf_counter() - t0):.1f} ms")
     per_candidate = pinocchio_seconds_per_candidate(language, cog, q)
+    checker = SelfCollision.build(cog, margin=0.0)  # convex hulls: no contact
     all_spaces = SearchParams(spaces=language.hierarchy.names)
     for label, params in (("default (3 spaces)", SearchParams()), ("all 15 spaces", all_spaces)):
         n_cand = sum(c.vectors.shape[0] for *_, c, _, _ in FeatureSearch(language, cog).candidates(q, params))
@@ -146,14 +149,15 @@ def main() -> None:
                 continue
             new_t.append(time.perf_counter() - t1)
             counts.append(sum(c.vectors.shape[0] for *_, c, _, _ in moving.candidates(state, params)))
-        searcher = FeatureSearch(language, cog)
-        searcher.search(paths[0], q, params)
+        searcher = FeatureSearch(language, cog, collision=checker)
+        searcher.mimic(paths[0], q, params)
+        skipped = []
         for p in paths:  # warm: the projections at this state kept (the robot at rest, at neutral)
             t1 = time.perf_counter()
             best = searcher.search(p, q, params)[0][0]
             warm_t.append(time.perf_counter() - t1)
             t1 = time.perf_counter()
-            searcher.mimic(p, q, params)
+            skipped.append(searcher.mimic(p, q, params).skipped)
             mimic_t.append(time.perf_counter() - t1)
             Fs.append(best.F)
         fresh_med, new_med, warm_med = (1000 * float(np.median(x)) for x in (fresh_t, new_t, warm_t))
@@ -168,8 +172,10 @@ def main() -> None:
             f"over {len(new_t)} real states"
         )
         print(
-            f"    warm              median {warm_med:6.1f} ms (max {1000 * max(warm_t):.1f}); mimic warm median "
-            f"{1000 * float(np.median(mimic_t)):.1f} ms; best F median {np.median(Fs):.3f}"
+            f"    warm              median {warm_med:6.1f} ms (max {1000 * max(warm_t):.1f}); mimic warm, "
+            f"self-collision checked, median {1000 * float(np.median(mimic_t)):.1f} ms (max "
+            f"{1000 * max(mimic_t):.1f}; {sum(skipped)} colliding answers passed over); "
+            f"best F median {np.median(Fs):.3f}"
         )
         verdict = " ".join(
             f"{name} {'met' if v <= 1000 * GOAL else 'MISSED'}"

@@ -34,6 +34,7 @@ import _spaces_data as sd
 from bench_search import language_10k
 
 import kinretarget as kr
+from kinretarget.collision import SelfCollision
 from kinretarget.sim import PositionControl, Simulation, execute
 from kinretarget.spaces import (
     FeatureSearch,
@@ -41,7 +42,6 @@ from kinretarget.spaces import (
     LanguageParams,
     ZeroAcceleration,
     lle_vs_pca,
-    mimic,
     mimic_sequence,
     pca_reconstruction_error,
 )
@@ -175,12 +175,14 @@ def main() -> None:
         sd.cached_trajectories(sorted(train), cog), sd.CHAIN, grouping=sd.GROUPING, params=p, limits=cog
     )
     print(f"5. mimicry: language of CMU + Bandai data set 1 ({lang.n_strokes} strokes); held-out data set 2 inputs:")
+    # responses free of self-collision (convex hulls, which contain the meshes, and no margin: no contact)
+    checked = FeatureSearch(lang, cog, collision=SelfCollision.build(cog, margin=0.0))
     rows = []
     fig, axes = plt.subplots(len(HELD_OUT) // 2, 6, figsize=(13, 2.2 * len(HELD_OUT) // 2))
     for i, (gesture, style) in enumerate(HELD_OUT):
         path = held_out_path(sd.BANDAI / "dataset-2" / f"dataset-2_{gesture}_{style}_001.bvh")
         t0 = time.perf_counter()
-        r = mimic(path, lang, cog, cog.q_neutral)
+        r = checked.mimic(path, cog.q_neutral)
         t_mimic = time.perf_counter() - t0
         with Simulation(cog, base="fixed") as sim:
             rep = execute(sim, r.trajectory, PositionControl(), return_to_neutral=False)
@@ -191,7 +193,7 @@ def main() -> None:
         rows.append((F_plan, F_exec))
         print(
             f"   {gesture:20} {style:9} -> {r.best.space} {r.best.kind:4} {r.best.index:5} {side:5} "
-            f"F plan {F_plan:.3f}  executed {F_exec:.3f}  ({1000 * t_mimic:.0f} ms)"
+            f"F plan {F_plan:.3f}  executed {F_exec:.3f}  ({1000 * t_mimic:.0f} ms; {r.skipped} passed over: collide)"
         )
         inside = (tt >= r.interval[0]) & (tt <= r.interval[1])
         curves = [r.input_curve]
@@ -220,7 +222,7 @@ def main() -> None:
 
     # 6. longer held-out paths: one primitive against a sequence (kinretarget.spaces.sequence)
     print("6. 3-s held-out paths: one primitive for the whole path against a sequence, F over the whole path:")
-    searcher = FeatureSearch(lang, cog)
+    searcher = checked
     rows = []
     for gesture, style in HELD_OUT:
         path = held_out_path(sd.BANDAI / "dataset-2" / f"dataset-2_{gesture}_{style}_001.bvh", seconds=3.0)

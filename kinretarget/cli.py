@@ -293,10 +293,11 @@ def _cmd_language(args: argparse.Namespace) -> int:
 
 
 def _cmd_mimic(args: argparse.Namespace) -> int:
+    from kinretarget.collision import SelfCollision
     from kinretarget.errors import MotionFileError
     from kinretarget.spaces import GesturalLanguage
     from kinretarget.spaces.data import read_path
-    from kinretarget.spaces.search import mimic
+    from kinretarget.spaces.search import FeatureSearch
 
     language = GesturalLanguage.load(Path(args.language))
     robot_name = args.robot or (language.robots[0] if language.robots else None)
@@ -306,19 +307,22 @@ def _cmd_mimic(args: argparse.Namespace) -> int:
     path, time = read_path(Path(args.input), args.hand)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    # convex hulls contain the meshes: with no margin, an answer that passes never touches itself
+    searcher = FeatureSearch(language, robot, collision=SelfCollision.build(robot, margin=args.margin))
     if args.sequence:
-        from kinretarget.spaces.search import FeatureSearch
         from kinretarget.spaces.sequence import mimic_sequence
 
-        answer = mimic_sequence(FeatureSearch(language, robot), path, robot.q_neutral, time=time)
+        answer = mimic_sequence(searcher, path, robot.q_neutral, time=time)
         for k, (m, (a, b)) in enumerate(zip(answer.steps, answer.pieces, strict=True)):
             print(f"piece {k} (samples {a}..{b}): {m.space} {m.kind} {m.index} on the {m.side} arm, F = {m.F:.3f}")
         print(f"sequence of {len(answer.steps)} primitives: F over the whole path = {answer.F:.3f}")
         trajectory, side = answer.trajectory, answer.steps[0].side
     else:
-        response = mimic(path, language, robot, robot.q_neutral, time=time)
+        response = searcher.mimic(path, robot.q_neutral, time=time)
         best = response.best
         print(f"best primitive: {best.space} {best.kind} {best.index} on the {best.side} arm, F = {best.F:.3f}")
+        if response.skipped:
+            print(f"  ({response.skipped} better-ranked primitives passed over: their motion collides)")
         trajectory, side = response.trajectory, best.side
     print(f"wrote {trajectory.save(out / f'{Path(args.input).stem}-mimic.npz')}")
     if args.simulate:
@@ -412,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--simulate", action="store_true", help="execute the response in PyBullet and report F")
     p.add_argument(
         "--sequence", action="store_true", help="cut the path where the hand slows and answer each piece in turn"
+    )
+    p.add_argument(
+        "--margin", type=float, default=0.0, help="self-collision margin of the answers [m] (default 0: no contact)"
     )
     p.set_defaults(func=_cmd_mimic)
     return parser

@@ -330,6 +330,13 @@ def test_cli_language_build_and_mimic(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "best primitive: J(" in text and "executed in PyBullet: F = " in text
     saved = kr.trajectory.JointTrajectory.load(tmp_path / "path-mimic.npz")
     assert saved.robot == "cog"
+    # a path of two movements, answered by a sequence, executed
+    two = tmp_path / "two.npy"
+    np.save(two, 0.2 * _two_strokes())
+    assert main(["mimic", str(two), "--language", str(out), "--out", str(tmp_path), "--sequence", "--simulate"]) == 0
+    text = capsys.readouterr().out
+    assert "piece 1 (samples" in text and "sequence of 2 primitives: F over the whole path = " in text
+    assert "executed in PyBullet: F = " in text and (tmp_path / "two-mimic.npz").is_file()
     # a motion file: its right wrist's frontal-plane path
     assert main(["mimic", str(bundled_clip()), "--language", str(out), "--out", str(tmp_path)]) == 0
     # errors are one line, exit code 2
@@ -429,3 +436,32 @@ def test_sequence_bad_inputs(language: GesturalLanguage, cog: kr.Robot) -> None:
         for side in ("left", "right"):
             state[cog.arms[side].q_index[0]] = -2.7
         mimic_sequence(searcher, P, state, SearchParams(activation=0.01))
+
+
+def test_responses_avoid_self_collision(language: GesturalLanguage, cog: kr.Robot) -> None:
+    """With a checker, a primitive whose motion collides is passed over; every response sample is free."""
+    from kinretarget.collision import SelfCollision
+
+    checker = SelfCollision.build(cog)
+    searcher = FeatureSearch(language, cog, collision=checker)
+    params = SearchParams(sides=("right",), spaces=("J(1:8)",), links=False)
+    _, _, cand, curves, alpha = searcher.candidates(cog.q_neutral, params)[0]
+    colliding = []
+    for k in np.flatnonzero(alpha <= 1 / params.min_extent):
+        m = search(curves[k], language, cog, cog.q_neutral, params)[0][0]  # its own path: found with F = 0
+        if int(m.index) == int(cand.index[k]) and not searcher.is_free(searcher.motion(m, cog.q_neutral)):
+            colliding.append(k)
+    assert colliding, "the CMU language has root primitives whose motion collides at neutral"
+    for k in colliding[:3]:
+        plain = mimic(curves[k], language, cog, cog.q_neutral, params)
+        assert plain.best.index == cand.index[k] and plain.best.F < 1e-9 and plain.skipped == 0
+        assert checker.in_collision_batch(plain.trajectory.configurations(cog)).any()
+        checked = mimic(curves[k], language, cog, cog.q_neutral, params, collision=checker)
+        assert checked.skipped >= 1 and checked.best.index != cand.index[k]
+        assert checked.best.F >= plain.best.F
+        assert not checker.in_collision_batch(checked.trajectory.configurations(cog)).any()
+    # sequences too: every sample of the whole motion is free
+    answer = mimic_sequence(searcher, 0.2 * _two_strokes(), cog.q_neutral)
+    assert not checker.in_collision_batch(answer.trajectory.configurations(cog)).any()
+    with pytest.raises(InvalidInputError, match="collision checks robot"):
+        FeatureSearch(language, cog, collision=SelfCollision.build(kr.load_robot("hoap")))

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import kinretarget as kr
+from kinretarget.collision import SelfCollision
 from kinretarget.io import bundled_clip
 from kinretarget.sim import PositionControl, Simulation, execute
 from kinretarget.spaces import (
@@ -40,7 +41,6 @@ from kinretarget.spaces import (
     LanguageParams,
     ZeroAcceleration,
     cog_chain,
-    mimic,
     mimic_sequence,
 )
 from kinretarget.spaces.data import file_trajectories, read_clip
@@ -87,7 +87,9 @@ def main(out_dir: Path) -> None:
 
     path = held_out_path(held_out)
     print(f"held-out input: {held_out.name}, right wrist, {path.shape[0]} samples")
-    response = mimic(path, language, cog, cog.q_neutral)
+    # the searcher keeps each arm's kinematics; with a checker, motions that collide are passed over
+    searcher = FeatureSearch(language, cog, collision=SelfCollision.build(cog, margin=0.0))  # hulls: no contact
+    response = searcher.mimic(path, cog.q_neutral)
     best = response.best
     print(
         f"answer: {best.space} {best.kind} {best.index} on the {best.side} arm, F = {best.F:.3f} "
@@ -131,7 +133,6 @@ def main(out_dir: Path) -> None:
     # 6. a longer path: one primitive for all of it, or one per movement
     demo = read_clip(held_out).resample(30)
     long_path = demo.in_body_frame("right_wrist")[:90, 1:]  # 3 s
-    searcher = FeatureSearch(language, cog)
     single = searcher.mimic(long_path, cog.q_neutral)
     answer = mimic_sequence(searcher, long_path, cog.q_neutral, slow=0.35)  # cut at each turn of the wave
     steps = ", ".join(f"{m.space} {m.kind} {m.index}" for m in answer.steps)

@@ -57,6 +57,7 @@ from kinretarget.spaces.language import LIMIT_TOL, GesturalLanguage
 from kinretarget.trajectory import JointTrajectory, robot_joints
 
 if TYPE_CHECKING:
+    from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
 
 __all__ = [
@@ -81,6 +82,7 @@ __all__ = [
 
 _MIN_EXTENT = 1e-9  # [input units] a path smaller than this has no shape
 _DENSE = 201  # unit-time samples for a primitive's peak joint speed
+_CHECKED = 50  # matches ranked for a response when collisions are checked
 
 
 @dataclass(frozen=True)
@@ -638,11 +640,13 @@ class MimicResponse:
     """The answer to a perceived 2-D path.
 
     Attributes:
-        best: the primitive executed; ``matches``: the best ones, best first (``matches[0] is best``).
+        best: the primitive executed; ``matches``: the best ones (collision-free ones, with a checker),
+            best first (``matches[0] is best``).
         trajectory: the whole motion (state → primitive start, the primitive, → neutral), every joint.
         interval: ``(t0, t1)`` [s] the primitive's part of ``trajectory``.
         input_curve: ``(n_samples, 2)`` the normalised input.
         plane: ``(3, 2)`` the gaze plane's world y and z directions of the executing arm's side.
+        skipped: better-ranked matches passed over because their motion collides (with a checker).
     """
 
     best: Match
@@ -651,6 +655,7 @@ class MimicResponse:
     interval: tuple[float, float]
     input_curve: np.ndarray = field(repr=False)
     plane: np.ndarray = field(repr=False)
+    skipped: int = 0
 
     def evaluate(self, time: np.ndarray, hand: np.ndarray) -> float:
         """F of a realised hand path ``hand (T, 3)`` [m] at ``time (T,)`` [s], over the primitive's interval.
@@ -691,12 +696,37 @@ class FeatureSearch:
     :func:`mimic` build a fresh one per call.
     """
 
-    def __init__(self, language: GesturalLanguage, robot: Robot, cache_size: int = 64) -> None:
+    def __init__(
+        self,
+        language: GesturalLanguage,
+        robot: Robot,
+        cache_size: int = 64,
+        collision: SelfCollision | None = None,
+    ) -> None:
+        """A search of ``language`` on ``robot``.
+
+        Args:
+            language: the gestural language.
+            robot: the robot that executes the answers.
+            cache_size: states whose projections are kept.
+            collision: a self-collision checker of ``robot``; when given, responses
+                (:meth:`mimic`, :func:`~kinretarget.spaces.mimic_sequence`) are only motions free of
+                self-collision at every sample (the primitive and the moves to, between and after them).
+
+        Raises:
+            InvalidInputError: a bad ``cache_size``; a checker of another robot.
+        """
         if isinstance(cache_size, bool) or not isinstance(cache_size, int) or cache_size < 0:
             raise InvalidInputError(f"cache_size must be an integer >= 0, got {cache_size!r}")
+        if collision is not None and (collision.robot.name, collision.robot.model.nq) != (robot.name, robot.model.nq):
+            raise InvalidInputError(
+                f"collision checks robot {collision.robot.name!r}, not {robot.name!r}: build it with "
+                f"SelfCollision.build(robot)"
+            )
         self.language = language
         self.robot = robot
         self.cache_size = cache_size
+        self.collision = collision
         self._sides: dict[str, _Side] = {}
         self._cache: OrderedDict[tuple[Any, ...], tuple[Candidates, np.ndarray, np.ndarray]] = OrderedDict()
 
@@ -808,6 +838,12 @@ class FeatureSearch:
         return [m for _, _, m in best[:top]], target, planes
 
     # -- response ---------------------------------------------------------------------------------------
+    def is_free(self, configurations: np.ndarray) -> bool:
+        """Whether every configuration ``(N, nq)`` is free of self-collision (True without a checker)."""
+        if self.collision is None:
+            return True
+        return not bool(self.collision.in_collision_batch(np.asarray(configurations, dtype=float)).any())
+
     def motion(self, match: Match, state: np.ndarray, rate: float = 50.0) -> np.ndarray:
         """The configurations ``(steps + 1, nq)`` that play a primitive of this search from ``state``.
 
@@ -883,25 +919,48 @@ class FeatureSearch:
         plays the primitive over the mean duration of the strokes under it, and returns to the robot's
         neutral posture the same way. Sampled at ``rate`` [Hz].
 
+        With a collision checker (:class:`FeatureSearch`), the answer is the best-ranked match whose whole
+        motion is free of self-collision, and ``matches`` the best such ones.
+
         Raises:
-            InvalidInputError: see :meth:`search`; a non-positive rate or speed.
+            InvalidInputError: see :meth:`search`; a non-positive rate or speed; with a checker, every one of
+                the best 50 matches collides.
         """
         for name, v in (("rate", rate), ("speed", speed)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise InvalidInputError(f"{name} must be a positive number, got {v!r}")
         robot = self.robot
-        matches, target, planes = self.search(trajectory_2d, state, params, time=time, top=top)
-        m = matches[0]
         q0 = _state(robot, state)
-        Q_prim = self.motion(m, q0, rate)
-        steps = Q_prim.shape[0] - 1
-        approach = transition(q0, Q_prim[0], rate, speed)
-        back = transition(Q_prim[-1], np.asarray(robot.q_neutral, dtype=float), rate, speed)
-        Q = np.concatenate([q0[None], approach, Q_prim[1:], back])
+        neutral = np.asarray(robot.q_neutral, dtype=float)
+        # with a checker, more of the ranking is searched: answers whose motion collides are passed over
+        ranked, target, planes = self.search(
+            trajectory_2d, state, params, time=time, top=top if self.collision is None else _CHECKED
+        )
+        kept: list[tuple[Match, np.ndarray, int, int]] = []  # the match, its motion, approach and primitive steps
+        skipped = 0
+        for m in ranked:
+            Q_prim = self.motion(m, q0, rate)
+            approach = transition(q0, Q_prim[0], rate, speed)
+            back = transition(Q_prim[-1], neutral, rate, speed)
+            Q = np.concatenate([q0[None], approach, Q_prim[1:], back])
+            if not self.is_free(Q):
+                skipped += 1
+                continue
+            kept.append((m, Q, approach.shape[0], Q_prim.shape[0] - 1))
+            if len(kept) == top:
+                break
+        if not kept:
+            raise InvalidInputError(
+                f"all {len(ranked)} best primitives collide with the robot on the way (self-collision at some "
+                "sample of the approach, the primitive or the return); raise SearchParams.activation, or search "
+                "other spaces"
+            )
+        m, Q, n_approach, steps = kept[0]
+        matches = [k[0] for k in kept]
         t = np.arange(Q.shape[0]) / rate
-        t0 = approach.shape[0] / rate
+        t0 = n_approach / rate
         traj = JointTrajectory.from_configurations(robot, t, Q)
-        return MimicResponse(m, tuple(matches), traj, (t0, t0 + steps / rate), target, planes[m.side])
+        return MimicResponse(m, tuple(matches), traj, (t0, t0 + steps / rate), target, planes[m.side], skipped)
 
 
 def search(
@@ -929,8 +988,13 @@ def mimic(
     rate: float = 50.0,
     speed: float = 1.0,
     top: int = 5,
+    collision: SelfCollision | None = None,
 ) -> MimicResponse:
-    """:meth:`FeatureSearch.mimic` on a fresh :class:`FeatureSearch` (nothing is kept between calls)."""
-    return FeatureSearch(language, robot, cache_size=0).mimic(
+    """:meth:`FeatureSearch.mimic` on a fresh :class:`FeatureSearch` (nothing is kept between calls).
+
+    ``collision``: a :class:`~kinretarget.collision.SelfCollision` of ``robot``: answer only with motions
+    free of self-collision (see :class:`FeatureSearch`).
+    """
+    return FeatureSearch(language, robot, cache_size=0, collision=collision).mimic(
         trajectory_2d, state, params, time=time, rate=rate, speed=speed, top=top
     )

@@ -8,7 +8,8 @@ primitives, that best match the perceptual input").
   the previous primitive ends in, so that every primitive starts near where the last one stopped (with
   ``SearchParams(source="transitions")`` the candidates are the transition-graph successors of the
   primitives active there, Fig. 3-9); the primitives are played one after another with minimum-jerk moves
-  between them, from the state and back to neutral.
+  between them, from the state and back to neutral. With the searcher's collision checker, a primitive
+  whose motion (with the move to it, and the return after the last) collides is passed over.
 - The whole answer is judged by **F over the whole path** (:class:`SequenceResponse`): the input and the
   primitives' projected hand paths, each piece on its share of the samples (proportional to its
   duration), concatenated and normalised together, so that the pieces' relative sizes and places count,
@@ -26,6 +27,7 @@ import numpy as np
 
 from kinretarget.errors import InvalidInputError
 from kinretarget.spaces.search import (
+    _CHECKED,
     FeatureSearch,
     Match,
     SearchParams,
@@ -240,6 +242,8 @@ def mimic_sequence(
         time_normalise(P[a : b + 1], share, None if time is None else t[a : b + 1])
         for (a, b), share in zip(cut, shares, strict=True)
     ]
+    neutral = np.asarray(robot.q_neutral, dtype=float)
+    ranked = beam if searcher.collision is None else max(beam, _CHECKED)  # spares for colliding motions
     best: _Partial | None = None
     for side in p.sides:
         one_arm = replace(p, sides=(side,))
@@ -250,15 +254,25 @@ def mimic_sequence(
             for e in entries:
                 try:
                     matches = searcher.search(
-                        P[a : b + 1], e.end, one_arm, time=None if time is None else t[a : b + 1], top=beam
+                        P[a : b + 1], e.end, one_arm, time=None if time is None else t[a : b + 1], top=ranked
                     )[0]
                 except InvalidInputError:
                     continue  # nothing activated from here: this partial sequence ends
                 plane = gaze_plane(robot, e.end, side)
+                taken = 0
                 for m in matches:
+                    if taken == beam:
+                        break
+                    Q = searcher.motion(m, e.end, rate)
+                    moves = [transition(e.end, Q[0], rate, speed), Q]
+                    if k == len(cut) - 1:
+                        moves.append(transition(Q[-1], neutral, rate, speed))
+                    if not searcher.is_free(np.concatenate(moves)):
+                        continue  # with a checker: this motion collides
+                    taken += 1
                     path = project_path(searcher.hand_path(m, e.end, share), plane)
                     answer, _ = normalise(np.concatenate([*e.answers, path]))
-                    end = searcher.motion(m, e.end, rate)[-1]
+                    end = Q[-1]
                     F = float(metric(target, answer))
                     grown.append(
                         _Partial((*e.steps, m), (*e.starts, e.end), end, (*e.answers, path), (*e.planes, plane), F)
@@ -271,7 +285,8 @@ def mimic_sequence(
     if best is None:
         raise InvalidInputError(
             f"no sequence of primitives answers all {len(cut)} pieces: nothing was activated near the "
-            "configurations some piece would start from; raise SearchParams.activation"
+            "configurations some piece would start from, or (with a collision checker) every motion collided; "
+            "raise SearchParams.activation"
         )
     blocks, intervals, clock = [q0[None]], [], 0
     q = q0
