@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -424,7 +425,7 @@ def test_sequence_plays_each_piece_from_where_the_last_ended(language: GesturalL
 def test_sequence_bad_inputs(language: GesturalLanguage, cog: kr.Robot) -> None:
     searcher = FeatureSearch(language, cog)
     P = _two_strokes()
-    for pieces in ([(0, 50)], [(0, 39), (40, 78)], [(0, 2), (2, 78)], [], [(0, 39, 78)], [(0, 'x')]):
+    for pieces in ([(0, 50)], [(0, 39), (40, 78)], [(0, 2), (2, 78)], [], [(0, 39, 78)], [(0, "x")]):
         with pytest.raises(InvalidInputError, match="pieces"):
             mimic_sequence(searcher, P, cog.q_neutral, pieces=pieces)
     with pytest.raises(InvalidInputError, match="beam"):
@@ -465,3 +466,38 @@ def test_responses_avoid_self_collision(language: GesturalLanguage, cog: kr.Robo
     assert not checker.in_collision_batch(answer.trajectory.configurations(cog)).any()
     with pytest.raises(InvalidInputError, match="collision checks robot"):
         FeatureSearch(language, cog, collision=SelfCollision.build(kr.load_robot("hoap")))
+
+
+@pytest.mark.parametrize("name", ["cog", "g1", "hoap", "human", "icub", "romeo", "talos"])
+def test_mirror_chain_is_the_other_arm_on_every_robot(name: str) -> None:
+    """Side words anywhere (arm_right_1_joint), prefixes (r_, R...): the mirror of one arm is the other."""
+    robot = kr.load_robot(name)
+    mirror, signs = mirror_signs(robot, robot.arms["right"].joint_names)
+    assert mirror == robot.arms["left"].joint_names and set(np.abs(signs)) == {1.0}
+
+
+def test_mirror_refuses_an_asymmetric_robot() -> None:
+    robot = kr.load_robot("simple_humanoid")  # its shoulder yaw axes are not mirror images (0.98)
+    with pytest.raises(InvalidInputError, match="not mirror images"):
+        mirror_signs(robot, robot.arms["right"].joint_names)
+
+
+@pytest.mark.parametrize("name", ["hoap", "talos"])
+def test_language_on_other_robots(name: str) -> None:
+    """The same pipeline on an arm-only chain: a primitive's own path is found, on either arm."""
+    robot = kr.load_robot(name)
+    chain = robot.arms["right"].joint_names
+    params = LanguageParams(epsilon=0.02, zeta=0.02, segmenter=ZeroAcceleration(epsilon=1.0))
+    language = GesturalLanguage.build(
+        file_trajectories([bundled_clip()], robot), chain, grouping=(3, 1), params=params, limits=robot
+    )
+    searcher = FeatureSearch(language, robot)
+    one_space = SearchParams(spaces=("J(1:4)",), links=False)
+    *_, curves, alpha = searcher.candidates(robot.q_neutral, replace(one_space, sides=("right",)))[0]
+    k = int(np.flatnonzero(alpha <= 1 / one_space.min_extent)[0])
+    right = searcher.search(curves[k], robot.q_neutral, one_space)[0][0]
+    left = searcher.search(curves[k] * [-1.0, 1.0], robot.q_neutral, one_space)[0][0]
+    assert right.side == "right" and right.F < 1e-9
+    assert left.side == "left" and left.F < 1e-9 and left.index == right.index
+    r = searcher.mimic(curves[k], robot.q_neutral, one_space)
+    np.testing.assert_allclose(r.trajectory.configurations(robot)[-1], robot.q_neutral, atol=1e-12)

@@ -219,15 +219,32 @@ def chain_side(robot: Robot, chain: Sequence[str]) -> str:
     raise InvalidInputError(f"the chain {list(chain)} holds none of {robot.name!r}'s arm joints")
 
 
-def _swap_side(name: str) -> str:
-    for a, b in (("left", "right"), ("right", "left")):
-        if name.startswith(f"{a}_"):
-            return f"{b}_{name[len(a) + 1 :]}"
-    return name
+_SIDE_WORDS = (("left", "right"), ("Left", "Right"), ("LEFT", "RIGHT"))
+_SIDE_PREFIXES = (("l_", "r_"), ("L", "R"))
+
+
+def _mirror_name(name: str, names: Sequence[str]) -> str:
+    """The joint of ``names`` that mirrors ``name``: a side word swapped anywhere (``arm_left_1`` ↔
+    ``arm_right_1``) or a side prefix (``l_`` ↔ ``r_``, ``LARM`` ↔ ``RARM``); ``name`` itself when no swap
+    names a joint (a joint on the body's midline)."""
+    found = []
+    for a, b in _SIDE_WORDS:
+        for x, y in ((a, b), (b, a)):
+            if x in name:
+                found.append(name.replace(x, y))
+    for a, b in _SIDE_PREFIXES:
+        for x, y in ((a, b), (b, a)):
+            if name.startswith(x):
+                found.append(y + name[len(x) :])
+    hits = [n for n in dict.fromkeys(found) if n in names]
+    return hits[0] if hits else name
 
 
 def mirror_signs(robot: Robot, chain: Sequence[str]) -> tuple[tuple[str, ...], np.ndarray]:
     """The mirror chain of ``chain`` (``left`` ↔ ``right`` names) and the sign of each joint's angle ``(J,)``.
+
+    A joint's mirror is the robot's joint whose name swaps a side word (``left``/``right`` in any case,
+    anywhere) or a side prefix (``l_``/``r_``, ``L``/``R``); a joint without one is its own mirror.
 
     θ_mirror = sign · θ: through the sagittal mirror (y → −y, an improper map) a rotation about axis a
     by θ becomes one about M a by −θ, so the sign is −1 where the mirror joint's world axis (at the
@@ -243,7 +260,7 @@ def mirror_signs(robot: Robot, chain: Sequence[str]) -> tuple[tuple[str, ...], n
     pin.forwardKinematics(model, data, robot.q_neutral)
     names = [model.names[j] for j in range(model.njoints)]
     M = np.diag([1.0, -1.0, 1.0])
-    mirror = tuple(_swap_side(n) for n in chain)
+    mirror = tuple(_mirror_name(n, names) for n in chain)
     signs = np.empty(len(chain))
     for k, (a, b) in enumerate(zip(chain, mirror, strict=True)):
         for n in (a, b):
