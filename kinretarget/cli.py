@@ -98,6 +98,7 @@ def _retarget_files(
     """Read, retarget, save (trajectory npz + csv, report json, hand-path plot); print what was written."""
     from kinretarget.io import bundled_clip, read_demonstration
     from kinretarget.retarget import Retargeter
+    from kinretarget.transitions import repair_transitions
     from kinretarget.viz import plot_hand_paths
 
     source = bundled_clip() if input_path is None else Path(input_path)
@@ -109,6 +110,8 @@ def _retarget_files(
     print(f"building (or loading) the reachable grids of human -> {robot.name} ...", flush=True)
     retargeter = Retargeter(robot, mapping=mapping, snap=snap, progress=progress)
     trajectory, report = retargeter.retarget(demo)
+    # every frame is valid; a straight move between two of them can still graze the body: detour there
+    trajectory, moves = repair_transitions(trajectory, robot)
     out.mkdir(parents=True, exist_ok=True)
     stem = out / f"{source.stem}_{robot.name}"
     trajectory.save(stem.with_suffix(".npz"))
@@ -119,6 +122,11 @@ def _retarget_files(
         f"retargeted onto {robot.name} with {mapping.upper()}: {report.frames_per_second:,.0f} frames/s, "
         f"inside the reachable space {report.share('inside'):.1%}, alternatives {report.share('alternative'):.1%}, "
         f"held {report.share('held'):.1%}, max joint speed {report.max_joint_speed:.1f} rad/s"
+    )
+    failed = f", {len(moves.failed)} NOT (no free path found)" if moves.failed else ""
+    print(
+        f"moves between frames: {len(moves.colliding)} of {moves.moves} collided, {len(moves.repaired)} replaced by "
+        f"collision-free detours ({moves.inserted} frames inserted){failed}"
     )
     for suffix in (".npz", ".csv", "_report.json", "_hands.png"):
         print(f"  wrote {stem.parent / (stem.name + suffix)}")

@@ -66,6 +66,7 @@ class PoseStatus(enum.IntFlag):
     CLAMPED = 4  #: the target was out of reach and was moved onto the reachable shell
     LOWERED = 8  #: the pose was valid and the elbow moved to the lower neighbouring swivel
     JUMPED = 16  #: the swivel had to change by more than ``max_swivel_step`` since the previous frame
+    DETOUR = 32  #: an inserted frame: a waypoint of a collision-free move (:mod:`kinretarget.transitions`)
 
 
 _F_ALTERNATIVE, _F_HELD, _F_CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)

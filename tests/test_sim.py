@@ -537,8 +537,9 @@ def _retargeted(name: str, source: str) -> JointTrajectory:
     return plan.retimed_to_limits(robot)
 
 
-# bow is left out on purpose: its hands hang beside the thighs, where frames are held or jump to a far
-# swivel, and the straight joint-space move between two valid frames can graze the thigh (found here)
+# bow is left out here: its hands hang beside the thighs, where frames are held or jump to a far swivel,
+# and the straight joint-space move between two valid frames can graze the thigh (found here; repaired by
+# kinretarget.transitions, see test_repaired_moves_between_frames_take_the_hand_around_the_thigh)
 RETARGETED = [
     ("hoap", "cmu"),
     ("hoap", "dataset-1/dataset-1_guide_normal_001.bvh"),
@@ -575,3 +576,29 @@ def test_talos_cannot_hold_the_cmu_clip_arms_up_and_the_report_says_so() -> None
     with Simulation(robot, base="fixed") as sim:
         strong = execute(sim, plan, PositionControl(effort_scale=10.0))
     assert strong.joint_rms[worst] < 0.1 * report.joint_rms[worst]
+
+
+def test_repaired_moves_between_frames_take_the_hand_around_the_thigh() -> None:
+    """Bandai bow on hoap: frames are valid, but straight moves between some of them pass the hand through
+    the thigh; with the moves repaired (kinretarget.transitions) PyBullet sees (almost) no contact: what
+    is left is the position controller's lag (hand RMS about 2 mm), not the plan."""
+    if not BANDAI.is_dir():
+        pytest.skip("../shared/data (the Bandai gestures) is not beside this checkout")
+    from kinretarget.collision import SelfCollision
+    from kinretarget.io import read_demonstration
+    from kinretarget.retarget import Retargeter
+    from kinretarget.transitions import colliding_segments, repair_transitions
+
+    robot = _robot("hoap")
+    demo = read_demonstration(BANDAI / "dataset-1/dataset-1_bow_happy_001.bvh").slice(0, 150)
+    plan, _ = Retargeter(robot).retarget(demo)
+    fixed, repair = repair_transitions(plan, robot)
+    assert repair.repaired and repair.ok
+    counts = []
+    for p in (plan, fixed):
+        with Simulation(robot, base="fixed", self_collision=True) as sim:
+            counts.append(len(execute(sim, p.retimed_to_limits(robot), PositionControl()).contacts))
+    assert counts[0] >= 20 and counts[1] <= max(2, counts[0] // 20), counts
+    checker = SelfCollision.build(robot)
+    assert colliding_segments(checker, plan.configurations(robot)).any()
+    assert not colliding_segments(checker, fixed.configurations(robot)).any()

@@ -4,7 +4,9 @@ A retargeted trajectory is valid on paper: inside the joint limits and free of s
 body can follow it is another question (seed 004 §5.4, Fig. 5-13): motors have effort and speed limits,
 soft joints sag under gravity. This tutorial, for the HOAP-like robot of seed 003 and for talos,
 
-1. retargets 6 s of the bundled CMU clip (NUSM, the demonstrator's elbow followed);
+1. retargets 6 s of the bundled CMU clip (NUSM, the demonstrator's elbow followed), and replaces the
+   straight moves between frames that would graze the body by collision-free detours
+   (:func:`kinretarget.transitions.repair_transitions`);
 2. retimes it so that no joint has to move faster than its URDF velocity limit (only the steps that are
    too fast are slowed);
 3. executes it in PyBullet with position control and self-collision detection, fixed base, and prints the
@@ -27,6 +29,7 @@ import kinretarget as kr
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter
 from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute
+from kinretarget.transitions import repair_transitions
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="kinretarget-"))
 out.mkdir(parents=True, exist_ok=True)
@@ -37,8 +40,10 @@ plans = {}
 for name in ("hoap", "talos"):
     robot = kr.load_robot(name)
     plan, report = Retargeter(robot).retarget(demo)
+    plan, moves = repair_transitions(plan, robot)  # every frame is valid; now the moves between them too
     print(
-        f"1. {name}: {plan.n_frames} frames, inside {report.share('inside'):.1%}, held {report.share('held'):.1%}"
+        f"1. {name}: {plan.n_frames} frames, inside {report.share('inside'):.1%}, held {report.share('held'):.1%}; "
+        f"{len(moves.colliding)} of {moves.moves} moves between frames collided, {len(moves.repaired)} repaired"
     )
     ratio = plan.speed_ratio(robot)
     plan = plan.retimed_to_limits(robot)
