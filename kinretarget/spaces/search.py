@@ -634,6 +634,13 @@ class _Side:
         self.velocity = np.where(np.isfinite(v) & (v > 0), v, np.inf)  # [rad/s]; none given: no limit
 
 
+def _check_positive(name: str, value: object) -> float:
+    """``value`` as a positive finite float, else :class:`InvalidInputError` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise InvalidInputError(f"{name} must be a positive number, got {value!r}")
+    return float(value)
+
+
 def _state(robot: Robot, state: object) -> np.ndarray:
     try:
         q = np.asarray(state, dtype=float)
@@ -871,8 +878,7 @@ class FeatureSearch:
         Raises:
             InvalidInputError: a bad state or rate; a match of another language.
         """
-        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
-            raise InvalidInputError(f"rate must be a positive number, got {rate!r}")
+        _check_positive("rate", rate)
         language = self.language
         q0 = _state(self.robot, state)
         arm = self._arm(match.side)
@@ -943,9 +949,8 @@ class FeatureSearch:
             InvalidInputError: see :meth:`search`; a non-positive rate or speed; with a checker, every one of
                 the best 50 matches collides.
         """
-        for name, v in (("rate", rate), ("speed", speed)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise InvalidInputError(f"{name} must be a positive number, got {v!r}")
+        _check_positive("rate", rate)
+        _check_positive("speed", speed)
         robot = self.robot
         q0 = _state(robot, state)
         neutral = np.asarray(robot.q_neutral, dtype=float)

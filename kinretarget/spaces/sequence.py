@@ -18,7 +18,6 @@ primitives, that best match the perceptual input").
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from itertools import pairwise
@@ -32,6 +31,7 @@ from kinretarget.spaces.search import (
     Match,
     SearchParams,
     _check_path,
+    _check_positive,
     _state,
     gaze_plane,
     metric,
@@ -222,9 +222,8 @@ def mimic_sequence(
         InvalidInputError: a bad path, state, time, pieces, beam, rate or speed; a piece for which nothing
             was activated near any configuration it could start from (the message names it).
     """
-    for name, v in (("rate", rate), ("speed", speed)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise InvalidInputError(f"{name} must be a positive number, got {v!r}")
+    _check_positive("rate", rate)
+    _check_positive("speed", speed)
     if isinstance(beam, bool) or not isinstance(beam, (int, np.integer)) or beam < 1:
         raise InvalidInputError(f"beam must be an integer >= 1, got {beam!r}")
     p = SearchParams() if params is None else params
