@@ -18,6 +18,7 @@ demo: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check kinretarget tests benchmarks docs robots
+	$(VENV)/bin/ruff format --check kinretarget tests benchmarks docs robots README.md
 	$(VENV)/bin/mypy
 
 test: lint

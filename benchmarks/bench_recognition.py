@@ -123,8 +123,10 @@ def main() -> None:
 
     stream = performance
     print(f"stream: {len(stream)} observed elements (dataset-2 wave-left-hand normal 002, not in the repertoire)\n")
-    print(f"{'n':>4} {'elements':>9} {'lengths (min/med/max)':>22} | {'Recognizer.update [us]':>24} "
-          f"{'OnlineDtw.update [us]':>22} | goal")
+    print(
+        f"{'n':>4} {'elements':>9} {'lengths (min/med/max)':>22} | {'Recognizer.update [us]':>24} "
+        f"{'OnlineDtw.update [us]':>22} | goal"
+    )
     rows = []
     for n in SIZES:
         chosen, _, where = real_behaviours(n)
@@ -140,16 +142,19 @@ def main() -> None:
         med_rec, p99_rec = statistics.median(t_rec) * 1e6, float(np.percentile(t_rec, 99)) * 1e6
         med_dtw, p99_dtw = statistics.median(t_dtw) * 1e6, float(np.percentile(t_dtw, 99)) * 1e6
         goal = ("met" if med_rec <= 1000 else "MISSED") if n == 50 else ""
-        print(f"{n:>4} {lengths.sum():>9} {f'{lengths.min()}/{int(np.median(lengths))}/{lengths.max()}':>22} | "
-              f"{f'{med_rec:.1f} (p99 {p99_rec:.1f})':>24} {f'{med_dtw:.1f} (p99 {p99_dtw:.1f})':>22} | {goal}")
+        print(
+            f"{n:>4} {lengths.sum():>9} {f'{lengths.min()}/{int(np.median(lengths))}/{lengths.max()}':>22} | "
+            f"{f'{med_rec:.1f} (p99 {p99_rec:.1f})':>24} {f'{med_dtw:.1f} (p99 {p99_dtw:.1f})':>22} | {goal}"
+        )
         rows.append((n, rep, where, t_build))
     for n, _, where, t_build in rows:
         print(f"  n={n}: {where}; Recognizer built in {t_build * 1e3:.0f} ms (pairwise distances for tau)")
 
-    print("\nbatch: one whole observed behaviour (full DTW) against the whole repertoire, best of "
-          f"{args.repeats} [ms]")
-    print(f"{'n':>4} {'ours eucl':>10} {'ours sq':>9} | {'dtai pairs':>10} {'dtai block':>10} "
-          f"{'dtai block par':>14} | {'pairs/ours':>10} {'block/ours':>10} {'par/ours':>9}")
+    print(f"\nbatch: one whole observed behaviour (full DTW) against the whole repertoire, best of {args.repeats} [ms]")
+    print(
+        f"{'n':>4} {'ours eucl':>10} {'ours sq':>9} | {'dtai pairs':>10} {'dtai block':>10} "
+        f"{'dtai block par':>14} | {'pairs/ours':>10} {'block/ours':>10} {'par/ours':>9}"
+    )
     x = performance
     x6 = np.array(x.reshape(len(x), -1))  # dtaidistance wants writeable C arrays
     for n, rep, _, _ in rows:
@@ -174,11 +179,15 @@ def main() -> None:
         theirs = np.array([dtw_ndim.distance(x6, y, use_c=True) for y in flat])
         if not np.allclose(ours, theirs, rtol=1e-9, atol=0):
             raise SystemExit(f"results differ from dtaidistance: max rel {np.max(np.abs(ours / theirs - 1)):.2e}")
-        print(f"{n:>4} {t_eu * 1e3:>10.2f} {t_sq * 1e3:>9.2f} | {t_pairs * 1e3:>10.2f} {t_block * 1e3:>10.2f} "
-              f"{t_par * 1e3:>14.2f} | {t_pairs / t_sq:>10.1f} {t_block / t_sq:>10.1f} {t_par / t_sq:>9.1f}")
-    print("\n'ours sq' and dtaidistance compute the same numbers (sqrt of ours equals theirs to 1e-9, checked); "
-          "'ours eucl' is the recognizer's default cost (sum of per-arm distances). Ratios are dtaidistance "
-          "time / 'ours sq' time.")
+        print(
+            f"{n:>4} {t_eu * 1e3:>10.2f} {t_sq * 1e3:>9.2f} | {t_pairs * 1e3:>10.2f} {t_block * 1e3:>10.2f} "
+            f"{t_par * 1e3:>14.2f} | {t_pairs / t_sq:>10.1f} {t_block / t_sq:>10.1f} {t_par / t_sq:>9.1f}"
+        )
+    print(
+        "\n'ours sq' and dtaidistance compute the same numbers (sqrt of ours equals theirs to 1e-9, checked); "
+        "'ours eucl' is the recognizer's default cost (sum of per-arm distances). Ratios are dtaidistance "
+        "time / 'ours sq' time."
+    )
 
 
 if __name__ == "__main__":

@@ -52,7 +52,6 @@ _MIN_PRINCIPAL_INERTIA = 1e-14
 _TRIANGLE_MARGIN = 1e-9
 
 
-
 class MujocoModelError(RobotModelError):
     """A URDF, or a mesh it references, that cannot be turned into a MuJoCo model."""
 

@@ -42,6 +42,7 @@ _UNUSABLE = int(Status.OUTSIDE_LIMITS | Status.NOT_CONVERGED)  # outside the lim
 _MOVED, _CLAMPED = int(Status.SWIVEL_MOVED), int(Status.CLAMPED)
 _NEAR_ONE_BY_ONE = 4  # offset arms: alternatives solved one at a time before the rest are batched
 
+
 class _Candidates(NamedTuple):
     """Alternative poses of one arm: ``q (n, 4)``, ``elbow (n, 3)``, ``usable (n,)`` (limits, convergence)."""
 

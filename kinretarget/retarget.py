@@ -352,4 +352,3 @@ class Retargeter:
             max_joint_speed=trajectory.max_speed() if len(demo.time) > 1 else 0.0,
         )
         return trajectory, report
-

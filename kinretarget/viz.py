@@ -70,4 +70,3 @@ def plot_hand_paths(report: RetargetReport, path: str | Path) -> Path:
     )
     fig.tight_layout()
     return save_figure(fig, path)
-

@@ -157,9 +157,7 @@ def test_sqeuclidean_dtw_is_the_square_of_dtaidistance_default(data: st.DataObje
 
 @settings(max_examples=40, deadline=None)
 @given(data=st.data(), arms=st.integers(1, 2), sq=st.booleans())
-def test_online_after_the_last_frame_equals_offline_and_the_reference(
-    data: st.DataObject, arms: int, sq: bool
-) -> None:
+def test_online_after_the_last_frame_equals_offline_and_the_reference(data: st.DataObject, arms: int, sq: bool) -> None:
     ys = [data.draw(sequences(arms)) for _ in range(3)]
     x = data.draw(sequences(arms))
     metric: Metric = "sqeuclidean" if sq else "euclidean"

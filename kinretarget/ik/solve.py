@@ -19,7 +19,6 @@ if TYPE_CHECKING:
     from kinretarget.arms import Arm
 
 
-
 _CLAMPED, _OUTSIDE = int(Status.CLAMPED), int(Status.OUTSIDE_LIMITS)
 
 

@@ -155,8 +155,9 @@ class Behaviour:
 
     def renamed(self, name: str) -> Behaviour:
         """The same behaviour under another name."""
-        return Behaviour(name, self.sequence, self.encoding, self.robot, self.grid, self.arms, self.source,
-                         self.resolution)
+        return Behaviour(
+            name, self.sequence, self.encoding, self.robot, self.grid, self.arms, self.source, self.resolution
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Behaviour):

@@ -302,9 +302,7 @@ def _buffer(sequences: Sequence[Any], arms: int | None = None) -> tuple[np.ndarr
     return np.ascontiguousarray(np.concatenate(arrays, axis=0)), offsets
 
 
-def pairwise_distances(
-    sequences: Sequence[Any], metric: Metric = "euclidean", band: float | None = None
-) -> np.ndarray:
+def pairwise_distances(sequences: Sequence[Any], metric: Metric = "euclidean", band: float | None = None) -> np.ndarray:
     """Normalised full DTW distances ``(n, n)`` [m] between sequences: entry ``[a, b]`` is ``a`` observed against ``b``.
 
     The diagonal is 0 (each row is one compiled pass of ``a`` against all the others).
@@ -427,8 +425,21 @@ class OnlineDtw:
     def update(self, frame: Any) -> np.ndarray:
         """Advance by one observed frame ``(A, 3)`` [m]; returns the open-end normalised distances ``(n,)`` [m]."""
         x = self.check_frame(frame)
-        _step(x, self._cols, self._offsets, self._widths, 0, self.t, self._D, self._K, self._cost, self._sq,
-              self._open, self._full, self._full_k)
+        _step(
+            x,
+            self._cols,
+            self._offsets,
+            self._widths,
+            0,
+            self.t,
+            self._D,
+            self._K,
+            self._cost,
+            self._sq,
+            self._open,
+            self._full,
+            self._full_k,
+        )
         self.t += 1
         return self._open.copy()
 

@@ -153,8 +153,7 @@ class Repertoire:
 
     def behaviour(self, name: str, sequence: Any, source: str = "") -> Behaviour:
         """A behaviour with this repertoire's metadata (not added)."""
-        return Behaviour(name, sequence, self._encoding, self._robot, self._grid, self._arms, source,
-                         self._resolution)
+        return Behaviour(name, sequence, self._encoding, self._robot, self._grid, self._arms, source, self._resolution)
 
     def _check_fits(self, b: Behaviour) -> None:
         if not isinstance(b, Behaviour):
@@ -174,7 +173,8 @@ class Repertoire:
             problems.append(f"resolution {b.resolution} m (repertoire: {self._resolution} m)")
         if problems:
             raise InvalidInputError(
-                f"behaviour {b.name!r} does not fit the {self._where()}: " + "; ".join(problems)
+                f"behaviour {b.name!r} does not fit the {self._where()}: "
+                + "; ".join(problems)
                 + ". Record it on the same robot and grid, or re-map it first."
             )
 
@@ -369,8 +369,9 @@ class Repertoire:
             raise InvalidInputError("re-mapping a cells repertoire needs the new grid's resolution [m]")
         out = Repertoire(robot, self._encoding, self._arms, grid, resolution)
         for b in self:
-            mapped = as_sequence(cell_mapper(b.sequence.copy()), f"cell_mapper output for {b.name!r}",
-                                 arms=len(self._arms))
+            mapped = as_sequence(
+                cell_mapper(b.sequence.copy()), f"cell_mapper output for {b.name!r}", arms=len(self._arms)
+            )
             change = np.ones(mapped.shape[0], dtype=bool)
             change[1:] = np.any(mapped[1:] != mapped[:-1], axis=(1, 2))
             out.add(out.behaviour(b.name, mapped[change], b.source))
