@@ -345,6 +345,7 @@ def test_cli_language_build_and_mimic(tmp_path: Path, capsys: pytest.CaptureFixt
     np.save(bad, np.zeros((5, 4)))
     assert main(["mimic", str(bad), "--language", str(out)]) == 2
     assert main(["mimic", str(csv), "--language", str(tmp_path / "missing.npz")]) == 2
+    assert main(["mimic", str(csv), "--language", str(out), "--margin", "-0.01"]) == 2
     assert "kinretarget: error:" in capsys.readouterr().err
 
 
@@ -501,3 +502,19 @@ def test_language_on_other_robots(name: str) -> None:
     assert left.side == "left" and left.F < 1e-9 and left.index == right.index
     r = searcher.mimic(curves[k], robot.q_neutral, one_space)
     np.testing.assert_allclose(r.trajectory.configurations(robot)[-1], robot.q_neutral, atol=1e-12)
+
+
+def test_motion_and_hand_path_refuse_bad_input(language: GesturalLanguage, cog: kr.Robot) -> None:
+    searcher = FeatureSearch(language, cog)
+    u = np.linspace(0, 1, 30)
+    m = searcher.search(np.c_[np.cos(3 * u), np.sin(3 * u)], cog.q_neutral)[0][0]
+    with pytest.raises(InvalidInputError, match="n_samples"):
+        searcher.hand_path(m, cog.q_neutral, 1)
+    with pytest.raises(InvalidInputError, match="rate"):
+        searcher.motion(m, cog.q_neutral, rate=float("nan"))
+    with pytest.raises(InvalidInputError, match="not of this language"):
+        searcher.motion(replace(m, vector=m.vector[:-1]), cog.q_neutral)
+    with pytest.raises(InvalidInputError, match="state"):
+        searcher.hand_path(m, cog.q_neutral[:3], 8)
+    hand = searcher.hand_path(m, cog.q_neutral, 8)
+    assert hand.shape == (8, 3) and np.isfinite(hand).all()
