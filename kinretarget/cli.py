@@ -12,7 +12,7 @@
   behaviours: confidences and verdict (003 §5.3), ``--plot`` their evolution over time;
 - ``kinretarget language build INPUT... --robot cog --out FILE``: a gestural language (004) learnt from
   motion files;
-- ``kinretarget mimic INPUT --language FILE``: a 2-D hand path answered by the primitive that mimics it
+- ``kinretarget mimic INPUT [--language FILE]``: a 2-D hand path answered by the primitive that mimics it
   best (``--sequence``: a sequence of primitives, one per piece of the path; ``--simulate``: executed in
   PyBullet).
 
@@ -282,12 +282,12 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
 
 
 def _cmd_language(args: argparse.Namespace) -> int:
-    from kinretarget.spaces import GesturalLanguage, LanguageParams, ZeroAcceleration, cog_chain
-    from kinretarget.spaces.data import file_trajectories
+    from kinretarget.spaces import GesturalLanguage, LanguageParams, ZeroAcceleration
+    from kinretarget.spaces.data import file_trajectories, robot_chain
 
     robot = load_robot(args.robot)
     trajectories = file_trajectories([Path(p) for p in args.inputs], robot)
-    chain, grouping = cog_chain(args.side)
+    chain, grouping = robot_chain(robot, args.side)
     params = LanguageParams(
         epsilon=args.epsilon, zeta=args.zeta, n_via=args.n_via, segmenter=ZeroAcceleration(epsilon=args.stroke)
     )
@@ -304,14 +304,19 @@ def _cmd_mimic(args: argparse.Namespace) -> int:
     from kinretarget.collision import SelfCollision
     from kinretarget.errors import MotionFileError
     from kinretarget.spaces import GesturalLanguage
-    from kinretarget.spaces.data import read_path
+    from kinretarget.spaces.data import bundled_language, read_path
     from kinretarget.spaces.search import FeatureSearch
 
-    language = GesturalLanguage.load(Path(args.language))
-    robot_name = args.robot or (language.robots[0] if language.robots else None)
-    if robot_name is None:
-        raise MotionFileError(f"{args.language} names no robot: give --robot")
-    robot = load_robot(robot_name)
+    if args.language is None:
+        robot = load_robot(args.robot or "cog")
+        print(f"the language of the bundled CMU clip on {robot.name} (built once, then cached)")
+        language = bundled_language(robot)
+    else:
+        language = GesturalLanguage.load(Path(args.language))
+        robot_name = args.robot or (language.robots[0] if language.robots else None)
+        if robot_name is None:
+            raise MotionFileError(f"{args.language} names no robot: give --robot")
+        robot = load_robot(robot_name)
     path, time = read_path(Path(args.input), args.hand)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -417,8 +422,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_language)
     p = sub.add_parser("mimic", help="answer a 2-D hand path with a primitive of a gestural language")
     p.add_argument("input", help="a 2-D path (.csv/.npy: y, z or t, y, z) or a motion file (its wrist's path)")
-    p.add_argument("--language", required=True, help="a language written by `kinretarget language build`")
-    p.add_argument("--robot", default=None, help="the robot (default: the language's)")
+    p.add_argument(
+        "--language",
+        default=None,
+        help="a language written by `kinretarget language build` (default: the bundled CMU clip's, built once)",
+    )
+    p.add_argument("--robot", default=None, help="the robot (default: the language's; cog for the bundled one)")
     p.add_argument("--hand", choices=["left", "right"], default="right", help="the wrist of a motion file")
     p.add_argument("--out", default="out", help="output folder for the trajectory .npz (default: out)")
     p.add_argument("--simulate", action="store_true", help="execute the response in PyBullet and report F")

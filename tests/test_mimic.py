@@ -518,3 +518,32 @@ def test_motion_and_hand_path_refuse_bad_input(language: GesturalLanguage, cog: 
         searcher.hand_path(m, cog.q_neutral[:3], 8)
     hand = searcher.hand_path(m, cog.q_neutral, 8)
     assert hand.shape == (8, 3) and np.isfinite(hand).all()
+
+
+def test_cli_without_a_language_uses_the_bundled_clip_and_builds_for_any_robot(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from kinretarget.cli import main
+    from kinretarget.spaces.data import bundled_language, robot_chain
+
+    u = np.linspace(0, 1, 30)
+    path = tmp_path / "arch.npy"
+    np.save(path, np.c_[np.cos(np.pi * u), 0.5 * np.sin(np.pi * u)])
+    assert main(["mimic", str(path), "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "the language of the bundled CMU clip on cog" in text and "best primitive: J(" in text
+    cog = kr.load_robot("cog")
+    first = bundled_language(cog)  # cached: the same language again
+    again = bundled_language(cog)
+    assert first.n_strokes == again.n_strokes and np.array_equal(first.data, again.data)
+    assert first.hierarchy.chain == cog_chain("right")[0]
+    # another robot: its torso joints if it has cog's, then the arm (talos: the arm only)
+    talos = kr.load_robot("talos")
+    assert robot_chain(talos, "left") == (talos.arms["left"].joint_names, (3, 1))
+    out = tmp_path / "talos.npz"
+    assert main(["language", "build", str(bundled_clip()), "--robot", "talos", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "J(1:4)" in text and "J(1:8)" not in text  # talos' four arm joints make the whole chain
+    assert main(["mimic", str(path), "--language", str(out), "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "best primitive: J(" in text and " arm, F = " in text

@@ -33,8 +33,19 @@ from kinretarget.trajectory import Demonstration, JointTrajectory
 if TYPE_CHECKING:
     from kinretarget.poses import PoseSelector
     from kinretarget.robots import Robot
+    from kinretarget.spaces.language import GesturalLanguage
 
-__all__ = ["REACH_SHARE", "TORSO", "clip_trajectories", "file_trajectories", "mirrored", "read_clip", "read_path"]
+__all__ = [
+    "REACH_SHARE",
+    "TORSO",
+    "bundled_language",
+    "clip_trajectories",
+    "file_trajectories",
+    "mirrored",
+    "read_clip",
+    "read_path",
+    "robot_chain",
+]
 
 TORSO = ("torso_yaw", "torso_pitch", "torso_roll")
 REACH_SHARE = 0.95  # of the robot's reach: the demonstrator's stretched arm stays just inside it
@@ -175,6 +186,52 @@ def file_trajectories(
                 traj.save(name)
         out += trajectories
     return out
+
+
+def robot_chain(robot: Robot, side: str = "right") -> tuple[tuple[str, ...], tuple[int, ...]]:
+    """The torso-arm chain of ``robot`` for a language, and its grouping.
+
+    cog's 8-joint chain of 004 §3.2 (:func:`~kinretarget.spaces.cog_chain`) where the robot has its joints;
+    otherwise the torso joints of :data:`TORSO` the robot has, then the arm's four joints: groups (torso,
+    shoulder 3, elbow 1).
+
+    Raises:
+        UnknownNameError: an arm the robot does not have.
+    """
+    from kinretarget.spaces.spaces import cog_chain
+
+    chain, grouping = cog_chain(side)
+    model = robot.model
+    if all(model.existJointName(n) for n in chain):
+        return chain, grouping
+    arm = robot.arm(side)
+    torso = tuple(n for n in TORSO if model.existJointName(n))
+    return (*torso, *arm.joint_names), ((len(torso),) if torso else ()) + (3, 1)
+
+
+def bundled_language(robot: Robot) -> GesturalLanguage:
+    """The language of the bundled CMU clip on ``robot`` (both arms, ε = ζ = 0.02 rad, zero-acceleration
+    strokes), built the first time (a few seconds) and then read from the user's cache."""
+    from kinretarget.io import bundled_clip
+    from kinretarget.spaces.language import GesturalLanguage, LanguageParams
+    from kinretarget.spaces.segment import ZeroAcceleration
+
+    folder = _cache_dir()
+    code = hashlib.sha1(Path(__file__).read_bytes()).hexdigest()[:10]
+    path = folder / f"bundled-language-{robot.name}-{code}.npz"
+    if path.is_file():
+        try:
+            return GesturalLanguage.load(path)
+        except (InvalidInputError, OSError, ValueError):
+            pass  # a damaged cache file: build it again
+    chain, grouping = robot_chain(robot, "right")
+    params = LanguageParams(epsilon=0.02, zeta=0.02, segmenter=ZeroAcceleration(epsilon=1.0))
+    language = GesturalLanguage.build(
+        file_trajectories([bundled_clip()], robot), chain, grouping=grouping, params=params, limits=robot
+    )
+    folder.mkdir(parents=True, exist_ok=True)
+    language.save(path)  # atomic: a concurrent reader sees the old file or the new one
+    return language
 
 
 def read_path(path: str | Path, hand: str = "right") -> tuple[np.ndarray, np.ndarray | None]:
