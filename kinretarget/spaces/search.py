@@ -13,8 +13,8 @@ The pieces, each usable alone:
   times and put through the forward kinematics of the chain up to the arm's wrist frame (the kinematic
   parameters of the robot's Pinocchio model; Rodrigues rotations of the point from the wrist up the
   chain, compiled: decoding, kinematics, projection and normalisation of every candidate in one pass over
-  both cores, equal to Pinocchio to 1e-12 m). The 3-D path is projected onto the **frontal plane of the gaze**: the
-  y-z plane of the frame the shoulders hang from (cog: the ``chest`` link, after torso roll), taken at the
+  both cores, equal to Pinocchio to 1e-12 m). The 3-D path is projected onto the **frontal plane of the
+  gaze**: the y-z plane of the frame the shoulders hang from (cog: the ``chest`` link, after torso roll), taken at the
   current state; 2-D coordinates (y: the robot's left, z: up) [m].
 - **Normalisation** (:func:`normalise`): time normalised to unit time (a cubic spline through the input,
   ``n_samples`` even samples), the mean removed, scaled so that the farthest sample lies on the unit
@@ -28,13 +28,15 @@ The pieces, each usable alone:
   (3) limits on the spaces searched: by default the whole chain and its two halves (cog: full body J(1:8),
   full torso J(1:3), full arm J(4:8)); ``max_candidates`` per space and side keeps the nearest starts.
 - **Bilateral symmetry** (:func:`mirror_signs`): a language learnt on one arm's chain drives the other arm
-  too: each joint is matched with its mirror (``left`` ↔ ``right`` in its name, torso joints with
-  themselves) and its angle negated when the mirror (y → −y) maps its axis onto the mirror joint's axis,
+  too: each joint is matched with its mirror (a side word or prefix swapped in its name, torso joints
+  with themselves) and its angle negated when the mirror (y → −y) maps its axis onto the mirror joint's axis,
   kept when it maps it onto the opposite axis.
 
 :func:`mimic` puts them together and returns a :class:`MimicResponse` whose ``trajectory`` (interpolation
-from the state to the primitive's start, the primitive, return to neutral) plays in PyBullet through
-:func:`kinretarget.sim.execute`.
+from the state to the primitive's start, the primitive, no faster than the joints' velocity limits,
+return to neutral) plays in PyBullet through :func:`kinretarget.sim.execute`; with a collision checker
+(:class:`FeatureSearch`) it is free of self-collision at every sample. Paths of several movements:
+:mod:`kinretarget.spaces.sequence`.
 """
 
 from __future__ import annotations
