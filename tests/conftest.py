@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import kinretarget as kr
-
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 ROOT = Path(__file__).resolve().parents[1]
-# grids built by the tests (and the tutorials they start) stay in the checkout, not in the user's cache
+# grids and compiled kernels built by the tests (and the tutorials they start) stay in the checkout, not
+# in the user's cache: set before kinretarget is imported (its kernels find their cache folder then)
 os.environ.setdefault("KINRETARGET_CACHE", str(ROOT / ".cache"))
+
+import kinretarget as kr  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -274,3 +276,20 @@ def test_bad_swivel_and_previous_raise(robots: dict[str, kr.Robot]) -> None:
         arm.solve(target, previous=[0.0, np.nan, 0.0, 0.0])
     with pytest.raises(InvalidInputError, match=r"\(\.\.\., 4\)"):
         arm.forward([0.0, 0.0, 0.0])
+
+
+def test_compiled_kernels_are_cached_per_version_of_the_sources(tmp_path: Path) -> None:
+    """A kernel that inlines a function of another file must not outlive an edit of that file."""
+    import numba
+
+    from kinretarget.ik._jit import kernel_cache_dir, sources_tag
+
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text("x = 1\n")
+    b.write_text("y = 2\n")
+    tag = sources_tag([a, b])
+    assert tag == sources_tag([a, b]) and len(tag) == 16
+    b.write_text("y = 3\n")  # the other file changes: so does the folder
+    assert sources_tag([a, b]) != tag
+    folder = kernel_cache_dir()
+    assert folder.parent.name == "numba" and str(folder) == numba.config.CACHE_DIR
