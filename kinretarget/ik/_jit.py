@@ -2,8 +2,8 @@
 
 The kernels are plain Python on floats and tuples, so they run (slowly) without numba too.
 
-Compiled kernels are cached in ``<kinretarget cache>/numba/<hash of the package's sources>`` (the cache
-folder is ``$KINRETARGET_CACHE`` or the user's cache directory), unless ``NUMBA_CACHE_DIR`` is set. numba
+Compiled kernels are cached in ``<kinretarget cache>/numba/<hash of the files that define kernels>`` (the
+cache folder is ``$KINRETARGET_CACHE`` or the user's cache directory), unless ``NUMBA_CACHE_DIR`` is set. numba
 invalidates a cached kernel when its own file changes, but not when a function it calls from another file
 does (``sincos`` is inlined into kernels of two modules): a folder per version of the sources keeps an
 edited or upgraded package from running stale machine code.
@@ -48,7 +48,9 @@ def kernel_cache_dir() -> Path:
         import platformdirs
 
         base = Path(platformdirs.user_cache_dir("kinretarget"))
-    return base / "numba" / sources_tag(sorted(package.rglob("*.py")))
+    # the files that define kernels: a kernel can only call other compiled functions
+    kernels = [f for f in sorted(package.rglob("*.py")) if f != Path(__file__).resolve() and "njit(" in f.read_text()]
+    return base / "numba" / sources_tag(kernels)
 
 
 njit: Any
