@@ -61,6 +61,7 @@ from kinretarget.trajectory import JointTrajectory, robot_joints
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
+    from kinretarget.spaces.spaces import KinematicSpace
 
 __all__ = [
     "Candidates",
@@ -870,6 +871,18 @@ class FeatureSearch:
             return True
         return not bool(self.collision.in_collision_batch(np.asarray(configurations, dtype=float)).any())
 
+    def _arm_of(self, match: Match) -> tuple[_Side, KinematicSpace]:
+        """The arm that plays ``match`` and its space; a match of another language is refused."""
+        s = self.language.space(match.space)
+        if match.vector.shape != (s.dimension(self.language.params.n_via),):
+            raise InvalidInputError(f"match {match.space} {match.kind} {match.index} is not of this language")
+        return self._arm(match.side), s
+
+    def _decoded(self, match: Match, u: np.ndarray | int) -> np.ndarray:
+        """The primitive's space's joints at unit times ``u`` in the playing arm's coordinates ``(len(u), J_s)``."""
+        arm, s = self._arm_of(match)
+        return decode(match.vector, self.language.params.n_via, u) * arm.signs[s.first : s.last + 1]
+
     def motion(self, match: Match, state: np.ndarray, rate: float = 50.0) -> np.ndarray:
         """The configurations ``(steps + 1, nq)`` that play a primitive of this search from ``state``.
 
@@ -881,27 +894,23 @@ class FeatureSearch:
             InvalidInputError: a bad state or rate; a match of another language.
         """
         _check_positive("rate", rate)
-        language = self.language
         q0 = _state(self.robot, state)
-        arm = self._arm(match.side)
-        s = language.space(match.space)
-        n = language.params.n_via
-        if match.vector.shape != (s.dimension(n),):
-            raise InvalidInputError(f"match {match.space} {match.kind} {match.index} is not of this language")
+        arm, s = self._arm_of(match)
+        forest = self.language.forests[s.index]
         if match.kind == "node":
-            leaves = language.forests[s.index].leaves(match.index)
+            leaves = forest.leaves(match.index)
         else:
-            leaves = np.concatenate(language.members(s.index, match.index))
+            leaves = np.concatenate(self.language.members(s.index, match.index))
         block = slice(s.first, s.last + 1)
         # the strokes' mean duration, stretched (uniformly: the path keeps its shape) where a joint would
         # pass its velocity limit
-        dense = decode(match.vector, n, _DENSE)  # (_DENSE, J_s) on unit time
+        dense = self._decoded(match, _DENSE)  # (_DENSE, J_s) on unit time
         peak = np.abs(np.diff(dense, axis=0)).max(axis=0) * (_DENSE - 1)  # [rad per unit time]
-        natural = float(np.mean(language.strokes.duration[leaves]))  # [s]
+        natural = float(np.mean(self.language.strokes.duration[leaves]))  # [s]
         slowest = float(np.max(peak / arm.velocity[block]))  # [s] the shortest duration the limits allow
         steps = max(round(natural * rate), math.ceil(slowest * rate - 1e-9), 4)
         Q = np.tile(q0, (steps + 1, 1))
-        Q[:, arm.q_index[block]] = decode(match.vector, n, np.linspace(0.0, 1.0, steps + 1)) * arm.signs[block]
+        Q[:, arm.q_index[block]] = self._decoded(match, np.linspace(0.0, 1.0, steps + 1))
         return Q
 
     def hand_path(self, match: Match, state: np.ndarray, n_samples: int) -> np.ndarray:
@@ -916,14 +925,9 @@ class FeatureSearch:
         if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 2:
             raise InvalidInputError(f"n_samples must be an integer >= 2, got {n_samples!r}")
         q = _state(self.robot, state)
-        arm = self._arm(match.side)
-        s = self.language.space(match.space)
-        n = self.language.params.n_via
-        if match.vector.shape != (s.dimension(n),):
-            raise InvalidInputError(f"match {match.space} {match.kind} {match.index} is not of this language")
+        arm, s = self._arm_of(match)
         angles = np.tile(q[arm.q_index], (int(n_samples), 1))
-        block = slice(s.first, s.last + 1)
-        angles[:, block] = decode(match.vector, n, int(n_samples)) * arm.signs[block]
+        angles[:, s.first : s.last + 1] = self._decoded(match, int(n_samples))
         return arm.kin.positions(q, angles)
 
     def mimic(
