@@ -142,6 +142,21 @@ def clip_trajectories(
     return [clip_trajectory(d, robot, selector, reach_share) for d in demos]
 
 
+# the sources a cached artefact depends on (globs under the package): the retargeting of a clip, and
+# with the spaces package the language built from it
+_TRAJECTORY_RECIPE = ("spaces/data.py", "poses.py", "collision.py", "trajectory.py", "ik/*.py", "io/*.py")
+
+
+def _recipe_code(globs: Sequence[str]) -> str:
+    """A short hash of the package sources matched by ``globs``: a cached artefact's version."""
+    package = Path(__file__).resolve().parents[1]
+    h = hashlib.sha1()
+    for f in sorted({f for g in globs for f in package.glob(g)}):
+        h.update(f.relative_to(package).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:10]
+
+
 def _cache_dir() -> Path:
     from kinretarget.grids.cache import cache_dir
 
@@ -164,7 +179,7 @@ def file_trajectories(
     from kinretarget.poses import PoseSelector
 
     folder = _cache_dir()
-    code = hashlib.sha1(Path(__file__).read_bytes()).hexdigest()[:10]  # a changed recipe invalidates the cache
+    code = _recipe_code(_TRAJECTORY_RECIPE)  # a changed recipe invalidates the cache
     selector: PoseSelector | None = None
     out: list[JointTrajectory] = []
     for path in files:
@@ -217,7 +232,7 @@ def bundled_language(robot: Robot) -> GesturalLanguage:
     from kinretarget.spaces.segment import ZeroAcceleration
 
     folder = _cache_dir()
-    code = hashlib.sha1(Path(__file__).read_bytes()).hexdigest()[:10]
+    code = _recipe_code((*_TRAJECTORY_RECIPE, "spaces/*.py"))  # the trajectories and the language's build
     path = folder / f"bundled-language-{robot.name}-{code}.npz"
     if path.is_file():
         try:
