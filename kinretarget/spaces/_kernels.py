@@ -7,7 +7,9 @@
   primitives, every ancestor) in one pass over the leaves and one over the nodes.
 - :func:`project_candidates`: decoding, forward kinematics, projection and normalisation of every
   candidate primitive of a space, one candidate per thread iteration.
-- :func:`rms_distance`: the metric F of many curves against one.
+- :func:`rms_distance`: the metric F of many curves against one;
+- :func:`chain_points`: the same kinematics for arbitrary angles, one point per thread iteration
+  (:class:`~kinretarget.spaces.search.ChainKinematics`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 from kinretarget.ik._jit import njit, prange
 
-__all__ = ["mark_active", "project_candidates", "rms_distance", "sincos"]
+__all__ = ["chain_points", "mark_active", "place", "project_candidates", "rms_distance", "rotate", "sincos"]
 
 _PIO2_HI = 1.57079632673412561417e00  # π/2 in two parts (fdlibm's pio2_1, pio2_1t): exact k·π/2 for small k
 _PIO2_LO = 6.07710050650619224932e-11
@@ -54,6 +56,26 @@ def sincos(theta: float) -> tuple[float, float]:  # pragma: no cover - compiled
     a = c if odd else s  # sin(k·π/2 + r) is ±a, cos is ±b
     b = s if odd else c
     return (-a if (j < 0.0 or j == 2.0) else a), (-b if (j == 1.0 or j == 2.0 or j == -2.0) else b)
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def rotate(
+    ax: float, ay: float, az: float, si: float, co: float, x: float, y: float, z: float
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """Rodrigues: the point ``(x, y, z)`` rotated about the unit axis ``a`` by the angle of ``(sin, cos)``."""
+    dot = (ax * x + ay * y + az * z) * (1.0 - co)
+    cx, cy, cz = ay * z - az * y, az * x - ax * z, ax * y - ay * x
+    return x * co + cx * si + ax * dot, y * co + cy * si + ay * dot, z * co + cz * si + az * dot
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def place(R: np.ndarray, p: np.ndarray, x: float, y: float, z: float) -> tuple[float, float, float]:  # pragma: no cover
+    """The point ``(x, y, z)`` through the placement ``R v + p``."""
+    return (
+        R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + p[0],
+        R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + p[1],
+        R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + p[2],
+    )
 
 
 @njit(cache=True)
@@ -135,25 +157,14 @@ def project_candidates(
                     SN[t], CS[t] = sincos(SN[t])
                 ax, ay, az = axes[s, 0], axes[s, 1], axes[s, 2]
                 for t in range(T):
-                    si, co = SN[t], CS[t]
-                    x, y, z = X[t], Y[t], Z[t]
-                    dot = (ax * x + ay * y + az * z) * (1.0 - co)
-                    cx, cy, cz = ay * z - az * y, az * x - ax * z, ax * y - ay * x
-                    X[t] = x * co + cx * si + ax * dot
-                    Y[t] = y * co + cy * si + ay * dot
-                    Z[t] = z * co + cz * si + az * dot
+                    X[t], Y[t], Z[t] = rotate(ax, ay, az, SN[t], CS[t], X[t], Y[t], Z[t])
+            p = ps[s]
             for t in range(T):
-                x, y, z = X[t], Y[t], Z[t]
-                X[t] = R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + ps[s, 0]
-                Y[t] = R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + ps[s, 1]
-                Z[t] = R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + ps[s, 2]
-        # the base pose and the plane in one map: (u, w) = plane^T (Rb v + pb)
+                X[t], Y[t], Z[t] = place(R, p, X[t], Y[t], Z[t])
+        # the base pose and the plane: (u, w) = plane^T (Rb v + pb)
         mx, my = 0.0, 0.0
         for t in range(T):
-            x, y, z = X[t], Y[t], Z[t]
-            wx = Rb[0, 0] * x + Rb[0, 1] * y + Rb[0, 2] * z + pb[0]
-            wy = Rb[1, 0] * x + Rb[1, 1] * y + Rb[1, 2] * z + pb[1]
-            wz = Rb[2, 0] * x + Rb[2, 1] * y + Rb[2, 2] * z + pb[2]
+            wx, wy, wz = place(Rb, pb, X[t], Y[t], Z[t])
             u = wx * plane[0, 0] + wy * plane[1, 0] + wz * plane[2, 0]
             w = wx * plane[0, 1] + wy * plane[1, 1] + wz * plane[2, 1]
             curves[c, t, 0], curves[c, t, 1] = u, w
@@ -185,3 +196,31 @@ def rms_distance(target: np.ndarray, curves: np.ndarray, out: np.ndarray) -> Non
             dy = target[t, 1] - curves[c, t, 1]
             acc += dx * dx + dy * dy
         out[c] = math.sqrt(acc / T)
+
+
+@njit(cache=True, parallel=True)
+def chain_points(
+    A: np.ndarray,
+    cols: np.ndarray,
+    axes: np.ndarray,
+    Rs: np.ndarray,
+    ps: np.ndarray,
+    tip: np.ndarray,
+    Rb: np.ndarray,
+    pb: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """``out[i]``: the tip carried through the steps (tip to base) for angles ``A[i]``, then the base pose.
+
+    The steps are those of :func:`project_candidates` (a moving step, ``cols[s] >= 0``, rotates by the angle
+    in column ``cols[s]`` of ``A`` before its placement), one point at a time.
+    """
+    for i in prange(A.shape[0]):
+        x, y, z = tip[0], tip[1], tip[2]
+        for s in range(cols.shape[0]):
+            c = cols[s]
+            if c >= 0:
+                si, co = sincos(A[i, c])
+                x, y, z = rotate(axes[s, 0], axes[s, 1], axes[s, 2], si, co, x, y, z)
+            x, y, z = place(Rs[s], ps[s], x, y, z)
+        out[i, 0], out[i, 1], out[i, 2] = place(Rb, pb, x, y, z)

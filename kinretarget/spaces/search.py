@@ -52,8 +52,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.ik._jit import njit, prange
-from kinretarget.spaces._kernels import mark_active, project_candidates, rms_distance, sincos
+from kinretarget.spaces._kernels import chain_points, mark_active, project_candidates, rms_distance
 from kinretarget.spaces.encode import decode, spline_range
 from kinretarget.spaces.language import LIMIT_TOL, GesturalLanguage
 from kinretarget.trajectory import JointTrajectory, robot_joints
@@ -295,40 +294,6 @@ def gaze_plane(robot: Robot, state: np.ndarray, side: str = "right") -> np.ndarr
     return out
 
 
-@njit(cache=True, parallel=True)
-def _chain_points(
-    A: np.ndarray,
-    cols: np.ndarray,
-    axes: np.ndarray,
-    Rs: np.ndarray,
-    ps: np.ndarray,
-    tip: np.ndarray,
-    Rb: np.ndarray,
-    pb: np.ndarray,
-    out: np.ndarray,
-) -> None:  # pragma: no cover - compiled
-    """``out[i]``: the tip carried through the steps (tip to base) for angles ``A[i]``, then the base pose."""
-    for i in prange(A.shape[0]):
-        x, y, z = tip[0], tip[1], tip[2]
-        for s in range(cols.shape[0]):
-            c = cols[s]
-            if c >= 0:  # Rodrigues: rotate about the joint axis by its angle
-                si, co = sincos(A[i, c])
-                ax, ay, az = axes[s, 0], axes[s, 1], axes[s, 2]
-                dot = (ax * x + ay * y + az * z) * (1.0 - co)
-                cx, cy, cz = ay * z - az * y, az * x - ax * z, ax * y - ay * x
-                x, y, z = x * co + cx * si + ax * dot, y * co + cy * si + ay * dot, z * co + cz * si + az * dot
-            R = Rs[s]
-            x, y, z = (
-                R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + ps[s, 0],
-                R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + ps[s, 1],
-                R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + ps[s, 2],
-            )
-        out[i, 0] = Rb[0, 0] * x + Rb[0, 1] * y + Rb[0, 2] * z + pb[0]
-        out[i, 1] = Rb[1, 0] * x + Rb[1, 1] * y + Rb[1, 2] * z + pb[1]
-        out[i, 2] = Rb[2, 0] * x + Rb[2, 1] * y + Rb[2, 2] * z + pb[2]
-
-
 class ChainKinematics:
     """Batch forward kinematics of one frame along a chain, from the robot's Pinocchio model.
 
@@ -390,7 +355,7 @@ class ChainKinematics:
             fixed = np.array(self.robot.data.oMf[self.frame_id].translation)
             return np.broadcast_to(fixed, (*shape, 3)).copy()
         v = np.empty((A.shape[0], 3))
-        _chain_points(np.ascontiguousarray(A), *steps, v)
+        chain_points(np.ascontiguousarray(A), *steps, v)
         return v.reshape(*shape, 3)
 
     def steps(
