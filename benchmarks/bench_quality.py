@@ -29,7 +29,7 @@ BANDAI = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap" / "ba
 
 def clips(step: int) -> list[Demonstration]:
     """The CMU clip (without its T-pose frame) and every Bandai clip, every ``step``-th frame."""
-    out = [read_demonstration(bundled_clip()).slice(1, None, step).face_forward()]
+    out = [read_demonstration(bundled_clip()).slice(0, None, step)]  # without the T-pose frame 0
     if BANDAI.is_dir():
         out += [read_demonstration(f).slice(0, None, step) for f in sorted(BANDAI.glob("dataset-*/*.bvh"))]
     return out

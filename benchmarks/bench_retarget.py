@@ -33,7 +33,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     print(f"machine: {machine()}")
-    demo = read_demonstration(bundled_clip()).slice(1).face_forward()
+    demo = read_demonstration(bundled_clip())  # the reader drops the T-pose frame 0
     print(f"clip: {demo.source} ({demo.n_frames} frames, {demo.frame_rate:.0f} fps)\n")
     for name in ("talos", "hoap"):
         robot = kr.load_robot(name)

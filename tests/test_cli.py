@@ -69,7 +69,7 @@ def test_demo_runs_as_a_command(tmp_path: Path) -> None:
 
 def test_retarget_and_simulate_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # a short clip of the bundled demonstration, written as arrays: the command reads any supported file
-    demo = read_demonstration(bundled_clip()).slice(1, 121, 2).face_forward()
+    demo = read_demonstration(bundled_clip()).slice(0, 120, 2)  # the reader drops the T-pose frame 0
     clip = demo.save(tmp_path / "clip.npz")
     assert main(["retarget", str(clip), "--robot", "talos", "--mapping", "usm", "--out", str(tmp_path), "--quiet"]) == 0
     out = capsys.readouterr().out

@@ -56,7 +56,8 @@ def _with_feet(preset: str, toes: tuple[str, str], ankles: tuple[str, str]) -> S
 # -- BVH: the bundled CMU clip -----------------------------------------------------------------------------
 def test_cmu_clip_known_values(cmu: Demonstration) -> None:
     assert cmu.skeleton == "cmu" and cmu.source == str(BUNDLED)
-    assert cmu.n_frames == 3029
+    assert cmu.n_frames == 3028 and cmu.calibration_frames == 0  # 3029 in the file; frame 0 is a T-pose
+    assert cmu.time[0] == pytest.approx(0.0083333, rel=1e-12)  # dropped, not shifted
     assert cmu.frame_rate == pytest.approx(120.0, rel=1e-4)
     np.testing.assert_allclose(np.diff(cmu.time), 0.0083333, rtol=1e-12)
     assert set(cmu.names) == {
@@ -114,7 +115,7 @@ def test_cmu_hands_above_the_head(cmu: Demonstration) -> None:
 def test_face_forward_false_keeps_the_file_heading(cmu: Demonstration) -> None:
     raw = read_demonstration(BUNDLED, face_forward=False)
     motion = read_bvh(BUNDLED)
-    P = motion.positions() * SKELETONS["cmu"].scale
+    P = motion.positions()[1:] * SKELETONS["cmu"].scale  # without the T-pose frame 0, and not turned either
     # y-up (x, y, z) becomes z-up (z, x, y): a rotation, not a mirror
     np.testing.assert_allclose(raw["left_wrist"], P[:, motion.index("LeftHand")][:, [2, 0, 1]], atol=1e-12)
     # the two differ by one turn about z: the same shape, the same heights

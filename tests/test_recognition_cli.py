@@ -39,7 +39,7 @@ LEARNT = ("s0", "s2", "s4", "s6")  # memorised; s3 lies between known ones and m
 
 @pytest.fixture(scope="module")
 def cmu() -> Demonstration:
-    return read_demonstration(bundled_clip()).slice(1).face_forward()  # frame 0 is a T-pose
+    return read_demonstration(bundled_clip())  # the reader drops the T-pose frame 0
 
 
 @pytest.fixture(scope="module")

@@ -24,8 +24,9 @@ BANDAI = SHARED / "data" / "mocap" / "bandai"
 
 @cache
 def _clip() -> Demonstration:
-    # frame 0 of the CMU clip is a T-pose; 12 s at 30 fps keeps the suite quick and visits all its gestures
-    return read_demonstration(bundled_clip()).slice(1, 1441, 4).face_forward()
+    # frame 0 of the CMU clip is a T-pose (the reader drops it); 12 s at 30 fps keeps the suite quick and
+    # visits all its gestures
+    return read_demonstration(bundled_clip()).slice(0, 1440, 4)
 
 
 @cache

@@ -134,7 +134,7 @@ def test_the_retargeted_cmu_clip_moves_freely_between_frames() -> None:
     """On talos, 2 of the clip's 3,027 moves between valid frames graze the body; both are repaired."""
     talos = kr.load_robot("talos")
     checker = SelfCollision.build(talos)
-    demo = read_demonstration(bundled_clip()).slice(1).face_forward()
+    demo = read_demonstration(bundled_clip())  # without its T-pose frame 0
     plan, _ = Retargeter(talos, progress=False).retarget(demo)
     fixed, report = repair_transitions(plan, talos, checker)
     assert report.moves == 3027 and len(report.colliding) >= 1

@@ -36,8 +36,8 @@ from kinretarget.viz import plot_hand_paths
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="kinretarget-"))
 out.mkdir(parents=True, exist_ok=True)
 
-# 1. read: frame 0 of this clip is a T-pose (skipped); 10 s of it at 60 fps keep the tutorial quick
-demo = read_demonstration(bundled_clip()).slice(1, 1201, 2).face_forward()
+# 1. read: frame 0 of this clip is a T-pose (the reader drops it); 10 s of it at 60 fps keep the tutorial quick
+demo = read_demonstration(bundled_clip()).slice(0, 1200, 2)
 upper, fore = demo.arm_lengths("right")
 print(f"1. {Path(demo.source).name}: {demo.n_frames} frames at {demo.frame_rate:.0f} fps, skeleton {demo.skeleton!r},")
 print(f"   right arm {upper:.3f} + {fore:.3f} m; keypoints {', '.join(demo.names)}")

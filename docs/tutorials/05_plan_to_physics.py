@@ -35,7 +35,7 @@ out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="
 out.mkdir(parents=True, exist_ok=True)
 
 # 1.-3. for the HOAP-like robot of seed 003 and for talos: plan, retime, execute with stiff servos
-demo = read_demonstration(bundled_clip()).slice(1, 721, 4).face_forward()  # 6 s at 30 fps
+demo = read_demonstration(bundled_clip()).slice(0, 720, 4)  # 6 s at 30 fps
 plans = {}
 for name in ("hoap", "talos"):
     robot = kr.load_robot(name)

@@ -49,7 +49,7 @@ Source = Path | Demonstration  # a file to read, or a demonstration already in m
 
 def cmu_lessons() -> tuple[dict[str, Source], list[tuple[str, Source]], str, Source, Source]:
     """Without the Bandai data: 3 s stretches of the CMU clip as the gestures (120 fps)."""
-    demo = read_demonstration(bundled_clip()).slice(1).face_forward()  # frame 0 is a T-pose
+    demo = read_demonstration(bundled_clip())  # the reader drops the T-pose frame 0
 
     def part(k: int, slower: float = 1.0) -> Demonstration:
         d = demo.slice(360 * k, 360 * (k + 1))

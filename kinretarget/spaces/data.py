@@ -55,7 +55,8 @@ _HIPS = {"cmu": ("LeftUpLeg", "RightUpLeg"), "bandai": ("UpperLeg_L", "UpperLeg_
 def read_clip(path: str | Path, preset: str | None = None) -> Demonstration:
     """A clip with two extra keypoints, ``left_hip`` and ``right_hip``; preset ``cmu`` or ``bandai``.
 
-    None guesses the preset from the skeleton's joint names.
+    None guesses the preset from the skeleton's joint names. Leading calibration frames are dropped
+    (:mod:`kinretarget.io.calibration`).
 
     Raises:
         MotionFileError: an unreadable file.
@@ -71,10 +72,8 @@ def read_clip(path: str | Path, preset: str | None = None) -> Demonstration:
     skeleton = get_skeleton(preset)
     keypoints = dict(skeleton.keypoints)
     keypoints["left_hip"], keypoints["right_hip"] = ((name,) for name in _HIPS[preset])
-    demo = read_demonstration(path, dataclasses.replace(skeleton, keypoints=keypoints))
-    if preset == "cmu":  # frame 0 of the CMU clips is a T-pose
-        demo = demo.slice(1).face_forward()
-    return demo
+    # a leading calibration pose (the T-pose frame 0 of the CMU clips) is dropped by the reader
+    return read_demonstration(path, dataclasses.replace(skeleton, keypoints=keypoints))
 
 
 def mirrored(demo: Demonstration) -> Demonstration:
