@@ -442,6 +442,9 @@ def test_a_limp_free_base_robot_falls_and_the_fall_is_timed() -> None:
     assert report.fall is not None and not report.feasible
     assert report.fall.height_drop > 0.1 or report.fall.tilt > 0.5
     assert -0.5 <= report.fall.time <= 2.0 and report.fall.phase in ("approach", "trajectory", "return")
+    # a fall during the trajectory names the frame playing then; one in the approach or return, none
+    assert (report.fall.frame is None) == (report.fall.phase != "trajectory"), report.fall
+    assert "FELL: fall " in report.summary()
     with Simulation(robot) as sim:
         assert execute(sim, hold, approach=0.5, hold=0.0).fall is None  # the position servo holds it up
 
@@ -460,6 +463,18 @@ def test_self_collision_is_reported_with_time_links_and_depth() -> None:
     c = report.contacts[0]
     assert c.penetration > 0.0 and c.duration > 0.0 and c.phase in ("trajectory", "return")
     assert any(link.startswith("left_") for link in (c.link_a, c.link_b)), c
+    # each episode names the frames that were playing: frame i from its stamp to the next one
+    h = report.settings["time_step"]
+    for contact in report.contacts:
+        if contact.phase != "trajectory":
+            continue
+        first, last = contact.first_frame, contact.last_frame
+        assert first is not None and last is not None and 0 <= first <= last <= 2, contact
+        assert traj.time[first] - 1e-9 <= contact.time < (traj.time[first + 1] if first < 2 else np.inf)
+        assert last == int(np.searchsorted(traj.time, min(contact.time + contact.duration - h, 1.5) + 1e-9) - 1)
+    culprits = [k for k in report.culprits() if k.kind == "contact"]
+    assert len(culprits) == len(report.contacts) and culprits[0].subject == f"{c.link_a}/{c.link_b}"
+    assert f"contact {c.link_a}/{c.link_b} frame" in report.summary()
     with Simulation(robot, base="fixed") as sim:  # without self-collision, nothing is checked
         assert not execute(sim, traj, approach=0.2, hold=0.0).contacts
 
@@ -477,6 +492,8 @@ def test_joint_limit_violations_are_reported() -> None:
     v = exact.limit_violations[0]
     assert (v.joint, v.limit, v.phase) == ("left_elbow_pitch", 0.0, "trajectory")
     assert 0.0 < v.value < 0.01 and 0.4 < v.time < 1.0 and v.duration > 0.0
+    assert v.frame == 0 and v.first_frame == 0 and v.last_frame in (0, 1)  # during the move to frame 1
+    assert "limit left_elbow_pitch = " in exact.summary()
     assert not tolerant.limit_violations
     assert tolerant.realised["left_elbow_pitch"].max() < 0.01  # the plan beyond the limit is not followed
 
@@ -492,6 +509,12 @@ def test_the_report_saves_as_json_and_plots(tmp_path: Path) -> None:
     assert data["robot"] == "hoap" and data["feasible"] is True
     assert set(data["joint_rms"]) == set(report.planned.joint_names)
     assert data["settings"]["control"]["mode"] == "position"
+    # the keys of before, and the frames added beside them
+    assert {"joint_max", "hand_max", "contacts", "limit_violations", "fall"} <= set(data)
+    assert set(data["joint_max_frame"]) == set(report.planned.joint_names)
+    assert set(data["hand_max_frame"]) == {"left", "right"}
+    assert [c["kind"] for c in data["culprits"]] == ["joint_error", "hand_error", "hand_error"]
+    assert all(0 <= c["frame"] < 30 for c in data["culprits"])
     png = report.plot(tmp_path / "out" / "tracking.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["report.json", "tracking.png"]
@@ -512,6 +535,60 @@ def test_invalid_arguments_are_refused() -> None:
         Simulation(_robot("hoap"), time_step=0.0)
 
 
+# ------------------------------------------------------------------------------------------------ frames
+def test_physics_steps_map_to_the_frame_playing_and_the_other_phases_to_none() -> None:
+    from kinretarget.sim.execute import _plan
+
+    t = np.array([0.0, 0.1, 0.2, 0.3])  # frame i plays from t[i] to t[i + 1]
+    Qd = np.zeros((4, 1))
+    h = 0.01
+    plan = _plan(np.zeros(1), np.zeros(1), t, Qd, h, approach=0.05, hold=0.02, return_duration=0.05)
+    assert plan.edges == (5, 7, 37) and plan.q.shape[0] == 42
+    frames = plan.frames(np.arange(43))
+    assert (frames[:8] == -1).all()  # the approach, the hold and its last state (at t[0]) play no frame
+    np.testing.assert_array_equal(frames[8:18], [0] * 9 + [1])  # t = 0.01 .. 0.09 s: frame 0; 0.1 s: frame 1
+    assert frames[27] == 2 and frames[36] == 2 and frames[37] == 3  # the last state of the trajectory, at t[-1]
+    assert (frames[38:] == -1).all()  # the return
+    assert plan.frame(3) is None and plan.frame(20) == 1
+    assert plan.frame_range(0, 7) == (None, None) and plan.frame_range(5, 20) == (0, 1)
+
+
+def test_a_jump_gets_the_worst_tracking_error_attributed_to_its_frame() -> None:
+    """A joint that flips at a known frame (issue 12): the report names that frame, not just the joint."""
+    robot = _robot("hoap")
+    arm = robot.arms["left"]
+    jump = 35  # frame
+    t = np.arange(60) / 30.0
+    Q = np.tile(robot.q_neutral, (t.size, 1))
+    Q[:, arm.q_index[0]] = -0.3 + 0.1 * np.sin(np.pi * t)  # slow: 0.3 rad/s at most
+    Q[jump:, arm.q_index[0]] += 1.0  # 1 rad in 1/30 s: 30 rad/s against hoap's 6 rad/s
+    Q[:, arm.q_index[3]] = -0.5
+    traj = JointTrajectory.from_configurations(robot, t, Q)
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        report = execute(sim, traj, approach=0.5, hold=0.0, return_to_neutral=False)
+    # measured: the shoulder lags 0.86 rad at frame 35, 0.65 at 36, 0.05 at 39, 0.001 before the jump
+    tolerance = 3  # frames after the jump: the servo catches up at its velocity limit (1 rad / 6 rad/s)
+    worst = report.culprits()[0]
+    assert (worst.kind, worst.subject) == ("joint_error", "left_shoulder_pitch"), report.summary()
+    assert worst.frame is not None and jump <= worst.frame <= jump + tolerance, worst
+    assert worst.value == pytest.approx(float(report.joint_max.max())) and worst.value > 0.5
+    assert worst.time == pytest.approx(t[worst.frame])
+    j = report.planned.joint_names.index("left_shoulder_pitch")
+    assert jump <= int(report.joint_max_frame[j]) <= jump + tolerance
+    assert jump <= report.hand_max_frame["left"] <= jump + tolerance
+    text = report.summary()
+    assert f"max joint error {worst.value:.4f} rad at frame {worst.frame} (t = {t[worst.frame]:.2f} s" in text
+    assert f"max left hand error {1000 * report.hand_max['left']:.1f} mm at frame" in text
+    hand = next(c for c in report.culprits() if c.kind == "hand_error" and c.subject == "left")
+    assert hand.frame == report.hand_max_frame["left"]
+    with pytest.raises(InvalidInputError, match="joints"):
+        report.culprits(joints=-1)
+    assert [c.subject for c in report.culprits(joints=2)][:2] == [
+        "left_shoulder_pitch",
+        report.planned.joint_names[int(np.argsort(-report.joint_max)[1])],
+    ]
+
+
 # ------------------------------------------------------------------------------------------------ docs
 def test_the_simulation_guide_runs() -> None:
     text = (ROOT / "docs" / "simulation.md").read_text(encoding="utf-8")
@@ -530,7 +607,7 @@ def _retargeted(name: str, source: str) -> JointTrajectory:
 
     robot = _robot(name)
     if source == "cmu":
-        demo = read_demonstration(bundled_clip()).slice(1, 601, 4).face_forward()  # 5 s at 30 fps
+        demo = read_demonstration(bundled_clip()).slice(0, 600, 4)  # 5 s at 30 fps
     else:
         demo = read_demonstration(BANDAI / source).slice(0, 150)  # 5 s
     plan, _ = Retargeter(robot).retarget(demo)

@@ -9,6 +9,12 @@ The :class:`Execution` compares the realised motion with the planned one at the 
 stamps: joint errors, hand errors in Cartesian space (Pinocchio forward kinematics of both), and lists the
 events that make a motion infeasible on the body: self-collision contacts, joint-limit violations and, for
 a free base, a fall.
+
+Every event and worst error names the trajectory frames that were playing (:meth:`Execution.culprits`).
+A physics step belongs to frame ``i`` when its time ``τ`` is in ``[t[i], t[i + 1])``: the move from
+frame ``i`` to frame ``i + 1`` was being played (the last frame from its stamp on). Steps of the approach,
+the hold and the return play no frame: their frame is ``None``. Tracking errors are measured at the
+frames' own stamps, so the worst error's frame is the frame where it was measured.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from kinretarget.sim.control import BoundController, Controller, PositionControl
 from kinretarget.sim.world import Simulation
 from kinretarget.trajectory import JointTrajectory
 
-__all__ = ["Contact", "Execution", "Fall", "LimitViolation", "TrajectoryLike", "execute", "min_jerk"]
+__all__ = ["Contact", "Culprit", "Execution", "Fall", "LimitViolation", "TrajectoryLike", "execute", "min_jerk"]
 
 PHASES = ("approach", "hold", "trajectory", "return")
 
@@ -70,6 +76,8 @@ class Contact:
         penetration: the deepest penetration of the episode [m].
         duration: how long the pair stayed in contact [s].
         phase: the phase it started in: ``"approach"``, ``"hold"``, ``"trajectory"`` or ``"return"``.
+        first_frame, last_frame: the first and last trajectory frames played while in contact (see the
+            module's docstring); ``None`` when the whole episode fell in the approach, hold or return.
     """
 
     time: float
@@ -78,6 +86,8 @@ class Contact:
     penetration: float
     duration: float
     phase: str
+    first_frame: int | None = None
+    last_frame: int | None = None
 
 
 @dataclass(frozen=True)
@@ -91,6 +101,8 @@ class LimitViolation:
         limit: the limit it passed [rad].
         duration: how long it stayed beyond [s].
         phase: the execution phase.
+        frame: the trajectory frame playing at the worst sample (``None``: approach, hold or return).
+        first_frame, last_frame: the first and last frames played during the episode (``None``: none).
     """
 
     time: float
@@ -99,6 +111,9 @@ class LimitViolation:
     limit: float
     duration: float
     phase: str
+    frame: int | None = None
+    first_frame: int | None = None
+    last_frame: int | None = None
 
 
 @dataclass(frozen=True)
@@ -110,12 +125,51 @@ class Fall:
         height_drop: the base's height loss then [m] (relative to the start).
         tilt: the base's tilt then [rad] (angle of its start-up axis from the vertical).
         phase: the execution phase.
+        frame: the trajectory frame playing then (``None``: approach, hold or return).
     """
 
     time: float
     height_drop: float
     tilt: float
     phase: str
+    frame: int | None = None
+
+
+@dataclass(frozen=True)
+class Culprit:
+    """A failure or a worst tracking error of an execution, tied to the trajectory frames playing then.
+
+    Attributes:
+        kind: ``"joint_error"``, ``"hand_error"``, ``"contact"``, ``"limit_violation"`` or ``"fall"``.
+        subject: the joint (joint error, limit violation), the arm side (hand error), the link pair
+            ``"link_a/link_b"`` (contact), or ``"base"`` (fall).
+        value: the largest joint error [rad] or hand distance [m], the deepest penetration [m], the joint
+            position at the worst sample beyond the limit [rad], or the base's height drop [m].
+        time: when [s], on the trajectory's clock: the worst frame's stamp for an error, the event's time
+            for an event (first touch of a contact, worst sample of a limit violation, start of a fall).
+        frame: the frame of the worst error, of a limit violation's worst sample or of a fall; a contact's
+            first frame. ``None`` when it happened outside the trajectory phase (approach, hold, return).
+        first_frame, last_frame: the frames played during the episode (an error or a fall: ``frame``).
+        phase: the execution phase (``"trajectory"`` for the errors, measured at the frames' stamps).
+        description: one line for a person, e.g. ``"max joint error 0.8123 rad at frame 40 (t = 1.33 s,
+            left_shoulder_pitch)"``.
+    """
+
+    kind: str
+    subject: str
+    value: float
+    time: float
+    frame: int | None
+    first_frame: int | None
+    last_frame: int | None
+    phase: str
+    description: str
+
+
+def _frames_text(first: int | None, last: int | None, phase: str) -> str:
+    if first is None or last is None:
+        return f"in the {phase} (no trajectory frame)"
+    return f"frame {first}" if first == last else f"frames {first}-{last}"
 
 
 def _json_default(value: object) -> object:
@@ -144,6 +198,9 @@ class Execution:
         settings: the simulation and control parameters used.
         notes: what a user should know (model repairs, excluded pairs).
         wall_time: wall-clock time of the physics loop [s]; ``simulated_time``: simulated time [s].
+        joint_max_frame: per joint of ``planned.joint_names``, the frame of its largest tracking error
+            (``joint_max``); empty for a report built without it (then taken from ``realised - planned``,
+            unwrapped).
     """
 
     robot: str
@@ -163,6 +220,7 @@ class Execution:
     notes: tuple[str, ...] = ()
     wall_time: float = 0.0
     simulated_time: float = 0.0
+    joint_max_frame: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
 
     @property
     def feasible(self) -> bool:
@@ -185,9 +243,128 @@ class Execution:
         offset: np.ndarray = (self.hand_realised[side] - self.hand_planned[side]).mean(axis=0)
         return offset
 
-    def summary(self) -> str:
-        """A few lines for a person: feasibility, worst errors, events."""
+    def _joint_max_frames(self) -> np.ndarray:
+        if len(self.joint_max_frame) == len(self.planned.joint_names):
+            return np.asarray(self.joint_max_frame, dtype=np.intp)
+        error = np.abs(self.realised.positions - self.planned.positions)
+        frames: np.ndarray = np.argmax(error, axis=0) if error.size else np.zeros(0, dtype=np.intp)
+        return frames
+
+    @property
+    def hand_max_frame(self) -> dict[str, int]:
+        """Per arm, the frame of the largest distance between the realised and the planned wrist."""
+        return {
+            side: int(np.argmax(np.linalg.norm(self.hand_realised[side] - self.hand_planned[side], axis=1)))
+            for side in self.hand_planned
+        }
+
+    def culprits(self, joints: int = 1) -> tuple[Culprit, ...]:
+        """The worst tracking errors and every event, each with the trajectory frames that were playing.
+
+        First the ``joints`` joints with the largest tracking errors (largest first), then each hand's
+        largest error, then the contacts, limit violations and fall in time order.
+
+        Raises:
+            InvalidInputError: ``joints`` < 0.
+        """
+        if joints < 0:
+            raise InvalidInputError(f"joints must be >= 0 (how many joints' worst errors to list), got {joints}")
+        t = self.planned.time
         names = self.planned.joint_names
+        out: list[Culprit] = []
+        frames = self._joint_max_frames()
+        for j in np.argsort(-self.joint_max, kind="stable")[:joints].tolist():
+            f = int(frames[j])
+            value = float(self.joint_max[j])
+            out.append(
+                Culprit(
+                    "joint_error",
+                    names[j],
+                    value,
+                    float(t[f]),
+                    f,
+                    f,
+                    f,
+                    "trajectory",
+                    f"max joint error {value:.4f} rad at frame {f} (t = {t[f]:.2f} s, {names[j]})",
+                )
+            )
+        for side, f in self.hand_max_frame.items():
+            value = float(self.hand_max[side])
+            out.append(
+                Culprit(
+                    "hand_error",
+                    side,
+                    value,
+                    float(t[f]),
+                    f,
+                    f,
+                    f,
+                    "trajectory",
+                    f"max {side} hand error {1000 * value:.1f} mm at frame {f} (t = {t[f]:.2f} s)",
+                )
+            )
+        events: list[Culprit] = []
+        for c in self.contacts:
+            events.append(
+                Culprit(
+                    "contact",
+                    f"{c.link_a}/{c.link_b}",
+                    c.penetration,
+                    c.time,
+                    c.first_frame,
+                    c.first_frame,
+                    c.last_frame,
+                    c.phase,
+                    f"contact {c.link_a}/{c.link_b} {_frames_text(c.first_frame, c.last_frame, c.phase)} "
+                    f"(t = {c.time:.3f} s, {c.phase}): for {c.duration:.3f} s, "
+                    f"up to {1000 * c.penetration:.2f} mm deep",
+                )
+            )
+        for v in self.limit_violations:
+            where = f"at frame {v.frame}" if v.frame is not None else f"in the {v.phase} (no trajectory frame)"
+            episode = (
+                f", {_frames_text(v.first_frame, v.last_frame, v.phase)}"
+                if v.first_frame is not None and v.first_frame != v.last_frame
+                else ""
+            )
+            events.append(
+                Culprit(
+                    "limit_violation",
+                    v.joint,
+                    v.value,
+                    v.time,
+                    v.frame,
+                    v.first_frame,
+                    v.last_frame,
+                    v.phase,
+                    f"limit {v.joint} = {v.value:.4f} rad beyond {v.limit:.4f} rad {where} "
+                    f"(t = {v.time:.3f} s, {v.phase}, for {v.duration:.3f} s{episode})",
+                )
+            )
+        if self.fall is not None:
+            fa = self.fall
+            where = f"at frame {fa.frame}" if fa.frame is not None else f"in the {fa.phase} (no trajectory frame)"
+            events.append(
+                Culprit(
+                    "fall",
+                    "base",
+                    fa.height_drop,
+                    fa.time,
+                    fa.frame,
+                    fa.frame,
+                    fa.frame,
+                    fa.phase,
+                    f"fall {where} (t = {fa.time:.3f} s, {fa.phase}): height drop {fa.height_drop:.3f} m, "
+                    f"tilt {fa.tilt:.3f} rad",
+                )
+            )
+        return tuple(out + sorted(events, key=lambda c: c.time))
+
+    def summary(self) -> str:
+        """A few lines for a person: feasibility, worst errors and events, with the frames they happened at."""
+        names = self.planned.joint_names
+        culprits = self.culprits()
         lines = [
             f"execution on {self.robot!r}: {'feasible' if self.feasible else 'NOT feasible'} "
             f"({self.planned.n_frames} frames, {self.simulated_time:.2f} s simulated, "
@@ -205,20 +382,17 @@ class Execution:
                 f"  {side} hand: RMS error {1000 * self.hand_rms[side]:.1f} mm, "
                 f"max {1000 * self.hand_max[side]:.1f} mm, mean height offset {1000 * dz:+.1f} mm"
             )
-        lines.append(f"  self-collision contacts: {len(self.contacts)}")
-        for c in self.contacts[:5]:
-            lines.append(
-                f"    t = {c.time:.3f} s ({c.phase}): {c.link_a} - {c.link_b} for {c.duration:.3f} s, "
-                f"up to {1000 * c.penetration:.2f} mm deep"
-            )
-        lines.append(f"  joint-limit violations: {len(self.limit_violations)}")
-        for v in self.limit_violations[:5]:
-            lines.append(f"    t = {v.time:.3f} s ({v.phase}): {v.joint} = {v.value:.4f} rad beyond {v.limit:.4f} rad")
-        if self.fall is not None:
-            f = self.fall
-            lines.append(
-                f"  FELL at t = {f.time:.3f} s ({f.phase}): height drop {f.height_drop:.3f} m, tilt {f.tilt:.3f} rad"
-            )
+        errors = [c for c in culprits if c.kind in ("joint_error", "hand_error")]
+        if errors:
+            lines.append("  worst errors, at the trajectory's frames:")
+            lines.extend(f"    {c.description}" for c in errors)
+        for kind, title in (("contact", "self-collision contacts"), ("limit_violation", "joint-limit violations")):
+            events = [c for c in culprits if c.kind == kind]
+            lines.append(f"  {title}: {len(events)}")
+            lines.extend(f"    {c.description}" for c in events[:5])
+            if len(events) > 5:
+                lines.append(f"    ... and {len(events) - 5} more")
+        lines.extend(f"  FELL: {c.description}" for c in culprits if c.kind == "fall")
         lines.append(f"  base drift: {1000 * self.base_drift:.1f} mm")
         return "\n".join(lines)
 
@@ -242,6 +416,9 @@ class Execution:
             "fall": None if self.fall is None else self.fall.__dict__,
             "base_drift": self.base_drift,
             "notes": list(self.notes),
+            "joint_max_frame": {n: int(f) for n, f in zip(names, self._joint_max_frames(), strict=True)},
+            "hand_max_frame": self.hand_max_frame,
+            "culprits": [c.__dict__ for c in self.culprits()],
         }
 
     def to_json(self) -> str:
@@ -331,10 +508,38 @@ class _Plan:
     v: np.ndarray  # (N, n) [rad/s]
     edges: tuple[int, int, int]  # last step of the approach, of the hold, of the trajectory
     t_start: float  # the time of the state before the first step [s], on the trajectory's clock
+    time: np.ndarray  # (T,) the trajectory's stamps [s]
+    h: float  # the physics time step [s]
 
     def phase(self, k: int) -> str:
         """The phase the state after ``k`` steps belongs to."""
         return PHASES[int(np.searchsorted(np.array(self.edges), k, side="left"))] if k > 0 else PHASES[0]
+
+    def frames(self, steps: np.ndarray) -> np.ndarray:
+        """The trajectory frame playing at the state after each of ``steps`` steps; ``-1`` outside the trajectory.
+
+        In the trajectory phase (``edges[1] < k <= edges[2]``) the state after ``k`` steps is at
+        ``τ = t[0] + (k - edges[1]) h`` and belongs to frame ``i`` with ``t[i] <= τ < t[i + 1]`` (the last
+        frame from its stamp on); a step landing on a stamp up to rounding belongs to that stamp's frame.
+        """
+        k = np.asarray(steps, dtype=np.intp)
+        tau = self.time[0] + (k - self.edges[1]) * self.h
+        i = np.searchsorted(self.time, tau + 1e-9 * self.h, side="right") - 1
+        i = np.clip(i, 0, self.time.size - 1)
+        inside = (k > self.edges[1]) & (k <= self.edges[2])
+        out: np.ndarray = np.where(inside, i, -1).astype(np.intp)
+        return out
+
+    def frame(self, k: int) -> int | None:
+        """:meth:`frames` of one step, ``None`` outside the trajectory."""
+        f = int(self.frames(np.array([k]))[0])
+        return None if f < 0 else f
+
+    def frame_range(self, start: int, stop: int) -> tuple[int | None, int | None]:
+        """The first and last frames played by the states after ``start`` to ``stop - 1`` steps (``None``: none)."""
+        f = self.frames(np.arange(start, stop))
+        f = f[f >= 0]
+        return (int(f.min()), int(f.max())) if f.size else (None, None)
 
 
 def _min_jerk_segment(start: np.ndarray, goal: np.ndarray, steps: int, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -370,7 +575,7 @@ def _plan(
     q = np.concatenate([q_approach, np.tile(Qd[0], (n_hold, 1)), q_traj, q_return])
     v = np.concatenate([v_approach, np.zeros((n_hold, Qd.shape[1])), v_traj, v_return])
     edges = (n_approach, n_approach + n_hold, n_approach + n_hold + n_traj)
-    return _Plan(q, v, edges, float(t[0] - (n_approach + n_hold) * h))
+    return _Plan(q, v, edges, float(t[0] - (n_approach + n_hold) * h), t, h)
 
 
 @dataclass(frozen=True)
@@ -427,6 +632,7 @@ def _limit_violations(sim: Simulation, record: _Record, plan: _Plan, tolerance: 
         for j in np.flatnonzero((excess > tolerance).any(axis=0)):
             for start, stop in _episodes(excess[:, j] > tolerance):
                 k = start + int(np.argmax(excess[start:stop, j]))
+                first, last = plan.frame_range(start, stop)
                 events.append(
                     LimitViolation(
                         time=plan.t_start + k * h,
@@ -435,6 +641,9 @@ def _limit_violations(sim: Simulation, record: _Record, plan: _Plan, tolerance: 
                         limit=float(limit[j]),
                         duration=(stop - start) * h,
                         phase=plan.phase(k),
+                        frame=plan.frame(k),
+                        first_frame=first,
+                        last_frame=last,
                     )
                 )
     return sorted(events, key=lambda e: e.time)
@@ -450,6 +659,7 @@ def _contact_episodes(record: _Record, plan: _Plan, h: float) -> list[Contact]:
     events = []
     for (a, b), per_step in depth.items():
         for start, stop in _episodes(per_step > 0.0):
+            first, last = plan.frame_range(start, stop)
             events.append(
                 Contact(
                     time=plan.t_start + start * h,
@@ -458,6 +668,8 @@ def _contact_episodes(record: _Record, plan: _Plan, h: float) -> list[Contact]:
                     penetration=float(per_step[start:stop].max()),
                     duration=(stop - start) * h,
                     phase=plan.phase(start),
+                    first_frame=first,
+                    last_frame=last,
                 )
             )
     return sorted(events, key=lambda e: e.time)
@@ -476,7 +688,7 @@ def _fall(record: _Record, plan: _Plan, h: float, fall_height: float, fall_tilt:
     if not fallen.any():
         return None
     k = int(np.argmax(fallen))
-    return Fall(plan.t_start + k * h, float(drop[k]), float(tilt[k]), plan.phase(k))
+    return Fall(plan.t_start + k * h, float(drop[k]), float(tilt[k]), plan.phase(k), plan.frame(k))
 
 
 def execute(
@@ -510,7 +722,8 @@ def execute(
         fall_tilt: a free base that tilts more than this has fallen [rad].
 
     Returns:
-        The :class:`Execution` report; events are timed on the trajectory's clock.
+        The :class:`Execution` report; events are timed on the trajectory's clock and name the frames of
+        ``trajectory`` that were playing (:meth:`Execution.culprits`).
 
     Raises:
         InvalidInputError: the trajectory is for another robot, malformed, or an argument is out of range.
@@ -578,6 +791,7 @@ def execute(
         realised=JointTrajectory(time=t, joint_names=names, positions=realised, robot=robot.name, arms=()),
         joint_rms=np.sqrt(np.mean(error**2, axis=0)),
         joint_max=np.abs(error).max(axis=0),
+        joint_max_frame=np.argmax(np.abs(error), axis=0).astype(np.intp),
         hand_planned=hand_planned,
         hand_realised=hand_realised,
         hand_rms={side: float(np.sqrt(np.mean(d**2))) for side, d in distance.items()},

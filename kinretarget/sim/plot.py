@@ -1,7 +1,8 @@
 """Planned vs realised motion as a PNG, in the manner of seed 004 Fig. 5-13.
 
-Left: joint angles over time, planned (dashed) and realised (solid). Right: each hand's path seen from
-the front (the y-z plane of the kinretarget world, the plane a watcher facing the robot sees), planned and
+Left: joint angles over time, planned (dashed) and realised (solid), each joint's largest tracking error
+marked at its frame and the self-collision contacts shaded. Right: each hand's path seen from the front
+(the y-z plane of the kinretarget world, the plane a watcher facing the robot sees), planned and
 realised: gravity sag and the compressed vertical range of a soft arm show here.
 """
 
@@ -68,16 +69,26 @@ def plot_execution(
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(n_rows, 2, width_ratios=[1.6, 1.0])
     t = execution.planned.time
+    worst = dict(zip(execution.planned.joint_names, execution._joint_max_frames().tolist(), strict=True))
+    # the self-collision contacts, where they overlap the trajectory's time span
+    spans = [
+        (max(c.time, float(t[0])), min(c.time + c.duration, float(t[-1])))
+        for c in execution.contacts
+        if c.time < t[-1] and c.time + c.duration > t[0]
+    ]
     first = None
     for row, (name, col) in enumerate(zip(chosen, columns, strict=True)):
         ax = fig.add_subplot(grid[row, 0], sharex=first)
         first = first or ax
+        for k, (a, b) in enumerate(spans):
+            ax.axvspan(a, b, color="C3", alpha=0.12, lw=0, label="self-collision contact" if k == 0 else None)
         ax.plot(t, execution.planned.positions[:, col], "--", color="0.35", label="planned")
         ax.plot(t, execution.realised.positions[:, col], "-", color="C0", label="realised")
+        f = int(worst[name])
+        ax.plot(t[f], execution.realised.positions[f, col], "x", color="C3", ms=6, label=f"max error (frame {f})")
         ax.set_ylabel(f"{name}\n[rad]", fontsize=8)
         ax.tick_params(labelsize=7)
-        if row == 0:
-            ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=7, loc="best")
         if row == n_rows - 1:
             ax.set_xlabel("time [s]")
     if sides:
