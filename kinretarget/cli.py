@@ -35,6 +35,7 @@ from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from kinretarget.recognition.frontend import FrontEnd
+    from kinretarget.retarget import RetargetReport
 
 
 def arm_table(robots: Sequence[Robot]) -> str:
@@ -92,32 +93,65 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     return 0
 
 
+_JUMPED = 16  # PoseStatus.JUMPED (kinretarget.poses loads the IK kernels: imported only where used)
+
+
+def _print_steps(report: RetargetReport) -> None:
+    """The joint steps of a retargeted clip against the velocity limits, and what the continuity plan did;
+    a warning where a jump is left."""
+    steps = report.steps.summary()
+    if not steps["steps"]:
+        return
+    above = ", ".join(f"{name} {n}" for name, n in sorted(steps["joints_above_limit"].items()))
+    print(
+        f"joint steps: median {steps['median_step_rad']:.3f} rad, max {steps['max_step_rad']:.3f} rad "
+        f"({steps['max_ratio']:.2f} x the velocity limit of {steps['max_ratio_joint']}); "
+        f"{steps['frames_above_limit']} of {steps['steps']} steps above a limit" + (f" ({above})" if above else "")
+    )
+    if report.plan is not None:
+        before, after = report.plan.jumps_before, report.plan.jumps_after
+        print(
+            f"continuity plan: {sum(before.values())} jumps between valid frames, {sum(after.values())} left, "
+            f"{sum(len(w) for w in report.plan.windows.values())} windows planned with lookahead"
+        )
+        for side, n in after.items():
+            if n:
+                frames = np.flatnonzero(report.status[side] & _JUMPED)
+                shown = ", ".join(str(int(f)) for f in frames[:8]) + (" ..." if frames.size > 8 else "")
+                print(
+                    f"warning: {side} arm: {n} jumps no valid path avoids (frames {shown}, flagged JUMPED); "
+                    "they are retimed to the velocity limits and their moves checked for collision"
+                )
+
+
 def _retarget_files(
-    input_path: str | None, robot_name: str, mapping: str, snap: bool, out: Path, skeleton: str | None, progress: bool
+    input_path: str | None,
+    robot_name: str,
+    mapping: str,
+    snap: bool,
+    out: Path,
+    skeleton: str | None,
+    progress: bool,
+    retime: bool = True,
 ) -> tuple[JointTrajectory, Path]:
-    """Read, retarget, save (trajectory npz + csv, report json, hand-path plot); print what was written."""
-    from kinretarget.io import bundled_clip, read_demonstration
+    """Read, retarget, repair the moves, retime to the velocity limits (unless ``retime`` is false), save
+    (trajectory npz + csv, report json, hand-path plot); print what was written."""
+    from kinretarget.io import bundled_clip, drop_calibration, read_demonstration
     from kinretarget.retarget import Retargeter
     from kinretarget.transitions import repair_transitions
-    from kinretarget.viz import plot_hand_paths
+    from kinretarget.viz import plot_hand_paths, plot_joints
 
     source = bundled_clip() if input_path is None else Path(input_path)
-    demo = read_demonstration(source, skeleton)
-    if input_path is None:
-        demo = demo.slice(1).face_forward()  # frame 0 of the CMU clip is a T-pose
-    print(f"read {source.name}: {demo.n_frames} frames at {demo.frame_rate:.0f} fps ({demo.skeleton} skeleton)")
+    # a leading T-pose is dropped the same way whether the clip is given by name or by path
+    demo, dropped = drop_calibration(read_demonstration(source, skeleton, calibration="keep"))
+    note = f"; {dropped} calibration frame(s) at the start dropped" if dropped else ""
+    print(f"read {source.name}: {demo.n_frames} frames at {demo.frame_rate:.0f} fps ({demo.skeleton} skeleton){note}")
     robot = load_robot(robot_name)
     print(f"building (or loading) the reachable grids of human -> {robot.name} ...", flush=True)
     retargeter = Retargeter(robot, mapping=mapping, snap=snap, progress=progress)
     trajectory, report = retargeter.retarget(demo)
     # every frame is valid; a straight move between two of them can still graze the body: detour there
     trajectory, moves = repair_transitions(trajectory, robot)
-    out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{source.stem}_{robot.name}"
-    trajectory.save(stem.with_suffix(".npz"))
-    trajectory.save(stem.with_suffix(".csv"))
-    report.save_json(stem.parent / f"{stem.name}_report.json")
-    plot_hand_paths(report, stem.parent / f"{stem.name}_hands.png")
     print(
         f"retargeted onto {robot.name} with {mapping.upper()}: {report.frames_per_second:,.0f} frames/s, "
         f"inside the reachable space {report.share('inside'):.1%}, alternatives {report.share('alternative'):.1%}, "
@@ -128,7 +162,22 @@ def _retarget_files(
         f"moves between frames: {len(moves.colliding)} of {moves.moves} collided, {len(moves.repaired)} replaced by "
         f"collision-free detours ({moves.inserted} frames inserted){failed}"
     )
-    for suffix in (".npz", ".csv", "_report.json", "_hands.png"):
+    _print_steps(report)
+    if retime:
+        before = float(trajectory.time[-1] - trajectory.time[0])
+        slow = int(trajectory.steps(robot).above().size)
+        trajectory = trajectory.retimed_to_limits(robot)
+        if slow:
+            after = float(trajectory.time[-1] - trajectory.time[0])
+            print(f"retimed {before:.2f} s -> {after:.2f} s: {slow} steps too fast for a joint's velocity limit slowed")
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"{source.stem}_{robot.name}"
+    trajectory.save(stem.with_suffix(".npz"))
+    trajectory.save(stem.with_suffix(".csv"))
+    report.save_json(stem.parent / f"{stem.name}_report.json")
+    plot_hand_paths(report, stem.parent / f"{stem.name}_hands.png")
+    plot_joints(trajectory, robot, stem.parent / f"{stem.name}_joints.png")
+    for suffix in (".npz", ".csv", "_report.json", "_hands.png", "_joints.png"):
         print(f"  wrote {stem.parent / (stem.name + suffix)}")
     return trajectory, stem
 
@@ -141,7 +190,7 @@ def _simulate(trajectory: JointTrajectory, robot: Robot, mode: str, gui: bool, s
         before = float(trajectory.time[-1] - trajectory.time[0])
         trajectory = trajectory.retimed_to_limits(robot)
         after = float(trajectory.time[-1] - trajectory.time[0])
-        if after > before:
+        if after > before + 1e-6:
             print(f"retimed {before:.1f} s -> {after:.1f} s: the steps too fast for a joint's velocity limit slowed")
     with Simulation(robot, base="fixed", self_collision=True, gui=gui) as sim:
         controller = PositionControl() if mode == "position" else SpringDamperControl.from_frequency(sim, 6.0)
@@ -157,7 +206,7 @@ def _simulate(trajectory: JointTrajectory, robot: Robot, mode: str, gui: bool, s
 def _cmd_retarget(args: argparse.Namespace) -> int:
     out = Path(args.out)
     trajectory, stem = _retarget_files(
-        args.input, args.robot, args.mapping, args.snap, out, args.skeleton, not args.quiet
+        args.input, args.robot, args.mapping, args.snap, out, args.skeleton, not args.quiet, not args.keep_time
     )
     if args.simulate:
         _simulate(trajectory, load_robot(args.robot), args.mode, args.gui, stem, args.slow)
@@ -376,6 +425,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skeleton", default=None, help="skeleton preset (default: detected from the joint names)")
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--keep-time",
+        action="store_true",
+        help="keep the demonstration's time stamps (default: steps too fast for a joint are slowed)",
+    )
     _simulation_options(p)
     p.add_argument("--simulate", action="store_true", help="then execute the trajectory in PyBullet")
     p.set_defaults(func=_cmd_retarget)

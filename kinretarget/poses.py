@@ -12,7 +12,8 @@ valid, the two nearest alternatives are tested too and the elbow moves to the lo
 valid ("more natural poses").
 
 Joint limits come out of the closed form for every candidate at once (one batched solve of all ``N + 1``
-swivels); collisions are checked only for candidates inside the limits, nearest first, until one is
+swivels); collisions are checked only for candidates inside the limits, nearest first (by swivel offset
+plus joint-space distance from the previous pose), until one is
 free. Both arms are handled in each frame; each is checked against the other arm's current pose.
 """
 
@@ -68,6 +69,7 @@ class PoseStatus(enum.IntFlag):
     LOWERED = 8  #: the pose was valid and the elbow moved to the lower neighbouring swivel
     JUMPED = 16  #: the swivel had to change by more than ``max_swivel_step`` since the previous frame
     DETOUR = 32  #: an inserted frame: a waypoint of a collision-free move (:mod:`kinretarget.transitions`)
+    PLANNED = 64  #: the pose comes from the lookahead plan of :mod:`kinretarget.continuity`, not frame by frame
 
 
 _F_ALTERNATIVE, _F_HELD, _F_CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)
@@ -228,6 +230,26 @@ class PoseSelector:
             status[side], swivel[side], offset[side] = self._arm(side, target, q, psi_prev, wanted)
         return PoseResult(q=q, status=status, swivel=swivel, offset=offset)
 
+    def select_arm(
+        self, side: str, target: np.ndarray, q: np.ndarray, swivel_previous: float, swivel_wanted: float
+    ) -> tuple[int, float, float]:
+        """One arm's pose for one frame, written into ``q`` in place; inputs are not checked (hot loops).
+
+        Args:
+            side: a side of ``robot.arms``.
+            target: wrist target ``(3,)`` float64 [m].
+            q: the configuration ``(nq,)`` with the arm at its previous pose and the other arm at this
+                frame's pose (checked against); the arm's selected pose is written into it.
+            swivel_previous: the previous swivel [rad] (NaN: none).
+            swivel_wanted: the swivel the pose should have [rad] (NaN: the one nearest the previous pose).
+
+        Returns:
+            The :class:`PoseStatus` flags, the swivel [rad] and the offset from the IK's swivel [rad].
+        """
+        psi_prev = swivel_previous if math.isfinite(swivel_previous) else None
+        wanted = swivel_wanted if math.isfinite(swivel_wanted) else None
+        return self._arm(side, target, q, psi_prev, wanted)
+
     def _solve(self, arm: Arm, p: np.ndarray, psi: float | None, previous: np.ndarray) -> OnePose:
         """One target: the compiled path, or the general one where an offset arm's tracking does not converge."""
         one = solve_single(arm, p, psi, previous)
@@ -332,8 +354,12 @@ class PoseSelector:
                     return one.q, psi0 + float(offsets[k])
         if start < offsets.size:
             cands = self._candidates(arm, first.wrist, psi0, offsets[start:], q_prev_arm)
-            for k in range(offsets.size - start):
-                if cands.usable[k] and self._free(side, q, cands.q[k]):
+            # nearest first by swivel offset plus joint-space distance from the previous pose [rad]: an
+            # alternative on another IK branch, a flip away, comes after a farther swivel on this one
+            usable = np.flatnonzero(cands.usable)
+            rank = np.abs(offsets[start:][usable]) + np.abs(cands.q[usable] - q_prev_arm).max(axis=1)
+            for k in usable[np.argsort(rank, kind="stable")]:
+                if self._free(side, q, cands.q[k]):
                     return cands.q[k], psi0 + float(offsets[start + k])
         # the samples of eq. 9 can step over a narrow arc inside the limits: try each arc's nearest point
         for psi in nearest_inside(arcs, psi0, inset=1e-4):

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from kinretarget.atomic import atomic_write_text
+from kinretarget.continuity import ContinuityPlanner, PlanReport
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.grids import (
     GridMapping,
@@ -44,11 +45,27 @@ from kinretarget.grids import (
 from kinretarget.ik.refine import swivel_angles
 from kinretarget.poses import PoseSelector, PoseStatus
 from kinretarget.robots import Robot, load_robot
-from kinretarget.trajectory import Demonstration, JointTrajectory
+from kinretarget.trajectory import Demonstration, JointSteps, JointTrajectory
 
 __all__ = ["RetargetReport", "Retargeter"]
 
 _ALTERNATIVE, _HELD, _CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)
+
+
+def _percentiles(x: np.ndarray) -> dict[str, float] | None:
+    """Median and p95 of the finite values (None if there are none)."""
+    x = x[np.isfinite(x)]
+    return None if x.size == 0 else {"median": float(np.median(x)), "p95": float(np.percentile(x, 95))}
+
+
+def _elbow_swivel(p_shoulder_elbow: np.ndarray, p_shoulder_wrist: np.ndarray) -> np.ndarray:
+    """The swivel [rad] that points an elbow circle about ``p_shoulder_wrist (T, 3)`` towards the elbow
+    direction ``p_shoulder_elbow (T, 3)`` (NaN where the elbow is NaN)."""
+    out = np.full(p_shoulder_wrist.shape[0], np.nan)
+    ok = np.isfinite(p_shoulder_elbow).all(axis=1)
+    if ok.any():
+        out[ok] = swivel_angles(np.zeros((int(ok.sum()), 3)), p_shoulder_elbow[ok], p_shoulder_wrist[ok])
+    return out
 
 
 @dataclass(frozen=True)
@@ -71,6 +88,11 @@ class RetargetReport:
         p_robot: per arm, the wrist the robot's poses reach, relative to its shoulder ``(T, 3)`` [m].
         seconds: retargeting time (reading the file excluded) [s].
         max_joint_speed: largest joint speed of the trajectory [rad/s].
+        steps: the trajectory's joint steps against the robot's velocity limits.
+        swivel: per arm, the robot's swivel per frame ``(T,)`` [rad].
+        swivel_wanted: per arm, the demonstrator's elbow direction as a swivel on the robot's elbow circle
+            ``(T,)`` [rad] (empty when the elbow is not followed; NaN where the demonstration has no elbow).
+        plan: what the continuity plan did (``None`` without one).
     """
 
     robot: str
@@ -89,6 +111,10 @@ class RetargetReport:
     p_robot: dict[str, np.ndarray]
     seconds: float
     max_joint_speed: float
+    steps: JointSteps
+    swivel: dict[str, np.ndarray]
+    swivel_wanted: dict[str, np.ndarray]
+    plan: PlanReport | None
 
     @property
     def n_frames(self) -> int:
@@ -137,6 +163,19 @@ class RetargetReport:
             "max_joint_speed_rad_s": self.max_joint_speed,
             "frames_per_second": self.frames_per_second,
             "fidelity": {side: self.fidelity(side) for side in self.arms},
+            "joint_steps": self.steps.summary(),
+            "swivel_deviation_deg": {
+                side: _percentiles(np.degrees(np.abs(d))) for side, d in self.swivel_deviation().items()
+            },
+            "continuity": self.plan.summary() if self.plan is not None else None,
+        }
+
+    def swivel_deviation(self) -> dict[str, np.ndarray]:
+        """Per arm followed, the robot's swivel minus the demonstrator's elbow direction ``(T,)`` [rad],
+        wrapped to ``[-pi, pi)`` (NaN where either is undefined)."""
+        return {
+            side: (self.swivel[side] - wanted + np.pi) % (2.0 * np.pi) - np.pi
+            for side, wanted in self.swivel_wanted.items()
         }
 
     def to_json(self) -> str:
@@ -183,6 +222,8 @@ class Retargeter:
         progress: show progress bars while grids are built.
         pair: the grids and NUSM parameters; default: the pair's ``grids/<demonstrator>_to_<imitator>.toml``,
             or default grids for a robot without one.
+        continuity: the lookahead plan that repairs joint jumps between valid frames
+            (:mod:`kinretarget.continuity`); ``None``: frame-by-frame selection only.
     """
 
     imitator: Robot
@@ -196,6 +237,7 @@ class Retargeter:
     max_swivel_speed: float = 6.0
     progress: bool = False
     pair: PairSpec | None = None
+    continuity: ContinuityPlanner | None = field(default_factory=ContinuityPlanner)
     _grids: dict[str, tuple[ReachGrid, ReachGrid]] = field(init=False, repr=False)
     _maps: dict[str, GridMapping] = field(init=False, repr=False)
     _selector: PoseSelector = field(init=False, repr=False)
@@ -255,13 +297,19 @@ class Retargeter:
         """The demonstrator's wrists relative to its shoulders, in its body frame, scaled to the model.
 
         Returns:
-            Per arm, ``p_shoulder_wrist (T, 3)`` [m] and the elbow's swivel ``(T,)`` [rad] (NaN where the
-            demonstration has no elbow).
+            Per arm, ``p_shoulder_wrist (T, 3)`` [m] and the elbow's swivel ``(T,)`` [rad] about that
+            wrist (NaN where the demonstration has no elbow).
         """
+        paths, elbows = self._body_arms(demo)
+        return paths, {side: _elbow_swivel(elbows[side], p) for side, p in paths.items()}
+
+    def _body_arms(self, demo: Demonstration) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Per arm, the scaled ``p_shoulder_wrist (T, 3)`` [m] and the elbow ``p_shoulder_elbow (T, 3)``
+        (unscaled; NaN where the demonstration has no elbow), body frame."""
         assert self.demonstrator is not None  # set in __post_init__
         R_world_body, _ = demo.body_frames()
         paths: dict[str, np.ndarray] = {}
-        swivels: dict[str, np.ndarray] = {}
+        elbows: dict[str, np.ndarray] = {}
         for side in self.arms:
             shoulder = demo[f"{side}_shoulder"]
             wrist = demo[f"{side}_wrist"]
@@ -271,11 +319,10 @@ class Retargeter:
             arm = self.demonstrator.arms[side]
             paths[side] = p_body * ((arm.upper_arm_length + arm.forearm_length) / (upper + fore))
             if f"{side}_elbow" in demo.names:
-                e_body = np.einsum("tji,tj->ti", R_world_body, demo[f"{side}_elbow"] - shoulder)
-                swivels[side] = swivel_angles(np.zeros_like(p_body), e_body, p_body)
+                elbows[side] = np.einsum("tji,tj->ti", R_world_body, demo[f"{side}_elbow"] - shoulder)
             else:
-                swivels[side] = np.full(p_body.shape[0], np.nan)
-        return paths, swivels
+                elbows[side] = np.full(p_body.shape, np.nan)
+        return paths, elbows
 
     def _fit(self, paths: dict[str, np.ndarray], swivels: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """003 §4.3: the demonstrator model's own valid poses; its wrists replace the measured ones."""
@@ -303,9 +350,9 @@ class Retargeter:
             The joint trajectory (at the demonstration's time stamps) and the report.
         """
         t0 = time.perf_counter()
-        paths, swivels = self.demonstrator_paths(demo)
+        paths, elbows = self._body_arms(demo)
         if self._fitter is not None:
-            paths = self._fit(paths, swivels)
+            paths = self._fit(paths, {side: _elbow_swivel(elbows[side], p) for side, p in paths.items()})
         robot = self.imitator
         targets: dict[str, np.ndarray] = {}
         demo_cells: dict[str, np.ndarray] = {}
@@ -324,7 +371,13 @@ class Retargeter:
         if demo.n_frames > 1:
             step = self.max_swivel_speed * float(np.median(np.diff(demo.time)))
             selector = replace(selector, max_swivel_step=step)  # the same checker: nothing is rebuilt
-        track = selector.track(targets, q0, swivels=swivels if self.follow_elbow else None)
+        # the demonstrator's elbow direction on the robot's own elbow circle (not its swivel angle: where
+        # an arm points up, the circles' reference directions of two slightly different wrists differ a lot)
+        wanted = {side: _elbow_swivel(elbows[side], p_target[side]) for side in paths} if self.follow_elbow else None
+        track = selector.track(targets, q0, swivels=wanted)
+        plan = None
+        if self.continuity is not None:
+            track, plan = self.continuity.plan(selector, targets, track, demo.time, q0, wanted)
         seconds = time.perf_counter() - t0
         status = np.stack([track.status[s] for s in self.arms], axis=1).astype(np.int32)
         trajectory = JointTrajectory.from_configurations(robot, demo.time, track.q, status, arms=self.arms)
@@ -350,5 +403,9 @@ class Retargeter:
             p_robot=p_robot,
             seconds=seconds,
             max_joint_speed=trajectory.max_speed() if len(demo.time) > 1 else 0.0,
+            steps=trajectory.steps(robot),
+            swivel=dict(track.swivel),
+            swivel_wanted=dict(wanted) if wanted is not None else {},
+            plan=plan,
         )
         return trajectory, report

@@ -29,7 +29,11 @@ from kinretarget.specs import (
     get_spec,
 )
 
-__all__ = ["Robot", "list_robots", "load_robot"]
+__all__ = ["DEFAULT_VELOCITY_LIMIT", "Robot", "list_robots", "load_robot"]
+
+# [rad/s] the velocity limit of a joint whose URDF has none: a typical servo's speed (hoap's URDF
+# gives 6 rad/s; talos' shoulders 2.7-4.6), so that a missing limit never lets a joint jump
+DEFAULT_VELOCITY_LIMIT = 6.0
 
 
 def list_robots() -> list[str]:
@@ -232,6 +236,19 @@ class Robot:
         if not self.model.existJointName(name):
             raise UnknownNameError("joint", name, self.joint_names, hint=f"robot {self.name!r}")
         return int(self.model.getJointId(name))
+
+    def velocity_limits(self, joints: Sequence[str]) -> np.ndarray:
+        """The URDF velocity limit of each named 1-dof joint ``(n,)`` [rad/s].
+
+        A joint whose URDF gives no usable limit (0, negative or not finite) gets
+        :data:`DEFAULT_VELOCITY_LIMIT`, so that every step of a trajectory is bounded.
+
+        Raises:
+            UnknownNameError: the model has no such joint.
+        """
+        model = self.model
+        v = np.array([float(model.velocityLimit[model.joints[self.joint_id(n)].idx_v]) for n in joints])
+        return np.where(np.isfinite(v) & (v > 0.0), v, DEFAULT_VELOCITY_LIMIT)
 
     def frame_id(self, name: str) -> int:
         """Pinocchio frame index of ``name``.

@@ -13,7 +13,7 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +27,7 @@ __all__ = [
     "RESERVED",
     "SIDES",
     "Demonstration",
+    "JointSteps",
     "JointTrajectory",
     "facing_rotation",
     "missing_keypoints",
@@ -132,6 +133,9 @@ class Demonstration:
         skeleton: the skeleton preset's name, or ``"custom"``.
         filled: ``(T,)`` True where a gap of the source (a C3D marker that was not seen) was filled by
             interpolation; all False by default.
+        calibration_frames: how many leading frames are a calibration pose (a T-pose before the motion,
+            see :mod:`kinretarget.io.calibration`), kept by ``read_demonstration(..., calibration="keep")``;
+            0 when there are none or they were dropped (the default).
     """
 
     time: np.ndarray
@@ -139,6 +143,7 @@ class Demonstration:
     source: str = ""
     skeleton: str = "custom"
     filled: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    calibration_frames: int = 0
 
     def __post_init__(self) -> None:
         what = f"demonstration {self.source!r}" if self.source else "demonstration"
@@ -183,6 +188,16 @@ class Demonstration:
         if filled.shape != (T,):
             raise InvalidInputError(f"{what}: filled must have shape (T,) = ({T},), got {filled.shape}")
         filled.setflags(write=False)
+        n_calibration = self.calibration_frames
+        if not isinstance(n_calibration, (int, np.integer)) or isinstance(n_calibration, bool):
+            raise InvalidInputError(
+                f"{what}: calibration_frames must be a whole number of frames, got {n_calibration!r}"
+            )
+        if not 0 <= n_calibration <= T:
+            raise InvalidInputError(
+                f"{what}: calibration_frames must be between 0 and the {T} frames, got {n_calibration}"
+            )
+        object.__setattr__(self, "calibration_frames", int(n_calibration))
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "keypoints", keypoints)
         object.__setattr__(self, "filled", filled)
@@ -198,6 +213,7 @@ class Demonstration:
         source: str = "arrays",
         skeleton: str = "custom",
         filled: Sequence[bool] | np.ndarray | None = None,
+        calibration_frames: int = 0,
     ) -> Demonstration:
         """A demonstration from plain arrays: ``time (T,)`` [s] and name -> ``(T, 3)`` [m], kinretarget axes.
 
@@ -210,6 +226,7 @@ class Demonstration:
             source=source,
             skeleton=skeleton,
             filled=np.zeros(0, dtype=bool) if filled is None else np.asarray(filled),
+            calibration_frames=calibration_frames,
         )
 
     # -- access ---------------------------------------------------------------------------------------
@@ -247,17 +264,30 @@ class Demonstration:
         return name in self.keypoints
 
     def __repr__(self) -> str:
+        calibration = f", calibration_frames={self.calibration_frames}" if self.calibration_frames else ""
         return (
             f"Demonstration({self.source!r}, skeleton={self.skeleton!r}, n_frames={self.n_frames}, "
-            f"frame_rate={self.frame_rate:.6g}, names={list(self.names)})"
+            f"frame_rate={self.frame_rate:.6g}{calibration}, names={list(self.names)})"
         )
 
     # -- derived --------------------------------------------------------------------------------------
-    def _replace(self, time: np.ndarray, keypoints: dict[str, np.ndarray], filled: np.ndarray) -> Demonstration:
-        return Demonstration(time, keypoints, source=self.source, skeleton=self.skeleton, filled=filled)
+    def _replace(
+        self, time: np.ndarray, keypoints: dict[str, np.ndarray], filled: np.ndarray, calibration_frames: int
+    ) -> Demonstration:
+        return Demonstration(
+            time,
+            keypoints,
+            source=self.source,
+            skeleton=self.skeleton,
+            filled=filled,
+            calibration_frames=calibration_frames,
+        )
 
     def slice(self, start: int | None = None, stop: int | None = None, step: int | None = None) -> Demonstration:
         """The frames ``start:stop:step`` (Python slice semantics; time stamps are kept, not shifted).
+
+        The calibration frames kept are counted in the result's ``calibration_frames`` (0 when the slice
+        starts past them).
 
         Raises:
             InvalidInputError: a non-positive step, or no frame left.
@@ -270,13 +300,16 @@ class Demonstration:
             raise InvalidInputError(
                 f"slice({start}, {stop}, {step}) leaves no frame of the {self.n_frames} of {self.source!r}"
             )
-        return self._replace(time, {k: v[s] for k, v in self.keypoints.items()}, self.filled[s])
+        n_calibration = int(np.count_nonzero(np.arange(self.n_frames)[s] < self.calibration_frames))
+        return self._replace(time, {k: v[s] for k, v in self.keypoints.items()}, self.filled[s], n_calibration)
 
     def resample(self, rate: float) -> Demonstration:
         """The demonstration at ``rate`` frames per second [Hz], by linear interpolation.
 
         The new frames start at the first time stamp and do not go past the last one. A new frame is
-        flagged ``filled`` when either of the frames it interpolates from is.
+        flagged ``filled`` when either of the frames it interpolates from is, and counted in
+        ``calibration_frames`` when it comes before the first frame of the motion (it draws on a
+        calibration frame).
 
         Raises:
             InvalidInputError: ``rate`` is not a positive finite number.
@@ -291,13 +324,17 @@ class Demonstration:
         wk = w[:, None]
         keypoints = {k: (1.0 - wk) * v[i] + wk * v[j] for k, v in self.keypoints.items()}
         filled = (self.filled[i] & (w < 1.0)) | (self.filled[j] & (w > 0.0))
-        return self._replace(t_new, keypoints, filled)
+        # a new frame before the motion's first one draws on a calibration frame
+        c = self.calibration_frames
+        n_calibration = int(np.searchsorted(t_new, self.time[c])) if 0 < c < self.n_frames else (c and t_new.size)
+        return self._replace(t_new, keypoints, filled, n_calibration)
 
     def face_forward(self, frame: int = 0) -> Demonstration:
         """The demonstration turned about the world z axis (through the origin) to face +x in ``frame``.
 
-        The readers do this for the first frame; call it again after dropping frames (the CMU clips
-        start with a T-pose whose heading is not the motion's: ``demo.slice(1).face_forward()``).
+        The readers do this for the first frame; call it again after dropping frames. (The CMU clips
+        start with a T-pose whose heading is not the motion's: :func:`kinretarget.io.read_demonstration`
+        drops it and faces the motion's first frame, see :mod:`kinretarget.io.calibration`.)
 
         Raises:
             InvalidInputError: ``frame`` out of range, or a vertical shoulder line in it.
@@ -305,7 +342,8 @@ class Demonstration:
         if not -self.n_frames <= frame < self.n_frames:
             raise InvalidInputError(f"frame {frame} is out of range for {self.n_frames} frames")
         R = facing_rotation(self["left_shoulder"][frame], self["right_shoulder"][frame])
-        return self._replace(self.time, {k: v @ R.T for k, v in self.keypoints.items()}, self.filled)
+        keypoints = {k: v @ R.T for k, v in self.keypoints.items()}
+        return self._replace(self.time, keypoints, self.filled, self.calibration_frames)
 
     def arm_lengths(self, side: str) -> tuple[float, float]:
         """Upper-arm (shoulder-elbow) and forearm (elbow-wrist) lengths [m], medians over frames.
@@ -408,6 +446,58 @@ def _pose_status_bits() -> int:
     for flag in PoseStatus:
         bits |= int(flag)
     return bits
+
+
+@dataclass(frozen=True, eq=False)
+class JointSteps:
+    """The steps of a joint trajectory between consecutive frames, against the joints' velocity limits.
+
+    Step ``k`` goes from frame ``k`` to frame ``k + 1``.
+
+    Attributes:
+        time: the trajectory's time stamps ``(T,)`` [s].
+        joint_names: its joints.
+        limits: their velocity limits ``(n,)`` [rad/s].
+        step: per step, the largest joint change ``(T-1,)`` [rad].
+        ratio: per step, the largest ratio of a joint's speed to its velocity limit ``(T-1,)`` (> 1: too
+            fast for the robot).
+        joint: per step, the index of the joint with that ratio ``(T-1,)``.
+    """
+
+    time: np.ndarray
+    joint_names: tuple[str, ...]
+    limits: np.ndarray
+    step: np.ndarray
+    ratio: np.ndarray
+    joint: np.ndarray
+
+    def above(self, fraction: float = 1.0) -> np.ndarray:
+        """Indices of the steps faster than ``fraction`` of a joint's limit (small rounding allowed)."""
+        out: np.ndarray = np.flatnonzero(self.ratio > fraction * (1.0 + 1e-9))
+        return out
+
+    def joints_above(self, fraction: float = 1.0) -> dict[str, int]:
+        """Per joint, how many steps it was the fastest joint of and above ``fraction`` of its limit."""
+        k = self.above(fraction)
+        names, counts = np.unique(self.joint[k], return_counts=True)
+        return {self.joint_names[int(j)]: int(c) for j, c in zip(names, counts, strict=True)}
+
+    def summary(self) -> dict[str, Any]:
+        """Plain figures: step percentiles [rad], the largest ratio, the steps above the limit and their joints."""
+        if self.step.size == 0:
+            return {"steps": 0, "frames_above_limit": 0, "max_step_rad": 0.0, "max_ratio": 0.0}
+        k = int(np.argmax(self.ratio))
+        return {
+            "steps": int(self.step.size),
+            "median_step_rad": float(np.median(self.step)),
+            "p99_step_rad": float(np.percentile(self.step, 99)),
+            "max_step_rad": float(self.step.max()),
+            "max_ratio": float(self.ratio[k]),
+            "max_ratio_step": k,
+            "max_ratio_joint": self.joint_names[int(self.joint[k])],
+            "frames_above_limit": int(self.above().size),
+            "joints_above_limit": self.joints_above(),
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -625,17 +715,25 @@ class JointTrajectory:
         return float(np.abs(v).max()) if v.size else 0.0
 
     def _step_ratios(self, robot: Robot) -> np.ndarray:
-        """Per step ``(T-1,)``: the largest ratio of a joint's speed to its URDF velocity limit."""
-        if self.n_frames < 2:
-            return np.zeros(0)
-        model = robot.model
-        limits = np.array([model.velocityLimit[model.joints[robot.joint_id(n)].idx_v] for n in self.joint_names])
-        limited = np.isfinite(limits) & (limits > 0.0)
-        if not limited.any():
-            return np.zeros(self.n_frames - 1)
-        speed = np.abs(np.diff(self.positions[:, limited], axis=0)) / np.diff(self.time)[:, None]
-        ratios: np.ndarray = (speed / limits[limited]).max(axis=1)
-        return ratios
+        """Per step ``(T-1,)``: the largest ratio of a joint's speed to its velocity limit."""
+        return self.steps(robot).ratio
+
+    def steps(self, robot: Robot) -> JointSteps:
+        """The joint steps between consecutive frames, against the robot's velocity limits
+        (:meth:`~kinretarget.robots.Robot.velocity_limits`).
+
+        Raises:
+            UnknownNameError: a joint of the trajectory is not in ``robot``.
+        """
+        limits = robot.velocity_limits(self.joint_names)
+        if self.n_frames < 2 or not self.joint_names:
+            z = np.zeros(max(self.n_frames - 1, 0))
+            return JointSteps(self.time, self.joint_names, limits, z, z.copy(), np.zeros(z.shape, dtype=int))
+        dq = np.abs(np.diff(self.positions, axis=0))
+        ratios = dq / (np.diff(self.time)[:, None] * limits)
+        joint = np.argmax(ratios, axis=1)
+        rows = np.arange(dq.shape[0])
+        return JointSteps(self.time, self.joint_names, limits, dq.max(axis=1), ratios[rows, joint], joint)
 
     def speed_ratio(self, robot: Robot) -> float:
         """The largest ratio of a joint's step speed to its URDF velocity limit (> 1: too fast for the robot)."""

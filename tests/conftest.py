@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 ROOT = Path(__file__).resolve().parents[1]
@@ -15,6 +16,11 @@ ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("KINRETARGET_CACHE", str(ROOT / ".cache"))
 
 import kinretarget as kr  # noqa: E402
+
+# every clone draws the same examples: a property test fails for a reason, not for a new draw (examples
+# found by a developer's run belong in @example)
+settings.register_profile("kinretarget", derandomize=True, database=None, print_blob=True)
+settings.load_profile("kinretarget")
 
 
 @pytest.fixture(scope="session")

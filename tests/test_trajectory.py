@@ -25,7 +25,7 @@ LIMBS = ("left_shoulder", "left_elbow", "left_wrist", "right_shoulder", "right_e
 
 @pytest.fixture(scope="module")
 def cmu() -> Demonstration:
-    return read_demonstration(bundled_clip())
+    return read_demonstration(bundled_clip(), calibration="keep")  # with its T-pose frame 0
 
 
 def _points(T: int, seed: int = 0) -> dict[str, np.ndarray]:
@@ -321,7 +321,7 @@ def test_trajectory_that_does_not_fit_the_robot(robots: dict[str, kr.Robot]) -> 
         ({"joint_names": ("a", "a")}, "unique; repeated: a"),
         ({"joint_names": ("a", "b,c")}, "must be non-empty"),
         ({"status": np.zeros((3, 1))}, r"status must have shape \(T, n arms\) = \(3, 2\)"),
-        ({"status": np.full((3, 2), 64)}, r"sums of PoseStatus values \(bits of 63\), got 64 in frames 0, 1, 2"),
+        ({"status": np.full((3, 2), 128)}, r"sums of PoseStatus values \(bits of 127\), got 128 in frames 0, 1, 2"),
         ({"status": np.full((3, 2), -1)}, r"got -1"),
         ({"status": np.full((3, 2), 0.5)}, "integer PoseStatus flags"),
         ({"time": [0.0, 0.2, 0.1]}, "strictly increasing"),

@@ -24,7 +24,8 @@ Steps (003 App. B; the radius comes from the law of cosines, not the misprinted 
 5. Of the four candidates (two elbow branches times two shoulder solutions), the one with every joint
    inside its limits wins, then the one nearest the reference joint values (the previous ones, or the
    neutral posture; the elbow's reference without history is the middle of its range). Joint values are
-   shifted by multiples of 2 pi into their limits where that is possible.
+   shifted by multiples of 2 pi into their limits where that is possible, and, when tracking, to the
+   turn nearest the previous value where the limits allow more than one (or have none).
 
 Where the swivel is not given but previous joint values are, the new elbow axis is the previous one
 projected onto the circle plane (003 step 3: ``x2' = (p x x2) x p``).
@@ -167,6 +168,22 @@ def wrap_one(q: float, lo: float, hi: float) -> tuple[float, bool]:
 
 
 @njit(cache=True)
+def nearest_turn(q: float, ref: float, lo: float, hi: float) -> float:
+    """The 2 pi-equivalent of ``q`` (inside ``[lo, hi]``) nearest ``ref`` that stays inside: where a joint's
+    limits allow more than a turn, or none, tracking keeps unwrapping instead of jumping by 2 pi."""
+    if lo < -UNBOUNDED or hi > UNBOUNDED:
+        return ref + ((q - ref + math.pi) % TWO_PI - math.pi)
+    if hi - lo < TWO_PI:  # one turn fits: q is the only one
+        return q
+    c = q + TWO_PI * math.floor((ref - q) / TWO_PI + 0.5)
+    while c > hi:
+        c -= TWO_PI
+    while c < lo:
+        c += TWO_PI
+    return c if c <= hi else q
+
+
+@njit(cache=True)
 def elbow_feasible(C: np.ndarray, px: float, py: float, pz: float) -> bool:
     """Whether some elbow branch reaches the (clamped) target inside the elbow's limits.
 
@@ -289,6 +306,8 @@ def solve_one(
     for branch in range(2):
         sigma = 1.0 if branch == 0 else -1.0
         q4, in4 = wrap_one(sigma * alpha - phi0, lo4, hi4)
+        if ref_is_previous and in4:
+            q4 = nearest_turn(q4, r3, lo4, hi4)
         d4 = (q4 - ref4) ** 2
         u0, w0, k0, cb, sb, by, bx = _branch_frame(C, sigma, d, kappa, s_alpha, b, es)
         # 4. swivel and the target frame (n, w, k); ca, sa = cos, sin of (psi - beta)
@@ -336,6 +355,10 @@ def solve_one(
             t1, i1 = wrap_one(t1, C[_LO], C[_HI])
             t2, i2 = wrap_one(t2, C[_LO + 1], C[_HI + 1])
             t3, i3 = wrap_one(t3, C[_LO + 2], C[_HI + 2])
+            if ref_is_previous:
+                t1 = nearest_turn(t1, r0, C[_LO], C[_HI]) if i1 else t1
+                t2 = nearest_turn(t2, r1, C[_LO + 1], C[_HI + 1]) if i2 else t2
+                t3 = nearest_turn(t3, r2, C[_LO + 2], C[_HI + 2]) if i3 else t3
             inside = i1 and i2 and i3 and in4
             dist = (t1 - r0) ** 2 + (t2 - r1) ** 2 + (t3 - r2) ** 2 + d4
             if prefer_limits:

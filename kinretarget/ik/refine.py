@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from kinretarget.ik._jit import njit, prange
 from kinretarget.ik.geometry import screw_forward, screw_one
-from kinretarget.ik.kernel import circle_basis, circle_basis_one, wrap_one
+from kinretarget.ik.kernel import circle_basis, circle_basis_one, nearest_turn, wrap_one
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
@@ -425,7 +425,7 @@ def track_one(
 
     The swivel is ``psi``, or with ``keep_previous_swivel`` that of the previous real elbow about the new
     shoulder-to-target line. ``q``, ``elbow`` and ``wrist`` are filled in place; joint values are shifted
-    by 2 pi into their limits where possible.
+    by 2 pi into their limits where possible, to the turn nearest the previous value.
 
     Returns:
         Iterations used, the wrist error [m], the swivel asked for and the swivel reached [rad], and
@@ -446,6 +446,8 @@ def track_one(
     inside = True
     for j in range(4):
         q[j], ok = wrap_one(q[j], lower[j], upper[j])
+        if ok:
+            q[j] = nearest_turn(q[j], q_previous[j], lower[j], upper[j])
         inside = inside and ok
     screw_one(axes, points, E0, W0, q, False, wrist, elbow, JW, JE)
     err = math.sqrt((wrist[0] - target[0]) ** 2 + (wrist[1] - target[1]) ** 2 + (wrist[2] - target[2]) ** 2)

@@ -1,0 +1,209 @@
+"""Continuity on real motion capture: joint steps before and after the lookahead plan.
+
+For each robot, over the bundled CMU clip and every Bandai clip in ``../shared/data``: the frame-by-frame
+selection (``Retargeter(continuity=None)``, the baseline, measured in the same run) against the default
+:class:`~kinretarget.continuity.ContinuityPlanner`:
+
+- joint steps per frame (median, p99, max [rad]), steps larger than 1 rad, steps above a joint's velocity
+  limit at the clip's rate, jumps (:func:`~kinretarget.continuity.arm_jumps`) and the clips that have any;
+- after local retiming (``JointTrajectory.retimed_to_limits``): steps above a limit (must be 0);
+- the swivel's deviation from the demonstrator's elbow direction (median, p95 [deg]);
+- invalid frames under exact meshes at zero margin and the joint limits (must be 0);
+- time: retargeting with the plan over retargeting without it.
+
+Evaluation data: dataset-2 takes 003 and the dataset-1 styles other than ``normal`` are the held-out part
+(the planner's settings were chosen on dataset-2 ``wave-both-hands`` takes 001-002 and the CMU clip); the
+``--split eval`` option reports that part alone.
+
+With ``--simulate``, every planned clip is then made executable as ``kinretarget retarget`` makes it
+(collision-free moves between frames, retimed to the velocity limits) and executed in PyBullet (fixed base,
+position control, self-collision on): clips feasible, the worst joint RMS and largest joint error [rad],
+contacts and limit violations.
+
+Run: ``python benchmarks/bench_continuity.py [--robots hoap g1 talos icub romeo human] [--split all|eval]
+[--simulate]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from bench_ik import machine
+
+import kinretarget as kr
+from kinretarget.collision import SelfCollision
+from kinretarget.errors import InvalidInputError, RobotModelError
+from kinretarget.io import bundled_clip, read_demonstration
+from kinretarget.retarget import Retargeter, RetargetReport
+from kinretarget.trajectory import Demonstration, JointTrajectory
+
+BANDAI = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap" / "bandai"
+
+
+def held_out(name: str) -> bool:
+    """The evaluation part: dataset-2 take 003, and dataset-1 styles other than normal."""
+    if name.startswith("dataset-2"):
+        return name.endswith("_003")
+    return "_normal_" not in name
+
+
+def clips(split: str) -> list[Demonstration]:
+    out = [] if split == "eval" else [read_demonstration(bundled_clip())]
+    if BANDAI.is_dir():
+        files = sorted(BANDAI.glob("dataset-*/*.bvh"))
+        out += [read_demonstration(f) for f in files if split == "all" or held_out(f.stem)]
+    return out
+
+
+def invalid(robot: kr.Robot, exact: SelfCollision, Q: np.ndarray) -> int:
+    bad = exact.in_collision_batch(Q)
+    for arm in robot.arms.values():
+        qa = Q[:, arm.q_index]
+        bad |= np.any((qa < arm.lower - 1e-7) | (qa > arm.upper + 1e-7), axis=1)
+    return int(bad.sum())
+
+
+def measure(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], exact: SelfCollision) -> dict[str, float]:
+    rt.retarget(demos[0].slice(0, 40))  # compiled kernels loaded (or compiled) before timing
+    steps, dev, seconds = [], [], 0.0
+    big = above = above_retimed = jumps = jump_clips = bad = 0
+    for demo in demos:
+        t0 = time.perf_counter()
+        traj, report = rt.retarget(demo)
+        seconds += time.perf_counter() - t0
+        s = report.steps
+        steps.append(s.step)
+        big += int((np.abs(np.diff(traj.positions, axis=0)) > 1.0).sum())
+        above += int(s.above().size)
+        above_retimed += int(traj.retimed_to_limits(robot).steps(robot).above().size)
+        j = sum(report.plan.jumps_after.values()) if report.plan is not None else _jumps(robot, traj, report)
+        jumps += j
+        jump_clips += j > 0
+        dev.extend(np.degrees(np.abs(d[np.isfinite(d)])) for d in report.swivel_deviation().values())
+        bad += invalid(robot, exact, traj.configurations(robot))
+    st = np.concatenate(steps)
+    dv = np.concatenate(dev) if dev else np.zeros(1)
+    return {
+        "median": float(np.median(st)),
+        "p99": float(np.percentile(st, 99)),
+        "max": float(st.max()),
+        "big": big,
+        "above": above,
+        "retimed": above_retimed,
+        "jumps": jumps,
+        "jump_clips": jump_clips,
+        "dev_median": float(np.median(dv)),
+        "dev_p95": float(np.percentile(dv, 95)),
+        "invalid": bad,
+        "seconds": seconds,
+    }
+
+
+def _jumps(robot: kr.Robot, traj: JointTrajectory, report: RetargetReport) -> int:
+    """Jumps of a trajectory made without a plan, by the planner's own definition."""
+    from kinretarget.continuity import ContinuityPlanner, arm_jumps
+
+    p = ContinuityPlanner()
+    n = 0
+    for side in report.arms:
+        arm = robot.arms[side]
+        Q = traj.configurations(robot)[:, arm.q_index]
+        targets = arm.shoulder + report.p_target[side]
+        limits = robot.velocity_limits(arm.joint_names)
+        n += int(arm_jumps(arm, limits, Q, targets, traj.time, p.hand_factor, p.min_jump, p.max_step).sum())
+    return n
+
+
+def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration]) -> dict[str, float]:
+    """Every clip retargeted, repaired, retimed and executed in PyBullet (see the module docstring)."""
+    from kinretarget.sim import Controller, PositionControl, Simulation, SpringDamperControl, execute
+    from kinretarget.transitions import repair_transitions
+
+    feasible = contacts = violations = 0
+    rms, worst, seconds = [], [], 0.0
+    try:
+        sim = Simulation(robot, base="fixed", self_collision=True)
+    except RobotModelError:  # icub's URDF has massless moving links (see docs/simulation.md)
+        sim = Simulation(robot, base="fixed", self_collision=True, repair_inertia=True)
+    with sim:
+        try:
+            control: Controller = PositionControl()
+            control.bind(sim)
+        except InvalidInputError:  # romeo's fingers have no effort limit: spring-damper control instead
+            control = SpringDamperControl.from_frequency(sim, 6.0)
+        for demo in demos:
+            traj, _ = rt.retarget(demo)
+            traj, _ = repair_transitions(traj, robot)
+            traj = traj.retimed_to_limits(robot)
+            sim.reset()
+            t0 = time.perf_counter()
+            ex = execute(sim, traj, control)
+            seconds += time.perf_counter() - t0
+            feasible += bool(ex.feasible)
+            contacts += len(ex.contacts)
+            violations += len(ex.limit_violations)
+            rms.append(float(ex.joint_rms.max()))
+            worst.append(float(ex.joint_max.max()))
+    return {
+        "feasible": feasible,
+        "clips": len(demos),
+        "contacts": contacts,
+        "violations": violations,
+        "rms_median": float(np.median(rms)),
+        "rms_max": float(np.max(rms)),
+        "max_error": float(np.max(worst)),
+        "seconds": seconds,
+        "control": type(control).__name__,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", nargs="+", default=["hoap", "g1", "talos", "icub", "romeo", "human"])
+    parser.add_argument("--split", choices=["all", "eval"], default="all")
+    parser.add_argument("--simulate", action="store_true", help="also execute every planned clip in PyBullet")
+    parser.add_argument("--clips", type=int, default=None, help="only the first N clips (a quick check)")
+    args = parser.parse_args()
+    print(f"machine: {machine()}")
+    demos = clips(args.split)[: args.clips]
+    bandai = "" if BANDAI.is_dir() else " (../shared/data absent: CMU clip only)"
+    print(f"{len(demos)} clips, {sum(d.n_frames for d in demos)} frames, split {args.split}{bandai}\n")
+    header = (
+        f"{'robot':6} {'plan':6} {'median':>7} {'p99':>6} {'max':>6} {'>1rad':>6} {'>limit':>7} {'retimed':>8} "
+        f"{'jumps':>6} {'clips':>6} {'dev med':>8} {'dev p95':>8} {'invalid':>8} {'time [s]':>9}"
+    )
+    print(header)
+    print("-" * len(header))
+    for name in args.robots:
+        robot = kr.load_robot(name)
+        exact = SelfCollision.exact(robot)
+        planned = Retargeter(robot)
+        rows = {"none": measure(robot, replace(planned, continuity=None), demos, exact)}
+        rows["plan"] = measure(robot, planned, demos, exact)
+        for label, m in rows.items():
+            print(
+                f"{name:6} {label:6} {m['median']:7.3f} {m['p99']:6.3f} {m['max']:6.2f} {m['big']:6d} "
+                f"{m['above']:7d} {m['retimed']:8d} {m['jumps']:6d} {m['jump_clips']:6d} {m['dev_median']:8.1f} "
+                f"{m['dev_p95']:8.1f} {m['invalid']:8d} {m['seconds']:9.1f}"
+            )
+        ratio = rows["plan"]["seconds"] / rows["none"]["seconds"] - 1.0
+        print(f"{name:6} the plan costs {ratio:+.0%} of the frame-by-frame retargeting time", flush=True)
+        if args.simulate:
+            for label, rt in (("none", replace(planned, continuity=None)), ("plan", planned)):
+                m = simulate(robot, rt, demos)
+                print(
+                    f"{name:6} {label:4} PyBullet ({m['control']}): {m['feasible']} of {m['clips']} clips feasible, "
+                    f"{m['contacts']} contacts, {m['violations']} limit violations; worst joint RMS median "
+                    f"{m['rms_median']:.4f} rad, max {m['rms_max']:.4f} rad; largest joint error "
+                    f"{m['max_error']:.3f} rad ({m['seconds']:.0f} s)",
+                    flush=True,
+                )
+        print()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,219 @@
+"""Continuity: joint steps against the velocity limits, and the lookahead plan that repairs jumps."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SHARED
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import kinretarget as kr
+from kinretarget.collision import SelfCollision
+from kinretarget.continuity import ContinuityPlanner, arm_jumps
+from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.io import bundled_clip, read_demonstration
+from kinretarget.poses import PoseSelector, PoseStatus
+from kinretarget.retarget import Retargeter
+from kinretarget.robots import DEFAULT_VELOCITY_LIMIT
+from kinretarget.trajectory import JointTrajectory
+
+BANDAI = SHARED / "data" / "mocap" / "bandai"
+JUMPED, PLANNED = int(PoseStatus.JUMPED), int(PoseStatus.PLANNED)
+
+
+def invalid_frames(robot: kr.Robot, checker: SelfCollision, Q: np.ndarray) -> int:
+    """Frames outside an arm's joint limits (1e-7 rad slack) or in self-collision under ``checker``."""
+    bad = checker.in_collision_batch(Q)
+    for arm in robot.arms.values():
+        qa = Q[:, arm.q_index]
+        bad |= np.any((qa < arm.lower - 1e-7) | (qa > arm.upper + 1e-7), axis=1)
+    return int(bad.sum())
+
+
+def unflagged_jumps(robot: kr.Robot, planner: ContinuityPlanner, Q: np.ndarray, targets, time, status) -> int:
+    """Jumps of the final track whose frame does not carry ``JUMPED``."""
+    n = 0
+    for side, P in targets.items():
+        arm = robot.arms[side]
+        limits = robot.velocity_limits(arm.joint_names)
+        jumps = arm_jumps(
+            arm, limits, Q[:, arm.q_index], P, time, planner.hand_factor, planner.min_jump, planner.max_step
+        )
+        n += int(np.count_nonzero(jumps & (status[side][1:] & JUMPED == 0)))
+    return n
+
+
+def test_velocity_limits_come_from_the_urdf_with_a_default_where_it_has_none() -> None:
+    robot = kr.load_robot("hoap")  # a fresh model: its limits are changed below
+    names = list(robot.arms["left"].joint_names)
+    np.testing.assert_allclose(robot.velocity_limits(names), 6.0)  # hoap's URDF
+    model = robot.model
+    model.velocityLimit[model.joints[robot.joint_id(names[0])].idx_v] = 0.0
+    model.velocityLimit[model.joints[robot.joint_id(names[1])].idx_v] = np.inf
+    limits = robot.velocity_limits(names)
+    assert limits[0] == DEFAULT_VELOCITY_LIMIT and limits[1] == DEFAULT_VELOCITY_LIMIT
+    with pytest.raises(UnknownNameError, match="left_shoulder"):
+        robot.velocity_limits(["no_such_joint"])
+
+
+def test_joint_steps_find_the_one_fast_step(robots: dict[str, kr.Robot]) -> None:
+    robot = robots["hoap"]
+    T = 10
+    time = np.arange(T) / 30.0
+    Q = np.repeat(robot.q_neutral[None, :], T, axis=0)
+    j = robot.arms["left"].q_index[1]
+    Q[4:, j] += 0.5  # one step of 0.5 rad in 1/30 s: 15 rad/s against hoap's 6 rad/s
+    traj = JointTrajectory.from_configurations(robot, time, Q, np.zeros((T, 2), dtype=np.int32), arms=("left", "right"))
+    steps = traj.steps(robot)
+    name = traj.joint_names[int(steps.joint[3])]
+    assert steps.above().tolist() == [3]
+    assert name == robot.model.names[int(np.flatnonzero([jm.idx_q == j for jm in robot.model.joints])[0])]
+    assert steps.ratio[3] == pytest.approx(0.5 * 30.0 / 6.0, rel=1e-9)
+    assert steps.joints_above() == {name: 1}
+    summary = steps.summary()
+    assert summary["frames_above_limit"] == 1 and summary["max_step_rad"] == pytest.approx(0.5, abs=1e-12)
+    retimed = traj.retimed_to_limits(robot)
+    assert retimed.steps(robot).above().size == 0
+    assert retimed.time[4] - retimed.time[3] == pytest.approx(0.5 / 6.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("bad", [dict(tracks=1), dict(before=-1.0), dict(min_jump=float("nan"))])
+def test_planner_refuses_bad_settings(bad: dict) -> None:
+    with pytest.raises(InvalidInputError):
+        ContinuityPlanner(**bad)
+
+
+@pytest.fixture(scope="module")
+def cmu_hoap(robots: dict[str, kr.Robot]):
+    retargeter = Retargeter(robots["hoap"])
+    demo = read_demonstration(bundled_clip()).slice(1, 1201).face_forward()  # 10 s at 120 fps
+    frame_by_frame = replace(retargeter, continuity=None).retarget(demo)
+    planned = retargeter.retarget(demo)
+    return demo, frame_by_frame, planned
+
+
+def test_plan_removes_jumps_of_the_bundled_clip_and_keeps_every_frame_valid(cmu_hoap, robots) -> None:
+    _, (traj0, report0), (traj1, report1) = cmu_hoap
+    robot = robots["hoap"]
+    plan = report1.plan
+    assert plan is not None and report0.plan is None
+    before, after = sum(plan.jumps_before.values()), sum(plan.jumps_after.values())
+    assert before >= 5 and after < before / 2
+    big0 = int((np.abs(np.diff(traj0.positions, axis=0)) > 1.0).sum())
+    big1 = int((np.abs(np.diff(traj1.positions, axis=0)) > 1.0).sum())
+    assert big1 < big0
+    Q = traj1.configurations(robot)
+    assert invalid_frames(robot, SelfCollision.build(robot), Q) == 0
+    assert report1.share("held") <= report0.share("held") + 1e-12
+    # the flags say which frames were planned and which jumps are left
+    status = {side: traj1.arm_status(side) for side in traj1.arms}
+    assert sum(int(np.count_nonzero(s & PLANNED)) for s in status.values()) > 0
+    assert sum(int(np.count_nonzero(s & JUMPED)) for s in status.values()) == after
+
+
+def test_plan_keeps_following_the_demonstrators_elbow(cmu_hoap) -> None:
+    _, (_, report0), (_, report1) = cmu_hoap
+    for side in report1.arms:
+        d0 = np.degrees(np.abs(report0.swivel_deviation()[side]))
+        d1 = np.degrees(np.abs(report1.swivel_deviation()[side]))
+        assert np.nanmedian(d1) <= np.nanmedian(d0) + 3.0  # within a few degrees where nothing forces it
+    summary = report1.summary()
+    assert summary["continuity"]["jumps_after"] == report1.plan.jumps_after
+    assert summary["joint_steps"]["frames_above_limit"] == report1.steps.above().size
+
+
+def smooth_paths(arm: kr.Arm, c: list[float], T: int) -> np.ndarray:
+    """A smooth wrist path inside the arm's reach: a point in front of the shoulder moved by sinusoids
+    (amplitudes ``c[0:3]``, phases ``c[3:6]``, frequencies ``1 + |c[6:9]|`` per second) [m]."""
+    t = np.arange(T)[:, None] / 30.0
+    reach = arm.upper_arm_length + arm.forearm_length
+    amplitude, phase, frequency = np.asarray(c[0:3]), np.pi * np.asarray(c[3:6]), 1.0 + np.abs(c[6:9])
+    centre = np.array([0.45, 0.0, -0.2]) * reach
+    return arm.shoulder + centre + 0.35 * reach * amplitude * np.sin(2.0 * np.pi * frequency * t + phase)
+
+
+@settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    name=st.sampled_from(sorted(set(kr.list_robots()) - {"simple_humanoid"})),
+    coefficients=st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9),
+)
+def test_planned_tracks_are_valid_and_flag_every_jump_left(robots, name: str, coefficients: list[float]) -> None:
+    robot = robots[name]
+    T = 45
+    time = np.arange(T) / 30.0
+    targets = {side: smooth_paths(arm, coefficients, T) for side, arm in robot.arms.items()}
+    selector = PoseSelector(robot, max_swivel_step=0.2)
+    planner = ContinuityPlanner()
+    track = selector.track(targets, robot.q_neutral)
+    planned, report = planner.plan(selector, targets, track, time, robot.q_neutral)
+    assert invalid_frames(robot, selector.checker, planned.q) == 0
+    assert sum(report.jumps_after.values()) <= sum(report.jumps_before.values())
+    assert unflagged_jumps(robot, planner, planned.q, targets, time, planned.status) == 0
+    for side in robot.arms:  # planned frames lie inside the planned windows
+        inside = np.zeros(T, dtype=bool)
+        for a, b in report.windows[side]:
+            inside[a:b] = True
+        assert not np.any((planned.status[side] & PLANNED != 0) & ~inside)
+
+
+@pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
+@pytest.mark.parametrize(
+    ("name", "clip"),
+    [("g1", "dataset-2_wave-both-hands_youthful_002"), ("talos", "dataset-2_wave-both-hands_active_001")],
+)
+def test_real_clips_that_flipped(robots: dict[str, kr.Robot], name: str, clip: str) -> None:
+    robot = robots[name]
+    demo = read_demonstration(next(BANDAI.glob(f"dataset-*/{clip}.bvh")))
+    retargeter = Retargeter(robot)
+    _, report0 = replace(retargeter, continuity=None).retarget(demo)
+    traj1, report1 = retargeter.retarget(demo)
+    assert report1.plan is not None
+    assert sum(report1.plan.jumps_after.values()) < sum(report1.plan.jumps_before.values())
+    assert report1.steps.above().size < report0.steps.above().size
+    assert invalid_frames(robot, SelfCollision.build(robot), traj1.configurations(robot)) == 0
+    # what is left is slowed to the limits: no step of the executable trajectory is too fast
+    assert traj1.retimed_to_limits(robot).steps(robot).above().size == 0
+
+
+def test_nearest_turn_unwraps_only_where_the_limits_allow_another_turn() -> None:
+    from kinretarget.ik.kernel import nearest_turn
+
+    two_pi = 2.0 * np.pi
+    assert nearest_turn(-3.0, 3.2, -7.0, 7.0) == pytest.approx(-3.0 + two_pi, abs=1e-12)  # crossing +-pi
+    assert nearest_turn(-3.0, 3.2, -3.1, 3.1) == -3.0  # one turn fits: unchanged
+    assert nearest_turn(1.0, 1.0 + 2 * two_pi, -8.0, 8.0) == pytest.approx(1.0 + two_pi, abs=1e-12)  # stays inside
+    assert nearest_turn(1.0, 1.0 + 2 * two_pi, -7.0, 7.0) == 1.0  # 1 + 2 pi is beyond the limit
+    assert nearest_turn(-3.0, 3.2, -1e11, 1e11) == pytest.approx(-3.0 + two_pi, abs=1e-12)  # no limits
+
+
+def test_a_joint_with_more_than_a_turn_keeps_unwrapping_when_tracked(tmp_path) -> None:
+    """hoap with its left shoulder pitch widened to +-7 rad: from a previous pose one turn up, the IK stays
+    on that turn instead of jumping 2 pi back."""
+    from kinretarget.ik.single import solve_single
+    from kinretarget.specs import get_spec
+
+    spec = get_spec("hoap")
+    text = (Path(kr.__file__).parents[1] / "robots" / "hoap.urdf").read_text()
+    joint = spec.arms["left"].joints[0]
+    start = text.index(f'<joint name="{joint}"')
+    limit = text.index("<limit", start)
+    end = text.index("/>", limit)
+    text = text[:limit] + '<limit effort="1.5" velocity="6.0" lower="-7.0" upper="7.0"' + text[end:]
+    urdf = tmp_path / "hoap_wide.urdf"
+    urdf.write_text(text)
+    robot = kr.Robot.from_urdf(
+        urdf, arms=spec.arms, base=spec.base, package_dirs=[Path(kr.__file__).parents[1] / "robots"]
+    )
+    arm = robot.arms["left"]
+    assert arm.upper[0] == pytest.approx(7.0)
+    q = arm.lower + np.array([0.0, 0.4, 0.6, 0.5]) * (arm.upper - arm.lower)
+    q[0] = 0.3
+    wrist, _ = arm.forward(q)
+    up = q + np.array([2.0 * np.pi, 0.0, 0.0, 0.0])  # the same pose, one turn up (inside the limits)
+    one = solve_single(arm, wrist, None, up)
+    assert one is not None
+    np.testing.assert_allclose(one.q, up, atol=1e-6)
