@@ -15,9 +15,10 @@ Evaluation data: dataset-2 takes 003 and the dataset-1 styles other than ``norma
 (the planner's settings were chosen on dataset-2 ``wave-both-hands`` takes 001-002 and the CMU clip); the
 ``--split eval`` option reports that part alone.
 
-With ``--simulate``, every planned clip is then made executable as ``kinretarget retarget`` makes it
-(collision-free moves between frames, retimed to the velocity limits) and executed in PyBullet (fixed base,
-position control, self-collision on): clips feasible, the worst joint RMS and largest joint error [rad],
+With ``--simulate``, every clip is then made executable as ``kinretarget retarget`` makes it (the plan:
+its jumps left bridged by :func:`~kinretarget.continuity.bridge_jumps`; both: collision-free moves between
+frames, retimed to the velocity limits) and executed in PyBullet (fixed base, position control where the
+URDF allows it, self-collision on): clips feasible, the worst joint RMS and largest joint error [rad],
 contacts and limit violations.
 
 Run: ``python benchmarks/bench_continuity.py [--robots hoap g1 talos icub romeo human] [--split all|eval]
@@ -118,8 +119,10 @@ def _jumps(robot: kr.Robot, traj: JointTrajectory, report: RetargetReport) -> in
     return n
 
 
-def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration]) -> dict[str, float]:
-    """Every clip retargeted, repaired, retimed and executed in PyBullet (see the module docstring)."""
+def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], bridge: bool) -> dict[str, float]:
+    """Every clip retargeted, its jumps left bridged (``bridge``), repaired, retimed and executed in PyBullet
+    (see the module docstring)."""
+    from kinretarget.continuity import bridge_jumps
     from kinretarget.sim import Controller, PositionControl, Simulation, SpringDamperControl, execute
     from kinretarget.transitions import repair_transitions
 
@@ -137,6 +140,8 @@ def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration]) -> dic
             control = SpringDamperControl.from_frequency(sim, 6.0)
         for demo in demos:
             traj, _ = rt.retarget(demo)
+            if bridge:
+                traj, _ = bridge_jumps(traj, robot)
             traj, _ = repair_transitions(traj, robot)
             traj = traj.retimed_to_limits(robot)
             sim.reset()
@@ -194,7 +199,7 @@ def main() -> None:
         print(f"{name:6} the plan costs {ratio:+.0%} of the frame-by-frame retargeting time", flush=True)
         if args.simulate:
             for label, rt in (("none", replace(planned, continuity=None)), ("plan", planned)):
-                m = simulate(robot, rt, demos)
+                m = simulate(robot, rt, demos, bridge=label == "plan")
                 print(
                     f"{name:6} {label:4} PyBullet ({m['control']}): {m['feasible']} of {m['clips']} clips feasible, "
                     f"{m['contacts']} contacts, {m['violations']} limit violations; worst joint RMS median "

@@ -120,7 +120,7 @@ def _print_steps(report: RetargetReport) -> None:
                 shown = ", ".join(str(int(f)) for f in frames[:8]) + (" ..." if frames.size > 8 else "")
                 print(
                     f"warning: {side} arm: {n} jumps no valid path avoids (frames {shown}, flagged JUMPED); "
-                    "they are retimed to the velocity limits and their moves checked for collision"
+                    "they are bridged by smooth moves checked for collision"
                 )
 
 
@@ -136,6 +136,7 @@ def _retarget_files(
 ) -> tuple[JointTrajectory, Path]:
     """Read, retarget, repair the moves, retime to the velocity limits (unless ``retime`` is false), save
     (trajectory npz + csv, report json, hand-path plot); print what was written."""
+    from kinretarget.continuity import bridge_jumps
     from kinretarget.io import bundled_clip, drop_calibration, read_demonstration
     from kinretarget.retarget import Retargeter
     from kinretarget.transitions import repair_transitions
@@ -150,6 +151,8 @@ def _retarget_files(
     print(f"building (or loading) the reachable grids of human -> {robot.name} ...", flush=True)
     retargeter = Retargeter(robot, mapping=mapping, snap=snap, progress=progress)
     trajectory, report = retargeter.retarget(demo)
+    # a jump no plan avoided becomes a smooth move from rest to rest (flagged, never silent)
+    trajectory, bridges = bridge_jumps(trajectory, robot)
     # every frame is valid; a straight move between two of them can still graze the body: detour there
     trajectory, moves = repair_transitions(trajectory, robot)
     print(
@@ -163,6 +166,13 @@ def _retarget_files(
         f"collision-free detours ({moves.inserted} frames inserted){failed}"
     )
     _print_steps(report)
+    if bridges.bridged or bridges.failed:
+        failed = f", {len(bridges.failed)} NOT (no free path found)" if bridges.failed else ""
+        print(
+            f"jumps left: {len(bridges.bridged)} made smooth moves from rest to rest at half the velocity limits "
+            f"({len(bridges.planned)} around the body; {bridges.inserted} frames, {bridges.added_time:.2f} s "
+            f"added){failed}"
+        )
     if retime:
         before = float(trajectory.time[-1] - trajectory.time[0])
         slow = int(trajectory.steps(robot).above().size)

@@ -217,3 +217,58 @@ def test_a_joint_with_more_than_a_turn_keeps_unwrapping_when_tracked(tmp_path) -
     one = solve_single(arm, wrist, None, up)
     assert one is not None
     np.testing.assert_allclose(one.q, up, atol=1e-6)
+
+
+def test_bridge_jumps_makes_a_flagged_jump_a_smooth_free_move(robots: dict[str, kr.Robot]) -> None:
+    from kinretarget.continuity import bridge_jumps
+
+    robot = robots["hoap"]
+    arm = robot.arms["left"]
+    T = 8
+    time = np.arange(T) / 30.0
+    Q = np.repeat(robot.q_neutral[None, :], T, axis=0)
+    Q[4:, arm.q_index[0]] -= 1.2  # the shoulder pitch jumps by 1.2 rad into frame 4 (36 rad/s)
+    status = np.zeros((T, 2), dtype=np.int32)
+    status[4, 0] = JUMPED
+    traj = JointTrajectory.from_configurations(robot, time, Q, status, arms=("left", "right"))
+    out, bridges = bridge_jumps(traj, robot, fraction=0.5)
+    assert bridges.bridged == (4,) and bridges.failed == () and bridges.inserted == out.n_frames - T > 0
+    steps = out.steps(robot)
+    assert steps.ratio.max() <= 0.5 * 1.0001  # peak speed at half the limit (min-jerk, at rest at both ends)
+    duration = 1.875 * 1.2 / (0.5 * 6.0)
+    assert bridges.added_time == pytest.approx(duration - 1.0 / 30.0, rel=1e-9)
+    np.testing.assert_allclose(out.time[-1], time[-1] + bridges.added_time, rtol=0, atol=1e-12)
+    Q_out = out.configurations(robot)
+    np.testing.assert_array_equal(Q_out[:4], Q[:4])
+    np.testing.assert_array_equal(Q_out[-4:], Q[-4:])
+    inserted = out.arm_status("left") & int(PoseStatus.DETOUR) != 0
+    assert int(inserted.sum()) == bridges.inserted
+    assert not SelfCollision.build(robot).in_collision_batch(Q_out).any()
+    # nothing flagged: nothing changes
+    same, none = bridge_jumps(JointTrajectory.from_configurations(robot, time, Q, arms=("left", "right")), robot)
+    assert none.inserted == 0 and same.n_frames == T
+    with pytest.raises(InvalidInputError, match="fraction"):
+        bridge_jumps(traj, robot, fraction=0.0)
+
+
+@pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
+def test_bridged_jumps_are_tracked_in_pybullet(robots: dict[str, kr.Robot]) -> None:
+    """G1 waving both hands: the jumps left after planning, retimed at the velocity limit, throw the arm
+    metres off in PyBullet; bridged from rest to rest they are followed."""
+    from kinretarget.continuity import bridge_jumps
+    from kinretarget.sim import PositionControl, Simulation, execute
+    from kinretarget.transitions import repair_transitions
+
+    robot = robots["g1"]
+    demo = read_demonstration(next(BANDAI.glob("dataset-2/dataset-2_wave-both-hands_youthful_002.bvh")))
+    traj, report = Retargeter(robot).retarget(demo)
+    assert report.plan is not None and sum(report.plan.jumps_after.values()) > 0
+    errors = {}
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        for bridged in (False, True):
+            t = bridge_jumps(traj, robot)[0] if bridged else traj
+            t = repair_transitions(t, robot)[0].retimed_to_limits(robot)
+            sim.reset()
+            errors[bridged] = float(execute(sim, t, PositionControl()).joint_max.max())
+    assert errors[False] > 1.0  # [rad] the arm does not follow a jump at the velocity limit
+    assert errors[True] < 0.5 * errors[False]
