@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_ik import machine
+from bench_quality import invalid_poses
 
 import kinretarget as kr
 from kinretarget.collision import SelfCollision
@@ -60,14 +61,6 @@ def clips(split: str) -> list[Demonstration]:
     return out
 
 
-def invalid(robot: kr.Robot, exact: SelfCollision, Q: np.ndarray) -> int:
-    bad = exact.in_collision_batch(Q)
-    for arm in robot.arms.values():
-        qa = Q[:, arm.q_index]
-        bad |= np.any((qa < arm.lower - 1e-7) | (qa > arm.upper + 1e-7), axis=1)
-    return int(bad.sum())
-
-
 def measure(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], exact: SelfCollision) -> dict[str, float]:
     rt.retarget(demos[0].slice(0, 40))  # compiled kernels loaded (or compiled) before timing
     steps, dev, seconds = [], [], 0.0
@@ -85,7 +78,7 @@ def measure(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], exact: 
         jumps += j
         jump_clips += j > 0
         dev.extend(np.degrees(np.abs(d[np.isfinite(d)])) for d in report.swivel_deviation().values())
-        bad += invalid(robot, exact, traj.configurations(robot))
+        bad += invalid_poses(robot, exact, traj.configurations(robot))
     st = np.concatenate(steps)
     dv = np.concatenate(dev) if dev else np.zeros(1)
     return {

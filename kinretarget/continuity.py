@@ -326,7 +326,7 @@ class ContinuityPlanner:
             given = swivels is not None and side in swivels
             want = np.asarray(swivels[side], float) if swivels is not None and given else np.full(T, np.nan)
             old = Q[:, arm.q_index].copy()
-            jumps = arm_jumps(arm, limits, old, P, time, self.hand_factor, self.min_jump, self.max_step)
+            jumps = self._jumps(arm, limits, old, P, time)
             before[side] = int(jumps.sum())
             windows[side] = []
             k0 = 0
@@ -337,12 +337,19 @@ class ContinuityPlanner:
                 k = k0 + int(ks[0])  # the jump from frame k to k + 1
                 a, b = self._window(time, k)
                 q_before = Q[a - 1, arm.q_index] if a > 0 else np.asarray(q_start, float)[arm.q_index]
+                kept = (Q[:, arm.q_index], status[side].copy(), swivel[side].copy(), offset[side].copy())
                 self._plan_window(selector, side, limits, P, want, time, a, b, q_before, Q, status, swivel, offset)
                 self._resume(selector, side, P, want, b, Q, status, swivel, offset)
+                planned = self._jumps(arm, limits, Q[:, arm.q_index], P, time)
+                if planned.sum() > jumps.sum():
+                    # cheaper by the cost (a flip spread over frames that are each too fast) but more
+                    # jumps: the frame-by-frame poses stay
+                    Q[:, arm.q_index] = kept[0]
+                    status[side][:], swivel[side][:], offset[side][:] = kept[1], kept[2], kept[3]
+                    k0 = k + 1
+                    continue
                 windows[side].append((a, b))
-                jumps = arm_jumps(
-                    arm, limits, Q[:, arm.q_index], P, time, self.hand_factor, self.min_jump, self.max_step
-                )
+                jumps = planned
                 k0 = max(k + 1, b - 1)
             # JUMPED now means a jump that no plan avoided
             status[side] &= ~np.int32(_JUMPED)
@@ -351,6 +358,9 @@ class ContinuityPlanner:
             changed[side] = int(np.any(np.abs(Q[:, arm.q_index] - old) > 1e-12, axis=1).sum())
         report = PlanReport(windows, changed, before, after, _time.perf_counter() - t0)
         return TrackResult(q=Q, status=status, swivel=swivel, offset=offset), report
+
+    def _jumps(self, arm: Arm, limits: np.ndarray, q_arm: np.ndarray, P: np.ndarray, time: np.ndarray) -> np.ndarray:
+        return arm_jumps(arm, limits, q_arm, P, time, self.hand_factor, self.min_jump, self.max_step)
 
     def _window(self, time: np.ndarray, k: int) -> tuple[int, int]:
         """Frames ``[a, b)`` around the jump from frame ``k`` to ``k + 1``."""

@@ -136,11 +136,9 @@ def smooth_paths(arm: kr.Arm, c: list[float], T: int) -> np.ndarray:
     return arm.shoulder + centre + 0.35 * reach * amplitude * np.sin(2.0 * np.pi * frequency * t + phase)
 
 
-@settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(
-    name=st.sampled_from(sorted(set(kr.list_robots()) - {"simple_humanoid"})),
-    coefficients=st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9),
-)
+@pytest.mark.parametrize("name", sorted(set(kr.list_robots()) - {"simple_humanoid"}))
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(coefficients=st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9))
 def test_planned_tracks_are_valid_and_flag_every_jump_left(robots, name: str, coefficients: list[float]) -> None:
     robot = robots[name]
     T = 45
@@ -163,17 +161,26 @@ def test_planned_tracks_are_valid_and_flag_every_jump_left(robots, name: str, co
 @pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
 @pytest.mark.parametrize(
     ("name", "clip"),
-    [("g1", "dataset-2_wave-both-hands_youthful_002"), ("talos", "dataset-2_wave-both-hands_active_001")],
+    [
+        ("g1", "dataset-2_wave-both-hands_youthful_002"),
+        ("talos", "dataset-2_wave-both-hands_active_001"),
+        ("hoap", "dataset-2_wave-both-hands_youthful_002"),
+        ("icub", "dataset-2_wave-both-hands_youthful_002"),
+        ("romeo", "dataset-2_wave-both-hands_active_001"),
+        ("human", "dataset-2_wave-both-hands_youthful_002"),
+    ],
 )
 def test_real_clips_that_flipped(robots: dict[str, kr.Robot], name: str, clip: str) -> None:
     robot = robots[name]
     demo = read_demonstration(next(BANDAI.glob(f"dataset-*/{clip}.bvh")))
     retargeter = Retargeter(robot)
-    _, report0 = replace(retargeter, continuity=None).retarget(demo)
+    traj0, _ = replace(retargeter, continuity=None).retarget(demo)
     traj1, report1 = retargeter.retarget(demo)
     assert report1.plan is not None
     assert sum(report1.plan.jumps_after.values()) < sum(report1.plan.jumps_before.values())
-    assert report1.steps.above().size < report0.steps.above().size
+    flips0 = int((np.abs(np.diff(traj0.positions, axis=0)) > 1.0).sum())  # single-frame steps over 1 rad
+    flips1 = int((np.abs(np.diff(traj1.positions, axis=0)) > 1.0).sum())
+    assert flips1 < flips0
     assert invalid_frames(robot, SelfCollision.build(robot), traj1.configurations(robot)) == 0
     # what is left is slowed to the limits: no step of the executable trajectory is too fast
     assert traj1.retimed_to_limits(robot).steps(robot).above().size == 0
