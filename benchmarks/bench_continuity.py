@@ -17,9 +17,9 @@ Evaluation data: dataset-2 takes 003 and the dataset-1 styles other than ``norma
 
 With ``--simulate``, every clip is then made executable as ``kinretarget retarget`` makes it (the plan:
 its jumps left bridged by :func:`~kinretarget.continuity.bridge_jumps`; both: collision-free moves between
-frames, retimed to the velocity limits) and executed in PyBullet (fixed base, position control where the
-URDF allows it, self-collision on): clips feasible, the worst joint RMS and largest joint error [rad],
-contacts and limit violations.
+frames, retimed to the velocity limits) and executed in PyBullet (fixed base, position control,
+self-collision on): clips feasible, the worst joint RMS and largest joint error [rad], contacts and limit
+violations.
 
 Run: ``python benchmarks/bench_continuity.py [--robots hoap g1 talos icub romeo human] [--split all|eval]
 [--simulate]``.
@@ -31,6 +31,7 @@ import argparse
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from bench_ik import machine
@@ -112,11 +113,11 @@ def _jumps(robot: kr.Robot, traj: JointTrajectory, report: RetargetReport) -> in
     return n
 
 
-def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], bridge: bool) -> dict[str, float]:
+def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], bridge: bool) -> dict[str, Any]:
     """Every clip retargeted, its jumps left bridged (``bridge``), repaired, retimed and executed in PyBullet
     (see the module docstring)."""
     from kinretarget.continuity import bridge_jumps
-    from kinretarget.sim import Controller, PositionControl, Simulation, SpringDamperControl, execute
+    from kinretarget.sim import Controller, PositionControl, Simulation, execute
     from kinretarget.transitions import repair_transitions
 
     feasible = contacts = violations = 0
@@ -129,8 +130,8 @@ def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], bridge
         try:
             control: Controller = PositionControl()
             control.bind(sim)
-        except InvalidInputError:  # romeo's fingers have no effort limit: spring-damper control instead
-            control = SpringDamperControl.from_frequency(sim, 6.0)
+        except InvalidInputError as exc:  # romeo's fingers have no effort limit
+            return {"error": str(exc).split(";")[0]}
         for demo in demos:
             traj, _ = rt.retarget(demo)
             if bridge:
@@ -193,6 +194,9 @@ def main() -> None:
         if args.simulate:
             for label, rt in (("none", replace(planned, continuity=None)), ("plan", planned)):
                 m = simulate(robot, rt, demos, bridge=label == "plan")
+                if "error" in m:
+                    print(f"{name:6} PyBullet: not executed with position control: {m['error']}", flush=True)
+                    break
                 print(
                     f"{name:6} {label:4} PyBullet ({m['control']}): {m['feasible']} of {m['clips']} clips feasible, "
                     f"{m['contacts']} contacts, {m['violations']} limit violations; worst joint RMS median "

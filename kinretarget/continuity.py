@@ -25,8 +25,8 @@ again. The frame-by-frame pose is a node of every frame, so the plan never costs
 replaces.
 
 Planned frames carry :attr:`~kinretarget.poses.PoseStatus.PLANNED`. A jump that no valid path avoids
-stays, flagged :attr:`~kinretarget.poses.PoseStatus.JUMPED` on the frame it enters (the move is then
-retimed to the limits and checked for collision by :mod:`kinretarget.transitions`): never a silent jump.
+stays, flagged :attr:`~kinretarget.poses.PoseStatus.JUMPED` on the frame it enters: never a silent jump.
+:func:`bridge_jumps` then makes each such jump a smooth, collision-free move from rest to rest.
 """
 
 from __future__ import annotations
