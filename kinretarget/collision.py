@@ -51,7 +51,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
-from kinretarget.robots import Robot
+from kinretarget.robots import Robot, rotation_onto_z
 
 __all__ = [
     "CollisionPair",
@@ -138,9 +138,12 @@ def _capsule_along(points: np.ndarray, axis: np.ndarray) -> tuple[float, float, 
     P2 = np.stack([points @ e1, points @ e2], axis=1)
     c2 = 0.5 * (P2.min(axis=0) + P2.max(axis=0))  # axis through the middle of the 2-D bounding box
     d = np.linalg.norm(P2 - c2, axis=1)
-    radius = float(d.max()) + _CONTAIN_EPS
+    # the caps are sized for the tight radius, then the capsule grows by the margin: it keeps every point
+    # at least _CONTAIN_EPS inside, along the axis as well as radially
+    tight = float(d.max())
+    radius = tight + _CONTAIN_EPS
     t = points @ axis
-    s = np.sqrt(np.maximum(radius**2 - d**2, 0.0))
+    s = np.sqrt(np.maximum(tight**2 - d**2, 0.0))
     # every point is inside the capsule iff the segment [t_lo, t_hi] reaches t_i - s_i and t_i + s_i
     t_hi = float(np.max(t - s))
     t_lo = float(np.min(t + s))
@@ -177,8 +180,7 @@ def fit_capsule(points: np.ndarray) -> tuple[float, float, pin.SE3]:
             best = (volume, radius, length, centre, axis)
     assert best is not None
     _, radius, length, centre, axis = best
-    R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis).matrix()
-    return radius, length, pin.SE3(R, centre)
+    return radius, length, pin.SE3(rotation_onto_z(axis), centre)
 
 
 def _convex_hull(geometry: coal.CollisionGeometry) -> coal.CollisionGeometry | None:

@@ -36,6 +36,19 @@ __all__ = ["DEFAULT_VELOCITY_LIMIT", "Robot", "list_robots", "load_robot"]
 DEFAULT_VELOCITY_LIMIT = 6.0
 
 
+def rotation_onto_z(axis: np.ndarray) -> np.ndarray:
+    """A rotation ``(3, 3)`` whose z column is the unit vector along ``axis`` exactly (to rounding).
+
+    Built from cross products with the world axis least aligned with ``axis``: a quaternion between the two
+    vectors (``Quaternion.FromTwoVectors``) loses about 1e-7 rad where ``axis`` is near -z.
+    """
+    z = np.asarray(axis, dtype=float) / float(np.linalg.norm(axis))
+    u = np.eye(3)[int(np.argmin(np.abs(z)))]
+    x = np.cross(z, u)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
 def list_robots() -> list[str]:
     """Names of the bundled robots, sorted."""
     return list(bundled_specs())
@@ -309,8 +322,7 @@ class Robot:
         R = np.eye(3)
         if length > 1e-9:
             z = axis / length
-            # any rotation taking z_hat onto the segment direction; the capsule is symmetric about it
-            R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), z).matrix()
+            R = rotation_onto_z(z)  # any rotation will do: the capsule is symmetric about its axis
         placement = pin.SE3(R, 0.5 * (p_joint_start + p_joint_end))
         return pin.GeometryObject(
             f"{c.link}_capsule", frame.parentJoint, link_id, placement, coal.Capsule(c.radius, length)

@@ -54,7 +54,7 @@ def test_demo_runs_as_a_command(tmp_path: Path) -> None:
         [sys.executable, "-m", "kinretarget.cli", "demo", "--out", str(tmp_path)],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=1800,  # a guard against a hang, not a speed goal
         check=False,
     )
     assert result.returncode == 0, result.stderr

@@ -15,6 +15,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import kinretarget as kr
 from kinretarget.collision import (
@@ -371,3 +373,23 @@ def test_exact_is_meshes_with_zero_margin(robots: dict[str, kr.Robot]) -> None:
     c = SelfCollision.exact(robots["hoap"])
     assert c.shapes is Shapes.MESH and c.margin == 0.0 and not c.fallback
     assert SelfCollision.build(robots["hoap"]).margin == robots["hoap"].spec.collision.margin
+
+
+@settings(max_examples=200, deadline=None)
+@given(axis=st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: float(np.linalg.norm(v)) > 1e-3))
+def test_rotation_onto_z_is_exact_along_any_axis(axis: tuple[float, float, float]) -> None:
+    from kinretarget.robots import rotation_onto_z
+
+    a = np.asarray(axis)
+    R = rotation_onto_z(a)
+    np.testing.assert_allclose(R[:, 2], a / np.linalg.norm(a), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), rtol=0, atol=1e-15)
+    assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-14)
+
+
+def test_rotation_onto_z_near_minus_z() -> None:
+    """Where Quaternion.FromTwoVectors lost 2e-7 rad (the icub capsule that let a vertex out)."""
+    from kinretarget.robots import rotation_onto_z
+
+    a = np.array([1e-9, -2e-9, -1.0])
+    np.testing.assert_allclose(rotation_onto_z(a)[:, 2], a / np.linalg.norm(a), rtol=0, atol=4e-16)

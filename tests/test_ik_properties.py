@@ -130,3 +130,17 @@ def test_configuration_round_trip(
     w2, e2 = arm.forward(sol.q)
     np.testing.assert_allclose(w2, wrist, atol=EXACT)
     np.testing.assert_allclose(e2, elbow, atol=1e-7)
+
+
+@pytest.mark.parametrize("case", ARMS, ids=[f"{n}-{s}" for n, s in ARMS])
+def test_a_fully_stretched_arm_reaches_its_target_exactly(arms: dict[tuple[str, str], kr.Arm], case) -> None:
+    """At exactly the reach the elbow's cosine is 1: acos of a rounded 1 - 1e-16 left the wrist 6e-9 m off."""
+    arm = arms[case]
+    rng = np.random.default_rng(7)
+    n = rng.normal(size=(64, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    for direction in n:
+        target = arm.shoulder + direction * arm.reach[1]
+        sol = arm.solve(target, swivel=0.3)
+        wrist, _ = arm.forward(sol.q)
+        np.testing.assert_allclose(wrist, target, atol=EXACT)

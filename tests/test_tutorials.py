@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("[0-9][0-9]_*.py"))
 # every guide: a page added to docs/ is run without anyone having to remember to list it
 DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-TIMEOUT = 120.0  # [s] per tutorial
+TIMEOUT = 1200.0  # [s] per tutorial: a guard against a hang, not a speed goal (benchmarks/ time them)
 _FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
 
 

@@ -286,6 +286,11 @@ def solve_one(
     d = min(max(d, C[_DMIN]), C[_DMAX])
     # 2. elbow angle
     kappa = min(max((d * d - l1 * l1 - l2 * l2) / (2.0 * l1 * rho), -1.0), 1.0)
+    # at full stretch the cosine is 1 by definition: rounding would leave acos ~1e-8 rad off (and the
+    # wrist ~1e-8 m off the target), while the snap moves it by ~d * 1e-12 (folded, the elbow's frame
+    # needs the small sine that rounding leaves: no snap there)
+    if d >= C[_DMAX] * (1.0 - 1e-12):
+        kappa = 1.0
     alpha = math.acos(kappa)
     s_alpha = math.sqrt(max(1.0 - kappa * kappa, 0.0))
     lo4, hi4 = C[_LO + 3], C[_HI + 3]
