@@ -9,7 +9,7 @@ selection (``Retargeter(continuity=None)``, the baseline, measured in the same r
 - after local retiming (``JointTrajectory.retimed_to_limits``): steps above a limit (must be 0);
 - the swivel's deviation from the demonstrator's elbow direction (median, p95 [deg]);
 - invalid frames under exact meshes at zero margin and the joint limits (must be 0);
-- time: retargeting with the plan over retargeting without it.
+- time: retargeting with the plan over retargeting without it (interleaved clip by clip, best of two).
 
 Evaluation data: dataset-2 takes 003 and the dataset-1 styles other than ``normal`` are the held-out part
 (the planner's settings were chosen on dataset-2 ``wave-both-hands`` takes 001-002 and the CMU clip); the
@@ -98,6 +98,24 @@ def measure(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], exact: 
     }
 
 
+def timing(rts: dict[str, Retargeter], demos: list[Demonstration], repeats: int = 2) -> dict[str, float]:
+    """Retargeting time over all clips per retargeter [s]: the retargeters interleaved clip by clip (so that
+    the machine's other load falls on both alike), the best of ``repeats`` runs per clip."""
+    for rt in rts.values():
+        rt.retarget(demos[0].slice(0, 40))  # compiled kernels loaded (or compiled) before timing
+    total = dict.fromkeys(rts, 0.0)
+    for demo in demos:
+        best = dict.fromkeys(rts, np.inf)
+        for _ in range(repeats):
+            for label, rt in rts.items():
+                t0 = time.perf_counter()
+                rt.retarget(demo)
+                best[label] = min(best[label], time.perf_counter() - t0)
+        for label in rts:
+            total[label] += best[label]
+    return total
+
+
 def _jumps(robot: kr.Robot, traj: JointTrajectory, report: RetargetReport) -> int:
     """Jumps of a trajectory made without a plan, by the planner's own definition."""
     from kinretarget.continuity import ContinuityPlanner, arm_jumps
@@ -181,8 +199,10 @@ def main() -> None:
         robot = kr.load_robot(name)
         exact = SelfCollision.exact(robot)
         planned = Retargeter(robot)
-        rows = {"none": measure(robot, replace(planned, continuity=None), demos, exact)}
-        rows["plan"] = measure(robot, planned, demos, exact)
+        baseline = replace(planned, continuity=None)
+        rows = {"none": measure(robot, baseline, demos, exact), "plan": measure(robot, planned, demos, exact)}
+        for label, seconds in timing({"none": baseline, "plan": planned}, demos).items():
+            rows[label]["seconds"] = seconds
         for label, m in rows.items():
             print(
                 f"{name:6} {label:6} {m['median']:7.3f} {m['p99']:6.3f} {m['max']:6.2f} {m['big']:6d} "
