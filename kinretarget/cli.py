@@ -158,7 +158,7 @@ def _retarget_files(
     print(
         f"retargeted onto {robot.name} with {mapping.upper()}: {report.frames_per_second:,.0f} frames/s, "
         f"inside the reachable space {report.share('inside'):.1%}, alternatives {report.share('alternative'):.1%}, "
-        f"held {report.share('held'):.1%}, max joint speed {report.max_joint_speed:.1f} rad/s"
+        f"held {report.share('held'):.1%}, max joint speed {report.max_joint_speed:.1f} rad/s at the demonstration's pace"
     )
     failed = f", {len(moves.failed)} NOT (no free path found)" if moves.failed else ""
     print(
@@ -180,6 +180,10 @@ def _retarget_files(
         if slow:
             after = float(trajectory.time[-1] - trajectory.time[0])
             print(f"retimed {before:.2f} s -> {after:.2f} s: {slow} steps too fast for a joint's velocity limit slowed")
+    print(
+        f"trajectory written: {trajectory.n_frames} frames over {trajectory.time[-1] - trajectory.time[0]:.2f} s, "
+        f"the fastest step at {trajectory.speed_ratio(robot):.2f} x a joint's velocity limit"
+    )
     out.mkdir(parents=True, exist_ok=True)
     stem = out / f"{source.stem}_{robot.name}"
     trajectory.save(stem.with_suffix(".npz"))
