@@ -158,7 +158,8 @@ def _retarget_files(
     print(
         f"retargeted onto {robot.name} with {mapping.upper()}: {report.frames_per_second:,.0f} frames/s, "
         f"inside the reachable space {report.share('inside'):.1%}, alternatives {report.share('alternative'):.1%}, "
-        f"held {report.share('held'):.1%}, max joint speed {report.max_joint_speed:.1f} rad/s at the demonstration's pace"
+        f"held {report.share('held'):.1%}, max joint speed {report.max_joint_speed:.1f} rad/s "
+        "at the demonstration's pace"
     )
     failed = f", {len(moves.failed)} NOT (no free path found)" if moves.failed else ""
     print(
