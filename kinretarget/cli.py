@@ -530,6 +530,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"kinretarget: error: {exc}", file=sys.stderr)
         return 2
+    except (Exception, MemoryError) as exc:  # a fault of ours, not of the input: still one clear line
+        if args.debug:
+            raise
+        print(
+            f"kinretarget: internal error ({type(exc).__name__}: {exc}); run `kinretarget --debug ...` for the "
+            "traceback and report it",
+            file=sys.stderr,
+        )
+        return 3
     return code
 
 

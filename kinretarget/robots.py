@@ -36,6 +36,18 @@ __all__ = ["DEFAULT_VELOCITY_LIMIT", "Robot", "list_robots", "load_robot"]
 DEFAULT_VELOCITY_LIMIT = 6.0
 
 
+class _Arms(dict[str, Arm]):
+    """A robot's arms by side: an unknown side raises :class:`UnknownNameError` (a ``KeyError``) that lists
+    the sides, not a bare ``KeyError``."""
+
+    def __init__(self, robot: str, arms: Mapping[str, Arm]) -> None:
+        super().__init__(arms)
+        self.robot = robot
+
+    def __missing__(self, side: str) -> Arm:
+        raise UnknownNameError("arm", side, self, hint=f"robot {self.robot!r}")
+
+
 def rotation_onto_z(axis: np.ndarray) -> np.ndarray:
     """A rotation ``(3, 3)`` whose z column is the unit vector along ``axis`` exactly (to rounding).
 
@@ -148,10 +160,13 @@ class Robot:
         self.model = model
         self.data = model.createData()
         self.q_neutral = self._neutral(spec.neutral)
-        self.arms: dict[str, Arm] = {
-            side: Arm.build(self.model, arm_spec, self.q_neutral, robot_name=self.name)
-            for side, arm_spec in spec.arms.items()
-        }
+        self.arms: dict[str, Arm] = _Arms(
+            self.name,
+            {
+                side: Arm.build(self.model, arm_spec, self.q_neutral, robot_name=self.name)
+                for side, arm_spec in spec.arms.items()
+            },
+        )
 
     # -- construction ---------------------------------------------------------------------------------
     @classmethod

@@ -86,3 +86,30 @@ def test_retarget_and_simulate_commands(tmp_path: Path, capsys: pytest.CaptureFi
     assert err.startswith("kinretarget: error:") and "talos" in err and err.count("\n") == 1
     assert main(["retarget", str(tmp_path / "missing.bvh"), "--out", str(tmp_path)]) == 2
     assert "missing.bvh" in capsys.readouterr().err
+
+
+def test_an_internal_fault_is_one_clear_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Not only our own errors: a fault of ours in a command ends in one line and exit code 3, the
+    traceback only with --debug."""
+    from kinretarget import cli
+
+    def broken(args: object) -> int:
+        raise ZeroDivisionError("a fault")
+
+    monkeypatch.setattr(cli, "_cmd_robots", broken)
+    assert cli.main(["robots"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "internal error (ZeroDivisionError: a fault)" in err[0] and "--debug" in err[0]
+    with pytest.raises(ZeroDivisionError):
+        cli.main(["--debug", "robots"])
+
+
+def test_an_unknown_arm_names_the_arms(robots: dict) -> None:
+    from kinretarget.errors import UnknownNameError
+
+    with pytest.raises(UnknownNameError, match="unknown arm 'middle'; valid arms: 'left', 'right'"):
+        robots["hoap"].arms["middle"]
+    with pytest.raises(KeyError):  # still a KeyError for code that catches one
+        robots["hoap"].arms["middle"]

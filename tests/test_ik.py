@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize(("name", "side"), arm_cases())
 def test_batch_reproduces_random_reachable_targets(robots: dict[str, kr.Robot], name: str, side: str) -> None:
     arm = robots[name].arms[side]
-    q_true = random_arm_q(arm, N_TARGETS, seed=hash((name, side)) % 2**32)
+    q_true = random_arm_q(arm, N_TARGETS, seed=zlib.crc32(f"{name}-{side}".encode()))  # hash() varies per run
     targets, _ = arm.forward_fast(q_true)
     sol = arm.solve(targets)  # one batch
     assert sol.q.shape == (N_TARGETS, 4) and np.isfinite(sol.q).all()
@@ -51,7 +52,8 @@ def test_batch_reproduces_random_reachable_targets(robots: dict[str, kr.Robot], 
         assert sol.reached.mean() > 0.999
         ok = converged & sol.reached
         assert err[ok].max() < REFINED
-        np.testing.assert_allclose(sol.error[ok], err[ok], atol=1e-9)
+        # the refiner's own error estimate, to the refinement's last step (1e-8 m: it ends near 1e-8 m)
+        np.testing.assert_allclose(sol.error[ok], err[ok], atol=1e-8)
         assert (sol.status[~ok] != 0).all()
 
 
