@@ -27,7 +27,6 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.stats import qmc
 from tqdm import tqdm
 
 from kinretarget.grids.reach import BuildStats, ReachGrid
@@ -68,6 +67,8 @@ def _stage1_samples(
     of the samples lies on those 3-D sets, where box samples are sparse. Sobol's balance holds for powers
     of two, so every set gets a power of two.
     """
+    from scipy.stats import qmc  # 0.7 s to import: only where a grid is built, not where one is loaded
+
     box = qmc.Sobol(4, scramble=True, seed=seed).random_base2(max(1, round(math.log2(n * (1.0 - face_fraction)))))
     parts = [lower + box * (upper - lower)]
     faces: list[tuple[int, float]] = [(j, float(v)) for j in range(4) for v in (lower[j], upper[j])]
