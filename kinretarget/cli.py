@@ -93,12 +93,11 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     return 0
 
 
-_JUMPED = 16  # PoseStatus.JUMPED (kinretarget.poses loads the IK kernels: imported only where used)
-
-
 def _print_steps(report: RetargetReport) -> None:
     """The joint steps of a retargeted clip against the velocity limits, and what the continuity plan did;
     a warning where a jump is left."""
+    from kinretarget.poses import PoseStatus  # loaded already with the report's retargeter
+
     steps = report.steps.summary()
     if not steps["steps"]:
         return
@@ -116,7 +115,7 @@ def _print_steps(report: RetargetReport) -> None:
         )
         for side, n in after.items():
             if n:
-                frames = np.flatnonzero(report.status[side] & _JUMPED)
+                frames = np.flatnonzero(report.status[side] & int(PoseStatus.JUMPED))
                 shown = ", ".join(str(int(f)) for f in frames[:8]) + (" ..." if frames.size > 8 else "")
                 print(
                     f"warning: {side} arm: {n} jumps no valid path avoids (frames {shown}, flagged JUMPED); "

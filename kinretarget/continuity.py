@@ -95,6 +95,33 @@ def arm_jumps(
     return out
 
 
+def _checked(
+    selector: PoseSelector,
+    targets: Mapping[str, np.ndarray],
+    swivels: Mapping[str, np.ndarray] | None,
+    q_start: np.ndarray,
+    track: TrackResult,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], np.ndarray]:
+    """The plan's inputs checked as :meth:`PoseSelector.track` checks its own: per arm of ``track`` the
+    targets ``(T, 3)`` and wanted swivels ``(T,)`` (NaN where none), and ``q_start (nq,)``."""
+    T = track.q.shape[0]
+    paths = selector.check_targets(targets)
+    missing = [side for side in track.status if side not in paths]
+    if missing:
+        raise InvalidInputError(f"targets must be given for every arm of the track; missing: {', '.join(missing)}")
+    wanted: dict[str, np.ndarray] = {}
+    for side in track.status:
+        if paths[side].shape != (T, 3):
+            raise InvalidInputError(
+                f"the {side} targets must have shape ({T}, 3) like the track, got {paths[side].shape}"
+            )
+        w = np.full(T, np.nan) if swivels is None or side not in swivels else np.asarray(swivels[side], dtype=float)
+        if w.shape != (T,):
+            raise InvalidInputError(f"the {side} swivels must have shape ({T},) like the track, got {w.shape}")
+        wanted[side] = w
+    return paths, wanted, selector.check_q(q_start, "q_start")
+
+
 @njit(cache=True)
 def _step_cost(a: np.ndarray, b: np.ndarray, limit: np.ndarray, overspeed: float) -> float:
     """Cost of the step ``a -> b`` of four joints with step limits ``limit`` [rad] (module docstring)."""
@@ -311,6 +338,7 @@ class ContinuityPlanner:
         time = np.asarray(time, dtype=float)
         if time.shape != (T,) or (T > 1 and not np.all(np.diff(time) > 0.0)):
             raise InvalidInputError(f"time must be increasing with shape ({T},) like the track, got {time.shape}")
+        paths, wanted, q0 = _checked(selector, targets, swivels, q_start, track)
         Q = track.q.copy()
         status = {s: a.copy() for s, a in track.status.items()}
         swivel = {s: a.copy() for s, a in track.swivel.items()}
@@ -322,9 +350,7 @@ class ContinuityPlanner:
         for side in status:
             arm = robot.arms[side]
             limits = robot.velocity_limits(arm.joint_names)
-            P = np.asarray(targets[side], dtype=float)
-            given = swivels is not None and side in swivels
-            want = np.asarray(swivels[side], float) if swivels is not None and given else np.full(T, np.nan)
+            P, want = paths[side], wanted[side]
             old = Q[:, arm.q_index].copy()
             jumps = self._jumps(arm, limits, old, P, time)
             before[side] = int(jumps.sum())
@@ -336,7 +362,7 @@ class ContinuityPlanner:
                     break
                 k = k0 + int(ks[0])  # the jump from frame k to k + 1
                 a, b = self._window(time, k)
-                q_before = Q[a - 1, arm.q_index] if a > 0 else np.asarray(q_start, float)[arm.q_index]
+                q_before = Q[a - 1, arm.q_index] if a > 0 else q0[arm.q_index]
                 kept = (Q[:, arm.q_index], status[side].copy(), swivel[side].copy(), offset[side].copy())
                 self._plan_window(selector, side, limits, P, want, time, a, b, q_before, Q, status, swivel, offset)
                 self._resume(selector, side, P, want, b, Q, status, swivel, offset)
@@ -418,9 +444,7 @@ class ContinuityPlanner:
                 prev = np.where(inside[:, None], q, prev)
                 prev_elbow = np.where(inside[:, None], elbow, prev_elbow)
                 cand[t, :M], psi[t, :M], valid[t, :M] = q, psis, inside
-        for t in range(L):
-            f = a + t
-            cand[t, M], psi[t, M], valid[t, M] = Q[f, idx], greedy_psi[t], True  # the frame-by-frame pose
+        cand[:, M], psi[:, M], valid[:, M] = Q[a:b][:, idx], greedy_psi, True  # the frame-by-frame poses
         node = self.deviation_weight * _wrap(psi - ref[:, None]) ** 2
         node[:, M] = np.where(np.isfinite(greedy_psi), node[:, M], 0.0)
         node[:, M] += np.where(status[side][a:b] & _HELD != 0, self.hold_weight, 0.0)

@@ -163,7 +163,13 @@ class PoseSelector:
         self._nearest = float(self._offsets[0])
         self._jump = self.max_swivel_step + self._nearest
 
-    def _check_targets(self, targets: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def check_targets(self, targets: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Wrist targets ``(..., 3)`` [m] per arm as float arrays.
+
+        Raises:
+            UnknownNameError: an arm the robot does not have.
+            InvalidInputError: not numbers, a wrong shape, NaN or infinite values.
+        """
         out = {}
         for side, target in targets.items():
             if side not in self.robot.arms:
@@ -179,7 +185,12 @@ class PoseSelector:
             out[side] = p
         return out
 
-    def _check_q(self, q: np.ndarray, name: str) -> np.ndarray:
+    def check_q(self, q: np.ndarray, name: str) -> np.ndarray:
+        """A configuration ``(nq,)`` as a float array (``name`` for the message).
+
+        Raises:
+            InvalidInputError: a wrong shape, NaN or infinite values.
+        """
         a = np.array(q, dtype=float)
         if a.shape != (self.robot.model.nq,):
             raise InvalidInputError(f"{name} must have shape ({self.robot.model.nq},), got {a.shape}")
@@ -203,11 +214,11 @@ class PoseSelector:
         Returns:
             The frame's configuration and per-arm status.
         """
-        P = self._check_targets(targets)
+        P = self.check_targets(targets)
         for side, p in P.items():
             if p.shape != (3,):
                 raise InvalidInputError(f"solve takes one target (3,) per arm; the {side} one has shape {p.shape}")
-        return self._frame(P, self._check_q(q_previous, "q_previous"), swivel_previous or {})
+        return self._frame(P, self.check_q(q_previous, "q_previous"), swivel_previous or {})
 
     def _frame(
         self,
@@ -403,7 +414,7 @@ class PoseSelector:
         Returns:
             Configurations ``(T, nq)`` and per-arm ``(T,)`` status, swivel and offset.
         """
-        paths = self._check_targets(target_paths)
+        paths = self.check_targets(target_paths)
         lengths = {p.shape[0] for p in paths.values()}
         if len(lengths) != 1 or any(p.ndim != 2 or p.shape[1] != 3 for p in paths.values()):
             raise InvalidInputError(f"target paths must all have shape (T, 3); got {[p.shape for p in paths.values()]}")
@@ -416,7 +427,7 @@ class PoseSelector:
             if a.shape != (T,):
                 raise InvalidInputError(f"the {side} swivels must have shape ({T},) like the paths, got {a.shape}")
             wanted[side] = a
-        q = self._check_q(q_start, "q_start")
+        q = self.check_q(q_start, "q_start")
         out_q = np.empty((T, q.size))
         status = {side: np.zeros(T, dtype=np.int32) for side in paths}
         swivel = {side: np.zeros(T) for side in paths}

@@ -723,8 +723,14 @@ class JointTrajectory:
         (:meth:`~kinretarget.robots.Robot.velocity_limits`).
 
         Raises:
+            InvalidInputError: ``robot`` is another robot.
             UnknownNameError: a joint of the trajectory is not in ``robot``.
         """
+        if robot.name != self.robot:
+            raise InvalidInputError(
+                f"this joint trajectory is for robot {self.robot!r}, not {robot.name!r}; "
+                f"use kinretarget.load_robot({self.robot!r})"
+            )
         limits = robot.velocity_limits(self.joint_names)
         if self.n_frames < 2 or not self.joint_names:
             z = np.zeros(max(self.n_frames - 1, 0))

@@ -279,3 +279,31 @@ def test_bridged_jumps_are_tracked_in_pybullet(robots: dict[str, kr.Robot]) -> N
             errors[bridged] = float(execute(sim, t, PositionControl()).joint_max.max())
     assert errors[False] > 1.0  # [rad] the arm does not follow a jump at the velocity limit
     assert errors[True] < 0.5 * errors[False]
+
+
+def test_bad_plan_inputs_are_refused_with_what_was_wrong(robots: dict[str, kr.Robot]) -> None:
+    from kinretarget.continuity import bridge_jumps
+
+    robot = robots["hoap"]
+    T = 6
+    time = np.arange(T) / 30.0
+    selector = PoseSelector(robot)
+    targets = {s: np.repeat(a.shoulder[None] + [0.1, 0.0, -0.1], T, axis=0) for s, a in robot.arms.items()}
+    track = selector.track(targets, robot.q_neutral)
+    plan = ContinuityPlanner().plan
+    cases = [
+        (lambda: plan(selector, targets, track, time[:3], robot.q_neutral), "time must be increasing"),
+        (lambda: plan(selector, targets, track, time[::-1], robot.q_neutral), "time must be increasing"),
+        (lambda: plan(selector, {"left": targets["left"]}, track, time, robot.q_neutral), "missing: right"),
+        (lambda: plan(selector, {s: p * np.nan for s, p in targets.items()}, track, time, robot.q_neutral), "NaN"),
+        (lambda: plan(selector, targets, track, time, np.zeros(3)), "q_start must have shape"),
+        (lambda: plan(selector, targets, track, time, robot.q_neutral, {"left": np.zeros(2)}), "swivels must have"),
+    ]
+    for call, message in cases:
+        with pytest.raises(InvalidInputError, match=message):
+            call()
+    traj = JointTrajectory.from_configurations(robot, time, track.q, arms=("left", "right"))
+    with pytest.raises(InvalidInputError, match="for robot 'hoap', not 'talos'"):
+        traj.steps(robots["talos"])
+    with pytest.raises(InvalidInputError, match="not 'talos'"):
+        bridge_jumps(traj, robots["talos"])
