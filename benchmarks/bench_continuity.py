@@ -15,11 +15,13 @@ Evaluation data: dataset-2 takes 003 and the dataset-1 styles other than ``norma
 (the planner's settings were chosen on dataset-2 ``wave-both-hands`` takes 001-002 and the CMU clip); the
 ``--split eval`` option reports that part alone.
 
-With ``--simulate``, every clip is then made executable as ``kinretarget retarget`` makes it (the plan:
-its jumps left bridged by :func:`~kinretarget.continuity.bridge_jumps`; both: collision-free moves between
-frames, retimed to the velocity limits) and executed in PyBullet (fixed base, position control,
-self-collision on): clips feasible, the worst joint RMS and largest joint error [rad], contacts and limit
-violations.
+With ``--simulate``, every clip is then made executable as ``kinretarget retarget`` makes it
+(:func:`~kinretarget.executable.make_executable`: jumps left bridged, a margin kept from the position
+limits, collision-free moves between frames, retimed to the velocity limits and half the effort limits;
+the baseline without the plan: collision-free moves, retimed to the velocity limits) and executed in
+PyBullet (fixed base, position control, self-collision on): clips feasible, the worst joint RMS and
+largest joint error [rad], contacts and limit violations, and how much longer the motion is than the
+demonstration.
 
 Run: ``python benchmarks/bench_continuity.py [--robots hoap g1 talos icub romeo human] [--split all|eval]
 [--simulate]``.
@@ -131,15 +133,16 @@ def _jumps(robot: kr.Robot, traj: JointTrajectory, report: RetargetReport) -> in
     return n
 
 
-def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], bridge: bool) -> dict[str, Any]:
-    """Every clip retargeted, its jumps left bridged (``bridge``), repaired, retimed and executed in PyBullet
-    (see the module docstring)."""
-    from kinretarget.continuity import bridge_jumps
+def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], executable: bool) -> dict[str, Any]:
+    """Every clip retargeted and executed in PyBullet (see the module docstring): made executable as
+    ``kinretarget retarget`` does (``executable``), or, for the baseline, its moves repaired and retimed to
+    the velocity limits only."""
+    from kinretarget.executable import make_executable
     from kinretarget.sim import Controller, PositionControl, Simulation, execute
     from kinretarget.transitions import repair_transitions
 
     feasible = contacts = violations = 0
-    rms, worst, seconds = [], [], 0.0
+    rms, worst, seconds, demo_time, motion_time = [], [], 0.0, 0.0, 0.0
     try:
         sim = Simulation(robot, base="fixed", self_collision=True)
     except RobotModelError:  # icub's URDF has massless moving links (see docs/simulation.md)
@@ -150,12 +153,15 @@ def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], bridge
             control.bind(sim)
         except InvalidInputError as exc:  # romeo's fingers have no effort limit
             return {"error": str(exc).split(";")[0]}
+        checker = sim.collision_checker()
         for demo in demos:
             traj, _ = rt.retarget(demo)
-            if bridge:
-                traj, _ = bridge_jumps(traj, robot)
-            traj, _ = repair_transitions(traj, robot)
-            traj = traj.retimed_to_limits(robot)
+            if executable:
+                traj, _ = make_executable(traj, robot, checker)
+            else:
+                traj = repair_transitions(traj, robot, checker)[0].retimed_to_limits(robot)
+            demo_time += float(demo.time[-1] - demo.time[0])
+            motion_time += float(traj.time[-1] - traj.time[0])
             sim.reset()
             t0 = time.perf_counter()
             ex = execute(sim, traj, control)
@@ -174,6 +180,7 @@ def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], bridge
         "rms_max": float(np.max(rms)),
         "max_error": float(np.max(worst)),
         "seconds": seconds,
+        "slowdown": motion_time / demo_time,
         "control": type(control).__name__,
     }
 
@@ -213,7 +220,7 @@ def main() -> None:
         print(f"{name:6} the plan costs {ratio:+.0%} of the frame-by-frame retargeting time", flush=True)
         if args.simulate:
             for label, rt in (("none", replace(planned, continuity=None)), ("plan", planned)):
-                m = simulate(robot, rt, demos, bridge=label == "plan")
+                m = simulate(robot, rt, demos, executable=label == "plan")
                 if "error" in m:
                     print(f"{name:6} PyBullet: not executed with position control: {m['error']}", flush=True)
                     break
@@ -221,7 +228,8 @@ def main() -> None:
                     f"{name:6} {label:4} PyBullet ({m['control']}): {m['feasible']} of {m['clips']} clips feasible, "
                     f"{m['contacts']} contacts, {m['violations']} limit violations; worst joint RMS median "
                     f"{m['rms_median']:.4f} rad, max {m['rms_max']:.4f} rad; largest joint error "
-                    f"{m['max_error']:.3f} rad ({m['seconds']:.0f} s)",
+                    f"{m['max_error']:.3f} rad; the motion lasts {m['slowdown']:.2f} x the demonstrations "
+                    f"({m['seconds']:.0f} s)",
                     flush=True,
                 )
         print()

@@ -36,6 +36,7 @@ from kinretarget.trajectory import JointTrajectory
 if TYPE_CHECKING:
     from kinretarget.recognition.frontend import FrontEnd
     from kinretarget.retarget import RetargetReport
+    from kinretarget.timing import Retiming
 
 
 def arm_table(robots: Sequence[Robot]) -> str:
@@ -133,12 +134,12 @@ def _retarget_files(
     progress: bool,
     retime: bool = True,
 ) -> tuple[JointTrajectory, Path]:
-    """Read, retarget, repair the moves, retime to the velocity limits (unless ``retime`` is false), save
-    (trajectory npz + csv, report json, hand-path plot); print what was written."""
-    from kinretarget.continuity import bridge_jumps
+    """Read, retarget, make executable (:func:`kinretarget.executable.make_executable`; retimed unless
+    ``retime`` is false), save (trajectory npz + csv, report json, hand-path and joint plots); print what was
+    done and written."""
+    from kinretarget.executable import make_executable
     from kinretarget.io import bundled_clip, drop_calibration, read_demonstration
     from kinretarget.retarget import Retargeter
-    from kinretarget.transitions import repair_transitions
     from kinretarget.viz import plot_hand_paths, plot_joints
 
     source = bundled_clip() if input_path is None else Path(input_path)
@@ -150,10 +151,9 @@ def _retarget_files(
     print(f"building (or loading) the reachable grids of human -> {robot.name} ...", flush=True)
     retargeter = Retargeter(robot, mapping=mapping, snap=snap, progress=progress)
     trajectory, report = retargeter.retarget(demo)
-    # a jump no plan avoided becomes a smooth move from rest to rest (flagged, never silent)
-    trajectory, bridges = bridge_jumps(trajectory, robot)
-    # every frame is valid; a straight move between two of them can still graze the body: detour there
-    trajectory, moves = repair_transitions(trajectory, robot)
+    # jumps left bridged, a margin kept from the limits, grazing moves detoured, retimed to the joints' limits
+    trajectory, done = make_executable(trajectory, robot, keep_time=not retime)
+    bridges, off, moves = done.bridges, done.off_limits, done.moves
     print(
         f"retargeted onto {robot.name} with {mapping.upper()}: {report.frames_per_second:,.0f} frames/s, "
         f"inside the reachable space {report.share('inside'):.1%}, alternatives {report.share('alternative'):.1%}, "
@@ -173,13 +173,14 @@ def _retarget_files(
             f"({len(bridges.planned)} around the body; {bridges.inserted} frames, {bridges.added_time:.2f} s "
             f"added){failed}"
         )
-    if retime:
-        before = float(trajectory.time[-1] - trajectory.time[0])
-        slow = int(trajectory.steps(robot).above().size)
-        trajectory = trajectory.retimed_to_limits(robot)
-        if slow:
-            after = float(trajectory.time[-1] - trajectory.time[0])
-            print(f"retimed {before:.2f} s -> {after:.2f} s: {slow} steps too fast for a joint's velocity limit slowed")
+    if off.moved or off.kept:
+        kept = f" ({len(off.kept)} kept: the moved pose collided)" if off.kept else ""
+        print(
+            f"kept {off.margin:.2f} rad off the position limits: {len(off.moved)} frames moved by at most "
+            f"{off.largest_shift:.3f} rad{kept}"
+        )
+    if done.retiming is not None and done.retiming.steps_slowed:
+        print(_retiming_line(done.retiming))
     print(
         f"trajectory written: {trajectory.n_frames} frames over {trajectory.time[-1] - trajectory.time[0]:.2f} s, "
         f"the fastest step at {trajectory.speed_ratio(robot):.2f} x a joint's velocity limit"
@@ -196,16 +197,25 @@ def _retarget_files(
     return trajectory, stem
 
 
+def _retiming_line(timing: Retiming) -> str:
+    static = f"; {len(timing.static_frames)} frames need more for gravity alone" if timing.static_frames else ""
+    return (
+        f"retimed {timing.duration_before:.2f} s -> {timing.duration_after:.2f} s: {timing.steps_slowed} steps slowed "
+        f"to the velocity limits and half the effort limits (the motion needed up to {timing.effort_ratio[0]:.2f} x "
+        f"{timing.effort_joint}'s effort, now {timing.effort_ratio[1]:.2f}){static}"
+    )
+
+
 def _simulate(trajectory: JointTrajectory, robot: Robot, mode: str, gui: bool, stem: Path, slow: bool) -> bool:
     """Execute in PyBullet, write the execution report and plot; print the feasibility summary."""
     from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute
 
     if slow:
-        before = float(trajectory.time[-1] - trajectory.time[0])
-        trajectory = trajectory.retimed_to_limits(robot)
-        after = float(trajectory.time[-1] - trajectory.time[0])
-        if after > before + 1e-6:
-            print(f"retimed {before:.1f} s -> {after:.1f} s: the steps too fast for a joint's velocity limit slowed")
+        from kinretarget.timing import retime
+
+        trajectory, timing = retime(trajectory, robot)
+        if timing.steps_slowed:
+            print(_retiming_line(timing))
     with Simulation(robot, base="fixed", self_collision=True, gui=gui) as sim:
         controller = PositionControl() if mode == "position" else SpringDamperControl.from_frequency(sim, 6.0)
         execution = execute(sim, trajectory, controller)
@@ -442,7 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--keep-time",
         action="store_true",
-        help="keep the demonstration's time stamps (default: steps too fast for a joint are slowed)",
+        help="keep the demonstration's time stamps (default: steps too fast or too forceful for a joint are slowed)",
     )
     _simulation_options(p)
     p.add_argument("--simulate", action="store_true", help="then execute the trajectory in PyBullet")
@@ -515,7 +525,7 @@ def _simulation_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--slow",
         action="store_true",
-        help="slow the steps that exceed a joint's velocity limit (the others keep their timing)",
+        help="slow the steps too fast or too forceful for a joint (velocity, half the effort limits)",
     )
 
 

@@ -307,3 +307,35 @@ def test_bad_plan_inputs_are_refused_with_what_was_wrong(robots: dict[str, kr.Ro
         traj.steps(robots["talos"])
     with pytest.raises(InvalidInputError, match="not 'talos'"):
         bridge_jumps(traj, robots["talos"])
+
+
+def test_keep_off_limits_moves_arm_joints_inside_the_margin_and_never_into_collision(robots) -> None:
+    from kinretarget.continuity import keep_off_limits
+
+    robot = robots["talos"]
+    demo = read_demonstration(bundled_clip()).slice(240, 420)
+    traj, _ = Retargeter(robot).retarget(demo)
+    arms = [robot.arms[s] for s in traj.arms]
+    cols = [traj.joint_names.index(n) for arm in arms for n in arm.joint_names]
+    lo = np.concatenate([arm.lower for arm in arms])
+    hi = np.concatenate([arm.upper for arm in arms])
+    near = (traj.positions[:, cols] < lo + 0.03) | (traj.positions[:, cols] > hi - 0.03)
+    assert near.any()  # the clip runs along talos' limits
+    out, report = keep_off_limits(traj, robot, margin=0.03)
+    P = out.positions[:, cols]
+    inside = (lo + 0.03 - 1e-12 <= P) & (hi - 0.03 + 1e-12 >= P)
+    kept = np.zeros(traj.n_frames, dtype=bool)
+    kept[list(report.kept)] = True
+    assert inside[~kept].all()
+    np.testing.assert_array_equal(out.positions[kept], traj.positions[kept])
+    assert set(report.moved) == set(np.flatnonzero(near.any(axis=1) & ~kept).tolist())
+    assert report.largest_shift <= 0.03 + 1e-12
+    others = [k for k in range(len(traj.joint_names)) if k not in cols]
+    np.testing.assert_array_equal(out.positions[:, others], traj.positions[:, others])
+    assert not SelfCollision.build(robot).in_collision_batch(out.configurations(robot)).any()
+    same, none = keep_off_limits(traj, robot, margin=0.0)
+    assert same is traj and none.moved == ()
+    with pytest.raises(InvalidInputError, match="margin"):
+        keep_off_limits(traj, robot, margin=-0.01)
+    with pytest.raises(InvalidInputError, match="talos"):
+        keep_off_limits(traj, robots["hoap"])

@@ -542,7 +542,7 @@ def test_physics_steps_map_to_the_frame_playing_and_the_other_phases_to_none() -
     t = np.array([0.0, 0.1, 0.2, 0.3])  # frame i plays from t[i] to t[i + 1]
     Qd = np.zeros((4, 1))
     h = 0.01
-    plan = _plan(np.zeros(1), np.zeros(1), t, Qd, h, approach=0.05, hold=0.02, return_duration=0.05)
+    plan = _plan(np.zeros((2, 1)), np.zeros((2, 1)), t, Qd, h, approach=0.05, hold=0.02, return_duration=0.05)
     assert plan.edges == (5, 7, 37) and plan.q.shape[0] == 42
     frames = plan.frames(np.arange(43))
     assert (frames[:8] == -1).all()  # the approach, the hold and its last state (at t[0]) play no frame
@@ -679,3 +679,23 @@ def test_repaired_moves_between_frames_take_the_hand_around_the_thigh() -> None:
     checker = SelfCollision.build(robot)
     assert colliding_segments(checker, plan.configurations(robot)).any()
     assert not colliding_segments(checker, fixed.configurations(robot)).any()
+
+
+def test_the_approach_and_the_return_go_around_the_body() -> None:
+    """A pose whose straight move from the neutral posture crosses the body: execution reaches it and comes
+    back along a collision-free path, with no contact."""
+    from kinretarget.collision import SelfCollision, sample_configurations
+    from kinretarget.transitions import colliding_segments
+
+    robot = kr.load_robot("hoap")
+    checker = SelfCollision.build(robot)
+    Q = sample_configurations(robot, 400, seed=3)
+    Q = Q[~checker.in_collision_batch(Q)]
+    crossing = [q for q in Q if colliding_segments(checker, np.stack([robot.q_neutral, q]))[0]]
+    assert crossing
+    q = crossing[0]
+    traj = JointTrajectory.from_configurations(robot, [0.0, 0.5], np.stack([q, q]))
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        execution = execute(sim, traj, PositionControl(), approach=2.0, return_duration=2.0)
+    assert execution.contacts == ()
+    assert float(execution.joint_max.max()) < 0.05  # [rad] it arrived

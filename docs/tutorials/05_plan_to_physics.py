@@ -4,11 +4,12 @@ A retargeted trajectory is valid on paper: inside the joint limits and free of s
 body can follow it is another question (seed 004 §5.4, Fig. 5-13): motors have effort and speed limits,
 soft joints sag under gravity. This tutorial, for the HOAP-like robot of seed 003 and for talos,
 
-1. retargets 6 s of the bundled CMU clip (NUSM, the demonstrator's elbow followed), and replaces the
-   straight moves between frames that would graze the body by collision-free detours
-   (:func:`kinretarget.transitions.repair_transitions`);
-2. retimes it so that no joint has to move faster than its URDF velocity limit (only the steps that are
-   too fast are slowed);
+1. retargets 6 s of the bundled CMU clip (NUSM, the demonstrator's elbow followed), and makes it
+   executable (:func:`kinretarget.executable.make_executable`): jumps no plan avoided become smooth moves,
+   the arm joints keep 0.03 rad off their position limits, and the straight moves between frames that
+   would graze the body become collision-free detours;
+2. in the same call, retimes it so that no joint moves faster than its URDF velocity limit or needs more
+   than half its URDF effort limit (only the steps that would are slowed);
 3. executes it in PyBullet with position control and self-collision detection, fixed base, and prints the
    execution report (tracking errors, contacts, limit violations);
 4. executes hoap's again with soft spring-damper joints (004 eq. 2.1, 3 Hz) to show the gravity sag;
@@ -26,10 +27,10 @@ import tempfile
 from pathlib import Path
 
 import kinretarget as kr
+from kinretarget.executable import make_executable
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter
 from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute
-from kinretarget.transitions import repair_transitions
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="kinretarget-"))
 out.mkdir(parents=True, exist_ok=True)
@@ -40,21 +41,27 @@ plans = {}
 for name in ("hoap", "talos"):
     robot = kr.load_robot(name)
     plan, report = Retargeter(robot).retarget(demo)
-    plan, moves = repair_transitions(plan, robot)  # every frame is valid; now the moves between them too
+    plan, done = make_executable(plan, robot)  # every frame is valid; now the moves between them too
+    moves, timing = done.moves, done.retiming
+    assert timing is not None
     print(
         f"1. {name}: {plan.n_frames} frames, inside {report.share('inside'):.1%}, held {report.share('held'):.1%}; "
         f"{len(moves.colliding)} of {moves.moves} moves between frames collided, {len(moves.repaired)} repaired"
     )
-    ratio = plan.speed_ratio(robot)
-    plan = plan.retimed_to_limits(robot)
-    print(f"2. {name}: fastest joint at {ratio:.1f}x its velocity limit; retimed to {plan.time[-1]:.1f} s")
+    print(
+        f"2. {name}: the motion needed {timing.velocity_ratio[0]:.1f}x a velocity limit and "
+        f"{timing.effort_ratio[0]:.1f}x an effort limit ({timing.effort_joint}); retimed "
+        f"{timing.duration_before:.1f} s -> {timing.duration_after:.1f} s; {len(timing.static_frames)} frames "
+        "need more than half an effort limit against gravity alone"
+    )
     with Simulation(robot, base="fixed", self_collision=True) as sim:
         stiff = execute(sim, plan, PositionControl())
     print("3. " + stiff.summary().replace("\n", "\n   "))
     print(f"   wrote {stiff.plot(out / f'plan_vs_physics_{name}.png')}")
     plans[name] = (robot, plan)
-# talos' plan is valid but its shoulder motors (22 N m on the abduction joint) cannot hold the arms up at
-# the demonstrator's heights: the report says so (hands far below the plan), as 004 §5.4.2 found on Cog
+# talos' plan is valid but its shoulder motors (22 N m on the abduction joint) can barely hold the arms up
+# at the demonstrator's heights: retiming cannot lower gravity's share (step 2 counts those frames), and the
+# execution report shows the hands below the plan, as 004 §5.4.2 found on Cog
 
 # 4. soft joints: the hands sag below the plan under gravity, and do not without it (004 eq. 2.1)
 robot, plan = plans["hoap"]

@@ -26,7 +26,7 @@ import time as wallclock
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -36,6 +36,9 @@ from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.sim.control import BoundController, Controller, PositionControl
 from kinretarget.sim.world import Simulation
 from kinretarget.trajectory import JointTrajectory
+
+if TYPE_CHECKING:
+    from kinretarget.collision import SelfCollision
 
 __all__ = ["Contact", "Culprit", "Execution", "Fall", "LimitViolation", "TrajectoryLike", "execute", "min_jerk"]
 
@@ -542,16 +545,47 @@ class _Plan:
         return (int(f.min()), int(f.max())) if f.size else (None, None)
 
 
-def _min_jerk_segment(start: np.ndarray, goal: np.ndarray, steps: int, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and velocities ``(steps, n)`` at the end of each step of a minimum-jerk move."""
+def _min_jerk_segment(path: np.ndarray, steps: int, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities ``(steps, n)`` at the end of each step of a minimum-jerk move along the
+    waypoints ``path (K, n)`` (K >= 2), timed by its length in the largest joint change per segment."""
     s, ds = min_jerk(np.arange(1, steps + 1) / max(steps, 1))
-    delta = goal - start
-    return start + s[:, None] * delta, ds[:, None] * delta / max(steps * h, h)
+    seg = np.diff(path, axis=0)
+    lengths = np.abs(seg).max(axis=1)
+    total = float(lengths.sum())
+    if path.shape[0] == 2 or total == 0.0:
+        delta = path[-1] - path[0]
+        return path[0] + s[:, None] * delta, ds[:, None] * delta / max(steps * h, h)
+    knots = np.concatenate([[0.0], np.cumsum(lengths)])
+    arc = s * total
+    q = np.stack([np.interp(arc, knots, path[:, j]) for j in range(path.shape[1])], axis=1)
+    k = np.clip(np.searchsorted(knots, arc, side="right") - 1, 0, lengths.size - 1)
+    direction = seg[k] / np.where(lengths[k] > 0.0, lengths[k], 1.0)[:, None]
+    return q, direction * (ds * total / max(steps * h, h))[:, None]
+
+
+def _waypoints(sim: Simulation, checker: SelfCollision | None, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Joint values ``(K, n)`` from ``a`` to ``b``: the straight move, or where it collides (``checker``) a
+    collision-free path (:func:`kinretarget.transitions.free_path`) if one is found."""
+    straight = np.stack([a, b])
+    if checker is None or np.array_equal(a, b):
+        return straight
+    from kinretarget.transitions import colliding_segments, free_path
+
+    joints = sim.joints
+    Q = np.tile(sim.robot.q_neutral, (2, 1))
+    joints.set_in_configuration(Q, straight)
+    try:
+        if not colliding_segments(checker, Q)[0]:
+            return straight
+        path = free_path(checker, Q[0], Q[1])
+    except InvalidInputError:  # an end in collision, or a continuous joint that moves: the straight move
+        return straight
+    return straight if path is None else joints.joints_from_configuration(path)
 
 
 def _plan(
-    q0: np.ndarray,
-    q_neutral: np.ndarray,
+    approach_path: np.ndarray,
+    return_path: np.ndarray,
     t: np.ndarray,
     Qd: np.ndarray,
     h: float,
@@ -559,10 +593,11 @@ def _plan(
     hold: float,
     return_duration: float,
 ) -> _Plan:
-    """Minimum jerk from ``q0`` to ``Qd[0]``, a hold, ``Qd`` linear between its stamps, minimum jerk to neutral."""
+    """Minimum jerk from ``q0`` to ``Qd[0]`` (along ``approach_path``, whose ends they are), a hold, ``Qd``
+    linear between its stamps, minimum jerk to neutral (along ``return_path``)."""
     n_approach, n_hold, n_return = round(approach / h), round(hold / h), round(return_duration / h)
     n_traj = math.ceil((t[-1] - t[0]) / h - 1e-9)
-    q_approach, v_approach = _min_jerk_segment(q0, Qd[0], n_approach, h)
+    q_approach, v_approach = _min_jerk_segment(approach_path, n_approach, h)
     t_steps = t[0] + np.arange(1, n_traj + 1) * h
     q_traj = _interp_rows(t, Qd, t_steps)
     if t.size > 1:
@@ -571,7 +606,7 @@ def _plan(
         v_traj = np.where((t_steps <= t[-1])[:, None], slope[segment], 0.0)
     else:
         v_traj = np.zeros_like(q_traj)
-    q_return, v_return = _min_jerk_segment(Qd[-1], q_neutral, n_return, h)
+    q_return, v_return = _min_jerk_segment(return_path, n_return, h)
     q = np.concatenate([q_approach, np.tile(Qd[0], (n_hold, 1)), q_traj, q_return])
     v = np.concatenate([v_approach, np.zeros((n_hold, Qd.shape[1])), v_traj, v_return])
     edges = (n_approach, n_approach + n_hold, n_approach + n_hold + n_traj)
@@ -704,6 +739,7 @@ def execute(
     limit_tolerance: float = 0.01,
     fall_height: float = 0.1,
     fall_tilt: float = 0.5,
+    checker: SelfCollision | None = None,
 ) -> Execution:
     """Play a joint trajectory on the simulated robot and compare what it did with the plan.
 
@@ -720,6 +756,9 @@ def execute(
         limit_tolerance: excursions beyond a joint limit up to this are not reported [rad].
         fall_height: a free base that drops more than this has fallen [m].
         fall_tilt: a free base that tilts more than this has fallen [rad].
+        checker: the collision checker for the approach and the return: where their straight move collides
+            they follow a collision-free path. Default: the simulation's
+            (:meth:`~kinretarget.sim.world.Simulation.collision_checker`) when it checks self-collision.
 
     Returns:
         The :class:`Execution` report; events are timed on the trajectory's clock and name the frames of
@@ -747,7 +786,11 @@ def execute(
     Qd = np.tile(joints.q_neutral, (t.size, 1))  # the trajectory's joints; the others neutral
     Qd[:, cols] = P
     q0, _ = sim.joint_state()
-    plan = _plan(q0, joints.q_neutral, t, Qd, h, approach, hold, return_duration if return_to_neutral else 0.0)
+    if checker is None and sim.self_collision:
+        checker = sim.collision_checker()
+    back = _waypoints(sim, checker, Qd[-1], joints.q_neutral) if return_to_neutral else np.stack([Qd[-1], Qd[-1]])
+    paths = (_waypoints(sim, checker, q0, Qd[0]), back)
+    plan = _plan(*paths, t, Qd, h, approach, hold, return_duration if return_to_neutral else 0.0)
     record = _run(sim, bound, plan, contact_tolerance)
 
     # The realised joints and base at the trajectory's stamps; the errors.

@@ -15,6 +15,7 @@ import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -23,6 +24,9 @@ import pybullet as pb
 from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
 from kinretarget.robots import Robot
 from kinretarget.sim.model import PreparedUrdf, prepare_urdf
+
+if TYPE_CHECKING:
+    from kinretarget.collision import SelfCollision
 
 __all__ = ["GRAVITY", "JointMap", "Simulation"]
 
@@ -194,6 +198,7 @@ class Simulation:
         self.time_step = float(time_step)
         self.gravity = bool(gravity)
         self.self_collision = bool(self_collision)
+        self._checker: SelfCollision | None = None
         self.model: PreparedUrdf = prepare_urdf(
             robot.urdf_path,
             list(robot.package_dirs),
@@ -541,6 +546,15 @@ class Simulation:
         """Advance the physics by ``n`` steps of :attr:`time_step`."""
         for _ in range(n):
             pb.stepSimulation(physicsClientId=self.client)
+
+    def collision_checker(self) -> SelfCollision:
+        """The robot's self-collision checker (the pose selector's ``SelfCollision.build``), built on first use
+        and kept: :func:`~kinretarget.sim.execute.execute` plans its approach and return moves with it."""
+        if self._checker is None:
+            from kinretarget.collision import SelfCollision
+
+            self._checker = SelfCollision.build(self.robot)
+        return self._checker
 
     # -- lifetime ---------------------------------------------------------------------------------------
     @property

@@ -1,0 +1,80 @@
+"""From valid frames to a motion a robot can execute: the steps after retargeting, in order.
+
+:meth:`kinretarget.retarget.Retargeter.retarget` returns valid frames, planned with lookahead where frame
+by frame selection would jump. :func:`make_executable` then
+
+1. bridges each jump left by a smooth move from rest to rest (:func:`kinretarget.continuity.bridge_jumps`);
+2. keeps the arm joints a margin inside their position limits (:func:`kinretarget.continuity.keep_off_limits`);
+3. replaces every straight move between frames that grazes the body by a collision-free detour
+   (:func:`kinretarget.transitions.repair_transitions`);
+4. slows the steps that are too fast or too forceful for a joint (:func:`kinretarget.timing.retime`).
+
+``kinretarget retarget`` runs exactly this; each step is also a function of its own.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from kinretarget.continuity import JumpBridges, OffLimits, bridge_jumps, keep_off_limits
+from kinretarget.errors import InvalidInputError
+from kinretarget.timing import Retiming, retime
+from kinretarget.transitions import TransitionRepair, repair_transitions
+
+if TYPE_CHECKING:
+    from kinretarget.collision import SelfCollision
+    from kinretarget.robots import Robot
+    from kinretarget.trajectory import JointTrajectory
+
+__all__ = ["Executable", "make_executable"]
+
+
+@dataclass(frozen=True)
+class Executable:
+    """What :func:`make_executable` did, step by step (``retiming`` is None when the time was kept)."""
+
+    bridges: JumpBridges
+    off_limits: OffLimits
+    moves: TransitionRepair
+    retiming: Retiming | None
+
+
+def make_executable(
+    trajectory: JointTrajectory,
+    robot: Robot,
+    checker: SelfCollision | None = None,
+    *,
+    margin: float = 0.03,
+    effort_fraction: float = 0.5,
+    keep_time: bool = False,
+) -> tuple[JointTrajectory, Executable]:
+    """Bridge the jumps left, keep off the limits, repair the moves and retime (see the module docstring).
+
+    Args:
+        trajectory: a retargeted trajectory of ``robot``.
+        robot: its robot.
+        checker: the collision checker (default: ``SelfCollision.build(robot)``, the pose selector's).
+        margin: distance kept from the arm joints' position limits [rad].
+        effort_fraction: share of the effort limits the motion may need, in (0, 1].
+        keep_time: keep the time stamps (no retiming; bridges and detours still add their own time).
+
+    Raises:
+        InvalidInputError: a trajectory of another robot, or a setting out of range.
+    """
+    from kinretarget.collision import SelfCollision
+
+    for label, value in (("margin", margin), ("effort_fraction", effort_fraction)):
+        if not (isinstance(value, int | float) and math.isfinite(value)):
+            raise InvalidInputError(f"{label} must be a finite number, got {value!r}")
+    if not 0.0 < effort_fraction <= 1.0:
+        raise InvalidInputError(f"effort_fraction must be in (0, 1], got {effort_fraction!r}")
+    checker = SelfCollision.build(robot) if checker is None else checker
+    trajectory, bridges = bridge_jumps(trajectory, robot, checker)
+    trajectory, off = keep_off_limits(trajectory, robot, checker, margin=margin)
+    trajectory, moves = repair_transitions(trajectory, robot, checker)
+    timing = None
+    if not keep_time:
+        trajectory, timing = retime(trajectory, robot, effort_fraction=effort_fraction)
+    return trajectory, Executable(bridges, off, moves, timing)

@@ -1,0 +1,265 @@
+"""Time a joint trajectory so that the robot's joints can follow it: velocity and effort limits.
+
+`JointTrajectory.retimed_to_limits` bounds each joint's speed. A motion at the velocity limits can still be
+one no actuator can produce: a G1 arm may turn at 37 rad/s by its URDF, but not start or stop doing so within
+a frame on 25 N m, and the torso that holds it is pushed off its own posture by the reaction. :func:`retime`
+bounds the joint torques the motion needs as well.
+
+The torques are those of the fixed-base robot following the trajectory as the executor plays it (linear
+between frames, at rest before the first frame and after the last): at frame ``k`` the velocity is the mean
+of the two steps around it and the acceleration their difference over the mean of their durations, and
+
+    tau_k = RNEA(q_k, v_k, a_k) = M(q_k) a_k + C(q_k, v_k) v_k + g(q_k)
+
+(Pinocchio's recursive Newton-Euler algorithm), for every 1-dof joint of the robot, the joints the trajectory
+does not move included (they hold the reaction). Slowing a stretch of motion by a factor ``s`` divides
+velocities by ``s`` and accelerations by ``s**2``, so its dynamic torque ``tau - g`` by ``s**2``: the time
+around frame ``k`` is stretched by
+
+    s_k = sqrt(max_j |tau_kj - g_kj| / (fraction * effort_j - |g_kj|))
+
+where that exceeds 1, spread over a few steps on both sides so that the stretch itself does not accelerate
+the joints, and the torques computed again until every frame is inside the bound. Gravity does not change
+with timing: a pose whose gravity torque alone is above the bound is reported, and its motion is bounded by
+the rest of the full effort limit instead (at least a tenth of the bound).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from kinretarget.errors import InvalidInputError
+from kinretarget.robots import Robot
+from kinretarget.trajectory import JointTrajectory
+
+__all__ = ["Retiming", "joint_torques", "retime"]
+
+
+@dataclass(frozen=True)
+class Retiming:
+    """What :func:`retime` did.
+
+    Attributes:
+        duration_before, duration_after: the trajectory's duration [s] before and after.
+        steps_slowed: steps made longer.
+        velocity_ratio: the largest share of a velocity limit, before and after.
+        effort_ratio: the largest share of an effort limit the motion needs, before and after.
+        effort_joint: the joint of the largest share, before.
+        static_frames: frames whose gravity torque alone exceeds ``fraction`` of an effort limit (timing
+            cannot lower it).
+        iterations: local stretching passes (then, if the bound was not met, one uniform slowing).
+    """
+
+    duration_before: float
+    duration_after: float
+    steps_slowed: int
+    velocity_ratio: tuple[float, float]
+    effort_ratio: tuple[float, float]
+    effort_joint: str
+    static_frames: tuple[int, ...]
+    iterations: int
+
+    def summary(self) -> dict[str, object]:
+        """The figures as plain numbers (for the JSON report)."""
+        return {
+            "duration_before_s": round(self.duration_before, 4),
+            "duration_after_s": round(self.duration_after, 4),
+            "steps_slowed": self.steps_slowed,
+            "velocity_ratio_before": round(self.velocity_ratio[0], 4),
+            "velocity_ratio_after": round(self.velocity_ratio[1], 4),
+            "effort_ratio_before": round(self.effort_ratio[0], 4),
+            "effort_ratio_after": round(self.effort_ratio[1], 4),
+            "effort_joint": self.effort_joint,
+            "static_frames": len(self.static_frames),
+            "iterations": self.iterations,
+        }
+
+
+class _Dynamics:
+    """The robot's 1-dof joints with an effort limit, and the torques of a trajectory."""
+
+    def __init__(self, robot: Robot, trajectory: JointTrajectory) -> None:
+        model = robot.model
+        self.robot = robot
+        self.data = model.createData()
+        ids = [model.getJointId(n) for n in trajectory.joint_names]
+        self.v_cols = np.array([model.joints[j].idx_v for j in ids], dtype=np.intp)
+        limited = [
+            (str(model.names[j]), model.joints[j].idx_v)
+            for j in range(1, model.njoints)
+            if model.joints[j].nv == 1
+            and math.isfinite(model.effortLimit[model.joints[j].idx_v])
+            and model.effortLimit[model.joints[j].idx_v] > 0.0
+        ]
+        self.names = tuple(n for n, _ in limited)
+        self.rows = np.array([i for _, i in limited], dtype=np.intp)
+        self.effort = np.array([model.effortLimit[i] for i in self.rows])
+        self.Q = trajectory.configurations(robot)
+        self.P = trajectory.positions
+
+    def torques(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per frame, the torque ``(T, m)`` and its gravity part ``(T, m)`` [N m] of the limited joints."""
+        T = time.size
+        V, A = _frame_rates(time, self.P)
+        model, data, nv = self.robot.model, self.data, self.robot.model.nv
+        tau = np.empty((T, self.rows.size))
+        grav = np.empty((T, self.rows.size))
+        v, a = np.zeros(nv), np.zeros(nv)
+        for k in range(T):
+            v[self.v_cols] = V[k]
+            a[self.v_cols] = A[k]
+            tau[k] = pin.rnea(model, data, self.Q[k], v, a)[self.rows]
+            grav[k] = pin.computeGeneralizedGravity(model, data, self.Q[k])[self.rows]
+        return tau, grav
+
+
+def _frame_rates(time: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities and accelerations ``(T, n)`` at the frames of a motion played linearly between them, at
+    rest before the first frame and after the last."""
+    n = P.shape[1]
+    if time.size < 2:
+        return np.zeros((time.size, n)), np.zeros((time.size, n))
+    h = np.diff(time)
+    u = np.diff(P, axis=0) / h[:, None]  # the velocity of each step
+    u_ext = np.vstack([np.zeros((1, n)), u, np.zeros((1, n))])
+    h_ext = np.concatenate([[h[0]], h, [h[-1]]])
+    V = 0.5 * (u_ext[:-1] + u_ext[1:])
+    A = (u_ext[1:] - u_ext[:-1]) / (0.5 * (h_ext[:-1] + h_ext[1:]))[:, None]
+    return V, A
+
+
+def joint_torques(trajectory: JointTrajectory, robot: Robot) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    """The joint torques a trajectory needs on the fixed-base robot (see the module docstring).
+
+    Returns:
+        The names of the robot's joints with an effort limit, the torque per frame ``(T, m)`` [N m] and each
+        torque as a share of its joint's effort limit ``(T, m)``.
+
+    Raises:
+        InvalidInputError: the trajectory is for another robot or does not fit its joints.
+    """
+    dyn = _Dynamics(robot, trajectory)
+    tau, _ = dyn.torques(trajectory.time)
+    return dyn.names, tau, np.abs(tau) / dyn.effort
+
+
+def retime(
+    trajectory: JointTrajectory,
+    robot: Robot,
+    *,
+    velocity_fraction: float = 1.0,
+    effort_fraction: float = 0.5,
+    spread: int = 3,
+    max_iterations: int = 30,
+) -> tuple[JointTrajectory, Retiming]:
+    """The same poses, with each step made as long as it must be for the robot to follow it.
+
+    No joint moves faster than ``velocity_fraction`` of its velocity limit
+    (:meth:`~kinretarget.robots.Robot.velocity_limits`) and no joint with an effort limit needs more than
+    ``effort_fraction`` of it (the rest is left to the controller to correct errors). Where gravity alone needs
+    more (``static_frames``: the pose, not its timing, is the problem) the motion may use the rest of the
+    full effort limit, and at least a tenth of the share. Steps that already respect both keep their
+    duration.
+
+    Args:
+        trajectory: the motion.
+        robot: its robot (the URDF's effort limits and inertias).
+        velocity_fraction: share of the velocity limits, in (0, 1].
+        effort_fraction: share of the effort limits, in (0, 1].
+        spread: a stretch is spread over this many steps on each side of the frame that needs it.
+        max_iterations: passes before the rest is met by slowing the whole motion uniformly.
+
+    Returns:
+        The retimed trajectory (same poses and status) and the :class:`Retiming` report.
+
+    Raises:
+        InvalidInputError: a fraction outside (0, 1], a bad ``spread`` or ``max_iterations``, or a
+            trajectory for another robot.
+    """
+    for label, value in (("velocity_fraction", velocity_fraction), ("effort_fraction", effort_fraction)):
+        if not (isinstance(value, int | float) and math.isfinite(value) and 0.0 < value <= 1.0):
+            raise InvalidInputError(f"{label} must be in (0, 1], got {value!r}")
+    for label, count in (("spread", spread), ("max_iterations", max_iterations)):
+        if isinstance(count, bool) or not isinstance(count, int) or count < (0 if label == "spread" else 1):
+            raise InvalidInputError(f"{label} must be a {'non-negative' if label == 'spread' else 'positive'} integer")
+    steps = trajectory.steps(robot)  # also checks the robot
+    T = trajectory.n_frames
+    duration = float(trajectory.time[-1] - trajectory.time[0])
+    if T < 2:
+        ratio = (0.0, 0.0)
+        return trajectory, Retiming(duration, duration, 0, ratio, ratio, "", (), 0)
+    dyn = _Dynamics(robot, trajectory)
+    h0 = np.diff(trajectory.time)
+    h = h0 * np.maximum(1.0, steps.ratio / velocity_fraction)
+    bound = effort_fraction * dyn.effort
+    tau, grav = dyn.torques(trajectory.time)
+    effort_before, joint_before = 0.0, ""
+    if dyn.effort.size:
+        share = np.abs(tau) / dyn.effort
+        k, j = np.unravel_index(int(np.argmax(share)), share.shape)
+        effort_before, joint_before = float(share[k, j]), dyn.names[j]
+    static = (np.abs(grav) > bound).any(axis=1)
+    settled = False
+    iterations = 0
+    while True:
+        tau, grav = dyn.torques(_stamps(trajectory.time[0], h))
+        s = _stretch(tau, grav, bound, dyn.effort)
+        if s.max() <= 1.0 + 1e-3:
+            settled = True
+        if settled or iterations == max_iterations:
+            break
+        iterations += 1
+        seg = np.maximum(s[:-1], s[1:])  # a step carries the stretch of both its frames
+        h = h * (_running_max(seg, spread) if spread else seg)
+    if not settled:
+        # The local stretches did not settle: slowing everything by the rest divides every dynamic torque
+        # by its square, which meets the bound.
+        h = h * float(s.max())
+        tau, grav = dyn.torques(_stamps(trajectory.time[0], h))
+    retimed = JointTrajectory(
+        _stamps(trajectory.time[0], h),
+        trajectory.joint_names,
+        trajectory.positions,
+        trajectory.robot,
+        trajectory.arms,
+        trajectory.status,
+    )
+    after = float((np.abs(tau) / dyn.effort).max()) if dyn.effort.size else 0.0
+    return retimed, Retiming(
+        duration_before=duration,
+        duration_after=float(retimed.time[-1] - retimed.time[0]),
+        steps_slowed=int((h > h0 * (1.0 + 1e-9)).sum()),
+        velocity_ratio=(float(steps.ratio.max()), float(retimed.steps(robot).ratio.max())),
+        effort_ratio=(effort_before, after),
+        effort_joint=joint_before,
+        static_frames=tuple(int(k) for k in np.flatnonzero(static)),
+        iterations=iterations,
+    )
+
+
+def _stretch(tau: np.ndarray, grav: np.ndarray, bound: np.ndarray, effort: np.ndarray) -> np.ndarray:
+    """Per frame ``(T,)``: the factor its surrounding time must be stretched by (>= 1)."""
+    if bound.size == 0:
+        return np.ones(tau.shape[0])
+    # Where gravity alone takes the bound, the pose itself is the problem, not its timing: the motion may
+    # use the rest of the full effort limit there (bound / fraction), and at least a tenth of the bound.
+    g = np.abs(grav)
+    room = np.where(g > bound, effort - g, bound - g)
+    room = np.maximum(room, 0.1 * bound)
+    need = np.abs(tau - grav) / room
+    return np.sqrt(np.maximum(need.max(axis=1), 1.0))
+
+
+def _running_max(x: np.ndarray, width: int) -> np.ndarray:
+    """The maximum of ``x`` over ``width`` neighbours on each side."""
+    padded = np.pad(x, width, mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1)
+    return windows.max(axis=1)
+
+
+def _stamps(t0: float, h: np.ndarray) -> np.ndarray:
+    return t0 + np.concatenate([[0.0], np.cumsum(h)])
