@@ -24,7 +24,7 @@ largest joint error [rad], contacts and limit violations, and how much longer th
 demonstration.
 
 Run: ``python benchmarks/bench_continuity.py [--robots hoap g1 talos icub romeo human] [--split all|eval]
-[--simulate]``.
+[--simulate | --simulate-only] [--clips N]``.
 """
 
 from __future__ import annotations
@@ -191,6 +191,8 @@ def main() -> None:
     parser.add_argument("--split", choices=["all", "eval"], default="all")
     parser.add_argument("--simulate", action="store_true", help="also execute every planned clip in PyBullet")
     parser.add_argument("--clips", type=int, default=None, help="only the first N clips (a quick check)")
+    parser.add_argument("--simulate-only", action="store_true", help="only the PyBullet part (implies --simulate)")
+    parser.add_argument("--no-baseline", action="store_true", help="in PyBullet, only the planned clips")
     args = parser.parse_args()
     print(f"machine: {machine()}")
     demos = clips(args.split)[: args.clips]
@@ -207,19 +209,21 @@ def main() -> None:
         exact = SelfCollision.exact(robot)
         planned = Retargeter(robot)
         baseline = replace(planned, continuity=None)
-        rows = {"none": measure(robot, baseline, demos, exact), "plan": measure(robot, planned, demos, exact)}
-        for label, seconds in timing({"none": baseline, "plan": planned}, demos).items():
-            rows[label]["seconds"] = seconds
-        for label, m in rows.items():
-            print(
-                f"{name:6} {label:6} {m['median']:7.3f} {m['p99']:6.3f} {m['max']:6.2f} {m['big']:6d} "
-                f"{m['above']:7d} {m['retimed']:8d} {m['jumps']:6d} {m['jump_clips']:6d} {m['dev_median']:8.1f} "
-                f"{m['dev_p95']:8.1f} {m['invalid']:8d} {m['seconds']:9.1f}"
-            )
-        ratio = rows["plan"]["seconds"] / rows["none"]["seconds"] - 1.0
-        print(f"{name:6} the plan costs {ratio:+.0%} of the frame-by-frame retargeting time", flush=True)
-        if args.simulate:
-            for label, rt in (("none", replace(planned, continuity=None)), ("plan", planned)):
+        if not args.simulate_only:
+            rows = {"none": measure(robot, baseline, demos, exact), "plan": measure(robot, planned, demos, exact)}
+            for label, seconds in timing({"none": baseline, "plan": planned}, demos).items():
+                rows[label]["seconds"] = seconds
+            for label, m in rows.items():
+                print(
+                    f"{name:6} {label:6} {m['median']:7.3f} {m['p99']:6.3f} {m['max']:6.2f} {m['big']:6d} "
+                    f"{m['above']:7d} {m['retimed']:8d} {m['jumps']:6d} {m['jump_clips']:6d} "
+                    f"{m['dev_median']:8.1f} {m['dev_p95']:8.1f} {m['invalid']:8d} {m['seconds']:9.1f}"
+                )
+            ratio = rows["plan"]["seconds"] / rows["none"]["seconds"] - 1.0
+            print(f"{name:6} the plan costs {ratio:+.0%} of the frame-by-frame retargeting time", flush=True)
+        if args.simulate or args.simulate_only:
+            runs = (("none", replace(planned, continuity=None)), ("plan", planned))
+            for label, rt in runs[1:] if args.no_baseline else runs:
                 m = simulate(robot, rt, demos, executable=label == "plan")
                 if "error" in m:
                     print(f"{name:6} PyBullet: not executed with position control: {m['error']}", flush=True)

@@ -373,8 +373,11 @@ class ContinuityPlanner:
                 q_before = Q[a - 1, arm.q_index] if a > 0 else q0[arm.q_index]
                 kept = (Q[:, arm.q_index], status[side].copy(), swivel[side].copy(), offset[side].copy())
                 self._plan_window(selector, side, limits, P, want, time, a, b, q_before, Q, status, swivel, offset)
-                self._resume(selector, side, P, want, b, Q, status, swivel, offset)
-                planned = self._jumps(arm, limits, Q[:, arm.q_index], P, time)
+                end = self._resume(selector, side, P, want, b, Q, status, swivel, offset)
+                # only the steps into frames a .. end changed
+                lo, hi = max(a - 1, 0), min(end + 1, T)
+                planned = jumps.copy()
+                planned[lo : hi - 1] = self._jumps(arm, limits, Q[lo:hi, arm.q_index], P[lo:hi], time[lo:hi])
                 if planned.sum() > jumps.sum():
                     # cheaper by the cost (a flip spread over frames that are each too fast) but more
                     # jumps: the frame-by-frame poses stay
@@ -508,9 +511,10 @@ class ContinuityPlanner:
         status: dict[str, np.ndarray],
         swivel: dict[str, np.ndarray],
         offset: dict[str, np.ndarray],
-    ) -> None:
+    ) -> int:
         """Frame-by-frame selection from frame ``b`` on, from the plan's last pose, until it meets the old
-        trajectory again (from there on it would choose the same poses)."""
+        trajectory again (from there on it would choose the same poses). Returns the first frame it did
+        not change."""
         idx = selector.robot.arms[side].q_index
         T = Q.shape[0]
         psi_prev = float(swivel[side][b - 1]) if b > 0 else math.nan
@@ -522,9 +526,10 @@ class ContinuityPlanner:
             Q[f, idx] = q[idx]
             status[side][f], swivel[side][f], offset[side][f] = flags, psi, off
             if same:
-                break
+                return f
             if math.isfinite(psi):
                 psi_prev = psi
+        return T
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ def make_executable(
     *,
     margin: float = 0.03,
     effort_fraction: float = 0.5,
+    bridge_fraction: float = 0.5,
     keep_time: bool = False,
 ) -> tuple[JointTrajectory, Executable]:
     """Bridge the jumps left, keep off the limits, repair the moves and retime (see the module docstring).
@@ -58,6 +59,7 @@ def make_executable(
         checker: the collision checker (default: ``SelfCollision.build(robot)``, the pose selector's).
         margin: distance kept from the arm joints' position limits [rad].
         effort_fraction: share of the effort limits the motion may need, in (0, 1].
+        bridge_fraction: peak speed of a bridged jump as a share of the velocity limits, in (0, 1].
         keep_time: keep the time stamps (no retiming; bridges and detours still add their own time).
 
     Raises:
@@ -65,13 +67,17 @@ def make_executable(
     """
     from kinretarget.collision import SelfCollision
 
-    for label, value in (("margin", margin), ("effort_fraction", effort_fraction)):
+    for label, value in (
+        ("margin", margin),
+        ("effort_fraction", effort_fraction),
+        ("bridge_fraction", bridge_fraction),
+    ):
         if not (isinstance(value, int | float) and math.isfinite(value)):
             raise InvalidInputError(f"{label} must be a finite number, got {value!r}")
-    if not 0.0 < effort_fraction <= 1.0:
-        raise InvalidInputError(f"effort_fraction must be in (0, 1], got {effort_fraction!r}")
+        if label != "margin" and not 0.0 < value <= 1.0:
+            raise InvalidInputError(f"{label} must be in (0, 1], got {value!r}")
     checker = SelfCollision.build(robot) if checker is None else checker
-    trajectory, bridges = bridge_jumps(trajectory, robot, checker)
+    trajectory, bridges = bridge_jumps(trajectory, robot, checker, fraction=bridge_fraction)
     trajectory, off = keep_off_limits(trajectory, robot, checker, margin=margin)
     trajectory, moves = repair_transitions(trajectory, robot, checker)
     timing = None

@@ -1,0 +1,86 @@
+"""How much of the effort limits a motion may use: feasibility in PyBullet against the time it takes.
+
+Every clip (the bundled CMU clip and the Bandai gestures in ``../shared/data``) is retargeted once with the
+default planner, then made executable (:func:`kinretarget.executable.make_executable`) with each setting
+of ``effort_fraction`` (the share of the URDF effort limits the retimed motion may need) and
+``bridge_fraction`` (the peak speed of a bridged jump, as a share of the velocity limits), and executed
+in PyBullet (fixed base, position control, self-collision). The baseline is the motion retimed to the
+velocity limits only (jumps bridged and moves repaired, but no torque bound and no margin from the position
+limits), measured in the same run.
+Printed per robot and setting: clips feasible, contacts, limit violations, worst joint RMS (median, max)
+and largest joint error [rad], and how long the motions last against the demonstrations.
+
+Run: ``python benchmarks/bench_executable.py [--robots hoap g1] [--efforts 0.25 0.5 1.0]
+[--bridges 0.5 1.0] [--split all|eval] [--clips N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from bench_continuity import clips
+from bench_ik import machine
+
+import kinretarget as kr
+from kinretarget.continuity import bridge_jumps
+from kinretarget.errors import RobotModelError
+from kinretarget.executable import make_executable
+from kinretarget.retarget import Retargeter
+from kinretarget.sim import PositionControl, Simulation, execute
+from kinretarget.transitions import repair_transitions
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", nargs="+", default=["hoap", "g1"])
+    parser.add_argument("--efforts", nargs="+", type=float, default=[0.25, 0.5, 1.0])
+    parser.add_argument("--bridges", nargs="+", type=float, default=[0.5])
+    parser.add_argument("--split", choices=["all", "eval"], default="all")
+    parser.add_argument("--clips", type=int, default=None, help="only the first N clips (a quick check)")
+    args = parser.parse_args()
+    print(f"machine: {machine()}")
+    demos = clips(args.split)[: args.clips]
+    print(f"{len(demos)} clips, split {args.split}\n")
+    for name in args.robots:
+        robot = kr.load_robot(name)
+        retargeter = Retargeter(robot)
+        plans = [retargeter.retarget(d)[0] for d in demos]
+        demo_time = sum(float(d.time[-1] - d.time[0]) for d in demos)
+        try:
+            sim = Simulation(robot, base="fixed", self_collision=True)
+        except RobotModelError:  # massless moving links (icub, the human model)
+            sim = Simulation(robot, base="fixed", self_collision=True, repair_inertia=True)
+        settings: list[tuple[str, float | None, float]] = [("velocity only", None, 0.5)]
+        settings += [(f"effort {e:g}, bridge {b:g}", e, b) for b in args.bridges for e in args.efforts]
+        with sim:
+            checker, control = sim.collision_checker(), PositionControl()
+            for label, effort, bridge in settings:
+                feasible = contacts = violations = 0
+                rms, worst, motion_time = [], [], 0.0
+                for plan in plans:
+                    if effort is None:
+                        traj = bridge_jumps(plan, robot, checker)[0]
+                        traj = repair_transitions(traj, robot, checker)[0].retimed_to_limits(robot)
+                    else:
+                        traj = make_executable(plan, robot, checker, effort_fraction=effort, bridge_fraction=bridge)[0]
+                    motion_time += float(traj.time[-1] - traj.time[0])
+                    sim.reset()
+                    ex = execute(sim, traj, control)
+                    feasible += bool(ex.feasible)
+                    contacts += len(ex.contacts)
+                    violations += len(ex.limit_violations)
+                    rms.append(float(ex.joint_rms.max()))
+                    worst.append(float(ex.joint_max.max()))
+                print(
+                    f"{name:6} {label:24} {feasible:4d} / {len(plans)} feasible, {contacts:4d} contacts, "
+                    f"{violations:4d} limit violations; worst joint RMS median {np.median(rms):.4f} max "
+                    f"{max(rms):.4f} rad; largest error {max(worst):.3f} rad; motion {motion_time / demo_time:.2f} x "
+                    "the demonstrations",
+                    flush=True,
+                )
+        print()
+
+
+if __name__ == "__main__":
+    main()
