@@ -41,6 +41,7 @@ from bench_quality import invalid_poses
 
 import kinretarget as kr
 from kinretarget.collision import SelfCollision
+from kinretarget.continuity import ContinuityPlanner
 from kinretarget.errors import InvalidInputError, RobotModelError
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter, RetargetReport
@@ -193,8 +194,13 @@ def main() -> None:
     parser.add_argument("--clips", type=int, default=None, help="only the first N clips (a quick check)")
     parser.add_argument("--simulate-only", action="store_true", help="only the PyBullet part (implies --simulate)")
     parser.add_argument("--no-baseline", action="store_true", help="in PyBullet, only the planned clips")
+    parser.add_argument("--max-step", type=float, default=None, help="the planner's max_step [rad]")
+    parser.add_argument("--deviation-weight", type=float, default=None, help="the planner's deviation_weight")
     args = parser.parse_args()
-    print(f"machine: {machine()}")
+    planner = {
+        k: v for k, v in (("max_step", args.max_step), ("deviation_weight", args.deviation_weight)) if v is not None
+    }
+    print(f"machine: {machine()}; planner {ContinuityPlanner(**planner)}")
     demos = clips(args.split)[: args.clips]
     bandai = "" if BANDAI.is_dir() else " (../shared/data absent: CMU clip only)"
     print(f"{len(demos)} clips, {sum(d.n_frames for d in demos)} frames, split {args.split}{bandai}\n")
@@ -207,7 +213,7 @@ def main() -> None:
     for name in args.robots:
         robot = kr.load_robot(name)
         exact = SelfCollision.exact(robot)
-        planned = Retargeter(robot)
+        planned = Retargeter(robot, continuity=ContinuityPlanner(**planner))
         baseline = replace(planned, continuity=None)
         if not args.simulate_only:
             rows = {"none": measure(robot, baseline, demos, exact), "plan": measure(robot, planned, demos, exact)}

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.errors import ArmStructureError, InvalidInputError, UnknownNameError
+from kinretarget.errors import ArmStructureError, InvalidInputError, RobotModelError, UnknownNameError
 from kinretarget.ik.geometry import ArmGeometry, screw_forward
 from kinretarget.ik.kernel import pack
 from kinretarget.ik.refine import Refiner
@@ -111,6 +111,7 @@ class Arm:
         Raises:
             UnknownNameError: a joint or the wrist frame is not in the model (the message lists names).
             ArmStructureError: the joints are not revolute, not one chain, or cannot form a shoulder.
+            RobotModelError: a joint with a zero axis, or its lower limit above its upper one.
         """
         names = [str(n) for n in model.names[1:]]
         ids = []
@@ -148,6 +149,11 @@ class Arm:
         v_index = np.array([model.joints[j].idx_v for j in ids])
         lower = model.lowerPositionLimit[q_index].astype(float)
         upper = model.upperPositionLimit[q_index].astype(float)
+        for j, lo, hi in zip(spec.joints, lower.tolist(), upper.tolist(), strict=True):
+            if not lo <= hi:
+                raise RobotModelError(
+                    f"{robot_name} {spec.side} arm: joint {j!r} has lower limit {lo:g} above its upper limit {hi:g}"
+                )
         q_ref = np.array(q_reference, dtype=float)
         q_neutral_arm = q_ref[q_index].copy()
         q0 = q_ref.copy()
@@ -157,10 +163,16 @@ class Arm:
         pin.updateFramePlacements(model, data)
         pin.computeJointJacobians(model, data, q0)
         axes, points = [], []
-        for jid, vi in zip(ids, v_index, strict=True):
+        for j, jid, vi in zip(spec.joints, ids, v_index, strict=True):
             J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             a = J[3:, vi]
-            axes.append(a / np.linalg.norm(a))
+            norm = float(np.linalg.norm(a))
+            if not norm > 1e-12:
+                raise RobotModelError(
+                    f"{robot_name} {spec.side} arm: joint {j!r} has a zero axis, so it cannot rotate the arm; "
+                    "give it a non-zero axis in the URDF"
+                )
+            axes.append(a / norm)
             points.append(data.oMi[jid].translation.copy())
         axes_a = np.array(axes)
         points_a = np.array(points)
@@ -312,7 +324,11 @@ class Arm:
         """Analytic elbow-circle IK (003 App. B), vectorised over leading dimensions.
 
         Args:
-            p_world_wrist: wrist targets ``(..., 3)`` [m] in the world frame.
+            p_world_wrist: wrist targets ``(..., 3)`` [m] in the world frame. A target out of reach is
+                clamped onto the reachable shell (status ``CLAMPED``; ``wrist`` is where the pose puts the
+                wrist). Targets with a coordinate beyond :data:`~kinretarget.ik.solve.MAX_COORDINATE`
+                (1000 m) are refused rather than clamped: no arm reaches that far, such a target is a unit
+                mistake, and far beyond it the squared distances of the solver overflow.
             swivel: swivel angle(s) [rad], broadcast to the batch; 0 is the lowest elbow on the circle.
             previous: previous arm joint values ``(..., 4)`` [rad]; without ``swivel`` the elbow axis is the
                 one closest to the previous one (003 step 3); they also pick between solution branches. On an
@@ -322,6 +338,11 @@ class Arm:
 
         Returns:
             An :class:`ArmSolution` with ``q (..., 4)`` and per-sample status.
+
+        Raises:
+            InvalidInputError: targets, swivels or previous values that are not numbers (strings, complex
+                numbers, other objects), of a shape that does not broadcast, NaN or infinite, or targets
+                beyond ``MAX_COORDINATE``.
         """
         return solve_arm(self, p_world_wrist, swivel, previous, refiner)
 

@@ -33,6 +33,7 @@ from kinretarget.ik.kernel import solve_batch
 from kinretarget.ik.offset import refine_candidates
 from kinretarget.ik.single import OnePose, solve_single
 from kinretarget.ik.solution import Status
+from kinretarget.ik.solve import as_numbers, check_plausible
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
@@ -168,20 +169,19 @@ class PoseSelector:
 
         Raises:
             UnknownNameError: an arm the robot does not have.
-            InvalidInputError: not numbers, a wrong shape, NaN or infinite values.
+            InvalidInputError: not numbers, a wrong shape, NaN or infinite values, or a coordinate beyond
+                :data:`~kinretarget.ik.solve.MAX_COORDINATE` (1 km: a unit mistake).
         """
         out = {}
         for side, target in targets.items():
             if side not in self.robot.arms:
                 raise UnknownNameError("arm", side, self.robot.arms, hint=f"robot {self.robot.name!r}")
-            try:
-                p = np.array(target, dtype=float)
-            except (TypeError, ValueError) as exc:
-                raise InvalidInputError(f"the {side} target must be numbers [m]: {exc}") from exc
+            p = np.array(as_numbers(f"the {side} target", target, "m"))  # a copy
             if p.ndim == 0 or p.shape[-1] != 3:
                 raise InvalidInputError(f"the {side} target must have shape (..., 3) [m], got {p.shape}")
             if not np.isfinite(p).all():
                 raise InvalidInputError(f"the {side} target contains NaN or infinite values")
+            check_plausible(p, f"the {side} target")
             out[side] = p
         return out
 
@@ -423,7 +423,7 @@ class PoseSelector:
         for side, psi in (swivels or {}).items():
             if side not in paths:
                 raise UnknownNameError("arm", side, paths, hint="swivels are given for arms that have target paths")
-            a = np.asarray(psi, dtype=float)
+            a = as_numbers(f"the {side} swivels", psi, "rad")
             if a.shape != (T,):
                 raise InvalidInputError(f"the {side} swivels must have shape ({T},) like the paths, got {a.shape}")
             wanted[side] = a

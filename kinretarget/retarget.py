@@ -44,7 +44,7 @@ from kinretarget.grids import (
 )
 from kinretarget.ik.refine import swivel_angles
 from kinretarget.poses import PoseSelector, PoseStatus
-from kinretarget.robots import Robot, load_robot
+from kinretarget.robots import Robot, list_robots, load_robot
 from kinretarget.trajectory import Demonstration, JointSteps, JointTrajectory
 
 __all__ = ["RetargetReport", "Retargeter"]
@@ -66,6 +66,31 @@ def _elbow_swivel(p_shoulder_elbow: np.ndarray, p_shoulder_wrist: np.ndarray) ->
     if ok.any():
         out[ok] = swivel_angles(np.zeros((int(ok.sum()), 3)), p_shoulder_elbow[ok], p_shoulder_wrist[ok])
     return out
+
+
+def _as_demonstrator(demonstrator: object) -> Robot:
+    """The demonstrator's model: a Robot as it is, a bundled robot by name, ``None`` the ``human`` model.
+
+    Raises:
+        UnknownNameError: a name that is no bundled robot (the message lists them).
+        InvalidInputError: neither a Robot, a name nor ``None``.
+    """
+    if demonstrator is None:
+        return load_robot("human")
+    if isinstance(demonstrator, Robot):
+        return demonstrator
+    if isinstance(demonstrator, str):
+        if demonstrator not in list_robots():
+            raise UnknownNameError(
+                "demonstrator",
+                demonstrator,
+                list_robots(),
+                hint="the usual one is 'human'; a body model of your own: pass its Robot (Robot.from_urdf)",
+            )
+        return load_robot(demonstrator)
+    raise InvalidInputError(
+        f"the demonstrator must be a Robot, a bundled robot's name (e.g. 'human') or None, got {demonstrator!r}"
+    )
 
 
 @dataclass(frozen=True)
@@ -205,8 +230,9 @@ class Retargeter:
     then reused for any number of demonstrations.
 
     Attributes:
-        imitator: the robot that imitates.
-        demonstrator: the body model of the demonstrator (default: the ``human`` model).
+        imitator: the robot that imitates (a :class:`~kinretarget.robots.Robot`, e.g. ``load_robot("hoap")``).
+        demonstrator: the body model of the demonstrator: a :class:`~kinretarget.robots.Robot` or a bundled
+            robot's name (default: the ``human`` model); after construction always a ``Robot``.
         mapping: ``"nusm"`` (default) or ``"usm"``.
         snap: snap targets to reachable cell centres (003's look-up tables). Off by default: the
             continuous mode keeps the mapped point itself where it is reachable, and the cell-sized steps of
@@ -227,7 +253,7 @@ class Retargeter:
     """
 
     imitator: Robot
-    demonstrator: Robot | None = None
+    demonstrator: Robot | str | None = None
     mapping: str = "nusm"
     snap: bool = False
     follow_elbow: bool = True
@@ -244,8 +270,12 @@ class Retargeter:
     _fitter: PoseSelector | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if self.demonstrator is None:
-            self.demonstrator = load_robot("human")
+        if not isinstance(self.imitator, Robot):
+            hint = f"kr.load_robot({self.imitator!r})" if isinstance(self.imitator, str) else "kr.load_robot('hoap')"
+            raise InvalidInputError(
+                f"the imitator must be a Robot, e.g. {hint} or Robot.from_urdf(...), got {self.imitator!r}"
+            )
+        self.demonstrator = _as_demonstrator(self.demonstrator)
         if not (math.isfinite(self.max_swivel_speed) and self.max_swivel_speed > 0.0):
             raise InvalidInputError(f"max_swivel_speed must be a positive speed [rad/s], got {self.max_swivel_speed}")
         if self.mapping not in list_mappings():
@@ -306,7 +336,7 @@ class Retargeter:
     def _body_arms(self, demo: Demonstration) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Per arm, the scaled ``p_shoulder_wrist (T, 3)`` [m] and the elbow ``p_shoulder_elbow (T, 3)``
         (unscaled; NaN where the demonstration has no elbow), body frame."""
-        assert self.demonstrator is not None  # set in __post_init__
+        assert isinstance(self.demonstrator, Robot)  # set in __post_init__
         R_world_body, _ = demo.body_frames()
         paths: dict[str, np.ndarray] = {}
         elbows: dict[str, np.ndarray] = {}
@@ -326,7 +356,7 @@ class Retargeter:
 
     def _fit(self, paths: dict[str, np.ndarray], swivels: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """003 §4.3: the demonstrator model's own valid poses; its wrists replace the measured ones."""
-        assert self._fitter is not None and self.demonstrator is not None
+        assert self._fitter is not None and isinstance(self.demonstrator, Robot)
         human = self.demonstrator
         targets = {side: human.arms[side].shoulder + p for side, p in paths.items()}
         track = self._fitter.track(targets, human.q_neutral, swivels=swivels)
@@ -388,7 +418,7 @@ class Retargeter:
             p_robot[side] = wrist - arm.shoulder
         report = RetargetReport(
             robot=robot.name,
-            demonstrator=self.demonstrator.name if self.demonstrator is not None else "",
+            demonstrator=self.demonstrator.name if isinstance(self.demonstrator, Robot) else "",
             mapping=self.mapping,
             snap=self.snap,
             source=demo.source,

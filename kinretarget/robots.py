@@ -13,12 +13,13 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from kinretarget.arms import Arm
-from kinretarget.errors import RobotModelError, RobotSpecError, UnknownNameError
+from kinretarget.errors import InvalidInputError, RobotModelError, RobotSpecError, UnknownNameError
 from kinretarget.specs import (
     ArmSpec,
     CapsuleSpec,
@@ -85,6 +86,54 @@ def _check_urdf(path: Path) -> None:
         raise RobotModelError(f"URDF file {path} is not well-formed XML: {exc}") from exc
     if root.tag != "robot":
         raise RobotModelError(f"URDF file {path} has root element <{root.tag}>, expected <robot>")
+
+
+_UNALIGNED = {"JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned", "JointModelPrismaticUnaligned"}
+
+
+def _check_model(model: pin.Model, path: Path) -> None:
+    """Refuse joints the URDF parser lets through but no kinematics can use.
+
+    Raises:
+        RobotModelError: a joint whose lower position limit is above its upper one, or whose axis is zero
+            (the message names the joint and its values).
+    """
+    for jid in range(1, model.njoints):
+        name = str(model.names[jid])
+        joint = model.joints[jid]
+        lo = model.lowerPositionLimit[joint.idx_q : joint.idx_q + joint.nq]
+        hi = model.upperPositionLimit[joint.idx_q : joint.idx_q + joint.nq]
+        for a, b in zip(lo.tolist(), hi.tolist(), strict=True):
+            if a > b:
+                raise RobotModelError(
+                    f"URDF {path}: joint {name!r} has lower limit {a:g} above its upper limit {b:g}; "
+                    "swap them in its <limit> element"
+                )
+        if joint.shortname() in _UNALIGNED:
+            axis = np.asarray(joint.extract().axis, dtype=float)
+            if not float(np.linalg.norm(axis)) > 1e-12:
+                raise RobotModelError(
+                    f"URDF {path}: joint {name!r} has a zero axis ({' '.join(f'{v:g}' for v in axis)}); give its "
+                    '<axis xyz="..."/> a non-zero direction'
+                )
+
+
+def _check_rpy(rpy: Any, where: str) -> tuple[float, float, float]:
+    """``rpy`` as three finite angles [rad].
+
+    Raises:
+        InvalidInputError: not three finite numbers (``where`` names the argument in the message).
+    """
+    message = f"{where} must be three finite angles (roll, pitch, yaw) [rad], got {rpy!r}"
+    if isinstance(rpy, (str, bytes)):
+        raise InvalidInputError(message)
+    try:
+        values = tuple(float(v) for v in rpy)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(message) from exc
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise InvalidInputError(message)
+    return values[0], values[1], values[2]
 
 
 def _reorient(model: pin.Model, T_world_model: pin.SE3) -> None:
@@ -155,6 +204,7 @@ class Robot:
                 model = pin.buildModelFromUrdf(str(self.urdf_path))
         except (RuntimeError, ValueError) as exc:
             raise RobotModelError(f"Pinocchio cannot read URDF {self.urdf_path}: {exc}") from exc
+        _check_model(model, self.urdf_path)
         self.T_world_model = pin.SE3(pin.rpy.rpyToMatrix(*spec.rpy_world_model), np.zeros(3))
         _reorient(model, self.T_world_model)
         self.model = model
@@ -203,7 +253,14 @@ class Robot:
             name: the robot's name (default: the URDF's file stem).
             capsules: extra capsule collision geometry.
             margin: collision safety distance [m].
+
+        Raises:
+            InvalidInputError: ``rpy_world_model`` is not three finite angles.
+            RobotModelError: the URDF is missing or malformed, or a joint has its lower limit above its upper
+                one or a zero axis.
+            RobotSpecError, UnknownNameError, ArmStructureError: the arms do not fit the model.
         """
+        rpy = _check_rpy(rpy_world_model, "rpy_world_model")
         arm_specs: dict[str, ArmSpec] = {}
         for side, a in arms.items():
             if isinstance(a, ArmSpec):
@@ -224,7 +281,7 @@ class Robot:
             urdf=str(p),
             base=base,
             arms=arm_specs,
-            rpy_world_model=rpy_world_model,
+            rpy_world_model=rpy,
             neutral=dict(neutral or {}),
             collision=CollisionSpec(
                 srdf=str(Path(srdf).resolve()) if srdf else None, capsules=tuple(capsules), margin=margin

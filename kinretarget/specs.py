@@ -154,6 +154,14 @@ class RobotSpec:
         for side, arm in self.arms.items():
             if side != arm.side:
                 raise RobotSpecError(f"robot {self.name!r}: arm keyed {side!r} says it is {arm.side!r}")
+        try:
+            finite = len(self.rpy_world_model) == 3 and all(math.isfinite(float(v)) for v in self.rpy_world_model)
+        except (TypeError, ValueError):
+            finite = False
+        if not finite:
+            raise RobotSpecError(
+                f"robot {self.name!r}: rpy_world_model must be three finite angles [rad], got {self.rpy_world_model!r}"
+            )
 
     def resolve(self, path: str) -> Path:
         """Turn a spec path (``example-robot-data:...`` or relative to the spec file) into a real path."""

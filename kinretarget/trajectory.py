@@ -311,13 +311,31 @@ class Demonstration:
         ``calibration_frames`` when it comes before the first frame of the motion (it draws on a
         calibration frame).
 
+        The result may have at most 10 million frames (some 23 hours at 120 Hz, 2.8 hours at 1 kHz): a rate
+        that would give more is refused before anything is allocated.
+
         Raises:
-            InvalidInputError: ``rate`` is not a positive finite number.
+            InvalidInputError: ``rate`` is not a positive finite number, or it would give more than 10 million
+                frames (the message gives the largest rate this demonstration allows).
         """
-        if not (isinstance(rate, (int, float, np.floating, np.integer)) and math.isfinite(rate) and rate > 0):
+        max_frames = 10_000_000  # 240 MB per keypoint in float64
+        if not (
+            isinstance(rate, (int, float, np.floating, np.integer))
+            and not isinstance(rate, bool)
+            and math.isfinite(rate)
+            and rate > 0
+        ):
             raise InvalidInputError(f"resample rate must be a positive number of frames per second [Hz], got {rate!r}")
         # the small slack keeps the last frame when the duration is a whole number of new steps
-        n = math.floor(self.duration * float(rate) + 1e-9) + 1
+        steps = self.duration * float(rate) + 1e-9
+        if not steps < max_frames:  # also an infinite product of a huge rate
+            raise InvalidInputError(
+                f"resample rate {float(rate):g} Hz would turn the {self.duration:g} s of {self.source!r} "
+                f"({self.n_frames} frames at {self.frame_rate:g} Hz) into {steps:.3g} frames, more than the "
+                f"{max_frames:,} a demonstration may have; use at most {(max_frames - 1) / self.duration:g} Hz, or "
+                "slice the demonstration first"
+            )
+        n = math.floor(steps) + 1
         t_new = self.time[0] + np.arange(n) / float(rate)
         i, w = _interpolation(self.time, t_new)
         j = np.minimum(i + 1, self.n_frames - 1)

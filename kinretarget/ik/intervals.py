@@ -50,6 +50,7 @@ from kinretarget.ik.kernel import (
     solve_one,
     wrap_one,
 )
+from kinretarget.ik.solve import as_numbers, check_plausible
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
@@ -188,10 +189,15 @@ def swivel_intervals(arm: Arm, p_world_wrist: np.ndarray) -> np.ndarray:
     Returns:
         Arcs ``(k, 2)`` ``[start, end]`` [rad], ``start`` in ``[-pi, pi)`` and ``start < end``; the end of
         an arc that runs across ``pi`` is above ``pi``. Empty: no swivel is inside the limits.
+
+    Raises:
+        InvalidInputError: not 3 finite numbers, or a coordinate beyond
+            :data:`~kinretarget.ik.solve.MAX_COORDINATE` [m].
     """
-    p = np.asarray(p_world_wrist, dtype=float)
+    p = as_numbers("the wrist target", p_world_wrist, "m")
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise InvalidInputError(f"the wrist target must be 3 finite numbers [m], got {p!r}")
+    check_plausible(p, "the wrist target")
     out = np.empty((_MAX_ROOTS, 2))
     k = intervals_one(arm.constants, float(p[0]), float(p[1]), float(p[2]), out)
     result: np.ndarray = out[:k].copy()

@@ -21,31 +21,79 @@ if TYPE_CHECKING:
 
 _CLAMPED, _OUTSIDE = int(Status.CLAMPED), int(Status.OUTSIDE_LIMITS)
 
+# [m] wrist targets with a coordinate beyond this are refused: no arm reaches a kilometre, such a target
+# is a unit mistake (millimetres read as metres), and far beyond it squared distances overflow
+MAX_COORDINATE = 1e3
+
+
+def _shown(x: Any) -> str:
+    text = repr(x)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def as_numbers(name: str, x: Any, unit: str) -> np.ndarray:
+    """``x`` as a float array; strings, complex numbers and other non-numbers are refused.
+
+    (``np.asarray(x, dtype=float)`` alone would read ``"1.5"`` as a number, drop the imaginary part of a
+    complex number with a warning, and fail on ``"abc"`` with a bare ``ValueError``.)
+
+    Raises:
+        InvalidInputError: ``x`` is not a number or an array of numbers (the message names ``name``).
+    """
+    try:
+        a = np.asarray(x)
+    except (TypeError, ValueError) as exc:  # a ragged list
+        raise InvalidInputError(f"{name} must be numbers [{unit}] of a regular shape, got {_shown(x)}: {exc}") from exc
+    if a.dtype.kind in "biuf":
+        return a.astype(float, copy=False)
+    if a.dtype.kind == "O":  # e.g. Fractions or numpy scalars in a list
+        try:
+            return a.astype(float)
+        except (TypeError, ValueError):
+            pass
+    what = "a number" if a.ndim == 0 else "numbers"
+    raise InvalidInputError(f"{name} must be {what} [{unit}], got {_shown(x)} ({a.dtype.name})")
+
+
+def check_plausible(P: np.ndarray, name: str) -> None:
+    """Refuse finite targets ``P (..., 3)`` [m] with a coordinate beyond :data:`MAX_COORDINATE`.
+
+    Raises:
+        InvalidInputError: such a coordinate (the message gives it and its batch index).
+    """
+    far = np.abs(P) > MAX_COORDINATE
+    if far.any():
+        where = np.argwhere(far)[0]
+        index = where[:-1].tolist()
+        raise InvalidInputError(
+            f"{name}: a coordinate of {float(P[tuple(where)]):g} m" + (f" at batch index {index}" if index else "")
+            + f", beyond {MAX_COORDINATE:g} m (the plausibility bound kinretarget.ik.solve.MAX_COORDINATE); "
+            "targets are in metres in the robot's world frame (is the motion in millimetres?)"
+        )  # fmt: skip
+
 
 def _as_targets(p: Any) -> np.ndarray:
-    # the common single-target case, checked without numpy reductions
+    # the common single-target case, checked without numpy reductions (NaN fails the comparisons)
     single = type(p) is np.ndarray and p.shape == (3,) and p.dtype == np.float64
-    if single and math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2]):
+    if single and abs(p[0]) <= MAX_COORDINATE and abs(p[1]) <= MAX_COORDINATE and abs(p[2]) <= MAX_COORDINATE:
         return p
-    try:
-        P = np.asarray(p, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"wrist targets must be numbers of shape (..., 3) [m]: {exc}") from exc
+    P = as_numbers("wrist targets", p, "m")
     if P.ndim == 0 or P.shape[-1] != 3:
         raise InvalidInputError(f"wrist targets must have shape (..., 3) [m], got shape {P.shape}")
     if not np.isfinite(P).all():
         bad = np.argwhere(~np.isfinite(P).all(axis=-1))[:3].tolist()
         raise InvalidInputError(f"wrist targets contain NaN or infinite values (first at batch index {bad})")
+    check_plausible(P, "wrist targets")
     return P
 
 
 def _broadcast(name: str, x: Any, shape: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
+    a = as_numbers(name, x, "rad")
     try:
-        a = np.asarray(x, dtype=float)
         out = np.broadcast_to(a, shape + tail)
-    except (TypeError, ValueError) as exc:
+    except ValueError as exc:
         raise InvalidInputError(
-            f"{name} of shape {np.shape(x)} does not broadcast to the targets' batch shape {shape + tail}"
+            f"{name} of shape {a.shape} does not broadcast to the targets' batch shape {shape + tail}"
         ) from exc
     if not np.isfinite(out).all():
         raise InvalidInputError(f"{name} contains NaN or infinite values")
@@ -133,7 +181,8 @@ def _track_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any) -> ArmSoluti
 def _checked_swivel(swivel: Any) -> float | None:
     if swivel is None:
         return None
-    psi = float(swivel)
+    # a float or an int (a numpy float64 is a float) as it is; anything else must be a number
+    psi = float(swivel) if isinstance(swivel, (float, int)) else float(as_numbers("swivel", swivel, "rad"))
     if not math.isfinite(psi):
         raise InvalidInputError("swivel is NaN or infinite")
     return psi

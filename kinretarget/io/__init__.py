@@ -16,7 +16,7 @@ from pathlib import Path
 
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.io.arrays import atomic_write, read_demonstration_csv, read_demonstration_npz, read_joint_trajectory
-from kinretarget.io.bvh import BvhMotion, read_bvh, read_bvh_demonstration
+from kinretarget.io.bvh import BvhMotion, check_regular_file, read_bvh, read_bvh_demonstration
 from kinretarget.io.c3d import C3dMarkers, read_c3d, read_c3d_markers
 from kinretarget.io.calibration import calibration_frames, drop_calibration
 from kinretarget.io.skeletons import SKELETONS, Skeleton, detect_skeleton, get_skeleton, list_skeletons
@@ -93,7 +93,8 @@ def read_demonstration(
             turned to face forward, though).
 
     Raises:
-        MotionFileError: an unknown suffix, a missing or malformed file, an unknown skeleton.
+        MotionFileError: an unknown suffix, a missing or malformed file, something other than a regular file
+            (a named pipe or a device such as ``/dev/zero``: refused before it is opened), an unknown skeleton.
         InvalidInputError: options that do not apply to the file (a skeleton for ``.npz``), or a mapping
             without ``scale``/``up``.
         UnknownNameError: ``calibration`` is not one of :data:`CALIBRATION`.
@@ -101,6 +102,7 @@ def read_demonstration(
     if calibration not in CALIBRATION:
         raise UnknownNameError("calibration option", calibration, CALIBRATION, hint="read_demonstration(calibration=)")
     p = Path(path)
+    check_regular_file(p, "demonstration file", missing_ok=True)  # a missing file: each reader says so
     suffix = p.suffix.lower()
     turn = face_forward
     if suffix == ".bvh":

@@ -18,13 +18,20 @@ Joint-trajectory files (see :class:`~kinretarget.trajectory.JointTrajectory`):
 Numbers are written with 17 significant digits, so a CSV file reads back exactly. Every writer writes a
 temporary file in the target's folder and renames it over the target (``os.replace``): a reader never
 sees a half-written file, and a failed write leaves the old file as it was.
+
+The readers refuse what is not a regular file (a named pipe, a device), a ``.npz`` member whose ``.npy``
+header declares more data than the file can hold (checked before anything is allocated, see
+:data:`MAX_ARRAY_BYTES`), and demonstration positions beyond :data:`MAX_COORDINATE`.
 """
 
 from __future__ import annotations
 
 import io
+import math
+import os
 import re
 import zipfile
+import zlib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO
@@ -33,9 +40,12 @@ import numpy as np
 
 from kinretarget.atomic import atomic_write as _atomic_write
 from kinretarget.errors import InvalidInputError, MotionFileError
+from kinretarget.io.bvh import check_regular_file
 from kinretarget.trajectory import Demonstration, JointTrajectory
 
 __all__ = [
+    "MAX_ARRAY_BYTES",
+    "MAX_COORDINATE",
     "atomic_write",
     "read_demonstration_csv",
     "read_demonstration_npz",
@@ -45,6 +55,15 @@ __all__ = [
 ]
 
 _FORMATS = (".npz", ".csv")
+#: The largest array one ``.npz`` member may hold [bytes]: 2 GiB, 89 million frames of one keypoint (T, 3)
+#: in float64, some 200 hours at 120 fps. A header declaring more is refused before anything is allocated.
+MAX_ARRAY_BYTES = 2**31
+#: The largest |coordinate| a demonstration file may hold [m]: 1000 km, far beyond any capture volume; a
+#: larger value is corrupt data, not a position in metres.
+MAX_COORDINATE = 1e6
+# how much a zip member's data may grow when it is uncompressed: not at all when stored, at most 1032:1 by
+# deflate (numpy.savez and numpy.savez_compressed use these two); other methods have no such bound
+_MAX_EXPANSION = {zipfile.ZIP_STORED: 1, zipfile.ZIP_DEFLATED: 1032}
 _ROBOT_LINE = re.compile(r"^#\s*robot:\s*(?P<robot>[^;]*?)\s*;\s*arms:\s*(?P<arms>.*?)\s*$")
 
 
@@ -126,13 +145,74 @@ def write_demonstration(demo: Demonstration, path: str | Path) -> Path:
     return atomic_write(p, _text(lines, np.hstack(columns), int_columns=int(with_filled)))
 
 
+def _check_npz_member(path: Path, z: zipfile.ZipFile, info: zipfile.ZipInfo, file_size: int) -> None:
+    """Refuse a member whose ``.npy`` header declares more data than the file holds, before it is read.
+
+    ``file_size`` is the ``.npz`` file's size on disk [bytes]. The zip directory's sizes are checked against
+    it (and the member's compression method), then the array's shape and dtype against the member's size.
+    """
+    name = info.filename
+    if info.compress_size > file_size:
+        raise MotionFileError(
+            f"{path}: corrupt .npz file: the zip directory gives member {name!r} {info.compress_size} compressed "
+            f"bytes in a file of {file_size} bytes; write the file again"
+        )
+    expansion = _MAX_EXPANSION.get(info.compress_type)
+    if expansion is not None and info.file_size > expansion * info.compress_size + 1024:
+        raise MotionFileError(
+            f"{path}: corrupt .npz file: the zip directory gives member {name!r} {info.file_size} bytes "
+            f"uncompressed from {info.compress_size} compressed bytes, more than its compression can expand "
+            f"({expansion}:1); write the file again"
+        )
+    with z.open(info) as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+        else:
+            raise MotionFileError(
+                f"{path}: member {name!r} is a .npy file of format version {version[0]}.{version[1]}; arrays of "
+                "numbers and strings are version 1.0 or 2.0: save them with numpy.savez"
+            )
+        header = f.tell()
+    n_bytes = math.prod(shape) * dtype.itemsize
+    held = info.file_size - header
+    if n_bytes > held:
+        raise MotionFileError(
+            f"{path}: member {name!r} declares a {dtype} array of shape {shape} ({n_bytes} bytes) but holds "
+            f"{held} bytes of data: the file is truncated or corrupt; write it again"
+        )
+    if n_bytes > MAX_ARRAY_BYTES:
+        raise MotionFileError(
+            f"{path}: member {name!r} declares a {dtype} array of shape {shape} ({n_bytes / 2**30:.3g} GiB), more "
+            f"than the {MAX_ARRAY_BYTES / 2**30:g} GiB a motion array may take; split the recording into shorter "
+            "files"
+        )
+
+
 def _load_npz(path: Path) -> dict[str, np.ndarray]:
-    if not path.is_file():
-        raise MotionFileError(f"cannot read {path}: no such file")
+    """The arrays of a ``.npz`` file by name (member name without ``.npy``), no pickles.
+
+    Every member's header is checked (:func:`_check_npz_member`) before its array is allocated.
+    """
+    check_regular_file(path, ".npz file")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        with path.open("rb") as f:
+            file_size = os.fstat(f.fileno()).st_size
+            with zipfile.ZipFile(f) as z:
+                arrays: dict[str, np.ndarray] = {}
+                for info in z.infolist():
+                    if info.is_dir() or not info.filename.endswith(".npy"):
+                        raise MotionFileError(
+                            f"{path}: member {info.filename!r} is not a .npy array; a .npz file holds .npy arrays "
+                            "only (numpy.savez)"
+                        )
+                    _check_npz_member(path, z, info, file_size)
+                    with z.open(info) as g:
+                        arrays[info.filename[:-4]] = np.lib.format.read_array(g, allow_pickle=False)
+                return arrays
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, NotImplementedError, zlib.error) as exc:
         raise MotionFileError(f"{path}: not a readable .npz file without pickled objects: {exc}") from exc
 
 
@@ -144,11 +224,32 @@ def _string(value: np.ndarray, key: str, path: Path) -> str:
     return str(value)
 
 
+def _plausible(demo: Demonstration, path: Path) -> Demonstration:
+    """``demo``, unless a keypoint has a coordinate beyond :data:`MAX_COORDINATE` [m].
+
+    Raises:
+        MotionFileError: names the keypoint, the first frame and the value.
+    """
+    for name, p in demo.keypoints.items():
+        far = np.abs(p) > MAX_COORDINATE
+        if far.any():
+            frame, axis = (int(i) for i in np.argwhere(far)[0])
+            n = int(far.any(axis=1).sum())
+            raise MotionFileError(
+                f"{path}: keypoint {name!r} is beyond {MAX_COORDINATE:g} m in {n} of {demo.n_frames} frames (first: "
+                f"frame {frame}, t = {float(demo.time[frame]):g} s, {'xyz'[axis]} = {float(p[frame, axis])!r} m); "
+                "a demonstration file holds positions in metres: convert the file's units or drop the corrupt "
+                "frames"
+            )
+    return demo
+
+
 def read_demonstration_npz(path: str | Path) -> Demonstration:
     """Read a demonstration ``.npz`` (``time`` and one ``(T, 3)`` array [m] per keypoint, kinretarget axes).
 
     Raises:
-        MotionFileError: missing, unreadable or malformed (the message names the key).
+        MotionFileError: missing, not a regular file, unreadable or malformed (the message names the key), a
+            member declaring more data than the file holds, or a position beyond :data:`MAX_COORDINATE` [m].
     """
     p = Path(path)
     arrays = _load_npz(p)
@@ -162,15 +263,15 @@ def read_demonstration_npz(path: str | Path) -> Demonstration:
         if value.dtype.kind not in "iuf":
             raise MotionFileError(f"{p}: {key!r} must hold numbers, got dtype {value.dtype}")
     try:
-        return Demonstration(time, arrays, source=source, skeleton=skeleton, filled=filled)
+        demo = Demonstration(time, arrays, source=source, skeleton=skeleton, filled=filled)
     except InvalidInputError as exc:
         raise MotionFileError(f"{p}: {exc}") from exc
+    return _plausible(demo, p)
 
 
 def _read_table(path: Path) -> tuple[dict[str, str], list[str], list[str], np.ndarray, int]:
     """Comment lines (as ``key: value``, plus ``_first``), the header, the raw comment lines, the table, header line."""
-    if not path.is_file():
-        raise MotionFileError(f"cannot read {path}: no such file")
+    check_regular_file(path, ".csv file")
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
     except (OSError, UnicodeDecodeError) as exc:
@@ -206,7 +307,8 @@ def read_demonstration_csv(path: str | Path) -> Demonstration:
     """Read a demonstration ``.csv`` (header ``time,<name>_x,<name>_y,<name>_z,...[,filled]``; [s], [m]).
 
     Raises:
-        MotionFileError: missing, unreadable or malformed (the message names the column or row).
+        MotionFileError: missing, not a regular file, unreadable or malformed (the message names the column or
+            row), or a position beyond :data:`MAX_COORDINATE` [m].
     """
     p = Path(path)
     meta, header, _, table, line = _read_table(p)
@@ -237,7 +339,7 @@ def read_demonstration_csv(path: str | Path) -> Demonstration:
             raise MotionFileError(f"{p}, line {line}: keypoint {base!r} appears twice")
         keypoints[base] = table[:, c : c + 3]
     try:
-        return Demonstration(
+        demo = Demonstration(
             table[:, 0],
             keypoints,
             source=meta.get("source", str(p)),
@@ -246,6 +348,7 @@ def read_demonstration_csv(path: str | Path) -> Demonstration:
         )
     except InvalidInputError as exc:
         raise MotionFileError(f"{p}: {exc}") from exc
+    return _plausible(demo, p)
 
 
 # -- joint trajectories ----------------------------------------------------------------------------------

@@ -10,6 +10,7 @@ offset (the Bandai files have position channels on every joint).
 from __future__ import annotations
 
 import math
+import stat
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,12 @@ if TYPE_CHECKING:
     from kinretarget.io.skeletons import Skeleton
     from kinretarget.trajectory import Demonstration
 
-__all__ = ["BvhMotion", "read_bvh", "read_bvh_demonstration"]
+__all__ = ["MAX_FRAME_TIME", "MIN_FRAME_TIME", "BvhMotion", "read_bvh", "read_bvh_demonstration"]
+
+#: The shortest ``Frame Time:`` a BVH file may give [s]: 10 kHz, beyond the fastest motion capture.
+MIN_FRAME_TIME = 1e-4
+#: The longest ``Frame Time:`` a BVH file may give [s]: 0.1 fps, slower than any capture of motion.
+MAX_FRAME_TIME = 10.0
 
 _ROT = {"Xrotation": 0, "Yrotation": 1, "Zrotation": 2}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -173,14 +179,56 @@ class _Tokens:
         return int(tok)
 
 
+def check_regular_file(path: Path, what: str, *, missing_ok: bool = False) -> None:
+    """Refuse ``path`` unless it is a regular file (symbolic links are followed), before anything opens it.
+
+    A named pipe blocks its reader until something writes to it, and a character device such as
+    ``/dev/zero`` never ends: reading either would hang or fill the memory. The motion readers of
+    :mod:`kinretarget.io` share this check.
+
+    Args:
+        path: the file.
+        what: what the file should be, for the message (``"BVH file"``).
+        missing_ok: return quietly when nothing is at ``path`` (the caller reports it its own way).
+
+    Raises:
+        MotionFileError: nothing at ``path`` (unless ``missing_ok``), or something other than a regular file
+            there (the message says what: a directory, a named pipe, a device, a socket).
+    """
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        if missing_ok:
+            return
+        raise MotionFileError(f"cannot read {what} {path}: no such file") from None
+    except OSError as exc:
+        raise MotionFileError(f"cannot read {what} {path}: {exc}") from exc
+    if stat.S_ISREG(mode):
+        return
+    kinds = [
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a named pipe (FIFO)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ]
+    kind = next((name for test, name in kinds if test(mode)), "a special file")
+    raise MotionFileError(
+        f"cannot read {what} {path}: it is {kind}, not a regular file; save the motion to a file first and pass "
+        "that file's path"
+    )
+
+
 def read_bvh(path: str | Path) -> BvhMotion:
     """Read a BVH file.
 
     Raises:
-        MotionFileError: the file is missing or malformed (the message names the file, the line and what
-            was expected there).
+        MotionFileError: the file is missing, not a regular file (a named pipe, a device) or malformed (the
+            message names the file, the line and what was expected there), or its ``Frame Time:`` is outside
+            [:data:`MIN_FRAME_TIME`, :data:`MAX_FRAME_TIME`] s.
     """
     p = Path(path)
+    check_regular_file(p, "BVH file")
     try:
         text = p.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
@@ -287,6 +335,14 @@ def read_bvh(path: str | Path) -> BvhMotion:
     frame_time = m.number("the frame time [s] after 'Frame Time:'")
     if frame_time <= 0:
         raise m.fail("a positive frame time [s]", m.k - 1)
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
+        raise MotionFileError(
+            f"{p}, line {m.lines[m.k - 1]}: implausible BVH frame time 'Frame Time: {m.tokens[m.k - 1]}' "
+            f"({frame_time:g} s per frame, {1.0 / frame_time:g} fps); expected seconds per frame between "
+            f"{MIN_FRAME_TIME:g} s ({1.0 / MIN_FRAME_TIME:g} fps) and {MAX_FRAME_TIME:g} s "
+            f"({1.0 / MAX_FRAME_TIME:g} fps), e.g. 0.0083333 for 120 fps: fix the 'Frame Time:' line (seconds "
+            "per frame, not frames per second)"
+        )
     if n_frames < 1:
         raise m.fail("at least one frame", 2)
     if len(m.tokens) > 6:
@@ -305,9 +361,12 @@ def read_bvh(path: str | Path) -> BvhMotion:
             if wrong
             else f"{len(counts)} frame lines of {n_channels} values follow"
         )
+        whole, part = divmod(len(data), n_channels)
+        found = f"{whole} frame{'' if whole == 1 else 's'}" + (f" and {part} values of one more" if part else "")
         raise MotionFileError(
             f"{p}: malformed BVH: 'Frames: {n_frames}' (line {frames_line}) declares {n_frames} frames of "
-            f"{n_channels} channels ({n_frames * n_channels} values), found {len(data)} values: {detail}"
+            f"{n_channels} channels ({n_frames * n_channels} values), found {found} ({len(data)} values): "
+            f"{detail}. Export the file again if it was cut short, or make 'Frames:' the number of frame lines"
         )
     try:
         values = np.array(data, dtype=float)

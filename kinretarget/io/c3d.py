@@ -9,6 +9,7 @@ ends) and the frames are flagged in :attr:`Demonstration.filled <kinretarget.tra
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from kinretarget.errors import MotionFileError
+from kinretarget.io.bvh import check_regular_file
 from kinretarget.io.skeletons import Skeleton, resolve_skeleton
 from kinretarget.trajectory import Demonstration
 
@@ -73,17 +75,38 @@ def _parameter(c3d: object, group: str, name: str) -> list[object] | None:
     return list(np.ravel(value)) if not isinstance(value, list) else value
 
 
+_C3D_BLOCK = 512  # [bytes] the header and the parameter section come in blocks of this size
+_BIG_ENDIAN = 86  # the parameter section's processor type for MIPS (SGI) files; 84 Intel and 85 DEC are little-endian
+
+
+def _declared_frames(path: Path) -> tuple[int, int] | None:
+    """The first and last frame numbers the C3D header declares (words 4 and 5), or None if it does not say.
+
+    ezc3d reads a truncated file without complaint, up to its last whole frame, and makes its own header and
+    POINT:FRAMES agree with what it found: the declared count is only in the file's first bytes.
+    """
+    with path.open("rb") as f:
+        header = f.read(_C3D_BLOCK)
+        if len(header) < 10 or header[1] != 0x50 or header[0] < 1:
+            return None
+        f.seek((header[0] - 1) * _C3D_BLOCK)
+        parameters = f.read(4)
+    order = ">" if len(parameters) == 4 and parameters[3] == _BIG_ENDIAN else "<"
+    first, last = struct.unpack(f"{order}HH", header[6:10])
+    return (first, last) if first >= 1 and last >= first else None
+
+
 def read_c3d_markers(path: str | Path) -> C3dMarkers:
     """Read the labelled markers of a C3D file.
 
     Raises:
-        MotionFileError: the file is missing, not a C3D file, or has no frames, no labels or no rate.
+        MotionFileError: the file is missing, not a regular file (a named pipe, a device), not a C3D file,
+            truncated (fewer frames than its header declares), or has no frames, no labels or no rate.
     """
     import ezc3d
 
     p = Path(path)
-    if not p.is_file():
-        raise MotionFileError(f"cannot read C3D file {p}: no such file")
+    check_regular_file(p, "C3D file")
     try:
         c3d = ezc3d.c3d(str(p))
     except Exception as exc:  # the C++ binding raises assorted types (OSError, RuntimeError, ...)
@@ -100,6 +123,16 @@ def read_c3d_markers(path: str | Path) -> C3dMarkers:
     n_markers, n_frames = points.shape[1], points.shape[2]
     if n_frames == 0 or n_markers == 0:
         raise MotionFileError(f"{p}: the C3D file has no point data ({n_markers} markers, {n_frames} frames)")
+    try:
+        declared = _declared_frames(p)
+    except OSError as exc:
+        raise MotionFileError(f"cannot read C3D file {p}: {exc}") from exc
+    if declared is not None and n_frames < declared[1] - declared[0] + 1:
+        first, last = declared
+        raise MotionFileError(
+            f"{p}: truncated C3D file: its header declares {last - first + 1} frames ({first} to {last}), the "
+            f"file holds {n_frames} whole frames; copy or export the complete file again"
+        )
     if len(labels) < n_markers:
         raise MotionFileError(
             f"{p}: POINT:LABELS names {len(labels)} markers but the file has {n_markers}; label every marker"

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from kinretarget.errors import InvalidInputError
+from kinretarget.errors import InvalidInputError, MotionFileError
 from kinretarget.trajectory import Demonstration, JointTrajectory
 
 if TYPE_CHECKING:
@@ -156,6 +156,23 @@ def _recipe_code(globs: Sequence[str]) -> str:
     return h.hexdigest()[:10]
 
 
+def _clip_key(path: Path) -> str:
+    """A short hash of a clip's resolved path and its bytes: its cached trajectories' key.
+
+    The content, not the size or modification time: an edit in place that keeps both (or a copy with the
+    old time stamp) must not return the old trajectories. A file that cannot be read gets a key from its
+    path alone; reading it then fails with the reader's own message.
+    """
+    h = hashlib.sha1(str(path.resolve()).encode())
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        h.update(b"|unreadable")
+    return h.hexdigest()[:12]
+
+
 def _cache_dir() -> Path:
     from kinretarget.grids.cache import cache_dir
 
@@ -173,7 +190,12 @@ def file_trajectories(
     """:func:`clip_trajectories` of every file (both arms), cached per file in the user's cache folder
     (``$KINRETARGET_CACHE`` when set).
 
-    A ``.npz`` file is read as a saved :class:`JointTrajectory` as it is.
+    A ``.npz`` file is read as a saved :class:`JointTrajectory` as it is. The cache is keyed by the file's
+    path and content (a SHA-1 of its bytes): a clip edited in place is retargeted again, whatever its size
+    and modification time. A damaged cache file is rebuilt.
+
+    Raises:
+        MotionFileError: a missing or unreadable clip.
     """
     from kinretarget.poses import PoseSelector
 
@@ -186,11 +208,14 @@ def file_trajectories(
         if p.suffix == ".npz":
             out.append(JointTrajectory.load(p))
             continue
-        key = hashlib.sha1(f"{p.resolve()}|{p.stat().st_size if p.exists() else 0}".encode()).hexdigest()[:12]
+        key = _clip_key(p)
         names = [folder / f"{p.stem}-{key}-{robot.name}-{rate:g}-{reach_share:g}-{code}-{i}.npz" for i in range(2)]
         if cache and all(n.is_file() for n in names):
-            out += [JointTrajectory.load(n) for n in names]
-            continue
+            try:
+                out += [JointTrajectory.load(n) for n in names]
+                continue
+            except MotionFileError:
+                pass  # a damaged cache file: retarget the clip again and overwrite it
         if selector is None:
             selector = PoseSelector(robot)
         trajectories = clip_trajectories(p, robot, selector, rate=rate, reach_share=reach_share)
@@ -236,8 +261,8 @@ def bundled_language(robot: Robot) -> GesturalLanguage:
     if path.is_file():
         try:
             return GesturalLanguage.load(path)
-        except (InvalidInputError, OSError, ValueError):
-            pass  # a damaged cache file: build it again
+        except MotionFileError:  # what the loader raises for a damaged, foreign or truncated file
+            pass  # a damaged cache file: build it again (the save below replaces it)
     chain, grouping = robot_chain(robot, "right")
     params = LanguageParams(epsilon=0.02, zeta=0.02, segmenter=ZeroAcceleration(epsilon=1.0))
     language = GesturalLanguage.build(
@@ -262,7 +287,6 @@ def read_path(path: str | Path, hand: str = "right") -> tuple[np.ndarray, np.nda
         MotionFileError: an unreadable file.
         InvalidInputError: an array of the wrong shape, an unknown hand.
     """
-    from kinretarget.errors import MotionFileError
     from kinretarget.io import read_demonstration
 
     if hand not in ("left", "right"):
