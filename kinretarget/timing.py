@@ -20,8 +20,8 @@ around frame ``k`` is stretched by
 
 where that exceeds 1, spread over a few steps on both sides so that the stretch itself does not accelerate
 the joints, and the torques computed again until every frame is inside the bound. Gravity does not change
-with timing: a pose whose gravity torque alone is above the bound is reported, and its motion is bounded by
-the rest of the full effort limit instead (at least a tenth of the bound).
+with timing: a pose whose gravity torque alone needs more than :data:`STATIC_SHARE` of the bound is reported,
+and its motion is bounded by the rest of the full effort limit instead (at least a tenth of the bound).
 """
 
 from __future__ import annotations
@@ -36,7 +36,12 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.robots import Robot
 from kinretarget.trajectory import JointTrajectory
 
-__all__ = ["Retiming", "joint_torques", "retime"]
+__all__ = ["STATIC_SHARE", "Retiming", "joint_torques", "retime"]
+
+#: A frame is *static* where a joint's gravity torque alone needs more than this share of the effort bound:
+#: there timing is not what makes the motion infeasible, and the motion's own torque is bounded by the rest
+#: of the full effort limit (at least a tenth of the bound) instead.
+STATIC_SHARE = 0.9
 
 
 @dataclass(frozen=True)
@@ -49,8 +54,8 @@ class Retiming:
         velocity_ratio: the largest share of a velocity limit, before and after.
         effort_ratio: the largest share of an effort limit the motion needs, before and after.
         effort_joint: the joint of the largest share, before.
-        static_frames: frames whose gravity torque alone exceeds ``fraction`` of an effort limit (timing
-            cannot lower it).
+        static_frames: frames where a joint's gravity torque alone needs more than :data:`STATIC_SHARE` of
+            the effort bound (timing cannot lower it).
         iterations: local stretching passes (then, if the bound was not met, one uniform slowing).
     """
 
@@ -161,9 +166,10 @@ def retime(
     No joint moves faster than ``velocity_fraction`` of its velocity limit
     (:meth:`~kinretarget.robots.Robot.velocity_limits`) and no joint with an effort limit needs more than
     ``effort_fraction`` of it (the rest is left to the controller to correct errors). Where gravity alone needs
-    more (``static_frames``: the pose, not its timing, is the problem) the motion may use the rest of the
-    full effort limit, and at least a tenth of the share. Steps that already respect both keep their
-    duration.
+    nearly all of that (``static_frames``, see :data:`STATIC_SHARE`: the pose, not its timing, is the
+    problem) the motion's own torque may use the rest of the full effort limit, and at least a tenth of the
+    share.
+    Steps that already respect both keep their duration.
 
     Args:
         trajectory: the motion.
@@ -202,7 +208,7 @@ def retime(
         share = np.abs(tau) / dyn.effort
         k, j = np.unravel_index(int(np.argmax(share)), share.shape)
         effort_before, joint_before = float(share[k, j]), dyn.names[j]
-    static = (np.abs(grav) > bound).any(axis=1)
+    static = (np.abs(grav) > STATIC_SHARE * bound).any(axis=1)
     settled = False
     iterations = 0
     while True:
@@ -245,11 +251,11 @@ def _stretch(tau: np.ndarray, grav: np.ndarray, bound: np.ndarray, effort: np.nd
     """Per frame ``(T,)``: the factor its surrounding time must be stretched by (>= 1)."""
     if bound.size == 0:
         return np.ones(tau.shape[0])
-    # Where gravity alone takes the bound, the pose itself is the problem, not its timing: the motion may
-    # use the rest of the full effort limit there (bound / fraction), and at least a tenth of the bound.
+    # Where gravity alone takes (nearly) all of the bound, the pose itself is the problem, not its timing:
+    # the motion may use the rest of the full effort limit there, and at least a tenth of the bound.
     g = np.abs(grav)
-    room = np.where(g > bound, effort - g, bound - g)
-    room = np.maximum(room, 0.1 * bound)
+    heavy = g > STATIC_SHARE * bound
+    room = np.where(heavy, np.maximum(effort - g, 0.1 * bound), bound - g)
     need = np.abs(tau - grav) / room
     return np.sqrt(np.maximum(need.max(axis=1), 1.0))
 

@@ -182,8 +182,40 @@ def test_real_clips_that_flipped(robots: dict[str, kr.Robot], name: str, clip: s
     flips1 = int((np.abs(np.diff(traj1.positions, axis=0)) > 1.0).sum())
     assert flips1 < flips0
     assert invalid_frames(robot, SelfCollision.build(robot), traj1.configurations(robot)) == 0
-    # what is left is slowed to the limits: no step of the executable trajectory is too fast
-    assert traj1.retimed_to_limits(robot).steps(robot).above().size == 0
+    # what is left is slowed to the limits: no step of the executable trajectory is too fast or too forceful
+    from kinretarget.executable import make_executable
+    from kinretarget.timing import joint_torques
+
+    executable, done = make_executable(traj1, robot)
+    assert executable.steps(robot).above().size == 0
+    assert done.retiming is not None
+    static = np.zeros(executable.n_frames, dtype=bool)
+    static[list(done.retiming.static_frames)] = True
+    assert joint_torques(executable, robot)[2][~static].max(initial=0.0) <= 0.5 * (1.0 + 2e-3)
+    assert invalid_frames(robot, SelfCollision.build(robot), executable.configurations(robot)) == 0
+
+
+@pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
+def test_g1_waving_is_executed_once_timed_to_its_efforts(robots: dict[str, kr.Robot]) -> None:
+    """G1 waving both hands: retimed to the velocity limits alone, its arms whirl faster than 25 N m can
+    stop them and overshoot the shoulder limits in PyBullet; made executable, the wave is followed."""
+    from kinretarget.continuity import bridge_jumps
+    from kinretarget.executable import make_executable
+    from kinretarget.sim import PositionControl, Simulation, execute
+    from kinretarget.transitions import repair_transitions
+
+    robot = robots["g1"]
+    demo = read_demonstration(next(BANDAI.glob("dataset-2/dataset-2_wave-both-hands_active_002.bvh")))
+    traj, _ = Retargeter(robot).retarget(demo)
+    velocity_only = repair_transitions(bridge_jumps(traj, robot)[0], robot)[0].retimed_to_limits(robot)
+    executable, _ = make_executable(traj, robot)
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        before = execute(sim, velocity_only, PositionControl())
+        sim.reset()
+        after = execute(sim, executable, PositionControl())
+    assert not before.feasible and before.limit_violations
+    assert after.feasible, after.summary()
+    assert float(after.joint_max.max()) < 0.2  # [rad]
 
 
 def test_nearest_turn_unwraps_only_where_the_limits_allow_another_turn() -> None:

@@ -12,7 +12,7 @@ import kinretarget as kr
 from kinretarget.errors import InvalidInputError
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter
-from kinretarget.timing import joint_torques, retime
+from kinretarget.timing import STATIC_SHARE, joint_torques, retime
 from kinretarget.trajectory import JointTrajectory
 
 
@@ -129,10 +129,11 @@ def test_where_gravity_alone_takes_the_bound_the_motion_may_use_the_rest_of_the_
     data = robot.model.createData()
     gravity = np.array([pin.computeGeneralizedGravity(robot.model, data, q)[rows] for q in out.configurations(robot)])
     g = np.abs(gravity)
-    static = (g > 0.5 * effort).any(axis=1)
+    heavy = g > STATIC_SHARE * 0.5 * effort
+    static = heavy.any(axis=1)
     assert static.any() and report.static_frames == tuple(np.flatnonzero(static).tolist())
     assert share[~static].max(initial=0.0) <= 0.5 * (1.0 + 2e-3)
-    room = np.maximum(np.where(g > 0.5 * effort, effort - g, 0.5 * effort - g), 0.05 * effort)
+    room = np.where(heavy, np.maximum(effort - g, 0.05 * effort), 0.5 * effort - g)
     assert np.all(np.abs(tau - gravity) <= room * (1.0 + 2e-3) + 1e-9)
 
 
