@@ -551,11 +551,6 @@ class JumpBridges:
     added_time: float
 
 
-def _min_jerk(tau: np.ndarray) -> np.ndarray:
-    out: np.ndarray = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
-    return out
-
-
 def bridge_jumps(
     trajectory: JointTrajectory,
     robot: Robot,
@@ -585,6 +580,7 @@ def bridge_jumps(
         InvalidInputError: a trajectory of another robot; a bad ``fraction``.
     """
     from kinretarget.collision import SelfCollision
+    from kinretarget.timing import min_jerk
     from kinretarget.transitions import free_path
 
     if trajectory.robot != robot.name:
@@ -624,7 +620,7 @@ def bridge_jumps(
         if path.shape[0] > 2:
             planned.append(int(f))
         n = max(math.ceil(duration / dt), 2)
-        s = _min_jerk(np.arange(1, n) / n) * lengths.sum()  # arc length of the inner samples [s]
+        s = min_jerk(np.arange(1, n) / n)[0] * lengths.sum()  # arc length of the inner samples [s]
         knots = np.concatenate([[0.0], np.cumsum(lengths)])
         inner = np.stack([np.interp(s, knots, path[:, j]) for j in range(path.shape[1])], axis=1)
         blocks_q += [Q[last:f], inner]

@@ -36,7 +36,7 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.robots import Robot
 from kinretarget.trajectory import JointTrajectory
 
-__all__ = ["STATIC_SHARE", "Retiming", "joint_torques", "retime"]
+__all__ = ["STATIC_SHARE", "Retiming", "joint_torques", "min_jerk", "retime"]
 
 #: A frame is *static* where a joint's gravity torque alone needs more than this share of the effort bound:
 #: there timing is not what makes the motion infeasible, and the motion's own torque is bounded by the rest
@@ -269,3 +269,11 @@ def _running_max(x: np.ndarray, width: int) -> np.ndarray:
 
 def _stamps(t0: float, h: np.ndarray) -> np.ndarray:
     return t0 + np.concatenate([[0.0], np.cumsum(h)])
+
+
+def min_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-jerk profile ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` and its derivative ``ds/dτ`` at ``τ`` in [0, 1]."""
+    t = np.clip(tau, 0.0, 1.0)
+    s = t**3 * (10.0 + t * (-15.0 + 6.0 * t))
+    ds = 30.0 * t**2 * (1.0 - t) ** 2
+    return s, ds

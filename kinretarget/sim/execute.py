@@ -35,6 +35,7 @@ from kinretarget.atomic import atomic_write_text
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.sim.control import BoundController, Controller, PositionControl
 from kinretarget.sim.world import Simulation
+from kinretarget.timing import min_jerk
 from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
@@ -437,14 +438,6 @@ class Execution:
         from kinretarget.sim.plot import plot_execution
 
         return plot_execution(self, path, joints=joints)
-
-
-def min_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-jerk profile ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` and its derivative ``ds/dτ`` at ``τ`` in [0, 1]."""
-    t = np.clip(tau, 0.0, 1.0)
-    s = t**3 * (10.0 + t * (-15.0 + 6.0 * t))
-    ds = 30.0 * t**2 * (1.0 - t) ** 2
-    return s, ds
 
 
 def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
