@@ -194,6 +194,7 @@ def main() -> None:
     parser.add_argument("--clips", type=int, default=None, help="only the first N clips (a quick check)")
     parser.add_argument("--simulate-only", action="store_true", help="only the PyBullet part (implies --simulate)")
     parser.add_argument("--no-baseline", action="store_true", help="in PyBullet, only the planned clips")
+    parser.add_argument("--cost-only", action="store_true", help="only the plan's cost (retargeting time)")
     parser.add_argument("--max-step", type=float, default=None, help="the planner's max_step [rad]")
     parser.add_argument("--deviation-weight", type=float, default=None, help="the planner's deviation_weight")
     args = parser.parse_args()
@@ -215,6 +216,14 @@ def main() -> None:
         exact = SelfCollision.exact(robot)
         planned = Retargeter(robot, continuity=ContinuityPlanner(**planner))
         baseline = replace(planned, continuity=None)
+        if args.cost_only:
+            seconds = timing({"none": baseline, "plan": planned}, demos)
+            print(
+                f"{name:6} retargeting {seconds['none']:.2f} s without the plan, {seconds['plan']:.2f} s with it: "
+                f"the plan costs {seconds['plan'] / seconds['none'] - 1.0:+.0%}",
+                flush=True,
+            )
+            continue
         if not args.simulate_only:
             rows = {"none": measure(robot, baseline, demos, exact), "plan": measure(robot, planned, demos, exact)}
             for label, seconds in timing({"none": baseline, "plan": planned}, demos).items():

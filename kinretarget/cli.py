@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -91,6 +92,11 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     print(f"q = {np.array2string(sol.q, precision=6)} rad  ({', '.join(arm.joint_names)})")
     print(f"elbow = {np.array2string(sol.elbow, precision=4)} m, swivel = {float(sol.swivel):.4f} rad")
     print(f"status: {', '.join(names)}; refinement iterations: {int(sol.iterations)}")
+    lo, hi = arm.reach
+    print(
+        f"shoulder centre = {np.array2string(arm.shoulder, precision=4)} m (world frame); reach {lo:.3f}-{hi:.3f} m "
+        f"from it; target at {float(np.linalg.norm(np.array([args.x, args.y, args.z]) - arm.shoulder)):.3f} m"
+    )
     return 0
 
 
@@ -149,13 +155,18 @@ def _retarget_files(
     print(f"read {source.name}: {demo.n_frames} frames at {demo.frame_rate:.0f} fps ({demo.skeleton} skeleton){note}")
     robot = load_robot(robot_name)
     print(f"building (or loading) the reachable grids of human -> {robot.name} ...", flush=True)
+    t0 = time.perf_counter()
     retargeter = Retargeter(robot, mapping=mapping, snap=snap, progress=progress)
+    grids = time.perf_counter() - t0
+    print(f"grids ready in {grids:.1f} s; loading the compiled kernels ...", flush=True)
+    print(f"kernels ready in {retargeter.warm_up():.1f} s", flush=True)
     trajectory, report = retargeter.retarget(demo)
     # jumps left bridged, a margin kept from the limits, grazing moves detoured, retimed to the joints' limits
     trajectory, done = make_executable(trajectory, robot, keep_time=not retime)
     bridges, off, moves = done.bridges, done.off_limits, done.moves
     print(
-        f"retargeted onto {robot.name} with {mapping.upper()}: {report.frames_per_second:,.0f} frames/s, "
+        f"retargeted onto {robot.name} with {mapping.upper()} in {report.seconds:.2f} s "
+        f"({report.frames_per_second:,.0f} frames/s, kernels warm), "
         f"inside the reachable space {report.share('inside'):.1%}, alternatives {report.share('alternative'):.1%}, "
         f"held {report.share('held'):.1%}, max joint speed {report.max_joint_speed:.1f} rad/s "
         "at the demonstration's pace"
@@ -434,11 +445,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("names", nargs="*", help="robot names (default: all)")
     p.set_defaults(func=_cmd_robots)
     p = sub.add_parser("ik", help="solve one wrist target with the elbow-circle IK")
-    p.add_argument("robot")
-    p.add_argument("side")
-    p.add_argument("x", type=float, help="wrist target, world frame [m]")
-    p.add_argument("y", type=float)
-    p.add_argument("z", type=float)
+    p.add_argument("robot", help="a bundled robot (kinretarget robots lists them)")
+    p.add_argument("side", help="the arm: left or right")
+    p.add_argument("x", type=float, help="wrist target x, world frame (forward) [m]")
+    p.add_argument("y", type=float, help="wrist target y (left) [m]")
+    p.add_argument("z", type=float, help="wrist target z (up) [m]")
     p.add_argument("--swivel", type=float, default=None, help="swivel angle [rad]; 0 = lowest elbow")
     p.set_defaults(func=_cmd_ik)
     p = sub.add_parser("retarget", help="retarget a motion-capture file (BVH, C3D, npz, csv) onto a robot")

@@ -396,6 +396,22 @@ class ContinuityPlanner:
         report = PlanReport(windows, changed, before, after, _time.perf_counter() - t0)
         return TrackResult(q=Q, status=status, swivel=swivel, offset=offset), report
 
+    def warm_up(
+        self, selector: PoseSelector, targets: Mapping[str, np.ndarray], track: TrackResult, time: np.ndarray
+    ) -> None:
+        """Plan one window over all frames of a short ``track`` of every arm, on copies, whether it jumps or
+        not: the plan's compiled kernels are then loaded (or compiled) before a real clip is timed."""
+        paths, wanted, q0 = _checked(selector, targets, None, selector.robot.q_neutral, track)
+        T = track.q.shape[0]
+        for side in track.status:
+            arm = selector.robot.arms[side]
+            Q = track.q.copy()
+            arrays = [{s: a.copy() for s, a in d.items()} for d in (track.status, track.swivel, track.offset)]
+            limits = selector.robot.velocity_limits(arm.joint_names)
+            self._plan_window(
+                selector, side, limits, paths[side], wanted[side], time, 0, T, q0[arm.q_index], Q, *arrays
+            )
+
     def _jumps(self, arm: Arm, limits: np.ndarray, q_arm: np.ndarray, P: np.ndarray, time: np.ndarray) -> np.ndarray:
         return arm_jumps(arm, limits, q_arm, P, time, self.hand_factor, self.min_jump, self.max_step)
 

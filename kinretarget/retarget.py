@@ -367,6 +367,34 @@ class Retargeter:
             fitted[side] = wrist - arm.shoulder
         return fitted
 
+    def warm_up(self) -> float:
+        """Load (or, the first time on a machine, compile) the compiled kernels the retargeting uses, with a
+        few frames of a synthetic wave, so that the first real clip is timed warm. Returns the time it took
+        [s]."""
+        t0 = time.perf_counter()
+        T = 8
+        t = np.arange(T) / 30.0
+        keypoints = {}
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            shoulder = np.array([0.0, 0.18 * sign, 1.4])
+            wave = 0.1 * np.sin(2.0 * np.pi * t)[:, None] * np.array([0.0, 0.0, 1.0])
+            keypoints[f"{side}_shoulder"] = np.tile(shoulder, (T, 1))
+            keypoints[f"{side}_elbow"] = shoulder + np.array([0.1, 0.1 * sign, -0.25]) + wave * 0.5
+            keypoints[f"{side}_wrist"] = shoulder + np.array([0.3, 0.1 * sign, -0.3]) + wave
+        keypoints["pelvis"] = np.tile([0.0, 0.0, 0.95], (T, 1))
+        keypoints["neck"] = np.tile([0.0, 0.0, 1.45], (T, 1))
+        demo = Demonstration(t, keypoints, source="warm-up")
+        self.retarget(demo)
+        if self.continuity is not None:  # its kernels run only where a clip jumps: run one window anyway
+            paths, _ = self._body_arms(demo)
+            targets = {
+                side: self.imitator.arms[side].shoulder + self._maps[side].map(p).p_shoulder
+                for side, p in paths.items()
+            }
+            track = self._selector.track(targets, self.imitator.q_neutral)
+            self.continuity.warm_up(self._selector, targets, track, t)
+        return time.perf_counter() - t0
+
     def retarget(
         self, demo: Demonstration, q_start: np.ndarray | None = None
     ) -> tuple[JointTrajectory, RetargetReport]:

@@ -37,6 +37,7 @@ def test_ik_command_solves_a_target(capsys: pytest.CaptureFixture[str]) -> None:
     wrist, _ = arm.forward(q)
     np.testing.assert_allclose(wrist, target, atol=1e-5)  # printed with 6 decimals
     assert "status: " in out and "CLAMPED" not in out
+    assert f"shoulder centre = {np.array2string(arm.shoulder, precision=4)} m" in out
 
 
 def test_errors_are_clear_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:

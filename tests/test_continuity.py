@@ -371,3 +371,14 @@ def test_keep_off_limits_moves_arm_joints_inside_the_margin_and_never_into_colli
         keep_off_limits(traj, robot, margin=-0.01)
     with pytest.raises(InvalidInputError, match="talos"):
         keep_off_limits(traj, robots["hoap"])
+
+
+@pytest.mark.parametrize("name", ["hoap", "talos"])  # a spherical shoulder and an offset one
+def test_warm_up_loads_the_plans_kernels_before_a_clip_is_timed(robots: dict[str, kr.Robot], name: str) -> None:
+    from kinretarget import continuity
+
+    seconds = Retargeter(robots[name]).warm_up()
+    assert seconds > 0.0
+    assert continuity._viterbi.signatures  # loaded (or compiled) although the warm-up wave has no jump
+    if robots[name].arms["left"].spherical:
+        assert continuity._spherical_tracks.signatures
