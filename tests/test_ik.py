@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import zlib
 from pathlib import Path
 
@@ -295,3 +298,46 @@ def test_compiled_kernels_are_cached_per_version_of_the_sources(tmp_path: Path) 
     assert sources_tag([a, b]) != tag
     folder = kernel_cache_dir()
     assert folder.parent.name == "numba" and str(folder) == numba.config.CACHE_DIR
+
+
+def _run(code: str, cache: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "KINRETARGET_CACHE": str(cache)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+
+
+_KERNEL = (
+    "import numba; from kinretarget.ik.kernel import nearest_turn; "
+    "print(nearest_turn(7.0, 0.5, -10.0, 10.0)); print(numba.config.CACHE_DIR)"
+)
+
+
+def test_a_damaged_compiled_kernel_is_compiled_again_not_a_failure_on_every_run(tmp_path: Path) -> None:
+    first = _run(_KERNEL, tmp_path)
+    assert first.returncode == 0, first.stderr
+    value, folder = first.stdout.split()
+    index = sorted(Path(folder).rglob("kernel.nearest_turn-*.nbi"))
+    data = sorted(Path(folder).rglob("kernel.nearest_turn-*.nbc"))
+    assert index and data
+    index[0].write_bytes(index[0].read_bytes()[:20])  # truncated, as by a full disk or a killed writer
+    data[0].write_bytes(b"garbage" * 10)
+    again = _run(_KERNEL, tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout.split() == [value, folder]  # the same answer, from the same (healed) cache
+    from kinretarget.ik._jit import _intact
+
+    assert _intact(index[0].read_bytes(), 2)  # written again, whole
+
+
+def test_a_kernel_cache_others_can_write_is_not_loaded(tmp_path: Path) -> None:
+    from kinretarget.ik._jit import private_folder
+
+    first = _run(_KERNEL, tmp_path)
+    folder = Path(first.stdout.split()[1])
+    assert private_folder(folder)
+    assert folder.stat().st_mode & 0o077 == 0  # created for its owner only
+    folder.chmod(0o777)  # now anyone could plant a pickle there
+    assert not private_folder(folder)
+    run = _run(_KERNEL, tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert Path(run.stdout.split()[1]) != folder  # compiled into a folder of the process instead

@@ -7,12 +7,25 @@ cache folder is ``$KINRETARGET_CACHE`` or the user's cache directory), unless ``
 invalidates a cached kernel when its own file changes, but not when a function it calls from another file
 does (``sincos`` is inlined into kernels of two modules): a folder per version of the sources keeps an
 edited or upgraded package from running stale machine code.
+
+The folder is created readable and writable by its owner only. A folder that another user owns or can write
+is not used (numba's cache files are pickles: a planted one would run its author's code), nor is one that
+cannot be written: the kernels are then compiled into a temporary folder of the process. At import, the
+cached kernels of any function whose files are damaged (truncated, garbled) are removed, so that they are
+compiled again instead of failing every run.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import hashlib
 import os
+import pickletools
+import shutil
+import stat
+import struct
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -53,6 +66,68 @@ def kernel_cache_dir() -> Path:
     return base / "numba" / sources_tag(kernels)
 
 
+def private_folder(folder: Path) -> bool:
+    """Whether ``folder`` and its parent belong to this user and nobody else can write them.
+
+    numba's cache files are pickles: whoever can write the folder can make every process that loads a
+    kernel from it run their code.
+    """
+    if not hasattr(os, "getuid"):  # pragma: no cover - Windows: no POSIX ownership to check
+        return True
+    for f in (folder, folder.parent):
+        st = f.stat()
+        if st.st_uid != os.getuid() or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            return False
+    return True
+
+
+def _intact(data: bytes, pickles: int) -> bool:
+    """Whether ``data`` is exactly ``pickles`` well-formed pickles, read opcode by opcode (nothing is built)."""
+    pos = 0
+    try:
+        for _ in range(pickles):
+            end = None
+            for op, _arg, at in pickletools.genops(data[pos:]):
+                if op.name == "STOP" and at is not None:
+                    end = at + 1
+            if end is None:
+                return False
+            pos += end
+    except (ValueError, EOFError, UnicodeDecodeError, struct.error):
+        return False
+    return pos == len(data)
+
+
+def heal_kernel_cache(folder: Path) -> list[Path]:
+    """Remove the cached kernels of every function whose cache files are damaged (truncated or garbled:
+    not whole pickles), so that numba compiles them again instead of failing on every run.
+
+    An index file (``*.nbi``) is two pickles, a data file (``*.nbc``) one. Returns the files removed.
+    """
+    removed: list[Path] = []
+    damaged = set()
+    for f in sorted(folder.rglob("*.nb[ic]")):
+        try:
+            whole = _intact(f.read_bytes(), 2 if f.suffix == ".nbi" else 1)
+        except OSError:
+            whole = False
+        if not whole:
+            # "<module>.<function>-<line>.py311.nbi" and its "<...>.py311.<n>.nbc" share the stem before .pyXY
+            damaged.add((f.parent, f.name.split(".py", 1)[0] if ".py" in f.name else f.stem))
+    for parent, stem in damaged:
+        for f in parent.glob(f"{stem}.py*"):
+            with contextlib.suppress(OSError):
+                f.unlink()
+                removed.append(f)
+    return removed
+
+
+def _private_temp() -> Path:
+    folder = Path(tempfile.mkdtemp(prefix="kinretarget-numba-"))
+    atexit.register(shutil.rmtree, folder, True)
+    return folder
+
+
 njit: Any
 prange: Any
 try:
@@ -61,12 +136,17 @@ try:
     if not getattr(numba.config, "CACHE_DIR", ""):  # the user's NUMBA_CACHE_DIR wins
         try:
             folder = kernel_cache_dir()
-            folder.mkdir(parents=True, exist_ok=True)
-            setattr(numba.config, "CACHE_DIR", str(folder))  # noqa: B010 - numba.config has no stubs
-        except OSError:  # pragma: no cover - an unwritable cache: numba's default (beside the sources)
-            pass
+            folder.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+            folder.mkdir(mode=0o700, exist_ok=True)
+            if private_folder(folder):
+                heal_kernel_cache(folder)
+            else:  # a cache others can write is not loaded: compile into a folder of this process
+                folder = _private_temp()
+        except OSError:  # an unwritable cache: compiled kernels live in this process's own folder
+            folder = _private_temp()
+        setattr(numba.config, "CACHE_DIR", str(folder))  # noqa: B010 - numba.config has no stubs
     njit, prange = numba.njit, numba.prange
 except ImportError:  # pragma: no cover - numba is a dependency; this keeps a broken install usable
     njit, prange = _identity, range
 
-__all__ = ["kernel_cache_dir", "njit", "prange", "sources_tag"]
+__all__ = ["heal_kernel_cache", "kernel_cache_dir", "njit", "prange", "private_folder", "sources_tag"]
