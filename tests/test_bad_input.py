@@ -20,6 +20,7 @@ from typing import Any
 import ezc3d
 import numpy as np
 import pytest
+from test_bvh import SMALL  # the two-joint BVH of the reader's tests
 
 from kinretarget.errors import InvalidInputError, KinRetargetError, MotionFileError
 from kinretarget.io import (
@@ -35,27 +36,6 @@ from kinretarget.io import arrays as arrays_module
 from kinretarget.io.arrays import MAX_COORDINATE
 from kinretarget.io.bvh import MAX_FRAME_TIME, MIN_FRAME_TIME
 
-SMALL = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0 0 0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Arm
-  {
-    OFFSET 10 0 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0 5 0
-    }
-  }
-}
-MOTION
-Frames: 2
-Frame Time: 0.5
-1 2 3 0 0 0 0 0 0
-0 0 0 90 0 0 0 0 90
-"""
 FRAMES_LINE = SMALL.splitlines().index("Frames: 2") + 1
 FRAME_TIME_LINE = SMALL.splitlines().index("Frame Time: 0.5") + 1
 
