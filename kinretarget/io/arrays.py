@@ -40,7 +40,7 @@ import numpy as np
 
 from kinretarget.atomic import atomic_write as _atomic_write
 from kinretarget.errors import InvalidInputError, MotionFileError
-from kinretarget.io.bvh import check_regular_file
+from kinretarget.io.files import check_regular_file
 from kinretarget.trajectory import Demonstration, JointTrajectory
 
 __all__ = [
