@@ -156,6 +156,18 @@ def test_planned_tracks_are_valid_and_flag_every_jump_left(robots, name: str, co
         for a, b in report.windows[side]:
             inside[a:b] = True
         assert not np.any((planned.status[side] & PLANNED != 0) & ~inside)
+    # made executable, no step is faster than a velocity limit nor more forceful than half an effort limit
+    from kinretarget.executable import make_executable
+    from kinretarget.timing import joint_torques
+
+    status = np.stack([planned.status[s] for s in robot.arms], axis=1).astype(np.int32)
+    traj = JointTrajectory.from_configurations(robot, time, planned.q, status, arms=tuple(robot.arms))
+    out, done = make_executable(traj, robot, selector.checker)
+    assert out.steps(robot).ratio.max(initial=0.0) <= 1.0 + 1e-9
+    assert done.retiming is not None
+    static = np.zeros(out.n_frames, dtype=bool)
+    static[list(done.retiming.static_frames)] = True
+    assert joint_torques(out, robot)[2][~static].max(initial=0.0) <= 0.5 * (1.0 + 2e-3)
 
 
 @pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
