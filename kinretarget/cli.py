@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, KinRetargetError
+from kinretarget.outputs import OutputSet
 from kinretarget.robots import Robot, list_robots, load_robot
 from kinretarget.trajectory import JointTrajectory
 
@@ -196,16 +197,16 @@ def _retarget_files(
         f"trajectory written: {trajectory.n_frames} frames over {trajectory.time[-1] - trajectory.time[0]:.2f} s, "
         f"the fastest step at {trajectory.speed_ratio(robot):.2f} x a joint's velocity limit"
     )
-    out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{source.stem}_{robot.name}"
-    trajectory.save(stem.with_suffix(".npz"))
-    trajectory.save(stem.with_suffix(".csv"))
-    report.save_json(stem.parent / f"{stem.name}_report.json")
-    plot_hand_paths(report, stem.parent / f"{stem.name}_hands.png")
-    plot_joints(trajectory, robot, stem.parent / f"{stem.name}_joints.png")
+    # the five files are one set: staged, put in place together, a manifest written last
+    with OutputSet(out, f"{source.stem}_{robot.name}") as files:
+        trajectory.save(files.path(".npz"))
+        trajectory.save(files.path(".csv"))
+        report.save_json(files.path("_report.json"))
+        plot_hand_paths(report, files.path("_hands.png"))
+        plot_joints(trajectory, robot, files.path("_joints.png"))
     for suffix in (".npz", ".csv", "_report.json", "_hands.png", "_joints.png"):
-        print(f"  wrote {stem.parent / (stem.name + suffix)}")
-    return trajectory, stem
+        print(f"  wrote {files.final(suffix)}")
+    return trajectory, out / files.stem
 
 
 def _retiming_line(timing: Retiming) -> str:
@@ -230,11 +231,12 @@ def _simulate(trajectory: JointTrajectory, robot: Robot, mode: str, gui: bool, s
     with Simulation(robot, base="fixed", self_collision=True, gui=gui) as sim:
         controller = PositionControl() if mode == "position" else SpringDamperControl.from_frequency(sim, 6.0)
         execution = execute(sim, trajectory, controller)
-    execution.save_json(stem.parent / f"{stem.name}_execution.json")
-    execution.plot(stem.parent / f"{stem.name}_execution.png")
+    with OutputSet(stem.parent, f"{stem.name}_execution") as files:
+        execution.save_json(files.path(".json"))
+        execution.plot(files.path(".png"))
     print(execution.summary())
-    print(f"  wrote {stem.parent / (stem.name + '_execution.json')}")
-    print(f"  wrote {stem.parent / (stem.name + '_execution.png')}")
+    print(f"  wrote {files.final('.json')}")
+    print(f"  wrote {files.final('.png')}")
     return bool(execution.feasible)
 
 

@@ -66,6 +66,12 @@ def test_demo_runs_as_a_command(tmp_path: Path) -> None:
     assert report["frames"] == 3028 and report["share_inside"] >= 0.99
     execution = json.loads((tmp_path / "cmu_13_26_hoap_execution.json").read_text())
     assert execution["feasible"] is True
+    from kinretarget.outputs import verify_output_set
+
+    # each command's files are one complete set (a manifest written last), nothing staged is left
+    assert verify_output_set(tmp_path, "cmu_13_26_hoap") == []
+    assert verify_output_set(tmp_path, "cmu_13_26_hoap_execution") == []
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 def test_retarget_and_simulate_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
