@@ -245,7 +245,8 @@ class Retargeter:
         alternatives: ``N`` of 003 eq. 9.
         max_swivel_speed: the swivel's largest change per second unless it must change more [rad/s]
             (the selector's per-frame cap at the demonstration's frame rate).
-        progress: show progress bars while grids are built.
+        progress: show progress bars on stderr while grids are built (the first use of a robot pair: minutes;
+            on by default, like ``reach_grid``'s).
         pair: the grids and NUSM parameters; default: the pair's ``grids/<demonstrator>_to_<imitator>.toml``,
             or default grids for a robot without one.
         continuity: the lookahead plan that repairs joint jumps between valid frames
@@ -261,7 +262,7 @@ class Retargeter:
     lower_elbow: bool | None = None
     alternatives: int = 20
     max_swivel_speed: float = 6.0
-    progress: bool = False
+    progress: bool = True
     pair: PairSpec | None = None
     continuity: ContinuityPlanner | None = field(default_factory=ContinuityPlanner)
     _grids: dict[str, tuple[ReachGrid, ReachGrid]] = field(init=False, repr=False)
