@@ -386,6 +386,14 @@ class Retargeter:
         keypoints["neck"] = np.tile([0.0, 0.0, 1.45], (T, 1))
         demo = Demonstration(t, keypoints, source="warm-up")
         self.retarget(demo)
+        # the paths a smooth wave does not take: batched solves, and the swivel intervals of 003 eq. 9's
+        # alternatives (taken where a pose breaks a limit or collides)
+        from kinretarget.ik.intervals import swivel_intervals
+
+        for arm in self.imitator.arms.values():
+            target = arm.shoulder + np.array([0.0, 0.0, -0.5]) * arm.reach[1]
+            arm.solve(np.stack([target, target]))
+            swivel_intervals(arm, target)
         if self.continuity is not None:  # its kernels run only where a clip jumps: run one window anyway
             paths, _ = self._body_arms(demo)
             targets = {
