@@ -181,7 +181,7 @@ def _retarget_files(
     if bridges.bridged or bridges.failed:
         failed = f", {len(bridges.failed)} NOT (no free path found)" if bridges.failed else ""
         print(
-            f"jumps left: {len(bridges.bridged)} made smooth moves from rest to rest, timed by the retiming "
+            f"jumps left: {len(bridges.bridged)} made smooth moves from rest to rest at half the velocity limits "
             f"({len(bridges.planned)} around the body; {bridges.inserted} frames, {bridges.added_time:.2f} s "
             f"added){failed}"
         )

@@ -48,7 +48,7 @@ def make_executable(
     *,
     margin: float = 0.03,
     effort_fraction: float = 0.5,
-    bridge_fraction: float = 1.0,
+    bridge_fraction: float = 0.5,
     keep_time: bool = False,
 ) -> tuple[JointTrajectory, Executable]:
     """Bridge the jumps left, keep off the limits, repair the moves and retime (see the module docstring).
@@ -59,10 +59,10 @@ def make_executable(
         checker: the collision checker (default: ``SelfCollision.build(robot)``, the pose selector's).
         margin: distance kept from the arm joints' position limits [rad].
         effort_fraction: share of the effort limits the motion may need, in (0, 1].
-        bridge_fraction: peak speed of a bridged jump as a share of the velocity limits, in (0, 1]. At the
-            full limits by default: the retiming then slows a bridge that is too forceful, which on the
-            held-out clips keeps the same clips feasible in PyBullet and makes hoap's motions 26 % shorter
-            than bridges at half the limits (``benchmarks/bench_executable.py``).
+        bridge_fraction: peak speed of a bridged jump as a share of the velocity limits, in (0, 1]. Half by
+            default: at the full limits (the retiming then slows a bridge that is too forceful) hoap's
+            motions are 26 % shorter, but 2 more clips of 194 fail in PyBullet on hoap and on G1
+            (``benchmarks/bench_executable.py``, ``benchmarks/bench_continuity.py``).
         keep_time: keep the time stamps (no retiming; bridges and detours still add their own time).
 
     Raises:
