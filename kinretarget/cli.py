@@ -41,6 +41,29 @@ if TYPE_CHECKING:
     from kinretarget.timing import Retiming
 
 
+def robot_from_arg(name_or_spec: str) -> Robot:
+    """A bundled robot by name, or a robot of the user's from its spec file (``.toml``, like ``robots/hoap.toml``:
+    the URDF and which joints are the arms).
+
+    Raises:
+        UnknownNameError: no bundled robot has that name (the message lists them).
+        InvalidInputError: a URDF without a spec (it does not say which joints are the arms).
+        RobotSpecError, RobotModelError: the spec file or its URDF is wrong.
+    """
+    path = Path(name_or_spec)
+    if path.suffix.lower() == ".toml":
+        from kinretarget.specs import load_spec_file
+
+        return Robot.from_spec(load_spec_file(path))
+    if path.suffix.lower() == ".urdf":
+        raise InvalidInputError(
+            f"--robot {path}: a URDF alone does not say which joints are the arms; write a spec file beside it "
+            "(see robots/hoap.toml: urdf, base, [arms.left] joints and wrist_frame, ...) and pass that, or "
+            "build it in Python with kr.propose_arms and Robot.from_urdf"
+        )
+    return load_robot(name_or_spec)
+
+
 def arm_table(robots: Sequence[Robot]) -> str:
     """One line per arm: joints, wrist frame, lengths [m], offsets, reach [m]."""
     header = (
@@ -82,12 +105,12 @@ def arm_table(robots: Sequence[Robot]) -> str:
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
-    print(arm_table([load_robot(n) for n in (args.names or list_robots())]))
+    print(arm_table([robot_from_arg(n) for n in (args.names or list_robots())]))
     return 0
 
 
 def _cmd_ik(args: argparse.Namespace) -> int:
-    arm = load_robot(args.robot).arm(args.side)
+    arm = robot_from_arg(args.robot).arm(args.side)
     sol = arm.solve(np.array([args.x, args.y, args.z]), swivel=args.swivel)
     names = sol.status_names() or ["OK"]
     print(f"q = {np.array2string(sol.q, precision=6)} rad  ({', '.join(arm.joint_names)})")
@@ -154,7 +177,7 @@ def _retarget_files(
     demo, dropped = drop_calibration(read_demonstration(source, skeleton, calibration="keep"))
     note = f"; {dropped} calibration frame(s) at the start dropped" if dropped else ""
     print(f"read {source.name}: {demo.n_frames} frames at {demo.frame_rate:.0f} fps ({demo.skeleton} skeleton){note}")
-    robot = load_robot(robot_name)
+    robot = robot_from_arg(robot_name)
     print(f"building (or loading) the reachable grids of human -> {robot.name} ...", flush=True)
     t0 = time.perf_counter()
     retargeter = Retargeter(robot, mapping=mapping, snap=snap, progress=progress)
@@ -246,13 +269,13 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
         args.input, args.robot, args.mapping, args.snap, out, args.skeleton, not args.quiet, not args.keep_time
     )
     if args.simulate:
-        _simulate(trajectory, load_robot(args.robot), args.mode, args.gui, stem, args.slow)
+        _simulate(trajectory, robot_from_arg(args.robot), args.mode, args.gui, stem, args.slow)
     return 0
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     trajectory = JointTrajectory.load(args.trajectory)
-    robot = load_robot(args.robot or trajectory.robot)
+    robot = robot_from_arg(args.robot or trajectory.robot)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     stem = Path(args.out) / Path(args.trajectory).stem
     _simulate(trajectory, robot, args.mode, args.gui, stem, args.slow)
@@ -265,7 +288,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     trajectory, stem = _retarget_files(None, args.robot, "nusm", False, out, None, True)
     print()
-    _simulate(trajectory, load_robot(args.robot), "position", False, stem, True)
+    _simulate(trajectory, robot_from_arg(args.robot), "position", False, stem, True)
     return 0
 
 
@@ -274,7 +297,7 @@ def _repertoire_pipeline(robot_name: str, encoding: str) -> FrontEnd:
     from kinretarget.recognition.frontend import FrontEnd
     from kinretarget.retarget import Retargeter
 
-    return FrontEnd(Retargeter(load_robot(robot_name)), encoding)
+    return FrontEnd(Retargeter(robot_from_arg(robot_name)), encoding)
 
 
 def _check_grid(path: Path, recorded: str, front: FrontEnd) -> None:
@@ -371,7 +394,7 @@ def _cmd_language(args: argparse.Namespace) -> int:
     from kinretarget.spaces import GesturalLanguage, LanguageParams, ZeroAcceleration
     from kinretarget.spaces.data import file_trajectories, robot_chain
 
-    robot = load_robot(args.robot)
+    robot = robot_from_arg(args.robot)
     trajectories = file_trajectories([Path(p) for p in args.inputs], robot)
     chain, grouping = robot_chain(robot, args.side)
     params = LanguageParams(
@@ -394,7 +417,7 @@ def _cmd_mimic(args: argparse.Namespace) -> int:
     from kinretarget.spaces.search import FeatureSearch
 
     if args.language is None:
-        robot = load_robot(args.robot or "cog")
+        robot = robot_from_arg(args.robot or "cog")
         print(f"the language of the bundled CMU clip on {robot.name} (built once, then cached)")
         language = bundled_language(robot)
     else:
@@ -402,7 +425,7 @@ def _cmd_mimic(args: argparse.Namespace) -> int:
         robot_name = args.robot or (language.robots[0] if language.robots else None)
         if robot_name is None:
             raise MotionFileError(f"{args.language} names no robot: give --robot")
-        robot = load_robot(robot_name)
+        robot = robot_from_arg(robot_name)
     path, time = read_path(Path(args.input), args.hand)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -444,10 +467,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("robots", help="print the arm table of the bundled robots")
-    p.add_argument("names", nargs="*", help="robot names (default: all)")
+    p.add_argument("names", nargs="*", help="robot names or spec files (.toml) (default: all bundled)")
     p.set_defaults(func=_cmd_robots)
     p = sub.add_parser("ik", help="solve one wrist target with the elbow-circle IK")
-    p.add_argument("robot", help="a bundled robot (kinretarget robots lists them)")
+    p.add_argument("robot", help="a bundled robot (kinretarget robots lists them) or a robot spec file (.toml)")
     p.add_argument("side", help="the arm: left or right")
     p.add_argument("x", type=float, help="wrist target x, world frame (forward) [m]")
     p.add_argument("y", type=float, help="wrist target y (left) [m]")
@@ -456,7 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_ik)
     p = sub.add_parser("retarget", help="retarget a motion-capture file (BVH, C3D, npz, csv) onto a robot")
     p.add_argument("input", help="the demonstration file")
-    p.add_argument("--robot", default="hoap", help="the imitator (default: hoap)")
+    p.add_argument(
+        "--robot", default="hoap", help="the imitator: a bundled robot or a spec file (.toml) (default: hoap)"
+    )
     p.add_argument("--mapping", choices=["nusm", "usm"], default="nusm", help="grid mapping (default: nusm)")
     p.add_argument("--snap", action="store_true", help="snap targets to grid cell centres (003's look-up tables)")
     p.add_argument("--skeleton", default=None, help="skeleton preset (default: detected from the joint names)")
@@ -477,7 +502,9 @@ def build_parser() -> argparse.ArgumentParser:
     _simulation_options(p)
     p.set_defaults(func=_cmd_simulate)
     p = sub.add_parser("demo", help="what `make demo` runs: the bundled clip retargeted and executed")
-    p.add_argument("--robot", default="hoap", help="the imitator (default: hoap)")
+    p.add_argument(
+        "--robot", default="hoap", help="the imitator: a bundled robot or a spec file (.toml) (default: hoap)"
+    )
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.set_defaults(func=_cmd_demo)
     p = sub.add_parser("learn", help="retarget demonstrations and memorise them in a repertoire file")

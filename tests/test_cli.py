@@ -120,3 +120,29 @@ def test_an_unknown_arm_names_the_arms(robots: dict) -> None:
         robots["hoap"].arms["middle"]
     with pytest.raises(KeyError):  # still a KeyError for code that catches one
         robots["hoap"].arms["middle"]
+
+
+def test_a_robot_of_the_users_is_given_by_its_spec_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`--robot my_robot.toml`: the spec (URDF, arms) of a robot the project does not ship; here hoap's own
+    spec copied elsewhere, so that the result must be the bundled hoap's."""
+    root = Path(__file__).resolve().parents[1] / "robots"
+    text = (root / "hoap.toml").read_text().replace('urdf = "hoap.urdf"', f'urdf = "{root / "hoap.urdf"}"')
+    spec = tmp_path / "specs" / "my_hoap.toml"
+    spec.parent.mkdir()
+    spec.write_text(text)
+    assert main(["robots", str(spec)]) == 0
+    assert "left_shoulder_pitch" in capsys.readouterr().out
+    arm = kr.load_robot("hoap").arms["left"]
+    target, _ = arm.forward(0.5 * (arm.lower + arm.upper))
+    assert main(["ik", str(spec), "left", *map(repr, target.tolist())]) == 0
+    assert "status: OK" in capsys.readouterr().out
+    demo = read_demonstration(bundled_clip()).slice(0, 120, 2)
+    clip = demo.save(tmp_path / "clip.npz")
+    for robot, out in ((str(spec), tmp_path / "user"), ("hoap", tmp_path / "bundled")):
+        assert main(["retarget", str(clip), "--robot", robot, "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    mine, bundled = (JointTrajectory.load(tmp_path / d / "clip_hoap.npz") for d in ("user", "bundled"))
+    np.testing.assert_array_equal(mine.positions, bundled.positions)
+    # a URDF alone is refused with what to write instead
+    assert main(["ik", str(root / "hoap.urdf"), "left", "0", "0", "0"]) == 2
+    assert "spec file" in capsys.readouterr().err
