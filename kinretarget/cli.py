@@ -288,7 +288,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     trajectory, stem = _retarget_files(None, args.robot, "nusm", False, out, None, True)
     print()
-    _simulate(trajectory, robot_from_arg(args.robot), "position", False, stem, True)
+    _simulate(trajectory, robot_from_arg(args.robot), "position", False, stem, False)  # retimed already
     return 0
 
 

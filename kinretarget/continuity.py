@@ -599,8 +599,7 @@ def bridge_jumps(
     from kinretarget.timing import min_jerk
     from kinretarget.transitions import free_path
 
-    if trajectory.robot != robot.name:
-        raise InvalidInputError(f"the trajectory is of robot {trajectory.robot!r}, not {robot.name!r}")
+    trajectory.check_robot(robot)
     if not (isinstance(fraction, int | float) and 0.0 < fraction <= 1.0):
         raise InvalidInputError(f"fraction must be in (0, 1], got {fraction!r}")
     frames = np.flatnonzero((trajectory.status & _JUMPED).any(axis=1))
@@ -696,8 +695,7 @@ def keep_off_limits(
     """
     from kinretarget.collision import SelfCollision
 
-    if trajectory.robot != robot.name:
-        raise InvalidInputError(f"the trajectory is of robot {trajectory.robot!r}, not {robot.name!r}")
+    trajectory.check_robot(robot)
     if not (isinstance(margin, int | float) and math.isfinite(margin) and margin >= 0.0):
         raise InvalidInputError(f"margin must be a finite number >= 0 [rad], got {margin!r}")
     model = robot.model

@@ -105,6 +105,10 @@ class _Dynamics:
         self.effort = np.array([model.effortLimit[i] for i in self.rows])
         self.Q = trajectory.configurations(robot)
         self.P = trajectory.positions
+        # gravity does not depend on the timing: once, not on every pass of the retiming
+        self.gravity = np.array(
+            [pin.computeGeneralizedGravity(model, self.data, q)[self.rows] for q in self.Q]
+        ).reshape(self.Q.shape[0], self.rows.size)
 
     def torques(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per frame, the torque ``(T, m)`` and its gravity part ``(T, m)`` [N m] of the limited joints."""
@@ -112,14 +116,12 @@ class _Dynamics:
         V, A = _frame_rates(time, self.P)
         model, data, nv = self.robot.model, self.data, self.robot.model.nv
         tau = np.empty((T, self.rows.size))
-        grav = np.empty((T, self.rows.size))
         v, a = np.zeros(nv), np.zeros(nv)
         for k in range(T):
             v[self.v_cols] = V[k]
             a[self.v_cols] = A[k]
             tau[k] = pin.rnea(model, data, self.Q[k], v, a)[self.rows]
-            grav[k] = pin.computeGeneralizedGravity(model, data, self.Q[k])[self.rows]
-        return tau, grav
+        return tau, self.gravity
 
 
 def _frame_rates(time: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -643,6 +643,18 @@ class JointTrajectory:
             status=np.zeros((0, 0), dtype=np.int32) if S is None else S,
         )
 
+    def check_robot(self, robot: Robot) -> None:
+        """Refuse a robot other than the one this trajectory is for.
+
+        Raises:
+            InvalidInputError: ``robot`` is another robot (the message says which one to load).
+        """
+        if robot.name != self.robot:
+            raise InvalidInputError(
+                f"this joint trajectory is for robot {self.robot!r}, not {robot.name!r}; "
+                f"use kinretarget.load_robot({self.robot!r}) (or retarget again for {robot.name!r})"
+            )
+
     def configurations(self, robot: Robot) -> np.ndarray:
         """Full configurations ``(T, nq)`` of ``robot``, joints matched by name.
 
@@ -652,11 +664,7 @@ class JointTrajectory:
         Raises:
             InvalidInputError: ``robot`` is another robot, or its 1-dof joints are not the trajectory's.
         """
-        if robot.name != self.robot:
-            raise InvalidInputError(
-                f"this joint trajectory is for robot {self.robot!r}, not {robot.name!r}; "
-                f"use kinretarget.load_robot({self.robot!r}) (or retarget again for {robot.name!r})"
-            )
+        self.check_robot(robot)
         joints = {name: (i, n) for name, i, n in robot_joints(robot)}
         not_in_robot = [n for n in self.joint_names if n not in joints]
         not_in_traj = [n for n in joints if n not in set(self.joint_names)]
@@ -744,11 +752,7 @@ class JointTrajectory:
             InvalidInputError: ``robot`` is another robot.
             UnknownNameError: a joint of the trajectory is not in ``robot``.
         """
-        if robot.name != self.robot:
-            raise InvalidInputError(
-                f"this joint trajectory is for robot {self.robot!r}, not {robot.name!r}; "
-                f"use kinretarget.load_robot({self.robot!r})"
-            )
+        self.check_robot(robot)
         limits = robot.velocity_limits(self.joint_names)
         if self.n_frames < 2 or not self.joint_names:
             z = np.zeros(max(self.n_frames - 1, 0))

@@ -251,8 +251,7 @@ def repair_transitions(
     from kinretarget.collision import SelfCollision
     from kinretarget.poses import PoseStatus
 
-    if trajectory.robot != robot.name:
-        raise InvalidInputError(f"the trajectory is of robot {trajectory.robot!r}, not {robot.name!r}")
+    trajectory.check_robot(robot)
     step = _check_step(step)
     t0 = _time.perf_counter()
     checker = SelfCollision.build(robot) if checker is None else checker

@@ -97,14 +97,6 @@ _FLAG_STYLES = (
 )
 
 
-def _check_robot(trajectory: JointTrajectory, robot: Robot) -> None:
-    if trajectory.robot != robot.name:
-        raise InvalidInputError(
-            f"this joint trajectory is for robot {trajectory.robot!r}, not {robot.name!r}; "
-            f"use kinretarget.load_robot({trajectory.robot!r})"
-        )
-
-
 def _columns(trajectory: JointTrajectory, names: Sequence[str]) -> np.ndarray:
     """Columns of ``names`` in ``trajectory.joint_names`` (repeats dropped), in the order given."""
     cols: list[int] = []
@@ -143,7 +135,7 @@ def over_limit_steps(
         UnknownNameError: ``joints`` names a joint the trajectory does not have, or the trajectory a joint
             the robot does not have.
     """
-    _check_robot(trajectory, robot)
+    trajectory.check_robot(robot)
     cols = np.arange(len(trajectory.joint_names), dtype=np.intp) if joints is None else _columns(trajectory, joints)
     none = np.zeros(0, dtype=np.intp)
     if trajectory.n_frames < 2 or cols.size == 0:
@@ -256,7 +248,7 @@ def plot_joints(
 
     from kinretarget.poses import PoseStatus
 
-    _check_robot(trajectory, robot)
+    trajectory.check_robot(robot)
     groups = _joint_groups(trajectory, robot, joints)
     plotted = [n for _, names, _ in groups for n in names]
     fast_frames, fast_cols = over_limit_steps(trajectory, robot, plotted)
