@@ -8,10 +8,10 @@ kinretarget world (z up, x forward, y left, base at the origin): every layer abo
 from __future__ import annotations
 
 import math
-import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from functools import cached_property
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +29,9 @@ from kinretarget.specs import (
     example_robot_data_share,
     get_spec,
 )
+from kinretarget.urdf_tools import collada_is_y_up
 
-__all__ = ["DEFAULT_VELOCITY_LIMIT", "Robot", "list_robots", "load_robot"]
+__all__ = ["DEFAULT_VELOCITY_LIMIT", "Robot", "YUpVote", "list_robots", "load_robot", "y_up_votes"]
 
 # [rad/s] the velocity limit of a joint whose URDF has none: a typical servo's speed (hoap's URDF
 # gives 6 rad/s; talos' shoulders 2.7-4.6), so that a missing limit never lets a joint jump
@@ -152,29 +153,127 @@ def _reorient_geometry(geom: pin.GeometryModel, T_world_model: pin.SE3) -> None:
             g.placement = T_world_model * g.placement
 
 
-_Y_UP = re.compile(rb"<up_axis>\s*Y_UP\s*</up_axis>")
+# the turn that brings a y-up Collada mesh into URDF's z-up frame: +90 deg about x (y -> z, z -> -y)
+R_ZUP_YUP = pin.rpy.rpyToMatrix(np.pi / 2, 0.0, 0.0)
+Y_UP_IOU_MARGIN = 0.1  # a visual vote needs the box overlaps (IoU) to differ by this much
+Y_UP_DISTANCE_MARGIN = 0.01  # [m] a joints vote needs the mean distances to differ by this much
 
 
-def _fix_collada_up_axis(geom: pin.GeometryModel) -> None:
-    """Turn Collada meshes that declare a y-up frame into the z-up frame URDF expects (in place).
+@dataclass(frozen=True)
+class YUpVote:
+    """What one y-up Collada collision mesh says about the turn, measured on its bounding box.
 
-    The mesh loader ignores the file's ``<up_axis>``; iCub's ``.dae`` files are y-up, so without this
-    its limbs would point the wrong way and collide where the robot does not.
+    Attributes:
+        geometry: the collision object's name.
+        reference: ``"visual"`` (the link's visual geometry that is not y-up Collada itself: the box
+            overlap, intersection over union) or ``"joints"`` (the origins of the link's child joints: their
+            mean distance from the box [m]).
+        kept: the measure with the mesh as the loader reads it.
+        turned: the measure with the mesh turned z-up.
+        vote: ``"turn"``, ``"keep"`` or ``None`` (the two differ by less than the margin).
     """
-    R_zup_yup = pin.SE3(pin.rpy.rpyToMatrix(np.pi / 2, 0.0, 0.0), np.zeros(3))
-    seen: dict[str, bool] = {}
-    for g in geom.geometryObjects:
-        path = str(g.meshPath)
-        if not path.lower().endswith(".dae"):
+
+    geometry: str
+    reference: str
+    kept: float
+    turned: float
+    vote: str | None
+
+
+def _box(obj: pin.GeometryObject, turned: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounding box ``(lo, hi)`` of ``obj`` in its parent joint's frame [m], its geometry
+    turned y-up to z-up first where ``turned``."""
+    geometry = obj.geometry
+    geometry.computeLocalAABB()
+    lo, hi = np.asarray(geometry.aabb_local.min_), np.asarray(geometry.aabb_local.max_)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    R = obj.placement.rotation @ R_ZUP_YUP if turned else obj.placement.rotation
+    corners = corners @ R.T + obj.placement.translation
+    return corners.min(axis=0), corners.max(axis=0)
+
+
+def _iou(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> float:
+    """Intersection over union of two axis-aligned boxes (1: the same box, 0: apart)."""
+    inter = float(np.prod(np.clip(np.minimum(a[1], b[1]) - np.maximum(a[0], b[0]), 0.0, None)))
+    union = float(np.prod(a[1] - a[0]) + np.prod(b[1] - b[0])) - inter
+    return inter / union if union > 0.0 else 0.0
+
+
+def _box_distance(box: tuple[np.ndarray, np.ndarray], points: np.ndarray) -> float:
+    """Mean distance of ``points (n, 3)`` from the box [m] (0 inside)."""
+    return float(np.mean(np.linalg.norm(np.clip(points, box[0], box[1]) - points, axis=1)))
+
+
+@lru_cache(maxsize=4096)
+def _y_up_file(path: str) -> bool:
+    return collada_is_y_up(Path(path))
+
+
+def _is_y_up(obj: pin.GeometryObject) -> bool:
+    """The object's mesh is a Collada file that declares ``<up_axis>Y_UP`` (its header read once)."""
+    return bool(obj.meshPath) and _y_up_file(str(obj.meshPath))
+
+
+def y_up_votes(model: pin.Model, collision: pin.GeometryModel, visual: pin.GeometryModel | None) -> list[YUpVote]:
+    """Measure, for each collision mesh that is Collada and declares ``<up_axis>Y_UP``, whether it agrees with
+    the rest of the robot as the loader reads it (which ignores the declaration) or turned z-up.
+
+    The reference is the link's visual geometry where some of it is not y-up Collada itself (TIAGo: STL
+    visuals); else the origins of the link's child joints, which a limb's mesh spans (iCub: every visual is
+    y-up Collada too, so it cannot tell).
+
+    Args:
+        model: the Pinocchio model the geometry belongs to.
+        collision: its collision geometry, as loaded (not yet turned).
+        visual: its visual geometry, or ``None``.
+
+    Returns:
+        One vote per y-up Collada collision mesh that has a reference.
+    """
+    references: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for obj in visual.geometryObjects if visual is not None else ():
+        if not _is_y_up(obj):
+            references.setdefault(int(obj.parentFrame), []).append(_box(obj, turned=False))
+    votes = []
+    for obj in collision.geometryObjects:
+        if not _is_y_up(obj):
             continue
-        if path not in seen:
-            try:
-                with open(path, "rb") as f:
-                    seen[path] = bool(_Y_UP.search(f.read(4096)))
-            except OSError:
-                seen[path] = False
-        if seen[path]:
-            g.placement = g.placement * R_zup_yup
+        kept, turned = _box(obj, turned=False), _box(obj, turned=True)
+        boxes = references.get(int(obj.parentFrame))
+        if boxes:
+            ref = (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
+            a, b = _iou(kept, ref), _iou(turned, ref)
+            vote = "turn" if b > a + Y_UP_IOU_MARGIN else "keep" if a > b + Y_UP_IOU_MARGIN else None
+            votes.append(YUpVote(str(obj.name), "visual", a, b, vote))
+            continue
+        # the link's child joints (and fixed joints), in the parent joint's frame like the box
+        points = []
+        for f in model.frames:
+            if int(f.parentFrame) != int(obj.parentFrame):
+                continue
+            if f.type == pin.FrameType.JOINT and int(model.parents[int(f.parentJoint)]) == int(obj.parentJoint):
+                points.append(model.jointPlacements[int(f.parentJoint)].translation)
+            elif f.type == pin.FrameType.FIXED_JOINT and int(f.parentJoint) == int(obj.parentJoint):
+                points.append(f.placement.translation)
+        if points:
+            p = np.array(points)
+            a, b = _box_distance(kept, p), _box_distance(turned, p)
+            vote = "turn" if a > b + Y_UP_DISTANCE_MARGIN else "keep" if b > a + Y_UP_DISTANCE_MARGIN else None
+            votes.append(YUpVote(str(obj.name), "joints", a, b, vote))
+    return votes
+
+
+# measured decisions by (URDF, its mtime, package folders, base, rpy_world_model): loading the visual
+# geometry they need takes about a second (TIAGo)
+_Y_UP_DECISIONS: dict[tuple[str, int, tuple[str, ...], str, tuple[float, ...]], bool] = {}
+
+
+def _turn_y_up(geom: pin.GeometryModel) -> None:
+    """Turn the collision meshes that are Collada and declare ``<up_axis>Y_UP`` z-up (in place)."""
+    R = pin.SE3(R_ZUP_YUP, np.zeros(3))
+    for obj in geom.geometryObjects:
+        if _is_y_up(obj):
+            obj.placement = obj.placement * R
 
 
 class Robot:
@@ -209,6 +308,7 @@ class Robot:
         _reorient(model, self.T_world_model)
         self.model = model
         self.data = model.createData()
+        self._turns_y_up = False  # set when the collision model is built (see turns_y_up)
         self.q_neutral = self._neutral(spec.neutral)
         self.arms: dict[str, Arm] = _Arms(
             self.name,
@@ -238,6 +338,7 @@ class Robot:
         name: str | None = None,
         capsules: Sequence[CapsuleSpec] = (),
         margin: float = 0.0,
+        turn_y_up: bool | None = None,
     ) -> Robot:
         """Build a user's robot from a URDF.
 
@@ -253,6 +354,9 @@ class Robot:
             name: the robot's name (default: the URDF's file stem).
             capsules: extra capsule collision geometry.
             margin: collision safety distance [m].
+            turn_y_up: turn Collada collision meshes that declare ``<up_axis>Y_UP`` z-up (``True``), keep them
+                as the loader reads them (``False``), or decide from the geometry (``None``, see
+                :attr:`turns_y_up`).
 
         Raises:
             InvalidInputError: ``rpy_world_model`` is not three finite angles.
@@ -284,7 +388,10 @@ class Robot:
             rpy_world_model=rpy,
             neutral=dict(neutral or {}),
             collision=CollisionSpec(
-                srdf=str(Path(srdf).resolve()) if srdf else None, capsules=tuple(capsules), margin=margin
+                srdf=str(Path(srdf).resolve()) if srdf else None,
+                capsules=tuple(capsules),
+                margin=margin,
+                turn_y_up=turn_y_up,
             ),
         )
         return cls(spec, [Path(d) for d in package_dirs] if package_dirs else None)
@@ -360,22 +467,70 @@ class Robot:
     def collision_model(self) -> pin.GeometryModel:
         """Pinocchio collision model, re-oriented like the model, with the spec's capsules added.
 
-        Built on first use (meshes take time to load). Pair filtering is the collision checker's job.
+        Collada meshes that declare ``<up_axis>Y_UP`` are turned z-up where :attr:`turns_y_up` says so (the
+        mesh loader ignores the declaration). Built on first use (meshes take time to load). Pair filtering
+        is the collision checker's job.
         """
-        try:
-            geom = pin.buildGeomFromUrdf(
-                self.model,
-                str(self.urdf_path),
-                pin.GeometryType.COLLISION,
-                package_dirs=[str(d) for d in self.package_dirs],
-            )
-        except (RuntimeError, ValueError) as exc:
-            raise RobotModelError(f"cannot load the collision geometry of {self.urdf_path}: {exc}") from exc
-        _reorient_geometry(geom, self.T_world_model)
-        _fix_collada_up_axis(geom)
+        geom = self._load_geometry(pin.GeometryType.COLLISION)
+        if self._decide_y_up(geom):
+            _turn_y_up(geom)
         for capsule in self.spec.collision.capsules:
             geom.addGeometryObject(self._capsule(capsule))
         return geom
+
+    @property
+    def turns_y_up(self) -> bool:
+        """Whether the collision model's Collada meshes that declare ``<up_axis>Y_UP`` are turned z-up.
+
+        ``spec.collision.turn_y_up`` where the spec sets it; else measured (:func:`y_up_votes`): turned
+        unless more of those meshes agree with the robot's visual geometry or joints as they are than
+        turned (iCub: turned; TIAGo: kept, its meshes declare y-up but are z-up). ``False`` where no
+        collision mesh declares y-up. Loads the collision model if it is not yet.
+        """
+        self.collision_model  # noqa: B018 - decides on first use
+        return self._turns_y_up
+
+    @cached_property
+    def y_up_votes(self) -> list[YUpVote]:
+        """The measured votes behind :attr:`turns_y_up` (empty where no collision mesh declares y-up; loads
+        the visual geometry)."""
+        geom = self._load_geometry(pin.GeometryType.COLLISION)
+        if not any(_is_y_up(g) for g in geom.geometryObjects):
+            return []
+        return y_up_votes(self.model, geom, self._load_geometry(pin.GeometryType.VISUAL))
+
+    def _load_geometry(self, kind: pin.GeometryType) -> pin.GeometryModel:
+        """The URDF's collision or visual geometry, re-oriented like the model, meshes as the loader reads them."""
+        try:
+            geom = pin.buildGeomFromUrdf(
+                self.model, str(self.urdf_path), kind, package_dirs=[str(d) for d in self.package_dirs]
+            )
+        except (RuntimeError, ValueError) as exc:
+            what = "collision" if kind == pin.GeometryType.COLLISION else "visual"
+            raise RobotModelError(f"cannot load the {what} geometry of {self.urdf_path}: {exc}") from exc
+        _reorient_geometry(geom, self.T_world_model)
+        return geom
+
+    def _decide_y_up(self, geom: pin.GeometryModel) -> bool:
+        """Whether to turn ``geom``'s y-up Collada meshes (sets :attr:`turns_y_up`)."""
+        flag = self.spec.collision.turn_y_up
+        if not any(_is_y_up(g) for g in geom.geometryObjects):
+            self._turns_y_up = False
+        elif flag is not None:
+            self._turns_y_up = bool(flag)
+        else:
+            key = (
+                str(self.urdf_path),
+                self.urdf_path.stat().st_mtime_ns,
+                tuple(map(str, self.package_dirs)),
+                self.spec.base,
+                tuple(float(v) for v in self.spec.rpy_world_model),
+            )
+            if key not in _Y_UP_DECISIONS:
+                votes = [v.vote for v in self.y_up_votes]
+                _Y_UP_DECISIONS[key] = votes.count("keep") <= votes.count("turn")  # a tie honours the file
+            self._turns_y_up = _Y_UP_DECISIONS[key]
+        return self._turns_y_up
 
     def _capsule(self, c: CapsuleSpec) -> pin.GeometryObject:
         """A capsule on ``c.link`` whose axis runs to frame ``c.to`` at the neutral posture."""

@@ -111,11 +111,16 @@ class CollisionSpec:
         srdf: SRDF file whose ``disable_collisions`` pairs are removed, or ``None``.
         capsules: capsules to add to the collision model (for models without collision geometry).
         margin: safety distance used by collision checks [m].
+        turn_y_up: whether Collada collision meshes that declare ``<up_axis>Y_UP`` are turned z-up
+            (+90 deg about x): ``True`` (iCub's meshes are y-up), ``False`` (TIAGo's declare y-up but are
+            z-up already), ``None`` (default) to decide from the geometry (see
+            :attr:`kinretarget.Robot.turns_y_up`).
     """
 
     srdf: str | None = None
     capsules: tuple[CapsuleSpec, ...] = ()
     margin: float = 0.0
+    turn_y_up: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -179,6 +184,12 @@ def _require(table: Mapping[str, Any], key: str, where: str) -> Any:
     return table[key]
 
 
+def _optional_bool(value: Any, where: str) -> bool | None:
+    if value is None or isinstance(value, bool):
+        return value
+    raise RobotSpecError(f"{where} must be true or false (or left out to decide from the meshes), got {value!r}")
+
+
 def parse_spec(table: Mapping[str, Any], source: str = "") -> RobotSpec:
     """Build a :class:`RobotSpec` from a parsed TOML table.
 
@@ -204,6 +215,7 @@ def parse_spec(table: Mapping[str, Any], source: str = "") -> RobotSpec:
                 for c in col.get("capsules", ())
             ),
             margin=float(col.get("margin", 0.0)),
+            turn_y_up=_optional_bool(col.get("turn_y_up"), f"{where} [collision] turn_y_up"),
         )
         rpy = tuple(float(v) for v in table.get("rpy_world_model", (0.0, 0.0, 0.0)))
         if len(rpy) != 3:

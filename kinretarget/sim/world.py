@@ -207,6 +207,7 @@ class Simulation:
             repair_inertia=repair_inertia,
             visuals=gui,
             cache_dir=Path(cache_dir) if cache_dir is not None else None,
+            turn_y_up=robot.turns_y_up,
         )
         self.client = int(pb.connect(pb.GUI if gui else pb.DIRECT))
         if self.client < 0:
