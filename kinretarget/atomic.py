@@ -3,13 +3,19 @@
 A reader never sees a half-written file, and a write that fails leaves the old file (if any) as it was
 and no temporary file behind. Every file kinretarget writes (trajectories, reports, grids, repertoires,
 languages, converted URDFs and meshes) goes through :func:`atomic_write`.
+
+A writer killed outright (``kill -9``, a power cut) cannot remove its temporary file
+(``.<name>.<random>.tmp``): each write removes those of its folder that are older than :data:`STALE_AFTER`
+(:func:`remove_stale_temporaries`), so a writer still at work is never disturbed.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
+import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO
@@ -18,7 +24,20 @@ import numpy as np
 
 from kinretarget.errors import FileWriteError, KinRetargetError
 
-__all__ = ["atomic_savez", "atomic_write", "atomic_write_bytes", "atomic_write_text"]
+__all__ = [
+    "STALE_AFTER",
+    "atomic_savez",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "remove_stale_temporaries",
+]
+
+#: A temporary file (or an output set's staging folder) older than this [s] belongs to a writer that was killed.
+STALE_AFTER = 600.0
+
+# the temporary files of atomic_write: mkstemp's ".<name>." prefix, 8 random characters and ".tmp"
+_TEMPORARY = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
 
 
 def _umask() -> int:
@@ -26,6 +45,27 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def remove_stale_temporaries(folder: str | Path, older_than: float = STALE_AFTER) -> list[Path]:
+    """Remove the temporary files of :func:`atomic_write` in ``folder`` last changed more than ``older_than``
+    seconds ago: what writers that were killed left. Files that cannot be removed are left; returns those
+    removed."""
+    now = time.time()
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not (entry.name.startswith(".") and entry.name.endswith(".tmp") and _TEMPORARY.fullmatch(entry.name)):
+            continue
+        with contextlib.suppress(OSError):
+            if entry.is_dir(follow_symlinks=False) or now - entry.stat(follow_symlinks=False).st_mtime <= older_than:
+                continue
+            os.unlink(entry.path)
+            removed.append(Path(entry.path))
+    return removed
 
 
 def atomic_write(
@@ -43,6 +83,9 @@ def atomic_write(
         make_parents: create missing parent folders; otherwise a missing folder is an error.
         error: the exception raised when the file cannot be written.
 
+    The stale temporary files of killed writers in the folder are removed first
+    (:func:`remove_stale_temporaries`).
+
     Raises:
         error: the folder does not exist (and is not to be made) or the file cannot be written. Any
             exception of ``write`` propagates; either way no temporary file is left and ``path`` is unchanged.
@@ -55,6 +98,7 @@ def atomic_write(
             raise error(f"cannot write {p}: {exc}") from exc
     if not p.parent.is_dir():
         raise error(f"cannot write {p}: folder {p.parent} does not exist")
+    remove_stale_temporaries(p.parent)
     try:
         fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
     except OSError as exc:

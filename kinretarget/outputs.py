@@ -22,13 +22,10 @@ import time
 from pathlib import Path
 from types import TracebackType
 
-from kinretarget.atomic import atomic_write_text
+from kinretarget.atomic import STALE_AFTER, atomic_write_text
 from kinretarget.errors import FileWriteError, InvalidInputError
 
 __all__ = ["STALE_AFTER", "OutputSet", "verify_output_set"]
-
-#: Staging folders and temporary files older than this [s] belong to a run that was killed.
-STALE_AFTER = 600.0
 
 
 def _sha256(path: Path) -> str:

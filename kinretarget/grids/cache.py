@@ -1,8 +1,10 @@
 """The grid cache: keys, atomic ``.npz`` files, and :func:`reach_grid` (load, or build and store).
 
-Grids live in ``platformdirs.user_cache_dir("kinretarget")/grids``, or under ``$KINRETARGET_CACHE``, as
+Grids live in ``<cache>/grids`` (``$KINRETARGET_CACHE`` or the user's cache directory) as
 ``<robot>_<side>_<key>.npz``. The key hashes everything a grid depends on; a file that cannot be read,
-is inconsistent or was built for another key is rebuilt, never trusted.
+is inconsistent or was built for another key is rebuilt, never trusted. The folder follows the rule of
+every kinretarget cache (:func:`kinretarget.caches.cache_folder`): created owner-only; a folder others can
+write is neither read nor written, and a read-only one is read only: the grid is then built in memory.
 """
 
 from __future__ import annotations
@@ -10,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 import zipfile
 import zlib
 from pathlib import Path
@@ -19,7 +20,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinretarget.atomic import atomic_savez
-from kinretarget.errors import InvalidInputError
+from kinretarget.caches import CACHE_ENV, cache_folder, cache_root
+from kinretarget.errors import FileWriteError, InvalidInputError
 from kinretarget.grids.build import build_reach_grid
 from kinretarget.grids.reach import BuildStats, ReachGrid
 from kinretarget.grids.spec import GridSpec
@@ -31,19 +33,16 @@ if TYPE_CHECKING:
 
 __all__ = ["CACHE_ENV", "FORMAT_VERSION", "atomic_savez", "cache_dir", "grid_key", "reach_grid"]
 
-FORMAT_VERSION = 1  # bump when the build or the file layout changes: old cache files are then ignored
-CACHE_ENV = "KINRETARGET_CACHE"
+# bump when the build or the file layout changes: old cache files are then ignored (2: the checker keeps the
+# pairs near at the neutral posture with their own margin)
+FORMAT_VERSION = 2
 _log = logging.getLogger(__name__)
 
 
 def cache_dir() -> Path:
-    """The folder of kinretarget's cached artefacts: ``$KINRETARGET_CACHE`` or the user's cache directory."""
-    env = os.environ.get(CACHE_ENV, "").strip()
-    if env:
-        return Path(env)
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir("kinretarget"))
+    """The folder of kinretarget's cached artefacts: ``$KINRETARGET_CACHE`` or the user's cache directory
+    (:func:`kinretarget.caches.cache_root`)."""
+    return cache_root()
 
 
 def _file_hash(path: Path) -> str:
@@ -57,8 +56,8 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
     """The cache key of a grid: a hash of everything the grid depends on.
 
     Robot name, the URDF file's content, the arm's joints, limits and wrist frame, the neutral posture (the
-    other arm sits there), the collision checker's shapes and margin and the spec's capsules and SRDF, the
-    :class:`GridSpec` and the format version.
+    other arm sits there), the collision checker's shapes and margin and the spec's capsules and SRDF, whether
+    y-up Collada meshes are turned (robots with Collada meshes), the :class:`GridSpec` and the format version.
     """
     arm = robot.arm(side)
     col = robot.spec.collision
@@ -78,6 +77,8 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
         "srdf_sha256": _file_hash(robot.spec.resolve(col.srdf)) if col.srdf else None,
         "spec": spec.key_fields(),
     }
+    if b".dae" in robot.urdf_path.read_bytes():  # Collada meshes: whether y-up ones are turned changes them
+        fields_["turn_y_up"] = col.turn_y_up if col.turn_y_up is not None else robot.turns_y_up
     return hashlib.sha256(json.dumps(fields_, sort_keys=True).encode()).hexdigest()
 
 
@@ -172,7 +173,8 @@ def reach_grid(
         robot: the robot.
         side: the arm.
         spec: layout and sampling (default :class:`GridSpec`: 2 cm cells).
-        cache: read and write the cache (``$KINRETARGET_CACHE`` or the user's cache directory).
+        cache: read and write the cache (``<cache>/grids``; a folder others can write is not used, a
+            read-only one is only read).
         progress: show a progress bar on stderr while building.
         checker: the self-collision checker (default ``SelfCollision.build(robot)``: convex hulls, the
             spec's margin); its shapes and margin enter the cache key.
@@ -195,7 +197,8 @@ def reach_grid(
     shapes = "convex" if checker is None else checker.shapes.value
     key = grid_key(robot, side, spec, shapes, None if checker is None else checker.margin)
     path = _cache_path(robot.name, side, key)
-    if cache:
+    folder = cache_folder("grids") if cache else None
+    if folder is not None and folder.readable:
         found = _load(path, key, spec, arm)
         if found is not None:
             return found
@@ -204,9 +207,9 @@ def reach_grid(
 
         checker = SelfCollision.build(robot)
     grid = build_reach_grid(robot, side, spec, checker, threads=threads, progress=progress, key=key)
-    if cache:
+    if folder is not None and folder.writable:
         try:
             _save(grid, path)
-        except OSError as exc:  # a read-only cache must not stop the work
+        except (OSError, FileWriteError) as exc:  # a full disk must not stop the work
             _log.warning("cannot write the grid cache %s: %s", path, exc)
     return grid

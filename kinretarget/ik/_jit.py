@@ -8,27 +8,27 @@ invalidates a cached kernel when its own file changes, but not when a function i
 does (``sincos`` is inlined into kernels of two modules): a folder per version of the sources keeps an
 edited or upgraded package from running stale machine code.
 
-The folder is created readable and writable by its owner only. A folder that another user owns or can write
-is not used (numba's cache files are pickles: a planted one would run its author's code), nor is one that
-cannot be written: the kernels are then compiled into a temporary folder of the process. At import, the
-cached kernels of any function whose files are damaged (truncated, garbled) are removed, so that they are
-compiled again instead of failing every run.
+The folder follows the rule of every kinretarget cache (:func:`kinretarget.caches.cache_folder`): created
+readable and writable by its owner only; one that another user owns or can write is not used (numba's cache
+files are pickles: a planted one would run its author's code), nor is one that cannot be written: the
+kernels are then compiled into a temporary folder of the process. At import, the cached kernels of any
+function whose files are damaged (truncated, garbled) are removed, so that they are compiled again instead
+of failing every run, and so are the temporary files of numba writers that were killed.
 """
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import hashlib
-import os
 import pickletools
-import shutil
-import stat
 import struct
-import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from kinretarget.atomic import STALE_AFTER
+from kinretarget.caches import cache_folder, cache_root, private_folder
 
 
 def _identity(*args: Any, **kwargs: Any) -> Any:
@@ -54,31 +54,9 @@ def sources_tag(files: list[Path]) -> str:
 def kernel_cache_dir() -> Path:
     """The folder compiled kernels are cached in (see the module docstring)."""
     package = Path(__file__).resolve().parents[1]
-    env = os.environ.get("KINRETARGET_CACHE", "").strip()
-    if env:
-        base = Path(env)
-    else:
-        import platformdirs
-
-        base = Path(platformdirs.user_cache_dir("kinretarget"))
     # the files that define kernels: a kernel can only call other compiled functions
     kernels = [f for f in sorted(package.rglob("*.py")) if f != Path(__file__).resolve() and "njit(" in f.read_text()]
-    return base / "numba" / sources_tag(kernels)
-
-
-def private_folder(folder: Path) -> bool:
-    """Whether ``folder`` and its parent belong to this user and nobody else can write them.
-
-    numba's cache files are pickles: whoever can write the folder can make every process that loads a
-    kernel from it run their code.
-    """
-    if not hasattr(os, "getuid"):  # pragma: no cover - Windows: no POSIX ownership to check
-        return True
-    for f in (folder, folder.parent):
-        st = f.stat()
-        if st.st_uid != os.getuid() or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-            return False
-    return True
+    return cache_root() / "numba" / sources_tag(kernels)
 
 
 def _intact(data: bytes, pickles: int) -> bool:
@@ -100,7 +78,8 @@ def _intact(data: bytes, pickles: int) -> bool:
 
 def heal_kernel_cache(folder: Path) -> list[Path]:
     """Remove the cached kernels of every function whose cache files are damaged (truncated or garbled:
-    not whole pickles), so that numba compiles them again instead of failing on every run.
+    not whole pickles), so that numba compiles them again instead of failing on every run, and the
+    temporary files (``*.nb[ic].tmp.*``) of numba writers killed more than :data:`STALE_AFTER` ago.
 
     An index file (``*.nbi``) is two pickles, a data file (``*.nbc``) one. Returns the files removed.
     """
@@ -119,13 +98,13 @@ def heal_kernel_cache(folder: Path) -> list[Path]:
             with contextlib.suppress(OSError):
                 f.unlink()
                 removed.append(f)
+    now = time.time()
+    for f in folder.rglob("*.nb[ic].tmp.*"):  # numba writes "<file>.tmp.<uuid>", then renames it
+        with contextlib.suppress(OSError):
+            if now - f.lstat().st_mtime > STALE_AFTER:
+                f.unlink()
+                removed.append(f)
     return removed
-
-
-def _private_temp() -> Path:
-    folder = Path(tempfile.mkdtemp(prefix="kinretarget-numba-"))
-    atexit.register(shutil.rmtree, folder, True)
-    return folder
 
 
 njit: Any
@@ -134,17 +113,12 @@ try:
     import numba
 
     if not getattr(numba.config, "CACHE_DIR", ""):  # the user's NUMBA_CACHE_DIR wins
-        try:
-            folder = kernel_cache_dir()
-            folder.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-            folder.mkdir(mode=0o700, exist_ok=True)
-            if private_folder(folder):
+        cache = cache_folder("numba", kernel_cache_dir().name)
+        folder = cache.work_folder()  # a refused or read-only cache: a temporary folder of this process
+        if folder is not None:
+            if folder == cache.path:
                 heal_kernel_cache(folder)
-            else:  # a cache others can write is not loaded: compile into a folder of this process
-                folder = _private_temp()
-        except OSError:  # an unwritable cache: compiled kernels live in this process's own folder
-            folder = _private_temp()
-        setattr(numba.config, "CACHE_DIR", str(folder))  # noqa: B010 - numba.config has no stubs
+            setattr(numba.config, "CACHE_DIR", str(folder))  # noqa: B010 - numba.config has no stubs
     njit, prange = numba.njit, numba.prange
 except ImportError:  # pragma: no cover - numba is a dependency; this keeps a broken install usable
     njit, prange = _identity, range

@@ -11,6 +11,13 @@ PyBullet's URDF importer differs from Pinocchio's in ways that change the physic
 :func:`prepare_urdf` writes a copy of the robot's URDF with absolute mesh paths, other formats converted
 to binary STL (:func:`kinretarget.urdf_tools.convert_mesh`), explicit zero inertials on welded links
 that have none, and refuses moving links without mass or inertia unless asked to repair them.
+
+The rewritten URDF and the converted meshes are cached in ``<cache>/pybullet`` (``$KINRETARGET_CACHE`` or the
+user's cache directory), under the rule of every kinretarget cache (:func:`kinretarget.caches.cache_folder`):
+created owner-only; a folder others can write is not used, and when the folder is refused or read-only the
+files are written to a private temporary folder of the process instead. A cached file is checked before it
+is used (the URDF must hold exactly the rewritten XML, a mesh must be a whole binary STL): a damaged one is
+written again.
 """
 
 from __future__ import annotations
@@ -23,7 +30,8 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from kinretarget.errors import RobotModelError
+from kinretarget.caches import cache_folder, cache_root
+from kinretarget.errors import FileWriteError, RobotModelError
 from kinretarget.urdf_tools import (
     REPAIRED_INERTIA,
     REPAIRED_MASS,
@@ -75,10 +83,74 @@ class PreparedUrdf:
 
 
 def default_cache_dir() -> Path:
-    """The folder rewritten URDFs and converted meshes go to when no ``cache_dir`` is given."""
-    import platformdirs
+    """The folder rewritten URDFs and converted meshes go to when no ``cache_dir`` is given:
+    ``<cache>/pybullet`` (:func:`kinretarget.caches.cache_root`)."""
+    return cache_root() / "pybullet"
 
-    return Path(platformdirs.user_cache_dir("kinretarget")) / "pybullet"
+
+def _work_folders(cache_dir: Path | None) -> tuple[Path, Path]:
+    """The folders the URDF and the converted meshes are read and written in: the cache's (``cache_dir``, or
+    :func:`default_cache_dir`) when it is private and writable, else a private temporary folder of the process.
+
+    Raises:
+        RobotModelError: not even a temporary folder can be made.
+    """
+    root, parts = (cache_root(), ("pybullet",)) if cache_dir is None else (Path(cache_dir), ())
+    urdfs = cache_folder(*parts, root=root)
+    meshes = cache_folder(*parts, "meshes", root=root)
+    if urdfs.writable and meshes.writable:
+        return urdfs.path, meshes.path
+    scratch = urdfs.scratch()
+    try:
+        if scratch is None:
+            raise OSError("no temporary folder")
+        (scratch / "meshes").mkdir(mode=0o700, exist_ok=True)
+    except OSError as exc:
+        raise RobotModelError(
+            f"cannot write the PyBullet URDF: the cache {urdfs.path} is not usable ({urdfs.reason or meshes.reason}) "
+            f"and no temporary folder can be made ({exc})"
+        ) from exc
+    return scratch, scratch / "meshes"
+
+
+def _whole_stl(path: Path) -> bool:
+    """Whether ``path`` is a whole binary STL: the size its face count gives, finite coordinates."""
+    try:
+        if not is_binary_stl(path):
+            return False
+        data = path.read_bytes()
+    except OSError:
+        return False
+    faces = np.frombuffer(
+        data, dtype=np.dtype([("normal", "<f4", 3), ("corners", "<f4", 9), ("spare", "<u2")]), offset=84
+    )
+    return bool(np.isfinite(faces["corners"]).all())
+
+
+def _converted(
+    source: Path, scale: tuple[float, float, float], folder: Path, urdf_path: Path, honour_up_axis: bool
+) -> Path:
+    """:func:`~kinretarget.urdf_tools.convert_mesh`, with a damaged cached STL converted again."""
+    target = convert_mesh(source, scale, folder, urdf_path, honour_up_axis=honour_up_axis)
+    if _whole_stl(target):
+        return target
+    logger.warning("the cached mesh %s is damaged (not a whole binary STL); converting %s again", target, source)
+    try:
+        target.unlink()
+    except OSError as exc:
+        raise RobotModelError(f"{urdf_path}: the cached mesh {target} is damaged and cannot be removed: {exc}") from exc
+    target = convert_mesh(source, scale, folder, urdf_path, honour_up_axis=honour_up_axis)
+    if not _whole_stl(target):
+        raise RobotModelError(f"{urdf_path}: converting {source} did not give a whole binary STL ({target})")
+    return target
+
+
+def _holds(path: Path, content: bytes) -> bool:
+    """Whether the file ``path`` holds exactly ``content``."""
+    try:
+        return path.stat().st_size == len(content) and path.read_bytes() == content
+    except OSError:
+        return False
 
 
 def _mass_and_inertia(inertial: etree._Element) -> tuple[float, list[float]]:
@@ -174,6 +246,7 @@ def prepare_urdf(
     repair_inertia: bool = False,
     visuals: bool = False,
     cache_dir: Path | None = None,
+    turn_y_up: bool = True,
 ) -> PreparedUrdf:
     """Write the URDF PyBullet should load, once per source file and options (cached).
 
@@ -187,7 +260,10 @@ def prepare_urdf(
             would zero physical (see :func:`inertial_defect`).
         visuals: keep the visual elements (for the GUI); otherwise they are dropped, which also skips
             their meshes.
-        cache_dir: folder for the URDF and the converted meshes (default :func:`default_cache_dir`).
+        cache_dir: folder for the URDF and the converted meshes (default :func:`default_cache_dir`); a folder
+            others can write, or a read-only one, is replaced by a private temporary folder of the process.
+        turn_y_up: turn Collada meshes that declare ``<up_axis>Y_UP`` z-up when converting them (the robot's
+            :attr:`~kinretarget.robots.Robot.turns_y_up`: iCub yes, TIAGo no).
 
     Returns:
         The rewritten URDF and what was changed.
@@ -233,7 +309,7 @@ def prepare_urdf(
     if repaired:
         logger.info("%s: gave %d links a tiny inertial: %s", urdf_path, len(repaired), "; ".join(repaired))
 
-    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    cache, mesh_folder = _work_folders(Path(cache_dir) if cache_dir is not None else None)
     search_dirs = [urdf_path.resolve().parent, *(Path(d) for d in package_dirs)]
     converted: list[Path] = []
     for element in [*robot.iterfind("link/visual"), *robot.iterfind("link/collision")]:
@@ -247,7 +323,7 @@ def prepare_urdf(
             if source.suffix.lower() == ".obj" or is_binary_stl(source):
                 mesh.set("filename", str(source))
                 continue
-            target = convert_mesh(source, mesh_scale(mesh, urdf_path), cache / "meshes", urdf_path, honour_up_axis=True)
+            target = _converted(source, mesh_scale(mesh, urdf_path), mesh_folder, urdf_path, honour_up_axis=turn_y_up)
             mesh.set("filename", str(target))
             mesh.attrib.pop("scale", None)  # baked into the converted file
             if source not in converted:
@@ -257,10 +333,10 @@ def prepare_urdf(
     stat = urdf_path.stat()
     key = f"{_FORMAT_VERSION}\0{urdf_path.resolve()}\0{stat.st_mtime_ns}\0{hashlib.sha256(xml).hexdigest()}"
     target_urdf = cache / f"{urdf_path.stem}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.urdf"
-    if not target_urdf.is_file():
+    if not _holds(target_urdf, xml):  # missing, or damaged (truncated, garbled): written again
         try:
             atomic_write_bytes(target_urdf, xml)
-        except OSError as exc:
+        except (OSError, FileWriteError) as exc:
             raise RobotModelError(f"cannot write the PyBullet URDF of {urdf_path} to {cache}: {exc}") from exc
     return PreparedUrdf(
         path=target_urdf,
