@@ -11,7 +11,10 @@ to (the hand against the upper arm, across the elbow; pairs inside the hand or t
 on the arm). Removed: pairs of adjacent links (same joint, or one joint the parent of the other, skipping
 joints that carry no geometry, so that a 2-dof elbow or a 3-dof shoulder made of 1-dof joints with
 massless links in between still counts as one joint), the SRDF's ``disable_collisions`` pairs, and the
-pairs closer than the margin at the neutral posture (permanent contacts of the model; see ``notes``).
+pairs in contact at the neutral posture (permanent contacts of the model; see ``notes``). A pair closer
+than the margin at the neutral posture but not touching is kept with half its neutral distance as its own
+margin (``pair_margins``), so that the neutral posture stays free and a larger margin never drops a
+shoulder-torso pair from the check.
 
 Checkers. One Pinocchio ``GeometryModel``/``GeometryData`` per arm side, so
 :meth:`SelfCollision.arm_in_collision` checks only that arm's pairs (the other arm included, at its pose
@@ -43,7 +46,7 @@ import math
 import os
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import coal
@@ -271,8 +274,8 @@ def _names(names: Sequence[str], limit: int = 6) -> str:
     return ", ".join(names[:limit]) + (", ..." if len(names) > limit else "")
 
 
-def _requests(geom_data: pin.GeometryData, margin: float) -> None:
-    for request in geom_data.collisionRequests:
+def _requests(geom_data: pin.GeometryData, margins: Sequence[float]) -> None:
+    for request, margin in zip(geom_data.collisionRequests, margins, strict=True):
         request.security_margin = margin
         # with contacts off, coal's GJK (warm-started from the pair's previous call) occasionally reported
         # a penetrating cylinder-hull pair of the G1 as free; with contacts on (EPA runs only on a hit, so
@@ -294,7 +297,9 @@ class _Checker:
         pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]],
         margin: float,
         broadphase: bool,
+        pair_margins: Mapping[CollisionPair, float] | None = None,
     ) -> None:
+        """``margin`` [m] for every pair but those of ``pair_margins`` (smaller ones, near at neutral)."""
         self.model = model
         self.data = model.createData()
         self.geom_model = pin.GeometryModel()
@@ -308,20 +313,22 @@ class _Checker:
                 ids.append(index[id(obj)])
             self.geom_model.addCollisionPair(pin.CollisionPair(ids[0], ids[1]))
             self.pairs.append(pair)
-        self.geom_data = self._new_geom_data(margin)
+        own = pair_margins or {}
+        self.margins = [float(own.get(p, margin)) for p in self.pairs]
+        self.geom_data = self._new_geom_data()
         self.margin = margin
         self._manager: pin.BroadPhaseManager_DynamicAABBTreeCollisionManager | None = None
         if broadphase and self.pairs:
             self._manager_data = self.model.createData()
-            self._manager_geom_data = self._new_geom_data(margin)
+            self._manager_geom_data = self._new_geom_data()
             self._manager = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
                 self.model, self.geom_model, self._manager_geom_data
             )
         self._pool: pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager | None = None
 
-    def _new_geom_data(self, margin: float) -> pin.GeometryData:
+    def _new_geom_data(self) -> pin.GeometryData:
         geom_data = self.geom_model.createData()
-        _requests(geom_data, margin)
+        _requests(geom_data, self.margins)
         # placements start uninitialised; the broad phase computes bounding boxes from them at once
         pin.updateGeometryPlacements(self.model, self.data, self.geom_model, geom_data, pin.neutral(self.model))
         return geom_data
@@ -364,6 +371,8 @@ class SelfCollision:
         robot: the robot.
         shapes: the shape set checked.
         margin: security distance [m]; pairs closer than this count as colliding.
+        pair_margins: the pairs closer than ``margin`` at the neutral posture, with their own smaller
+            margin [m] (half their neutral distance).
         sides: the arms, e.g. ``("left", "right")``.
         notes: what the build decided that a user should know (SRDF entries ignored, neutral contacts
             removed, pairs checked with finer shapes).
@@ -381,10 +390,12 @@ class SelfCollision:
         notes: list[str],
         removed: dict[str, int],
         fallback: dict[CollisionPair, Shapes],
+        pair_margins: Mapping[CollisionPair, float] | None = None,
     ) -> None:
         self.robot = robot
         self.shapes = shapes
         self.margin = margin
+        self.pair_margins = dict(pair_margins or {})
         self.sides = tuple(s for s in checkers if s != BOTH)
         self.notes = notes
         self.removed = removed
@@ -504,19 +515,38 @@ class SelfCollision:
                     continue
                 candidates.append(CollisionPair(link[a], link[b], a, b))
 
-        # the exact shapes, then the pairs in contact at the neutral posture
+        # the exact shapes: the pairs in contact at the neutral posture are removed, those closer than the
+        # margin keep half their distance as their margin (dropping them would leave a shoulder unchecked
+        # against the torso as soon as the margin grows past their gap)
         exact_objects = {k: objects[k] for k in range(len(objects))}
         neutral = robot.q_neutral
         exact = _Checker(
             model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in candidates], margin, False
         )
-        touching = set(exact.colliding(neutral))
+        near = exact.colliding(neutral)
+        touching = set(
+            _Checker(model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in near], 0.0, False)
+            .colliding(neutral)
+        )  # fmt: skip
         if touching:
             removed["neutral"] = len(touching)
             names = sorted({f"{p.link_a}-{p.link_b}" for p in touching})
             notes.append(
-                f"{len(touching)} pairs in contact at the neutral posture (closer than the {margin:g} m margin) "
-                f"were removed as permanent contacts of the model: {', '.join(names)}"
+                f"{len(touching)} pairs in contact at the neutral posture were removed as permanent contacts of "
+                f"the model: {', '.join(names)}"
+            )
+        close = [p for p in near if p not in touching]
+        pair_margins: dict[CollisionPair, float] = {}
+        if close:
+            gaps = _Checker(model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in close], 0.0, False)
+            for p, d in zip(close, gaps.distances(neutral), strict=True):
+                pair_margins[p] = max(float(d), 0.0) / 2.0
+            notes.append(
+                f"{len(close)} pairs closer than the {margin:g} m margin at the neutral posture are checked with half "
+                f"their neutral distance as margin: "
+                + ", ".join(
+                    f"{p.link_a}-{p.link_b} {1000 * m:.1f} mm" for p, m in sorted(pair_margins.items(), key=str)
+                )
             )
         kept = [p for p in candidates if p not in touching]
 
@@ -535,7 +565,7 @@ class SelfCollision:
                 break
             objs = shape_objects[s]
             usable = [p for p in pending if p.geom_a in objs and p.geom_b in objs]
-            trial = _Checker(model, [(p, objs[p.geom_a], objs[p.geom_b]) for p in usable], margin, False)
+            trial = _Checker(model, [(p, objs[p.geom_a], objs[p.geom_b]) for p in usable], margin, False, pair_margins)
             bad = set(trial.colliding(neutral))
             for p in usable:
                 if p not in bad:
@@ -559,8 +589,8 @@ class SelfCollision:
         checkers: dict[str, _Checker] = {}
         for side in [*robot.arms, BOTH]:
             mine = [triple(p) for p in kept if side == BOTH or side in (arm_of[p.geom_a], arm_of[p.geom_b])]
-            checkers[side] = _Checker(model, mine, margin, _broadphase_pays(mine))
-        return cls(robot, shapes, margin, checkers, notes, removed, fallback)
+            checkers[side] = _Checker(model, mine, margin, _broadphase_pays(mine), pair_margins)
+        return cls(robot, shapes, margin, checkers, notes, removed, fallback, pair_margins)
 
     @staticmethod
     def _convert(
@@ -674,6 +704,13 @@ class SelfCollision:
         Zero or negative in collision (a penetration depth for convex shapes); ``inf`` without pairs.
         """
         d = self._checker(side).distances(self._q(q))
+        return float(d.min()) if d.size else float("inf")
+
+    def clearance(self, q: np.ndarray | Sequence[float], side: str | None = None) -> float:
+        """Smallest distance beyond its margin over the checked pairs at ``q`` [m]: negative exactly where
+        :meth:`in_collision` (or :meth:`arm_in_collision` of ``side``) is true; ``inf`` without pairs."""
+        checker = self._checker(side)
+        d = checker.distances(self._q(q)) - np.asarray(checker.margins)
         return float(d.min()) if d.size else float("inf")
 
     def pair_distances(

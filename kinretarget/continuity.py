@@ -372,8 +372,11 @@ class ContinuityPlanner:
                 a, b = self._window(time, k)
                 q_before = Q[a - 1, arm.q_index] if a > 0 else q0[arm.q_index]
                 kept = (Q[:, arm.q_index], status[side].copy(), swivel[side].copy(), offset[side].copy())
-                self._plan_window(selector, side, limits, P, want, time, a, b, q_before, Q, status, swivel, offset)
-                end = self._resume(selector, side, P, want, b, Q, status, swivel, offset)
+                kept_last = self._plan_window(
+                    selector, side, limits, P, want, time, a, b, q_before, Q, status, swivel, offset
+                )
+                # a plan that ends on the frame-by-frame pose hands the next frame the same inputs: unchanged
+                end = b if kept_last else self._resume(selector, side, P, want, b, Q, status, swivel, offset)
                 # only the steps into frames a .. end changed
                 lo, hi = max(a - 1, 0), min(end + 1, T)
                 planned = jumps.copy()
@@ -436,8 +439,9 @@ class ContinuityPlanner:
         status: dict[str, np.ndarray],
         swivel: dict[str, np.ndarray],
         offset: dict[str, np.ndarray],
-    ) -> None:
-        """The shortest path over the candidates of frames ``[a, b)``, written into ``Q`` and the arrays."""
+    ) -> bool:
+        """The shortest path over the candidates of frames ``[a, b)``, written into ``Q`` and the arrays.
+        Returns whether its last frame kept the frame-by-frame pose."""
         robot = selector.robot
         checker = selector.checker
         assert checker is not None  # PoseSelector builds one
@@ -502,6 +506,7 @@ class ContinuityPlanner:
         status[side][a:b] = np.where(keep, status[side][a:b], new_status).astype(np.int32)
         swivel[side][a:b] = np.where(keep, greedy_psi, _wrap(psi[rows, path]))
         offset[side][a:b] = np.where(keep, offset[side][a:b], _wrap(psi[rows, path] - ref))
+        return bool(keep[-1])
 
     def _shortest_path(
         self, node: np.ndarray, cand: np.ndarray, q_before: np.ndarray | None, step_limits: np.ndarray

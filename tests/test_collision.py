@@ -117,7 +117,8 @@ def test_neutral_posture_is_collision_free(
         assert not c.in_collision(q0)
         assert all(not c.arm_in_collision(side, q0) for side in robot.arms)
         assert c.colliding_pairs(q0) == []
-        assert c.min_distance(q0) >= c.margin - 1e-6
+        assert c.clearance(q0) >= -1e-6  # every pair beyond its margin (pairs near at neutral: their own)
+        assert c.min_distance(q0) >= min([c.margin, *c.pair_margins.values()]) - 1e-6
         assert c.pairs(), f"{name}: no pair to check"
 
 
@@ -228,12 +229,33 @@ def test_icub_notes_say_its_srdf_removed_nothing(checker: Callable[..., SelfColl
     assert len(note) == 1 and "removed nothing" in note[0] and "lf_hipassembly" in note[0]
 
 
-def test_neutral_contacts_are_removed_and_noted(robots: dict[str, kr.Robot]) -> None:
-    # a big margin makes neutral near-contacts of the model count as collisions at neutral
-    c = SelfCollision.build(robots["talos"], Shapes.MESH, margin=0.05)
-    assert c.removed["neutral"] > 0
-    assert any("neutral posture" in n for n in c.notes)
-    assert not c.in_collision(robots["talos"].q_neutral)
+def test_neutral_contacts_are_removed_and_noted(robot_of: Callable[[str], kr.Robot]) -> None:
+    # simple_humanoid's arm links overlap its body at the neutral posture: permanent contacts of the model
+    robot = robot_of("simple_humanoid")
+    c = SelfCollision.build(robot, Shapes.MESH, margin=0.0)
+    assert c.removed["neutral"] == 12 and not c.pair_margins
+    assert any("permanent contacts" in n for n in c.notes)
+    assert not c.in_collision(robot.q_neutral)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_pairs_near_at_neutral_keep_half_their_distance_as_margin(
+    name: str, robot_of: Callable[[str], kr.Robot]
+) -> None:
+    # a margin larger than some neutral gaps (G1's shoulders 9-14 mm from its torso) keeps those pairs,
+    # each with half its gap, instead of dropping them from the check
+    robot = robot_of(name)
+    small = SelfCollision.build(robot, Shapes.CONVEX, margin=0.0)
+    big = SelfCollision.build(robot, Shapes.CONVEX, margin=0.05)
+    assert big.pairs() == small.pairs() and big.removed["neutral"] == small.removed["neutral"] == 0
+    assert big.pair_margins, f"{name}: no pair within 5 cm at the neutral posture"
+    gaps = dict(SelfCollision.build(robot, Shapes.MESH, margin=0.0).pair_distances(robot.q_neutral))
+    for pair, m in big.pair_margins.items():
+        assert 0.0 <= m < 0.05 and m == pytest.approx(gaps[pair] / 2.0, abs=1e-9)
+    assert not big.in_collision(robot.q_neutral) and big.clearance(robot.q_neutral) > 0.0
+    # every other pair keeps the full margin: the clearance is the distance beyond it
+    far = [(p, d) for p, d in big.pair_distances(robot.q_neutral) if p not in big.pair_margins]
+    assert min(d for _, d in far) >= 0.05
 
 
 # -- conservative approximations ------------------------------------------------------------------------
@@ -296,10 +318,10 @@ def test_margin_counts_near_misses_as_collisions(
         zero = checker(name, shapes, 0.0)
         q_in, _ = hand_in_torso(robot, checker(name, Shapes.MESH, 0.0))
         q_out = robot.q_neutral
-        assert wide.min_distance(q_out) >= margin - 1e-6 and wide.in_collision(q_in)
+        assert wide.clearance(q_out) >= -1e-6 and wide.in_collision(q_in)
 
         def d(t: float, wide: SelfCollision = wide, q_in: np.ndarray = q_in, q_out: np.ndarray = q_out) -> float:
-            return wide.min_distance(q_out + t * (q_in - q_out))
+            return wide.clearance(q_out + t * (q_in - q_out)) + margin
 
         lo, hi = 0.0, 1.0  # d(lo) >= margin, d(hi) <= 0: bisect to a distance inside (0, margin)
         for _ in range(60):
@@ -311,11 +333,11 @@ def test_margin_counts_near_misses_as_collisions(
         assert 0.2 * margin < dt < 0.8 * margin, f"{name}: no configuration at a distance inside the margin"
         q = q_out + t * (q_in - q_out)
         assert wide.in_collision(q), f"{name} {shapes.name}: {dt:.4f} m < margin {margin} m is not a collision"
-        # the pairs reported are exactly those closer than the margin
-        distances = wide.pair_distances(q)
+        # the pairs reported are exactly those closer than their margin
+        distances = [(p, dist - wide.pair_margins.get(p, margin)) for p, dist in wide.pair_distances(q)]
         hits = set(wide.colliding_pairs(q))
-        assert {(p.link_a, p.link_b) for p, dist in distances if dist < margin - 1e-6} <= hits
-        assert hits <= {(p.link_a, p.link_b) for p, dist in distances if dist < margin + 1e-6}
+        assert {(p.link_a, p.link_b) for p, slack in distances if slack < -1e-6} <= hits
+        assert hits <= {(p.link_a, p.link_b) for p, slack in distances if slack < 1e-6}
         if shapes is Shapes.MESH:
             # with margin 0 none of these pairs collides (the margin-0 checker may check a few more pairs:
             # fewer near-contacts at neutral are removed)

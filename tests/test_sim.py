@@ -326,6 +326,66 @@ def test_position_control_keeps_the_urdf_velocity_limit() -> None:
     assert report.realised.positions[-1, 0] == pytest.approx(-1.5, abs=0.01)
 
 
+def test_pybullet_shapes_are_coal_hulls_grown_by_its_collision_margin() -> None:
+    # the reason a robot's [collision] margin must exceed 2 mm (docs/simulation.md): on random arm postures
+    # of G1, PyBullet finds every arm pair apart by more than that 0.4-2.1 mm closer than coal's hulls do
+    # (most by 2 x its 1 mm collision margin)
+    from kinretarget.collision import SelfCollision, Shapes
+
+    robot = _robot("g1")
+    hulls = SelfCollision.build(robot, Shapes.CONVEX, margin=0.0)
+    rng = np.random.default_rng(3)
+    arm = robot.arms["left"]
+    lower = robot.model.lowerPositionLimit[arm.q_index]
+    upper = robot.model.upperPositionLimit[arm.q_index]
+    gaps = []
+    with Simulation(robot, base="fixed") as sim:
+        link = {name: i for i, name in enumerate(sim.link_names)}
+        for _ in range(80):
+            q = robot.q_neutral.copy()
+            q[arm.q_index] = rng.uniform(lower, upper)
+            sim.reset(q)
+            for pair, d in hulls.pair_distances(q, "left"):
+                if 0.003 < d < 0.02 and pair.link_a in link and pair.link_b in link:  # apart in both
+                    points = pb.getClosestPoints(
+                        sim.body, sim.body, 0.1, link[pair.link_a], link[pair.link_b], physicsClientId=sim.client
+                    )
+                    gaps.append(min(p[8] for p in points) - d)
+    assert len(gaps) > 50
+    assert min(gaps) > -0.0021 and max(gaps) < -0.0004, (min(gaps), max(gaps))
+    assert np.median(gaps) == pytest.approx(-0.002, abs=1e-4)
+
+
+def test_joints_without_urdf_limits_take_their_ancestors_effort_and_track() -> None:
+    # romeo's fingers have no effort or velocity <limit>: each takes the effort limit of the nearest joint
+    # that carries it and has one (a wrist's), and DEFAULT_VELOCITY_LIMIT; refused when asked to
+    from kinretarget.robots import DEFAULT_VELOCITY_LIMIT
+    from kinretarget.sim.control import _servo_limits
+
+    robot = _robot("romeo")
+    model = robot.model
+    with Simulation(robot, base="fixed", repair_inertia=True) as sim:
+        with pytest.raises(InvalidInputError, match="LFinger12") as info:
+            PositionControl(assume_missing=False).bind(sim)
+        assert "assume_missing=True" in str(info.value)
+        bound = PositionControl().bind(sim)
+        assumed = bound.describe()["assumed_limits"]
+        assert isinstance(assumed, list) and "LFinger12" in assumed and "RThumb3" in assumed
+        assert "LElbowRoll" not in assumed  # the arm's own limits stay the URDF's
+        effort, velocity, _ = _servo_limits(sim)
+        for name in ("LFinger12", "RThumb1"):
+            k = sim.joints.position(name)
+            jid = model.parents[model.getJointId(name)]
+            while not model.effortLimit[model.joints[jid].idx_v] > 0.0:
+                jid = model.parents[jid]
+            assert effort[k] == pytest.approx(model.effortLimit[model.joints[jid].idx_v]) and effort[k] > 0.0
+            assert velocity[k] == DEFAULT_VELOCITY_LIMIT
+        elbow = sim.joints.position("LElbowRoll")
+        assert effort[elbow] == pytest.approx(model.effortLimit[model.joints[model.getJointId("LElbowRoll")].idx_v])
+        report = execute(sim, _circle("romeo", frames=60), PositionControl(), return_to_neutral=False)
+    _check_tracking(robot, report)
+
+
 def test_joints_are_matched_by_name_not_by_position() -> None:
     robot = _robot("hoap")
     traj = _circle("hoap", frames=30)

@@ -116,15 +116,22 @@ class PositionControl:
     ``position_gain (q_d - q) / h + velocity_gain (v_d - v)``, clamped to the velocity limit, with at most
     the effort limit as force. The trajectory's velocity is passed as ``v_d``.
 
+    A joint whose URDF gives no effort limit (0, negative or not finite: romeo's fingers) takes the limit
+    of its nearest ancestor joint that has one (a joint carries no more than the joint that carries it),
+    and one without a velocity limit :data:`~kinretarget.robots.DEFAULT_VELOCITY_LIMIT`, as the
+    retiming assumes; the bound controller's ``describe()`` lists them (``assumed_limits``).
+
     Attributes:
         position_gain: PyBullet's ``positionGain`` (dimensionless, in (0, 1]; 1 closes the error in one step).
         velocity_gain: PyBullet's ``velocityGain`` (dimensionless, >= 0).
         effort_scale: multiplies the URDF effort limits used as maximum forces (> 0).
+        assume_missing: take the limits above for joints without them; ``False``: refuse such a robot.
     """
 
     position_gain: float = 0.2
     velocity_gain: float = 1.0
     effort_scale: float = 1.0
+    assume_missing: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.position_gain) and 0.0 < self.position_gain <= 1.0):
@@ -138,28 +145,67 @@ class PositionControl:
         """Set every joint's servo limits and return the bound controller.
 
         Raises:
-            InvalidInputError: a joint has no positive effort or velocity limit in the URDF.
+            InvalidInputError: ``assume_missing`` is off and a joint has no positive effort or velocity limit
+                in the URDF, or no ancestor of a joint without an effort limit has one.
         """
         j = sim.joints
-        bad = [n for n, e, v in zip(j.names, j.effort, j.velocity, strict=True) if not (e > 0.0 and v > 0.0)]
-        if bad:
+        effort, velocity, assumed = _servo_limits(sim)
+        if assumed and not self.assume_missing:
             raise InvalidInputError(
                 f"robot {sim.robot.name!r}: position control needs a positive effort and velocity <limit> on every "
-                f"joint; missing on {', '.join(bad)}. Add them to the URDF or use SpringDamperControl"
+                f"joint; missing on {', '.join(assumed)}. Add them to the URDF, use PositionControl("
+                "assume_missing=True) or SpringDamperControl"
             )
-        forces = j.effort * self.effort_scale
+        forces = effort * self.effort_scale
         # The velocity clamp is kept by PyBullet's motor between commands: set it once, here, because the
         # array call that runs every step cannot pass it.
-        for index, force, vmax in zip(j.bullet.tolist(), forces.tolist(), j.velocity.tolist(), strict=True):
+        for index, force, vmax in zip(j.bullet.tolist(), forces.tolist(), velocity.tolist(), strict=True):
             pb.setJointMotorControl2(
                 sim.body, index, pb.POSITION_CONTROL, force=force, maxVelocity=vmax, physicsClientId=sim.client
             )
-        return _BoundPosition(self, sim.body, sim.client, j.bullet.tolist(), forces.tolist())
+        return _BoundPosition(self, sim.body, sim.client, j.bullet.tolist(), forces.tolist(), assumed)
+
+
+def _servo_limits(sim: Simulation) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Effort [N m] and velocity [rad/s] limits per joint of ``sim.joints``, the missing ones assumed (see
+    :class:`PositionControl`), and the names of the joints that had a limit missing."""
+    from kinretarget.robots import DEFAULT_VELOCITY_LIMIT
+
+    j = sim.joints
+    model = sim.robot.model
+    effort = j.effort.copy()
+    usable_v = np.isfinite(j.velocity) & (j.velocity > 0.0)
+    velocity = np.where(usable_v, j.velocity, DEFAULT_VELOCITY_LIMIT)
+    missing = ~(np.isfinite(effort) & (effort > 0.0))
+    for k in np.flatnonzero(missing).tolist():
+        jid = model.parents[model.getJointId(j.names[k])]
+        while jid > 0:
+            e = float(model.effortLimit[model.joints[jid].idx_v]) if model.joints[jid].nv == 1 else 0.0
+            if math.isfinite(e) and e > 0.0:
+                effort[k] = e
+                break
+            jid = model.parents[jid]
+        else:
+            raise InvalidInputError(
+                f"robot {sim.robot.name!r}: joint {j.names[k]!r} has no effort <limit> in the URDF and no joint "
+                "between it and the base has one to assume; add the limits to the URDF or use SpringDamperControl"
+            )
+    assumed = tuple(n for n, m, v in zip(j.names, missing, usable_v, strict=True) if m or not v)
+    return effort, velocity, assumed
 
 
 class _BoundPosition:
-    def __init__(self, mode: PositionControl, body: int, client: int, indices: list[int], forces: list[float]) -> None:
+    def __init__(
+        self,
+        mode: PositionControl,
+        body: int,
+        client: int,
+        indices: list[int],
+        forces: list[float],
+        assumed: tuple[str, ...],
+    ) -> None:
         self._mode = mode
+        self._assumed = assumed
         self._body = body
         self._client = client
         self._indices = indices
@@ -186,6 +232,7 @@ class _BoundPosition:
             "position_gain": self._mode.position_gain,
             "velocity_gain": self._mode.velocity_gain,
             "effort_scale": self._mode.effort_scale,
+            "assumed_limits": list(self._assumed),
         }
 
 
