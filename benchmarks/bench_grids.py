@@ -7,18 +7,24 @@ In one run:
   of the build time to the 10 s goal (goal: human under 10 s on the project's 2-core machine);
 - coverage: of a random sample of cells whose centre the IK reaches with a valid pose (some of 24
   swivels: inside the limits, free of collision), the share the grid marks;
+- a robot the project does not ship: example-robot-data's PR2, loaded as a user would
+  (``propose_arms``, ``Robot.from_urdf``), its left arm's 2 cm grid built cold twice in the same run: the
+  default build (guided checks, automatic for its exact-mesh pairs) and the unguided build of earlier
+  versions (``guided=False``), the baseline; build times, their ratio, checks, cells and coverage; then
+  once more with PR2's own SRDF (``srdf=pr2.srdf``: a laxer checker, without the exact-mesh pairs);
 - mapping throughput (points/s) of USM, NUSM and a NUSM look-up table on the CMU clip, human -> talos and
   human -> hoap at 2 cm, and the time to build NUSM's tables and the look-up table;
 - with ``--shares``: per bundled pair (the resolutions of ``grids/*.toml``) and arm, the share of real
   frames (the CMU clip; the Bandai-Namco files when ``../shared/data`` has them) whose mapped wrist lies
   in a reachable imitator cell, for USM and NUSM (grids are built or loaded from the cache).
 
-Run: ``python benchmarks/bench_grids.py [--shares]``.
+Run: ``python benchmarks/bench_grids.py [--shares] [--no-pr2]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -29,6 +35,7 @@ from bench_ik import machine
 import kinretarget as kr
 from kinretarget.collision import SelfCollision
 from kinretarget.grids import GridSpec, LookupTable, ReachGrid, list_pairs, load_pair, mapping, reach_bound, reach_grid
+from kinretarget.grids.build import build_reach_grid
 from kinretarget.ik.solution import Status
 from kinretarget.io.bvh import read_bvh
 
@@ -112,6 +119,57 @@ def builds(robots: dict[str, kr.Robot], n_coverage: int) -> dict[str, ReachGrid]
     return out
 
 
+def unshipped(n_coverage: int, repeats: int) -> None:
+    """PR2's left arm at 2 cm, cold: the default (guided) build against the unguided one, in one run."""
+    from kinretarget.specs import example_robot_data_share
+
+    urdf = example_robot_data_share() / "example-robot-data/robots/pr2_description/urdf/pr2.urdf"
+    t0 = time.perf_counter()
+    proposals = kr.propose_arms(urdf)
+    robot = kr.Robot.from_urdf(urdf, arms={side: p.spec for side, p in proposals.items()}, name="pr2")
+    t_load = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    checker = SelfCollision.build(robot)
+    t_checker = time.perf_counter() - t0
+    left = set(checker.pairs("left"))
+    mesh = sum(1 for p, s in checker.fallback.items() if s.name == "MESH" and p in left)
+    print(f"\na robot not shipped: PR2 (example-robot-data), arms {proposals['left'].joints} proposed and loaded "
+          f"in {t_load:.2f} s, checker {t_checker:.2f} s ({len(checker.pairs('left'))} pairs of the left arm, "
+          f"{mesh} with exact meshes)")  # fmt: skip
+    print(f"2 cm grid of the left arm, cold, best of {repeats} (wall and process CPU seconds; CPU counts both cores)")
+    print(f"{'build':24s} {'wall':>8s} {'cpu':>8s} {'cells':>8s} {'checks':>8s} {'coverage':>14s}")
+    best: dict[str, tuple[float, float]] = {}
+    for _ in range(repeats):
+        for label, guided in (("unguided (baseline)", False), ("default (guided)", None)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            grid = build_reach_grid(robot, "left", GridSpec(resolution=0.02), checker, progress=False, guided=guided)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            if label not in best or wall < best[label][0]:
+                best[label] = (wall, cpu)
+            s = grid.stats
+            assert s is not None
+            cov, n = coverage(robot, checker, grid, n_coverage)
+            print(f"{label:24s} {wall:7.1f}s {cpu:7.1f}s {grid.n_reachable:8d} {s.collision_checks:8d} "
+                  f"{cov:6.1%} of {n:4d}")  # fmt: skip
+    (w0, c0), (w1, c1) = best["unguided (baseline)"], best["default (guided)"]
+    print(f"ratio baseline / default: {w0 / w1:.2f}x wall, {c0 / c1:.2f}x CPU (goal: under 60 s wall)")
+    # PR2's own SRDF disables 1,163 pairs, among them the four checked with exact meshes: another checker
+    srdf = urdf.parents[1] / "srdf" / "pr2.srdf"
+    robot = kr.Robot.from_urdf(urdf, arms={side: p.spec for side, p in proposals.items()}, name="pr2", srdf=srdf)
+    checker = SelfCollision.build(robot)
+    t0, c0 = time.perf_counter(), time.process_time()
+    grid = reach_grid(robot, "left", GridSpec(resolution=0.02), cache=False, progress=False, checker=checker)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    cov, n = coverage(robot, checker, grid, n_coverage)
+    s = grid.stats
+    assert s is not None
+    left = set(checker.pairs("left"))
+    mesh = sum(1 for p, v in checker.fallback.items() if v.name == "MESH" and p in left)
+    print(f"{'with pr2.srdf (default)':24s} {wall:7.1f}s {cpu:7.1f}s {grid.n_reachable:8d} {s.collision_checks:8d} "
+          f"{cov:6.1%} of {n:4d}   ({len(checker.pairs('left'))} pairs, "
+          f"{mesh} with exact meshes)")  # fmt: skip
+
+
 def throughput(grids: dict[str, ReachGrid], robots: dict[str, kr.Robot]) -> None:
     arm = robots["human"].arms["left"]
     points = shoulder_frame_wrists(CMU, JOINTS["cmu"], arm.upper_arm_length + arm.forearm_length)["left"]
@@ -167,13 +225,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--coverage", type=int, default=300, help="cells sampled for the coverage check")
     parser.add_argument("--shares", action="store_true", help="inside shares of every bundled pair")
+    parser.add_argument("--no-pr2", action="store_true", help="skip the robot not shipped (PR2, minutes)")
+    parser.add_argument("--repeats", type=int, default=1, help="PR2 builds of each kind (the best is kept)")
     args = parser.parse_args()
     print(machine())
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     robots = {name: kr.load_robot(name) for name in kr.list_robots()}
     grids = builds(robots, args.coverage)
+    if not args.no_pr2:
+        unshipped(4 * args.coverage, args.repeats)
     throughput(grids, robots)
     if args.shares:
         shares(robots)
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     sys.stdout.flush()
 
 

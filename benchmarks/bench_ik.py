@@ -2,7 +2,10 @@
 
 Measures, on the same reachable targets (forward kinematics of random joint values inside the limits):
 
-- batched throughput of ``Arm.solve`` (joint angles included) [solves/s];
+- batched throughput of ``Arm.solve`` (joint angles included) [solves/s], on every core and on one
+  (``numba.set_num_threads(1)``): their ratio shows whether the batch really ran on every core, and the
+  one-core figure says what the machine gives when other jobs hold the other cores (the load average is
+  printed before and after);
 - single-call latency of ``Arm.solve`` on one target [us];
 - a classic Pinocchio damped-least-squares position IK loop (``computeFrameJacobian``), iterated to
   1e-6 m from the neutral posture, one target at a time;
@@ -23,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -53,16 +57,25 @@ def targets_for(arm: kr.Arm, n: int, seed: int) -> np.ndarray:
     return p
 
 
-def bench_batched(arm: kr.Arm, targets: np.ndarray, repeats: int) -> tuple[float, float, int]:
-    """Best-of-``repeats`` throughput [solves/s], the max FK error of the last run [m] and its failures
-    (targets not reached: all come from reachable configurations)."""
-    arm.solve(targets[:1000])  # compile and start the thread pool outside the clock
+def bench_batched(
+    arm: kr.Arm, targets: np.ndarray, repeats: int, threads: int | None = None
+) -> tuple[float, float, int]:
+    """Best-of-``repeats`` throughput [solves/s] on ``threads`` threads (default: numba's, every core), the
+    max FK error of the last run [m] and its failures (targets not reached: all come from reachable
+    configurations)."""
+    arm.solve(targets[:1000])  # compile the serial loop outside the clock
+    arm.solve(targets[: max(10_000, len(targets) // 10)])  # and the parallel one, and start its threads
+    before = numba.get_num_threads()
     best = np.inf
     sol = None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sol = arm.solve(targets)
-        best = min(best, time.perf_counter() - t0)
+    try:
+        numba.set_num_threads(threads or before)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            sol = arm.solve(targets)
+            best = min(best, time.perf_counter() - t0)
+    finally:
+        numba.set_num_threads(before)
     assert sol is not None
     check = slice(0, 2000)
     wrist, _ = arm.forward(sol.q[check])
@@ -125,7 +138,8 @@ def main() -> None:
     n_batch = 100_000 if args.quick else 1_000_000
     n_base = 50 if args.quick else 300
 
-    print(f"machine: {machine()}")
+    print(f"machine: {machine()}, numba {numba.__version__} ({numba.get_num_threads()} threads)")
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"targets: forward kinematics of random in-limit joint values; baselines to {TOL:g} m\n")
     header = f"{'robot':8s} {'method':34s} {'solves/s':>12s} {'us/solve':>10s} {'failures':>10s} {'iters':>7s}"
     print(header)
@@ -136,6 +150,7 @@ def main() -> None:
         arm = robot.arms["left"]
         big = targets_for(arm, n_batch if arm.spherical else n_batch // 100, seed=1)
         rate, err, fails = bench_batched(arm, big, repeats=3 if arm.spherical else 1)
+        rate1, _, _ = bench_batched(arm, big, repeats=3 if arm.spherical else 1, threads=1)
         single = bench_single(arm, big[:2000] if arm.spherical else big[:200])
         small = big[:n_base]
         dls = pinocchio_dls(robot, arm, small)
@@ -144,6 +159,10 @@ def main() -> None:
         print(
             f"{name:8s} {'kinretarget batched (' + kind + ')':34s} {rate:12,.0f} {1e6 / rate:10.3f} "
             f"{fails:>4d}/{len(big):<5d}"
+        )
+        print(
+            f"{'':8s} {'kinretarget batched, 1 thread':34s} {rate1:12,.0f} {1e6 / rate1:10.3f} "
+            f"{'':>10s} {'':>7s}  (all threads / 1: {rate / rate1:.2f}x)"
         )
         print(f"{'':8s} {'kinretarget single call':34s} {1e6 / single:12,.0f} {single:10.2f} {'':>10s} {'':>7s}")
         print(
@@ -166,7 +185,9 @@ def main() -> None:
     )
     for name, kind, _, _, err, r_mink, r_dls, s_mink in rows:
         print(f"{name:8s} {kind:16s} {r_mink:9,.0f}x {r_dls:16,.0f}x {1 / s_mink:19,.0f}x {err:15.1e}")
-    print("\ngoals: spherical batched >= 2,000,000 solves/s, single call <= 20 us, >= 100x mink per solved target")
+    print(f"\nnumba threading layer: {numba.threading_layer()}; load average after: "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")  # fmt: skip
+    print("goals: spherical batched >= 2,000,000 solves/s, single call <= 20 us, >= 100x mink per solved target")
     for name, kind, rate, single, _, r_mink, _, _ in rows:
         if kind == "spherical":
             print(

@@ -531,3 +531,23 @@ def test_grids_page_python_blocks_run() -> None:
     for i, code in enumerate(blocks):  # (its speed is benchmarks/bench_grids.py's to measure)
         exec(compile(code, f"grids.md[python block {i}]", "exec"), {"__name__": f"grids_md_{i}"})
     assert str(cache_dir()) == os.environ["KINRETARGET_CACHE"], "the page's grids went to the test's cache"
+
+
+def test_a_guided_build_is_deterministic_valid_and_as_complete(
+    robots: dict[str, kr.Robot], checkers: dict[str, SelfCollision]
+) -> None:
+    # guidance skips samples whose nearest checked configurations all collide: it may only save checks,
+    # never mark a cell without a valid witness, and two builds give the same grid
+    from kinretarget.grids.build import build_reach_grid
+
+    robot, arm = robots["hoap"], robots["hoap"].arms["left"]
+    spec = GridSpec(resolution=0.01)
+    a, b = (build_reach_grid(robot, "left", spec, checkers["hoap"], progress=False, guided=True) for _ in range(2))
+    plain = build_reach_grid(robot, "left", spec, checkers["hoap"], progress=False, guided=False)
+    assert np.array_equal(a.cells, b.cells) and np.array_equal(a.witness, b.witness)
+    assert a.n_reachable >= 0.99 * plain.n_reachable
+    Q = np.tile(robot.q_neutral, (a.n_reachable, 1))
+    Q[:, arm.q_index] = a.witness
+    assert np.all((a.witness >= arm.lower) & (a.witness <= arm.upper))
+    assert not checkers["hoap"].in_collision_batch(Q, side="left").any()
+    assert np.array_equal(a.cell_of(arm.forward_fast(a.witness)[0] - arm.shoulder), a.cells)

@@ -341,3 +341,16 @@ def test_a_kernel_cache_others_can_write_is_not_loaded(tmp_path: Path) -> None:
     run = _run(_KERNEL, tmp_path)
     assert run.returncode == 0, run.stderr
     assert Path(run.stdout.split()[1]) != folder  # compiled into a folder of the process instead
+
+
+def test_the_serial_and_the_parallel_kernels_have_their_own_cache_files() -> None:
+    # numba keys its cache files by the function's qualified name, not by its parallel flag: twins named
+    # alike would share one entry, and a process would load the serial build for batches (one core)
+    from kinretarget.ik import kernel, refine
+
+    for serial, parallel in (
+        (kernel._solve_serial, kernel._solve_parallel),
+        (refine._refine_serial, refine._refine_parallel),
+    ):
+        s, p = getattr(serial, "py_func", serial), getattr(parallel, "py_func", parallel)
+        assert s.__qualname__ != p.__qualname__ and s.__code__ is p.__code__

@@ -17,6 +17,13 @@
 
 Stage 2 is what closes the holes sampling leaves: at 2 cm, stage 1 alone marks 84-91 % of the cells whose
 centre the IK reaches with a valid pose, stages 1-3 all of a random sample (``docs/grids.md``).
+
+*Guided checks.* Collision checks are the cost of a build, and most of them find a collision: cells the
+wrist reaches only through the body. With exact-mesh pairs in the checker (PR2's shoulder and elbow
+links: 0.2-0.5 ms per configuration) every stage settles its cells in waves, each sample judged by its
+nearest already-checked configurations in the joint box (:class:`_Odds`): a sample whose 8 nearest all
+collide is dropped unchecked, and of a cell's samples the one with the most free neighbours is checked
+first. On PR2 this takes 2.7x fewer checks for slightly more cells (``docs/grids.md``, Speed).
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from kinretarget.grids.reach import BuildStats, ReachGrid
@@ -42,6 +50,13 @@ __all__ = ["build_reach_grid"]
 
 _CHUNK = 1 << 16  # configurations per collision batch (memory: chunk x nq doubles)
 _FK_CHUNK = 1 << 18  # samples per forward-kinematics call
+# guided checks (_Odds, _Builder._settle_guided)
+_NEIGHBOURS = 8  # nearest checked configurations that judge a sample
+_MIN_FREE = 1  # of them free, or the sample is dropped unchecked
+_MIN_EVIDENCE = 2048  # checks before any sample is judged
+_LOOK = 4  # unchecked samples of a cell judged per wave; the most promising one is checked
+_EXAMINE = 4  # a settle looks at most at this many samples of a cell per check it may spend
+_FIRST_WAVE = 4096  # cells of a settle's first wave; a wave has at most as many cells as there are checks
 
 
 def _ball(origin: np.ndarray, shape: tuple[int, int, int], res: float, radius: float) -> np.ndarray:
@@ -110,10 +125,59 @@ def _group(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return order, cells, start, count
 
 
+class _Odds:
+    """What the collision checks so far say about the configurations not yet checked.
+
+    Every checked configuration is kept, normalised to the joint box, with its verdict. A sample is judged
+    by its ``_NEIGHBOURS`` nearest checked configurations (a KD-tree, rebuilt whenever the checks have
+    grown by a quarter; approximate neighbours): with fewer than ``_MIN_FREE`` of them free it lies deep
+    in the colliding part of the joint box and is dropped unchecked. Only checks are saved this way: every
+    marked cell still has a witness the checker found free.
+    """
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        self.lower = lower
+        self.scale = 1.0 / np.maximum(upper - lower, 1e-12)
+        self.x: list[np.ndarray] = []
+        self.hit: list[np.ndarray] = []
+        self.n = 0
+        self._tree: cKDTree | None = None
+        self._tree_free = np.zeros(0, dtype=bool)
+        self._tree_n = 0
+
+    def add(self, q: np.ndarray, hit: np.ndarray) -> None:
+        self.x.append((q - self.lower) * self.scale)
+        self.hit.append(hit.copy())
+        self.n += q.shape[0]
+
+    def free_count(self, q: np.ndarray) -> np.ndarray:
+        """How many of the ``_NEIGHBOURS`` nearest checked configurations of each row of ``q (N, 4)`` are
+        free ``(N,)``; ``_NEIGHBOURS`` for all until there are ``_MIN_EVIDENCE`` checks."""
+        if self.n < _MIN_EVIDENCE or not q.shape[0]:
+            return np.full(q.shape[0], _NEIGHBOURS, dtype=np.int64)
+        if self._tree is None or self.n >= 1.25 * self._tree_n:
+            self.x = [np.concatenate(self.x)]
+            self.hit = [np.concatenate(self.hit)]
+            self._tree = cKDTree(self.x[0], leafsize=32)
+            self._tree_free, self._tree_n = ~self.hit[0], self.n
+        # approximate neighbours (within twice the true distances) are as good a guide and 2x faster
+        _, nearest = self._tree.query((q - self.lower) * self.scale, k=_NEIGHBOURS, eps=1.0, workers=-1)
+        out: np.ndarray = self._tree_free[nearest].sum(axis=1)
+        return out
+
+
 class _Builder:
     """The state of one grid build: marked cells, their witnesses, and the per-cell give-up counters."""
 
-    def __init__(self, robot: Robot, side: str, spec: GridSpec, checker: SelfCollision, threads: int | None) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        side: str,
+        spec: GridSpec,
+        checker: SelfCollision,
+        threads: int | None,
+        guided: bool = True,
+    ) -> None:
         self.robot = robot
         self.side = side
         self.arm = arm = robot.arm(side)
@@ -136,6 +200,10 @@ class _Builder:
         self.found_q: list[np.ndarray] = []
         self.n_found = 0
         self.checks = 0
+        self.skipped = 0  # samples not checked because their checked neighbours all collide
+        self.odds = _Odds(self.lower, self.upper) if guided else None
+        self.steered = np.zeros(0, dtype=np.int64)  # stage 3: (cell, source cell) pairs steered (guided)
+        self.order_rng = np.random.default_rng(spec.seed + 7)  # the order in which cells are settled
         self.samples = 0
         self.refine_samples = 0
         self.rounds = 0
@@ -162,7 +230,20 @@ class _Builder:
             Q[:, self.arm.q_index] = q[s : s + _CHUNK]
             out[s : s + _CHUNK] = self.checker.in_collision_batch(Q, side=self.side, threads=self.threads)
         self.checks += q.shape[0]
+        if self.odds is not None:
+            self.odds.add(q, out)
         return out
+
+    def _mark(self, cells: np.ndarray, q: np.ndarray, hit: np.ndarray) -> np.ndarray:
+        """Record the checks of one sample per cell: the free ones become witnesses. Returns those cells."""
+        self.tries[cells[hit]] += 1
+        got = cells[~hit]
+        self.marked[got] = True
+        self.pos[got] = self.n_found + np.arange(got.size)
+        self.n_found += got.size
+        self.found_cells.append(got)
+        self.found_q.append(q[~hit])
+        return got
 
     def settle(self, q: np.ndarray, flat: np.ndarray, per_cell: int, spread: bool = False) -> int:
         """Collision-check up to ``per_cell`` samples of each unmarked cell, in order; mark the free ones.
@@ -179,6 +260,8 @@ class _Builder:
         flat = np.where(flat >= 0, flat, -1)
         flat[self.marked[np.maximum(flat, 0)]] = -1
         order, cells, start, count = _group(flat)
+        if self.odds is not None:
+            return self._settle_guided(q, order, cells, start, count, per_cell, spread)
         pending = np.arange(cells.size)
         new = 0
         for k in range(per_cell):
@@ -189,15 +272,70 @@ class _Builder:
             offset = np.where(n <= per_cell, k, (k * n) // per_cell) if spread else k
             pick = order[start[sel] + offset]
             hit = self.collides(q[pick])
-            self.tries[cells[sel[hit]]] += 1
-            got = cells[sel[~hit]]
-            self.marked[got] = True
-            self.pos[got] = self.n_found + np.arange(got.size)
-            self.n_found += got.size
-            self.found_cells.append(got)
-            self.found_q.append(q[pick[~hit]])
-            new += got.size
+            new += self._mark(cells[sel], q[pick], hit).size
             pending = sel[hit]
+        return new
+
+    def _settle_guided(
+        self,
+        q: np.ndarray,
+        order: np.ndarray,
+        cells: np.ndarray,
+        start: np.ndarray,
+        count: np.ndarray,
+        per_cell: int,
+        spread: bool,
+    ) -> int:
+        """:meth:`settle` guided by the checks so far (:class:`_Odds`).
+
+        Cells are settled in waves, in a seeded random order, the least checked first. A wave looks at
+        the next ``_LOOK`` unchecked samples of each of its cells: the hopeless ones (fewer than
+        ``_MIN_FREE`` of their nearest checked configurations free) are dropped, and the one with the most
+        free neighbours is checked (ties: the first in the cell's order). The first waves are small
+        (``_FIRST_WAVE`` cells, then at most as many cells as there are checks so far), so that later ones
+        are guided everywhere in the joint box. A cell gets at most ``per_cell`` checks, and only its first
+        ``_EXAMINE * per_cell`` samples are looked at.
+        """
+        odds = self.odds
+        if odds is None or not cells.size:
+            return 0
+        cell_of = np.repeat(np.arange(cells.size), count)
+        rank = np.arange(order.size) - np.repeat(start, count)
+        if spread:  # a cell's samples in the order (r * per_cell) mod n, then r: spread over its samples
+            n = count[cell_of]
+            order = order[np.lexsort((rank, np.where(n <= per_cell, rank, (rank * per_cell) % n), cell_of))]
+        limit = np.minimum(count, _EXAMINE * per_cell)
+        done = rank >= limit[cell_of]  # checked, dropped, or beyond the samples a cell may look at
+        checked = np.zeros(cells.size, dtype=np.int64)
+        priority = self.order_rng.permutation(cells.size)
+        pending = np.argsort(priority)  # cells, in their settling order
+        new = 0
+        while pending.size:
+            wave = pending[: max(_FIRST_WAVE, odds.n)]
+            # each wave cell's first `limit` samples, then the first _LOOK of them not yet done
+            seg = np.cumsum(limit[wave]) - limit[wave]
+            owner = np.repeat(np.arange(wave.size), limit[wave])
+            at = start[wave[owner]] + np.arange(owner.size) - seg[owner]
+            open_ = ~done[at]
+            before = np.cumsum(open_) - open_  # open samples before each one
+            look = open_ & (before - before[seg][owner] < _LOOK)
+            owner, at = owner[look], at[look]
+            free = odds.free_count(q[order[at]])
+            keep = free >= _MIN_FREE
+            done[at[~keep]] = True
+            self.skipped += int(np.count_nonzero(~keep))
+            owner, at, free = owner[keep], at[keep], free[keep]
+            if owner.size:
+                best = np.lexsort((at, -free, owner))
+                best = best[np.r_[True, owner[best][1:] != owner[best][:-1]]]
+                who, pick = wave[owner[best]], order[at[best]]
+                done[at[best]] = True
+                checked[who] += 1
+                hit = self.collides(q[pick])
+                new += self._mark(cells[who], q[pick], hit).size
+            left = np.add.reduceat(~done, start)  # samples a cell may still look at
+            pending = pending[~self.marked[cells[pending]] & (checked[pending] < per_cell) & (left[pending] > 0)]
+            pending = pending[np.lexsort((priority[pending], checked[pending]))]  # the least checked first
         return new
 
     def witnesses(self) -> np.ndarray:
@@ -255,7 +393,8 @@ class _Builder:
         clipped) towards three points of the cell: its point nearest to the shoulder, its farthest point
         (both pulled 2 % of a cell towards the centre) and its centre. Cells cut by the outer (inner)
         reach surface are reachable near their nearest (farthest) point only, a sliver that random
-        samples seldom hit. Works the same for offset shoulders (no IK restarts).
+        samples seldom hit. Works the same for offset shoulders (no IK restarts). A guided build does not
+        steer a witness into a cell it was steered into in an earlier pass: the poses would be the same.
 
         Returns:
             The number of newly marked cells.
@@ -288,6 +427,13 @@ class _Builder:
             return 0
         cells = np.concatenate(targets_flat)
         source = np.concatenate(sources_flat)
+        if self.odds is not None:  # a witness steered into the same cell again gives the same poses
+            pair = np.ravel_multi_index(tuple(cells.T), shape) * self.n_cells + source
+            fresh = ~np.isin(pair, self.steered)
+            self.steered = np.union1d(self.steered, pair)
+            cells, source = cells[fresh], source[fresh]
+            if not cells.size:
+                return 0
         lo = self.origin + cells * self.res
         hi = lo + self.res
         centre = lo + 0.5 * self.res
@@ -343,6 +489,7 @@ def build_reach_grid(
     threads: int | None = None,
     progress: bool = True,
     key: str = "",
+    guided: bool | None = None,
 ) -> ReachGrid:
     """Build a grid (no cache): sampling, frontier expansion and steering (see the module docstring).
 
@@ -353,9 +500,18 @@ def build_reach_grid(
         threads: collision-checking threads (default: every core).
         progress: show a progress bar on stderr.
         key: the cache key to record in the grid.
+        guided: drop, unchecked, the samples whose nearest checked configurations all collide
+            (``True``), or check every candidate (``False``, the build of earlier versions). Default: guided
+            when the checker checks some pair with exact meshes (its shapes or a fallback), where one
+            check costs 100-400 us and the guidance (about 3 us per sample judged) pays; hull and capsule
+            checks (5-30 us) cost about what the guidance would save.
     """
     t0 = time.perf_counter()
-    builder = _Builder(robot, side, spec, checker, threads)
+    if guided is None:
+        from kinretarget.collision import Shapes
+
+        guided = checker.shapes is Shapes.MESH or Shapes.MESH in checker.fallback.values()
+    builder = _Builder(robot, side, spec, checker, threads, guided)
     with tqdm(
         total=1 + spec.refine_rounds + spec.steer_passes,
         desc=f"reach grid {robot.name} {side} {spec.resolution:g} m",

@@ -34,7 +34,9 @@ projected onto the circle plane (003 step 3: ``x2' = (p x x2) x p``).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+import types
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -429,9 +431,22 @@ def _solve_loop(
         target[i, 0], target[i, 1], target[i, 2] = out[10], out[11], out[12]
 
 
+def cache_twin(f: Callable[..., Any], suffix: str) -> Callable[..., Any]:
+    """``f`` under the name ``<name><suffix>``, for compiling one function twice with ``cache=True``.
+
+    numba names a function's cache files after its qualified name and first line, and its cache key does
+    not hold the ``parallel`` flag: compiled twice as itself, the serial and the parallel build share one
+    cache entry per signature, and a process loads whichever was written last for both (batches on one
+    core, or a few targets paying a thread start). The twin has its own cache files.
+    """
+    twin = types.FunctionType(f.__code__, f.__globals__, f.__name__ + suffix, f.__defaults__, f.__closure__)
+    twin.__qualname__ = f.__qualname__ + suffix
+    return twin
+
+
 # one loop, compiled twice: threads pay off only on large batches (their start costs ~1 ms)
 _solve_serial = njit(cache=True)(_solve_loop)
-_solve_parallel = njit(cache=True, parallel=True)(_solve_loop)
+_solve_parallel = njit(cache=True, parallel=True)(cache_twin(_solve_loop, "_parallel"))
 PARALLEL_MIN = 4096
 
 

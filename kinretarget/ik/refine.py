@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from kinretarget.ik._jit import njit, prange
 from kinretarget.ik.geometry import screw_forward, screw_one
-from kinretarget.ik.kernel import circle_basis, circle_basis_one, nearest_turn, wrap_one
+from kinretarget.ik.kernel import cache_twin, circle_basis, circle_basis_one, nearest_turn, wrap_one
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
@@ -286,7 +286,7 @@ def _refine_loop(
 
 
 _refine_serial = njit(cache=True)(_refine_loop)
-_refine_parallel = njit(cache=True, parallel=True)(_refine_loop)
+_refine_parallel = njit(cache=True, parallel=True)(cache_twin(_refine_loop, "_parallel"))  # own cache files
 
 
 @dataclass(frozen=True)
