@@ -524,10 +524,8 @@ class SelfCollision:
             model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in candidates], margin, False
         )
         near = exact.colliding(neutral)
-        touching = set(
-            _Checker(model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in near], 0.0, False)
-            .colliding(neutral)
-        )  # fmt: skip
+        at_zero = _Checker(model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in near], 0.0, False)
+        touching = set(at_zero.colliding(neutral))
         if touching:
             removed["neutral"] = len(touching)
             names = sorted({f"{p.link_a}-{p.link_b}" for p in touching})
@@ -535,12 +533,13 @@ class SelfCollision:
                 f"{len(touching)} pairs in contact at the neutral posture were removed as permanent contacts of "
                 f"the model: {', '.join(names)}"
             )
-        close = [p for p in near if p not in touching]
-        pair_margins: dict[CollisionPair, float] = {}
+        pair_margins: dict[CollisionPair, float] = {
+            p: max(float(d), 0.0) / 2.0
+            for p, d in zip(near, at_zero.distances(neutral), strict=True)
+            if p not in touching
+        }
+        close = list(pair_margins)
         if close:
-            gaps = _Checker(model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in close], 0.0, False)
-            for p, d in zip(close, gaps.distances(neutral), strict=True):
-                pair_margins[p] = max(float(d), 0.0) / 2.0
             notes.append(
                 f"{len(close)} pairs closer than the {margin:g} m margin at the neutral posture are checked with half "
                 f"their neutral distance as margin: "

@@ -52,6 +52,13 @@ def _file_hash(path: Path) -> str:
         return "missing"
 
 
+def _read(path: Path) -> bytes | None:
+    try:
+        return path.read_bytes()
+    except OSError:
+        return None
+
+
 def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", margin: float | None = None) -> str:
     """The cache key of a grid: a hash of everything the grid depends on.
 
@@ -61,10 +68,11 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
     """
     arm = robot.arm(side)
     col = robot.spec.collision
+    urdf = _read(robot.urdf_path)
     fields_: dict[str, Any] = {
         "format": FORMAT_VERSION,
         "robot": robot.name,
-        "urdf_sha256": _file_hash(robot.urdf_path),
+        "urdf_sha256": hashlib.sha256(urdf).hexdigest() if urdf is not None else "missing",
         "side": side,
         "joints": list(arm.joint_names),
         "wrist_frame": arm.wrist_frame,
@@ -77,7 +85,7 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
         "srdf_sha256": _file_hash(robot.spec.resolve(col.srdf)) if col.srdf else None,
         "spec": spec.key_fields(),
     }
-    if b".dae" in robot.urdf_path.read_bytes():  # Collada meshes: whether y-up ones are turned changes them
+    if urdf is not None and b".dae" in urdf:  # Collada meshes: whether y-up ones are turned changes them
         fields_["turn_y_up"] = col.turn_y_up if col.turn_y_up is not None else robot.turns_y_up
     return hashlib.sha256(json.dumps(fields_, sort_keys=True).encode()).hexdigest()
 

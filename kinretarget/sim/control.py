@@ -169,13 +169,11 @@ class PositionControl:
 def _servo_limits(sim: Simulation) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """Effort [N m] and velocity [rad/s] limits per joint of ``sim.joints``, the missing ones assumed (see
     :class:`PositionControl`), and the names of the joints that had a limit missing."""
-    from kinretarget.robots import DEFAULT_VELOCITY_LIMIT
-
     j = sim.joints
     model = sim.robot.model
     effort = j.effort.copy()
     usable_v = np.isfinite(j.velocity) & (j.velocity > 0.0)
-    velocity = np.where(usable_v, j.velocity, DEFAULT_VELOCITY_LIMIT)
+    velocity = sim.robot.velocity_limits(j.names)  # the URDF's, or DEFAULT_VELOCITY_LIMIT where it has none
     missing = ~(np.isfinite(effort) & (effort > 0.0))
     for k in np.flatnonzero(missing).tolist():
         jid = model.parents[model.getJointId(j.names[k])]
