@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import swivel_of
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 import kinretarget as kr
@@ -58,6 +58,9 @@ def _check(arm: kr.Arm, target: np.ndarray, sol: kr.ArmSolution) -> None:
     frac=fraction,
     swivel=st.one_of(st.none(), st.floats(-np.pi, np.pi, allow_nan=False)),
 )
+# within 1e-12 of full stretch, nearly lateral: the snapped elbow once left the shoulder's frame 1e-12
+# too long and the wrist 3.4e-8 m off the target
+@example(case=("human", "left"), direction=(0.0, 1.0, 5.960464477539063e-08), frac=0.999999999999, swivel=None)
 def test_closed_form_invariants(
     arms: dict[tuple[str, str], kr.Arm],
     case: tuple[str, str],

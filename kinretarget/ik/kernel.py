@@ -235,7 +235,12 @@ def _branch_frame(
     c4 = kappa * cphi + sigma * s_alpha * sphi
     s4 = sigma * s_alpha * cphi - kappa * sphi
     W4 = _comb3(wp, c4, wq, s4, a4, h)
-    u0 = ((W4[0] + es[0]) / d, (W4[1] + es[1]) / d, (W4[2] + es[2]) / d)
+    # normalised by its own length, not by d: where the elbow's cosine was snapped to full stretch,
+    # |W4 + es| is the stretched reach while d is up to 1e-12 shorter, and a u0 that long made the
+    # shoulder's subproblem lose a component of ~1e-7 (the wrist 3e-8 m off the target)
+    ux, uy, uz = W4[0] + es[0], W4[1] + es[1], W4[2] + es[2]
+    iu = 1.0 / math.sqrt(ux * ux + uy * uy + uz * uz)
+    u0 = (ux * iu, uy * iu, uz * iu)
     ua = _dot(u0, a4)
     w0 = (a4[0] - ua * u0[0], a4[1] - ua * u0[1], a4[2] - ua * u0[2])
     iw = 1.0 / math.sqrt(_dot(w0, w0))
