@@ -41,7 +41,7 @@ import numpy as np
 
 from kinretarget.errors import InvalidInputError
 from kinretarget.ik._jit import njit
-from kinretarget.ik.kernel import circle_basis_one, solve_one
+from kinretarget.ik.kernel import FLAG, circle_basis_one, solve_one
 from kinretarget.ik.offset import refine_candidates
 from kinretarget.poses import PoseSelector, PoseStatus, TrackResult
 from kinretarget.trajectory import JointTrajectory, robot_joints
@@ -169,9 +169,14 @@ def _viterbi(
                             best, arg = c, i
             new[k] = best + node[t, k]
             back[t, k] = arg
-        cost[:] = new
+        for k in range(K):  # element-wise: slice assignments compile numba's shape-error formatting
+            cost[k] = new[k]
     path = np.empty(L, dtype=np.int64)
-    path[L - 1] = int(np.argmin(cost))
+    last = 0  # the first cheapest, as np.argmin (written out: argmin adds ~1 s to the first compile)
+    for k in range(1, K):
+        if cost[k] < cost[last]:
+            last = k
+    path[L - 1] = last
     for t in range(L - 1, 0, -1):
         path[t - 1] = back[t, path[t]]
     return path
@@ -219,18 +224,20 @@ def _spherical_tracks(
     L, M = P.shape[0], offsets.shape[0]
     prev = np.empty((M, 4))
     elbow = np.empty((M, 3))
-    for m in range(M):
-        prev[m] = q_before
-        elbow[m] = elbow_before
+    for m in range(M):  # element-wise, as in _viterbi
+        for j in range(4):
+            prev[m, j] = q_before[j]
+        for j in range(3):
+            elbow[m, j] = elbow_before[j]
     one = np.empty((1, 3))
     for t in range(L):
-        one[0] = P[t]
+        one[0, 0], one[0, 1], one[0, 2] = P[t, 0], P[t, 1], P[t, 2]
         for m in range(M):
             here = _swivels(S, elbow[m : m + 1], one)[0]
             d = (ref[t] + offsets[m] - here + math.pi) % (2.0 * math.pi) - math.pi
             p = here + min(max(d, -cap), cap)
-            out = solve_one(C, P[t, 0], P[t, 1], P[t, 2], p, True, prev[m, 0], prev[m, 1], prev[m, 2],
-                            prev[m, 3], True, False)  # fmt: skip
+            out = solve_one(C, P[t, 0], P[t, 1], P[t, 2], p, FLAG[1], prev[m, 0], prev[m, 1], prev[m, 2],
+                            prev[m, 3], FLAG[1], FLAG[0])  # fmt: skip
             prev[m, 0], prev[m, 1], prev[m, 2], prev[m, 3] = out[0], out[1], out[2], out[3]
             cand[t, m, 0], cand[t, m, 1], cand[t, m, 2], cand[t, m, 3] = out[0], out[1], out[2], out[3]
             elbow[m, 0], elbow[m, 1], elbow[m, 2] = out[4], out[5], out[6]

@@ -131,7 +131,7 @@ def screw_forward(
     E = np.empty((N, 3))
     JW = np.zeros((N, 3, 4))
     JE = np.zeros((N, 3, 4))
-    _screw_loop(axes, points, E0, W0, np.ascontiguousarray(q, dtype=float), jacobian, W, E, JW, JE)
+    _screw_loop(axes, points, E0, W0, np.ascontiguousarray(q, dtype=float), W, E, JW, JE)
     if not jacobian:
         return W, E, None, None
     return W, E, JW, JE
@@ -144,14 +144,13 @@ def _screw_loop(
     E0: np.ndarray,
     W0: np.ndarray,
     q: np.ndarray,
-    jacobian: bool,
     W: np.ndarray,
     E: np.ndarray,
     JW: np.ndarray,
     JE: np.ndarray,
 ) -> None:
     for n in range(q.shape[0]):
-        screw_one(axes, points, E0, W0, q[n], jacobian, W[n], E[n], JW[n], JE[n])
+        screw_one(axes, points, E0, W0, q[n], W[n], E[n], JW[n], JE[n])
 
 
 @njit(cache=True)
@@ -161,14 +160,18 @@ def screw_one(
     E0: np.ndarray,
     W0: np.ndarray,
     q: np.ndarray,
-    jacobian: bool,
     W: np.ndarray,
     E: np.ndarray,
     JW: np.ndarray,
     JE: np.ndarray,
 ) -> None:
-    """Forward kinematics of one arm configuration ``q (4,)`` into ``W, E (3,)`` and ``JW, JE (3, 4)``."""
-    R = np.eye(3)
+    """Forward kinematics of one arm configuration ``q (4,)`` into ``W, E (3,)`` and ``JW, JE (3, 4)``.
+
+    The Jacobians are always filled (a few dozen flops): a flag would make numba compile the function once
+    per literal value its callers pass, ~6 s each.
+    """
+    R = np.zeros((3, 3))
+    R[0, 0] = R[1, 1] = R[2, 2] = 1.0
     Ri = np.empty((3, 3))
     Rn = np.empty((3, 3))
     t = np.zeros(3)
@@ -199,25 +202,26 @@ def screw_one(
         for r in range(3):
             for cc in range(3):
                 Rn[r, cc] = R[r, 0] * Ri[0, cc] + R[r, 1] * Ri[1, cc] + R[r, 2] * Ri[2, cc]
-        R[:, :] = Rn
+        for r in range(3):  # element-wise: a slice assignment compiles numba's shape-error formatting
+            for cc in range(3):
+                R[r, cc] = Rn[r, cc]
     for r in range(3):
         W[r] = R[r, 0] * W0[0] + R[r, 1] * W0[1] + R[r, 2] * W0[2] + t[r]
-    if jacobian:
-        for i in range(4):
-            dx = W[0] - p_now[i, 0]
-            dy = W[1] - p_now[i, 1]
-            dz = W[2] - p_now[i, 2]
-            JW[0, i] = a_now[i, 1] * dz - a_now[i, 2] * dy
-            JW[1, i] = a_now[i, 2] * dx - a_now[i, 0] * dz
-            JW[2, i] = a_now[i, 0] * dy - a_now[i, 1] * dx
-            if i < 3:
-                ex = E[0] - p_now[i, 0]
-                ey = E[1] - p_now[i, 1]
-                ez = E[2] - p_now[i, 2]
-                JE[0, i] = a_now[i, 1] * ez - a_now[i, 2] * ey
-                JE[1, i] = a_now[i, 2] * ex - a_now[i, 0] * ez
-                JE[2, i] = a_now[i, 0] * ey - a_now[i, 1] * ex
-            else:
-                JE[0, i] = 0.0
-                JE[1, i] = 0.0
-                JE[2, i] = 0.0
+    for i in range(4):
+        dx = W[0] - p_now[i, 0]
+        dy = W[1] - p_now[i, 1]
+        dz = W[2] - p_now[i, 2]
+        JW[0, i] = a_now[i, 1] * dz - a_now[i, 2] * dy
+        JW[1, i] = a_now[i, 2] * dx - a_now[i, 0] * dz
+        JW[2, i] = a_now[i, 0] * dy - a_now[i, 1] * dx
+        if i < 3:
+            ex = E[0] - p_now[i, 0]
+            ey = E[1] - p_now[i, 1]
+            ez = E[2] - p_now[i, 2]
+            JE[0, i] = a_now[i, 1] * ez - a_now[i, 2] * ey
+            JE[1, i] = a_now[i, 2] * ex - a_now[i, 0] * ez
+            JE[2, i] = a_now[i, 0] * ey - a_now[i, 1] * ex
+        else:
+            JE[0, i] = 0.0
+            JE[1, i] = 0.0
+            JE[2, i] = 0.0

@@ -40,6 +40,7 @@ from kinretarget.ik.kernel import (
     _QN,
     _RHO,
     _S,
+    FLAG,
     TWO_PI,
     UNBOUNDED,
     _branch_frame,
@@ -91,7 +92,7 @@ def _roots(
 
 @njit(cache=True)
 def _inside_at(C: np.ndarray, px: float, py: float, pz: float, psi: float) -> bool:
-    q = solve_one(C, px, py, pz, psi, True, C[_QN], C[_QN + 1], C[_QN + 2], C[_QN + 3], False, True)
+    q = solve_one(C, px, py, pz, psi, FLAG[1], C[_QN], C[_QN + 1], C[_QN + 2], C[_QN + 3], FLAG[0], FLAG[1])
     return q[9]
 
 
@@ -151,9 +152,15 @@ def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarra
             out[0, 0], out[0, 1] = -math.pi, math.pi
             return 1
         return 0
+    # wrapped and sorted in place (insertion sort: m <= 12; np.sort would add ~5 s to the first compile)
+    r = roots
     for i in range(m):
-        roots[i] = roots[i] - TWO_PI * math.floor((roots[i] + math.pi) / TWO_PI)
-    r = np.sort(roots[:m])
+        x = r[i] - TWO_PI * math.floor((r[i] + math.pi) / TWO_PI)
+        j = i
+        while j > 0 and r[j - 1] > x:
+            r[j] = r[j - 1]
+            j -= 1
+        r[j] = x
     k = 0
     for i in range(m):
         start = r[i]

@@ -54,6 +54,10 @@ _S, _A1, _A2, _A3, _A4, _E, _WP, _WQ, _P3, _A12 = 0, 3, 6, 9, 12, 15, 18, 21, 24
 _LO, _HI, _QN = 30, 34, 38
 _L1, _L2, _H, _RHO, _PHI0, _DMIN, _DMAX, _C12, _INV, _A2X, _HAS_H, _CPHI, _SPHI = range(42, 55)
 N_CONSTANTS = 55
+# flags for calls from one kernel to another: numba compiles a callee once more for every pattern of
+# literal arguments (``True``) it is called with, and solve_one takes ~4 s to compile; a flag read from
+# this array is a plain bool, so every caller shares the one compilation
+FLAG = np.array([False, True])
 
 
 def pack(g: ArmGeometry) -> np.ndarray:
@@ -93,7 +97,7 @@ def pack(g: ArmGeometry) -> np.ndarray:
     return C
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: called with a literal offset, it compiled once per offset
 def _v(C: np.ndarray, i: int) -> tuple[float, float, float]:
     return (C[i], C[i + 1], C[i + 2])
 
@@ -487,7 +491,8 @@ def solve_batch(
     """
     N = P.shape[0]
     P = np.ascontiguousarray(P, dtype=float)
-    R = np.broadcast_to(C[_QN : _QN + 4], (N, 4)) if ref is None else np.ascontiguousarray(ref, dtype=float)
+    # a contiguous copy of the neutral posture, not a broadcast view: another layout is another compilation
+    R = np.tile(C[_QN : _QN + 4], (N, 1)) if ref is None else np.ascontiguousarray(ref, dtype=float)
     has_psi = psi is not None
     psi_arr = np.zeros(1) if psi is None else np.ascontiguousarray(psi, dtype=float)
     q = np.empty((N, 4))

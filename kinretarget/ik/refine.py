@@ -212,7 +212,7 @@ def _refine_one(
     q_try = np.empty(4)
     it = 0
     # phase 1: Levenberg-Marquardt on the position, accepting only improving steps
-    screw_one(axes, points, E0, W0, q, True, W, E, JW, JE)
+    screw_one(axes, points, E0, W0, q, W, E, JW, JE)
     task_rows(W, E, JW, JE, target, psi, S, e1, e2, r, J)
     cost = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
     lam = 1e-4
@@ -222,12 +222,13 @@ def _refine_one(
         _position_step(r, J, lam, dq)
         for j in range(4):
             q_try[j] = q[j] + dq[j]
-        screw_one(axes, points, E0, W0, q_try, False, W, E, JW, JE)
+        screw_one(axes, points, E0, W0, q_try, W, E, JW, JE)
         c_try = (W[0] - target[0]) ** 2 + (W[1] - target[1]) ** 2 + (W[2] - target[2]) ** 2
         it += 1
         if c_try < cost:
-            q[:] = q_try
-            screw_one(axes, points, E0, W0, q, True, W, E, JW, JE)
+            for j in range(4):
+                q[j] = q_try[j]
+            screw_one(axes, points, E0, W0, q, W, E, JW, JE)
             task_rows(W, E, JW, JE, target, psi, S, e1, e2, r, J)
             cost = c_try
             lam = max(lam / 4.0, 1e-12)
@@ -237,7 +238,7 @@ def _refine_one(
         return it  # out of reach, or stuck: the arm rests at its closest point
     # phase 2: slide towards the swivel along the self-motion manifold, holding the position
     for _ in range(SWIVEL_ITERATIONS):
-        screw_one(axes, points, E0, W0, q, True, W, E, JW, JE)
+        screw_one(axes, points, E0, W0, q, W, E, JW, JE)
         task_rows(W, E, JW, JE, target, psi, S, e1, e2, r, J)
         prioritised_step(r, J, damping, max_step, dq)
         err = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
@@ -249,7 +250,7 @@ def _refine_one(
         it += 1
     # phase 3: minimum-norm Newton steps on the position
     for _ in range(POLISH_ITERATIONS):
-        screw_one(axes, points, E0, W0, q, True, W, E, JW, JE)
+        screw_one(axes, points, E0, W0, q, W, E, JW, JE)
         task_rows(W, E, JW, JE, target, psi, S, e1, e2, r, J)
         if math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) < tol:
             break
@@ -436,9 +437,10 @@ def track_one(
     JW = np.empty((3, 4))
     JE = np.empty((3, 4))
     _swivel_basis(S, target, e1, e2)
-    q[:] = q_previous
+    for j in range(4):
+        q[j] = q_previous[j]
     if keep_previous_swivel:
-        screw_one(axes, points, E0, W0, q, False, wrist, elbow, JW, JE)
+        screw_one(axes, points, E0, W0, q, wrist, elbow, JW, JE)
         x = (elbow[0] - S[0]) * e1[0] + (elbow[1] - S[1]) * e1[1] + (elbow[2] - S[2]) * e1[2]
         y = (elbow[0] - S[0]) * e2[0] + (elbow[1] - S[1]) * e2[1] + (elbow[2] - S[2]) * e2[2]
         psi = math.atan2(y, x)
@@ -449,7 +451,7 @@ def track_one(
         if ok:
             q[j] = nearest_turn(q[j], q_previous[j], lower[j], upper[j])
         inside = inside and ok
-    screw_one(axes, points, E0, W0, q, False, wrist, elbow, JW, JE)
+    screw_one(axes, points, E0, W0, q, wrist, elbow, JW, JE)
     err = math.sqrt((wrist[0] - target[0]) ** 2 + (wrist[1] - target[1]) ** 2 + (wrist[2] - target[2]) ** 2)
     _swivel_basis(S, wrist, e1, e2)
     x = (elbow[0] - S[0]) * e1[0] + (elbow[1] - S[1]) * e1[1] + (elbow[2] - S[2]) * e1[2]
