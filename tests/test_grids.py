@@ -427,6 +427,56 @@ def test_corrupt_cache_is_rebuilt(robots: dict[str, kr.Robot], _private_cache: P
     assert cache_module._load(path, good.key, spec, robot.arms["left"]) is not None, "the rebuilt grid was written back"
 
 
+def _make_prebuilt():  # type: ignore[no-untyped-def]
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_prebuilt", ROOT / "grids" / "make_prebuilt.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_bundled_pair_ships_its_grids_and_nothing_else() -> None:
+    # a robot model, pair file, checker or build change makes new keys: rerun grids/make_prebuilt.py
+    files = _make_prebuilt().wanted()
+    assert len(files) >= 2 * len(list_pairs()), "one grid per imitator arm, plus the demonstrator's"
+    missing = sorted(p.name for p in files if not p.is_file())
+    assert not missing, f"run python grids/make_prebuilt.py: missing {missing}"
+    shipped = {p.name for p in (shipped_dir("grids") / "prebuilt").glob("*.npz")}
+    assert shipped == {p.name for p in files}, "stale shipped grids: run python grids/make_prebuilt.py"
+    assert all(p.stat().st_size < 200_000 for p in files), "shipped grids keep the cells only"
+
+
+def test_a_shipped_grid_is_the_grid_a_build_gives(robots: dict[str, kr.Robot], _private_cache: Path) -> None:
+    robot = robots["hoap"]
+    spec = load_pair("human", "hoap").imitator_grid
+    shipped = reach_grid(robot, "left", spec, progress=False)
+    assert shipped.witness is None and not list(_private_cache.glob("grids/*.npz")), "read from grids/prebuilt"
+    built = reach_grid(robot, "left", spec, progress=False, shipped=False)
+    assert built.witness is not None and built.key == shipped.key
+    assert np.array_equal(built.reachable, shipped.reachable)
+    assert built.max_reach == shipped.max_reach and np.array_equal(built.origin, shipped.origin)
+    with pytest.raises(InvalidInputError, match="shipped=False"):
+        shipped.witness_of(shipped.cells[:1])
+    # the user cache now holds the grid with witnesses, and is read first
+    assert reach_grid(robot, "left", spec, progress=False).witness is not None
+
+
+def test_a_damaged_shipped_grid_is_ignored_and_the_grid_built(
+    robots: dict[str, kr.Robot], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    robot = robots["hoap"]
+    spec = GridSpec(resolution=0.05)
+    good = reach_grid(robot, "right", spec, cache=False, progress=False)
+    damaged = tmp_path / "shipped.npz"
+    cache_module._save(replace(good, witness=None), damaged)
+    damaged.write_bytes(damaged.read_bytes()[:200])
+    monkeypatch.setattr(cache_module, "shipped_path", lambda *_: damaged)
+    grid = reach_grid(robot, "right", spec, progress=False)
+    assert grid.witness is not None and np.array_equal(grid.reachable, good.reachable)
+
+
 def test_progress_bar_goes_to_stderr_and_can_be_silenced(
     robots: dict[str, kr.Robot], capfd: pytest.CaptureFixture[str]
 ) -> None:

@@ -1,7 +1,9 @@
 """The grid cache: keys, atomic ``.npz`` files, and :func:`reach_grid` (load, or build and store).
 
 Grids live in ``<cache>/grids`` (``$KINRETARGET_CACHE`` or the user's cache directory) as
-``<robot>_<side>_<key>.npz``. The key hashes everything a grid depends on; a file that cannot be read,
+``<robot>_<side>_<key>.npz``. The grids of every bundled robot pair are also shipped, prebuilt, in
+``grids/prebuilt`` (written by ``grids/make_prebuilt.py``; cells only, no witness poses) and read, checked
+the same way, before anything is built: a bundled robot's first retargeting loads its grids in a second. The key hashes everything a grid depends on; a file that cannot be read,
 is inconsistent or was built for another key is rebuilt, never trusted. The folder follows the rule of
 every kinretarget cache (:func:`kinretarget.caches.cache_folder`): created owner-only; a folder others can
 write is neither read nor written, and a read-only one is read only: the grid is then built in memory.
@@ -21,7 +23,7 @@ import numpy as np
 
 from kinretarget.atomic import atomic_savez
 from kinretarget.caches import CACHE_ENV, cache_folder, cache_root
-from kinretarget.errors import FileWriteError, InvalidInputError
+from kinretarget.errors import FileWriteError, InvalidInputError, RobotModelError
 from kinretarget.grids.build import build_reach_grid
 from kinretarget.grids.reach import BuildStats, ReachGrid
 from kinretarget.grids.spec import GridSpec
@@ -31,7 +33,7 @@ if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
 
-__all__ = ["CACHE_ENV", "FORMAT_VERSION", "atomic_savez", "cache_dir", "grid_key", "reach_grid"]
+__all__ = ["CACHE_ENV", "FORMAT_VERSION", "atomic_savez", "cache_dir", "grid_key", "reach_grid", "shipped_path"]
 
 # bump when the build or the file layout changes: old cache files are then ignored (2: the checker keeps the
 # pairs near at the neutral posture with their own margin)
@@ -90,38 +92,53 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
     return hashlib.sha256(json.dumps(fields_, sort_keys=True).encode()).hexdigest()
 
 
+def _file_name(robot_name: str, side: str, key: str) -> str:
+    return f"{robot_name}_{side}_{key[:24]}.npz"
+
+
 def _cache_path(robot_name: str, side: str, key: str) -> Path:
-    return cache_dir() / "grids" / f"{robot_name}_{side}_{key[:24]}.npz"
+    return cache_dir() / "grids" / _file_name(robot_name, side, key)
+
+
+def shipped_path(robot_name: str, side: str, key: str) -> Path | None:
+    """Where the shipped (prebuilt) grid of this key lives, or ``None`` when the package ships no grids."""
+    from kinretarget.specs import shipped_dir
+
+    try:
+        return shipped_dir("grids") / "prebuilt" / _file_name(robot_name, side, key)
+    except RobotModelError:
+        return None
 
 
 _CORRUPT = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error)
 
 
 def _save(grid: ReachGrid, path: Path) -> None:
+    """Write ``grid`` atomically; a grid without witnesses (a shipped one) is written without them."""
     s = grid.stats
-    atomic_savez(
-        path,
-        {
-            "format": np.array(FORMAT_VERSION),
-            "key": np.array(grid.key),
-            "robot_name": np.array(grid.robot_name),
-            "side": np.array(grid.side),
-            "origin": grid.origin,
-            "shape": np.array(grid.shape),
-            "reachable": np.packbits(grid.reachable.ravel()),
-            "witness": grid.witness,
-            "lengths": np.array([grid.upper_arm_length, grid.forearm_length, grid.max_reach]),
-            "stats": np.array(
-                [0, 0, 0, 0, 0.0]
-                if s is None
-                else [s.samples, s.refine_samples, s.rounds, s.collision_checks, s.seconds]
-            ),
-        },
-    )
+    arrays = {
+        "format": np.array(FORMAT_VERSION),
+        "key": np.array(grid.key),
+        "robot_name": np.array(grid.robot_name),
+        "side": np.array(grid.side),
+        "origin": grid.origin,
+        "shape": np.array(grid.shape),
+        "reachable": np.packbits(grid.reachable.ravel()),
+        "lengths": np.array([grid.upper_arm_length, grid.forearm_length, grid.max_reach]),
+        "stats": np.array(
+            [0, 0, 0, 0, 0.0] if s is None else [s.samples, s.refine_samples, s.rounds, s.collision_checks, s.seconds]
+        ),
+    }
+    if grid.witness is not None:
+        arrays["witness"] = grid.witness
+    atomic_savez(path, arrays)
 
 
-def _load(path: Path, key: str, spec: GridSpec, arm: Arm) -> ReachGrid | None:
-    """The grid cached at ``path`` if the file is whole, was built for ``key`` and fits ``arm``, else ``None``."""
+def _load(path: Path, key: str, spec: GridSpec, arm: Arm, shipped: bool = False) -> ReachGrid | None:
+    """The grid cached at ``path`` if the file is whole, was built for ``key`` and fits ``arm``, else ``None``.
+
+    ``shipped``: the file is a shipped grid, which keeps no witness poses (a cache file must have them).
+    """
     if not path.is_file():
         return None
     origin_expected, shape_expected = spec.layout(arm)
@@ -135,18 +152,23 @@ def _load(path: Path, key: str, spec: GridSpec, arm: Arm) -> ReachGrid | None:
             if shape != shape_expected or bits.dtype != np.uint8 or bits.size != (n_cells + 7) // 8:
                 raise ValueError("reachable array has the wrong size")
             reachable = np.unpackbits(bits, count=n_cells).astype(bool).reshape(shape)
-            witness = np.asarray(z["witness"], dtype=float)
+            witness = None if shipped else np.asarray(z["witness"], dtype=float)
             origin = np.asarray(z["origin"], dtype=float)
             lengths = np.asarray(z["lengths"], dtype=float)
             stats = np.asarray(z["stats"], dtype=float)
-            if witness.shape != (int(reachable.sum()), 4) or lengths.shape != (3,) or stats.shape != (5,):
+            if lengths.shape != (3,) or stats.shape != (5,):
                 raise ValueError("arrays of inconsistent shapes")
             if origin.shape != (3,) or not np.allclose(origin, origin_expected, rtol=0.0, atol=1e-12):
                 raise ValueError("the grid's origin does not fit the spec")
-            if not (np.all(np.isfinite(witness)) and np.all(np.isfinite(lengths))):
+            if not np.all(np.isfinite(lengths)):
                 raise ValueError("non-finite values")
-            if np.any((witness < arm.lower - 1e-9) | (witness > arm.upper + 1e-9)):
-                raise ValueError("witness poses outside the joint limits")
+            if witness is not None:
+                if witness.shape != (int(reachable.sum()), 4):
+                    raise ValueError("arrays of inconsistent shapes")
+                if not np.all(np.isfinite(witness)):
+                    raise ValueError("non-finite values")
+                if np.any((witness < arm.lower - 1e-9) | (witness > arm.upper + 1e-9)):
+                    raise ValueError("witness poses outside the joint limits")
             return ReachGrid(
                 robot_name=str(z["robot_name"]),
                 side=str(z["side"]),
@@ -174,8 +196,9 @@ def reach_grid(
     progress: bool = True,
     checker: SelfCollision | None = None,
     threads: int | None = None,
+    shipped: bool = True,
 ) -> ReachGrid:
-    """The reachable-space grid of one arm: loaded from the cache, or built (and cached).
+    """The reachable-space grid of one arm: loaded from the cache or the shipped grids, or built (and cached).
 
     Args:
         robot: the robot.
@@ -187,6 +210,9 @@ def reach_grid(
         checker: the self-collision checker (default ``SelfCollision.build(robot)``: convex hulls, the
             spec's margin); its shapes and margin enter the cache key.
         threads: collision-checking threads (default: every core).
+        shipped: with ``cache``, also read the grids the library ships (``grids/prebuilt``: the bundled
+            robot pairs' grids, for the installed robot models); they keep no witness poses. ``False``:
+            a grid with witnesses, from the user cache or built.
 
     Raises:
         UnknownNameError: the robot has no arm ``side``.
@@ -208,6 +234,11 @@ def reach_grid(
     folder = cache_folder("grids") if cache else None
     if folder is not None and folder.readable:
         found = _load(path, key, spec, arm)
+        if found is not None:
+            return found
+    ship = shipped_path(robot.name, side, key) if cache and shipped else None
+    if ship is not None:
+        found = _load(ship, key, spec, arm, shipped=True)
         if found is not None:
             return found
     if checker is None:

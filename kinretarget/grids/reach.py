@@ -7,7 +7,8 @@ forward, y left, z up). A wrist at ``p_world`` is at ``p_shoulder = p_world - ar
 Reachable. A cell is reachable when some *valid* arm pose puts the wrist in it: every arm joint inside
 its limits and the arm free of self-collision under the robot's default checker
 (:class:`~kinretarget.collision.SelfCollision`, convex hulls and the spec's margin), the rest of the body,
-the other arm included, at the neutral posture. One such pose, the cell's *witness*, is kept per cell.
+the other arm included, at the neutral posture. One such pose, the cell's *witness*, is kept per cell
+(not by the grids the library ships, which keep the cells only: 2 MB -> 6 kB a grid).
 Grids are built by :mod:`kinretarget.grids.build` and cached by :mod:`kinretarget.grids.cache`.
 """
 
@@ -81,7 +82,8 @@ class ReachGrid:
         origin: corner of cell ``(0, 0, 0)`` in the shoulder frame ``(3,)`` [m].
         shape: cells per axis ``(nx, ny, nz)``.
         reachable: ``(nx, ny, nz)`` booleans.
-        witness: one valid arm pose per reachable cell ``(K, 4)`` [rad], in the order of :attr:`cells`.
+        witness: one valid arm pose per reachable cell ``(K, 4)`` [rad], in the order of :attr:`cells`;
+            ``None`` for a shipped grid (:func:`kinretarget.grids.cache.reach_grid` with ``shipped=True``).
         upper_arm_length: ``l1`` [m]; ``forearm_length``: ``l2`` [m].
         max_reach: an upper bound of the shoulder-to-wrist distance [m] (:func:`reach_bound`).
         key: the cache key (hash of everything the grid depends on).
@@ -94,7 +96,7 @@ class ReachGrid:
     origin: np.ndarray
     shape: tuple[int, int, int]
     reachable: np.ndarray
-    witness: np.ndarray
+    witness: np.ndarray | None
     upper_arm_length: float
     forearm_length: float
     max_reach: float
@@ -107,13 +109,15 @@ class ReachGrid:
             raise InvalidInputError(
                 f"a ReachGrid needs a 3-D reachable array of its shape {self.shape} and a 3-vector origin"
             )
-        if np.shape(self.witness) != (int(np.count_nonzero(self.reachable)), 4):
+        if self.witness is not None and np.shape(self.witness) != (int(np.count_nonzero(self.reachable)), 4):
             raise InvalidInputError(
                 f"a ReachGrid needs one witness pose (4 values) per reachable cell, got {np.shape(self.witness)} "
                 f"for {int(np.count_nonzero(self.reachable))} cells"
             )
         # the arrays are the grid: read-only, so that the lazily built KD-tree cannot go stale
         for name in ("origin", "reachable", "witness"):
+            if getattr(self, name) is None:
+                continue
             a = np.array(getattr(self, name), dtype=bool if name == "reachable" else float)
             a.flags.writeable = False
             object.__setattr__(self, name, a)
@@ -127,7 +131,7 @@ class ReachGrid:
     @property
     def n_reachable(self) -> int:
         """Number of reachable cells ``K``."""
-        return int(self.witness.shape[0])
+        return int(self._flat.size)
 
     @property
     def volume(self) -> float:
@@ -214,8 +218,13 @@ class ReachGrid:
         """The witness arm pose ``(N, 4)`` [rad] of reachable cells ``(N, 3)``.
 
         Raises:
-            InvalidInputError: a cell is not reachable.
+            InvalidInputError: a cell is not reachable, or the grid keeps no witnesses (a shipped grid).
         """
+        if self.witness is None:
+            raise InvalidInputError(
+                f"the {self.robot_name} {self.side} grid is a shipped one and keeps no witness poses; build it with "
+                "reach_grid(robot, side, spec, shipped=False) to have them"
+            )
         c = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
         ok = self.is_reachable(c)
         if not np.all(ok):
