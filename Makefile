@@ -18,8 +18,8 @@ demo: $(STAMP)
 	$(VENV)/bin/kinretarget demo
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check kinretarget tests benchmarks docs robots
-	$(VENV)/bin/ruff format --check kinretarget tests benchmarks docs robots README.md
+	$(VENV)/bin/ruff check kinretarget tests benchmarks docs robots grids
+	$(VENV)/bin/ruff format --check kinretarget tests benchmarks docs robots grids README.md
 	$(VENV)/bin/mypy
 
 test: lint

@@ -10,6 +10,7 @@ import os
 import re
 from dataclasses import replace
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -427,7 +428,8 @@ def test_corrupt_cache_is_rebuilt(robots: dict[str, kr.Robot], _private_cache: P
     assert cache_module._load(path, good.key, spec, robot.arms["left"]) is not None, "the rebuilt grid was written back"
 
 
-def _make_prebuilt():  # type: ignore[no-untyped-def]
+def _make_prebuilt() -> ModuleType:
+    """``grids/make_prebuilt.py`` as a module (a script of the checkout, not of the package)."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("make_prebuilt", ROOT / "grids" / "make_prebuilt.py")

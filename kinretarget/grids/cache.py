@@ -3,8 +3,9 @@
 Grids live in ``<cache>/grids`` (``$KINRETARGET_CACHE`` or the user's cache directory) as
 ``<robot>_<side>_<key>.npz``. The grids of every bundled robot pair are also shipped, prebuilt, in
 ``grids/prebuilt`` (written by ``grids/make_prebuilt.py``; cells only, no witness poses) and read, checked
-the same way, before anything is built: a bundled robot's first retargeting loads its grids in a second. The key hashes everything a grid depends on; a file that cannot be read,
-is inconsistent or was built for another key is rebuilt, never trusted. The folder follows the rule of
+the same way, before anything is built: a bundled robot's first retargeting loads its grids in a second.
+The key hashes everything a grid depends on; a file that cannot be read, is inconsistent or was built for
+another key is rebuilt, never trusted. The folder follows the rule of
 every kinretarget cache (:func:`kinretarget.caches.cache_folder`): created owner-only; a folder others can
 write is neither read nor written, and a read-only one is read only: the grid is then built in memory.
 """
