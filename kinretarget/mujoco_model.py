@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 from lxml import etree
 
+from kinretarget.caches import cache_folder, cache_root
 from kinretarget.errors import RobotModelError
 from kinretarget.urdf_tools import (
     REPAIRED_INERTIA,
@@ -72,10 +73,27 @@ class BuildReport:
 
 
 def default_cache_dir() -> Path:
-    """The folder converted meshes are written to when no ``cache_dir`` is given."""
-    import platformdirs
+    """The folder converted meshes are written to when no ``cache_dir`` is given: ``<cache>/mujoco_meshes``
+    (:func:`kinretarget.caches.cache_root`)."""
+    return cache_root() / "mujoco_meshes"
 
-    return Path(platformdirs.user_cache_dir("kinretarget")) / "mujoco_meshes"
+
+def _mesh_folder(cache_dir: Path | None) -> Path:
+    """The folder converted meshes are read and written in: the cache's (``cache_dir``, or
+    :func:`default_cache_dir`) when it is private and writable, else a private temporary folder of the process
+    (the rule of :func:`kinretarget.caches.cache_folder`).
+
+    Raises:
+        MujocoModelError: not even a temporary folder can be made.
+    """
+    folder = cache_folder("mujoco_meshes") if cache_dir is None else cache_folder(root=cache_dir)
+    work = folder.work_folder()
+    if work is None:
+        raise MujocoModelError(
+            f"cannot convert meshes: the cache {folder.path} is not usable ({folder.reason}) and no temporary "
+            "folder can be made; pass cache_dir= a folder of your own"
+        )
+    return work
 
 
 def build_mujoco_model(
@@ -162,7 +180,7 @@ def build_mujoco_model_with_report(
         )
 
     search_dirs = [urdf_path.resolve().parent, *(Path(d) for d in package_dirs)]
-    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    cache: Path | None = None  # found on the first mesh that needs converting: no folder made otherwise
     for element in [*robot.iterfind("link/visual"), *robot.iterfind("link/collision")]:
         is_visual = element.tag == "visual"
         for mesh in element.iter("mesh"):
@@ -174,6 +192,8 @@ def build_mujoco_model_with_report(
             if _mujoco_can_read(source):
                 mesh.set("filename", str(source))
             else:
+                if cache is None:
+                    cache = _mesh_folder(None if cache_dir is None else Path(cache_dir))
                 converted = convert_mesh(
                     source, mesh_scale(mesh, urdf_path, MujocoModelError), cache, urdf_path, MujocoModelError
                 )

@@ -39,6 +39,7 @@ __all__ = [
     "resolve_mesh",
     "root_link",
     "set_child",
+    "whole_stl",
     "write_inertial",
 ]
 
@@ -227,7 +228,9 @@ def convert_mesh(
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     target = cache_dir / f"{source.stem}-{digest}.stl"
     if target.is_file():
-        return target
+        if whole_stl(target):
+            return target
+        logger.warning("the cached mesh %s is damaged (not a whole binary STL); converting %s again", target, source)
 
     try:
         mesh = trimesh.load(str(source), force="mesh", process=False)
@@ -251,6 +254,20 @@ def convert_mesh(
         raise error(f"{urdf_path}: cannot write the converted mesh of {source} to {cache_dir}: {exc}") from exc
     logger.info("converted mesh %s -> %s (scale %s%s)", source, target, scale, ", y-up turned z-up" if y_up else "")
     return target
+
+
+def whole_stl(path: Path) -> bool:
+    """Whether ``path`` is a whole binary STL: the size its face count gives, finite coordinates."""
+    try:
+        if not is_binary_stl(path):
+            return False
+        data = path.read_bytes()
+    except OSError:
+        return False
+    faces = np.frombuffer(
+        data, dtype=np.dtype([("normal", "<f4", 3), ("corners", "<f4", 9), ("spare", "<u2")]), offset=84
+    )
+    return bool(np.isfinite(faces["corners"]).all())
 
 
 def collada_unit(source: Path) -> float:

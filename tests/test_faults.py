@@ -524,6 +524,69 @@ def test_the_simulator_cache_follows_the_rule_and_rebuilds_damaged_files(
     assert mesh.read_bytes() == mesh_bytes
 
 
+def test_the_mujoco_mesh_cache_follows_the_rule_and_rebuilds_damaged_files(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from kinretarget.mujoco_model import build_mujoco_model
+
+    urdf = _toy(tmp_path / "robot")
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(CACHE_ENV, str(cache))
+    model = build_mujoco_model(urdf, [], free_base=False)
+    (mesh,) = (cache / "mujoco_meshes").glob("*.stl")  # under KINRETARGET_CACHE, owner-only
+    assert stat.S_IMODE(mesh.parent.stat().st_mode) == 0o700
+    good = mesh.read_bytes()
+    mesh.write_bytes(good[:-30])  # truncated: converted again, not handed to MuJoCo
+    again = build_mujoco_model(urdf, [], free_base=False)
+    assert mesh.read_bytes() == good and again.nmesh == model.nmesh == 1
+    # a folder others can write: nothing in it is used or written, the meshes go to a private folder
+    mesh.write_bytes(b"planted")
+    (cache / "mujoco_meshes").chmod(0o757)
+    before = _snapshot(cache)
+    planted = build_mujoco_model(urdf, [], free_base=False)
+    assert planted.nmesh == 1 and np.array_equal(planted.mesh_vert, model.mesh_vert)
+    assert _snapshot(cache) == before
+
+
+def _cmu_excerpt(path: Path, first: int = 1200, frames: int = 45) -> Path:
+    """``frames`` frames of the bundled clip from ``first`` on, as a BVH."""
+    lines = bundled_clip().read_text().splitlines(keepends=True)
+    motion = lines.index("MOTION\n")
+    body = lines[motion + 3 + first : motion + 3 + first + frames]
+    path.write_text("".join([*lines[: motion + 1], f"Frames: {frames}\n", lines[motion + 2], *body]))
+    return path
+
+
+def test_the_language_cache_follows_the_rule(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from kinretarget.spaces.data import file_trajectories
+
+    cog = kr.load_robot("cog")
+    clip = _cmu_excerpt(tmp_path / "clip.bvh")
+    fresh = file_trajectories([clip], cog, cache=False)
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(CACHE_ENV, str(cache))
+    assert not cache.exists(), "cache=False touches no cache"
+    file_trajectories([clip], cog)
+    folder = cache / "language-data"
+    files = sorted(folder.glob("*.npz"))
+    assert len(files) == 2 and stat.S_IMODE(folder.stat().st_mode) == 0o700
+    # a planted file of the right name (a valid trajectory: the mirror's) in a folder others can write
+    files[0].write_bytes(files[1].read_bytes())
+    folder.chmod(0o777)
+    before = _snapshot(cache)
+    for a, b in zip(file_trajectories([clip], cog), fresh, strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+    assert _snapshot(cache) == before, "not read, not overwritten"
+    # a read-only cache: the clip is retargeted, nothing written
+    folder.chmod(0o700)
+    for f in files:
+        f.unlink()
+    with _read_only(cache):
+        for a, b in zip(file_trajectories([clip], cog), fresh, strict=True):
+            np.testing.assert_array_equal(a.positions, b.positions)
+    assert _visible(folder) == []
+
+
 @pytest.mark.parametrize("fault", ["others can write it", "read-only"])
 def test_a_simulator_cache_that_cannot_be_used_gives_a_private_temporary_folder(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fault: str

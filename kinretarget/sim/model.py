@@ -45,6 +45,7 @@ from kinretarget.urdf_tools import (
     resolve_mesh,
     root_link,
     set_child,
+    whole_stl,
     write_inertial,
 )
 
@@ -113,34 +114,12 @@ def _work_folders(cache_dir: Path | None) -> tuple[Path, Path]:
     return scratch, scratch / "meshes"
 
 
-def _whole_stl(path: Path) -> bool:
-    """Whether ``path`` is a whole binary STL: the size its face count gives, finite coordinates."""
-    try:
-        if not is_binary_stl(path):
-            return False
-        data = path.read_bytes()
-    except OSError:
-        return False
-    faces = np.frombuffer(
-        data, dtype=np.dtype([("normal", "<f4", 3), ("corners", "<f4", 9), ("spare", "<u2")]), offset=84
-    )
-    return bool(np.isfinite(faces["corners"]).all())
-
-
 def _converted(
     source: Path, scale: tuple[float, float, float], folder: Path, urdf_path: Path, honour_up_axis: bool
 ) -> Path:
-    """:func:`~kinretarget.urdf_tools.convert_mesh`, with a damaged cached STL converted again."""
+    """:func:`~kinretarget.urdf_tools.convert_mesh` (which converts a damaged cached STL again), checked."""
     target = convert_mesh(source, scale, folder, urdf_path, honour_up_axis=honour_up_axis)
-    if _whole_stl(target):
-        return target
-    logger.warning("the cached mesh %s is damaged (not a whole binary STL); converting %s again", target, source)
-    try:
-        target.unlink()
-    except OSError as exc:
-        raise RobotModelError(f"{urdf_path}: the cached mesh {target} is damaged and cannot be removed: {exc}") from exc
-    target = convert_mesh(source, scale, folder, urdf_path, honour_up_axis=honour_up_axis)
-    if not _whole_stl(target):
+    if not whole_stl(target):
         raise RobotModelError(f"{urdf_path}: converting {source} did not give a whole binary STL ({target})")
     return target
 

@@ -20,20 +20,24 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-from collections.abc import Sequence
+import logging
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from kinretarget.errors import InvalidInputError, MotionFileError
+from kinretarget.caches import CacheFolder, cache_folder
+from kinretarget.errors import FileWriteError, InvalidInputError, MotionFileError
 from kinretarget.trajectory import Demonstration, JointTrajectory
 
 if TYPE_CHECKING:
     from kinretarget.poses import PoseSelector
     from kinretarget.robots import Robot
     from kinretarget.spaces.language import GesturalLanguage
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "REACH_SHARE",
@@ -173,10 +177,17 @@ def _clip_key(path: Path) -> str:
     return h.hexdigest()[:12]
 
 
-def _cache_dir() -> Path:
-    from kinretarget.grids.cache import cache_dir
+def _cache_folder() -> CacheFolder:
+    """``<cache>/language-data`` under the rule of every cache (:func:`kinretarget.caches.cache_folder`)."""
+    return cache_folder("language-data")
 
-    return cache_dir() / "language-data"  # the user's cache, or $KINRETARGET_CACHE
+
+def _save_quietly(save: Callable[[Path], object], path: Path) -> None:
+    """``save(path)``, a failure logged instead of raised: a full or read-only disk must not stop the work."""
+    try:
+        save(path)
+    except (OSError, FileWriteError) as exc:
+        _log.warning("cannot write the language cache file %s: %s", path, exc)
 
 
 def file_trajectories(
@@ -199,7 +210,7 @@ def file_trajectories(
     """
     from kinretarget.poses import PoseSelector
 
-    folder = _cache_dir()
+    folder = _cache_folder() if cache else None
     code = _recipe_code(_TRAJECTORY_RECIPE)  # a changed recipe invalidates the cache
     selector: PoseSelector | None = None
     out: list[JointTrajectory] = []
@@ -209,8 +220,9 @@ def file_trajectories(
             out.append(JointTrajectory.load(p))
             continue
         key = _clip_key(p)
-        names = [folder / f"{p.stem}-{key}-{robot.name}-{rate:g}-{reach_share:g}-{code}-{i}.npz" for i in range(2)]
-        if cache and all(n.is_file() for n in names):
+        stem = f"{p.stem}-{key}-{robot.name}-{rate:g}-{reach_share:g}-{code}"
+        names = [] if folder is None else [folder.path / f"{stem}-{i}.npz" for i in range(2)]
+        if folder is not None and folder.readable and all(n.is_file() for n in names):
             try:
                 out += [JointTrajectory.load(n) for n in names]
                 continue
@@ -219,10 +231,9 @@ def file_trajectories(
         if selector is None:
             selector = PoseSelector(robot)
         trajectories = clip_trajectories(p, robot, selector, rate=rate, reach_share=reach_share)
-        if cache:
-            folder.mkdir(parents=True, exist_ok=True)
+        if folder is not None and folder.writable:
             for traj, name in zip(trajectories, names, strict=True):
-                traj.save(name)
+                _save_quietly(traj.save, name)
         out += trajectories
     return out
 
@@ -255,10 +266,10 @@ def bundled_language(robot: Robot) -> GesturalLanguage:
     from kinretarget.spaces.language import GesturalLanguage, LanguageParams
     from kinretarget.spaces.segment import ZeroAcceleration
 
-    folder = _cache_dir()
+    folder = _cache_folder()
     code = _recipe_code((*_TRAJECTORY_RECIPE, "spaces/*.py"))  # the trajectories and the language's build
-    path = folder / f"bundled-language-{robot.name}-{code}.npz"
-    if path.is_file():
+    path = folder.path / f"bundled-language-{robot.name}-{code}.npz"
+    if folder.readable and path.is_file():
         try:
             return GesturalLanguage.load(path)
         except MotionFileError:  # what the loader raises for a damaged, foreign or truncated file
@@ -268,8 +279,8 @@ def bundled_language(robot: Robot) -> GesturalLanguage:
     language = GesturalLanguage.build(
         file_trajectories([bundled_clip()], robot), chain, grouping=grouping, params=params, limits=robot
     )
-    folder.mkdir(parents=True, exist_ok=True)
-    language.save(path)  # atomic: a concurrent reader sees the old file or the new one
+    if folder.writable:
+        _save_quietly(language.save, path)  # atomic: a concurrent reader sees the old file or the new one
     return language
 
 
