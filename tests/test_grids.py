@@ -489,6 +489,9 @@ def test_progress_bar_goes_to_stderr_and_can_be_silenced(
     reach_grid(robot, "right", GridSpec(resolution=0.05), cache=False, progress=True)
     out, err = capfd.readouterr()
     assert out == "" and "reach grid hoap right" in err
+    # the stages stop early: the bar's total shrinks with them and it ends full, not at half
+    last = [frame for frame in err.split("\r") if frame.strip()][-1]
+    assert "100%" in last, last
 
 
 # -- errors ---------------------------------------------------------------------------------------------

@@ -524,10 +524,16 @@ def build_reach_grid(
         bar.update(1)
         bar.set_postfix(cells=builder.n_found)
         builder.expand(bar)
+        # the rounds and passes are upper bounds: the bar's total shrinks to what is left when a stage
+        # stops early, so that it ends full instead of at half
+        bar.total = bar.n + spec.steer_passes
+        bar.refresh()
         for _ in range(spec.steer_passes):
             new = builder.steer_frontier(spec.steer_iterations)
             bar.update(1)
             bar.set_postfix(cells=builder.n_found, new=new)
             if new == 0:
                 break
+        bar.total = bar.n
+        bar.refresh()
     return builder.result(key, time.perf_counter() - t0)
