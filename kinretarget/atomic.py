@@ -30,8 +30,20 @@ __all__ = [
     "atomic_write",
     "atomic_write_bytes",
     "atomic_write_text",
+    "failed_io",
     "remove_stale_temporaries",
 ]
+
+
+def failed_io(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was raised from, an ``OSError`` (a file that could not be read or written)."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, OSError):
+            return True
+        seen = seen.__cause__
+    return False
+
 
 #: A temporary file (or an output set's staging folder) older than this [s] belongs to a writer that was killed.
 STALE_AFTER = 600.0

@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 from lxml import etree
 
+from kinretarget.atomic import failed_io
 from kinretarget.caches import cache_folder, cache_root
 from kinretarget.errors import RobotModelError
 from kinretarget.urdf_tools import (
@@ -76,6 +77,12 @@ def default_cache_dir() -> Path:
     """The folder converted meshes are written to when no ``cache_dir`` is given: ``<cache>/mujoco_meshes``
     (:func:`kinretarget.caches.cache_root`)."""
     return cache_root() / "mujoco_meshes"
+
+
+def _scratch_for(folder: Path, cache_dir: Path | None) -> Path | None:
+    """This process's temporary folder for the mesh cache, when ``folder`` is the cache itself (else ``None``)."""
+    cache = cache_folder("mujoco_meshes") if cache_dir is None else cache_folder(root=Path(cache_dir))
+    return cache.scratch() if folder == cache.path else None
 
 
 def _mesh_folder(cache_dir: Path | None) -> Path:
@@ -194,9 +201,17 @@ def build_mujoco_model_with_report(
             else:
                 if cache is None:
                     cache = _mesh_folder(None if cache_dir is None else Path(cache_dir))
-                converted = convert_mesh(
-                    source, mesh_scale(mesh, urdf_path, MujocoModelError), cache, urdf_path, MujocoModelError
-                )
+                scale = mesh_scale(mesh, urdf_path, MujocoModelError)
+                try:
+                    converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
+                except MujocoModelError as exc:
+                    scratch = _scratch_for(cache, None if cache_dir is None else Path(cache_dir))
+                    if not failed_io(exc) or scratch is None:
+                        raise
+                    # the folder passed the write probe but the mesh did not fit (a full disk)
+                    logger.warning("%s; converting the meshes in a temporary folder instead", exc)
+                    cache = scratch
+                    converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
                 mesh.set("filename", str(converted))
                 # The scale is baked into the converted file.
                 mesh.attrib.pop("scale", None)

@@ -20,7 +20,7 @@ import numpy as np
 from lxml import etree
 
 from kinretarget.atomic import atomic_write_bytes
-from kinretarget.errors import RobotModelError
+from kinretarget.errors import FileWriteError, RobotModelError
 
 logger = logging.getLogger(__name__)
 
@@ -250,7 +250,7 @@ def convert_mesh(
         raise error(f"{urdf_path}: trimesh did not produce a binary STL for {source}")
     try:
         atomic_write_bytes(target, encoded)
-    except OSError as exc:
+    except (OSError, FileWriteError) as exc:
         raise error(f"{urdf_path}: cannot write the converted mesh of {source} to {cache_dir}: {exc}") from exc
     logger.info("converted mesh %s -> %s (scale %s%s)", source, target, scale, ", y-up turned z-up" if y_up else "")
     return target

@@ -548,6 +548,62 @@ def test_the_mujoco_mesh_cache_follows_the_rule_and_rebuilds_damaged_files(
     assert _snapshot(cache) == before
 
 
+@pytest.fixture
+def full_disk(tmp_path: Path) -> Iterator[Path]:
+    """A folder on a small file system that is full (a 64 kB tmpfs, filled): folders and empty files can
+    still be made in it, so it passes the cache rule's write probe, but no data fits."""
+    folder = tmp_path / "full"
+    folder.mkdir()
+    if not hasattr(os, "geteuid") or os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a small file system to fill needs root")
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs: {done.stderr.decode().strip()}")
+    try:
+        fd = os.open(folder / "filler", os.O_WRONLY | os.O_CREAT)
+        try:
+            while True:
+                os.write(fd, b"\0" * 4096)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], check=False)
+
+
+def test_a_full_cache_disk_gives_the_same_results_without_the_cache(
+    full_disk: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from kinretarget.mujoco_model import build_mujoco_model
+    from kinretarget.spaces.data import file_trajectories
+
+    robot, spec = kr.load_robot("hoap"), GridSpec(resolution=0.04)
+    built = reach_grid(robot, "left", spec, cache=False, progress=False)
+    cog, clip = kr.load_robot("cog"), _cmu_excerpt(tmp_path / "clip.bvh")
+    fresh = file_trajectories([clip], cog, cache=False)
+    urdf = _toy(tmp_path / "robot")
+    mujoco_mesh = build_mujoco_model(urdf, [], free_base=False, cache_dir=tmp_path / "meshes").mesh_vert
+    cache = full_disk / "cache"
+    monkeypatch.setenv(CACHE_ENV, str(cache))
+    grid = reach_grid(robot, "left", spec, progress=False)
+    assert np.array_equal(grid.reachable, built.reachable) and np.array_equal(grid.witness, built.witness)
+    for a, b in zip(file_trajectories([clip], cog), fresh, strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+    prepared = prepare_urdf(urdf, [], robot_name="toy", free_base=False)
+    assert Path(tempfile.gettempdir()) in prepared.path.parents and full_disk not in prepared.path.parents
+    np.testing.assert_allclose(_box_extents(prepared.path), [0.2, 0.4, 0.6], atol=0.05)
+    assert np.array_equal(build_mujoco_model(urdf, [], free_base=False).mesh_vert, mujoco_mesh)
+    # numba: a kernel compiled but not saved is used, the run goes on (a new process: this one has its kernels)
+    code = "import numpy as np, kinretarget as kr; print(kr.load_robot('hoap').arms['left'].forward_fast(np.zeros(4)))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "cannot write compiled kernels to the cache" in done.stderr
+    files = [p for p in cache.rglob("*") if p.is_file()]
+    assert all(p.stat().st_size == 0 for p in files), f"partial files left: {files}"
+
+
 def _cmu_excerpt(path: Path, first: int = 1200, frames: int = 45) -> Path:
     """``frames`` frames of the bundled clip from ``first`` on, as a BVH."""
     lines = bundled_clip().read_text().splitlines(keepends=True)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import logging
 import pickletools
 import struct
 import time
@@ -107,10 +108,39 @@ def heal_kernel_cache(folder: Path) -> list[Path]:
     return removed
 
 
+def tolerate_failed_saves(cache_class: Any) -> None:
+    """Make ``cache_class.save_overload`` (numba's ``Cache``) log an ``OSError`` instead of raising it.
+
+    numba raises when it cannot write a kernel it has just compiled (a full disk: the folder passed the
+    rule's write probe, the data did not fit), and the call that compiled it fails with the kernel in hand.
+    The kernel is kept in memory; only the next run compiles it again. numba's writer removes its own
+    temporary file when the write fails.
+    """
+    original = cache_class.save_overload
+    if getattr(original, "_tolerant", False):
+        return
+
+    def save_overload(self: Any, sig: Any, data: Any) -> None:
+        try:
+            original(self, sig, data)
+        except OSError as exc:
+            if "numba" not in _warned:
+                _warned.add("numba")
+                _log.warning("cannot write compiled kernels to the cache (%s); they are compiled again next run", exc)
+
+    save_overload._tolerant = True  # type: ignore[attr-defined]
+    cache_class.save_overload = save_overload
+
+
+_log = logging.getLogger(__name__)
+_warned: set[str] = set()
 njit: Any
 prange: Any
 try:
     import numba
+    from numba.core.caching import Cache
+
+    tolerate_failed_saves(Cache)
 
     if not getattr(numba.config, "CACHE_DIR", ""):  # the user's NUMBA_CACHE_DIR wins
         cache = cache_folder("numba", kernel_cache_dir().name)

@@ -22,6 +22,7 @@ written again.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import logging
 from dataclasses import dataclass
@@ -30,7 +31,8 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from kinretarget.caches import cache_folder, cache_root
+from kinretarget.atomic import failed_io
+from kinretarget.caches import CacheFolder, cache_folder, cache_root
 from kinretarget.errors import FileWriteError, RobotModelError
 from kinretarget.urdf_tools import (
     REPAIRED_INERTIA,
@@ -101,6 +103,15 @@ def _work_folders(cache_dir: Path | None) -> tuple[Path, Path]:
     meshes = cache_folder(*parts, "meshes", root=root)
     if urdfs.writable and meshes.writable:
         return urdfs.path, meshes.path
+    return _scratch_folders(urdfs, meshes)
+
+
+def _scratch_folders(urdfs: CacheFolder, meshes: CacheFolder) -> tuple[Path, Path]:
+    """The private temporary folders of this process for the URDF and the meshes.
+
+    Raises:
+        RobotModelError: they cannot be made.
+    """
     scratch = urdfs.scratch()
     try:
         if scratch is None:
@@ -288,8 +299,47 @@ def prepare_urdf(
     if repaired:
         logger.info("%s: gave %d links a tiny inertial: %s", urdf_path, len(repaired), "; ".join(repaired))
 
-    cache, mesh_folder = _work_folders(Path(cache_dir) if cache_dir is not None else None)
+    folders = _work_folders(Path(cache_dir) if cache_dir is not None else None)
     search_dirs = [urdf_path.resolve().parent, *(Path(d) for d in package_dirs)]
+    options = (urdf_path, search_dirs, visuals, turn_y_up)
+    try:
+        path, converted = _write_model(copy.deepcopy(robot), *options, *folders)
+    except RobotModelError as exc:
+        # the cache passed the write probe but the files did not fit (a full disk): this process's
+        # temporary folder instead, once
+        base, parts = (cache_root(), ("pybullet",)) if cache_dir is None else (Path(cache_dir), ())
+        urdfs, meshes = cache_folder(*parts, root=base), cache_folder(*parts, "meshes", root=base)
+        if not failed_io(exc) or folders[0] != urdfs.path:
+            raise
+        logger.warning("%s; writing the PyBullet model to a temporary folder instead", exc)
+        path, converted = _write_model(robot, *options, *_scratch_folders(urdfs, meshes))
+    return PreparedUrdf(
+        path=path,
+        root_link=root,
+        converted_meshes=tuple(converted),
+        repaired_inertias=tuple(repaired),
+        zero_inertials=tuple(zero_inertials),
+    )
+
+
+def _write_model(
+    robot: etree._Element,
+    urdf_path: Path,
+    search_dirs: list[Path],
+    visuals: bool,
+    turn_y_up: bool,
+    cache: Path,
+    mesh_folder: Path,
+) -> tuple[Path, list[Path]]:
+    """Convert the meshes and write the rewritten URDF ``robot`` (changed in place) into the folders.
+
+    Returns:
+        The URDF written and the source meshes converted.
+
+    Raises:
+        RobotModelError: a mesh cannot be read or converted, or a file cannot be written (caused by the
+            ``OSError``).
+    """
     converted: list[Path] = []
     for element in [*robot.iterfind("link/visual"), *robot.iterfind("link/collision")]:
         if element.tag == "visual" and not visuals:
@@ -317,10 +367,4 @@ def prepare_urdf(
             atomic_write_bytes(target_urdf, xml)
         except (OSError, FileWriteError) as exc:
             raise RobotModelError(f"cannot write the PyBullet URDF of {urdf_path} to {cache}: {exc}") from exc
-    return PreparedUrdf(
-        path=target_urdf,
-        root_link=root,
-        converted_meshes=tuple(converted),
-        repaired_inertias=tuple(repaired),
-        zero_inertials=tuple(zero_inertials),
-    )
+    return target_urdf, converted

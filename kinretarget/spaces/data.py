@@ -186,7 +186,7 @@ def _save_quietly(save: Callable[[Path], object], path: Path) -> None:
     """``save(path)``, a failure logged instead of raised: a full or read-only disk must not stop the work."""
     try:
         save(path)
-    except (OSError, FileWriteError) as exc:
+    except (OSError, FileWriteError, MotionFileError) as exc:  # the savers raise their own error types
         _log.warning("cannot write the language cache file %s: %s", path, exc)
 
 
