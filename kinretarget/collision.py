@@ -46,7 +46,7 @@ import math
 import os
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import coal
@@ -289,6 +289,10 @@ class _Checker:
     Yes/no checks of meshes and hulls go through Pinocchio's broad phase (an AABB tree, AABBs inflated by
     the margin), which skips the narrow phase of far-apart pairs; capsule pairs are cheap enough to test
     one by one. Every-pair queries (:meth:`colliding`, :meth:`distances`) test each pair.
+
+    ``late`` pairs (exact meshes among hulls: ~100 us each near contact, against ~1 us for a hull pair) are
+    tested in the yes/no checks only where the other pairs found nothing: most colliding configurations are
+    then decided without them (PR2: 1.5-1.9x fewer microseconds per configuration).
     """
 
     def __init__(
@@ -298,6 +302,7 @@ class _Checker:
         margin: float,
         broadphase: bool,
         pair_margins: Mapping[CollisionPair, float] | None = None,
+        late: Collection[CollisionPair] = (),
     ) -> None:
         """``margin`` [m] for every pair but those of ``pair_margins`` (smaller ones, near at neutral)."""
         self.model = model
@@ -325,6 +330,14 @@ class _Checker:
                 self.model, self.geom_model, self._manager_geom_data
             )
         self._pool: pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager | None = None
+        self._stages: tuple[_Checker, _Checker] | None = None
+        first = [t for t in pairs if t[0] not in late]
+        if first and len(first) < len(pairs):
+            last = [t for t in pairs if t[0] in late]
+            self._stages = (
+                _Checker(model, first, margin, broadphase, pair_margins),
+                _Checker(model, last, margin, broadphase, pair_margins),
+            )
 
     def _new_geom_data(self) -> pin.GeometryData:
         geom_data = self.geom_model.createData()
@@ -336,6 +349,8 @@ class _Checker:
     def in_collision(self, q: np.ndarray) -> bool:
         if not self.pairs:
             return False
+        if self._stages is not None:
+            return self._stages[0].in_collision(q) or self._stages[1].in_collision(q)
         if self._manager is not None:
             return bool(pin.computeCollisions(self.model, self._manager_data, self._manager, q, True))
         return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, True))
@@ -343,6 +358,12 @@ class _Checker:
     def in_collision_batch(self, Q: np.ndarray, threads: int) -> np.ndarray:
         if not self.pairs:
             return np.zeros(Q.shape[0], dtype=bool)
+        if self._stages is not None:
+            hit = self._stages[0].in_collision_batch(Q, threads)
+            free = np.flatnonzero(~hit)
+            if free.size:
+                hit[free] = self._stages[1].in_collision_batch(np.ascontiguousarray(Q[free]), threads)
+            return hit
         if self._pool is None or self._pool.size() != threads:
             self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(self.model, self.geom_model, threads)
             self._pool.update(self.geom_data)  # the margins
@@ -588,7 +609,8 @@ class SelfCollision:
         checkers: dict[str, _Checker] = {}
         for side in [*robot.arms, BOTH]:
             mine = [triple(p) for p in kept if side == BOTH or side in (arm_of[p.geom_a], arm_of[p.geom_b])]
-            checkers[side] = _Checker(model, mine, margin, _broadphase_pays(mine), pair_margins)
+            late = [p for p, *_ in mine if choice[p] is Shapes.MESH and shapes is not Shapes.MESH]
+            checkers[side] = _Checker(model, mine, margin, _broadphase_pays(mine), pair_margins, late)
         return cls(robot, shapes, margin, checkers, notes, removed, fallback, pair_margins)
 
     @staticmethod

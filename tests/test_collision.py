@@ -368,6 +368,24 @@ def test_batch_equals_single_calls(
     assert np.array_equal(single, any_arm)
 
 
+def test_exact_mesh_pairs_are_checked_last_with_the_same_answers(
+    robot_of: Callable[[str], kr.Robot], checker: Callable[..., SelfCollision]
+) -> None:
+    # iCub's hull checker keeps 5 pairs as exact meshes (their hulls touch at neutral): yes/no checks test
+    # them only where the hulls found nothing, and must answer as if every pair were tested
+    robot, c = robot_of("icub"), checker("icub", Shapes.CONVEX, None)
+    mesh = {(p.link_a, p.link_b) for p, shapes in c.fallback.items() if shapes is Shapes.MESH}
+    assert len(mesh) == 5
+    Q = sample_configurations(robot, 600, seed=5)
+    hits = [set(c.colliding_pairs(q)) for q in Q]  # every pair tested, no stages
+    decided_by_meshes = [i for i, h in enumerate(hits) if h and h <= mesh]
+    assert len(decided_by_meshes) >= 10, "the sample must exercise the second stage"
+    expected = np.array([bool(h) for h in hits])
+    assert np.array_equal(c.in_collision_batch(Q), expected)
+    assert np.array_equal(c.in_collision_batch(Q, threads=1), expected)
+    assert np.array_equal(np.array([c.in_collision(q) for q in Q]), expected)
+
+
 def test_invalid_inputs_are_refused(checker: Callable[..., SelfCollision]) -> None:
     c = checker("hoap", Shapes.CAPSULE, None)
     nq = c.robot.model.nq
