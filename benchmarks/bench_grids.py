@@ -119,8 +119,22 @@ def builds(robots: dict[str, kr.Robot], n_coverage: int) -> dict[str, ReachGrid]
     return out
 
 
+def _one_stage(checker: SelfCollision) -> SelfCollision:
+    """The same checker with its exact-mesh pairs tested together with the others (earlier versions), for
+    the baseline: its answers are the same, only their cost differs."""
+    import copy
+
+    flat = copy.copy(checker)
+    flat._checkers = {side: copy.copy(c) for side, c in checker._checkers.items()}
+    for c in flat._checkers.values():
+        c._stages = None
+        c._pool = None
+    return flat
+
+
 def unshipped(n_coverage: int, repeats: int) -> None:
-    """PR2's left arm at 2 cm, cold: the default (guided) build against the unguided one, in one run."""
+    """PR2's left arm at 2 cm, cold: the default build (guided, exact-mesh pairs last) against those of
+    earlier versions (unguided, one stage: the baseline; guided, one stage), in one run."""
     from kinretarget.specs import example_robot_data_share
 
     urdf = example_robot_data_share() / "example-robot-data/robots/pr2_description/urdf/pr2.urdf"
@@ -139,10 +153,12 @@ def unshipped(n_coverage: int, repeats: int) -> None:
     print(f"2 cm grid of the left arm, cold, best of {repeats} (wall and process CPU seconds; CPU counts both cores)")
     print(f"{'build':24s} {'wall':>8s} {'cpu':>8s} {'cells':>8s} {'checks':>8s} {'coverage':>14s}")
     best: dict[str, tuple[float, float]] = {}
+    flat = _one_stage(checker)
+    builds = (("unguided, one stage", False, flat), ("guided, one stage", None, flat), ("default", None, checker))
     for _ in range(repeats):
-        for label, guided in (("unguided (baseline)", False), ("default (guided)", None)):
+        for label, guided, used in builds:
             t0, c0 = time.perf_counter(), time.process_time()
-            grid = build_reach_grid(robot, "left", GridSpec(resolution=0.02), checker, progress=False, guided=guided)
+            grid = build_reach_grid(robot, "left", GridSpec(resolution=0.02), used, progress=False, guided=guided)
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             if label not in best or wall < best[label][0]:
                 best[label] = (wall, cpu)
@@ -151,8 +167,9 @@ def unshipped(n_coverage: int, repeats: int) -> None:
             cov, n = coverage(robot, checker, grid, n_coverage)
             print(f"{label:24s} {wall:7.1f}s {cpu:7.1f}s {grid.n_reachable:8d} {s.collision_checks:8d} "
                   f"{cov:6.1%} of {n:4d}")  # fmt: skip
-    (w0, c0), (w1, c1) = best["unguided (baseline)"], best["default (guided)"]
-    print(f"ratio baseline / default: {w0 / w1:.2f}x wall, {c0 / c1:.2f}x CPU (goal: under 60 s wall)")
+    (w0, c0), (wg, _), (w1, c1) = best["unguided, one stage"], best["guided, one stage"], best["default"]
+    print(f"ratio baseline (unguided, one stage) / default: {w0 / w1:.2f}x wall, {c0 / c1:.2f}x CPU; "
+          f"guided one stage / default: {wg / w1:.2f}x wall (goal: 5x, under 60 s wall)")  # fmt: skip
     # PR2's own SRDF disables 1,163 pairs, among them the four checked with exact meshes: another checker
     srdf = urdf.parents[1] / "srdf" / "pr2.srdf"
     robot = kr.Robot.from_urdf(urdf, arms={side: p.spec for side, p in proposals.items()}, name="pr2", srdf=srdf)
