@@ -114,7 +114,8 @@ def tolerate_failed_saves(cache_class: Any) -> None:
     numba raises when it cannot write a kernel it has just compiled (a full disk: the folder passed the
     rule's write probe, the data did not fit), and the call that compiled it fails with the kernel in hand.
     The kernel is kept in memory; only the next run compiles it again. numba's writer removes its own
-    temporary file when the write fails.
+    temporary file when the write fails. The change is process-wide (numba has no hook for it) and applies
+    to every numba cache of the process: a failed save never loses a compiled function.
     """
     original = cache_class.save_overload
     if getattr(original, "_tolerant", False):
