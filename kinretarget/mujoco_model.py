@@ -24,7 +24,7 @@ import numpy.typing as npt
 from lxml import etree
 
 from kinretarget.atomic import failed_io
-from kinretarget.caches import cache_folder, cache_root
+from kinretarget.caches import CacheFolder, cache_folder, cache_root
 from kinretarget.errors import RobotModelError
 from kinretarget.urdf_tools import (
     REPAIRED_INERTIA,
@@ -79,16 +79,10 @@ def default_cache_dir() -> Path:
     return cache_root() / "mujoco_meshes"
 
 
-def _scratch_for(folder: Path, cache_dir: Path | None) -> Path | None:
-    """This process's temporary folder for the mesh cache, when ``folder`` is the cache itself (else ``None``)."""
-    cache = cache_folder("mujoco_meshes") if cache_dir is None else cache_folder(root=Path(cache_dir))
-    return cache.scratch() if folder == cache.path else None
-
-
-def _mesh_folder(cache_dir: Path | None) -> Path:
+def _mesh_folder(cache_dir: Path | None) -> tuple[Path, CacheFolder]:
     """The folder converted meshes are read and written in: the cache's (``cache_dir``, or
     :func:`default_cache_dir`) when it is private and writable, else a private temporary folder of the process
-    (the rule of :func:`kinretarget.caches.cache_folder`).
+    (the rule of :func:`kinretarget.caches.cache_folder`); and the cache folder itself.
 
     Raises:
         MujocoModelError: not even a temporary folder can be made.
@@ -100,7 +94,7 @@ def _mesh_folder(cache_dir: Path | None) -> Path:
             f"cannot convert meshes: the cache {folder.path} is not usable ({folder.reason}) and no temporary "
             "folder can be made; pass cache_dir= a folder of your own"
         )
-    return work
+    return work, folder
 
 
 def build_mujoco_model(
@@ -188,6 +182,7 @@ def build_mujoco_model_with_report(
 
     search_dirs = [urdf_path.resolve().parent, *(Path(d) for d in package_dirs)]
     cache: Path | None = None  # found on the first mesh that needs converting: no folder made otherwise
+    cache_folder_: CacheFolder | None = None
     for element in [*robot.iterfind("link/visual"), *robot.iterfind("link/collision")]:
         is_visual = element.tag == "visual"
         for mesh in element.iter("mesh"):
@@ -200,12 +195,13 @@ def build_mujoco_model_with_report(
                 mesh.set("filename", str(source))
             else:
                 if cache is None:
-                    cache = _mesh_folder(None if cache_dir is None else Path(cache_dir))
+                    cache, cache_folder_ = _mesh_folder(None if cache_dir is None else Path(cache_dir))
                 scale = mesh_scale(mesh, urdf_path, MujocoModelError)
                 try:
                     converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
                 except MujocoModelError as exc:
-                    scratch = _scratch_for(cache, None if cache_dir is None else Path(cache_dir))
+                    in_cache = cache_folder_ is not None and cache == cache_folder_.path
+                    scratch = cache_folder_.scratch() if cache_folder_ is not None and in_cache else None
                     if not failed_io(exc) or scratch is None:
                         raise
                     # the folder passed the write probe but the mesh did not fit (a full disk)

@@ -91,19 +91,10 @@ def default_cache_dir() -> Path:
     return cache_root() / "pybullet"
 
 
-def _work_folders(cache_dir: Path | None) -> tuple[Path, Path]:
-    """The folders the URDF and the converted meshes are read and written in: the cache's (``cache_dir``, or
-    :func:`default_cache_dir`) when it is private and writable, else a private temporary folder of the process.
-
-    Raises:
-        RobotModelError: not even a temporary folder can be made.
-    """
+def _cache_folders(cache_dir: Path | None) -> tuple[CacheFolder, CacheFolder]:
+    """The cache folders of the URDF and the converted meshes (``cache_dir``, or :func:`default_cache_dir`)."""
     root, parts = (cache_root(), ("pybullet",)) if cache_dir is None else (Path(cache_dir), ())
-    urdfs = cache_folder(*parts, root=root)
-    meshes = cache_folder(*parts, "meshes", root=root)
-    if urdfs.writable and meshes.writable:
-        return urdfs.path, meshes.path
-    return _scratch_folders(urdfs, meshes)
+    return cache_folder(*parts, root=root), cache_folder(*parts, "meshes", root=root)
 
 
 def _scratch_folders(urdfs: CacheFolder, meshes: CacheFolder) -> tuple[Path, Path]:
@@ -299,7 +290,10 @@ def prepare_urdf(
     if repaired:
         logger.info("%s: gave %d links a tiny inertial: %s", urdf_path, len(repaired), "; ".join(repaired))
 
-    folders = _work_folders(Path(cache_dir) if cache_dir is not None else None)
+    # the cache's folders when private and writable, else this process's temporary ones
+    urdfs, meshes = _cache_folders(Path(cache_dir) if cache_dir is not None else None)
+    in_cache = urdfs.writable and meshes.writable
+    folders = (urdfs.path, meshes.path) if in_cache else _scratch_folders(urdfs, meshes)
     search_dirs = [urdf_path.resolve().parent, *(Path(d) for d in package_dirs)]
     options = (urdf_path, search_dirs, visuals, turn_y_up)
     try:
@@ -307,9 +301,7 @@ def prepare_urdf(
     except RobotModelError as exc:
         # the cache passed the write probe but the files did not fit (a full disk): this process's
         # temporary folder instead, once
-        base, parts = (cache_root(), ("pybullet",)) if cache_dir is None else (Path(cache_dir), ())
-        urdfs, meshes = cache_folder(*parts, root=base), cache_folder(*parts, "meshes", root=base)
-        if not failed_io(exc) or folders[0] != urdfs.path:
+        if not failed_io(exc) or not in_cache:
             raise
         logger.warning("%s; writing the PyBullet model to a temporary folder instead", exc)
         path, converted = _write_model(robot, *options, *_scratch_folders(urdfs, meshes))
