@@ -14,15 +14,18 @@ from its own previous pose (so it keeps its IK branch and its joints' turns), pl
 pose itself. A shortest path over the candidates (dynamic programming, one stage per frame) picks one
 pose per frame:
 
-    cost = sum over steps of  mean_j r_j^2 + overspeed_weight * sum_j max(r_j - 1, 0)^2
+    cost = sum over steps of  mean_j r_j^2 + overspeed_weight * sum_j max(r_j - 1, 0)^2 (+ jump_weight if a jump)
          + sum over frames of deviation_weight * (swivel - wanted swivel)^2  (+ hold_weight if held)
 
-with ``r_j = |dq_j| / (v_j dt)`` a joint's step as a share of its velocity limit ``v_j``. Candidates
-outside the joint limits or in self-collision (the selector's checker, against the other arm's pose in
-that frame) are not nodes: validity is a hard constraint. The path starts from the pose before the window
-and ends free; frame-by-frame selection then resumes from its last pose until it meets the old trajectory
-again. The frame-by-frame pose is a node of every frame, so the plan never costs more than what it
-replaces.
+with ``r_j = |dq_j| / (v_j dt)`` a joint's step as a share of its velocity limit ``v_j``; a step that is a
+jump by :func:`arm_jumps` costs ``jump_weight`` more, so that a flip is never spread over several steps
+that are each too fast. Candidates outside the joint limits or in self-collision (the selector's checker,
+against the other arm's pose in that frame) are not nodes: validity is a hard constraint; a candidate
+that is the frame-by-frame pose (to 1e-9 rad) is left to that pose's node. The path starts from the pose
+before the window. It is first asked to end on the frame-by-frame pose of the window's last frame: where
+that leaves no jump, nothing after the window changes. Otherwise it ends free, and frame-by-frame
+selection resumes from its last pose until it meets the old trajectory again. The frame-by-frame pose is
+a node of every frame, so the plan never costs more than what it replaces.
 
 Planned frames carry :attr:`~kinretarget.poses.PoseStatus.PLANNED`. A jump that no valid path avoids
 stays, flagged :attr:`~kinretarget.poses.PoseStatus.JUMPED` on the frame it enters: never a silent jump.
@@ -33,7 +36,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -63,6 +66,7 @@ __all__ = [
 
 _HELD, _CLAMPED = int(PoseStatus.HELD), int(PoseStatus.CLAMPED)
 _PLANNED, _JUMPED = int(PoseStatus.PLANNED), int(PoseStatus.JUMPED)
+_SAME = 1e-9  # [rad]: a candidate this close to the frame-by-frame pose in every joint is that pose
 
 
 def arm_jumps(
@@ -131,24 +135,42 @@ def _checked(
 
 
 @njit(cache=True)
-def _step_cost(a: np.ndarray, b: np.ndarray, limit: np.ndarray, overspeed: float) -> float:
-    """Cost of the step ``a -> b`` of four joints with step limits ``limit`` [rad] (module docstring)."""
+def _step_cost(a: np.ndarray, b: np.ndarray, limit: np.ndarray, jump: float, overspeed: float, weight: float) -> float:
+    """Cost of the step ``a -> b`` of four joints with step limits ``limit`` [rad]; a step larger than
+    ``jump`` [rad] and above a limit is a jump (:func:`arm_jumps`) and costs ``weight`` more (module
+    docstring)."""
     s = 0.0
     o = 0.0
+    largest = 0.0
+    fast = False
     for j in range(4):
-        r = abs(b[j] - a[j]) / limit[j]
+        d = abs(b[j] - a[j])
+        r = d / limit[j]
         s += r * r
         if r > 1.0:
             o += (r - 1.0) * (r - 1.0)
-    return 0.25 * s + overspeed * o
+            fast = fast or r > 1.0 + 1e-9
+        largest = max(largest, d)
+    c = 0.25 * s + overspeed * o
+    if fast and largest > jump:
+        c += weight
+    return c
 
 
 @njit(cache=True)
 def _viterbi(
-    node: np.ndarray, cand: np.ndarray, before: np.ndarray, has_before: bool, limits: np.ndarray, overspeed: float
+    node: np.ndarray,
+    cand: np.ndarray,
+    before: np.ndarray,
+    has_before: bool,
+    limits: np.ndarray,
+    jumps: np.ndarray,
+    overspeed: float,
+    weight: float,
 ) -> np.ndarray:
     """The cheapest path through ``node (L, K)`` (inf: not a node) over candidates ``cand (L, K, 4)``;
-    ``limits (L, 4)``: the step limits into each frame [rad]. Ties go to the lower index."""
+    ``limits (L, 4)``: the step limits into each frame [rad]; ``jumps (L,)``: the smallest jump into each
+    frame [rad]. Ties go to the lower index."""
     L, K = node.shape
     cost = np.empty(K)
     new = np.empty(K)
@@ -156,7 +178,7 @@ def _viterbi(
     for k in range(K):
         c = node[0, k]
         if has_before and c < np.inf:
-            c += _step_cost(before, cand[0, k], limits[0], overspeed)
+            c += _step_cost(before, cand[0, k], limits[0], jumps[0], overspeed, weight)
         cost[k] = c
     for t in range(1, L):
         for k in range(K):
@@ -164,7 +186,7 @@ def _viterbi(
             if node[t, k] < np.inf:
                 for i in range(K):
                     if cost[i] < np.inf:
-                        c = cost[i] + _step_cost(cand[t - 1, i], cand[t, k], limits[t], overspeed)
+                        c = cost[i] + _step_cost(cand[t - 1, i], cand[t, k], limits[t], jumps[t], overspeed, weight)
                         if c < best:
                             best, arg = c, i
             new[k] = best + node[t, k]
@@ -292,6 +314,8 @@ class ContinuityPlanner:
             of a step at the velocity limit (squared share).
         overspeed_weight: cost of a step's squared excess over a velocity limit, per joint.
         hold_weight: cost of a frame that holds (its wrist is not at the target).
+        jump_weight: cost of a step that is a jump (:func:`arm_jumps`), on top of its overspeed: a flip
+            spread over several steps that are each too fast costs more than one jump.
         hand_factor, min_jump, max_step: see :func:`arm_jumps` [-, rad, rad]; ``max_step`` also bounds
             the steps of the plan's cost.
     """
@@ -302,6 +326,7 @@ class ContinuityPlanner:
     deviation_weight: float = 1.0
     overspeed_weight: float = 1e3
     hold_weight: float = 10.0
+    jump_weight: float = 1e4
     hand_factor: float = 3.0
     min_jump: float = 0.25
     max_step: float = 1.0
@@ -315,6 +340,7 @@ class ContinuityPlanner:
             "deviation_weight",
             "overspeed_weight",
             "hold_weight",
+            "jump_weight",
             "hand_factor",
             "min_jump",
             "max_step",
@@ -483,30 +509,39 @@ class ContinuityPlanner:
                 prev_elbow = np.where(inside[:, None], elbow, prev_elbow)
                 cand[t, :M], psi[t, :M], valid[t, :M] = q, psis, inside
         cand[:, M], psi[:, M], valid[:, M] = Q[a:b][:, idx], greedy_psi, True  # the frame-by-frame poses
+        # a candidate that is the frame-by-frame pose is that pose: its node stands in (no check, and a plan
+        # through it keeps the frame-by-frame flags)
+        valid[:, :M] &= np.abs(cand[:, :M] - cand[:, M:]).max(axis=2) > _SAME
         node = self.deviation_weight * _wrap(psi - ref[:, None]) ** 2
         node[:, M] = np.where(np.isfinite(greedy_psi), node[:, M], 0.0)
         node[:, M] += np.where(status[side][a:b] & _HELD != 0, self.hold_weight, 0.0)
         step_limits = np.minimum(
             limits * np.diff(time)[max(a - 1, 0) : b - 1, None], self.max_step
         )  # (L, 4), or (L-1, 4) from frame 0
-        if a == 0:
-            step_limits = np.vstack([step_limits[:1], step_limits])  # no step into frame 0: unused
-        # collisions are checked lazily: only the nodes of the current shortest path, until it is free
-        # (most candidates are; checking every one would cost more than all the rest)
+        lo = max(a - 1, 0)
+        hand = np.linalg.norm(np.diff(P[lo:b], axis=0), axis=1) / (arm.upper_arm_length + arm.forearm_length)
+        jump_steps = np.maximum(self.hand_factor * hand, self.min_jump)  # as arm_jumps
+        if a == 0:  # no step into frame 0: unused
+            step_limits = np.vstack([step_limits[:1], step_limits])
+            jump_steps = np.concatenate([jump_steps[:1], jump_steps])
         checked = np.zeros_like(valid)
         checked[:, M] = True  # the frame-by-frame poses are valid
+        start = q_before if a > 0 else None
+        frames = Q[a:b]
+
+        def free_path(node: np.ndarray) -> np.ndarray:
+            return self._free_path(np.where(valid, node, np.inf), cand, start, step_limits, jump_steps, frames, idx,
+                                   query, valid, checked)  # fmt: skip
+
         rows = np.arange(L)
-        while True:
-            path = self._shortest_path(np.where(valid, node, np.inf), cand, q_before if a > 0 else None, step_limits)
-            new = ~checked[rows, path]
-            if not new.any():
-                break
-            t_new = rows[new]
-            full = Q[a + t_new].copy()
-            full[:, idx] = cand[t_new, path[new]]
-            hit = np.array([query(row) for row in full], dtype=bool)
-            checked[t_new, path[new]] = True
-            valid[t_new[hit], path[new][hit]] = False
+        # first a plan that rejoins the frame-by-frame poses by the window's last frame: where it leaves no
+        # jump, nothing after the window changes (no selection resumed)
+        joined = node.copy()
+        joined[L - 1, :M] = np.inf
+        path = free_path(joined)
+        seq = np.vstack([q_before[None, :], cand[rows, path]]) if a > 0 else cand[rows, path]
+        if arm_jumps(arm, limits, seq, P[lo:b], time[lo:b], self.hand_factor, self.min_jump, self.max_step).any():
+            path = free_path(node)  # the free end; the selection resumes after it
         keep = path == M
         Q[np.arange(a, b)[:, None], idx[None, :]] = cand[rows, path]
         new_status = np.where(clamped[rows, path], _CLAMPED, 0) | _PLANNED
@@ -515,16 +550,54 @@ class ContinuityPlanner:
         offset[side][a:b] = np.where(keep, offset[side][a:b], _wrap(psi[rows, path] - ref))
         return bool(keep[-1])
 
+    def _free_path(
+        self,
+        node: np.ndarray,
+        cand: np.ndarray,
+        q_before: np.ndarray | None,
+        step_limits: np.ndarray,
+        jump_steps: np.ndarray,
+        frames: np.ndarray,
+        idx: np.ndarray,
+        query: Callable[[np.ndarray], bool],
+        valid: np.ndarray,
+        checked: np.ndarray,
+    ) -> np.ndarray:
+        """The shortest path whose nodes are free of self-collision. Collisions are checked lazily: only the
+        nodes of the current shortest path, until it is free (most candidates are; checking every one would
+        cost more than all the rest). ``valid`` and ``checked`` (L, K) are updated; ``frames (L, nq)`` are
+        the full configurations the arm's candidates are checked in."""
+        rows = np.arange(node.shape[0])
+        while True:
+            path = self._shortest_path(node, cand, q_before, step_limits, jump_steps)
+            new = ~checked[rows, path]
+            if not new.any():
+                return path
+            t_new = rows[new]
+            full = frames[t_new].copy()
+            full[:, idx] = cand[t_new, path[new]]
+            hit = np.array([query(row) for row in full], dtype=bool)
+            checked[t_new, path[new]] = True
+            valid[t_new[hit], path[new][hit]] = False
+            node[t_new[hit], path[new][hit]] = np.inf
+
     def _shortest_path(
-        self, node: np.ndarray, cand: np.ndarray, q_before: np.ndarray | None, step_limits: np.ndarray
+        self,
+        node: np.ndarray,
+        cand: np.ndarray,
+        q_before: np.ndarray | None,
+        step_limits: np.ndarray,
+        jump_steps: np.ndarray,
     ) -> np.ndarray:
         """Dynamic programming over ``node (L, K)`` costs (inf: not a node) and candidates ``cand (L, K, 4)``,
-        from ``q_before (4,)`` (``None``: a free start); ``step_limits (L, 4)``: row ``t`` bounds the step
-        into frame ``t`` [rad]. Returns the chosen candidate per frame ``(L,)``."""
+        from ``q_before (4,)`` (``None``: a free start); row ``t`` of ``step_limits (L, 4)`` and
+        ``jump_steps (L,)`` bound the step into frame ``t`` and give its smallest jump [rad]. Returns the
+        chosen candidate per frame ``(L,)``."""
         before = np.zeros(4) if q_before is None else np.ascontiguousarray(q_before, dtype=float)
         path: np.ndarray = _viterbi(
             np.ascontiguousarray(node), np.ascontiguousarray(cand), before, q_before is not None,
-            np.ascontiguousarray(step_limits), float(self.overspeed_weight),
+            np.ascontiguousarray(step_limits), np.ascontiguousarray(jump_steps, dtype=float),
+            float(self.overspeed_weight), float(self.jump_weight),
         )  # fmt: skip
         return path
 

@@ -81,7 +81,9 @@ def test_joint_steps_find_the_one_fast_step(robots: dict[str, kr.Robot]) -> None
     assert retimed.time[4] - retimed.time[3] == pytest.approx(0.5 / 6.0, rel=1e-9)
 
 
-@pytest.mark.parametrize("bad", [dict(tracks=1), dict(before=-1.0), dict(min_jump=float("nan"))])
+@pytest.mark.parametrize(
+    "bad", [dict(tracks=1), dict(before=-1.0), dict(min_jump=float("nan")), dict(jump_weight=-1.0)]
+)
 def test_planner_refuses_bad_settings(bad: dict) -> None:
     with pytest.raises(InvalidInputError):
         ContinuityPlanner(**bad)
@@ -124,6 +126,41 @@ def test_plan_keeps_following_the_demonstrators_elbow(cmu_hoap) -> None:
     summary = report1.summary()
     assert summary["continuity"]["jumps_after"] == report1.plan.jumps_after
     assert summary["joint_steps"]["frames_above_limit"] == report1.steps.above().size
+
+
+@pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
+def test_a_planned_frame_is_never_the_frame_by_frame_pose_under_another_name(robots) -> None:
+    # a candidate equal to the frame-by-frame pose is that pose: a plan through it keeps its flags (on this
+    # clip 24 of 43 planned frames were the frame-by-frame pose to 1e-9 rad before that rule)
+    robot = robots["hoap"]
+    retargeter = Retargeter(robot)
+    demo = read_demonstration(BANDAI / "dataset-1" / "dataset-1_bow_active_001.bvh")
+    traj0, _ = replace(retargeter, continuity=None).retarget(demo)
+    traj1, _ = retargeter.retarget(demo)
+    Q0, Q1 = traj0.configurations(robot), traj1.configurations(robot)
+    n_planned = 0
+    for side in traj1.arms:
+        idx = robot.arms[side].q_index
+        same = np.all(np.abs(Q1[:, idx] - Q0[:, idx]) <= 1e-9, axis=1)
+        planned = traj1.arm_status(side) & PLANNED != 0
+        assert not np.any(planned & same)
+        n_planned += int(planned.sum())
+    assert n_planned > 0
+
+
+@pytest.mark.parametrize(("weight", "jumps"), [(1e4, 1), (0.0, 3)])
+def test_the_plan_prefers_one_jump_to_a_flip_spread_over_several_fast_steps(weight: float, jumps: int) -> None:
+    # joint 0 must travel 3.6 rad against a step limit of 1 rad: in three steps of 1.2 (each too fast, so
+    # each a jump) or in one of 3.6; the overspeed alone is cheaper spread, the jumps' cost is not
+    spread = [1.2, 2.4, 3.6, 3.6]
+    at_once = [0.0, 0.0, 3.6, 3.6]
+    cand = np.zeros((4, 2, 4))
+    cand[:, 0, 0], cand[:, 1, 0] = spread, at_once
+    planner = ContinuityPlanner(jump_weight=weight)
+    path = planner._shortest_path(np.zeros((4, 2)), cand, np.zeros(4), np.ones((4, 4)), np.full(4, 0.25))
+    q = np.concatenate([[0.0], cand[np.arange(4), path, 0]])
+    assert int(np.count_nonzero(np.abs(np.diff(q)) > 1.0)) == jumps
+    assert q[-1] == pytest.approx(3.6)
 
 
 def smooth_paths(arm: kr.Arm, c: list[float], T: int) -> np.ndarray:
