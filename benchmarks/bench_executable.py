@@ -2,8 +2,10 @@
 
 Every clip (the bundled CMU clip and the Bandai gestures in ``../shared/data``) is retargeted once with the
 default planner, then made executable (:func:`kinretarget.executable.make_executable`) with each setting
-of ``effort_fraction`` (the share of the URDF effort limits the retimed motion may need) and
-``bridge_fraction`` (the peak speed of a bridged jump, as a share of the velocity limits), and executed
+of ``effort_fraction`` (the share of the URDF effort limits the retimed motion may need),
+``bridge_fraction`` (the peak speed of a bridged jump, as a share of the velocity limits) and
+``hold_fraction`` (the share of the effort limits gravity alone may take; ``none``: poses not checked
+against gravity), and executed
 in PyBullet (fixed base, position control, self-collision). The baseline is the motion retimed to the
 velocity limits only (jumps bridged and moves repaired, but no torque bound and no margin from the position
 limits), measured in the same run.
@@ -11,7 +13,7 @@ Printed per robot and setting: clips feasible, contacts, limit violations, worst
 and largest joint error [rad], and how long the motions last against the demonstrations.
 
 Run: ``python benchmarks/bench_executable.py [--robots hoap g1] [--efforts 0.25 0.5 1.0]
-[--bridges 0.5 1.0] [--split all|eval] [--clips N]``.
+[--bridges 0.5 1.0] [--holds 0.8 none] [--split all|eval] [--clips N] [--no-baseline]``.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ def main() -> None:
     parser.add_argument("--robots", nargs="+", default=["hoap", "g1"])
     parser.add_argument("--efforts", nargs="+", type=float, default=[0.25, 0.5, 1.0])
     parser.add_argument("--bridges", nargs="+", type=float, default=[0.5])
+    parser.add_argument("--holds", nargs="+", default=["0.8"], help="hold_fraction values, or none")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the velocity-only baseline")
     parser.add_argument("--split", choices=["all", "eval"], default="all")
     parser.add_argument("--clips", type=int, default=None, help="only the first N clips (a quick check)")
     args = parser.parse_args()
@@ -51,11 +55,19 @@ def main() -> None:
             sim = Simulation(robot, base="fixed", self_collision=True)
         except RobotModelError:  # massless moving links (icub, the human model)
             sim = Simulation(robot, base="fixed", self_collision=True, repair_inertia=True)
-        settings: list[tuple[str, float | None, float]] = [("velocity only", None, 0.5)]
-        settings += [(f"effort {e:g}, bridge {b:g}", e, b) for b in args.bridges for e in args.efforts]
+        holds = [None if h == "none" else float(h) for h in args.holds]
+        settings: list[tuple[str, float | None, float, float | None]] = []
+        if not args.no_baseline:
+            settings.append(("velocity only", None, 0.5, None))
+        settings += [
+            (f"effort {e:g}, bridge {b:g}, hold {h if h is not None else 'none'}", e, b, h)
+            for h in holds
+            for b in args.bridges
+            for e in args.efforts
+        ]
         with sim:
             checker, control = sim.collision_checker(), PositionControl()
-            for label, effort, bridge in settings:
+            for label, effort, bridge, hold in settings:
                 feasible = contacts = violations = 0
                 rms, worst, motion_time = [], [], 0.0
                 for plan in plans:
@@ -63,7 +75,9 @@ def main() -> None:
                         traj = bridge_jumps(plan, robot, checker)[0]
                         traj = repair_transitions(traj, robot, checker)[0].retimed_to_limits(robot)
                     else:
-                        traj = make_executable(plan, robot, checker, effort_fraction=effort, bridge_fraction=bridge)[0]
+                        traj = make_executable(
+                            plan, robot, checker, effort_fraction=effort, bridge_fraction=bridge, hold_fraction=hold
+                        )[0]
                     motion_time += float(traj.time[-1] - traj.time[0])
                     sim.reset()
                     ex = execute(sim, traj, control)
@@ -73,7 +87,7 @@ def main() -> None:
                     rms.append(float(ex.joint_rms.max()))
                     worst.append(float(ex.joint_max.max()))
                 print(
-                    f"{name:6} {label:24} {feasible:4d} / {len(plans)} feasible, {contacts:4d} contacts, "
+                    f"{name:6} {label:36} {feasible:4d} / {len(plans)} feasible, {contacts:4d} contacts, "
                     f"{violations:4d} limit violations; worst joint RMS median {np.median(rms):.4f} max "
                     f"{max(rms):.4f} rad; largest error {max(worst):.3f} rad; motion {motion_time / demo_time:.2f} x "
                     "the demonstrations",

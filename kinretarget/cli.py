@@ -208,6 +208,13 @@ def _retarget_files(
             f"({len(bridges.planned)} around the body; {bridges.inserted} frames, {bridges.added_time:.2f} s "
             f"added){failed}"
         )
+    holding = done.holding
+    if holding is not None and (holding.swivelled or holding.moved or holding.unresolved):
+        left = f"; {len(holding.unresolved)} frames found none and kept their pose" if holding.unresolved else ""
+        print(
+            f"held against gravity within {holding.fraction:.0%} of the effort limits: {holding.swivelled} arm poses "
+            f"took another swivel, {holding.moved} moved the wrist by at most {holding.largest_shift:.3f} m{left}"
+        )
     if off.moved or off.kept:
         kept = f" ({len(off.kept)} kept: the moved pose collided)" if off.kept else ""
         print(

@@ -3,6 +3,9 @@
 :meth:`kinretarget.retarget.Retargeter.retarget` returns valid frames, planned with lookahead where frame
 by frame selection would jump. :func:`make_executable` then
 
+0. replaces the arm poses that gravity alone would push past ``hold_fraction`` of an effort limit by
+   holdable ones (:func:`kinretarget.holding.hold_against_gravity`; no timing can make such a pose
+   holdable);
 1. bridges each jump left by a smooth move from rest to rest (:func:`kinretarget.continuity.bridge_jumps`);
 2. keeps the arm joints a margin inside their position limits (:func:`kinretarget.continuity.keep_off_limits`);
 3. replaces every straight move between frames that grazes the body by a collision-free detour
@@ -20,6 +23,7 @@ from typing import TYPE_CHECKING
 
 from kinretarget.continuity import JumpBridges, OffLimits, bridge_jumps, keep_off_limits
 from kinretarget.errors import InvalidInputError
+from kinretarget.holding import Holding, hold_against_gravity
 from kinretarget.timing import Retiming, retime
 from kinretarget.transitions import TransitionRepair, repair_transitions
 
@@ -33,8 +37,10 @@ __all__ = ["Executable", "make_executable"]
 
 @dataclass(frozen=True)
 class Executable:
-    """What :func:`make_executable` did, step by step (``retiming`` is None when the time was kept)."""
+    """What :func:`make_executable` did, step by step (``retiming`` is None when the time was kept,
+    ``holding`` when ``hold_fraction`` was None)."""
 
+    holding: Holding | None
     bridges: JumpBridges
     off_limits: OffLimits
     moves: TransitionRepair
@@ -49,9 +55,11 @@ def make_executable(
     margin: float = 0.03,
     effort_fraction: float = 0.5,
     bridge_fraction: float = 0.5,
+    hold_fraction: float | None = 0.8,
     keep_time: bool = False,
 ) -> tuple[JointTrajectory, Executable]:
-    """Bridge the jumps left, keep off the limits, repair the moves and retime (see the module docstring).
+    """Hold against gravity, bridge the jumps left, keep off the limits, repair the moves and retime (see the
+    module docstring).
 
     Args:
         trajectory: a retargeted trajectory of ``robot``.
@@ -63,6 +71,8 @@ def make_executable(
             default: at the full limits (the retiming then slows a bridge that is too forceful) hoap's
             motions are 26 % shorter, but 2 more clips of 194 fail in PyBullet on hoap and on G1
             (``benchmarks/bench_executable.py``, ``benchmarks/bench_continuity.py``).
+        hold_fraction: share of the effort limits gravity alone may take in an arm's chain, in (0, 1]
+            (None: poses are not checked against gravity).
         keep_time: keep the time stamps (no retiming; bridges and detours still add their own time).
 
     Raises:
@@ -80,10 +90,13 @@ def make_executable(
         if label != "margin" and not 0.0 < value <= 1.0:
             raise InvalidInputError(f"{label} must be in (0, 1], got {value!r}")
     checker = SelfCollision.build(robot) if checker is None else checker
+    holding = None
+    if hold_fraction is not None:
+        trajectory, holding = hold_against_gravity(trajectory, robot, checker, fraction=hold_fraction)
     trajectory, bridges = bridge_jumps(trajectory, robot, checker, fraction=bridge_fraction)
     trajectory, off = keep_off_limits(trajectory, robot, checker, margin=margin)
     trajectory, moves = repair_transitions(trajectory, robot, checker)
     timing = None
     if not keep_time:
         trajectory, timing = retime(trajectory, robot, effort_fraction=effort_fraction)
-    return trajectory, Executable(bridges, off, moves, timing)
+    return trajectory, Executable(holding, bridges, off, moves, timing)

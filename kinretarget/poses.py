@@ -71,6 +71,7 @@ class PoseStatus(enum.IntFlag):
     JUMPED = 16  #: the swivel had to change by more than ``max_swivel_step`` since the previous frame
     DETOUR = 32  #: an inserted frame: a collision-free move's (:mod:`kinretarget.transitions`) or a bridged jump's
     PLANNED = 64  #: the pose comes from the lookahead plan of :mod:`kinretarget.continuity`, not frame by frame
+    GRAVITY = 128  #: the pose could not be held against gravity within the effort limits: :mod:`kinretarget.holding`
 
 
 _F_ALTERNATIVE, _F_HELD, _F_CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)

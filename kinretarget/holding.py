@@ -1,0 +1,265 @@
+"""Poses the arms can hold against gravity within their joints' effort limits.
+
+Timing cannot make a pose holdable: gravity's torque does not depend on how fast the arm gets there. Where
+the demonstrator holds an arm out at shoulder height, a robot with weak shoulders (talos: 22 N m on its
+shoulder roll against ~30 N m of gravity with the arm stretched sideways) sags in PyBullet up to 1.7 rad
+below the plan, and a sagging arm grazes the body.
+
+:func:`hold_against_gravity` replaces each such arm pose by a holdable one: the joints of the arm's
+chain (the shoulder's joint and every joint below it that has an effort limit) may need at most
+``fraction`` of their effort limits for gravity alone. It first tries other swivels at the same wrist
+point, then moves the wrist point: turned about the shoulder in steps of ``step`` [rad], down towards
+the direction of gravity or up away from it (an arm held out sideways is relieved by either, one raised
+above the shoulder by going further up), up to ``max_turn``, and drawn in towards the shoulder down to
+``min_scale`` of its distance (a stretched arm needs more torque than a bent one). The wrist points are
+tried nearest first, until one has a pose that is holdable, inside the joint limits and free of
+self-collision; of those it takes the one nearest the previous frame's pose in joint space. The frames
+it changes carry :attr:`~kinretarget.poses.PoseStatus.GRAVITY`; a frame with no such pose keeps its pose
+and is reported.
+
+The torques are Pinocchio's generalised gravity (``pinocchio.computeGeneralizedGravity``) of the
+fixed-base model, the same model :func:`kinretarget.timing.joint_torques` and the executor use.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from kinretarget.errors import InvalidInputError
+from kinretarget.poses import PoseStatus
+from kinretarget.trajectory import JointTrajectory
+
+if TYPE_CHECKING:
+    from kinretarget.arms import Arm
+    from kinretarget.collision import SelfCollision
+    from kinretarget.robots import Robot
+
+__all__ = ["Holding", "gravity_shares", "hold_against_gravity"]
+
+_GRAVITY = int(PoseStatus.GRAVITY)
+_CHUNK = 8  # wrist points solved together
+
+
+@dataclass(frozen=True)
+class Holding:
+    """What :func:`hold_against_gravity` did.
+
+    Attributes:
+        fraction: the share of the effort limits gravity may take.
+        swivelled: arm-frames made holdable by another swivel at the same wrist point.
+        moved: arm-frames made holdable by moving the wrist point (turned about the shoulder, drawn in).
+        unresolved: frames where an arm found no holdable valid pose (kept as they were).
+        largest_shift: the farthest a wrist point moved [m].
+        worst_before: the largest share of an effort limit that gravity took in an arm's chain, before.
+        worst_after: the same, after.
+    """
+
+    fraction: float
+    swivelled: int
+    moved: int
+    unresolved: tuple[int, ...]
+    largest_shift: float
+    worst_before: float
+    worst_after: float
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "fraction": self.fraction,
+            "swivelled": self.swivelled,
+            "moved": self.moved,
+            "unresolved_frames": len(self.unresolved),
+            "largest_shift_m": self.largest_shift,
+            "worst_gravity_share_before": self.worst_before,
+            "worst_gravity_share_after": self.worst_after,
+        }
+
+
+class _Chains:
+    """The effort-limited joints of each arm's chain, resolved once."""
+
+    def __init__(self, robot: Robot, sides: tuple[str, ...]) -> None:
+        model = robot.model
+        self.model = model
+        self.data = model.createData()
+        self.rows: dict[str, np.ndarray] = {}
+        for side in sides:
+            first = robot.joint_id(robot.arms[side].joint_names[0])
+            below = [j for j in model.subtrees[first] if model.joints[j].nv == 1]
+            rows = [model.joints[j].idx_v for j in below]
+            self.rows[side] = np.array(
+                [r for r in rows if math.isfinite(model.effortLimit[r]) and model.effortLimit[r] > 0.0], dtype=np.intp
+            )
+        self.effort = np.asarray(model.effortLimit, dtype=float)
+
+    def shares(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Per arm, :meth:`share` of each row of ``Q (T, nq)``."""
+        return {side: np.array([self.share(side, q) for q in Q]) for side in self.rows}
+
+    def share(self, side: str, q: np.ndarray) -> float:
+        """The largest share of an effort limit gravity takes in the chain of arm ``side`` at ``q``."""
+        rows = self.rows[side]
+        if rows.size == 0:
+            return 0.0
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        return float(np.max(np.abs(g[rows]) / self.effort[rows]))
+
+
+def gravity_shares(robot: Robot, Q: np.ndarray, sides: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    """Per arm, the largest share of an effort limit that gravity alone takes in its chain, per frame.
+
+    Args:
+        robot: the robot.
+        Q: configurations ``(T, nq)``.
+        sides: the arms (default: all of the robot's).
+
+    Returns:
+        Per side ``(T,)`` shares (1: a joint needs its whole effort limit to hold the pose).
+    """
+    return _Chains(robot, tuple(robot.arms) if sides is None else sides).shares(Q)
+
+
+def _wrist_points(p: np.ndarray, down: np.ndarray, angles: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """Wrist points ``(N, 3)`` relative to the shoulder: ``p (3,)`` turned about the shoulder by each of
+    ``angles`` [rad] (positive: towards the unit vector ``down``, negative: away from it; none past it) and
+    scaled by each of ``scales``, nearest ``p`` first (``p`` itself first)."""
+    u = p / np.linalg.norm(p)
+    between = math.acos(min(max(float(u @ down), -1.0), 1.0))
+    normal = np.cross(u, down)
+    if np.linalg.norm(normal) < 1e-9:  # along gravity: no plane to turn in
+        angles = angles[angles == 0.0]
+    else:
+        normal /= np.linalg.norm(normal)
+        angles = angles[(angles <= between + 1e-12) & (angles >= between - math.pi - 1e-12)]
+    # a turn about the normal, which is perpendicular to p: p cos(a) + (normal x p) sin(a)
+    turned = np.cos(angles)[:, None] * p + np.sin(angles)[:, None] * np.cross(normal, p)
+    points = (turned[:, None, :] * scales[None, :, None]).reshape(-1, 3)
+    order = np.argsort(np.linalg.norm(points - p, axis=1), kind="stable")
+    out: np.ndarray = points[order]
+    return out
+
+
+def _holdable_pose(
+    arm: Arm,
+    side: str,
+    q: np.ndarray,
+    previous: np.ndarray,
+    chains: _Chains,
+    query: Callable[[np.ndarray], bool],
+    fraction: float,
+    points: np.ndarray,
+    swivels: np.ndarray,
+) -> tuple[np.ndarray, float] | None:
+    """The holdable, valid arm pose at the first wrist point of ``points (N, 3)`` (from the shoulder) that
+    has one, nearest ``previous (4,)``; with how far the wrist point moved [m]."""
+    n = swivels.size
+    starts = [0, *range(1, points.shape[0], _CHUNK)]  # the wrist point itself, then several at once
+    for first, last in zip(starts, [*starts[1:], points.shape[0]], strict=True):
+        chunk = points[first:last]
+        m = chunk.shape[0]
+        targets = np.repeat(arm.shoulder + chunk, n, axis=0)
+        sol = arm.solve(targets, np.tile(swivels, m), np.repeat(previous[None], m * n, axis=0))
+        q_arm = sol.q.reshape(m, n, 4)
+        ok = sol.ok.reshape(m, n)
+        for j in range(m):
+            order = np.argsort(np.abs(q_arm[j] - previous).max(axis=1), kind="stable")
+            for i in order[ok[j][order]]:
+                full = q.copy()
+                full[arm.q_index] = q_arm[j, i]
+                if chains.share(side, full) <= fraction and not query(full):
+                    return q_arm[j, i], float(np.linalg.norm(chunk[j] - points[0]))
+    return None
+
+
+def hold_against_gravity(
+    trajectory: JointTrajectory,
+    robot: Robot,
+    checker: SelfCollision | None = None,
+    *,
+    fraction: float = 0.8,
+    step: float = math.radians(3.0),
+    max_turn: float = math.radians(60.0),
+    min_scale: float = 0.6,
+    swivels: int = 16,
+) -> tuple[JointTrajectory, Holding]:
+    """``trajectory`` with every arm pose holdable against gravity (see the module docstring).
+
+    Args:
+        trajectory: a trajectory of ``robot``.
+        robot: its robot.
+        checker: the collision checker (default: ``SelfCollision.build(robot)``, the pose selector's).
+        fraction: the share of each effort limit gravity may take, in (0, 1].
+        step: the turning step [rad], in (0, pi/4].
+        max_turn: the largest turn of a wrist point [rad], in [0, pi].
+        min_scale: the wrist point may be drawn in towards the shoulder down to this share of its distance,
+            in (0, 1], in steps of 0.05. A frame with no holdable valid pose within ``max_turn`` and
+            ``min_scale`` keeps its pose and is reported (``Holding.unresolved``).
+        swivels: the swivels tried at each turn, evenly around the elbow circle, >= 2.
+
+    Raises:
+        InvalidInputError: a trajectory of another robot, or a setting out of range.
+    """
+    from kinretarget.collision import SelfCollision
+
+    trajectory.check_robot(robot)
+    if not (isinstance(fraction, int | float) and math.isfinite(fraction) and 0.0 < fraction <= 1.0):
+        raise InvalidInputError(f"fraction must be in (0, 1] (a share of the effort limits), got {fraction!r}")
+    if not (isinstance(step, int | float) and math.isfinite(step) and 0.0 < step <= math.pi / 4.0):
+        raise InvalidInputError(f"step must be an angle in (0, pi/4] [rad], got {step!r}")
+    if not (isinstance(max_turn, int | float) and math.isfinite(max_turn) and 0.0 <= max_turn <= math.pi):
+        raise InvalidInputError(f"max_turn must be an angle in [0, pi] [rad], got {max_turn!r}")
+    if not (isinstance(min_scale, int | float) and math.isfinite(min_scale) and 0.0 < min_scale <= 1.0):
+        raise InvalidInputError(f"min_scale must be in (0, 1] (a share of the wrist's distance), got {min_scale!r}")
+    if not (isinstance(swivels, int) and swivels >= 2):
+        raise InvalidInputError(f"swivels must be an integer >= 2, got {swivels!r}")
+    sides = tuple(s for s in trajectory.arms if s in robot.arms)
+    Q = trajectory.configurations(robot)
+    chains = _Chains(robot, sides)
+    shares = chains.shares(Q)
+    worst = max((float(s.max(initial=0.0)) for s in shares.values()), default=0.0)
+    over = {side: np.flatnonzero(s > fraction) for side, s in shares.items()}
+    if not any(f.size for f in over.values()):
+        return trajectory, Holding(float(fraction), 0, 0, (), 0.0, worst, worst)
+    checker = SelfCollision.build(robot) if checker is None else checker
+    gravity = np.asarray(robot.model.gravity.linear, dtype=float)
+    down = gravity / np.linalg.norm(gravity)
+    turns = np.arange(step, max_turn + 1e-9, step)
+    angles = np.concatenate([[0.0], np.stack([turns, -turns], axis=1).reshape(-1)])  # 0, +s, -s, +2s, ...
+    scales = np.arange(1.0, min_scale - 1e-9, -0.05)
+    psi = np.linspace(-math.pi, math.pi, swivels, endpoint=False)
+    status = trajectory.status.copy()
+    swivelled = moved = 0
+    largest = 0.0
+    unresolved: set[int] = set()
+    for side in sides:
+        arm = robot.arms[side]
+        query = checker.arm_query(side)
+        column = trajectory.arms.index(side)
+        wrists, _ = arm.forward_fast(np.ascontiguousarray(Q[over[side]][:, arm.q_index]))
+        for k, wrist in zip(over[side], wrists, strict=True):
+            previous = Q[k - 1, arm.q_index] if k > 0 else Q[k, arm.q_index]
+            points = _wrist_points(wrist - arm.shoulder, down, angles, scales)
+            found = _holdable_pose(arm, side, Q[k], previous, chains, query, fraction, points, psi)
+            if found is None:
+                unresolved.add(int(k))
+                continue
+            Q[k, arm.q_index] = found[0]
+            status[k, column] |= _GRAVITY
+            moved += found[1] > 0.0
+            swivelled += found[1] == 0.0
+            largest = max(largest, found[1])
+    P = trajectory.positions.copy()
+    for side in sides:
+        for name, i in zip(robot.arms[side].joint_names, robot.arms[side].q_index, strict=True):
+            if name in trajectory.joint_names:
+                P[:, trajectory.joint_names.index(name)] = Q[:, i]
+    out = JointTrajectory(trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, status)
+    after = chains.shares(Q)
+    worst_after = max((float(s.max(initial=0.0)) for s in after.values()), default=0.0)
+    done = Holding(float(fraction), swivelled, moved, tuple(sorted(unresolved)), largest, worst, worst_after)
+    return out, done
