@@ -12,8 +12,10 @@ point, then moves the wrist point: turned about the shoulder in steps of ``step`
 the direction of gravity or up away from it (an arm held out sideways is relieved by either, one raised
 above the shoulder by going further up), up to ``max_turn``, and drawn in towards the shoulder down to
 ``min_scale`` of its distance (a stretched arm needs more torque than a bent one). The wrist points are
-tried nearest first, until one has a pose that is holdable, inside the joint limits and free of
-self-collision; of those it takes the one nearest the previous frame's pose in joint space. The frames
+tried nearest first, until one has a pose that is holdable, inside the joint limits, free of
+self-collision and, in every joint, no farther from the previous and the next frame's poses than the
+frame's own pose was plus 0.1 rad (without that bound where no point has one); of those it takes the
+one nearest those two poses. The frames
 it changes carry :attr:`~kinretarget.poses.PoseStatus.GRAVITY`; a frame with no such pose keeps its pose
 and is reported.
 
@@ -44,6 +46,7 @@ __all__ = ["Holding", "gravity_shares", "hold_against_gravity"]
 
 _GRAVITY = int(PoseStatus.GRAVITY)
 _CHUNK = 8  # wrist points solved together
+_SLACK = 0.1  # [rad]: how much farther from its neighbours than before a held pose may be, if one is
 
 
 @dataclass(frozen=True)
@@ -149,6 +152,8 @@ def _holdable_pose(
     side: str,
     q: np.ndarray,
     previous: np.ndarray,
+    following: np.ndarray,
+    bound: float,
     chains: _Chains,
     query: Callable[[np.ndarray], bool],
     fraction: float,
@@ -156,7 +161,28 @@ def _holdable_pose(
     swivels: np.ndarray,
 ) -> tuple[np.ndarray, float] | None:
     """The holdable, valid arm pose at the first wrist point of ``points (N, 3)`` (from the shoulder) that
-    has one, nearest ``previous (4,)``; with how far the wrist point moved [m]."""
+    has one within ``bound`` [rad] of both ``previous (4,)`` and ``following (4,)`` in every joint (no
+    bound where none has), the nearest to them; with how far the wrist point moved [m]."""
+    for limit in (bound, math.inf):
+        found = _first_holdable(arm, side, q, previous, following, limit, chains, query, fraction, points, swivels)
+        if found is not None:
+            return found
+    return None
+
+
+def _first_holdable(
+    arm: Arm,
+    side: str,
+    q: np.ndarray,
+    previous: np.ndarray,
+    following: np.ndarray,
+    bound: float,
+    chains: _Chains,
+    query: Callable[[np.ndarray], bool],
+    fraction: float,
+    points: np.ndarray,
+    swivels: np.ndarray,
+) -> tuple[np.ndarray, float] | None:
     n = swivels.size
     starts = [0, *range(1, points.shape[0], _CHUNK)]  # the wrist point itself, then several at once
     for first, last in zip(starts, [*starts[1:], points.shape[0]], strict=True):
@@ -167,8 +193,9 @@ def _holdable_pose(
         q_arm = sol.q.reshape(m, n, 4)
         ok = sol.ok.reshape(m, n)
         for j in range(m):
-            order = np.argsort(np.abs(q_arm[j] - previous).max(axis=1), kind="stable")
-            for i in order[ok[j][order]]:
+            step = np.maximum(np.abs(q_arm[j] - previous), np.abs(q_arm[j] - following)).max(axis=1)
+            order = np.argsort(step, kind="stable")
+            for i in order[ok[j][order] & (step[order] <= bound)]:
                 full = q.copy()
                 full[arm.q_index] = q_arm[j, i]
                 if chains.share(side, full) <= fraction and not query(full):
@@ -219,6 +246,7 @@ def hold_against_gravity(
         raise InvalidInputError(f"swivels must be an integer >= 2, got {swivels!r}")
     sides = tuple(s for s in trajectory.arms if s in robot.arms)
     Q = trajectory.configurations(robot)
+    Q0 = Q.copy()
     chains = _Chains(robot, sides)
     shares = chains.shares(Q)
     worst = max((float(s.max(initial=0.0)) for s in shares.values()), default=0.0)
@@ -242,9 +270,18 @@ def hold_against_gravity(
         column = trajectory.arms.index(side)
         wrists, _ = arm.forward_fast(np.ascontiguousarray(Q[over[side]][:, arm.q_index]))
         for k, wrist in zip(over[side], wrists, strict=True):
-            previous = Q[k - 1, arm.q_index] if k > 0 else Q[k, arm.q_index]
+            here = Q0[k, arm.q_index]
+            previous = Q[k - 1, arm.q_index] if k > 0 else here
+            # the next frame's pose where it stays (one that is replaced too will follow this one)
+            stays = k + 1 < len(Q) and shares[side][k + 1] <= fraction
+            following = Q0[k + 1, arm.q_index] if stays else previous
+            # a holdable pose that steps no more than the frame's own steps did, plus the slack (else the
+            # nearest one)
+            step_in = np.abs(here - Q0[k - 1, arm.q_index]).max() if k > 0 else 0.0
+            step_out = np.abs(Q0[k + 1, arm.q_index] - here).max() if k + 1 < len(Q) else 0.0
+            bound = max(step_in, step_out) + _SLACK
             points = _wrist_points(wrist - arm.shoulder, down, angles, scales)
-            found = _holdable_pose(arm, side, Q[k], previous, chains, query, fraction, points, psi)
+            found = _holdable_pose(arm, side, Q[k], previous, following, bound, chains, query, fraction, points, psi)
             if found is None:
                 unresolved.add(int(k))
                 continue

@@ -77,6 +77,8 @@ def test_held_poses_need_at_most_the_share_and_stay_valid(stretched) -> None:
         w0, _ = arm.forward_fast(np.ascontiguousarray(Q0[:, arm.q_index]))
         w1, _ = arm.forward_fast(np.ascontiguousarray(q_arm))
         assert np.linalg.norm(w1 - w0, axis=1).max() <= done.largest_shift + 1e-6
+        # a motion still: no step larger than the original's largest plus the 0.1 rad slack
+        assert np.abs(np.diff(q_arm, axis=0)).max() <= np.abs(np.diff(Q0[:, arm.q_index], axis=0)).max() + 0.1
     assert not checker.in_collision_batch(Q1).any()
     # the other joints are untouched
     others = np.setdiff1d(np.arange(robot.model.nq), np.concatenate([a.q_index for a in robot.arms.values()]))

@@ -321,7 +321,7 @@ def test_trajectory_that_does_not_fit_the_robot(robots: dict[str, kr.Robot]) -> 
         ({"joint_names": ("a", "a")}, "unique; repeated: a"),
         ({"joint_names": ("a", "b,c")}, "must be non-empty"),
         ({"status": np.zeros((3, 1))}, r"status must have shape \(T, n arms\) = \(3, 2\)"),
-        ({"status": np.full((3, 2), 128)}, r"sums of PoseStatus values \(bits of 127\), got 128 in frames 0, 1, 2"),
+        ({"status": np.full((3, 2), 256)}, r"sums of PoseStatus values \(bits of 255\), got 256 in frames 0, 1, 2"),
         ({"status": np.full((3, 2), -1)}, r"got -1"),
         ({"status": np.full((3, 2), 0.5)}, "integer PoseStatus flags"),
         ({"time": [0.0, 0.2, 0.1]}, "strictly increasing"),
