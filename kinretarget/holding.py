@@ -13,9 +13,9 @@ the direction of gravity or up away from it (an arm held out sideways is relieve
 above the shoulder by going further up), up to ``max_turn``, and drawn in towards the shoulder down to
 ``min_scale`` of its distance (a stretched arm needs more torque than a bent one). The wrist points are
 tried nearest first, until one has a pose that is holdable, inside the joint limits, free of
-self-collision and, in every joint, no farther from the previous and the next frame's poses than the
-frame's own pose was plus 0.1 rad (without that bound where no point has one); of those it takes the
-one nearest those two poses. The frames
+self-collision; of those it takes the one nearest the previous and the next frame's poses. Where that one
+steps farther in a joint than the frame's own steps did plus 0.1 rad, the first pose within that bound at
+a wrist point at most 3 cm farther is taken instead, if there is one. The frames
 it changes carry :attr:`~kinretarget.poses.PoseStatus.GRAVITY`; a frame with no such pose keeps its pose
 and is reported.
 
@@ -47,6 +47,7 @@ __all__ = ["Holding", "gravity_shares", "hold_against_gravity"]
 _GRAVITY = int(PoseStatus.GRAVITY)
 _CHUNK = 8  # wrist points solved together
 _SLACK = 0.1  # [rad]: how much farther from its neighbours than before a held pose may be, if one is
+_FARTHER = 0.03  # [m]: how much farther a wrist point may move to find such a pose
 
 
 @dataclass(frozen=True)
@@ -161,13 +162,19 @@ def _holdable_pose(
     swivels: np.ndarray,
 ) -> tuple[np.ndarray, float] | None:
     """The holdable, valid arm pose at the first wrist point of ``points (N, 3)`` (from the shoulder) that
-    has one within ``bound`` [rad] of both ``previous (4,)`` and ``following (4,)`` in every joint (no
-    bound where none has), the nearest to them; with how far the wrist point moved [m]."""
-    for limit in (bound, math.inf):
-        found = _first_holdable(arm, side, q, previous, following, limit, chains, query, fraction, points, swivels)
-        if found is not None:
-            return found
-    return None
+    has one, the nearest to ``previous (4,)`` and ``following (4,)``; where it is farther than ``bound``
+    [rad] from them in a joint, the first within the bound at a wrist point at most ``_FARTHER`` farther,
+    if any. Returns it with how far the wrist point moved [m]."""
+    found = _first_holdable(arm, side, q, previous, following, math.inf, chains, query, fraction, points, swivels)
+    if found is None:
+        return None
+    q_arm, shift = found
+    if max(np.abs(q_arm - previous).max(), np.abs(q_arm - following).max()) <= bound:
+        return found
+    # a pose within the bound at a wrist point a little farther, if there is one
+    near = points[np.linalg.norm(points - points[0], axis=1) <= shift + _FARTHER]
+    bounded = _first_holdable(arm, side, q, previous, following, bound, chains, query, fraction, near, swivels)
+    return found if bounded is None else bounded
 
 
 def _first_holdable(
