@@ -148,66 +148,56 @@ def _wrist_points(p: np.ndarray, down: np.ndarray, angles: np.ndarray, scales: n
     return out
 
 
-def _holdable_pose(
-    arm: Arm,
-    side: str,
-    q: np.ndarray,
-    previous: np.ndarray,
-    following: np.ndarray,
-    bound: float,
-    chains: _Chains,
-    query: Callable[[np.ndarray], bool],
-    fraction: float,
-    points: np.ndarray,
-    swivels: np.ndarray,
-) -> tuple[np.ndarray, float] | None:
-    """The holdable, valid arm pose at the first wrist point of ``points (N, 3)`` (from the shoulder) that
-    has one, the nearest to ``previous (4,)`` and ``following (4,)``; where it is farther than ``bound``
-    [rad] from them in a joint, the first within the bound at a wrist point at most ``_FARTHER`` farther,
-    if any. Returns it with how far the wrist point moved [m]."""
-    found = _first_holdable(arm, side, q, previous, following, math.inf, chains, query, fraction, points, swivels)
-    if found is None:
+@dataclass(frozen=True)
+class _Search:
+    """The search for a holdable pose of one arm: its chain, checker and the swivels tried."""
+
+    arm: Arm
+    side: str
+    chains: _Chains
+    query: Callable[[np.ndarray], bool]
+    fraction: float
+    swivels: np.ndarray
+
+    def pose(
+        self, q: np.ndarray, previous: np.ndarray, following: np.ndarray, bound: float, points: np.ndarray
+    ) -> tuple[np.ndarray, float] | None:
+        """The holdable, valid arm pose at the first wrist point of ``points (N, 3)`` (from the shoulder)
+        that has one, the nearest to ``previous (4,)`` and ``following (4,)``; where it is farther than
+        ``bound`` [rad] from them in a joint, the first within the bound at a wrist point at most
+        ``_FARTHER`` farther, if any. Returns it with how far the wrist point moved [m]."""
+        found = self._first(q, previous, following, math.inf, points)
+        if found is None:
+            return None
+        q_arm, shift = found
+        if max(np.abs(q_arm - previous).max(), np.abs(q_arm - following).max()) <= bound:
+            return found
+        # a pose within the bound at a wrist point a little farther, if there is one
+        near = points[np.linalg.norm(points - points[0], axis=1) <= shift + _FARTHER]
+        bounded = self._first(q, previous, following, bound, near)
+        return found if bounded is None else bounded
+
+    def _first(
+        self, q: np.ndarray, previous: np.ndarray, following: np.ndarray, bound: float, points: np.ndarray
+    ) -> tuple[np.ndarray, float] | None:
+        arm, n = self.arm, self.swivels.size
+        starts = [0, *range(1, points.shape[0], _CHUNK)]  # the wrist point itself, then several at once
+        for first, last in zip(starts, [*starts[1:], points.shape[0]], strict=True):
+            chunk = points[first:last]
+            m = chunk.shape[0]
+            targets = np.repeat(arm.shoulder + chunk, n, axis=0)
+            sol = arm.solve(targets, np.tile(self.swivels, m), np.repeat(previous[None], m * n, axis=0))
+            q_arm = sol.q.reshape(m, n, 4)
+            ok = sol.ok.reshape(m, n)
+            for j in range(m):
+                step = np.maximum(np.abs(q_arm[j] - previous), np.abs(q_arm[j] - following)).max(axis=1)
+                order = np.argsort(step, kind="stable")
+                for i in order[ok[j][order] & (step[order] <= bound)]:
+                    full = q.copy()
+                    full[arm.q_index] = q_arm[j, i]
+                    if self.chains.share(self.side, full) <= self.fraction and not self.query(full):
+                        return q_arm[j, i], float(np.linalg.norm(chunk[j] - points[0]))
         return None
-    q_arm, shift = found
-    if max(np.abs(q_arm - previous).max(), np.abs(q_arm - following).max()) <= bound:
-        return found
-    # a pose within the bound at a wrist point a little farther, if there is one
-    near = points[np.linalg.norm(points - points[0], axis=1) <= shift + _FARTHER]
-    bounded = _first_holdable(arm, side, q, previous, following, bound, chains, query, fraction, near, swivels)
-    return found if bounded is None else bounded
-
-
-def _first_holdable(
-    arm: Arm,
-    side: str,
-    q: np.ndarray,
-    previous: np.ndarray,
-    following: np.ndarray,
-    bound: float,
-    chains: _Chains,
-    query: Callable[[np.ndarray], bool],
-    fraction: float,
-    points: np.ndarray,
-    swivels: np.ndarray,
-) -> tuple[np.ndarray, float] | None:
-    n = swivels.size
-    starts = [0, *range(1, points.shape[0], _CHUNK)]  # the wrist point itself, then several at once
-    for first, last in zip(starts, [*starts[1:], points.shape[0]], strict=True):
-        chunk = points[first:last]
-        m = chunk.shape[0]
-        targets = np.repeat(arm.shoulder + chunk, n, axis=0)
-        sol = arm.solve(targets, np.tile(swivels, m), np.repeat(previous[None], m * n, axis=0))
-        q_arm = sol.q.reshape(m, n, 4)
-        ok = sol.ok.reshape(m, n)
-        for j in range(m):
-            step = np.maximum(np.abs(q_arm[j] - previous), np.abs(q_arm[j] - following)).max(axis=1)
-            order = np.argsort(step, kind="stable")
-            for i in order[ok[j][order] & (step[order] <= bound)]:
-                full = q.copy()
-                full[arm.q_index] = q_arm[j, i]
-                if chains.share(side, full) <= fraction and not query(full):
-                    return q_arm[j, i], float(np.linalg.norm(chunk[j] - points[0]))
-    return None
 
 
 def hold_against_gravity(
@@ -273,7 +263,7 @@ def hold_against_gravity(
     unresolved: set[int] = set()
     for side in sides:
         arm = robot.arms[side]
-        query = checker.arm_query(side)
+        search = _Search(arm, side, chains, checker.arm_query(side), float(fraction), psi)
         column = trajectory.arms.index(side)
         wrists, _ = arm.forward_fast(np.ascontiguousarray(Q[over[side]][:, arm.q_index]))
         for k, wrist in zip(over[side], wrists, strict=True):
@@ -288,7 +278,7 @@ def hold_against_gravity(
             step_out = np.abs(Q0[k + 1, arm.q_index] - here).max() if k + 1 < len(Q) else 0.0
             bound = max(step_in, step_out) + _SLACK
             points = _wrist_points(wrist - arm.shoulder, down, angles, scales)
-            found = _holdable_pose(arm, side, Q[k], previous, following, bound, chains, query, fraction, points, psi)
+            found = search.pose(Q[k], previous, following, bound, points)
             if found is None:
                 unresolved.add(int(k))
                 continue
