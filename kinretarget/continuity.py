@@ -530,8 +530,10 @@ class ContinuityPlanner:
         frames = Q[a:b]
 
         def free_path(node: np.ndarray) -> np.ndarray:
-            return self._free_path(np.where(valid, node, np.inf), cand, start, step_limits, jump_steps, frames, idx,
-                                   query, valid, checked)  # fmt: skip
+            def shortest(costs: np.ndarray) -> np.ndarray:
+                return self._shortest_path(costs, cand, start, step_limits, jump_steps)
+
+            return self._free_path(np.where(valid, node, np.inf), shortest, cand, frames, idx, query, valid, checked)
 
         rows = np.arange(L)
         # first a plan that rejoins the frame-by-frame poses by the window's last frame: where it leaves no
@@ -550,26 +552,24 @@ class ContinuityPlanner:
         offset[side][a:b] = np.where(keep, offset[side][a:b], _wrap(psi[rows, path] - ref))
         return bool(keep[-1])
 
+    @staticmethod
     def _free_path(
-        self,
         node: np.ndarray,
+        shortest: Callable[[np.ndarray], np.ndarray],
         cand: np.ndarray,
-        q_before: np.ndarray | None,
-        step_limits: np.ndarray,
-        jump_steps: np.ndarray,
         frames: np.ndarray,
         idx: np.ndarray,
         query: Callable[[np.ndarray], bool],
         valid: np.ndarray,
         checked: np.ndarray,
     ) -> np.ndarray:
-        """The shortest path whose nodes are free of self-collision. Collisions are checked lazily: only the
-        nodes of the current shortest path, until it is free (most candidates are; checking every one would
-        cost more than all the rest). ``valid`` and ``checked`` (L, K) are updated; ``frames (L, nq)`` are
-        the full configurations the arm's candidates are checked in."""
+        """The ``shortest`` path over ``node (L, K)`` whose nodes are free of self-collision. Collisions are
+        checked lazily: only the nodes of the current shortest path, until it is free (most candidates are;
+        checking every one would cost more than all the rest). ``valid`` and ``checked`` (L, K) are updated;
+        ``frames (L, nq)`` are the full configurations the arm's candidates ``cand`` are checked in."""
         rows = np.arange(node.shape[0])
         while True:
-            path = self._shortest_path(node, cand, q_before, step_limits, jump_steps)
+            path = shortest(node)
             new = ~checked[rows, path]
             if not new.any():
                 return path
