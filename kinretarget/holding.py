@@ -35,6 +35,7 @@ import pinocchio as pin
 
 from kinretarget.errors import InvalidInputError
 from kinretarget.poses import PoseStatus
+from kinretarget.timing import effort_limited_joints
 from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
@@ -91,19 +92,25 @@ class _Chains:
         model = robot.model
         self.model = model
         self.data = model.createData()
+        limited = {i for _, i in effort_limited_joints(model)}
         self.rows: dict[str, np.ndarray] = {}
         for side in sides:
             first = robot.joint_id(robot.arms[side].joint_names[0])
-            below = [j for j in model.subtrees[first] if model.joints[j].nv == 1]
-            rows = [model.joints[j].idx_v for j in below]
-            self.rows[side] = np.array(
-                [r for r in rows if math.isfinite(model.effortLimit[r]) and model.effortLimit[r] > 0.0], dtype=np.intp
-            )
+            rows = [model.joints[j].idx_v for j in model.subtrees[first] if model.joints[j].nv == 1]
+            self.rows[side] = np.array([r for r in rows if r in limited], dtype=np.intp)
         self.effort = np.asarray(model.effortLimit, dtype=float)
 
     def shares(self, Q: np.ndarray) -> dict[str, np.ndarray]:
-        """Per arm, :meth:`share` of each row of ``Q (T, nq)``."""
-        return {side: np.array([self.share(side, q) for q in Q]) for side in self.rows}
+        """Per arm, :meth:`share` of each row of ``Q (T, nq)`` (one gravity evaluation per row for all arms)."""
+        out = {side: np.zeros(Q.shape[0]) for side in self.rows}
+        if not any(rows.size for rows in self.rows.values()):
+            return out
+        for k, q in enumerate(Q):
+            g = np.abs(pin.computeGeneralizedGravity(self.model, self.data, q))
+            for side, rows in self.rows.items():
+                if rows.size:
+                    out[side][k] = float(np.max(g[rows] / self.effort[rows]))
+        return out
 
     def share(self, side: str, q: np.ndarray) -> float:
         """The largest share of an effort limit gravity takes in the chain of arm ``side`` at ``q``."""

@@ -36,7 +36,7 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.robots import Robot
 from kinretarget.trajectory import JointTrajectory
 
-__all__ = ["STATIC_SHARE", "Retiming", "joint_torques", "min_jerk", "retime"]
+__all__ = ["STATIC_SHARE", "Retiming", "effort_limited_joints", "joint_torques", "min_jerk", "retime"]
 
 #: A frame is *static* where a joint's gravity torque alone needs more than this share of the effort bound:
 #: there timing is not what makes the motion infeasible, and the motion's own torque is bounded by the rest
@@ -84,6 +84,18 @@ class Retiming:
         }
 
 
+def effort_limited_joints(model: pin.Model) -> list[tuple[str, int]]:
+    """The 1-dof joints of ``model`` with a finite, positive effort limit: ``(name, velocity index)``, in
+    Pinocchio order."""
+    return [
+        (str(model.names[j]), int(model.joints[j].idx_v))
+        for j in range(1, model.njoints)
+        if model.joints[j].nv == 1
+        and math.isfinite(model.effortLimit[model.joints[j].idx_v])
+        and model.effortLimit[model.joints[j].idx_v] > 0.0
+    ]
+
+
 class _Dynamics:
     """The robot's 1-dof joints with an effort limit, and the torques of a trajectory."""
 
@@ -93,13 +105,7 @@ class _Dynamics:
         self.data = model.createData()
         ids = [model.getJointId(n) for n in trajectory.joint_names]
         self.v_cols = np.array([model.joints[j].idx_v for j in ids], dtype=np.intp)
-        limited = [
-            (str(model.names[j]), model.joints[j].idx_v)
-            for j in range(1, model.njoints)
-            if model.joints[j].nv == 1
-            and math.isfinite(model.effortLimit[model.joints[j].idx_v])
-            and model.effortLimit[model.joints[j].idx_v] > 0.0
-        ]
+        limited = effort_limited_joints(model)
         self.names = tuple(n for n, _ in limited)
         self.rows = np.array([i for _, i in limited], dtype=np.intp)
         self.effort = np.array([model.effortLimit[i] for i in self.rows])
