@@ -84,6 +84,7 @@ def make_executable(
         ("margin", margin),
         ("effort_fraction", effort_fraction),
         ("bridge_fraction", bridge_fraction),
+        *([("hold_fraction", hold_fraction)] if hold_fraction is not None else []),
     ):
         if not (isinstance(value, int | float) and math.isfinite(value)):
             raise InvalidInputError(f"{label} must be a finite number, got {value!r}")

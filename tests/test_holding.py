@@ -141,6 +141,13 @@ def test_bad_settings_are_refused(stretched, bad: dict) -> None:
         hold_against_gravity(traj, robot, **bad)
 
 
+@pytest.mark.parametrize("hold", [0.0, 2.0, float("nan"), "0.8"])
+def test_make_executable_names_a_bad_hold_fraction(stretched, hold) -> None:
+    robot, traj = stretched
+    with pytest.raises(InvalidInputError, match="hold_fraction"):
+        make_executable(traj, robot, hold_fraction=hold)
+
+
 def test_a_trajectory_of_another_robot_is_refused(stretched, robots: dict[str, kr.Robot]) -> None:
     _, traj = stretched
     with pytest.raises(InvalidInputError, match="talos"):
