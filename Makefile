@@ -22,8 +22,9 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check kinretarget tests benchmarks docs robots grids README.md
 	$(VENV)/bin/mypy
 
+# one worker per core, a test file per worker (module fixtures load once)
 test: lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 # the suite on the newest versions the open ranges allow (drift is seen here before users see it)
 test-latest:
@@ -31,7 +32,7 @@ test-latest:
 	$(PYTHON) -m venv .venv-latest
 	.venv-latest/bin/python -m pip install --quiet --upgrade pip
 	.venv-latest/bin/python -m pip install --quiet --upgrade -e ".[dev]"
-	.venv-latest/bin/python -m pytest -q
+	.venv-latest/bin/python -m pytest -q -n auto --dist loadfile
 
 # a new lock: the newest versions, resolved in a clean environment, frozen
 lock:

@@ -46,7 +46,12 @@ def _reachable(arm: kr.Arm) -> np.ndarray:
 NOT_NUMBERS: list[Any] = ["abc", "1.5", b"x", object(), 1 + 2j, np.complex128(1 + 2j), {"a": 1}, [0.1, "a"]]
 
 
-@pytest.mark.parametrize("swivel", NOT_NUMBERS, ids=repr)
+def _id(value: Any) -> str:
+    # a stable id (an object's repr holds its address, which differs between pytest-xdist workers)
+    return type(value).__name__ if type(value) is object else repr(value)
+
+
+@pytest.mark.parametrize("swivel", NOT_NUMBERS, ids=_id)
 @pytest.mark.parametrize("batch", [False, True], ids=["one", "batch"])
 @pytest.mark.parametrize("robot", ["hoap", "talos"])  # spherical shoulder, offset shoulder
 def test_a_swivel_that_is_not_a_number_is_refused(robot: str, batch: bool, swivel: Any) -> None:
