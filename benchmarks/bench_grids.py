@@ -8,17 +8,19 @@ In one run:
 - coverage: of a random sample of cells whose centre the IK reaches with a valid pose (some of 24
   swivels: inside the limits, free of collision), the share the grid marks;
 - a robot the project does not ship: example-robot-data's PR2, loaded as a user would
-  (``propose_arms``, ``Robot.from_urdf``), its left arm's 2 cm grid built cold twice in the same run: the
-  default build (guided checks, automatic for its exact-mesh pairs) and the unguided build of earlier
-  versions (``guided=False``), the baseline; build times, their ratio, checks, cells and coverage; then
-  once more with PR2's own SRDF (``srdf=pr2.srdf``: a laxer checker, without the exact-mesh pairs);
+  (``propose_arms``, ``Robot.from_urdf``), its left arm's 2 cm grid built cold four times in the same run,
+  each with a new checker: the unguided build of earlier versions with every pair tested at once (the
+  baseline), the guided build with every pair at once, the guided build with the exact-mesh pairs last,
+  and the default (the same with clearance tables); build times, their ratios (goal: 5x), checks, cells
+  and coverage; then once more with PR2's own SRDF (``srdf=pr2.srdf``: a laxer checker, without the
+  exact-mesh pairs);
 - mapping throughput (points/s) of USM, NUSM and a NUSM look-up table on the CMU clip, human -> talos and
   human -> hoap at 2 cm, and the time to build NUSM's tables and the look-up table;
 - with ``--shares``: per bundled pair (the resolutions of ``grids/*.toml``) and arm, the share of real
   frames (the CMU clip; the Bandai-Namco files when ``../shared/data`` has them) whose mapped wrist lies
   in a reachable imitator cell, for USM and NUSM (grids are built or loaded from the cache).
 
-Run: ``python benchmarks/bench_grids.py [--shares] [--no-pr2]``.
+Run: ``python benchmarks/bench_grids.py [--shares] [--no-pr2] [--repeats N]``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import argparse
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -132,6 +135,14 @@ def _one_stage(checker: SelfCollision) -> SelfCollision:
     return flat
 
 
+def _untabled(checker: SelfCollision) -> SelfCollision:
+    """The checker with its exact-mesh pairs last but without clearance tables (the previous default)."""
+    for c in checker._checkers.values():
+        if c._stages is not None:
+            c._stages[1].tables = [None] * len(c._stages[1].tables)
+    return checker
+
+
 def unshipped(n_coverage: int, repeats: int) -> None:
     """PR2's left arm at 2 cm, cold: the default build (guided, exact-mesh pairs last) against those of
     earlier versions (unguided, one stage: the baseline; guided, one stage), in one run."""
@@ -151,12 +162,19 @@ def unshipped(n_coverage: int, repeats: int) -> None:
           f"in {t_load:.2f} s, checker {t_checker:.2f} s ({len(checker.pairs('left'))} pairs of the left arm, "
           f"{mesh} with exact meshes)")  # fmt: skip
     print(f"2 cm grid of the left arm, cold, best of {repeats} (wall and process CPU seconds; CPU counts both cores)")
-    print(f"{'build':24s} {'wall':>8s} {'cpu':>8s} {'cells':>8s} {'checks':>8s} {'coverage':>14s}")
+    print(f"{'build':30s} {'wall':>8s} {'cpu':>8s} {'cells':>8s} {'checks':>8s} {'coverage':>14s}")
     best: dict[str, tuple[float, float]] = {}
-    flat = _one_stage(checker)
-    builds = (("unguided, one stage", False, flat), ("guided, one stage", None, flat), ("default", None, checker))
+    # a new checker for every build: the clearance tables fill during a build, and a cold build starts empty
+    builds: tuple[tuple[str, bool | None, Callable[[], SelfCollision]], ...] = (
+        ("unguided, one stage (baseline)", False, lambda: _one_stage(SelfCollision.build(robot))),
+        ("guided, one stage", None, lambda: _one_stage(SelfCollision.build(robot))),
+        ("guided, meshes last", None, lambda: _untabled(SelfCollision.build(robot))),
+        ("default (+ clearance tables)", None, lambda: SelfCollision.build(robot)),
+    )
+    nodes = 0
     for _ in range(repeats):
-        for label, guided, used in builds:
+        for label, guided, make in builds:
+            used = make()
             t0, c0 = time.perf_counter(), time.process_time()
             grid = build_reach_grid(robot, "left", GridSpec(resolution=0.02), used, progress=False, guided=guided)
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -165,11 +183,16 @@ def unshipped(n_coverage: int, repeats: int) -> None:
             s = grid.stats
             assert s is not None
             cov, n = coverage(robot, checker, grid, n_coverage)
-            print(f"{label:24s} {wall:7.1f}s {cpu:7.1f}s {grid.n_reachable:8d} {s.collision_checks:8d} "
+            print(f"{label:30s} {wall:7.1f}s {cpu:7.1f}s {grid.n_reachable:8d} {s.collision_checks:8d} "
                   f"{cov:6.1%} of {n:4d}")  # fmt: skip
-    (w0, c0), (wg, _), (w1, c1) = best["unguided, one stage"], best["guided, one stage"], best["default"]
-    print(f"ratio baseline (unguided, one stage) / default: {w0 / w1:.2f}x wall, {c0 / c1:.2f}x CPU; "
-          f"guided one stage / default: {wg / w1:.2f}x wall (goal: 5x, under 60 s wall)")  # fmt: skip
+            stages = used._checkers["left"]._stages
+            if label.startswith("default") and stages is not None:
+                nodes = sum(t.computed for t in stages[1].tables if t is not None)
+    (w0, c0), (wg, _), (wm, _), (w1, c1) = (best[label] for label, _, _ in builds)
+    print(f"clearance-table nodes computed by the default build: {nodes}")
+    print(f"ratio baseline (unguided, one stage) / default: {w0 / w1:.2f}x wall, {c0 / c1:.2f}x CPU "
+          f"(goal: 5x, under 60 s wall); guided one stage / default: {wg / w1:.2f}x; "
+          f"meshes last / default: {wm / w1:.2f}x")  # fmt: skip
     # PR2's own SRDF disables 1,163 pairs, among them the four checked with exact meshes: another checker
     srdf = urdf.parents[1] / "srdf" / "pr2.srdf"
     robot = kr.Robot.from_urdf(urdf, arms={side: p.spec for side, p in proposals.items()}, name="pr2", srdf=srdf)

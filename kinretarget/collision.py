@@ -53,6 +53,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from kinretarget.clearance import PairTable, shape_points
 from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
 from kinretarget.robots import Robot, rotation_onto_z
 
@@ -67,7 +68,6 @@ __all__ = [
 
 BOTH = "both"  # key of the checker over the pairs of every arm
 _CONTAIN_EPS = 1e-6  # [m] fitted capsules are grown by this much so that no vertex sits on the surface
-_RIM_POINTS = 32  # points on each rim circle of a cylinder or cone before fitting a capsule
 
 
 class Shapes(enum.Enum):
@@ -103,31 +103,6 @@ class CollisionPair:
 
 
 # -- shapes ---------------------------------------------------------------------------------------------
-def shape_points(geometry: coal.CollisionGeometry) -> np.ndarray | None:
-    """Points whose convex hull contains ``geometry``, in its own frame ``(n, 3)`` [m].
-
-    Mesh and convex vertices; box corners; for a cylinder or cone, polygons circumscribing its rim
-    circles; for an ellipsoid, its bounding box corners. ``None`` for shapes without a finite point set
-    (sphere, capsule, half-space, ...).
-    """
-    if isinstance(geometry, coal.BVHModelBase):
-        return np.asarray(geometry.vertices(), dtype=float).reshape(-1, 3)
-    if isinstance(geometry, coal.ConvexBase):
-        return np.asarray(geometry.points(), dtype=float).reshape(-1, 3)
-    if isinstance(geometry, (coal.Box, coal.Ellipsoid)):
-        h = np.asarray(geometry.halfSide if isinstance(geometry, coal.Box) else geometry.radii, dtype=float)
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-        return signs * h
-    if isinstance(geometry, (coal.Cylinder, coal.Cone)):
-        a = 2.0 * np.pi * np.arange(_RIM_POINTS) / _RIM_POINTS
-        r = geometry.radius / np.cos(np.pi / _RIM_POINTS)  # the polygon circumscribes the circle
-        rim = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)], axis=1)
-        h = geometry.halfLength
-        bottom, top = rim + np.array([0.0, 0.0, -h]), rim + np.array([0.0, 0.0, h])
-        return np.concatenate([bottom, top] if isinstance(geometry, coal.Cylinder) else [bottom, [[0.0, 0.0, h]]])
-    return None
-
-
 def _capsule_along(points: np.ndarray, axis: np.ndarray) -> tuple[float, float, np.ndarray]:
     """The smallest capsule with axis direction ``axis`` and radius the points' largest axis distance.
 
@@ -330,14 +305,11 @@ class _Checker:
                 self.model, self.geom_model, self._manager_geom_data
             )
         self._pool: pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager | None = None
-        self._stages: tuple[_Checker, _Checker] | None = None
+        self._stages: tuple[_Checker, _Late] | None = None
         first = [t for t in pairs if t[0] not in late]
         if first and len(first) < len(pairs):
             last = [t for t in pairs if t[0] in late]
-            self._stages = (
-                _Checker(model, first, margin, broadphase, pair_margins),
-                _Checker(model, last, margin, broadphase, pair_margins),
-            )
+            self._stages = (_Checker(model, first, margin, broadphase, pair_margins), _Late(model, last, margin, own))
 
     def _new_geom_data(self) -> pin.GeometryData:
         geom_data = self.geom_model.createData()
@@ -381,6 +353,39 @@ class _Checker:
             return np.zeros(0)
         pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
         return np.array([r.min_distance for r in self.geom_data.distanceResults])
+
+
+class _Late:
+    """The exact-mesh pairs of a staged check, one by one, each skipped where its clearance table
+    (:class:`kinretarget.clearance.PairTable`) proves it free; same answers as checking them all."""
+
+    def __init__(
+        self,
+        model: pin.Model,
+        pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]],
+        margin: float,
+        pair_margins: Mapping[CollisionPair, float],
+    ) -> None:
+        self.pairs = [p for p, _, _ in pairs]
+        self._exact = [_Checker(model, [t], margin, False, pair_margins) for t in pairs]
+        self.tables = [PairTable.build(model, a, b, float(pair_margins.get(p, margin))) for p, a, b in pairs]
+
+    def in_collision(self, q: np.ndarray) -> bool:
+        Q = q[None, :]
+        for table, exact in zip(self.tables, self._exact, strict=True):
+            if (table is None or not table.certified_free(Q)[0]) and exact.in_collision(q):
+                return True
+        return False
+
+    def in_collision_batch(self, Q: np.ndarray, threads: int) -> np.ndarray:
+        hit = np.zeros(Q.shape[0], dtype=bool)
+        for table, exact in zip(self.tables, self._exact, strict=True):
+            rows = np.flatnonzero(~hit)
+            if table is not None and rows.size:
+                rows = rows[~table.certified_free(Q[rows])]
+            if rows.size:
+                hit[rows] = exact.in_collision_batch(np.ascontiguousarray(Q[rows]), threads)
+        return hit
 
 
 class SelfCollision:
