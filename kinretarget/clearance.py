@@ -14,6 +14,7 @@ from the joint's axis (exact where the link is rigidly attached to the joint's f
 fixed joint offsets plus the link's radius), the smaller of the two links' bounds. A rotation by ``δ``
 moves a point at ``r`` from the axis by ``2 r sin(δ/2) <= r |δ|``, so the bound holds at any value of the
 joints. Configurations it cannot certify go to the exact check: the answers are the exact check's.
+The checkers use the tables in batch checks (``in_collision_batch``), where numpy's per-call cost is shared.
 """
 
 from __future__ import annotations

@@ -356,8 +356,8 @@ class _Checker:
 
 
 class _Late:
-    """The exact-mesh pairs of a staged check, one by one, each skipped where its clearance table
-    (:class:`kinretarget.clearance.PairTable`) proves it free; same answers as checking them all."""
+    """The exact-mesh pairs of a staged check, one by one; in batches each is skipped where its clearance
+    table (:class:`kinretarget.clearance.PairTable`) proves it free. Same answers as checking them all."""
 
     def __init__(
         self,
@@ -371,11 +371,9 @@ class _Late:
         self.tables = [PairTable.build(model, a, b, float(pair_margins.get(p, margin))) for p, a, b in pairs]
 
     def in_collision(self, q: np.ndarray) -> bool:
-        Q = q[None, :]
-        for table, exact in zip(self.tables, self._exact, strict=True):
-            if (table is None or not table.certified_free(Q)[0]) and exact.in_collision(q):
-                return True
-        return False
+        # one configuration at a time the tables do not pay: numpy's per-call overhead (~30 us) and the nodes
+        # a scattered sequence fills cost more than the exact checks they spare (iCub: 622 against 115 us)
+        return any(exact.in_collision(q) for exact in self._exact)
 
     def in_collision_batch(self, Q: np.ndarray, threads: int) -> np.ndarray:
         hit = np.zeros(Q.shape[0], dtype=bool)
