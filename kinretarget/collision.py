@@ -12,9 +12,9 @@ on the arm). Removed: pairs of adjacent links (same joint, or one joint the pare
 joints that carry no geometry, so that a 2-dof elbow or a 3-dof shoulder made of 1-dof joints with
 massless links in between still counts as one joint), the SRDF's ``disable_collisions`` pairs, and the
 pairs in contact at the neutral posture (permanent contacts of the model; see ``notes``). A pair closer
-than the margin at the neutral posture but not touching is kept with half its neutral distance as its own
-margin (``pair_margins``), so that the neutral posture stays free and a larger margin never drops a
-shoulder-torso pair from the check.
+than the margin at the neutral posture but not touching is kept with a share of its neutral distance (the
+spec's ``near_share``, half by default) as its own margin (``pair_margins``), so that the neutral posture
+stays free and a larger margin never drops a shoulder-torso pair from the check.
 
 Checkers. One Pinocchio ``GeometryModel``/``GeometryData`` per arm side, so
 :meth:`SelfCollision.arm_in_collision` checks only that arm's pairs (the other arm included, at its pose
@@ -396,7 +396,7 @@ class SelfCollision:
         shapes: the shape set checked.
         margin: security distance [m]; pairs closer than this count as colliding.
         pair_margins: the pairs closer than ``margin`` at the neutral posture, with their own smaller
-            margin [m] (half their neutral distance).
+            margin [m] (the spec's ``near_share`` of their neutral distance, half by default).
         sides: the arms, e.g. ``("left", "right")``.
         notes: what the build decided that a user should know (SRDF entries ignored, neutral contacts
             removed, pairs checked with finer shapes).
@@ -540,7 +540,7 @@ class SelfCollision:
                 candidates.append(CollisionPair(link[a], link[b], a, b))
 
         # the exact shapes: the pairs in contact at the neutral posture are removed, those closer than the
-        # margin keep half their distance as their margin (dropping them would leave a shoulder unchecked
+        # margin keep a share of their distance as their margin (dropping them would leave a shoulder unchecked
         # against the torso as soon as the margin grows past their gap)
         exact_objects = {k: objects[k] for k in range(len(objects))}
         neutral = robot.q_neutral
@@ -558,15 +558,15 @@ class SelfCollision:
                 f"the model: {', '.join(names)}"
             )
         pair_margins: dict[CollisionPair, float] = {
-            p: max(float(d), 0.0) / 2.0
+            p: max(float(d), 0.0) * robot.spec.collision.near_share
             for p, d in zip(near, at_zero.distances(neutral), strict=True)
             if p not in touching
         }
         close = list(pair_margins)
         if close:
             notes.append(
-                f"{len(close)} pairs closer than the {margin:g} m margin at the neutral posture are checked with half "
-                f"their neutral distance as margin: "
+                f"{len(close)} pairs closer than the {margin:g} m margin at the neutral posture are checked with "
+                f"{robot.spec.collision.near_share:g} of their neutral distance as margin: "
                 + ", ".join(
                     f"{p.link_a}-{p.link_b} {1000 * m:.1f} mm" for p, m in sorted(pair_margins.items(), key=str)
                 )

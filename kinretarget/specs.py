@@ -111,6 +111,8 @@ class CollisionSpec:
         srdf: SRDF file whose ``disable_collisions`` pairs are removed, or ``None``.
         capsules: capsules to add to the collision model (for models without collision geometry).
         margin: safety distance used by collision checks [m].
+        near_share: a pair closer than ``margin`` at the neutral posture (but not touching) keeps this share
+            of its neutral distance as its own margin, in (0, 1) (default 0.5).
         turn_y_up: whether Collada collision meshes that declare ``<up_axis>Y_UP`` are turned z-up
             (+90 deg about x): ``True`` (iCub's meshes are y-up), ``False`` (TIAGo's declare y-up but are
             z-up already), ``None`` (default) to decide from the geometry (see
@@ -120,6 +122,7 @@ class CollisionSpec:
     srdf: str | None = None
     capsules: tuple[CapsuleSpec, ...] = ()
     margin: float = 0.0
+    near_share: float = 0.5
     turn_y_up: bool | None = None
 
 
@@ -190,6 +193,12 @@ def _optional_bool(value: Any, where: str) -> bool | None:
     raise RobotSpecError(f"{where} must be true or false (or left out to decide from the meshes), got {value!r}")
 
 
+def _share(value: Any, where: str) -> float:
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 < float(value) < 1.0:
+        return float(value)
+    raise RobotSpecError(f"{where} must be a share of the neutral distance between 0 and 1 (e.g. 0.5), got {value!r}")
+
+
 def parse_spec(table: Mapping[str, Any], source: str = "") -> RobotSpec:
     """Build a :class:`RobotSpec` from a parsed TOML table.
 
@@ -215,6 +224,7 @@ def parse_spec(table: Mapping[str, Any], source: str = "") -> RobotSpec:
                 for c in col.get("capsules", ())
             ),
             margin=float(col.get("margin", 0.0)),
+            near_share=_share(col.get("near_share", 0.5), f"{where} [collision] near_share"),
             turn_y_up=_optional_bool(col.get("turn_y_up"), f"{where} [collision] turn_y_up"),
         )
         rpy = tuple(float(v) for v in table.get("rpy_world_model", (0.0, 0.0, 0.0)))

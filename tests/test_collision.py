@@ -239,11 +239,11 @@ def test_neutral_contacts_are_removed_and_noted(robot_of: Callable[[str], kr.Rob
 
 
 @pytest.mark.parametrize("name", ["talos", "g1"])
-def test_pairs_near_at_neutral_keep_half_their_distance_as_margin(
+def test_pairs_near_at_neutral_keep_a_share_of_their_distance_as_margin(
     name: str, robot_of: Callable[[str], kr.Robot]
 ) -> None:
     # a margin larger than some neutral gaps (G1's shoulders 9-14 mm from its torso) keeps those pairs,
-    # each with half its gap, instead of dropping them from the check
+    # each with its spec's share of its gap (half by default), instead of dropping them from the check
     robot = robot_of(name)
     small = SelfCollision.build(robot, Shapes.CONVEX, margin=0.0)
     big = SelfCollision.build(robot, Shapes.CONVEX, margin=0.05)
@@ -251,7 +251,7 @@ def test_pairs_near_at_neutral_keep_half_their_distance_as_margin(
     assert big.pair_margins, f"{name}: no pair within 5 cm at the neutral posture"
     gaps = dict(SelfCollision.build(robot, Shapes.MESH, margin=0.0).pair_distances(robot.q_neutral))
     for pair, m in big.pair_margins.items():
-        assert 0.0 <= m < 0.05 and m == pytest.approx(gaps[pair] / 2.0, abs=1e-9)
+        assert 0.0 <= m < 0.05 and m == pytest.approx(gaps[pair] * robot.spec.collision.near_share, abs=1e-9)
     assert not big.in_collision(robot.q_neutral) and big.clearance(robot.q_neutral) > 0.0
     # every other pair keeps the full margin: the clearance is the distance beyond it
     far = [(p, d) for p, d in big.pair_distances(robot.q_neutral) if p not in big.pair_margins]

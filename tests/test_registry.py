@@ -178,3 +178,22 @@ def test_propose_arms_errors(tmp_path) -> None:  # type: ignore[no-untyped-def]
     one_link.write_text("<robot name='one'><link name='base'/></robot>")
     with pytest.raises(ArmStructureError, match="hand-like"):
         kr.propose_arms(one_link)
+
+
+@pytest.mark.parametrize("value", [0.0, 1.0, -0.5, 1.5, "half", True])
+def test_a_near_share_outside_zero_to_one_is_refused(value: object) -> None:
+    from kinretarget.specs import parse_spec
+
+    table = {
+        "name": "x",
+        "urdf": "x.urdf",
+        "base": "fixed",
+        "arms": {"left": {"joints": ["a", "b", "c", "d"], "wrist_frame": "w"}},
+        "collision": {"near_share": value},
+    }
+    with pytest.raises(RobotSpecError, match="near_share must be a share of the neutral distance between 0 and 1"):
+        parse_spec(table, "x.toml")
+    table["collision"] = {"near_share": 0.8}
+    assert parse_spec(table, "x.toml").collision.near_share == 0.8
+    table["collision"] = {}
+    assert parse_spec(table, "x.toml").collision.near_share == 0.5

@@ -66,8 +66,9 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
     """The cache key of a grid: a hash of everything the grid depends on.
 
     Robot name, the URDF file's content, the arm's joints, limits and wrist frame, the neutral posture (the
-    other arm sits there), the collision checker's shapes and margin and the spec's capsules and SRDF, whether
-    y-up Collada meshes are turned (robots with Collada meshes), the :class:`GridSpec` and the format version.
+    other arm sits there), the collision checker's shapes, margin and near-pair share, the spec's capsules
+    and SRDF, whether y-up Collada meshes are turned (robots with Collada meshes), the :class:`GridSpec` and
+    the format version.
     """
     arm = robot.arm(side)
     col = robot.spec.collision
@@ -84,6 +85,7 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
         "q_neutral": [float(x).hex() for x in robot.q_neutral],
         "shapes": shapes,
         "margin": float(col.margin if margin is None else margin).hex(),
+        "near_share": float(col.near_share).hex(),
         "capsules": [[c.link, c.to, float(c.radius).hex()] for c in col.capsules],
         "srdf_sha256": _file_hash(robot.spec.resolve(col.srdf)) if col.srdf else None,
         "spec": spec.key_fields(),
