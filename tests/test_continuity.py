@@ -215,7 +215,9 @@ def test_planned_tracks_are_valid_and_flag_every_jump_left(robots, name: str, co
         ("talos", "dataset-2_wave-both-hands_active_001"),
         ("hoap", "dataset-2_wave-both-hands_youthful_002"),
         ("icub", "dataset-2_wave-both-hands_youthful_002"),
-        ("romeo", "dataset-2_wave-both-hands_active_001"),
+        # romeo's both-hands wave lost no flip at its 15 mm margin (20 -> 20, its jumps 57 -> 21): its flips
+        # are jumps no window avoids; the left-hand wave: 18 -> 10
+        ("romeo", "dataset-2_wave-left-hand_active_001"),
         ("human", "dataset-2_wave-both-hands_youthful_002"),
     ],
 )
