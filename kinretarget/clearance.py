@@ -152,6 +152,8 @@ def _grid(joints: Sequence[tuple[int, bool, bool, float, float, float]], steps: 
         if periodic:
             n = max(1, math.ceil(2.0 * math.pi / step))
             axes.append(_Axis(i, continuous, True, -math.pi, 2.0 * math.pi / n, n, rate))
+        elif hi - lo <= 0.0:  # a joint locked by its limits: one node
+            axes.append(_Axis(i, continuous, False, lo, 1.0, 1, rate))
         else:
             n = max(1, math.ceil((hi - lo) / step)) + 1
             axes.append(_Axis(i, continuous, False, lo, (hi - lo) / (n - 1), n, rate))

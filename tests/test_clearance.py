@@ -159,3 +159,13 @@ def test_a_continuous_joint_wraps_at_half_a_turn(pr2: tuple[kr.Robot, SelfCollis
     flat, bound = level.nodes(Q)
     assert flat[0] == flat[1]
     assert abs(bound[0] - bound[1]) < 1e-6  # 2e-9 rad apart, on either side of the cut
+
+
+def test_a_joint_locked_by_its_limits_gets_one_node_and_an_exact_bound() -> None:
+    from kinretarget.clearance import _grid, _Level
+
+    (axis,) = _grid([(0, False, False, 0.3, 0.3, 0.1)], [0.05])
+    assert axis.n == 1
+    flat, bound = _Level([axis]).nodes(np.array([[0.3], [0.5], [-0.1]]))
+    assert np.array_equal(flat, [0, 0, 0])
+    np.testing.assert_allclose(bound, [0.0, 0.02, 0.04], atol=1e-15)  # rate 0.1 m/rad times the offset
