@@ -65,7 +65,7 @@ def test_pr2_tables_every_exact_mesh_pair_on_two_joints(pr2: tuple[kr.Robot, Sel
         stages = checker._checkers[side]._stages
         assert stages is not None
         assert len(stages[1].pairs) == 4
-        assert all(t is not None for t in stages[1].tables)
+        assert sum(t is not None for t in stages[1].tables) == 4
         for t in late_tables(checker, side):
             assert 1 <= len(t.axes) <= 2
             assert all(a.rate > 0.0 and a.n >= 2 for a in t.axes)
@@ -73,7 +73,7 @@ def test_pr2_tables_every_exact_mesh_pair_on_two_joints(pr2: tuple[kr.Robot, Sel
             # unless that took more nodes than a table may have
             nodes = math.prod(a.n for a in t.axes)
             slack = max(a.rate * a.step / 2.0 for a in t.axes)
-            assert slack <= 2e-3 + 1e-12 or 4096 < nodes <= 8192, (nodes, slack)
+            assert slack <= 2e-3 + 1e-12 or 4096 < nodes <= 8192, f"{nodes} nodes, {slack} m a half step"
 
 
 @settings(max_examples=40, deadline=None)
@@ -98,7 +98,8 @@ def test_the_distance_moves_no_faster_than_the_rates(
                 q2[a.idx_q] = q[a.idx_q] + step
             moved += a.rate * abs(step)
         change = abs(exact_distance(table, q2) - exact_distance(table, q))
-        assert change <= moved + 1e-9, (table.geom_model.geometryObjects[0].name, change, moved)
+        name = table.geom_model.geometryObjects[0].name
+        assert change <= moved + 1e-9, f"{name}: the distance changed {change} m, the bound {moved} m"
 
 
 def test_pr2_staged_tabled_checks_answer_as_every_pair_tested(pr2: tuple[kr.Robot, SelfCollision]) -> None:
@@ -120,7 +121,8 @@ def test_pr2_tables_prove_most_free_configurations_and_never_a_colliding_one(
     for table in late_tables(checker, "left"):
         proven = table.certified_free(Q)
         d = np.array([exact_distance(table, q) for q in Q])
-        assert np.all(d[proven] > table.margin), "a proven configuration is within the margin"
+        assert proven.sum() > 50, "the tables must prove configurations for this to test anything"
+        assert d[proven].min() > table.margin, "a proven configuration is within the margin"
         # the pairs are 6-32 mm apart where their arm is free: the tables must spare most exact checks there
         far = d > table.margin + 5e-3
         assert proven[far].mean() > 0.9, table.geom_model.geometryObjects[0].name
