@@ -38,8 +38,10 @@ from bench_spaces import N_STROKES, SEGMENTER, SHARES, machine
 import kinretarget as kr
 from kinretarget.collision import SelfCollision
 from kinretarget.spaces import GesturalLanguage, LanguageParams, chain_limits, encode, segment, spline_range
+from kinretarget.spaces.activation import SearchParams
+from kinretarget.spaces.chains import mirror_signs
 from kinretarget.spaces.encode import decode
-from kinretarget.spaces.search import FeatureSearch, SearchParams, mirror_signs
+from kinretarget.spaces.search import FeatureSearch
 
 GOAL = 0.050  # [s]
 

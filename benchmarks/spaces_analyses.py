@@ -45,7 +45,7 @@ from kinretarget.spaces import (
     mimic_sequence,
     pca_reconstruction_error,
 )
-from kinretarget.spaces.search import normalise, project_path, time_normalise
+from kinretarget.spaces.curves import normalise, project_path, time_normalise
 from kinretarget.viz import save_figure
 
 SEGMENTER = ZeroAcceleration(1.0)

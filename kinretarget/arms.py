@@ -10,12 +10,13 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from kinretarget.errors import ArmStructureError, InvalidInputError, RobotModelError, UnknownNameError
+from kinretarget.ik.chain import ArmChain
 from kinretarget.ik.geometry import ArmGeometry, screw_forward
 from kinretarget.ik.kernel import pack
 from kinretarget.ik.refine import Refiner
@@ -59,50 +60,54 @@ def shoulder_centre(points: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, f
     return S, dist
 
 
-@dataclass(frozen=True, eq=False)
-class Arm:
-    """One arm chain: three shoulder rotations and an elbow, with lengths and limits from the model.
+def _chain_ids(model: pin.Model, spec: ArmSpec, robot_name: str) -> tuple[list[int], int]:
+    """The Pinocchio indices of the arm's four joints and of its wrist frame, checked.
 
-    Attributes:
-        robot_name: the robot it belongs to.
-        side: ``"left"`` or ``"right"``.
-        joint_names: the four joints, shoulder first.
-        joint_ids: their Pinocchio joint indices.
-        q_index: their indices into the configuration vector ``q``.
-        v_index: their indices into the velocity vector.
-        wrist_frame: the frame the IK places; ``wrist_frame_id`` its Pinocchio index.
-        shoulder: shoulder centre in the world at the reference posture [m].
-        upper_arm_length: ``l1`` [m]; ``forearm_length``: ``l2`` [m].
-        elbow_offset: distance of the elbow point from the straight shoulder-wrist line at q = 0 [m].
-        shoulder_offset: largest distance of a shoulder axis from the shoulder centre [m].
-        spherical: whether the shoulder axes meet exactly (to 1e-10 m); if not, solutions are refined.
-        lower, upper: joint limits [rad].
-        q_reference: the full configuration the arm was measured at (arm joints at their neutral values).
-        geometry: the solver's constants.
+    Raises:
+        UnknownNameError: a joint or the wrist frame is not in the model (the message lists names).
+        ArmStructureError: the joints are not revolute or not one chain, or the wrist does not follow the elbow.
     """
+    names = [str(n) for n in model.names[1:]]
+    ids = []
+    for j in spec.joints:
+        if not model.existJointName(j):
+            raise UnknownNameError("joint", j, names, hint=f"robot {robot_name!r}, {spec.side} arm")
+        jid = int(model.getJointId(j))
+        short = model.joints[jid].shortname()
+        if short not in _REVOLUTE:
+            raise ArmStructureError(
+                f"{robot_name} {spec.side} arm: joint {j!r} is a {short}, the elbow-circle IK needs revolute joints"
+            )
+        ids.append(jid)
+    for parent, child in itertools.pairwise(ids):
+        if parent not in list(model.supports[child]):
+            raise ArmStructureError(
+                f"{robot_name} {spec.side} arm: joint {model.names[child]!r} does not come after "
+                f"{model.names[parent]!r} in the kinematic chain; list the joints from the torso outwards"
+            )
+    if not model.existFrame(spec.wrist_frame):
+        raise UnknownNameError(
+            "frame",
+            spec.wrist_frame,
+            [f.name for f in model.frames],
+            hint=f"robot {robot_name!r} wrist frame",
+        )
+    fid = int(model.getFrameId(spec.wrist_frame))
+    if ids[3] not in list(model.supports[model.frames[fid].parentJoint]):
+        raise ArmStructureError(
+            f"{robot_name} {spec.side} arm: wrist frame {spec.wrist_frame!r} does not move with the elbow "
+            f"{spec.joints[3]!r}; choose a frame on the forearm or hand"
+        )
+    return ids, fid
 
-    robot_name: str
-    side: str
-    joint_names: tuple[str, ...]
-    joint_ids: tuple[int, ...]
-    q_index: np.ndarray
-    v_index: np.ndarray
-    wrist_frame: str
-    wrist_frame_id: int
-    shoulder: np.ndarray
-    upper_arm_length: float
-    forearm_length: float
-    elbow_offset: float
-    shoulder_offset: float
-    spherical: bool
-    lower: np.ndarray
-    upper: np.ndarray
-    q_reference: np.ndarray
-    geometry: ArmGeometry
-    model: pin.Model = field(repr=False)
-    constants: np.ndarray = field(repr=False)
-    _elbow_parent: int = field(repr=False)
-    _p_parent_elbow: np.ndarray = field(repr=False)
+
+@dataclass(frozen=True, eq=False)
+class Arm(ArmChain):
+    """One arm chain of a robot (see :class:`~kinretarget.ik.chain.ArmChain` for its fields), with its IK.
+
+    Built once by :meth:`build`; :meth:`solve` is the analytic elbow-circle IK, :meth:`forward` and
+    :meth:`forward_fast` its forward kinematics.
+    """
 
     @staticmethod
     def build(model: pin.Model, spec: ArmSpec, q_reference: np.ndarray, robot_name: str = "") -> Arm:
@@ -113,38 +118,7 @@ class Arm:
             ArmStructureError: the joints are not revolute, not one chain, or cannot form a shoulder.
             RobotModelError: a joint with a zero axis, or its lower limit above its upper one.
         """
-        names = [str(n) for n in model.names[1:]]
-        ids = []
-        for j in spec.joints:
-            if not model.existJointName(j):
-                raise UnknownNameError("joint", j, names, hint=f"robot {robot_name!r}, {spec.side} arm")
-            jid = int(model.getJointId(j))
-            short = model.joints[jid].shortname()
-            if short not in _REVOLUTE:
-                raise ArmStructureError(
-                    f"{robot_name} {spec.side} arm: joint {j!r} is a {short}, the elbow-circle IK needs revolute joints"
-                )
-            ids.append(jid)
-        for parent, child in itertools.pairwise(ids):
-            if parent not in list(model.supports[child]):
-                raise ArmStructureError(
-                    f"{robot_name} {spec.side} arm: joint {model.names[child]!r} does not come after "
-                    f"{model.names[parent]!r} in the kinematic chain; list the joints from the torso outwards"
-                )
-        if not model.existFrame(spec.wrist_frame):
-            raise UnknownNameError(
-                "frame",
-                spec.wrist_frame,
-                [f.name for f in model.frames],
-                hint=f"robot {robot_name!r} wrist frame",
-            )
-        fid = int(model.getFrameId(spec.wrist_frame))
-        if ids[3] not in list(model.supports[model.frames[fid].parentJoint]):
-            raise ArmStructureError(
-                f"{robot_name} {spec.side} arm: wrist frame {spec.wrist_frame!r} does not move with the elbow "
-                f"{spec.joints[3]!r}; choose a frame on the forearm or hand"
-            )
-
+        ids, fid = _chain_ids(model, spec, robot_name)
         q_index = np.array([model.joints[j].idx_q for j in ids])
         v_index = np.array([model.joints[j].idx_v for j in ids])
         lower = model.lowerPositionLimit[q_index].astype(float)
@@ -242,8 +216,8 @@ class Arm:
             geometry=geometry,
             model=model,
             constants=pack(geometry),
-            _elbow_parent=elbow_parent,
-            _p_parent_elbow=data.oMi[elbow_parent].actInv(E),
+            elbow_parent=elbow_parent,
+            p_parent_elbow=data.oMi[elbow_parent].actInv(E),
         )
 
     # -- configuration ----------------------------------------------------------------------------------
@@ -305,7 +279,7 @@ class Arm:
             q[self.q_index] = qa
             pin.forwardKinematics(self.model, data, q)
             wrist[i] = pin.updateFramePlacement(self.model, data, self.wrist_frame_id).translation
-            elbow[i] = data.oMi[self._elbow_parent].act(self._p_parent_elbow)
+            elbow[i] = data.oMi[self.elbow_parent].act(self.p_parent_elbow)
         return wrist.reshape(*a.shape[:-1], 3), elbow.reshape(*a.shape[:-1], 3)
 
     def forward_fast(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -33,6 +33,7 @@ import numpy as np
 from kinretarget.errors import InvalidInputError, KinRetargetError
 from kinretarget.outputs import OutputSet
 from kinretarget.robots import Robot, list_robots, load_robot
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
@@ -127,7 +128,6 @@ def _cmd_ik(args: argparse.Namespace) -> int:
 def _print_steps(report: RetargetReport) -> None:
     """The joint steps of a retargeted clip against the velocity limits, and what the continuity plan did;
     a warning where a jump is left."""
-    from kinretarget.poses import PoseStatus  # loaded already with the report's retargeter
 
     steps = report.steps.summary()
     if not steps["steps"]:
@@ -157,9 +157,10 @@ def _print_steps(report: RetargetReport) -> None:
 def _retarget_files(
     input_path: str | None,
     robot_name: str,
+    out: Path,
+    *,
     mapping: str,
     snap: bool,
-    out: Path,
     skeleton: str | None,
     progress: bool,
     retime: bool = True,
@@ -248,9 +249,9 @@ def _retiming_line(timing: Retiming) -> str:
     )
 
 
-def _simulate(trajectory: JointTrajectory, robot: Robot, mode: str, gui: bool, stem: Path, slow: bool) -> bool:
+def _simulate(trajectory: JointTrajectory, robot: Robot, stem: Path, *, mode: str, gui: bool, slow: bool) -> bool:
     """Execute in PyBullet, write the execution report and plot; print the feasibility summary."""
-    from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute
+    from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute, plot_execution
 
     if slow:
         from kinretarget.timing import retime
@@ -263,7 +264,7 @@ def _simulate(trajectory: JointTrajectory, robot: Robot, mode: str, gui: bool, s
         execution = execute(sim, trajectory, controller)
     with OutputSet(stem.parent, f"{stem.name}_execution") as files:
         execution.save_json(files.path(".json"))
-        execution.plot(files.path(".png"))
+        plot_execution(execution, files.path(".png"))
     print(execution.summary())
     print(f"  wrote {files.final('.json')}")
     print(f"  wrote {files.final('.png')}")
@@ -273,10 +274,17 @@ def _simulate(trajectory: JointTrajectory, robot: Robot, mode: str, gui: bool, s
 def _cmd_retarget(args: argparse.Namespace) -> int:
     out = Path(args.out)
     trajectory, stem = _retarget_files(
-        args.input, args.robot, args.mapping, args.snap, out, args.skeleton, not args.quiet, not args.keep_time
+        args.input,
+        args.robot,
+        out,
+        mapping=args.mapping,
+        snap=args.snap,
+        skeleton=args.skeleton,
+        progress=not args.quiet,
+        retime=not args.keep_time,
     )
     if args.simulate:
-        _simulate(trajectory, robot_from_arg(args.robot), args.mode, args.gui, stem, args.slow)
+        _simulate(trajectory, robot_from_arg(args.robot), stem, mode=args.mode, gui=args.gui, slow=args.slow)
     return 0
 
 
@@ -285,7 +293,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     robot = robot_from_arg(args.robot or trajectory.robot)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     stem = Path(args.out) / Path(args.trajectory).stem
-    _simulate(trajectory, robot, args.mode, args.gui, stem, args.slow)
+    _simulate(trajectory, robot, stem, mode=args.mode, gui=args.gui, slow=args.slow)
     return 0
 
 
@@ -293,9 +301,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print("kinretarget demo: the bundled CMU clip 13_26 ('direct traffic, wave', 120 fps) retargeted onto")
     print(f"{args.robot} with the non-uniform scale mapping, then executed in PyBullet.\n")
     out = Path(args.out)
-    trajectory, stem = _retarget_files(None, args.robot, "nusm", False, out, None, True)
+    trajectory, stem = _retarget_files(None, args.robot, out, mapping="nusm", snap=False, skeleton=None, progress=True)
     print()
-    _simulate(trajectory, robot_from_arg(args.robot), "position", False, stem, False)  # retimed already
+    robot = robot_from_arg(args.robot)
+    _simulate(trajectory, robot, stem, mode="position", gui=False, slow=False)  # retimed already
     return 0
 
 

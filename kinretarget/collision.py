@@ -452,151 +452,16 @@ class SelfCollision:
         if not (np.isfinite(margin) and margin >= 0.0):
             raise InvalidInputError(f"margin must be a finite distance >= 0 [m], got {margin}")
         model = robot.model
-        geom = robot.collision_model
-        objects = list(geom.geometryObjects)
+        objects = list(robot.collision_model.geometryObjects)
         link = [str(model.frames[o.parentFrame].name) for o in objects]
         notes: list[str] = []
-
-        # which geometries are on which arm
-        arm_of: list[str | None] = [None] * len(objects)
-        for side, arm in robot.arms.items():
-            first = arm.joint_ids[0]
-            moved = {j for j in range(model.njoints) if first in list(model.supports[j])}
-            on_arm = [k for k, o in enumerate(objects) if o.parentJoint in moved]
-            if not on_arm:
-                raise RobotModelError(
-                    f"robot {robot.name!r} has no collision geometry on its {side} arm (joints "
-                    f"{', '.join(arm.joint_names)} and after), so its self-collisions cannot be checked; its "
-                    "spec must supply capsules: add [[collision.capsules]] entries (link, to, radius) for the "
-                    "upper arm, forearm and hand and for the torso, or pass capsules=... to Robot.from_urdf"
-                )
-            for k in on_arm:
-                arm_of[k] = side
-
-        # SRDF
-        disabled: set[frozenset[str]] = set()
-        if robot.spec.collision.srdf:
-            srdf = str(robot.spec.resolve(robot.spec.collision.srdf))
-            disabled, n_entries, missing, commented = _srdf_disabled(srdf, model)
-            if missing:
-                notes.append(
-                    f"SRDF {srdf}: {len(missing)} link names the model lacks ({_names(missing)}); the "
-                    f"disable_collisions entries naming them were ignored"
-                )
-            if not disabled:
-                why = (
-                    f"its {n_entries} disable_collisions entries name links the model lacks"
-                    if n_entries
-                    else ("it has no disable_collisions entry")
-                )
-                if commented:
-                    lacking = [c for c in commented if not model.existFrame(c)]
-                    why += f"; the ones in comments name {_names(commented)}"
-                    if len(lacking) == len(commented):
-                        why += ", links the model lacks (another robot's)"
-                    elif lacking:
-                        why += f" ({len(lacking)} of them links the model lacks)"
-                notes.append(f"SRDF {srdf} removed nothing: {why}")
-
-        # candidate pairs: arm geometry against everything not on the same arm, and against the links of
-        # its own arm that the arm's four joints move it relative to (the hand against the upper arm, across
-        # the elbow); pairs within the hand or the forearm (fingers, wrist) do not depend on the arm.
-        # Adjacency skips the joints that carry no geometry, so that links joined by a chain of one-dof
-        # joints with massless links in between (a 2-dof elbow, a 3-dof shoulder) count as adjacent
-        carrying = {int(o.parentJoint) for o in objects}
-
-        def geometric_parent(j: int) -> int:
-            j = int(model.parents[j])
-            while j != 0 and j not in carrying:
-                j = int(model.parents[j])
-            return j
-
-        gparent = [0] + [geometric_parent(j) for j in range(1, model.njoints)]
+        arm_of = _arm_of(robot, objects)
+        disabled = _srdf_pairs(robot, notes)
         removed = {"same_arm": 0, "adjacent": 0, "srdf": 0, "neutral": 0}
-        arm_joints = {side: set(arm.joint_ids) for side, arm in robot.arms.items()}
-
-        def moved_by_arm(side: str, ja: int, jb: int) -> bool:
-            sa, sb = set(model.supports[ja]), set(model.supports[jb])
-            return bool((sa ^ sb) & arm_joints[side])  # the joints on the path between the two links
-
-        candidates: list[CollisionPair] = []
-        for a in range(len(objects)):
-            if arm_of[a] is None:
-                continue
-            for b in range(len(objects)):
-                if b == a or (arm_of[b] is not None and b < a):
-                    continue  # pairs of two arm geometries are made once, from the lower index
-                ja, jb = objects[a].parentJoint, objects[b].parentJoint
-                side_a = arm_of[a]
-                if side_a == arm_of[b] and side_a is not None and not moved_by_arm(side_a, ja, jb):
-                    removed["same_arm"] += 1
-                    continue
-                if ja == jb or gparent[ja] == jb or gparent[jb] == ja:
-                    removed["adjacent"] += 1
-                    continue
-                if frozenset((link[a], link[b])) in disabled:
-                    removed["srdf"] += 1
-                    continue
-                candidates.append(CollisionPair(link[a], link[b], a, b))
-
-        # the exact shapes: the pairs in contact at the neutral posture are removed, those closer than the
-        # margin keep a share of their distance as their margin (dropping them would leave a shoulder unchecked
-        # against the torso as soon as the margin grows past their gap)
-        exact_objects = {k: objects[k] for k in range(len(objects))}
-        neutral = robot.q_neutral
-        exact = _Checker(
-            model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in candidates], margin, False
-        )
-        near = exact.colliding(neutral)
-        at_zero = _Checker(model, [(p, exact_objects[p.geom_a], exact_objects[p.geom_b]) for p in near], 0.0, False)
-        touching = set(at_zero.colliding(neutral))
-        if touching:
-            removed["neutral"] = len(touching)
-            names = sorted({f"{p.link_a}-{p.link_b}" for p in touching})
-            notes.append(
-                f"{len(touching)} pairs in contact at the neutral posture were removed as permanent contacts of "
-                f"the model: {', '.join(names)}"
-            )
-        pair_margins: dict[CollisionPair, float] = {
-            p: max(float(d), 0.0) * robot.spec.collision.near_share
-            for p, d in zip(near, at_zero.distances(neutral), strict=True)
-            if p not in touching
-        }
-        close = list(pair_margins)
-        if close:
-            notes.append(
-                f"{len(close)} pairs closer than the {margin:g} m margin at the neutral posture are checked with "
-                f"{robot.spec.collision.near_share:g} of their neutral distance as margin: "
-                + ", ".join(
-                    f"{p.link_a}-{p.link_b} {1000 * m:.1f} mm" for p, m in sorted(pair_margins.items(), key=str)
-                )
-            )
-        kept = [p for p in candidates if p not in touching]
-
-        # the approximate shapes, with a finer shape for pairs whose approximations touch at neutral
-        shape_objects: dict[Shapes, dict[int, pin.GeometryObject]] = {Shapes.MESH: exact_objects}
-        order = [s for s in (Shapes.CAPSULE, Shapes.CONVEX, Shapes.MESH) if _finer_or_equal(s, shapes)]
-        for s in order[:-1]:
-            shape_objects[s] = cls._convert(objects, sorted({k for p in kept for k in (p.geom_a, p.geom_b)}), s, notes)
-        fallback: dict[CollisionPair, Shapes] = {}
-        choice: dict[CollisionPair, Shapes] = {}
-        pending = kept
-        for s in order:
-            if s is Shapes.MESH:
-                for p in pending:
-                    choice[p] = Shapes.MESH
-                break
-            objs = shape_objects[s]
-            usable = [p for p in pending if p.geom_a in objs and p.geom_b in objs]
-            trial = _Checker(model, [(p, objs[p.geom_a], objs[p.geom_b]) for p in usable], margin, False, pair_margins)
-            bad = set(trial.colliding(neutral))
-            for p in usable:
-                if p not in bad:
-                    choice[p] = s
-            pending = [p for p in pending if p not in choice]
-        for p, s in choice.items():
-            if s is not shapes:
-                fallback[p] = s
+        candidates = _candidate_pairs(robot, objects, link, arm_of, disabled, removed)
+        kept, pair_margins = _neutral_contacts(robot, objects, candidates, margin, notes, removed)
+        shape_objects, choice = _shape_choice(robot, objects, kept, shapes, margin, pair_margins, notes)
+        fallback = {p: s for p, s in choice.items() if s is not shapes}
         if fallback:
             counts = {s: sum(1 for v in fallback.values() if v is s) for s in Shapes}
             what = ", ".join(f"{n} with {s.name}" for s, n in counts.items() if n)
@@ -777,3 +642,184 @@ def _finer_or_equal(candidate: Shapes, shapes: Shapes) -> bool:
     """Whether ``candidate`` is ``shapes`` or finer (MESH finer than CONVEX finer than CAPSULE)."""
     rank = {Shapes.CAPSULE: 0, Shapes.CONVEX: 1, Shapes.MESH: 2}
     return rank[candidate] >= rank[shapes]
+
+
+def _arm_of(robot: Robot, objects: Sequence[pin.GeometryObject]) -> list[str | None]:
+    """Per geometry object, the side of the arm that moves it (None: not on an arm).
+
+    Raises:
+        RobotModelError: an arm carries no geometry.
+    """
+    model = robot.model
+    arm_of: list[str | None] = [None] * len(objects)
+    for side, arm in robot.arms.items():
+        first = arm.joint_ids[0]
+        moved = {j for j in range(model.njoints) if first in list(model.supports[j])}
+        on_arm = [k for k, o in enumerate(objects) if o.parentJoint in moved]
+        if not on_arm:
+            raise RobotModelError(
+                f"robot {robot.name!r} has no collision geometry on its {side} arm (joints "
+                f"{', '.join(arm.joint_names)} and after), so its self-collisions cannot be checked; its "
+                "spec must supply capsules: add [[collision.capsules]] entries (link, to, radius) for the "
+                "upper arm, forearm and hand and for the torso, or pass capsules=... to Robot.from_urdf"
+            )
+        for k in on_arm:
+            arm_of[k] = side
+    return arm_of
+
+
+def _srdf_pairs(robot: Robot, notes: list[str]) -> set[frozenset[str]]:
+    """The link pairs the robot's SRDF disables (none without one); what was ignored goes to ``notes``."""
+    if not robot.spec.collision.srdf:
+        return set()
+    model = robot.model
+    srdf = str(robot.spec.resolve(robot.spec.collision.srdf))
+    disabled, n_entries, missing, commented = _srdf_disabled(srdf, model)
+    if missing:
+        notes.append(
+            f"SRDF {srdf}: {len(missing)} link names the model lacks ({_names(missing)}); the "
+            f"disable_collisions entries naming them were ignored"
+        )
+    if not disabled:
+        why = (
+            f"its {n_entries} disable_collisions entries name links the model lacks"
+            if n_entries
+            else ("it has no disable_collisions entry")
+        )
+        if commented:
+            lacking = [c for c in commented if not model.existFrame(c)]
+            why += f"; the ones in comments name {_names(commented)}"
+            if len(lacking) == len(commented):
+                why += ", links the model lacks (another robot's)"
+            elif lacking:
+                why += f" ({len(lacking)} of them links the model lacks)"
+        notes.append(f"SRDF {srdf} removed nothing: {why}")
+    return disabled
+
+
+def _candidate_pairs(
+    robot: Robot,
+    objects: Sequence[pin.GeometryObject],
+    link: Sequence[str],
+    arm_of: Sequence[str | None],
+    disabled: set[frozenset[str]],
+    removed: dict[str, int],
+) -> list[CollisionPair]:
+    """Arm geometry against everything not on the same arm, and against the links of its own arm that the
+    arm's four joints move it relative to (the hand against the upper arm, across the elbow).
+
+    Pairs within the hand or the forearm (fingers, wrist) do not depend on the arm. Adjacency skips the
+    joints that carry no geometry, so that links joined by a chain of one-dof joints with massless links in
+    between (a 2-dof elbow, a 3-dof shoulder) count as adjacent. ``removed`` counts what each rule removed.
+    """
+    model = robot.model
+    carrying = {int(o.parentJoint) for o in objects}
+
+    def geometric_parent(j: int) -> int:
+        j = int(model.parents[j])
+        while j != 0 and j not in carrying:
+            j = int(model.parents[j])
+        return j
+
+    gparent = [0] + [geometric_parent(j) for j in range(1, model.njoints)]
+    arm_joints = {side: set(arm.joint_ids) for side, arm in robot.arms.items()}
+
+    def moved_by_arm(side: str, ja: int, jb: int) -> bool:
+        sa, sb = set(model.supports[ja]), set(model.supports[jb])
+        return bool((sa ^ sb) & arm_joints[side])  # the joints on the path between the two links
+
+    candidates: list[CollisionPair] = []
+    for a in range(len(objects)):
+        if arm_of[a] is None:
+            continue
+        for b in range(len(objects)):
+            if b == a or (arm_of[b] is not None and b < a):
+                continue  # pairs of two arm geometries are made once, from the lower index
+            ja, jb = objects[a].parentJoint, objects[b].parentJoint
+            side_a = arm_of[a]
+            if side_a == arm_of[b] and side_a is not None and not moved_by_arm(side_a, ja, jb):
+                removed["same_arm"] += 1
+                continue
+            if ja == jb or gparent[ja] == jb or gparent[jb] == ja:
+                removed["adjacent"] += 1
+                continue
+            if frozenset((link[a], link[b])) in disabled:
+                removed["srdf"] += 1
+                continue
+            candidates.append(CollisionPair(link[a], link[b], a, b))
+    return candidates
+
+
+def _neutral_contacts(
+    robot: Robot,
+    objects: Sequence[pin.GeometryObject],
+    candidates: list[CollisionPair],
+    margin: float,
+    notes: list[str],
+    removed: dict[str, int],
+) -> tuple[list[CollisionPair], dict[CollisionPair, float]]:
+    """The candidates kept, and the margins of those closer than ``margin`` at the neutral posture.
+
+    On the exact shapes the pairs in contact at the neutral posture are removed; those closer than the
+    margin keep a share (``near_share``) of their distance as their margin: dropping them would leave a
+    shoulder unchecked against the torso as soon as the margin grows past their gap.
+    """
+    model, neutral, near_share = robot.model, robot.q_neutral, robot.spec.collision.near_share
+    exact = _Checker(model, [(p, objects[p.geom_a], objects[p.geom_b]) for p in candidates], margin, False)
+    near = exact.colliding(neutral)
+    at_zero = _Checker(model, [(p, objects[p.geom_a], objects[p.geom_b]) for p in near], 0.0, False)
+    touching = set(at_zero.colliding(neutral))
+    if touching:
+        removed["neutral"] = len(touching)
+        names = sorted({f"{p.link_a}-{p.link_b}" for p in touching})
+        notes.append(
+            f"{len(touching)} pairs in contact at the neutral posture were removed as permanent contacts of "
+            f"the model: {', '.join(names)}"
+        )
+    pair_margins: dict[CollisionPair, float] = {
+        p: max(float(d), 0.0) * near_share
+        for p, d in zip(near, at_zero.distances(neutral), strict=True)
+        if p not in touching
+    }
+    if pair_margins:
+        notes.append(
+            f"{len(pair_margins)} pairs closer than the {margin:g} m margin at the neutral posture are checked with "
+            f"{near_share:g} of their neutral distance as margin: "
+            + ", ".join(f"{p.link_a}-{p.link_b} {1000 * m:.1f} mm" for p, m in sorted(pair_margins.items(), key=str))
+        )
+    return [p for p in candidates if p not in touching], pair_margins
+
+
+def _shape_choice(
+    robot: Robot,
+    objects: Sequence[pin.GeometryObject],
+    kept: list[CollisionPair],
+    shapes: Shapes,
+    margin: float,
+    pair_margins: dict[CollisionPair, float],
+    notes: list[str],
+) -> tuple[dict[Shapes, dict[int, pin.GeometryObject]], dict[CollisionPair, Shapes]]:
+    """The geometry objects per shape set, and per pair the coarsest shapes at most as coarse as ``shapes``
+    that do not touch at the neutral posture (the meshes at the end)."""
+    model, neutral = robot.model, robot.q_neutral
+    shape_objects: dict[Shapes, dict[int, pin.GeometryObject]] = {Shapes.MESH: dict(enumerate(objects))}
+    order = [s for s in (Shapes.CAPSULE, Shapes.CONVEX, Shapes.MESH) if _finer_or_equal(s, shapes)]
+    used = sorted({k for p in kept for k in (p.geom_a, p.geom_b)})
+    for s in order[:-1]:
+        shape_objects[s] = SelfCollision._convert(objects, used, s, notes)
+    choice: dict[CollisionPair, Shapes] = {}
+    pending = kept
+    for s in order:
+        if s is Shapes.MESH:
+            for p in pending:
+                choice[p] = Shapes.MESH
+            break
+        objs = shape_objects[s]
+        usable = [p for p in pending if p.geom_a in objs and p.geom_b in objs]
+        trial = _Checker(model, [(p, objs[p.geom_a], objs[p.geom_b]) for p in usable], margin, False, pair_margins)
+        bad = set(trial.colliding(neutral))
+        for p in usable:
+            if p not in bad:
+                choice[p] = s
+        pending = [p for p in pending if p not in choice]
+    return shape_objects, choice

@@ -27,8 +27,8 @@ that leaves no jump, nothing after the window changes. Otherwise it ends free, a
 selection resumes from its last pose until it meets the old trajectory again. The frame-by-frame pose is
 a node of every frame, so the plan never costs more than what it replaces.
 
-Planned frames carry :attr:`~kinretarget.poses.PoseStatus.PLANNED`. A jump that no valid path avoids
-stays, flagged :attr:`~kinretarget.poses.PoseStatus.JUMPED` on the frame it enters: never a silent jump.
+Planned frames carry :attr:`~kinretarget.status.PoseStatus.PLANNED`. A jump that no valid path avoids
+stays, flagged :attr:`~kinretarget.status.PoseStatus.JUMPED` on the frame it enters: never a silent jump.
 :func:`bridge_jumps` then makes each such jump a smooth, collision-free move from rest to rest.
 """
 
@@ -46,7 +46,8 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.ik._jit import njit
 from kinretarget.ik.kernel import FLAG, circle_basis_one, solve_one
 from kinretarget.ik.offset import refine_candidates
-from kinretarget.poses import PoseSelector, PoseStatus, TrackResult
+from kinretarget.poses import PoseSelector, TrackResult
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory, robot_joints
 
 if TYPE_CHECKING:

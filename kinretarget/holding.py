@@ -16,7 +16,7 @@ tried nearest first, until one has a pose that is holdable, inside the joint lim
 self-collision; of those it takes the one nearest the previous and the next frame's poses. Where that one
 steps farther in a joint than the frame's own steps did plus 0.1 rad, the first pose within that bound at
 a wrist point at most 3 cm farther is taken instead, if there is one. The frames
-it changes carry :attr:`~kinretarget.poses.PoseStatus.GRAVITY`; a frame with no such pose keeps its pose
+it changes carry :attr:`~kinretarget.status.PoseStatus.GRAVITY`; a frame with no such pose keeps its pose
 and is reported.
 
 The torques are Pinocchio's generalised gravity (``pinocchio.computeGeneralizedGravity``) of the
@@ -34,7 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinretarget.errors import InvalidInputError
-from kinretarget.poses import PoseStatus
+from kinretarget.status import PoseStatus
 from kinretarget.timing import effort_limited_joints
 from kinretarget.trajectory import JointTrajectory
 

@@ -167,7 +167,30 @@ def build_mujoco_model_with_report(
             "build it with free_base=False"
         )
 
-    moving = moving_links(robot, root if free_base else None)
+    _repair_inertias(robot, moving_links(robot, root if free_base else None), urdf_path, report)
+    _prepare_meshes(robot, urdf_path, package_dirs, cache_dir, collision_meshes, report)
+    for old in robot.findall("mujoco"):
+        robot.remove(old)
+    mujoco_block = etree.SubElement(robot, "mujoco")
+    etree.SubElement(
+        mujoco_block,
+        "compiler",
+        fusestatic="false",
+        discardvisual="true",
+        strippath="false",
+        angle="radian",
+    )
+    spec = _mujoco_spec(robot, urdf_path, root, free_base=free_base, sites=sites, keep_joints=keep_joints)
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        hint = "; collision_meshes=False skips the meshes" if collision_meshes and spec.meshes else ""
+        raise MujocoModelError(f"{urdf_path}: MuJoCo cannot compile the model: {exc}{hint}") from exc
+    return model, report
+
+
+def _repair_inertias(robot: etree._Element, moving: set[str], urdf_path: Path, report: BuildReport) -> None:
+    """Replace the degenerate inertias of the URDF's links (MuJoCo refuses them), noted in ``report``."""
     for link in robot.iterfind("link"):
         reason = _repair_inertial(link, link.get("name", "") in moving)
         if reason is not None:
@@ -180,6 +203,17 @@ def build_mujoco_model_with_report(
             "; ".join(report.repaired_inertias),
         )
 
+
+def _prepare_meshes(
+    robot: etree._Element,
+    urdf_path: Path,
+    package_dirs: Sequence[Path],
+    cache_dir: Path | None,
+    collision_meshes: bool,
+    report: BuildReport,
+) -> None:
+    """Resolve every mesh, convert the collision meshes MuJoCo cannot read, drop visuals (and collision
+    meshes unless ``collision_meshes``)."""
     search_dirs = [urdf_path.resolve().parent, *(Path(d) for d in package_dirs)]
     cache: Path | None = None  # found on the first mesh that needs converting: no folder made otherwise
     cache_folder_: CacheFolder | None = None
@@ -193,43 +227,42 @@ def build_mujoco_model_with_report(
                 continue
             if _mujoco_can_read(source):
                 mesh.set("filename", str(source))
-            else:
-                if cache is None:
-                    cache, cache_folder_ = _mesh_folder(None if cache_dir is None else Path(cache_dir))
-                scale = mesh_scale(mesh, urdf_path, MujocoModelError)
-                try:
-                    converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
-                except MujocoModelError as exc:
-                    in_cache = cache_folder_ is not None and cache == cache_folder_.path
-                    scratch = cache_folder_.scratch() if cache_folder_ is not None and in_cache else None
-                    if not failed_io(exc) or scratch is None:
-                        raise
-                    # the folder passed the write probe but the mesh did not fit (a full disk)
-                    logger.warning("%s; converting the meshes in a temporary folder instead", exc)
-                    cache = scratch
-                    converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
-                mesh.set("filename", str(converted))
-                # The scale is baked into the converted file.
-                mesh.attrib.pop("scale", None)
-                report.converted_meshes.append(source)
+                continue
+            if cache is None:
+                cache, cache_folder_ = _mesh_folder(None if cache_dir is None else Path(cache_dir))
+            scale = mesh_scale(mesh, urdf_path, MujocoModelError)
+            try:
+                converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
+            except MujocoModelError as exc:
+                in_cache = cache_folder_ is not None and cache == cache_folder_.path
+                scratch = cache_folder_.scratch() if cache_folder_ is not None and in_cache else None
+                if not failed_io(exc) or scratch is None:
+                    raise
+                # the folder passed the write probe but the mesh did not fit (a full disk)
+                logger.warning("%s; converting the meshes in a temporary folder instead", exc)
+                cache = scratch
+                converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
+            mesh.set("filename", str(converted))
+            # The scale is baked into the converted file.
+            mesh.attrib.pop("scale", None)
+            report.converted_meshes.append(source)
         # MuJoCo drops visuals anyway (discardvisual); removing them first also skips their meshes.
         if is_visual or not collision_meshes:
             parent = element.getparent()
             assert parent is not None
             parent.remove(element)
 
-    for old in robot.findall("mujoco"):
-        robot.remove(old)
-    mujoco_block = etree.SubElement(robot, "mujoco")
-    etree.SubElement(
-        mujoco_block,
-        "compiler",
-        fusestatic="false",
-        discardvisual="true",
-        strippath="false",
-        angle="radian",
-    )
 
+def _mujoco_spec(
+    robot: etree._Element,
+    urdf_path: Path,
+    root: str,
+    *,
+    free_base: bool,
+    sites: Sequence[tuple[str, str, npt.ArrayLike]],
+    keep_joints: Sequence[str] | None,
+) -> mujoco.MjSpec:
+    """The MuJoCo spec of the prepared URDF, welded to ``keep_joints``, with a free joint and ``sites``."""
     xml = etree.tostring(robot, encoding="unicode")
     try:
         spec = mujoco.MjSpec.from_string(xml)
@@ -258,12 +291,7 @@ def build_mujoco_model_with_report(
             raise MujocoModelError(f"site {site_name!r}: position must be 3 finite numbers [m], got {position!r}")
         body.add_site(name=site_name, pos=pos.tolist())
 
-    try:
-        model = spec.compile()
-    except ValueError as exc:
-        hint = "; collision_meshes=False skips the meshes" if collision_meshes and spec.meshes else ""
-        raise MujocoModelError(f"{urdf_path}: MuJoCo cannot compile the model: {exc}{hint}") from exc
-    return model, report
+    return spec
 
 
 def _weld_joints(spec: mujoco.MjSpec, keep: set[str], urdf_path: Path) -> None:

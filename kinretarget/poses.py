@@ -19,7 +19,6 @@ free. Both arms are handled in each frame; each is checked against the other arm
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -32,8 +31,8 @@ from kinretarget.ik.intervals import intervals_one, nearest_inside
 from kinretarget.ik.kernel import solve_batch
 from kinretarget.ik.offset import refine_candidates
 from kinretarget.ik.single import OnePose, solve_single
-from kinretarget.ik.solution import Status
 from kinretarget.ik.solve import as_numbers, check_plausible
+from kinretarget.status import PoseStatus, Status
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
@@ -58,20 +57,6 @@ def _wrap(a: float) -> float:
 
 
 __all__ = ["PoseResult", "PoseSelector", "PoseStatus", "TrackResult", "alternative_offsets"]
-
-
-class PoseStatus(enum.IntFlag):
-    """Per frame and arm; ``OK`` (0) means the IK pose (or its lowered neighbour) was valid."""
-
-    OK = 0
-    ALTERNATIVE = 1  #: the IK pose was invalid; an alternative swivel was used (see ``offset``)
-    HELD = 2  #: no alternative was valid: the arm holds its last valid pose
-    CLAMPED = 4  #: the target was out of reach and was moved onto the reachable shell
-    LOWERED = 8  #: the pose was valid and the elbow moved to the lower neighbouring swivel
-    JUMPED = 16  #: the swivel had to change by more than ``max_swivel_step`` since the previous frame
-    DETOUR = 32  #: an inserted frame: a collision-free move's (:mod:`kinretarget.transitions`) or a bridged jump's
-    PLANNED = 64  #: the pose comes from the lookahead plan of :mod:`kinretarget.continuity`, not frame by frame
-    GRAVITY = 128  #: the pose could not be held against gravity within the effort limits: :mod:`kinretarget.holding`
 
 
 _F_ALTERNATIVE, _F_HELD, _F_CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)

@@ -24,7 +24,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -43,11 +43,15 @@ from kinretarget.grids import (
     reach_grid,
 )
 from kinretarget.ik.refine import swivel_angles
-from kinretarget.poses import PoseSelector, PoseStatus
+from kinretarget.poses import PoseSelector
 from kinretarget.robots import Robot, list_robots, load_robot
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import Demonstration, JointSteps, JointTrajectory
 
-__all__ = ["RetargetReport", "Retargeter"]
+__all__ = ["RetargetReport", "Retargeter", "Share"]
+
+#: What :meth:`RetargetReport.share` counts.
+Share = Literal["inside", "alternative", "held", "clamped"]
 
 _ALTERNATIVE, _HELD, _CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)
 
@@ -106,7 +110,7 @@ class RetargetReport:
         demonstrator_cells: per arm, the demonstrator grid cell of each frame ``(T, 3)``.
         imitator_cells: per arm, the imitator grid cell of each frame ``(T, 3)``.
         inside: per arm, whether the mapped target fell inside the imitator's reachable cells ``(T,)``.
-        status: per arm, :class:`~kinretarget.poses.PoseStatus` flags ``(T,)``.
+        status: per arm, :class:`~kinretarget.status.PoseStatus` flags ``(T,)``.
         p_demonstrator: per arm, the demonstrator's wrist relative to its shoulder, scaled to the
             ``human`` model (and fitted, if asked) ``(T, 3)`` [m], body frame.
         p_target: per arm, the mapped wrist target relative to the imitator's shoulder ``(T, 3)`` [m].
@@ -145,9 +149,13 @@ class RetargetReport:
     def n_frames(self) -> int:
         return int(self.time.shape[0])
 
-    def share(self, what: str) -> float:
+    def share(self, what: Share) -> float:
         """Share of arm-frames that are ``"inside"`` the reachable space, or took an ``"alternative"``,
-        were ``"held"`` or ``"clamped"``."""
+        were ``"held"`` or ``"clamped"``.
+
+        Raises:
+            UnknownNameError: another name (the message lists the four).
+        """
         if what == "inside":
             return float(np.mean(np.concatenate([self.inside[s] for s in self.arms])))
         flags = {"alternative": _ALTERNATIVE, "held": _HELD, "clamped": _CLAMPED}

@@ -3,7 +3,7 @@
 A demonstration is a few body keypoints per frame, in metres in the kinretarget world (z up, x forward,
 y left, REP 103), read from BVH, C3D or arrays files by :func:`kinretarget.io.read_demonstration`. A joint
 trajectory is the robot's answer: the angles of its 1-dof joints per frame, with the pose-status flags of
-each arm (:class:`kinretarget.poses.PoseStatus`).
+each arm (:class:`kinretarget.status.PoseStatus`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
+from kinretarget.formats import read_joint_trajectory_fields, write_demonstration_file, write_joint_trajectory_file
+from kinretarget.status import POSE_STATUS_BITS, PoseStatus, flag_names
 
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
@@ -414,15 +416,20 @@ class Demonstration:
 
     # -- files ----------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        """Write to ``.npz`` or ``.csv`` (by suffix), atomically; see :mod:`kinretarget.io.arrays`.
+        """Write to ``.npz`` or ``.csv`` (by suffix), atomically; the formats: :mod:`kinretarget.formats`.
 
         Raises:
             InvalidInputError: another suffix.
             MotionFileError: the file cannot be written.
         """
-        from kinretarget.io.arrays import write_demonstration
-
-        return write_demonstration(self, path)
+        return write_demonstration_file(
+            path,
+            time=self.time,
+            keypoints=self.keypoints,
+            source=self.source,
+            skeleton=self.skeleton,
+            filled=self.filled,
+        )
 
 
 def _check_names(names: object, what: str, kind: str) -> tuple[str, ...]:
@@ -453,17 +460,6 @@ def robot_joints(robot: Robot) -> list[tuple[str, int, int]]:
         if jm.nv == 1 and jm.nq in (1, 2):
             out.append((str(model.names[j]), int(jm.idx_q), int(jm.nq)))
     return out
-
-
-def _pose_status_bits() -> int:
-    """All :class:`~kinretarget.poses.PoseStatus` flags or-ed together."""
-    # imported here: poses pulls in the IK kernels, and may itself produce trajectories one day
-    from kinretarget.poses import PoseStatus
-
-    bits = 0
-    for flag in PoseStatus:
-        bits |= int(flag)
-    return bits
 
 
 @dataclass(frozen=True, eq=False)
@@ -529,7 +525,7 @@ class JointTrajectory:
         positions: ``(T, n)`` joint positions [rad] (m for a prismatic joint).
         robot: the robot's name.
         arms: the arm sides the status columns belong to, e.g. ``("left", "right")``.
-        status: ``(T, len(arms))`` int32 flags of :class:`kinretarget.poses.PoseStatus` per frame and arm.
+        status: ``(T, len(arms))`` int32 flags of :class:`kinretarget.status.PoseStatus` per frame and arm.
     """
 
     time: np.ndarray
@@ -575,7 +571,7 @@ class JointTrajectory:
         if status.size and not integral:
             raise InvalidInputError(f"{what}: status must hold integer PoseStatus flags, got dtype {status.dtype}")
         status = status.astype(np.int64)
-        known = _pose_status_bits()
+        known = POSE_STATUS_BITS
         unknown = (status < 0) | (status & ~known != 0)
         if unknown.any():
             raise InvalidInputError(
@@ -722,11 +718,8 @@ class JointTrajectory:
         return self.status[:, self.arms.index(side)]
 
     def status_names(self, frame: int, side: str) -> list[str]:
-        """Readable :class:`~kinretarget.poses.PoseStatus` flags of one frame and arm (``["OK"]`` if none)."""
-        from kinretarget.poses import PoseStatus
-
-        s = int(self.arm_status(side)[frame])
-        return [str(f.name) for f in PoseStatus if f and s & f] or ["OK"]
+        """Readable :class:`~kinretarget.status.PoseStatus` flags of one frame and arm (``["OK"]`` if none)."""
+        return flag_names(PoseStatus, int(self.arm_status(side)[frame]))
 
     def velocities(self) -> np.ndarray:
         """Joint velocities ``(T, n)`` [rad/s] by finite differences (central inside, one-sided at the ends)."""
@@ -798,15 +791,21 @@ class JointTrajectory:
 
     # -- files ----------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        """Write to ``.npz`` or ``.csv`` (by suffix), atomically; see :mod:`kinretarget.io.arrays`.
+        """Write to ``.npz`` or ``.csv`` (by suffix), atomically; the formats: :mod:`kinretarget.formats`.
 
         Raises:
             InvalidInputError: another suffix.
             MotionFileError: the file cannot be written.
         """
-        from kinretarget.io.arrays import write_joint_trajectory
-
-        return write_joint_trajectory(self, path)
+        return write_joint_trajectory_file(
+            path,
+            time=self.time,
+            joint_names=self.joint_names,
+            positions=self.positions,
+            robot=self.robot,
+            arms=self.arms,
+            status=self.status,
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> JointTrajectory:
@@ -815,6 +814,8 @@ class JointTrajectory:
         Raises:
             MotionFileError: the file is missing or malformed (the message says what is wrong).
         """
-        from kinretarget.io.arrays import read_joint_trajectory
-
-        return read_joint_trajectory(path)
+        fields = read_joint_trajectory_fields(path)
+        try:
+            return cls(**fields)
+        except InvalidInputError as exc:
+            raise MotionFileError(f"{path}: {exc}") from exc

@@ -10,7 +10,7 @@ valid frames). Three small pieces:
 - :func:`free_path`: a collision-free path between two free configurations: RRT-Connect in the joints
   that change (inside their limits, every edge checked like a segment), then shortcutting;
 - :func:`repair_transitions`: a trajectory whose colliding moves are replaced by such detours (the
-  waypoints inserted as frames flagged :attr:`~kinretarget.poses.PoseStatus.DETOUR`, inside the same time
+  waypoints inserted as frames flagged :attr:`~kinretarget.status.PoseStatus.DETOUR`, inside the same time
   interval), and a :class:`TransitionRepair` report.
 
 The checker is a :class:`~kinretarget.collision.SelfCollision` (by default the one the pose selector uses:
@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinretarget.errors import InvalidInputError
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory, robot_joints
 
 if TYPE_CHECKING:
@@ -109,6 +110,24 @@ def free_path(
     step = _check_step(step)
     if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 1:
         raise InvalidInputError(f"max_samples must be a positive integer, got {max_samples!r}")
+    a, b, differ = _free_endpoints(checker, q_a, q_b)
+    if differ.size == 0 or _edge_free(checker, a, b, step):
+        return np.stack([a, b])
+    rng = np.random.default_rng(seed)
+    path = _rrt_connect(checker, a, b, differ, step, rng, max_samples)
+    if path is None:
+        return None
+    return _shortcut(checker, path, step, rng, shortcuts)
+
+
+def _free_endpoints(
+    checker: SelfCollision, q_a: np.ndarray, q_b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``q_a``, ``q_b`` as arrays and the indices of the coordinates where they differ, checked.
+
+    Raises:
+        InvalidInputError: see :func:`free_path`.
+    """
     robot = checker.robot
     nq = robot.model.nq
     a, b = (np.asarray(x, dtype=float) for x in (q_a, q_b))
@@ -124,15 +143,25 @@ def free_path(
     for name, q in (("q_a", a), ("q_b", b)):
         if checker.in_collision(q):
             raise InvalidInputError(f"{name} is in collision: a free path must start and end free")
-    if differ.size == 0 or _edge_free(checker, a, b, step):
-        return np.stack([a, b])
-    lo = robot.model.lowerPositionLimit[differ]
-    hi = robot.model.upperPositionLimit[differ]
+    return a, b, differ
+
+
+def _rrt_connect(
+    checker: SelfCollision,
+    a: np.ndarray,
+    b: np.ndarray,
+    differ: np.ndarray,
+    step: float,
+    rng: np.random.Generator,
+    max_samples: int,
+) -> list[np.ndarray] | None:
+    """RRT-Connect between ``a`` and ``b`` in the coordinates ``differ``: the waypoints ``(nq,)``, or None."""
+    lo = checker.robot.model.lowerPositionLimit[differ]
+    hi = checker.robot.model.upperPositionLimit[differ]
     lo = np.where(np.isfinite(lo), lo, -math.pi)
     hi = np.where(np.isfinite(hi), hi, math.pi)
     near_lo = np.maximum(np.minimum(a[differ], b[differ]) - 0.5, lo)
     near_hi = np.minimum(np.maximum(a[differ], b[differ]) + 0.5, hi)
-    rng = np.random.default_rng(seed)
     reach = 0.25  # [rad] the largest step a tree grows by
 
     def full(x: np.ndarray) -> np.ndarray:
@@ -163,7 +192,6 @@ def free_path(
             i = parents[k][i]
         return out
 
-    path: list[np.ndarray] | None = None
     for n in range(max_samples):
         box = (near_lo, near_hi) if n < max_samples // 2 else (lo, hi)
         x = rng.uniform(*box)
@@ -176,11 +204,14 @@ def free_path(
             j, reached = extend(1 - k, trees[k][i])
         if j >= 0 and reached:
             ends = {k: i, 1 - k: j}
-            path = branch(0, ends[0])[::-1] + branch(1, ends[1])[1:]
-            break
-    if path is None:
-        return None
-    P = [full(x) for x in path]
+            return [full(x) for x in branch(0, ends[0])[::-1] + branch(1, ends[1])[1:]]
+    return None
+
+
+def _shortcut(
+    checker: SelfCollision, P: list[np.ndarray], step: float, rng: np.random.Generator, shortcuts: int
+) -> np.ndarray:
+    """``P`` with ``shortcuts`` random pairs of waypoints joined where the straight move between them is free."""
     for _ in range(shortcuts):
         if len(P) <= 2:
             break
@@ -234,7 +265,7 @@ def repair_transitions(
 
     A detour's waypoints are inserted between the two frames, spread over the same time interval in
     proportion to their joint-space distance, with the end frame's status plus
-    :attr:`~kinretarget.poses.PoseStatus.DETOUR`; the frames themselves are kept. A detour is longer
+    :attr:`~kinretarget.status.PoseStatus.DETOUR`; the frames themselves are kept. A detour is longer
     than the straight move in the same time: ``JointTrajectory.retimed_to_limits`` slows it where a joint
     would pass its velocity limit.
 
@@ -249,7 +280,6 @@ def repair_transitions(
         InvalidInputError: a trajectory of another robot; a bad ``step``.
     """
     from kinretarget.collision import SelfCollision
-    from kinretarget.poses import PoseStatus
 
     trajectory.check_robot(robot)
     step = _check_step(step)

@@ -8,6 +8,7 @@ never half-written.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,6 +17,7 @@ import numpy as np
 
 from kinretarget.atomic import atomic_write
 from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.status import PoseStatus
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -31,13 +33,17 @@ _COLOURS = {"left": "tab:blue", "right": "tab:red"}
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
-    """Save ``fig`` as PNG atomically (parent folders made) and close it."""
-    import matplotlib.pyplot as plt
+    """Save ``fig`` as PNG atomically (parent folders made); a figure pyplot manages is closed after.
 
+    kinretarget's own figures are :class:`~matplotlib.figure.Figure` objects on an Agg canvas, outside
+    pyplot: drawing them changes no process-wide state (no backend is selected, no figure is registered).
+    """
     try:
         return atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=dpi), make_parents=True)
     finally:
-        plt.close(fig)
+        pyplot = sys.modules.get("matplotlib.pyplot")
+        if pyplot is not None:
+            pyplot.close(fig)
 
 
 def plot_hand_paths(report: RetargetReport, path: str | Path) -> Path:
@@ -49,17 +55,17 @@ def plot_hand_paths(report: RetargetReport, path: str | Path) -> Path:
     Returns:
         The PNG written.
     """
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 2, figsize=(9, 8))
+    fig = Figure(figsize=(9, 8))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 2)
     rows = [(f"demonstrator ({report.demonstrator} model)", report.p_demonstrator), (report.robot, report.p_robot)]
     for r, (title, paths) in enumerate(rows):
         for side in report.arms:
             p = paths[side]
-            held = report.status[side] & 2 != 0
+            held = report.status[side] & int(PoseStatus.HELD) != 0
             for c, (i, j, label) in enumerate([(1, 2, "frontal: y left [m]"), (0, 2, "sagittal: x forward [m]")]):
                 ax = axes[r, c]
                 ax.plot(p[:, i], p[:, j], color=_COLOURS.get(side, "k"), lw=1.0, label=f"{side} wrist")
@@ -222,7 +228,7 @@ def plot_joints(
     One panel per arm (or per group of joints): each joint's angle [rad] (m for a prismatic joint) over
     time [s] in its own colour, its position limits as dashed lines in the same colour, and red rings on
     the frames reached faster than the joint's velocity limit (:func:`over_limit_steps`). Frames whose
-    arm status (:class:`kinretarget.poses.PoseStatus`) says ``ALTERNATIVE``, ``HELD``, ``JUMPED``,
+    arm status (:class:`kinretarget.status.PoseStatus`) says ``ALTERNATIVE``, ``HELD``, ``JUMPED``,
     ``DETOUR`` or ``PLANNED`` are shaded lightly, one colour per flag, in the panels of that arm's joints.
 
     Args:
@@ -245,8 +251,6 @@ def plot_joints(
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-
-    from kinretarget.poses import PoseStatus
 
     trajectory.check_robot(robot)
     groups = _joint_groups(trajectory, robot, joints)

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 from test_bvh import SMALL  # the two-joint BVH of the reader's tests
 
+from kinretarget import files as files_module
 from kinretarget.errors import InvalidInputError, KinRetargetError, MotionFileError
 from kinretarget.io import (
     Demonstration,
@@ -32,7 +33,6 @@ from kinretarget.io import (
     read_demonstration_npz,
     read_joint_trajectory,
 )
-from kinretarget.io import arrays as arrays_module
 from kinretarget.io.arrays import MAX_COORDINATE
 from kinretarget.io.bvh import MAX_FRAME_TIME, MIN_FRAME_TIME
 
@@ -226,7 +226,7 @@ def test_npz_directory_claiming_more_than_deflate_can_give_is_refused(tmp_path: 
 def test_npz_member_over_the_size_cap_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     path = _demo(50).save(tmp_path / "d.npz")
     assert read_demonstration(path).n_frames == 50
-    monkeypatch.setattr(arrays_module, "MAX_ARRAY_BYTES", 1000)  # a (50, 3) float64 array is 1200 bytes
+    monkeypatch.setattr(files_module, "MAX_ARRAY_BYTES", 1000)  # a (50, 3) float64 array is 1200 bytes
     with pytest.raises(MotionFileError, match=r"shape \(50, 3\) .* a motion array may take; split the recording"):
         read_demonstration(path)
 

@@ -16,9 +16,10 @@ from kinretarget.collision import SelfCollision
 from kinretarget.continuity import ContinuityPlanner, arm_jumps
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.io import bundled_clip, read_demonstration
-from kinretarget.poses import PoseSelector, PoseStatus
+from kinretarget.poses import PoseSelector
 from kinretarget.retarget import Retargeter
 from kinretarget.robots import DEFAULT_VELOCITY_LIMIT
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory
 
 BANDAI = SHARED / "data" / "mocap" / "bandai"

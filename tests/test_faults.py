@@ -59,7 +59,7 @@ from kinretarget.grids import load_pair
 from kinretarget.io import read_demonstration
 from kinretarget.outputs import OutputSet
 from kinretarget.retarget import Retargeter
-from kinretarget.sim import PositionControl, Simulation, execute
+from kinretarget.sim import PositionControl, Simulation, execute, plot_execution
 from kinretarget.viz import plot_hand_paths, plot_joints
 
 clip, out = Path(sys.argv[1]), Path(sys.argv[2])
@@ -84,7 +84,7 @@ with Simulation(robot, base="fixed", self_collision=True) as sim:
     execution = execute(sim, trajectory, PositionControl())
 with OutputSet(out, "clip_hoap_execution") as files:
     execution.save_json(files.path(".json"))
-    execution.plot(files.path(".png"))
+    plot_execution(execution, files.path(".png"))
 print("feasible" if execution.feasible else "infeasible")
 """
 

@@ -15,7 +15,7 @@ from kinretarget.collision import SelfCollision
 from kinretarget.errors import InvalidInputError
 from kinretarget.executable import make_executable
 from kinretarget.holding import _wrist_points, gravity_shares, hold_against_gravity
-from kinretarget.poses import PoseStatus
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory
 
 GRAVITY = int(PoseStatus.GRAVITY)

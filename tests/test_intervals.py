@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 import kinretarget as kr
 from kinretarget.errors import InvalidInputError
 from kinretarget.ik.intervals import nearest_inside, swivel_intervals
-from kinretarget.poses import PoseSelector, PoseStatus, alternative_offsets
+from kinretarget.poses import PoseSelector, alternative_offsets
+from kinretarget.status import PoseStatus
 
 SPHERICAL = [
     (name, side) for name in kr.list_robots() for side in ("left", "right") if kr.load_robot(name).arms[side].spherical

@@ -16,21 +16,12 @@ from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.io import bundled_clip
 from kinretarget.spaces import GesturalLanguage, LanguageParams, ZeroAcceleration, cog_chain
 from kinretarget.spaces._kernels import sincos
+from kinretarget.spaces.activation import SearchParams, activate
+from kinretarget.spaces.chains import ChainKinematics, gaze_plane, mirror_signs
+from kinretarget.spaces.curves import metric, normalise, project_path
 from kinretarget.spaces.data import file_trajectories
 from kinretarget.spaces.encode import decode, spline_range
-from kinretarget.spaces.search import (
-    ChainKinematics,
-    FeatureSearch,
-    SearchParams,
-    activate,
-    gaze_plane,
-    metric,
-    mimic,
-    mirror_signs,
-    normalise,
-    project_path,
-    search,
-)
+from kinretarget.spaces.search import FeatureSearch, mimic, search
 from kinretarget.spaces.sequence import mimic_sequence, split_path
 
 

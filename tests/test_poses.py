@@ -15,7 +15,8 @@ from kinretarget.collision import SelfCollision, Shapes
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.ik.kernel import elbow_feasible
 from kinretarget.io.bvh import read_bvh
-from kinretarget.poses import PoseSelector, PoseStatus, alternative_offsets
+from kinretarget.poses import PoseSelector, alternative_offsets
+from kinretarget.status import PoseStatus
 
 BANDAI = SHARED / "data" / "mocap" / "bandai"
 

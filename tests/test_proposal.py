@@ -20,9 +20,9 @@ from kinretarget.collision import SelfCollision
 from kinretarget.errors import ArmStructureError, InvalidInputError, RobotSpecError, UnknownNameError
 from kinretarget.executable import make_executable
 from kinretarget.io import bundled_clip, read_demonstration
-from kinretarget.poses import PoseStatus
 from kinretarget.retarget import Retargeter
 from kinretarget.specs import example_robot_data_share, parse_spec
+from kinretarget.status import PoseStatus
 
 ROBOTS = example_robot_data_share() / "example-robot-data" / "robots"
 TIAGO_DUAL = ROBOTS / "tiago_description" / "robots" / "tiago_dual.urdf"

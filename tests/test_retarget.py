@@ -15,8 +15,8 @@ from kinretarget.collision import SelfCollision
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.ik.refine import swivel_angles
 from kinretarget.io import bundled_clip, read_demonstration
-from kinretarget.poses import PoseStatus
 from kinretarget.retarget import Retargeter
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import Demonstration, JointTrajectory
 
 BANDAI = SHARED / "data" / "mocap" / "bandai"

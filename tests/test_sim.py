@@ -43,6 +43,7 @@ from kinretarget.sim import (
     SpringDamperControl,
     execute,
     min_jerk,
+    plot_execution,
     prepare_urdf,
 )
 from kinretarget.trajectory import JointTrajectory
@@ -575,11 +576,11 @@ def test_the_report_saves_as_json_and_plots(tmp_path: Path) -> None:
     assert set(data["hand_max_frame"]) == {"left", "right"}
     assert [c["kind"] for c in data["culprits"]] == ["joint_error", "hand_error", "hand_error"]
     assert all(0 <= c["frame"] < 30 for c in data["culprits"])
-    png = report.plot(tmp_path / "out" / "tracking.png")
+    png = plot_execution(report, tmp_path / "out" / "tracking.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["report.json", "tracking.png"]
     with pytest.raises(UnknownNameError, match="nope"):
-        report.plot(tmp_path / "x.png", joints=["nope"])
+        plot_execution(report, tmp_path / "x.png", joints=["nope"])
 
 
 def test_invalid_arguments_are_refused() -> None:

@@ -17,7 +17,7 @@ import kinretarget as kr
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.io.arrays import atomic_write
-from kinretarget.poses import PoseStatus
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import KEYPOINTS, Demonstration, JointTrajectory, robot_joints
 
 LIMBS = ("left_shoulder", "left_elbow", "left_wrist", "right_shoulder", "right_elbow", "right_wrist")

@@ -11,8 +11,8 @@ import kinretarget as kr
 from kinretarget.collision import SelfCollision
 from kinretarget.errors import InvalidInputError
 from kinretarget.io import bundled_clip, read_demonstration
-from kinretarget.poses import PoseStatus
 from kinretarget.retarget import Retargeter
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory
 from kinretarget.transitions import _interior, colliding_segments, free_path, repair_transitions
 

@@ -14,7 +14,7 @@ import pytest
 
 import kinretarget as kr
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.poses import PoseStatus
+from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory
 from kinretarget.viz import over_limit_steps, plot_joints
 

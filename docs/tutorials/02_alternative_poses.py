@@ -28,7 +28,8 @@ import numpy as np
 
 import kinretarget as kr
 from kinretarget.collision import SelfCollision, Shapes
-from kinretarget.poses import PoseSelector, PoseStatus, alternative_offsets
+from kinretarget.poses import PoseSelector, alternative_offsets
+from kinretarget.status import PoseStatus
 from kinretarget.viz import save_figure
 
 

@@ -30,7 +30,7 @@ import kinretarget as kr
 from kinretarget.executable import make_executable
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter
-from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute
+from kinretarget.sim import PositionControl, Simulation, SpringDamperControl, execute, plot_execution
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="kinretarget-"))
 out.mkdir(parents=True, exist_ok=True)
@@ -57,7 +57,7 @@ for name in ("hoap", "talos"):
     with Simulation(robot, base="fixed", self_collision=True) as sim:
         stiff = execute(sim, plan, PositionControl())
     print("3. " + stiff.summary().replace("\n", "\n   "))
-    print(f"   wrote {stiff.plot(out / f'plan_vs_physics_{name}.png')}")
+    print(f"   wrote {plot_execution(stiff, out / f'plan_vs_physics_{name}.png')}")
     plans[name] = (robot, plan)
 # talos' plan is valid but its shoulder motors (22 N m on the abduction joint) can barely hold the arms up
 # at the demonstrator's heights: retiming cannot lower gravity's share (step 2 counts those frames), and the
@@ -72,4 +72,4 @@ for gravity in (True, False):
     print(f"4. hoap, spring-damper joints at 3 Hz, gravity {'on ' if gravity else 'off'}: mean hand height {offsets}")
     if gravity:
         # 5. the planned-vs-realised figure of the soft joints (like 004 Fig. 5-13)
-        print(f"5. wrote {soft.plot(out / 'plan_vs_physics_hoap_spring_damper.png')}")
+        print(f"5. wrote {plot_execution(soft, out / 'plan_vs_physics_hoap_spring_damper.png')}")

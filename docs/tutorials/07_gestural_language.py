@@ -43,8 +43,8 @@ from kinretarget.spaces import (
     cog_chain,
     mimic_sequence,
 )
+from kinretarget.spaces.curves import normalise, project_path, time_normalise
 from kinretarget.spaces.data import file_trajectories, read_clip
-from kinretarget.spaces.search import normalise, project_path, time_normalise
 from kinretarget.viz import save_figure
 
 BANDAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "mocap" / "bandai" / "dataset-2"

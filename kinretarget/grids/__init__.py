@@ -54,6 +54,7 @@ def pair_mapping(
     name: str | None = None,
     demonstrator: Robot | None = None,
     imitator: Robot | None = None,
+    *,
     cache: bool = True,
     progress: bool = True,
 ) -> GridMapping:

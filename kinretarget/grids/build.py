@@ -176,6 +176,7 @@ class _Builder:
         spec: GridSpec,
         checker: SelfCollision,
         threads: int | None,
+        *,
         guided: bool = True,
     ) -> None:
         self.robot = robot
@@ -245,7 +246,7 @@ class _Builder:
         self.found_q.append(q[~hit])
         return got
 
-    def settle(self, q: np.ndarray, flat: np.ndarray, per_cell: int, spread: bool = False) -> int:
+    def settle(self, q: np.ndarray, flat: np.ndarray, per_cell: int, *, spread: bool = False) -> int:
         """Collision-check up to ``per_cell`` samples of each unmarked cell, in order; mark the free ones.
 
         Args:
@@ -487,6 +488,7 @@ def build_reach_grid(
     spec: GridSpec,
     checker: SelfCollision,
     threads: int | None = None,
+    *,
     progress: bool = True,
     key: str = "",
     guided: bool | None = None,
@@ -511,7 +513,7 @@ def build_reach_grid(
         from kinretarget.collision import Shapes
 
         guided = checker.shapes is Shapes.MESH or Shapes.MESH in checker.fallback.values()
-    builder = _Builder(robot, side, spec, checker, threads, guided)
+    builder = _Builder(robot, side, spec, checker, threads, guided=guided)
     with tqdm(
         total=1 + spec.refine_rounds + spec.steer_passes,
         desc=f"reach grid {robot.name} {side} {spec.resolution:g} m",

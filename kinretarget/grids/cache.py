@@ -195,6 +195,7 @@ def reach_grid(
     robot: Robot,
     side: str,
     spec: GridSpec | None = None,
+    *,
     cache: bool = True,
     progress: bool = True,
     checker: SelfCollision | None = None,

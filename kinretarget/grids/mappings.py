@@ -101,7 +101,7 @@ class GridMapping(abc.ABC):
     def transform(self, p_shoulder_demo: np.ndarray) -> np.ndarray:
         """The mapped points ``(N, 3)`` [m] (imitator shoulder frame) of demonstrator points ``(N, 3)`` [m]."""
 
-    def map(self, p_shoulder_wrist_demo: Any, snap: bool = True) -> MappedPoints:
+    def map(self, p_shoulder_wrist_demo: Any, *, snap: bool = True) -> MappedPoints:
         """Map demonstrator wrist points into the imitator's reachable space.
 
         Args:

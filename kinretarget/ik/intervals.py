@@ -54,7 +54,7 @@ from kinretarget.ik.kernel import (
 from kinretarget.ik.solve import as_numbers, check_plausible
 
 if TYPE_CHECKING:
-    from kinretarget.arms import Arm
+    from kinretarget.ik.chain import ArmChain
 
 __all__ = ["nearest_inside", "swivel_intervals"]
 
@@ -97,7 +97,7 @@ def _inside_at(C: np.ndarray, px: float, py: float, pz: float, psi: float) -> bo
 
 
 @njit(cache=True)
-def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarray) -> int:
+def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarray) -> int:  # noqa: C901 (a numba kernel: the four limit cases inline)
     """The feasible swivel arcs of one (clamped) target; see the module docstring.
 
     Args:
@@ -183,7 +183,7 @@ def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarra
     return k
 
 
-def swivel_intervals(arm: Arm, p_world_wrist: np.ndarray) -> np.ndarray:
+def swivel_intervals(arm: ArmChain, p_world_wrist: np.ndarray) -> np.ndarray:
     """The swivel arcs on which every joint of ``arm`` is inside its limits, for one wrist target.
 
     Exact for spherical shoulders; for an offset shoulder the arcs of its idealised (spherical) arm.

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -13,8 +14,20 @@ from kinretarget.ik.mink_backend import MinkPointIK
 from kinretarget.mujoco_model import FREE_JOINT_NAME, build_mujoco_model
 
 if TYPE_CHECKING:
-    from kinretarget.arms import Arm
-    from kinretarget.robots import Robot
+    from kinretarget.ik.chain import ArmChain
+    from kinretarget.specs import RobotSpec
+
+__all__ = ["MinkRefiner", "UrdfRobot"]
+
+
+class UrdfRobot(Protocol):
+    """What :class:`MinkRefiner` reads of a robot; a :class:`kinretarget.robots.Robot` has all of it."""
+
+    spec: RobotSpec
+    urdf_path: Path
+    package_dirs: list[Path]
+    model: pin.Model
+    T_world_model: pin.SE3
 
 
 @dataclass
@@ -31,12 +44,12 @@ class MinkRefiner:
         max_iterations: iteration cap per target.
     """
 
-    robot: Robot
+    robot: UrdfRobot
     tol: float = 1e-9
     max_iterations: int = 200
     _ik: dict[str, MinkPointIK] = field(default_factory=dict, repr=False)
 
-    def _solver(self, arm: Arm) -> MinkPointIK:
+    def _solver(self, arm: ArmChain) -> MinkPointIK:
         if arm.side not in self._ik:
             robot = self.robot
             mj = build_mujoco_model(
@@ -44,7 +57,7 @@ class MinkRefiner:
             )
             model = robot.model
             elbow_frame = next(
-                f for f in model.frames if f.parentJoint == arm._elbow_parent and f.type == pin.FrameType.BODY
+                f for f in model.frames if f.parentJoint == arm.elbow_parent and f.type == pin.FrameType.BODY
             )
             wrist_frame = model.frames[arm.wrist_frame_id]
             # other joints are frozen at the arm's reference posture, matched by name
@@ -61,13 +74,13 @@ class MinkRefiner:
                 wrist_frame.name,
                 np.zeros(3) if wrist_frame.type == pin.FrameType.BODY else wrist_frame.placement.translation,
                 elbow_body_name=elbow_frame.name,
-                elbow_point_in_body=elbow_frame.placement.actInv(arm._p_parent_elbow),
+                elbow_point_in_body=elbow_frame.placement.actInv(arm.p_parent_elbow),
                 q_rest=q_rest,
             )
         return self._ik[arm.side]
 
     def refine(
-        self, arm: Arm, q0: np.ndarray, target: np.ndarray, psi: np.ndarray
+        self, arm: ArmChain, q0: np.ndarray, target: np.ndarray, psi: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """See :class:`~kinretarget.ik.refine.Refiner`; the swivel is held through the elbow task."""
         del psi  # held through the elbow position the closed form chose

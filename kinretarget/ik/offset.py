@@ -16,7 +16,7 @@ from kinretarget.ik.kernel import LIMIT_TOL, solve_batch, wrap_to_limits
 from kinretarget.ik.refine import DampedLeastSquares, Refiner, swivel_about
 
 if TYPE_CHECKING:
-    from kinretarget.arms import Arm
+    from kinretarget.ik.chain import ArmChain
 
 STATIONARY_TOL = 5e-2  # relative gradient below which an unreached target counts as out of reach
 FIXED_POINT_ROUNDS = 6
@@ -42,20 +42,20 @@ class OffsetSolution(NamedTuple):
     swivel: np.ndarray
 
 
-def within_limits(arm: Arm, q: np.ndarray) -> np.ndarray:
+def within_limits(arm: ArmChain, q: np.ndarray) -> np.ndarray:
     """Whether each row of ``q (N, 4)`` is inside the arm's limits (``LIMIT_TOL`` slack)."""
     result: np.ndarray = np.all((q >= arm.lower - LIMIT_TOL) & (q <= arm.upper + LIMIT_TOL), axis=-1)
     return result
 
 
-def _wrap(arm: Arm, q: np.ndarray) -> None:
+def _wrap(arm: ArmChain, q: np.ndarray) -> None:
     """Shift joint values by 2 pi into their limits where that is possible (in place; the wrist stays)."""
     for i in range(4):
         q[:, i], _ = wrap_to_limits(q[:, i], float(arm.lower[i]), float(arm.upper[i]))
 
 
 def solve_offset(
-    arm: Arm, refiner: Refiner | None, q: np.ndarray, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None
+    arm: ArmChain, refiner: Refiner | None, q: np.ndarray, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None
 ) -> OffsetSolution:
     """Refine closed-form solutions ``q (N, 4)`` of an offset arm towards the unclamped targets ``P (N, 3)``.
 
@@ -105,7 +105,7 @@ def solve_offset(
 
 
 def refine_candidates(
-    arm: Arm, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None = None
+    arm: ArmChain, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Candidate poses of an offset arm at given swivels, without restarts (for pose selection).
 
@@ -126,7 +126,7 @@ def refine_candidates(
     return q, elbow, converged & within_limits(arm, q) & held
 
 
-def _out_of_reach(arm: Arm, q: np.ndarray, P: np.ndarray, converged: np.ndarray) -> np.ndarray:
+def _out_of_reach(arm: ArmChain, q: np.ndarray, P: np.ndarray, converged: np.ndarray) -> np.ndarray:
     """Which unconverged samples are out of reach rather than stuck."""
     bad = np.flatnonzero(~converged)
     clamped = np.zeros(len(q), dtype=bool)
@@ -148,13 +148,13 @@ def _out_of_reach(arm: Arm, q: np.ndarray, P: np.ndarray, converged: np.ndarray)
 
 
 def _refine_from(
-    arm: Arm, r: Refiner, q: np.ndarray, P: np.ndarray, psi_seed: np.ndarray, psi_goal: np.ndarray
+    arm: ArmChain, r: Refiner, q: np.ndarray, P: np.ndarray, psi_seed: np.ndarray, psi_goal: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Offset fixed point at ``psi_seed``, then the refiner towards ``psi_goal``."""
     return r.refine(arm, _offset_fixed_point(arm, q, P, psi_seed), P, psi_goal)
 
 
-def _offset_fixed_point(arm: Arm, q: np.ndarray, P: np.ndarray, psi: np.ndarray) -> np.ndarray:
+def _offset_fixed_point(arm: ArmChain, q: np.ndarray, P: np.ndarray, psi: np.ndarray) -> np.ndarray:
     """Move the closed form's targets by the offset error so the real arm lands near the real target.
 
     The real wrist differs from the idealised one by ``delta(q) = FK_real(q) - FK_ideal(q)``; solving

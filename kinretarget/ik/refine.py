@@ -30,7 +30,7 @@ from kinretarget.ik.geometry import screw_forward, screw_one
 from kinretarget.ik.kernel import cache_twin, circle_basis, circle_basis_one, nearest_turn, wrap_one
 
 if TYPE_CHECKING:
-    from kinretarget.arms import Arm
+    from kinretarget.ik.chain import ArmChain
 
 REACHED_TOL = 1e-6  # [m] phase-1 error below which the target counts as reached (and phases 2-3 run)
 SWIVEL_ITERATIONS = 60  # phase 2 steps at most
@@ -45,12 +45,12 @@ RefineResult = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
 class Refiner(Protocol):
     """Moves analytic joint values ``q0 (N, 4)`` until the wrist reaches ``target (N, 3)`` at swivel ``psi (N,)``."""
 
-    def refine(self, arm: Arm, q0: np.ndarray, target: np.ndarray, psi: np.ndarray) -> RefineResult:
+    def refine(self, arm: ArmChain, q0: np.ndarray, target: np.ndarray, psi: np.ndarray) -> RefineResult:
         """Returns ``(q, elbow, wrist, iterations, error [m], converged)``, one row per sample."""
         ...
 
 
-def swivel_frame(arm: Arm, wrist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def swivel_frame(arm: ArmChain, wrist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The shoulder centre and the swivel reference directions ``e1, e2 (N, 3)`` for wrists ``(N, 3)``."""
     S = arm.shoulder
     v = wrist - S
@@ -59,7 +59,7 @@ def swivel_frame(arm: Arm, wrist: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     return S, e1, e2
 
 
-def swivel_about(arm: Arm, elbow: np.ndarray, wrist: np.ndarray) -> np.ndarray:
+def swivel_about(arm: ArmChain, elbow: np.ndarray, wrist: np.ndarray) -> np.ndarray:
     """Swivel angles [rad] of elbow points ``(N, 3)`` about the lines from ``arm.shoulder`` to ``wrist (N, 3)``."""
     return swivel_angles(np.broadcast_to(arm.shoulder, wrist.shape), elbow, wrist)
 
@@ -310,7 +310,7 @@ class DampedLeastSquares:
     damping: float = 1e-6
     max_step: float = 0.3
 
-    def refine(self, arm: Arm, q0: np.ndarray, target: np.ndarray, psi: np.ndarray) -> RefineResult:
+    def refine(self, arm: ArmChain, q0: np.ndarray, target: np.ndarray, psi: np.ndarray) -> RefineResult:
         q = np.array(q0, dtype=float)
         target = np.ascontiguousarray(target, dtype=float)
         N = q.shape[0]
@@ -348,7 +348,7 @@ class PinocchioDampedLeastSquares:
     damping: float = 1e-6
     max_step: float = 0.3
 
-    def refine(self, arm: Arm, q0: np.ndarray, target: np.ndarray, psi: np.ndarray) -> RefineResult:
+    def refine(self, arm: ArmChain, q0: np.ndarray, target: np.ndarray, psi: np.ndarray) -> RefineResult:
         model = arm.model
         data = model.createData()
         N = q0.shape[0]
@@ -359,8 +359,8 @@ class PinocchioDampedLeastSquares:
         iterations = np.zeros(N, dtype=np.int32)
         error = np.zeros(N)
         q = arm.q_reference.copy()
-        parent = arm._elbow_parent
-        p_local = arm._p_parent_elbow
+        parent = arm.elbow_parent
+        p_local = arm.p_parent_elbow
         r = np.empty(4)
         J = np.empty((4, 4))
         dq = np.empty(4)

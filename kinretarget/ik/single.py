@@ -17,7 +17,7 @@ from kinretarget.ik.refine import track_one
 from kinretarget.ik.solution import Status
 
 if TYPE_CHECKING:
-    from kinretarget.arms import Arm
+    from kinretarget.ik.chain import ArmChain
 
 SWIVEL_TOL = 1e-6  # [rad] an offset arm's swivel further than this from the request is flagged
 _CLAMPED, _OUTSIDE, _MOVED = int(Status.CLAMPED), int(Status.OUTSIDE_LIMITS), int(Status.SWIVEL_MOVED)
@@ -37,7 +37,7 @@ class OnePose(NamedTuple):
     error: float
 
 
-def solve_single(arm: Arm, p: np.ndarray, swivel: float | None, previous: np.ndarray | None) -> OnePose | None:
+def solve_single(arm: ArmChain, p: np.ndarray, swivel: float | None, previous: np.ndarray | None) -> OnePose | None:
     """Solve one finite target ``p (3,)`` (float64) [m] with the compiled kernels; inputs are not checked.
 
     Args:

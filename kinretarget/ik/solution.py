@@ -2,20 +2,13 @@
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
 
 import numpy as np
 
+from kinretarget.status import Status
 
-class Status(enum.IntFlag):
-    """Per-sample status flags of an IK solution; ``OK`` (0) means none applies."""
-
-    OK = 0
-    CLAMPED = 1  #: the target was out of reach and was moved onto the reachable shell
-    OUTSIDE_LIMITS = 2  #: some joint value is outside its limits (even after 2 pi shifts)
-    NOT_CONVERGED = 4  #: numeric refinement did not reach the tolerance
-    SWIVEL_MOVED = 8  #: (offset shoulders) the requested swivel could not be held; ``swivel`` is the one reached
+__all__ = ["ArmSolution", "Status"]
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from kinretarget.ik.single import SWIVEL_TOL, OnePose, solve_single
 from kinretarget.ik.solution import ArmSolution, Status
 
 if TYPE_CHECKING:
-    from kinretarget.arms import Arm
+    from kinretarget.ik.chain import ArmChain
 
 
 _CLAMPED, _OUTSIDE = int(Status.CLAMPED), int(Status.OUTSIDE_LIMITS)
@@ -106,7 +106,7 @@ def _wrap_angle(a: np.ndarray) -> np.ndarray:
 
 
 def solve_arm(
-    arm: Arm,
+    arm: ArmChain,
     p_world_wrist: Any,
     swivel: Any = None,
     previous: Any = None,
@@ -167,7 +167,7 @@ def solve_arm(
     )
 
 
-def _track_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any) -> ArmSolution | None:
+def _track_one(arm: ArmChain, P: np.ndarray, swivel: Any, previous: Any) -> ArmSolution | None:
     """One target on an offset arm, refined from the previous pose in one compiled call.
 
     Returns ``None`` when the refinement does not converge, so that the general path (with its
@@ -208,7 +208,7 @@ def _scalar_ok(swivel: Any, previous: Any) -> bool:
     return previous is None or np.shape(previous) == (4,)
 
 
-def _solve_one(arm: Arm, P: np.ndarray, swivel: Any, previous: Any) -> ArmSolution:
+def _solve_one(arm: ArmChain, P: np.ndarray, swivel: Any, previous: Any) -> ArmSolution:
     """One target on a spherical arm: the compiled kernel, called directly."""
     psi = _checked_swivel(swivel)
     prev = None

@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from kinretarget.errors import MotionFileError
-from kinretarget.io.files import check_regular_file
+from kinretarget.files import check_regular_file
 
 if TYPE_CHECKING:
     from kinretarget.io.skeletons import Skeleton
@@ -179,109 +179,121 @@ class _Tokens:
         return int(tok)
 
 
-def read_bvh(path: str | Path) -> BvhMotion:
-    """Read a BVH file.
+@dataclass
+class _Hierarchy:
+    """The joints of a BVH ``HIERARCHY`` as they are parsed, one keyword at a time."""
 
-    Raises:
-        MotionFileError: the file is missing, not a regular file (a named pipe, a device) or malformed (the
-            message names the file, the line and what was expected there), or its ``Frame Time:`` is outside
-            [:data:`MIN_FRAME_TIME`, :data:`MAX_FRAME_TIME`] s.
-    """
-    p = Path(path)
-    check_regular_file(p, "BVH file")
-    try:
-        text = p.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise MotionFileError(f"cannot read BVH file {p}: {exc}") from exc
-    lines = text.lstrip("\ufeff").splitlines()
-    t = _Tokens(p, lines)
-    names: list[str] = []
-    parents: list[int] = []
-    offsets: list[list[float]] = []
-    channels: list[tuple[str, ...]] = []
-    is_end: list[bool] = []
-    stack: list[int] = []
+    t: _Tokens
+    names: list[str] = field(default_factory=list)
+    parents: list[int] = field(default_factory=list)
+    offsets: list[list[float]] = field(default_factory=list)
+    channels: list[tuple[str, ...]] = field(default_factory=list)
+    is_end: list[bool] = field(default_factory=list)
+    stack: list[int] = field(default_factory=list)
 
-    if t.peek() != "HIERARCHY":
-        raise t.fail("the file to start with HIERARCHY")
-    t.k = 1
+    def parse(self) -> None:
+        t = self.t
+        if t.peek() != "HIERARCHY":
+            raise t.fail("the file to start with HIERARCHY")
+        t.k = 1
+        while (tok := t.peek()) is not None:
+            if tok in ("ROOT", "JOINT"):
+                self._joint(tok)
+            elif tok == "End":
+                self._end_site()
+            elif tok == "}":
+                self._close()
+            elif tok == "OFFSET":
+                self._offset()
+            elif tok == "CHANNELS":
+                self._channels()
+            else:
+                raise t.fail("ROOT" if not self.names else "JOINT, End Site, OFFSET, CHANNELS, '}' or MOTION")
+        if not self.names:
+            raise t.fail("a ROOT joint (the hierarchy is empty)")
+        if self.stack:
+            raise t.fail(f"'}}' closing joint {self.names[self.stack[-1]]!r} (the braces do not close)")
 
-    def open_block(name: str, end: bool) -> None:
-        names.append(name)
-        parents.append(stack[-1] if stack else -1)
-        offsets.append([0.0, 0.0, 0.0])
-        channels.append(())
-        is_end.append(end)
-        t.expect("{")
-        stack.append(len(names) - 1)
+    def _open(self, name: str, end: bool) -> None:
+        self.names.append(name)
+        self.parents.append(self.stack[-1] if self.stack else -1)
+        self.offsets.append([0.0, 0.0, 0.0])
+        self.channels.append(())
+        self.is_end.append(end)
+        self.t.expect("{")
+        self.stack.append(len(self.names) - 1)
 
-    while True:
-        tok = t.peek()
-        if tok is None:
-            if not names:
-                raise t.fail("a ROOT joint (the hierarchy is empty)")
-            if stack:
-                raise t.fail(f"'}}' closing joint {names[stack[-1]]!r} (the braces do not close)")
-            break
-        if tok in ("ROOT", "JOINT"):
-            if tok == "ROOT" and names:
-                raise t.fail("a single ROOT: a second hierarchy is not supported" if not stack else "JOINT, not ROOT")
-            if tok == "JOINT" and not stack:
-                raise t.fail("ROOT before any JOINT" if not names else "MOTION after the root's closing brace")
-            if stack and is_end[stack[-1]]:
-                raise t.fail("'}' (an End Site cannot contain joints)")
-            t.k += 1
-            name = t.take(f"the name of the {tok}")
-            if name in _KEYWORDS:
-                raise t.fail(f"a name after {tok}", t.k - 1)
-            if name in names:
-                raise t.fail(f"a new joint name ({name!r} is used twice)", t.k - 1)
-            open_block(name, False)
-        elif tok == "End":
-            if not stack or is_end[stack[-1]]:
-                raise t.fail("End Site inside a joint")
-            t.k += 1
-            t.expect("Site")
-            open_block(f"{names[stack[-1]]}_end", True)
-        elif tok == "}":
-            if not stack:
-                raise t.fail("ROOT" if not names else "MOTION after the root's closing brace")
-            stack.pop()
-            t.k += 1
-        elif tok == "OFFSET":
-            if not stack:
-                raise t.fail("ROOT" if not names else "OFFSET inside a joint")
-            t.k += 1
-            offsets[stack[-1]] = [t.number("an OFFSET coordinate") for _ in range(3)]
-        elif tok == "CHANNELS":
-            if not stack or is_end[stack[-1]]:
-                raise t.fail("CHANNELS inside a joint (an End Site has none)")
-            t.k += 1
-            n = t.count("the number of CHANNELS")
-            if n > 6:
-                raise t.fail("at most 6 channels (3 positions, 3 rotations)", t.k - 1)
-            chans = tuple(t.take(f"{n} channel names") for _ in range(n))
-            for c, chan in enumerate(chans):
-                if chan not in _ROT and chan not in _POS:
-                    raise t.fail(f"channel names among {', '.join([*_POS, *_ROT])} (unknown channels)", t.k - n + c)
-            if len(set(chans)) != n:
-                raise t.fail("distinct channel names (a repeated channel)", t.k - n)
-            channels[stack[-1]] = chans
-        else:
-            expected = "ROOT" if not names else "JOINT, End Site, OFFSET, CHANNELS, '}' or MOTION"
-            raise t.fail(expected)
+    def _joint(self, tok: str) -> None:
+        t, names, stack = self.t, self.names, self.stack
+        if tok == "ROOT" and names:
+            raise t.fail("a single ROOT: a second hierarchy is not supported" if not stack else "JOINT, not ROOT")
+        if tok == "JOINT" and not stack:
+            raise t.fail("ROOT before any JOINT" if not names else "MOTION after the root's closing brace")
+        if stack and self.is_end[stack[-1]]:
+            raise t.fail("'}' (an End Site cannot contain joints)")
+        t.k += 1
+        name = t.take(f"the name of the {tok}")
+        if name in _KEYWORDS:
+            raise t.fail(f"a name after {tok}", t.k - 1)
+        if name in names:
+            raise t.fail(f"a new joint name ({name!r} is used twice)", t.k - 1)
+        self._open(name, False)
 
-    # -- MOTION ----------------------------------------------------------------------------------------
-    if t.motion_line < 0:
-        raise MotionFileError(f"{p}, end of file (line {len(lines)}): malformed BVH: no MOTION section (truncated?)")
-    motion = lines[t.motion_line :]
+    def _end_site(self) -> None:
+        t = self.t
+        if not self.stack or self.is_end[self.stack[-1]]:
+            raise t.fail("End Site inside a joint")
+        t.k += 1
+        t.expect("Site")
+        self._open(f"{self.names[self.stack[-1]]}_end", True)
+
+    def _close(self) -> None:
+        if not self.stack:
+            raise self.t.fail("ROOT" if not self.names else "MOTION after the root's closing brace")
+        self.stack.pop()
+        self.t.k += 1
+
+    def _offset(self) -> None:
+        t = self.t
+        if not self.stack:
+            raise t.fail("ROOT" if not self.names else "OFFSET inside a joint")
+        t.k += 1
+        self.offsets[self.stack[-1]] = [t.number("an OFFSET coordinate") for _ in range(3)]
+
+    def _channels(self) -> None:
+        t = self.t
+        if not self.stack or self.is_end[self.stack[-1]]:
+            raise t.fail("CHANNELS inside a joint (an End Site has none)")
+        t.k += 1
+        n = t.count("the number of CHANNELS")
+        if n > 6:
+            raise t.fail("at most 6 channels (3 positions, 3 rotations)", t.k - 1)
+        chans = tuple(t.take(f"{n} channel names") for _ in range(n))
+        for c, chan in enumerate(chans):
+            if chan not in _ROT and chan not in _POS:
+                raise t.fail(f"channel names among {', '.join([*_POS, *_ROT])} (unknown channels)", t.k - n + c)
+        if len(set(chans)) != n:
+            raise t.fail("distinct channel names (a repeated channel)", t.k - n)
+        self.channels[self.stack[-1]] = chans
+
+
+class _MotionHeader(NamedTuple):
+    n_frames: int
+    frame_time: float  # [s]
+    frames_line: int  # line of 'Frames:' (1-based)
+    data_start: int  # index into the file's lines of the first frame
+
+
+def _motion_header(p: Path, lines: list[str], motion_line: int) -> _MotionHeader:
+    """``Frames:`` and ``Frame Time:`` after ``MOTION`` (``lines[motion_line]``), checked."""
+    motion = lines[motion_line:]
     m = _Tokens(p, [])
     for n, line in enumerate(motion):
         parts = line.split()
         m.tokens.extend(parts)
-        m.lines.extend([t.motion_line + n + 1] * len(parts))
+        m.lines.extend([motion_line + n + 1] * len(parts))
         if len(m.tokens) >= 6:
-            data_start = t.motion_line + n + 1
+            data_start = motion_line + n + 1
             break
     else:
         data_start = len(lines)
@@ -307,10 +319,12 @@ def read_bvh(path: str | Path) -> BvhMotion:
         raise m.fail("at least one frame", 2)
     if len(m.tokens) > 6:
         raise m.fail("the first frame on the line after 'Frame Time:'", 6)
-    n_channels = sum(len(c) for c in channels)
-    if n_channels == 0:
-        raise MotionFileError(f"{p}: malformed BVH: the hierarchy has no CHANNELS, so the file holds no motion")
-    rows = lines[data_start:]
+    return _MotionHeader(n_frames, frame_time, frames_line, data_start)
+
+
+def _motion_values(p: Path, rows: list[str], header: _MotionHeader, n_channels: int) -> np.ndarray:
+    """The frames ``(n_frames, n_channels)`` of ``rows`` (the lines after the header), checked."""
+    n_frames, data_start = header.n_frames, header.data_start
     data = " ".join(rows).split()
     if len(data) != n_frames * n_channels:
         counts = [(data_start + i + 1, len(r.split())) for i, r in enumerate(rows) if r.strip()]
@@ -324,7 +338,7 @@ def read_bvh(path: str | Path) -> BvhMotion:
         whole, part = divmod(len(data), n_channels)
         found = f"{whole} frame{'' if whole == 1 else 's'}" + (f" and {part} values of one more" if part else "")
         raise MotionFileError(
-            f"{p}: malformed BVH: 'Frames: {n_frames}' (line {frames_line}) declares {n_frames} frames of "
+            f"{p}: malformed BVH: 'Frames: {n_frames}' (line {header.frames_line}) declares {n_frames} frames of "
             f"{n_channels} channels ({n_frames * n_channels} values), found {found} ({len(data)} values): "
             f"{detail}. Export the file again if it was cut short, or make 'Frames:' the number of frame lines"
         )
@@ -346,14 +360,41 @@ def read_bvh(path: str | Path) -> BvhMotion:
             f"{p}, line {bad_line}: malformed BVH motion values: frame {frame}, channel {c} is {bad!r} ({kind}); "
             f"expected a finite number of magnitude <= {_LIMIT:g}"
         )
+    return values
+
+
+def read_bvh(path: str | Path) -> BvhMotion:
+    """Read a BVH file.
+
+    Raises:
+        MotionFileError: the file is missing, not a regular file (a named pipe, a device) or malformed (the
+            message names the file, the line and what was expected there), or its ``Frame Time:`` is outside
+            [:data:`MIN_FRAME_TIME`, :data:`MAX_FRAME_TIME`] s.
+    """
+    p = Path(path)
+    check_regular_file(p, "BVH file")
+    try:
+        text = p.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise MotionFileError(f"cannot read BVH file {p}: {exc}") from exc
+    lines = text.lstrip("\ufeff").splitlines()
+    tokens = _Tokens(p, lines)
+    hierarchy = _Hierarchy(tokens)
+    hierarchy.parse()
+    if tokens.motion_line < 0:
+        raise MotionFileError(f"{p}, end of file (line {len(lines)}): malformed BVH: no MOTION section (truncated?)")
+    header = _motion_header(p, lines, tokens.motion_line)
+    n_channels = sum(len(c) for c in hierarchy.channels)
+    if n_channels == 0:
+        raise MotionFileError(f"{p}: malformed BVH: the hierarchy has no CHANNELS, so the file holds no motion")
     return BvhMotion(
         path=p,
-        names=tuple(names),
-        parents=tuple(parents),
-        offsets=np.array(offsets),
-        channels=tuple(channels),
-        frame_time=frame_time,
-        values=values,
+        names=tuple(hierarchy.names),
+        parents=tuple(hierarchy.parents),
+        offsets=np.array(hierarchy.offsets),
+        channels=tuple(hierarchy.channels),
+        frame_time=header.frame_time,
+        values=_motion_values(p, lines[header.data_start :], header, n_channels),
     )
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from kinretarget.errors import MotionFileError
-from kinretarget.io.files import check_regular_file
+from kinretarget.files import check_regular_file
 from kinretarget.io.skeletons import Skeleton, resolve_skeleton
 from kinretarget.trajectory import Demonstration
 

@@ -43,7 +43,7 @@ def draw_confidences(
     Raises:
         InvalidInputError: shapes that do not agree.
     """
-    import matplotlib.pyplot as plt
+    import matplotlib
 
     trace = np.asarray(trace, dtype=float)
     t = np.asarray(times, dtype=float)
@@ -54,7 +54,7 @@ def draw_confidences(
     t = t - t[0] if t.size else t
     order = [int(i) for i in np.argsort(-trace[-1], kind="stable")] if trace.size else []
     top = [i for i in order if names[i] != performed][:_HIGHLIGHT]
-    colours = plt.get_cmap("tab10")
+    colours = matplotlib.colormaps["tab10"]
     for i, name in enumerate(names):
         if name == performed:
             ax.plot(t, trace[:, i], color="black", lw=2.4, label=f"{name} (performed)", zorder=5)
@@ -90,10 +90,8 @@ def plot_confidences(
     Returns:
         The PNG written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     from kinretarget.viz import save_figure
 
@@ -104,7 +102,9 @@ def plot_confidences(
     verdict = recognizer.recognize(behaviour)
     word = "novel" if verdict.novel else f"recognised as {verdict.best!r}"
     head = title if title is not None else f"{Path(behaviour.source).name or behaviour.name}"
-    fig, ax = plt.subplots(figsize=(8.0, 4.2))
+    fig = Figure(figsize=(8.0, 4.2))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     draw_confidences(
         ax,
         times,

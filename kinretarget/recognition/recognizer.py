@@ -154,6 +154,7 @@ class Recognizer:
         tau: float | None = None,
         min_confidence: float = DEFAULT_MIN_CONFIDENCE,
         margin: float = DEFAULT_MARGIN,
+        *,
         skip_repeats: bool | None = None,
     ) -> None:
         if not isinstance(repertoire, Repertoire):
@@ -305,7 +306,7 @@ class Recognizer:
         novel = not (c1 >= self.min_confidence and lead >= self.margin)
         return Recognition(self.names, distances, conf, self.names[int(order[0])], novel, lead, complete, self.tau)
 
-    def result(self, complete: bool = True) -> Recognition:
+    def result(self, *, complete: bool = True) -> Recognition:
         """The verdict on what was observed since :meth:`reset`.
 
         Args:
@@ -320,11 +321,11 @@ class Recognizer:
         d = self._dtw.normalised if complete else self._dtw.open_end
         return self._verdict(d, complete)
 
-    def novel(self, complete: bool = True) -> bool:
+    def novel(self, *, complete: bool = True) -> bool:
         """Whether what was observed since :meth:`reset` is novel (see :meth:`result`)."""
-        return self.result(complete).novel
+        return self.result(complete=complete).novel
 
-    def learn(self, name: str, source: str = "learnt online", force: bool = False) -> Behaviour:
+    def learn(self, name: str, source: str = "learnt online", *, force: bool = False) -> Behaviour:
         """Add what was observed since :meth:`reset` to the repertoire as ``name`` (003 §5.4), then reset.
 
         Args:

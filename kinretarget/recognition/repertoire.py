@@ -21,10 +21,7 @@ Writes are atomic (a temporary file in the same folder, then ``os.replace``). A 
 
 from __future__ import annotations
 
-import json
 import math
-import zipfile
-import zlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -33,6 +30,7 @@ import numpy as np
 
 from kinretarget.atomic import atomic_savez
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
+from kinretarget.files import read_versioned_npz, with_metadata
 from kinretarget.recognition.behaviour import Behaviour, Encoding, as_sequence
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "CellMapper", "Repertoire"]
@@ -42,8 +40,6 @@ FORMAT_VERSION = 1
 
 CellMapper = Callable[[np.ndarray], np.ndarray]
 """Maps a cells sequence ``(T, A, 3)`` [m] of the recorded grid to cell centres ``(T', A, 3)`` [m] of another."""
-
-_CORRUPT = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error)
 
 
 def _positive(name: str, value: Any) -> float:
@@ -178,7 +174,7 @@ class Repertoire:
                 + ". Record it on the same robot and grid, or re-map it first."
             )
 
-    def add(self, behaviour: Behaviour, replace: bool = False) -> None:
+    def add(self, behaviour: Behaviour, *, replace: bool = False) -> None:
         """Memorise a behaviour.
 
         Raises:
@@ -219,8 +215,6 @@ class Repertoire:
         path = Path(path)
         behaviours = list(self)
         meta = {
-            "format": FORMAT,
-            "version": FORMAT_VERSION,
             "robot": self._robot,
             "grid": self._grid,
             "encoding": self._encoding.value,
@@ -231,10 +225,8 @@ class Repertoire:
                 for k, b in enumerate(behaviours)
             ],
         }
-        arrays: dict[str, np.ndarray] = {"metadata": np.array(json.dumps(meta, ensure_ascii=False))}
-        for k, b in enumerate(behaviours):
-            arrays[f"b{k:04d}"] = np.ascontiguousarray(b.sequence, dtype=np.float64)
-        return atomic_savez(path, arrays)
+        arrays = {f"b{k:04d}": np.ascontiguousarray(b.sequence, dtype=np.float64) for k, b in enumerate(behaviours)}
+        return atomic_savez(path, with_metadata(FORMAT, FORMAT_VERSION, meta, arrays))
 
     @classmethod
     def load(
@@ -242,6 +234,7 @@ class Repertoire:
         path: str | Path,
         robot: str | None = None,
         grid: str | None = None,
+        *,
         remap: bool = False,
         arm_lengths: tuple[float, float] | None = None,
         cell_mapper: CellMapper | None = None,
@@ -291,26 +284,7 @@ class Repertoire:
 
     @classmethod
     def _read(cls, path: Path) -> Repertoire:
-        if not path.is_file():
-            raise MotionFileError(f"repertoire file {path} does not exist")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                if "metadata" not in z.files:
-                    raise MotionFileError(f"{path} is not a kinretarget repertoire (no 'metadata' entry)")
-                meta = json.loads(str(z["metadata"][()]))
-                fmt = meta.get("format") if isinstance(meta, dict) else None
-                if fmt != FORMAT:
-                    raise MotionFileError(f"{path} is not a kinretarget repertoire (format {fmt!r}, not {FORMAT!r})")
-                version = meta.get("version")
-                if not isinstance(version, int) or version > FORMAT_VERSION or version < 1:
-                    raise MotionFileError(
-                        f"{path} has repertoire format version {version!r}; this kinretarget reads 1..{FORMAT_VERSION}"
-                    )
-                arrays = {e["array"]: np.asarray(z[e["array"]]) for e in meta["behaviours"]}
-        except MotionFileError:
-            raise
-        except _CORRUPT as exc:
-            raise MotionFileError(f"cannot read repertoire file {path}: {type(exc).__name__}: {exc}") from exc
+        meta, arrays = read_versioned_npz(path, FORMAT, FORMAT_VERSION, "repertoire")
         try:
             rep = cls(meta["robot"], meta["encoding"], meta["arms"], meta["grid"], meta["resolution"])
             for e in meta["behaviours"]:

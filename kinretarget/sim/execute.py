@@ -433,12 +433,6 @@ class Execution:
         """Write :meth:`to_json` atomically (a temporary file in the same folder, then a rename)."""
         return atomic_write_text(path, self.to_json())
 
-    def plot(self, path: str | Path, joints: Sequence[str] | None = None) -> Path:
-        """Planned vs realised joints and hands as a PNG (see :func:`kinretarget.sim.plot.plot_execution`)."""
-        from kinretarget.sim.plot import plot_execution
-
-        return plot_execution(self, path, joints=joints)
-
 
 def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
     """Time ``(T,)``, joint names and positions ``(T, n)`` of a trajectory for ``sim``'s robot, validated."""

@@ -165,7 +165,7 @@ def _inertia_problem(values: list[float], moving: bool) -> str | None:
     return None
 
 
-def inertial_defect(link: etree._Element, moving: bool = True) -> str | None:
+def inertial_defect(link: etree._Element, *, moving: bool = True) -> str | None:
     """Why PyBullet would not simulate a link's mass properties as given, or None if it would.
 
     A moving link needs an ``<inertial>`` (PyBullet makes a link without one a 1 kg body), a mass of at
@@ -263,7 +263,7 @@ def prepare_urdf(
     zero_inertials = []
     for link in robot.iterfind("link"):
         name = link.get("name", "")
-        defect = inertial_defect(link, name in moving)
+        defect = inertial_defect(link, moving=name in moving)
         if defect is not None:
             defects[name] = defect
         elif name not in moving and link.find("inertial") is None:

@@ -10,11 +10,14 @@ The pieces, in the order a language is built:
 - :mod:`~kinretarget.spaces.language`: :class:`GesturalLanguage` (validity, reconstruction, links,
   transition graphs, ``.npz`` files);
 - :mod:`~kinretarget.spaces.analysis`: PCA reconstruction error and LLE/PCA topology (scikit-learn);
-- :mod:`~kinretarget.spaces.search`: feature search and motor mimicry (activation, projection, F, ``mimic``);
+- :mod:`~kinretarget.spaces.search`: feature search and motor mimicry (``FeatureSearch``, ``mimic``), built on
+  :mod:`~kinretarget.spaces.activation` (which primitives are candidates), :mod:`~kinretarget.spaces.chains`
+  (chain kinematics, gaze plane, mirror joints) and :mod:`~kinretarget.spaces.curves` (normalisation, F);
 - :mod:`~kinretarget.spaces.sequence`: paths of several movements answered by sequences of primitives;
 - :mod:`~kinretarget.spaces.data`: motion files as torso-arm trajectories, 2-D paths from files.
 """
 
+from kinretarget.spaces.activation import SearchParams
 from kinretarget.spaces.analysis import (
     PcaCurve,
     TopologyComparison,
@@ -32,7 +35,7 @@ from kinretarget.spaces.language import (
     TransitionGraph,
     chain_limits,
 )
-from kinretarget.spaces.search import FeatureSearch, MimicResponse, SearchParams, mimic, search
+from kinretarget.spaces.search import FeatureSearch, MimicResponse, mimic, search
 from kinretarget.spaces.segment import (
     DEFAULT_CUTOFF,
     Segmenter,

@@ -19,8 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
-from sklearn.decomposition import PCA
-from sklearn.manifold import LocallyLinearEmbedding
 
 from kinretarget.errors import InvalidInputError
 
@@ -62,6 +60,8 @@ def pca_reconstruction_error(X: np.ndarray) -> PcaCurve:
         InvalidInputError: fewer than 2 rows, NaN, or data with no variance.
     """
     A = _data(X, "X")
+    from sklearn.decomposition import PCA  # scikit-learn loads in ~2 s: only when an analysis runs
+
     pca = PCA(svd_solver="full").fit(A)
     var = np.asarray(pca.explained_variance_, dtype=float)
     total = float(np.sum(np.var(A, axis=0, ddof=1)))
@@ -152,6 +152,9 @@ def lle_vs_pca(
             f"lle_neighbours must exceed n_components ({n_components}) and be below N ({A.shape[0]}), "
             f"got {lle_neighbours}"
         )
+    from sklearn.decomposition import PCA
+    from sklearn.manifold import LocallyLinearEmbedding
+
     Y_pca = PCA(n_components=n_components, svd_solver="full").fit_transform(A)
     lle = LocallyLinearEmbedding(
         n_neighbors=lle_neighbours, n_components=n_components, method="standard", random_state=random_state

@@ -364,7 +364,7 @@ def _lowest_alive(
 
 
 @njit(cache=True)
-def _pass(
+def _pass(  # noqa: C901 (a numba kernel: one merge pass without calls back into Python)
     U: np.ndarray,
     group: np.ndarray,
     gstart: np.ndarray,

@@ -31,9 +31,7 @@ one ``.npz`` file (module :data:`FORMAT`, documented in :meth:`GesturalLanguage.
 
 from __future__ import annotations
 
-import json
 import math
-import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +40,8 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
-from kinretarget.io.arrays import atomic_write
+from kinretarget.files import read_versioned_npz, with_metadata
+from kinretarget.formats import atomic_write
 from kinretarget.spaces.cluster import Clusterer, Forest, NearestPairs, clusterer_from_dict
 from kinretarget.spaces.encode import check_n_via, decode, encode, spline_range
 from kinretarget.spaces.segment import Segmenter, Strokes, ZeroVelocity, segment, segmenter_from_dict
@@ -632,8 +631,6 @@ class GesturalLanguage:
         """
         p = Path(path)
         meta = {
-            "format": FORMAT,
-            "version": FORMAT_VERSION,
             **self.hierarchy.to_dict(),
             "params": self.params.to_dict(),
             "spaces": list(self.hierarchy.names),
@@ -647,7 +644,6 @@ class GesturalLanguage:
             },
         }
         arrays: dict[str, np.ndarray] = {
-            "metadata": np.array(json.dumps(meta, ensure_ascii=False)),
             "data": self.data,
             "lower": self.lower,
             "upper": self.upper,
@@ -665,8 +661,10 @@ class GesturalLanguage:
                 arrays[f"links_{s.index:02d}"] = np.stack([lk.left, lk.right, lk.count], axis=1)
             arrays[f"edges_{s.index:02d}"] = np.stack([g.source, g.target, g.count], axis=1)
 
+        stored = with_metadata(FORMAT, FORMAT_VERSION, meta, arrays)
+
         def write(f: IO[bytes]) -> None:
-            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
+            np.savez_compressed(f, **stored)  # type: ignore[arg-type]
 
         return atomic_write(p, write)
 
@@ -678,28 +676,7 @@ class GesturalLanguage:
             MotionFileError: a missing, corrupt or foreign file, a newer format version, inconsistent arrays.
         """
         p = Path(path)
-        if not p.is_file():
-            raise MotionFileError(f"gestural language file {p} does not exist")
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                if "metadata" not in z.files:
-                    raise MotionFileError(f"{p} is not a kinretarget gestural language (no 'metadata' entry)")
-                meta = json.loads(str(z["metadata"][()]))
-                if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-                    fmt = meta.get("format") if isinstance(meta, dict) else None
-                    raise MotionFileError(
-                        f"{p} is not a kinretarget gestural language (format {fmt!r}, not {FORMAT!r})"
-                    )
-                version = meta.get("version")
-                if not isinstance(version, int) or not 1 <= version <= FORMAT_VERSION:
-                    raise MotionFileError(
-                        f"{p} has format version {version!r}; this kinretarget reads 1..{FORMAT_VERSION}"
-                    )
-                arrays = {name: np.asarray(z[name]) for name in z.files if name != "metadata"}
-        except MotionFileError:
-            raise
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
-            raise MotionFileError(f"cannot read gestural language {p}: {type(exc).__name__}: {exc}") from exc
+        meta, arrays = read_versioned_npz(p, FORMAT, FORMAT_VERSION, "gestural language")
         try:
             return cls._from_file(meta, arrays)
         except MotionFileError:

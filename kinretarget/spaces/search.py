@@ -43,512 +43,31 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
-from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.spaces._kernels import chain_points, mark_active, project_candidates, rms_distance
-from kinretarget.spaces.encode import decode, spline_range
-from kinretarget.spaces.language import LIMIT_TOL, GesturalLanguage
-from kinretarget.trajectory import JointTrajectory, robot_joints
+from kinretarget.errors import InvalidInputError
+from kinretarget.spaces._kernels import rms_distance
+from kinretarget.spaces.activation import Candidates, SearchParams, _projected
+from kinretarget.spaces.chains import SideChain, gaze_plane
+from kinretarget.spaces.curves import _check_path, metric, normalise, project_path, time_normalise
+from kinretarget.spaces.encode import decode
+from kinretarget.spaces.language import GesturalLanguage
+from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
     from kinretarget.spaces.spaces import KinematicSpace
 
-__all__ = [
-    "Candidates",
-    "ChainKinematics",
-    "FeatureSearch",
-    "Match",
-    "MimicResponse",
-    "SearchParams",
-    "activate",
-    "chain_side",
-    "gaze_plane",
-    "metric",
-    "mimic",
-    "mirror_signs",
-    "normalise",
-    "project_path",
-    "search",
-    "time_normalise",
-    "transition",
-]
+__all__ = ["FeatureSearch", "Match", "MimicResponse", "mimic", "search", "transition"]
 
-_MIN_EXTENT = 1e-9  # [input units] a path smaller than this has no shape
 _DENSE = 201  # unit-time samples for a primitive's peak joint speed
 _CHECKED = 50  # matches ranked for a response when collisions are checked
 
 
-@dataclass(frozen=True)
-class SearchParams:
-    """How the feature search activates, limits and ranks primitives (004 §3.4.7, §4.3).
-
-    Attributes:
-        activation: a stroke activates its primitives when its start is within this RMS distance over the
-            space's joints of the current state [rad] (004 §5.4.1 found it had to be high).
-        source: ``"state"`` (activation by the state) or ``"transitions"`` (the transition-graph
-            successors of the state-activated primitives).
-        spaces: names of the spaces searched; None: the whole chain and its two halves.
-        sides: the arms used (a language learnt on one arm also drives the other).
-        bias: larger-space bias; score = F · (1 + bias · (1 − J_s / J)).
-        min_extent: α filter: projected paths whose largest distance from their mean is below this are
-            dropped [m] (α ≤ 1 / min_extent).
-        n_samples: samples of the time-normalised curves.
-        max_candidates: per space and side, at most this many primitives (the nearest starts first).
-        links: also search the links of compound spaces (new combinations of their halves' primitives).
-    """
-
-    activation: float = 0.6
-    source: str = "state"
-    spaces: tuple[str, ...] | None = None
-    sides: tuple[str, ...] = ("right", "left")
-    bias: float = 0.25
-    min_extent: float = 0.03
-    n_samples: int = 32
-    max_candidates: int = 1500
-    links: bool = True
-
-    def __post_init__(self) -> None:
-        for name in ("activation", "bias", "min_extent"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise InvalidInputError(f"{name} must be a non-negative finite number, got {v!r}")
-        if self.source not in ("state", "transitions"):
-            raise UnknownNameError("activation source", str(self.source), ("state", "transitions"))
-        for name, lo in (("n_samples", 4), ("max_candidates", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise InvalidInputError(f"{name} must be an integer >= {lo}, got {v!r}")
-        if not self.sides or any(s not in ("left", "right") for s in self.sides):
-            raise InvalidInputError(f"sides must be a non-empty subset of ('left', 'right'), got {self.sides!r}")
-
-
-# -- curves -----------------------------------------------------------------------------------------
-def _check_path(path: object, what: str = "trajectory_2d") -> np.ndarray:
-    try:
-        P = np.asarray(path, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{what} must be an array of numbers (T, 2): {exc}") from exc
-    if P.ndim != 2 or P.shape[1] != 2 or P.shape[0] < 4:
-        raise InvalidInputError(f"{what} must have shape (T >= 4, 2), got {P.shape}")
-    if not np.isfinite(P).all():
-        raise InvalidInputError(f"{what} contains NaN or infinite values")
-    if np.max(np.linalg.norm(P - P.mean(axis=0), axis=1)) < _MIN_EXTENT:
-        raise InvalidInputError(f"{what} does not move: a point has no shape to mimic")
-    return P
-
-
-def time_normalise(path: np.ndarray, n_samples: int = 32, time: np.ndarray | None = None) -> np.ndarray:
-    """A path ``(T, k)`` on unit time: a cubic spline through its samples, at ``n_samples`` even times.
-
-    Args:
-        path: the samples.
-        n_samples: samples out.
-        time: ``(T,)`` strictly increasing time stamps [s]; None: uniformly sampled.
-
-    Raises:
-        InvalidInputError: time stamps of the wrong shape or not increasing.
-    """
-    P = np.asarray(path, dtype=float)
-    if time is None:
-        u = np.linspace(0.0, 1.0, P.shape[0])
-    else:
-        t = np.asarray(time, dtype=float)
-        if t.shape != (P.shape[0],) or not (np.diff(t) > 0).all():
-            raise InvalidInputError(f"time must be ({P.shape[0]},) strictly increasing, got shape {t.shape}")
-        u = (t - t[0]) / (t[-1] - t[0])
-    out: np.ndarray = CubicSpline(u, P, axis=0)(np.linspace(0.0, 1.0, n_samples))
-    return out
-
-
-def normalise(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean removed and scaled into the unit circle: curves ``(..., T, 2)`` and their factors α ``(...)``.
-
-    α = 1 / (largest distance of a sample from the curve's mean) [1 / the curve's unit]; a curve that does
-    not move gets α = inf and stays at the origin.
-    """
-    C = np.asarray(curves, dtype=float)
-    centred = C - C.mean(axis=-2, keepdims=True)
-    radius = np.linalg.norm(centred, axis=-1).max(axis=-1)
-    with np.errstate(divide="ignore"):
-        alpha = np.where(radius > 0.0, 1.0 / np.maximum(radius, 1e-300), np.inf)
-    scaled: np.ndarray = centred * np.where(np.isfinite(alpha), alpha, 0.0)[..., None, None]
-    return scaled, alpha
-
-
-def metric(a: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """F: the RMS distance between normalised curves ``(..., T, 2)`` at the same unit times (broadcast)."""
-    d2 = np.sum((np.asarray(a) - np.asarray(z)) ** 2, axis=-1)
-    out: np.ndarray = np.sqrt(d2.mean(axis=-1))
-    return out
-
-
-def project_path(points: np.ndarray, plane: np.ndarray) -> np.ndarray:
-    """3-D points ``(..., 3)`` [m] in the plane's 2-D coordinates ``(..., 2)``: ``points @ plane``."""
-    out: np.ndarray = np.asarray(points, dtype=float) @ plane
-    return out
-
-
-# -- kinematics -------------------------------------------------------------------------------------
-def _local_axis(model: Any, j: int) -> np.ndarray:
-    jm = model.joints[j]
-    short = jm.shortname()
-    for tag, axis in (("RX", (1.0, 0.0, 0.0)), ("RY", (0.0, 1.0, 0.0)), ("RZ", (0.0, 0.0, 1.0))):
-        if short.endswith(tag) or short.endswith("RUB" + tag[1]):
-            return np.array(axis)
-    if "RevoluteUnaligned" in short:
-        return np.asarray(jm.extract().axis, dtype=float).copy()
-    raise InvalidInputError(f"joint {model.names[j]!r} ({short}) is not a revolute joint")
-
-
-def chain_side(robot: Robot, chain: Sequence[str]) -> str:
-    """The arm whose joints the chain holds (``"left"`` or ``"right"``).
-
-    Raises:
-        InvalidInputError: the chain holds no arm joint of ``robot``.
-    """
-    for side, arm in robot.arms.items():
-        if arm.joint_names[0] in chain:
-            return side
-    raise InvalidInputError(f"the chain {list(chain)} holds none of {robot.name!r}'s arm joints")
-
-
-_SIDE_WORDS = (("left", "right"), ("Left", "Right"), ("LEFT", "RIGHT"))
-_SIDE_PREFIXES = (("l_", "r_"), ("L", "R"))
-
-
-def _mirror_name(name: str, names: Sequence[str]) -> str:
-    """The joint of ``names`` that mirrors ``name``: a side word swapped anywhere (``arm_left_1`` ↔
-    ``arm_right_1``) or a side prefix (``l_`` ↔ ``r_``, ``LARM`` ↔ ``RARM``); ``name`` itself when no swap
-    names a joint (a joint on the body's midline)."""
-    found = []
-    for a, b in _SIDE_WORDS:
-        for x, y in ((a, b), (b, a)):
-            if x in name:
-                found.append(name.replace(x, y))
-    for a, b in _SIDE_PREFIXES:
-        for x, y in ((a, b), (b, a)):
-            if name.startswith(x):
-                found.append(y + name[len(x) :])
-    hits = [n for n in dict.fromkeys(found) if n in names]
-    return hits[0] if hits else name
-
-
-def mirror_signs(robot: Robot, chain: Sequence[str]) -> tuple[tuple[str, ...], np.ndarray]:
-    """The mirror chain of ``chain`` (``left`` ↔ ``right`` names) and the sign of each joint's angle ``(J,)``.
-
-    A joint's mirror is the robot's joint whose name swaps a side word (``left``/``right`` in any case,
-    anywhere) or a side prefix (``l_``/``r_``, ``L``/``R``); a joint without one is its own mirror.
-
-    θ_mirror = sign · θ: through the sagittal mirror (y → −y, an improper map) a rotation about axis a
-    by θ becomes one about M a by −θ, so the sign is −1 where the mirror joint's world axis (at the
-    neutral posture) is M a and +1 where it is −M a.
-
-    Raises:
-        UnknownNameError: a mirror joint the robot lacks.
-        InvalidInputError: a joint whose mirror has an unrelated axis (the robot is not symmetric).
-    """
-    import pinocchio as pin
-
-    model, data = robot.model, robot.data
-    pin.forwardKinematics(model, data, robot.q_neutral)
-    names = [model.names[j] for j in range(model.njoints)]
-    M = np.diag([1.0, -1.0, 1.0])
-    mirror = tuple(_mirror_name(n, names) for n in chain)
-    signs = np.empty(len(chain))
-    for k, (a, b) in enumerate(zip(chain, mirror, strict=True)):
-        for n in (a, b):
-            if n not in names:
-                raise UnknownNameError("joint", n, names[1:], hint=f"robot {robot.name!r}")
-        ja, jb = names.index(a), names.index(b)
-        axis_a = M @ (data.oMi[ja].rotation @ _local_axis(model, ja))
-        axis_b = data.oMi[jb].rotation @ _local_axis(model, jb)
-        dot = float(axis_a @ axis_b)
-        if abs(abs(dot) - 1.0) > 1e-6:
-            raise InvalidInputError(f"joints {a!r} and {b!r} are not mirror images (axes at {dot:+.3f})")
-        signs[k] = -1.0 if dot > 0 else 1.0
-    return mirror, signs
-
-
-def gaze_plane(robot: Robot, state: np.ndarray, side: str = "right") -> np.ndarray:
-    """The frontal plane of the gaze at ``state``: ``(3, 2)`` world directions of its y and z axes.
-
-    The plane is the y-z plane of the frame the arm's shoulder hangs from (the parent joint frame of its
-    first joint; cog: the chest, after torso roll): the robot looks along that frame's x axis.
-    """
-    import pinocchio as pin
-
-    arm = robot.arm(side)
-    model, data = robot.model, robot.data
-    pin.forwardKinematics(model, data, np.asarray(state, dtype=float))
-    R = data.oMi[int(model.parents[arm.joint_ids[0]])].rotation
-    out: np.ndarray = np.array(R[:, 1:3])
-    return out
-
-
-class ChainKinematics:
-    """Batch forward kinematics of one frame along a chain, from the robot's Pinocchio model.
-
-    The chain's joints vary per sample; every other joint on the frame's path is held at a state. The
-    frame's position is carried down the path tip to base: in joint j's frame v becomes
-    ``R_j (Rot(a_j, θ_j) v) + p_j`` (``jointPlacements[j]`` and the joint axis a_j) for a chain joint and
-    ``liMi[j] v`` at the state for a held one (a numba kernel, one point at a time). Only the stretch
-    between the deepest and the top-most joint that moves is evaluated per sample: the frame starts in the
-    deepest one's frame and ends through ``oMi`` at the state.
-    Equal to ``pinocchio.updateFramePlacement`` to rounding (tested).
-    """
-
-    def __init__(self, robot: Robot, chain: Sequence[str], frame: str) -> None:
-        """Kinematics of ``frame`` of ``robot`` as a function of the ``chain`` joints.
-
-        Raises:
-            UnknownNameError: a frame or joint the robot lacks.
-            InvalidInputError: a chain joint that does not move the frame, or not revolute.
-        """
-        model = robot.model
-        if not model.existFrame(frame):
-            raise UnknownNameError("frame", frame, [f.name for f in model.frames], hint=f"robot {robot.name!r}")
-        self.robot = robot
-        self.frame_id = int(model.getFrameId(frame))
-        path = []
-        j = int(model.frames[self.frame_id].parentJoint)
-        while j > 0:
-            path.append(j)
-            j = int(model.parents[j])
-        path.reverse()
-        names = [model.names[j] for j in path]
-        missing = [n for n in chain if n not in names]
-        if missing:
-            raise InvalidInputError(f"chain joints {missing} do not move frame {frame!r}")
-        first = min(names.index(n) for n in chain)
-        self.path = path[first:]
-        self.base_joint = int(model.parents[path[first]])
-        self.column = [list(chain).index(model.names[j]) if model.names[j] in chain else -1 for j in self.path]
-        self.axes = [
-            _local_axis(model, j) if c >= 0 else np.zeros(3) for j, c in zip(self.path, self.column, strict=True)
-        ]
-        self.placements = [
-            (np.array(model.jointPlacements[j].rotation), np.array(model.jointPlacements[j].translation))
-            for j in self.path
-        ]
-        self.q_cols = np.array([model.joints[model.getJointId(n)].idx_q for n in chain])
-
-    def positions(self, state: np.ndarray, angles: np.ndarray) -> np.ndarray:
-        """World positions ``(..., 3)`` [m] of the frame for chain angles ``(..., J)`` [rad], the rest at ``state``."""
-        A = np.asarray(angles, dtype=float)
-        shape = A.shape[:-1]
-        A = A.reshape(-1, A.shape[-1])
-        q = np.asarray(state, dtype=float)
-        # only the joints between the deepest and the top-most one that moves need the batch: below, the
-        # frame is fixed in the deepest moving joint's frame; above, Pinocchio's oMi at the state holds
-        moving = np.flatnonzero(np.any(q[self.q_cols] != A, axis=0))
-        steps = self.steps(q, moving)
-        if steps is None:  # steps() left the robot's data at the state
-            fixed = np.array(self.robot.data.oMf[self.frame_id].translation)
-            return np.broadcast_to(fixed, (*shape, 3)).copy()
-        v = np.empty((A.shape[0], 3))
-        chain_points(np.ascontiguousarray(A), *steps, v)
-        return v.reshape(*shape, 3)
-
-    def steps(
-        self, state: np.ndarray, moving: Sequence[int] | np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-        """The kinematics with the chain columns ``moving`` free and every other joint at ``state``.
-
-        Returns:
-            ``(cols, axes, Rs, ps, tip, Rb, pb)``, tip to base: per step the chain column of the joint's
-            angle (``-1``: held at the state), its axis, its placement in its parent (for a held joint: at
-            the state); the frame's position in the deepest moving joint's frame; the world pose of the
-            top-most moving joint's parent. None when nothing moves. The robot's data is left at ``state``.
-        """
-        import pinocchio as pin
-
-        model, data = self.robot.model, self.robot.data
-        pin.forwardKinematics(model, data, np.asarray(state, dtype=float))
-        pin.updateFramePlacement(model, data, self.frame_id)
-        free = set(int(k) for k in moving)
-        rows_moving = [i for i, c in enumerate(self.column) if c >= 0 and c in free]
-        if not rows_moving:
-            return None
-        top, bottom = rows_moving[0], rows_moving[-1]
-        tip = np.array(data.oMi[self.path[bottom]].actInv(data.oMf[self.frame_id]).translation)
-        rows = range(bottom, top - 1, -1)  # tip to base
-        free_col = [self.column[i] if self.column[i] in free else -1 for i in rows]
-        cols = np.array(free_col, dtype=np.int64)
-        axes = np.array([self.axes[i] for i in rows]).reshape(-1, 3)
-        # a moving joint: its placement in its parent, then the rotation; a held one: liMi at the state
-        Rs = np.array(
-            [
-                self.placements[i][0] if c >= 0 else data.liMi[self.path[i]].rotation
-                for i, c in zip(rows, free_col, strict=True)
-            ]
-        ).reshape(-1, 3, 3)
-        ps = np.array(
-            [
-                self.placements[i][1] if c >= 0 else data.liMi[self.path[i]].translation
-                for i, c in zip(rows, free_col, strict=True)
-            ]
-        ).reshape(-1, 3)
-        base = data.oMi[int(model.parents[self.path[top]])]
-        return cols, axes, Rs, ps, tip, np.array(base.rotation), np.array(base.translation)
-
-
-# -- activation -------------------------------------------------------------------------------------
-def _starts(values: np.ndarray, n_via: int) -> np.ndarray:
-    return values[:, ::n_via]  # via point 0 of every joint (joint-major blocks)
-
-
-def _state_mask(language: GesturalLanguage, space: int, theta: np.ndarray, activation: float) -> np.ndarray:
-    """``(n_nodes,)`` the state-activated primitives of a space and their ancestors, as a mask."""
-    s = language.hierarchy[space]
-    f = language.forests[s.index]
-    mark = np.zeros(f.n_nodes, dtype=np.bool_)
-    th = np.ascontiguousarray(theta[s.first : s.last + 1], dtype=float)
-    mark_active(
-        f.values,
-        f.n_leaves,
-        language.params.n_via,
-        th,
-        float(activation),
-        language.assignment[:, s.index],
-        f.parent,
-        mark,
-    )
-    return mark
-
-
-def _active_mask(
-    language: GesturalLanguage, space: int, theta: np.ndarray, activation: float, source: str
-) -> np.ndarray:
-    mark = _state_mask(language, space, theta, activation)
-    if source == "transitions":
-        g = language.graphs[space]
-        after = np.zeros_like(mark)
-        after[g.target[mark[g.source]]] = True
-        return after
-    return mark
-
-
-def activate(
-    language: GesturalLanguage,
-    space: int | str,
-    theta: np.ndarray,
-    activation: float,
-    source: str = "state",
-) -> np.ndarray:
-    """The active primitives (nodes, sorted) of one space for the chain state ``theta (J,)`` [rad].
-
-    Strokes starting within ``activation`` (RMS over the space's joints) of ``theta`` activate their
-    primitive, and activation trickles up to every ancestor; ``source="transitions"``: the targets of the
-    transition-graph edges leaving those primitives instead.
-    """
-    s = language.space(space)
-    th = np.asarray(theta, dtype=float)
-    if th.shape != (len(language.hierarchy.chain),):
-        raise InvalidInputError(f"theta must be the chain's state ({len(language.hierarchy.chain)},), got {th.shape}")
-    if source not in ("state", "transitions"):
-        raise UnknownNameError("activation source", str(source), ("state", "transitions"))
-    return np.flatnonzero(_active_mask(language, s.index, th, activation, source))
-
-
-@dataclass(frozen=True)
-class Candidates:
-    """Primitives of one space as whole-chain angle vectors, ready to project.
-
-    Attributes:
-        space: the space's index; ``kind``: ``(C,)`` 0 for a node of its forest, 1 for a link.
-        index: ``(C,)`` the node or the link's row; ``vectors``: ``(C, d)`` the space's block [rad].
-    """
-
-    space: int
-    kind: np.ndarray
-    index: np.ndarray
-    vectors: np.ndarray
-
-
-def _candidates(language: GesturalLanguage, space: int, theta: np.ndarray, p: SearchParams) -> Candidates:
-    s = language.space(space)
-    f = language.forests[s.index]
-    nodes = np.flatnonzero(_active_mask(language, s.index, theta, p.activation, p.source))
-    kinds = [np.zeros(nodes.size, dtype=np.int64)]
-    index = [nodes]
-    vectors = [f.values[nodes]]
-    lk = language.links[s.index]
-    if p.links and lk is not None and s.children is not None:
-        a, b = s.children
-        left = _active_mask(language, a, theta, p.activation, p.source)
-        right = _active_mask(language, b, theta, p.activation, p.source)
-        rows = np.flatnonzero(left[lk.left] & right[lk.right])
-        kinds.append(np.ones(rows.size, dtype=np.int64))
-        index.append(rows)
-        vectors.append(
-            np.concatenate([language.forests[a].values[lk.left[rows]], language.forests[b].values[lk.right[rows]]], 1)
-        )
-    V = np.concatenate(vectors)
-    K, rows_all = np.concatenate(kinds), np.concatenate(index)
-    if V.shape[0] > p.max_candidates:
-        th = np.asarray(theta)[s.first : s.last + 1]
-        keep = np.argsort(np.linalg.norm(_starts(V, language.params.n_via) - th, axis=1), kind="stable")
-        keep = np.sort(keep[: p.max_candidates])
-        V, K, rows_all = V[keep], K[keep], rows_all[keep]
-    return Candidates(s.index, K, rows_all, V)
-
-
-@cache
-def _basis_matrix(n_via: int, n_samples: int) -> np.ndarray:
-    out: np.ndarray = decode(np.eye(n_via), n_via, n_samples)[:, :, 0].T  # (n_samples, n_via)
-    return out
-
-
-def _projected(
-    language: GesturalLanguage,
-    robot: Robot,
-    arm: _Side,
-    space: int,
-    q: np.ndarray,
-    plane: np.ndarray,
-    p: SearchParams,
-) -> tuple[Candidates, np.ndarray, np.ndarray]:
-    """The active candidates of a space on one arm, their normalised projected paths and α."""
-    s = language.hierarchy[space]
-    n, block = language.params.n_via, slice(s.first, s.last + 1)
-    theta = q[arm.q_index] * arm.signs  # the state in the language's coordinates
-    c = _candidates(language, space, theta, p)
-    # every primitive keeps inside the limits the language was built with; the mirrored motion must keep
-    # inside this arm's too, which needs a check (exact: spline extremes) only where they are narrower
-    narrower = (arm.lower[block] > language.lower[block]) | (arm.upper[block] < language.upper[block])
-    if c.vectors.shape[0] and narrower.any():
-        lo, hi = spline_range(c.vectors, n)
-        ok = (lo >= arm.lower[block] - LIMIT_TOL).all(1) & (hi <= arm.upper[block] + LIMIT_TOL).all(1)
-        c = Candidates(space, c.kind[ok], c.index[ok], c.vectors[ok])
-    C = c.vectors.shape[0]
-    curves, alpha = np.zeros((C, p.n_samples, 2)), np.full(C, np.inf)
-    steps = arm.kin.steps(q, range(s.first, s.last + 1)) if C else None
-    if steps is not None:
-        cols, *rest = steps
-        cols = np.where(cols >= 0, cols - s.first, -1)  # columns of the space's block
-        project_candidates(
-            np.ascontiguousarray(c.vectors),
-            _basis_matrix(n, p.n_samples),
-            np.ascontiguousarray(arm.signs[block]),
-            cols,
-            *rest,
-            np.ascontiguousarray(plane),
-            curves,
-            alpha,
-        )
-    return c, curves, alpha
-
-
-# -- search -----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Match:
     """One answer of the search.
@@ -571,35 +90,6 @@ class Match:
     alpha: float
     vector: np.ndarray = field(repr=False)
     curve: np.ndarray = field(repr=False)
-
-
-class _Side:
-    """One arm: its chain (mirrored when needed), signs, kinematics and limits."""
-
-    def __init__(self, language: GesturalLanguage, robot: Robot, side: str) -> None:
-        chain = language.hierarchy.chain
-        native = chain_side(robot, chain)
-        if side == native:
-            self.chain, self.signs = tuple(chain), np.ones(len(chain))
-        else:
-            self.chain, self.signs = mirror_signs(robot, chain)
-        self.side = side
-        self.kin = ChainKinematics(robot, self.chain, robot.arm(side).wrist_frame)
-        joints = {name: (i, n) for name, i, n in robot_joints(robot)}
-        for name in self.chain:
-            if name not in joints:
-                raise UnknownNameError("joint", name, joints, hint=f"robot {robot.name!r}")
-            if joints[name][1] != 1:
-                raise InvalidInputError(f"chain joint {name!r} is continuous; mimicry needs bounded revolute joints")
-        self.q_index = np.array([joints[n][0] for n in self.chain])
-        lo = robot.model.lowerPositionLimit[self.q_index]
-        hi = robot.model.upperPositionLimit[self.q_index]
-        # limits in the language's (canonical) coordinates: a negated joint swaps its bounds
-        self.lower = np.where(self.signs > 0, lo, -hi)
-        self.upper = np.where(self.signs > 0, hi, -lo)
-        model = robot.model
-        v = np.array([model.velocityLimit[model.joints[model.getJointId(n)].idx_v] for n in self.chain])
-        self.velocity = np.where(np.isfinite(v) & (v > 0), v, np.inf)  # [rad/s]; none given: no limit
 
 
 def _check_positive(name: str, value: object) -> float:
@@ -719,16 +209,16 @@ class FeatureSearch:
         self.robot = robot
         self.cache_size = cache_size
         self.collision = collision
-        self._sides: dict[str, _Side] = {}
+        self._sides: dict[str, SideChain] = {}
         self._cache: OrderedDict[tuple[Any, ...], tuple[Candidates, np.ndarray, np.ndarray]] = OrderedDict()
 
-    def _arm(self, side: str) -> _Side:
+    def _arm(self, side: str) -> SideChain:
         if side not in self._sides:
-            self._sides[side] = _Side(self.language, self.robot, side)
+            self._sides[side] = SideChain(self.language, self.robot, side)
         return self._sides[side]
 
     def _project(
-        self, arm: _Side, space: int, q: np.ndarray, plane: np.ndarray, p: SearchParams
+        self, arm: SideChain, space: int, q: np.ndarray, plane: np.ndarray, p: SearchParams
     ) -> tuple[Candidates, np.ndarray, np.ndarray]:
         key = (arm.side, space, q.tobytes(), p.activation, p.source, p.links, p.max_candidates, p.n_samples)
         hit = self._cache.get(key)
@@ -836,7 +326,7 @@ class FeatureSearch:
             return True
         return not bool(self.collision.in_collision_batch(np.asarray(configurations, dtype=float)).any())
 
-    def _arm_of(self, match: Match) -> tuple[_Side, KinematicSpace]:
+    def _arm_of(self, match: Match) -> tuple[SideChain, KinematicSpace]:
         """The arm that plays ``match`` and its space; a match of another language is refused."""
         s = self.language.space(match.space)
         if match.vector.shape != (s.dimension(self.language.params.n_via),):

@@ -25,21 +25,10 @@ from itertools import pairwise
 import numpy as np
 
 from kinretarget.errors import InvalidInputError
-from kinretarget.spaces.search import (
-    _CHECKED,
-    FeatureSearch,
-    Match,
-    SearchParams,
-    _check_path,
-    _check_positive,
-    _state,
-    gaze_plane,
-    metric,
-    normalise,
-    project_path,
-    time_normalise,
-    transition,
-)
+from kinretarget.spaces.activation import SearchParams
+from kinretarget.spaces.chains import gaze_plane
+from kinretarget.spaces.curves import _check_path, metric, normalise, project_path, time_normalise
+from kinretarget.spaces.search import _CHECKED, FeatureSearch, Match, _check_positive, _state, transition
 from kinretarget.trajectory import JointTrajectory
 
 __all__ = ["SequenceResponse", "mimic_sequence", "split_path"]
