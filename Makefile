@@ -22,9 +22,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check kinretarget tests benchmarks docs robots grids README.md
 	$(VENV)/bin/mypy
 
-# one worker per core, a test file per worker (module fixtures load once)
+# one worker per core, a test file per worker (module fixtures load once); branch coverage, with the floor
+# of pyproject.toml's [tool.coverage.report] fail_under
+COVERAGE := --cov=kinretarget --cov-branch --cov-report=term:skip-covered
 test: lint
-	$(PY) -m pytest -q -n auto --dist loadfile
+	$(PY) -m pytest -q -n auto --dist loadfile $(COVERAGE)
 
 # the suite on the newest versions the open ranges allow (drift is seen here before users see it)
 test-latest:
@@ -32,7 +34,7 @@ test-latest:
 	$(PYTHON) -m venv .venv-latest
 	.venv-latest/bin/python -m pip install --quiet --upgrade pip
 	.venv-latest/bin/python -m pip install --quiet --upgrade -e ".[dev]"
-	.venv-latest/bin/python -m pytest -q -n auto --dist loadfile
+	.venv-latest/bin/python -m pytest -q -n auto --dist loadfile $(COVERAGE)
 
 # a new lock: the newest versions, resolved in a clean environment, frozen
 lock:
@@ -48,4 +50,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_ik.py
 
 clean:
-	rm -rf $(VENV) .venv-latest .venv-lock .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .venv-latest .venv-lock .pytest_cache .mypy_cache .ruff_cache .hypothesis .coverage .coverage.*

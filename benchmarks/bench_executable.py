@@ -25,7 +25,7 @@ from bench_continuity import clips
 from bench_ik import machine
 
 import kinretarget as kr
-from kinretarget.continuity import bridge_jumps
+from kinretarget.bridges import bridge_jumps
 from kinretarget.errors import RobotModelError
 from kinretarget.executable import make_executable
 from kinretarget.retarget import Retargeter

@@ -300,7 +300,7 @@ class Arm(ArmChain):
         Args:
             p_world_wrist: wrist targets ``(..., 3)`` [m] in the world frame. A target out of reach is
                 clamped onto the reachable shell (status ``CLAMPED``; ``wrist`` is where the pose puts the
-                wrist). Targets with a coordinate beyond :data:`~kinretarget.ik.solve.MAX_COORDINATE`
+                wrist). Targets with a coordinate beyond :data:`~kinretarget.checks.MAX_COORDINATE`
                 (1000 m) are refused rather than clamped: no arm reaches that far, such a target is a unit
                 mistake, and far beyond it the squared distances of the solver overflow.
             swivel: swivel angle(s) [rad], broadcast to the batch; 0 is the lowest elbow on the circle.

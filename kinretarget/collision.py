@@ -44,8 +44,6 @@ from __future__ import annotations
 import enum
 import math
 import os
-import re
-import xml.etree.ElementTree as ET
 from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -55,6 +53,7 @@ import pinocchio as pin
 
 from kinretarget.clearance import PairTable, shape_points
 from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
+from kinretarget.pair_policy import nearest_carrying_ancestor, srdf_pairs
 from kinretarget.robots import Robot, rotation_onto_z
 
 __all__ = [
@@ -206,47 +205,6 @@ def sample_configurations(robot: Robot, n: int, seed: int | np.random.Generator 
         if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
             Q[:, i] = rng.uniform(lo, hi, size=n)
     return Q
-
-
-def _srdf_disabled(path: str, model: pin.Model) -> tuple[set[frozenset[str]], int, list[str], list[str]]:
-    """The SRDF's ``disable_collisions`` pairs whose two links are in ``model``.
-
-    Returns:
-        ``(pairs, n_entries, missing, commented)``: link-name pairs, number of entries read, link names the
-        model lacks, link names of ``disable_collisions`` entries that are commented out.
-
-    Raises:
-        RobotModelError: the file is missing or is not well-formed XML.
-    """
-    try:
-        parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
-        root = ET.parse(path, parser=parser).getroot()
-    except FileNotFoundError as exc:
-        raise RobotModelError(f"SRDF file {path} does not exist") from exc
-    except ET.ParseError as exc:
-        raise RobotModelError(f"SRDF file {path} is not well-formed XML: {exc}") from exc
-    pairs: set[frozenset[str]] = set()
-    missing: set[str] = set()
-    commented: set[str] = set()
-    n = 0
-    for element in root.iter():
-        if element.tag is ET.Comment:
-            for entry in re.findall(r"<disable_collisions[^>]*>", element.text or ""):
-                commented.update(re.findall(r'link[12]="([^"]+)"', entry))
-            continue
-        if element.tag != "disable_collisions":
-            continue
-        n += 1
-        a, b = element.get("link1", ""), element.get("link2", "")
-        absent = [name for name in (a, b) if not model.existFrame(name)]
-        missing.update(absent)
-        if not absent:
-            pairs.add(frozenset((a, b)))
-    return pairs, n, sorted(missing), sorted(commented)
-
-
-def _names(names: Sequence[str], limit: int = 6) -> str:
-    return ", ".join(names[:limit]) + (", ..." if len(names) > limit else "")
 
 
 def _requests(geom_data: pin.GeometryData, margins: Sequence[float]) -> None:
@@ -456,7 +414,7 @@ class SelfCollision:
         link = [str(model.frames[o.parentFrame].name) for o in objects]
         notes: list[str] = []
         arm_of = _arm_of(robot, objects)
-        disabled = _srdf_pairs(robot, notes)
+        disabled = srdf_pairs(robot, notes)
         removed = {"same_arm": 0, "adjacent": 0, "srdf": 0, "neutral": 0}
         candidates = _candidate_pairs(robot, objects, link, arm_of, disabled, removed)
         kept, pair_margins = _neutral_contacts(robot, objects, candidates, margin, notes, removed)
@@ -668,35 +626,6 @@ def _arm_of(robot: Robot, objects: Sequence[pin.GeometryObject]) -> list[str | N
     return arm_of
 
 
-def _srdf_pairs(robot: Robot, notes: list[str]) -> set[frozenset[str]]:
-    """The link pairs the robot's SRDF disables (none without one); what was ignored goes to ``notes``."""
-    if not robot.spec.collision.srdf:
-        return set()
-    model = robot.model
-    srdf = str(robot.spec.resolve(robot.spec.collision.srdf))
-    disabled, n_entries, missing, commented = _srdf_disabled(srdf, model)
-    if missing:
-        notes.append(
-            f"SRDF {srdf}: {len(missing)} link names the model lacks ({_names(missing)}); the "
-            f"disable_collisions entries naming them were ignored"
-        )
-    if not disabled:
-        why = (
-            f"its {n_entries} disable_collisions entries name links the model lacks"
-            if n_entries
-            else ("it has no disable_collisions entry")
-        )
-        if commented:
-            lacking = [c for c in commented if not model.existFrame(c)]
-            why += f"; the ones in comments name {_names(commented)}"
-            if len(lacking) == len(commented):
-                why += ", links the model lacks (another robot's)"
-            elif lacking:
-                why += f" ({len(lacking)} of them links the model lacks)"
-        notes.append(f"SRDF {srdf} removed nothing: {why}")
-    return disabled
-
-
 def _candidate_pairs(
     robot: Robot,
     objects: Sequence[pin.GeometryObject],
@@ -714,14 +643,8 @@ def _candidate_pairs(
     """
     model = robot.model
     carrying = {int(o.parentJoint) for o in objects}
-
-    def geometric_parent(j: int) -> int:
-        j = int(model.parents[j])
-        while j != 0 and j not in carrying:
-            j = int(model.parents[j])
-        return j
-
-    gparent = [0] + [geometric_parent(j) for j in range(1, model.njoints)]
+    parent = [int(p) for p in model.parents]
+    gparent = [0] + [nearest_carrying_ancestor(j, parent.__getitem__, carrying, 0) for j in range(1, model.njoints)]
     arm_joints = {side: set(arm.joint_ids) for side, arm in robot.arms.items()}
 
     def moved_by_arm(side: str, ja: int, jb: int) -> bool:

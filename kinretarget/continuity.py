@@ -29,7 +29,8 @@ a node of every frame, so the plan never costs more than what it replaces.
 
 Planned frames carry :attr:`~kinretarget.status.PoseStatus.PLANNED`. A jump that no valid path avoids
 stays, flagged :attr:`~kinretarget.status.PoseStatus.JUMPED` on the frame it enters: never a silent jump.
-:func:`bridge_jumps` then makes each such jump a smooth, collision-free move from rest to rest.
+:func:`kinretarget.bridges.bridge_jumps` then makes each such jump a smooth, collision-free move from rest
+to rest, and :func:`kinretarget.off_limits.keep_off_limits` keeps the joints off their position limits.
 """
 
 from __future__ import annotations
@@ -43,26 +44,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinretarget.errors import InvalidInputError
-from kinretarget.ik._jit import njit
-from kinretarget.ik.kernel import FLAG, circle_basis_one, solve_one
-from kinretarget.ik.offset import refine_candidates
+from kinretarget.ik.fast import FLAG, circle_basis_one, refine_candidates, solve_one
+from kinretarget.jit import njit
 from kinretarget.poses import PoseSelector, TrackResult
 from kinretarget.status import PoseStatus
-from kinretarget.trajectory import JointTrajectory, robot_joints
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
-    from kinretarget.collision import SelfCollision
-    from kinretarget.robots import Robot
 
 __all__ = [
     "ContinuityPlanner",
-    "JumpBridges",
-    "OffLimits",
     "PlanReport",
     "arm_jumps",
-    "bridge_jumps",
-    "keep_off_limits",
 ]
 
 _HELD, _CLAMPED = int(PoseStatus.HELD), int(PoseStatus.CLAMPED)
@@ -632,183 +625,3 @@ class ContinuityPlanner:
             if math.isfinite(psi):
                 psi_prev = psi
         return T
-
-
-@dataclass(frozen=True)
-class JumpBridges:
-    """What :func:`bridge_jumps` did.
-
-    Attributes:
-        bridged: the frames (of the input) whose incoming jump became a smooth move.
-        planned: of those, the ones whose straight move collided and that follow a collision-free path.
-        failed: jumps left as they were (no collision-free path found).
-        inserted: frames inserted.
-        added_time: how much longer the trajectory became [s].
-    """
-
-    bridged: tuple[int, ...]
-    planned: tuple[int, ...]
-    failed: tuple[int, ...]
-    inserted: int
-    added_time: float
-
-
-def bridge_jumps(
-    trajectory: JointTrajectory,
-    robot: Robot,
-    checker: SelfCollision | None = None,
-    *,
-    fraction: float = 0.5,
-    step: float = 0.02,
-    seed: int = 0,
-) -> tuple[JointTrajectory, JumpBridges]:
-    """``trajectory`` with each jump that no plan avoided (a frame flagged ``JUMPED``) made a smooth move.
-
-    The move from the frame before follows the straight line in joint space, or, where that collides, a
-    collision-free path (:func:`kinretarget.transitions.free_path`), timed by a minimum-jerk profile whose
-    peak speed is ``fraction`` of the joints' velocity limits: it starts and ends at rest, so a controller
-    can follow it (a jump retimed to a constant speed at the limit makes the arm overshoot). The move's
-    frames are inserted, flagged ``DETOUR``; the frames after it are delayed by the time it adds.
-
-    Args:
-        trajectory: a trajectory of ``robot`` (e.g. from :meth:`kinretarget.retarget.Retargeter.retarget`).
-        robot: its robot.
-        checker: the collision checker (default: ``SelfCollision.build(robot)``, the pose selector's).
-        fraction: peak speed as a share of the velocity limits, in ``(0, 1]``.
-        step: collision check resolution [rad].
-        seed: the path planner's seed.
-
-    Raises:
-        InvalidInputError: a trajectory of another robot; a bad ``fraction``.
-    """
-    from kinretarget.collision import SelfCollision
-    from kinretarget.timing import min_jerk
-    from kinretarget.transitions import free_path
-
-    trajectory.check_robot(robot)
-    if not (isinstance(fraction, int | float) and 0.0 < fraction <= 1.0):
-        raise InvalidInputError(f"fraction must be in (0, 1], got {fraction!r}")
-    frames = np.flatnonzero((trajectory.status & _JUMPED).any(axis=1))
-    frames = frames[frames > 0]
-    if frames.size == 0:
-        return trajectory, JumpBridges((), (), (), 0, 0.0)
-    checker = SelfCollision.build(robot) if checker is None else checker
-    Q = trajectory.configurations(robot)
-    v = np.full(Q.shape[1], np.inf)
-    one = [(name, i) for name, i, n in robot_joints(robot) if n == 1]
-    v[[i for _, i in one]] = robot.velocity_limits([name for name, _ in one])
-    dt = float(np.median(np.diff(trajectory.time)))
-    time, status = trajectory.time, trajectory.status
-    blocks_q, blocks_t, blocks_s = [], [], []
-    bridged, planned, failed = [], [], []
-    last, shift = 0, 0.0
-    for f in frames:
-        a, b = Q[f - 1], Q[f]
-        try:
-            path = free_path(checker, a, b, step=step, seed=seed + int(f))
-        except InvalidInputError:  # an end frame in collision (not a selector's frame): leave it
-            path = None
-        if path is None:
-            failed.append(int(f))
-            continue
-        seg = np.abs(np.diff(path, axis=0)) / v  # [s] per segment and coordinate at the limits
-        lengths = seg.max(axis=1)
-        duration = 1.875 * float(lengths.sum()) / fraction  # min-jerk: peak speed 1.875 x the mean
-        interval = float(time[f] - time[f - 1])
-        if duration <= interval:
-            continue
-        bridged.append(int(f))
-        if path.shape[0] > 2:
-            planned.append(int(f))
-        n = max(math.ceil(duration / dt), 2)
-        s = min_jerk(np.arange(1, n) / n)[0] * lengths.sum()  # arc length of the inner samples [s]
-        knots = np.concatenate([[0.0], np.cumsum(lengths)])
-        inner = np.stack([np.interp(s, knots, path[:, j]) for j in range(path.shape[1])], axis=1)
-        blocks_q += [Q[last:f], inner]
-        blocks_t += [time[last:f] + shift, time[f - 1] + shift + duration * np.arange(1, n) / n]
-        blocks_s += [status[last:f], np.repeat(status[f : f + 1] | int(PoseStatus.DETOUR), n - 1, axis=0)]
-        shift += duration - interval
-        last = int(f)
-    blocks_q.append(Q[last:])
-    blocks_t.append(time[last:] + shift)
-    blocks_s.append(status[last:])
-    out = JointTrajectory.from_configurations(
-        robot, np.concatenate(blocks_t), np.concatenate(blocks_q), np.concatenate(blocks_s), arms=trajectory.arms
-    )
-    return out, JumpBridges(tuple(bridged), tuple(planned), tuple(failed), out.n_frames - trajectory.n_frames, shift)
-
-
-@dataclass(frozen=True)
-class OffLimits:
-    """What :func:`keep_off_limits` did.
-
-    Attributes:
-        margin: the distance kept from the position limits [rad].
-        moved: frames whose arm joints were moved inside the margin.
-        kept: frames left as they were because the moved pose collided.
-        largest_shift: the largest change of a joint [rad].
-    """
-
-    margin: float
-    moved: tuple[int, ...]
-    kept: tuple[int, ...]
-    largest_shift: float
-
-
-def keep_off_limits(
-    trajectory: JointTrajectory,
-    robot: Robot,
-    checker: SelfCollision | None = None,
-    *,
-    margin: float = 0.03,
-) -> tuple[JointTrajectory, OffLimits]:
-    """``trajectory`` with every arm joint kept ``margin`` inside its position limits.
-
-    A motion that runs along a limit arrives there with speed, and a position controller overshoots it by a
-    few hundredths of a radian (G1's shoulder pitch in PyBullet: 0.01-0.03 rad). Each arm joint's value is
-    clipped to ``[lower + margin, upper - margin]`` (to the middle of a range narrower than ``2 margin``);
-    a frame whose clipped pose collides (the selector's checker) keeps its pose. The hand moves by at most
-    ``margin`` times the arm's length.
-
-    Args:
-        trajectory: a trajectory of ``robot``.
-        robot: its robot.
-        checker: the collision checker (default: ``SelfCollision.build(robot)``, the pose selector's).
-        margin: distance from the limits [rad], >= 0.
-
-    Raises:
-        InvalidInputError: a trajectory of another robot; a negative or non-finite ``margin``.
-    """
-    from kinretarget.collision import SelfCollision
-
-    trajectory.check_robot(robot)
-    if not (isinstance(margin, int | float) and math.isfinite(margin) and margin >= 0.0):
-        raise InvalidInputError(f"margin must be a finite number >= 0 [rad], got {margin!r}")
-    model = robot.model
-    names = [n for side in trajectory.arms if side in robot.arms for n in robot.arms[side].joint_names]
-    one_dof = {name for name, _, nq in robot_joints(robot) if nq == 1}  # an unbounded joint has no limits
-    cols = [trajectory.joint_names.index(n) for n in names if n in trajectory.joint_names and n in one_dof]
-    idx = [model.joints[model.getJointId(trajectory.joint_names[c])].idx_q for c in cols]
-    lo, hi = model.lowerPositionLimit[idx], model.upperPositionLimit[idx]
-    finite = np.isfinite(lo) & np.isfinite(hi)
-    mid = 0.5 * (lo + hi)
-    low = np.where(finite, np.minimum(lo + margin, mid), -np.inf)
-    high = np.where(finite, np.maximum(hi - margin, mid), np.inf)
-    P = trajectory.positions.copy()
-    P[:, cols] = np.clip(P[:, cols], low, high)
-    moved = np.flatnonzero((trajectory.positions != P).any(axis=1))
-    if moved.size == 0 or margin == 0.0:
-        return trajectory, OffLimits(float(margin), (), (), 0.0)
-    checker = SelfCollision.build(robot) if checker is None else checker
-    candidate = JointTrajectory(
-        trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, trajectory.status
-    )
-    colliding = checker.in_collision_batch(candidate.configurations(robot)[moved])
-    kept = moved[colliding]
-    P[kept] = trajectory.positions[kept]
-    out = JointTrajectory(
-        trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, trajectory.status
-    )
-    done = moved[~colliding]
-    shift = float(np.abs(P - trajectory.positions).max()) if done.size else 0.0
-    return out, OffLimits(float(margin), tuple(int(k) for k in done), tuple(int(k) for k in kept), shift)

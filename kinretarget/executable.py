@@ -6,8 +6,8 @@ by frame selection would jump. :func:`make_executable` then
 0. replaces the arm poses that gravity alone would push past ``hold_fraction`` of an effort limit by
    holdable ones (:func:`kinretarget.holding.hold_against_gravity`; no timing can make such a pose
    holdable);
-1. bridges each jump left by a smooth move from rest to rest (:func:`kinretarget.continuity.bridge_jumps`);
-2. keeps the arm joints a margin inside their position limits (:func:`kinretarget.continuity.keep_off_limits`);
+1. bridges each jump left by a smooth move from rest to rest (:func:`kinretarget.bridges.bridge_jumps`);
+2. keeps the arm joints a margin inside their position limits (:func:`kinretarget.off_limits.keep_off_limits`);
 3. replaces every straight move between frames that grazes the body by a collision-free detour
    (:func:`kinretarget.transitions.repair_transitions`);
 4. slows the steps that are too fast or too forceful for a joint (:func:`kinretarget.timing.retime`).
@@ -21,9 +21,10 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from kinretarget.continuity import JumpBridges, OffLimits, bridge_jumps, keep_off_limits
+from kinretarget.bridges import JumpBridges, bridge_jumps
 from kinretarget.errors import InvalidInputError
 from kinretarget.holding import Holding, hold_against_gravity
+from kinretarget.off_limits import OffLimits, keep_off_limits
 from kinretarget.timing import Retiming, retime
 from kinretarget.transitions import TransitionRepair, repair_transitions
 

@@ -26,12 +26,9 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from kinretarget.checks import as_numbers, check_plausible
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.ik.intervals import intervals_one, nearest_inside
-from kinretarget.ik.kernel import solve_batch
-from kinretarget.ik.offset import refine_candidates
-from kinretarget.ik.single import OnePose, solve_single
-from kinretarget.ik.solve import as_numbers, check_plausible
+from kinretarget.ik.fast import OnePose, intervals_one, nearest_inside, refine_candidates, solve_batch, solve_single
 from kinretarget.status import PoseStatus, Status
 
 if TYPE_CHECKING:
@@ -156,7 +153,7 @@ class PoseSelector:
         Raises:
             UnknownNameError: an arm the robot does not have.
             InvalidInputError: not numbers, a wrong shape, NaN or infinite values, or a coordinate beyond
-                :data:`~kinretarget.ik.solve.MAX_COORDINATE` (1 km: a unit mistake).
+                :data:`~kinretarget.checks.MAX_COORDINATE` (1 km: a unit mistake).
         """
         out = {}
         for side, target in targets.items():

@@ -30,6 +30,7 @@ import numpy as np
 
 from kinretarget.atomic import atomic_write_text
 from kinretarget.continuity import ContinuityPlanner, PlanReport
+from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.grids import (
     GridMapping,
@@ -46,7 +47,7 @@ from kinretarget.ik.refine import swivel_angles
 from kinretarget.poses import PoseSelector
 from kinretarget.robots import Robot, list_robots, load_robot
 from kinretarget.status import PoseStatus
-from kinretarget.trajectory import Demonstration, JointSteps, JointTrajectory
+from kinretarget.trajectory import JointSteps, JointTrajectory
 
 __all__ = ["RetargetReport", "Retargeter", "Share"]
 

@@ -22,6 +22,7 @@ from kinretarget.arms import Arm
 from kinretarget.errors import InvalidInputError, RobotModelError, RobotSpecError, UnknownNameError
 from kinretarget.specs import (
     ArmSpec,
+    Base,
     CapsuleSpec,
     CollisionSpec,
     RobotSpec,
@@ -332,7 +333,7 @@ class Robot:
         *,
         srdf: str | Path | None = None,
         package_dirs: Sequence[str | Path] | None = None,
-        base: str = "free",
+        base: Base = "free",
         rpy_world_model: tuple[float, float, float] = (0.0, 0.0, 0.0),
         neutral: Mapping[str, float] | None = None,
         name: str | None = None,

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, cast, get_args
 
 from kinretarget.errors import RobotModelError, RobotSpecError, UnknownNameError
 
@@ -25,8 +25,12 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 ERD_PREFIX = "example-robot-data:"
-SIDES = ("left", "right")
-BASES = ("fixed", "free")
+#: An arm's side.
+Side = Literal["left", "right"]
+#: A robot's base: bolted to the world, or a free-flyer root joint.
+Base = Literal["fixed", "free"]
+SIDES: tuple[Side, ...] = get_args(Side)
+BASES: tuple[Base, ...] = get_args(Base)
 
 
 @cache
@@ -147,7 +151,7 @@ class RobotSpec:
     name: str
     description: str
     urdf: str
-    base: str
+    base: Base
     arms: Mapping[str, ArmSpec]
     rpy_world_model: tuple[float, float, float] = (0.0, 0.0, 0.0)
     neutral: Mapping[str, float] = field(default_factory=dict)
@@ -234,7 +238,7 @@ def parse_spec(table: Mapping[str, Any], source: str = "") -> RobotSpec:
             name=str(_require(table, "name", where)),
             description=str(table.get("description", "")),
             urdf=str(_require(table, "urdf", where)),
-            base=str(_require(table, "base", where)),
+            base=cast(Base, str(_require(table, "base", where))),  # checked by __post_init__
             arms=arms,
             rpy_world_model=rpy,
             neutral={str(k): float(v) for k, v in table.get("neutral", {}).items()},

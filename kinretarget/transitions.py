@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
 from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory, robot_joints
@@ -36,12 +37,6 @@ if TYPE_CHECKING:
     from kinretarget.robots import Robot
 
 __all__ = ["TransitionRepair", "colliding_segments", "free_path", "repair_transitions"]
-
-
-def _check_step(step: float) -> float:
-    if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
-        raise InvalidInputError(f"step must be a positive angle [rad], got {step!r}")
-    return float(step)
 
 
 def _interior(Q: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -63,7 +58,7 @@ def colliding_segments(checker: SelfCollision, Q: np.ndarray, step: float = 0.02
     Raises:
         InvalidInputError: ``Q`` not ``(T, nq)`` of the checker's robot; a bad ``step``.
     """
-    step = _check_step(step)
+    step = positive("step", step, "rad")
     A = np.asarray(Q, dtype=float)
     nq = checker.robot.model.nq
     if A.ndim != 2 or A.shape[1] != nq or not np.isfinite(A).all():
@@ -107,7 +102,7 @@ def free_path(
         InvalidInputError: configurations not ``(nq,)``, a coordinate other than a 1-dof joint's that
             differs, an endpoint in collision, bad ``step`` or ``max_samples``.
     """
-    step = _check_step(step)
+    step = positive("step", step, "rad")
     if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 1:
         raise InvalidInputError(f"max_samples must be a positive integer, got {max_samples!r}")
     a, b, differ = _free_endpoints(checker, q_a, q_b)
@@ -282,7 +277,7 @@ def repair_transitions(
     from kinretarget.collision import SelfCollision
 
     trajectory.check_robot(robot)
-    step = _check_step(step)
+    step = positive("step", step, "rad")
     t0 = _time.perf_counter()
     checker = SelfCollision.build(robot) if checker is None else checker
     Q = trajectory.configurations(robot)

@@ -251,7 +251,7 @@ def test_real_clips_that_flipped(robots: dict[str, kr.Robot], name: str, clip: s
 def test_g1_waving_is_executed_once_timed_to_its_efforts(robots: dict[str, kr.Robot]) -> None:
     """G1 waving both hands: retimed to the velocity limits alone, its arms whirl faster than 25 N m can
     stop them and overshoot the shoulder limits in PyBullet; made executable, the wave is followed."""
-    from kinretarget.continuity import bridge_jumps
+    from kinretarget.bridges import bridge_jumps
     from kinretarget.executable import make_executable
     from kinretarget.sim import PositionControl, Simulation, execute
     from kinretarget.transitions import repair_transitions
@@ -311,7 +311,7 @@ def test_a_joint_with_more_than_a_turn_keeps_unwrapping_when_tracked(tmp_path) -
 
 
 def test_bridge_jumps_makes_a_flagged_jump_a_smooth_free_move(robots: dict[str, kr.Robot]) -> None:
-    from kinretarget.continuity import bridge_jumps
+    from kinretarget.bridges import bridge_jumps
 
     robot = robots["hoap"]
     arm = robot.arms["left"]
@@ -346,7 +346,7 @@ def test_bridge_jumps_makes_a_flagged_jump_a_smooth_free_move(robots: dict[str, 
 def test_bridged_jumps_are_tracked_in_pybullet(robots: dict[str, kr.Robot]) -> None:
     """G1 waving both hands: the jumps left after planning, retimed at the velocity limit, throw the arm
     metres off in PyBullet; bridged from rest to rest they are followed."""
-    from kinretarget.continuity import bridge_jumps
+    from kinretarget.bridges import bridge_jumps
     from kinretarget.sim import PositionControl, Simulation, execute
     from kinretarget.transitions import repair_transitions
 
@@ -366,7 +366,7 @@ def test_bridged_jumps_are_tracked_in_pybullet(robots: dict[str, kr.Robot]) -> N
 
 
 def test_bad_plan_inputs_are_refused_with_what_was_wrong(robots: dict[str, kr.Robot]) -> None:
-    from kinretarget.continuity import bridge_jumps
+    from kinretarget.bridges import bridge_jumps
 
     robot = robots["hoap"]
     T = 6
@@ -394,7 +394,7 @@ def test_bad_plan_inputs_are_refused_with_what_was_wrong(robots: dict[str, kr.Ro
 
 
 def test_keep_off_limits_moves_arm_joints_inside_the_margin_and_never_into_collision(robots) -> None:
-    from kinretarget.continuity import keep_off_limits
+    from kinretarget.off_limits import keep_off_limits
 
     robot = robots["talos"]
     demo = read_demonstration(bundled_clip()).slice(240, 420)

@@ -37,8 +37,8 @@ from kinretarget.atomic import STALE_AFTER, atomic_write_text
 from kinretarget.caches import CACHE_ENV, cache_folder
 from kinretarget.grids import GridSpec, reach_grid
 from kinretarget.grids import cache as grid_cache
-from kinretarget.ik._jit import heal_kernel_cache, sources_tag
 from kinretarget.io import bundled_clip, read_demonstration
+from kinretarget.jit import heal_kernel_cache, sources_tag
 from kinretarget.outputs import OutputSet, verify_output_set
 from kinretarget.sim.model import prepare_urdf
 

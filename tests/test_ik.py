@@ -287,7 +287,7 @@ def test_compiled_kernels_are_cached_per_version_of_the_sources(tmp_path: Path) 
     """A kernel that inlines a function of another file must not outlive an edit of that file."""
     import numba
 
-    from kinretarget.ik._jit import kernel_cache_dir, sources_tag
+    from kinretarget.jit import kernel_cache_dir, sources_tag
 
     a, b = tmp_path / "a.py", tmp_path / "b.py"
     a.write_text("x = 1\n")
@@ -324,13 +324,13 @@ def test_a_damaged_compiled_kernel_is_compiled_again_not_a_failure_on_every_run(
     again = _run(_KERNEL, tmp_path)
     assert again.returncode == 0, again.stderr
     assert again.stdout.split() == [value, folder]  # the same answer, from the same (healed) cache
-    from kinretarget.ik._jit import _intact
+    from kinretarget.jit import _intact
 
     assert _intact(index[0].read_bytes(), 2)  # written again, whole
 
 
 def test_a_kernel_cache_others_can_write_is_not_loaded(tmp_path: Path) -> None:
-    from kinretarget.ik._jit import private_folder
+    from kinretarget.jit import private_folder
 
     first = _run(_KERNEL, tmp_path)
     folder = Path(first.stdout.split()[1])

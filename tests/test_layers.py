@@ -24,15 +24,18 @@ PACKAGE = ROOT / "kinretarget"
 #: inside a layer the imports must not form a circle. A module's layer is the first match of its name
 #: below ``kinretarget.`` (a package name covers its submodules).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("errors", "atomic", "caches", "outputs", "status", "files", "formats")),
+    ("foundation", ("errors", "atomic", "caches", "outputs", "jit", "status", "checks", "files", "formats")),
     ("robot description", ("specs", "urdf_tools", "mujoco_model")),
     ("ik", ("ik",)),
     ("robot and arms", ("arms", "robots", "proposal")),
-    ("motion data", ("trajectory", "io")),
-    ("self-collision", ("clearance", "collision")),
+    ("motion data", ("timeseries", "demonstration", "trajectory", "io")),
+    ("self-collision", ("pair_policy", "clearance", "collision")),
     ("valid poses", ("poses",)),
     ("reachable grids", ("grids",)),
-    ("motion assembly", ("transitions", "timing", "holding", "continuity", "executable", "retarget")),
+    (
+        "motion assembly",
+        ("transitions", "timing", "holding", "continuity", "bridges", "off_limits", "executable", "retarget"),
+    ),
     ("execution and plots", ("viz", "sim")),
     ("learning", ("recognition", "spaces")),
     ("entry points", ("cli",)),

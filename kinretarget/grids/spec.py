@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError, RobotSpecError, UnknownNameError
 from kinretarget.specs import bundled_specs, shipped_dir
 
@@ -40,11 +41,6 @@ def reach_bound(arm: Arm) -> float:
     first axis is 137 mm off the centre) the wrist moves up to that much further than the idealised arm.
     """
     return float(arm.reach[1] + 2.0 * arm.shoulder_offset)
-
-
-def _finite_positive(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise InvalidInputError(f"{name} must be a positive finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -84,9 +80,9 @@ class GridSpec:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        _finite_positive("GridSpec.resolution [m]", self.resolution)
-        _finite_positive("GridSpec.bounds_factor", self.bounds_factor)
-        _finite_positive("GridSpec.samples_per_cell", self.samples_per_cell)
+        positive("GridSpec.resolution", self.resolution, "m")
+        positive("GridSpec.bounds_factor", self.bounds_factor)
+        positive("GridSpec.samples_per_cell", self.samples_per_cell)
         if not (isinstance(self.face_fraction, (int, float)) and 0.0 <= self.face_fraction < 1.0):
             raise InvalidInputError(f"GridSpec.face_fraction must be in [0, 1), got {self.face_fraction!r}")
         for name in ("candidates", "refine_samples", "max_tries", "max_idle", "steer_iterations"):

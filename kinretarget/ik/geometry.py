@@ -19,7 +19,7 @@ from functools import cached_property
 
 import numpy as np
 
-from kinretarget.ik._jit import njit
+from kinretarget.jit import njit
 
 Axis = tuple[float, float, float]
 

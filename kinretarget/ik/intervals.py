@@ -23,8 +23,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kinretarget.checks import as_numbers, check_plausible
 from kinretarget.errors import InvalidInputError
-from kinretarget.ik._jit import njit
 from kinretarget.ik.kernel import (
     _A1,
     _A2,
@@ -51,7 +51,7 @@ from kinretarget.ik.kernel import (
     solve_one,
     wrap_one,
 )
-from kinretarget.ik.solve import as_numbers, check_plausible
+from kinretarget.jit import njit
 
 if TYPE_CHECKING:
     from kinretarget.ik.chain import ArmChain
@@ -199,7 +199,7 @@ def swivel_intervals(arm: ArmChain, p_world_wrist: np.ndarray) -> np.ndarray:
 
     Raises:
         InvalidInputError: not 3 finite numbers, or a coordinate beyond
-            :data:`~kinretarget.ik.solve.MAX_COORDINATE` [m].
+            :data:`~kinretarget.checks.MAX_COORDINATE` [m].
     """
     p = as_numbers("the wrist target", p_world_wrist, "m")
     if p.shape != (3,) or not np.all(np.isfinite(p)):

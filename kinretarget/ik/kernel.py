@@ -40,8 +40,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from kinretarget.ik._jit import njit, prange
 from kinretarget.ik.geometry import ArmGeometry
+from kinretarget.jit import njit, prange
 
 TWO_PI = 2.0 * math.pi
 UNBOUNDED = 1e10  # a limit beyond this [rad] means "no limit": wrap to [-pi, pi) instead

@@ -13,7 +13,7 @@ import numpy as np
 
 from kinretarget.ik.geometry import screw_forward
 from kinretarget.ik.kernel import LIMIT_TOL, solve_batch, wrap_to_limits
-from kinretarget.ik.refine import DampedLeastSquares, Refiner, swivel_about
+from kinretarget.ik.refine import DEFAULT_REFINER, Refiner, swivel_about
 
 if TYPE_CHECKING:
     from kinretarget.ik.chain import ArmChain
@@ -22,7 +22,6 @@ STATIONARY_TOL = 5e-2  # relative gradient below which an unreached target count
 FIXED_POINT_ROUNDS = 6
 RESTARTS = 12  # seed positions around the circle: 11 restart rounds for samples that did not converge
 LIMIT_RESTARTS = 4  # of which the first, without history, also for samples that left the limits
-DEFAULT_REFINER = DampedLeastSquares()
 
 
 class OffsetSolution(NamedTuple):

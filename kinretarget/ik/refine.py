@@ -25,9 +25,9 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.ik._jit import njit, prange
 from kinretarget.ik.geometry import screw_forward, screw_one
 from kinretarget.ik.kernel import cache_twin, circle_basis, circle_basis_one, nearest_turn, wrap_one
+from kinretarget.jit import njit, prange
 
 if TYPE_CHECKING:
     from kinretarget.ik.chain import ArmChain
@@ -326,6 +326,10 @@ class DampedLeastSquares:
         wrist, elbow, _, _ = screw_forward(arm.geometry, q)
         error = np.linalg.norm(wrist - target, axis=1)
         return q, elbow, wrist, iterations, error, error < max(self.tol, 1e-9)
+
+
+#: The refiner the IK uses when none is given (``Arm.solve(refiner=None)``, pose selection, grids).
+DEFAULT_REFINER = DampedLeastSquares()
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from kinretarget.ik.kernel import solve_one
-from kinretarget.ik.offset import DEFAULT_REFINER
-from kinretarget.ik.refine import track_one
+from kinretarget.ik.refine import DEFAULT_REFINER, track_one
 from kinretarget.ik.solution import Status
 
 if TYPE_CHECKING:

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from kinretarget.checks import MAX_COORDINATE, as_numbers, check_plausible
 from kinretarget.errors import InvalidInputError
 from kinretarget.ik.geometry import screw_forward
 from kinretarget.ik.kernel import solve_batch
@@ -20,56 +21,6 @@ if TYPE_CHECKING:
 
 
 _CLAMPED, _OUTSIDE = int(Status.CLAMPED), int(Status.OUTSIDE_LIMITS)
-
-# [m] wrist targets with a coordinate beyond this are refused: no arm reaches a kilometre, such a target
-# is a unit mistake (millimetres read as metres), and far beyond it squared distances overflow
-MAX_COORDINATE = 1e3
-
-
-def _shown(x: Any) -> str:
-    text = repr(x)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def as_numbers(name: str, x: Any, unit: str) -> np.ndarray:
-    """``x`` as a float array; strings, complex numbers and other non-numbers are refused.
-
-    (``np.asarray(x, dtype=float)`` alone would read ``"1.5"`` as a number, drop the imaginary part of a
-    complex number with a warning, and fail on ``"abc"`` with a bare ``ValueError``.)
-
-    Raises:
-        InvalidInputError: ``x`` is not a number or an array of numbers (the message names ``name``).
-    """
-    try:
-        a = np.asarray(x)
-    except (TypeError, ValueError) as exc:  # a ragged list
-        raise InvalidInputError(f"{name} must be numbers [{unit}] of a regular shape, got {_shown(x)}: {exc}") from exc
-    if a.dtype.kind in "biuf":
-        return a.astype(float, copy=False)
-    if a.dtype.kind == "O":  # e.g. Fractions or numpy scalars in a list
-        try:
-            return a.astype(float)
-        except (TypeError, ValueError):
-            pass
-    what = "a number" if a.ndim == 0 else "numbers"
-    raise InvalidInputError(f"{name} must be {what} [{unit}], got {_shown(x)} ({a.dtype.name})")
-
-
-def check_plausible(P: np.ndarray, name: str) -> None:
-    """Refuse finite targets ``P (..., 3)`` [m] with a coordinate beyond :data:`MAX_COORDINATE`.
-
-    Raises:
-        InvalidInputError: such a coordinate (the message gives it and its batch index).
-    """
-    far = np.abs(P) > MAX_COORDINATE
-    if far.any():
-        where = np.argwhere(far)[0]
-        index = where[:-1].tolist()
-        raise InvalidInputError(
-            f"{name}: a coordinate of {float(P[tuple(where)]):g} m" + (f" at batch index {index}" if index else "")
-            + f", beyond {MAX_COORDINATE:g} m (the plausibility bound kinretarget.ik.solve.MAX_COORDINATE); "
-            "targets are in metres in the robot's world frame (is the motion in millimetres?)"
-        )  # fmt: skip
 
 
 def _as_targets(p: Any) -> np.ndarray:

@@ -14,6 +14,7 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from kinretarget.demonstration import KEYPOINTS, Demonstration
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.files import check_regular_file
 from kinretarget.io.arrays import atomic_write, read_demonstration_csv, read_demonstration_npz, read_joint_trajectory
@@ -21,7 +22,7 @@ from kinretarget.io.bvh import BvhMotion, read_bvh, read_bvh_demonstration
 from kinretarget.io.c3d import C3dMarkers, read_c3d, read_c3d_markers
 from kinretarget.io.calibration import calibration_frames, drop_calibration
 from kinretarget.io.skeletons import SKELETONS, Skeleton, detect_skeleton, get_skeleton, list_skeletons
-from kinretarget.trajectory import KEYPOINTS, Demonstration, JointTrajectory
+from kinretarget.trajectory import JointTrajectory
 
 __all__ = [
     "CALIBRATION",

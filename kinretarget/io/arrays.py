@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError, MotionFileError
 from kinretarget.formats import atomic_write, read_demonstration_csv_fields, read_demonstration_npz_fields
-from kinretarget.trajectory import Demonstration, JointTrajectory
+from kinretarget.trajectory import JointTrajectory
 
 __all__ = [
     "MAX_COORDINATE",

@@ -21,8 +21,8 @@ from kinretarget.errors import MotionFileError
 from kinretarget.files import check_regular_file
 
 if TYPE_CHECKING:
+    from kinretarget.demonstration import Demonstration
     from kinretarget.io.skeletons import Skeleton
-    from kinretarget.trajectory import Demonstration
 
 __all__ = ["MAX_FRAME_TIME", "MIN_FRAME_TIME", "BvhMotion", "read_bvh", "read_bvh_demonstration"]
 

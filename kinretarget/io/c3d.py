@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from kinretarget.demonstration import Demonstration
 from kinretarget.errors import MotionFileError
 from kinretarget.files import check_regular_file
 from kinretarget.io.skeletons import Skeleton, resolve_skeleton
-from kinretarget.trajectory import Demonstration
 
 __all__ = ["C3D_UNITS", "C3dMarkers", "read_c3d", "read_c3d_markers"]
 

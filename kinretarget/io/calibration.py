@@ -44,8 +44,8 @@ import math
 
 import numpy as np
 
+from kinretarget.demonstration import SIDES, Demonstration
 from kinretarget.errors import InvalidInputError
-from kinretarget.trajectory import SIDES, Demonstration
 
 __all__ = [
     "HOLD_TOLERANCE",

@@ -23,8 +23,8 @@ from types import MappingProxyType
 
 import numpy as np
 
+from kinretarget.demonstration import KEYPOINTS, RESERVED, SIDES, Demonstration, facing_rotation, missing_keypoints
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
-from kinretarget.trajectory import KEYPOINTS, RESERVED, SIDES, Demonstration, facing_rotation, missing_keypoints
 
 __all__ = [
     "SKELETONS",

@@ -47,7 +47,7 @@ from typing import Any, Literal
 import numpy as np
 
 from kinretarget.errors import InvalidInputError
-from kinretarget.ik._jit import njit
+from kinretarget.jit import njit
 from kinretarget.recognition.behaviour import as_sequence
 
 __all__ = ["DtwResult", "DtwTrace", "Metric", "OnlineDtw", "band_widths", "dtw_distance", "pairwise_distances"]

@@ -41,8 +41,8 @@ from kinretarget.recognition.behaviour import (
 from kinretarget.recognition.repertoire import Repertoire
 
 if TYPE_CHECKING:
+    from kinretarget.demonstration import Demonstration
     from kinretarget.retarget import Retargeter, RetargetReport
-    from kinretarget.trajectory import Demonstration
 
 __all__ = ["DEFAULT_RATE", "FrontEnd", "Observation", "behaviour_from_report", "grid_id"]
 
@@ -171,8 +171,8 @@ class FrontEnd:
             MotionFileError: an unreadable file.
             InvalidInputError: a demonstration the retargeter cannot take, a name that cannot be derived.
         """
+        from kinretarget.demonstration import Demonstration
         from kinretarget.io import read_demonstration
-        from kinretarget.trajectory import Demonstration
 
         if isinstance(demonstration, Demonstration):
             if skeleton is not None:

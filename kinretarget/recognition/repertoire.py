@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from kinretarget.atomic import atomic_savez
+from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.files import read_versioned_npz, with_metadata
 from kinretarget.recognition.behaviour import Behaviour, Encoding, as_sequence
@@ -40,12 +41,6 @@ FORMAT_VERSION = 1
 
 CellMapper = Callable[[np.ndarray], np.ndarray]
 """Maps a cells sequence ``(T, A, 3)`` [m] of the recorded grid to cell centres ``(T', A, 3)`` [m] of another."""
-
-
-def _positive(name: str, value: Any) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise InvalidInputError(f"{name} must be a positive finite number, got {value!r}")
-    return float(value)
 
 
 class Repertoire:
@@ -83,7 +78,7 @@ class Repertoire:
         if self._encoding is Encoding.CELLS:
             if not grid:
                 raise InvalidInputError("a cells repertoire needs the grid identifier it was recorded on (grid='...')")
-            resolution = _positive("resolution [m] of a cells repertoire", resolution)
+            resolution = positive("resolution of a cells repertoire", resolution, "m")
         elif resolution is not None:
             raise InvalidInputError("a paths repertoire has no resolution: pass resolution=None")
         self._robot = robot
@@ -328,7 +323,7 @@ class Repertoire:
                 recorded, requested = arm_lengths
             except (TypeError, ValueError):
                 raise InvalidInputError(f"arm_lengths must be (recorded, requested) [m], got {arm_lengths!r}") from None
-            k = _positive("requested arm length [m]", requested) / _positive("recorded arm length [m]", recorded)
+            k = positive("requested arm length", requested, "m") / positive("recorded arm length", recorded, "m")
             out = Repertoire(robot, self._encoding, self._arms, grid)
             for b in self:
                 out.add(out.behaviour(b.name, b.sequence * k, b.source))

@@ -13,9 +13,10 @@ violations, falls) and plots them (:func:`plot_execution`)::
 """
 
 from kinretarget.sim.control import BoundController, Controller, PositionControl, SpringDamperControl, stability_index
-from kinretarget.sim.execute import Contact, Execution, Fall, LimitViolation, TrajectoryLike, execute, min_jerk
+from kinretarget.sim.execute import execute, min_jerk
 from kinretarget.sim.model import PreparedUrdf, prepare_urdf
 from kinretarget.sim.plot import plot_execution
+from kinretarget.sim.report import Contact, Execution, Fall, LimitViolation, TrajectoryLike
 from kinretarget.sim.world import JointMap, Simulation
 
 __all__ = [

@@ -18,7 +18,7 @@ from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.viz import save_figure
 
 if TYPE_CHECKING:
-    from kinretarget.sim.execute import Execution
+    from kinretarget.sim.report import Execution
 
 __all__ = ["plot_execution"]
 

@@ -22,11 +22,13 @@ import pinocchio as pin
 import pybullet as pb
 
 from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
+from kinretarget.pair_policy import nearest_carrying_ancestor, read_srdf_pairs
 from kinretarget.robots import Robot
 from kinretarget.sim.model import PreparedUrdf, prepare_urdf
 
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
+    from kinretarget.specs import Base
 
 __all__ = ["GRAVITY", "JointMap", "Simulation"]
 
@@ -147,7 +149,7 @@ class Simulation:
         self,
         robot: Robot,
         *,
-        base: str | None = None,
+        base: Base | None = None,
         gravity: bool = True,
         time_step: float = 1.0 / 240.0,
         self_collision: bool = False,
@@ -363,24 +365,17 @@ class Simulation:
             )
             return
 
-        def geometric_parent(j: int) -> int | None:
-            # links joined through geometry-less links (a 2- or 3-dof joint's massless middle links) are adjacent
-            j = self._parent_link[j] if j >= 0 else -2
-            while j >= 0 and j not in carrying:
-                j = self._parent_link[j]
-            return j if j in carrying else None
-
+        # the pair policy of kinretarget.pair_policy: adjacent (through geometry-less links), SRDF, neutral contacts
         disabled: set[tuple[int, int]] = set()
         for j in carrying:
-            if j >= 0 and (parent := geometric_parent(j)) is not None:
+            parent = nearest_carrying_ancestor(j, self._parent_link.__getitem__, carrying, -1)
+            if parent is not None:
                 disabled.add((min(j, parent), max(j, parent)))
         n_adjacent = len(disabled)
         n_srdf = 0
         srdf = self.robot.spec.collision.srdf
         if srdf:
-            from kinretarget.collision import _srdf_disabled
-
-            pairs, _, _, _ = _srdf_disabled(str(self.robot.spec.resolve(srdf)), self.robot.model)
+            pairs, _, _, _ = read_srdf_pairs(str(self.robot.spec.resolve(srdf)), self.robot.model)
             for pair in pairs:
                 ia, ib = (self._link_index.get(name) for name in pair)
                 if ia is not None and ib is not None and ia in carrying and ib in carrying:

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from kinretarget.ik._jit import njit, prange
+from kinretarget.jit import njit, prange
 
 __all__ = ["chain_points", "mark_active", "place", "project_candidates", "rms_distance", "rotate", "sincos"]
 

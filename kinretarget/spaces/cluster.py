@@ -48,7 +48,7 @@ from scipy.cluster.hierarchy import linkage
 from scipy.spatial import cKDTree
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.ik._jit import njit
+from kinretarget.jit import njit
 
 __all__ = ["CLUSTERERS", "Clusterer", "Forest", "NearestPairs", "Upgma", "clusterer_from_dict", "node_values"]
 

@@ -29,8 +29,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from kinretarget.caches import CacheFolder, cache_folder
+from kinretarget.demonstration import Demonstration
 from kinretarget.errors import FileWriteError, InvalidInputError, MotionFileError
-from kinretarget.trajectory import Demonstration, JointTrajectory
+from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from kinretarget.poses import PoseSelector
@@ -147,7 +148,24 @@ def clip_trajectories(
 
 # the sources a cached artefact depends on (globs under the package): the retargeting of a clip, and
 # with the spaces package the language built from it
-_TRAJECTORY_RECIPE = ("spaces/data.py", "poses.py", "collision.py", "trajectory.py", "ik/*.py", "io/*.py")
+_TRAJECTORY_RECIPE = (
+    "spaces/data.py",
+    "poses.py",
+    "collision.py",
+    "clearance.py",
+    "arms.py",
+    "robots.py",
+    "trajectory.py",
+    "demonstration.py",
+    "timeseries.py",
+    "status.py",
+    "checks.py",
+    "formats.py",
+    "files.py",
+    "jit.py",
+    "ik/*.py",
+    "io/*.py",
+)
 
 
 def _recipe_code(globs: Sequence[str]) -> str:

@@ -44,10 +44,11 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
 from kinretarget.spaces._kernels import rms_distance
 from kinretarget.spaces.activation import Candidates, SearchParams, _projected
@@ -62,7 +63,7 @@ if TYPE_CHECKING:
     from kinretarget.robots import Robot
     from kinretarget.spaces.spaces import KinematicSpace
 
-__all__ = ["FeatureSearch", "Match", "MimicResponse", "mimic", "search", "transition"]
+__all__ = ["FeatureSearch", "Match", "MimicResponse", "SearchResult", "mimic", "search", "transition"]
 
 _DENSE = 201  # unit-time samples for a primitive's peak joint speed
 _CHECKED = 50  # matches ranked for a response when collisions are checked
@@ -92,11 +93,12 @@ class Match:
     curve: np.ndarray = field(repr=False)
 
 
-def _check_positive(name: str, value: object) -> float:
-    """``value`` as a positive finite float, else :class:`InvalidInputError` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise InvalidInputError(f"{name} must be a positive number, got {value!r}")
-    return float(value)
+class SearchResult(NamedTuple):
+    """What :meth:`FeatureSearch.search` finds (a tuple: ``matches, curve, planes = ...`` works too)."""
+
+    matches: list[Match]  #: the best matches, best first
+    curve: np.ndarray  #: the normalised input curve ``(n_samples, 2)``
+    planes: dict[str, np.ndarray]  #: per side, the gaze plane ``(3, 2)`` the candidates were projected on
 
 
 def _state(robot: Robot, state: object) -> np.ndarray:
@@ -264,7 +266,7 @@ class FeatureSearch:
         *,
         time: np.ndarray | None = None,
         top: int = 5,
-    ) -> tuple[list[Match], np.ndarray, dict[str, np.ndarray]]:
+    ) -> SearchResult:
         """Feature search: the best ``top`` primitives for a 2-D path, ranked by biased F.
 
         Args:
@@ -275,7 +277,8 @@ class FeatureSearch:
             top: how many matches to return.
 
         Returns:
-            The matches (best first), the normalised input curve ``(n_samples, 2)``, the gaze plane per side.
+            A :class:`SearchResult`: the matches (best first), the normalised input curve ``(n_samples, 2)``,
+            the gaze plane per side.
 
         Raises:
             InvalidInputError: a bad path or state; no primitive activated or left by the α filter.
@@ -317,7 +320,7 @@ class FeatureSearch:
                 "SearchParams.activation or lower min_extent"
             )
         best.sort(key=lambda x: (x[0], x[1]))
-        return [m for _, _, m in best[:top]], target, planes
+        return SearchResult([m for _, _, m in best[:top]], target, planes)
 
     # -- response ---------------------------------------------------------------------------------------
     def is_free(self, configurations: np.ndarray) -> bool:
@@ -348,7 +351,7 @@ class FeatureSearch:
         Raises:
             InvalidInputError: a bad state or rate; a match of another language.
         """
-        _check_positive("rate", rate)
+        positive("rate", rate, "Hz")
         q0 = _state(self.robot, state)
         arm, s = self._arm_of(match)
         forest = self.language.forests[s.index]
@@ -410,8 +413,8 @@ class FeatureSearch:
             InvalidInputError: see :meth:`search`; a non-positive rate or speed; with a checker, every one of
                 the best 50 matches collides.
         """
-        _check_positive("rate", rate)
-        _check_positive("speed", speed)
+        positive("rate", rate, "Hz")
+        positive("speed", speed, "rad/s")
         robot = self.robot
         q0 = _state(robot, state)
         neutral = np.asarray(robot.q_neutral, dtype=float)
@@ -455,7 +458,7 @@ def search(
     *,
     time: np.ndarray | None = None,
     top: int = 5,
-) -> tuple[list[Match], np.ndarray, dict[str, np.ndarray]]:
+) -> SearchResult:
     """:meth:`FeatureSearch.search` on a fresh :class:`FeatureSearch` (nothing is kept between calls)."""
     return FeatureSearch(language, robot, cache_size=0).search(trajectory_2d, state, params, time=time, top=top)
 

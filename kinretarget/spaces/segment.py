@@ -28,6 +28,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 from scipy.signal import butter, filtfilt
 
+from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.trajectory import JointTrajectory
 
@@ -49,17 +50,8 @@ DEFAULT_CUTOFF = 4.0  # [Hz] low-pass cutoff of the joint velocities
 _STEP_JITTER = 0.01  # relative spread of the time steps accepted as uniform sampling
 
 
-def _positive(value: object, what: str, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidInputError(f"{what} must be a positive number [{unit}], got {value!r}")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise InvalidInputError(f"{what} must be a positive finite number [{unit}], got {value!r}")
-    return v
-
-
 def _check_filter(cutoff: float, order: int) -> None:
-    _positive(cutoff, "cutoff", "Hz")
+    positive("cutoff", cutoff, "Hz")
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= 8:
         raise InvalidInputError(f"the Butterworth order must be an integer in 1..8, got {order!r}")
 
@@ -159,7 +151,7 @@ class _Threshold:
     unit: ClassVar[str] = ""
 
     def __post_init__(self) -> None:
-        _positive(self.epsilon, f"{self.name} epsilon", self.unit)
+        positive(f"{self.name} epsilon", self.epsilon, self.unit)
         _check_filter(self.cutoff, self.order)
 
     def signal(self, time: np.ndarray, positions: np.ndarray) -> np.ndarray:
@@ -239,7 +231,7 @@ class ZeroAcceleration:
     name: ClassVar[str] = "zero-acceleration"
 
     def __post_init__(self) -> None:
-        _positive(self.epsilon, f"{self.name} epsilon", "rad/s")
+        positive(f"{self.name} epsilon", self.epsilon, "rad/s")
         _check_filter(self.cutoff, self.order)
 
     def signal(self, time: np.ndarray, positions: np.ndarray) -> np.ndarray:
@@ -389,8 +381,8 @@ def segment(
     seg = ZeroVelocity() if segmenter is None else segmenter
     if not isinstance(seg, Segmenter):
         raise InvalidInputError(f"segmenter must have segments(time, positions) and to_dict(), got {seg!r}")
-    lo = _positive(min_duration, "min_duration", "s")
-    hi = _positive(max_duration, "max_duration", "s")
+    lo = positive("min_duration", min_duration, "s")
+    hi = positive("max_duration", max_duration, "s")
     if lo >= hi:
         raise InvalidInputError(f"min_duration ({lo:g} s) must be below max_duration ({hi:g} s)")
     tol = float(continuity_tol)

@@ -24,11 +24,12 @@ from itertools import pairwise
 
 import numpy as np
 
+from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
 from kinretarget.spaces.activation import SearchParams
 from kinretarget.spaces.chains import gaze_plane
 from kinretarget.spaces.curves import _check_path, metric, normalise, project_path, time_normalise
-from kinretarget.spaces.search import _CHECKED, FeatureSearch, Match, _check_positive, _state, transition
+from kinretarget.spaces.search import _CHECKED, FeatureSearch, Match, _state, transition
 from kinretarget.trajectory import JointTrajectory
 
 __all__ = ["SequenceResponse", "mimic_sequence", "split_path"]
@@ -211,8 +212,8 @@ def mimic_sequence(
         InvalidInputError: a bad path, state, time, pieces, beam, rate or speed; a piece for which nothing
             was activated near any configuration it could start from (the message names it).
     """
-    _check_positive("rate", rate)
-    _check_positive("speed", speed)
+    positive("rate", rate, "Hz")
+    positive("speed", speed, "rad/s")
     if isinstance(beam, bool) or not isinstance(beam, (int, np.integer)) or beam < 1:
         raise InvalidInputError(f"beam must be an integer >= 1, got {beam!r}")
     p = SearchParams() if params is None else params

@@ -54,7 +54,7 @@ def sources_tag(files: list[Path]) -> str:
 
 def kernel_cache_dir() -> Path:
     """The folder compiled kernels are cached in (see the module docstring)."""
-    package = Path(__file__).resolve().parents[1]
+    package = Path(__file__).resolve().parent
     # the files that define kernels: a kernel can only call other compiled functions
     kernels = [f for f in sorted(package.rglob("*.py")) if f != Path(__file__).resolve() and "njit(" in f.read_text()]
     return cache_root() / "numba" / sources_tag(kernels)
