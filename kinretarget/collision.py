@@ -41,20 +41,19 @@ Example:
 
 from __future__ import annotations
 
-import enum
 import math
 import os
-from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
 
-import coal
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.clearance import PairTable, shape_points
+from kinretarget.clearance import shape_points
 from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
+from kinretarget.pair_checker import CollisionPair, PairChecker, broadphase_pays
 from kinretarget.pair_policy import nearest_carrying_ancestor, srdf_pairs
-from kinretarget.robots import Robot, rotation_onto_z
+from kinretarget.robots import Robot
+from kinretarget.shapes import Shapes, convert_objects, finer_or_equal, fit_capsule
 
 __all__ = [
     "CollisionPair",
@@ -66,125 +65,6 @@ __all__ = [
 ]
 
 BOTH = "both"  # key of the checker over the pairs of every arm
-_CONTAIN_EPS = 1e-6  # [m] fitted capsules are grown by this much so that no vertex sits on the surface
-
-
-class Shapes(enum.Enum):
-    """The collision shapes a :class:`SelfCollision` checks, chosen once at build time.
-
-    Attributes:
-        MESH: the model's exact collision geometry (triangle meshes and URDF primitives).
-        CONVEX: the convex hull of every mesh (computed with qhull); primitives stay as they are.
-        CAPSULE: one capsule per geometry containing all its vertices (axis along a principal direction
-            of the points, radius the largest distance from the axis, length from the extent).
-    """
-
-    MESH = "mesh"
-    CONVEX = "convex"
-    CAPSULE = "capsule"
-
-
-@dataclass(frozen=True)
-class CollisionPair:
-    """One checked pair of geometries.
-
-    Attributes:
-        link_a: the link (Pinocchio body frame) of the first geometry; it is on an arm.
-        link_b: the link of the second geometry.
-        geom_a: index of the first geometry in ``robot.collision_model``.
-        geom_b: index of the second geometry in ``robot.collision_model``.
-    """
-
-    link_a: str
-    link_b: str
-    geom_a: int
-    geom_b: int
-
-
-# -- shapes ---------------------------------------------------------------------------------------------
-def _capsule_along(points: np.ndarray, axis: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """The smallest capsule with axis direction ``axis`` and radius the points' largest axis distance.
-
-    Returns:
-        ``(radius, length, centre)``: radius [m], segment length [m], centre of the segment [m].
-    """
-    u = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(axis, u)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
-    P2 = np.stack([points @ e1, points @ e2], axis=1)
-    c2 = 0.5 * (P2.min(axis=0) + P2.max(axis=0))  # axis through the middle of the 2-D bounding box
-    d = np.linalg.norm(P2 - c2, axis=1)
-    # the caps are sized for the tight radius, then the capsule grows by the margin: it keeps every point
-    # at least _CONTAIN_EPS inside, along the axis as well as radially
-    tight = float(d.max())
-    radius = tight + _CONTAIN_EPS
-    t = points @ axis
-    s = np.sqrt(np.maximum(tight**2 - d**2, 0.0))
-    # every point is inside the capsule iff the segment [t_lo, t_hi] reaches t_i - s_i and t_i + s_i
-    t_hi = float(np.max(t - s))
-    t_lo = float(np.min(t + s))
-    if t_hi >= t_lo:
-        length, t_mid = t_hi - t_lo, 0.5 * (t_hi + t_lo)
-    else:  # a sphere of that radius already contains every point
-        length, t_mid = 0.0, 0.5 * (t_hi + t_lo)
-    centre = c2[0] * e1 + c2[1] * e2 + t_mid * axis
-    return radius, length, centre
-
-
-def fit_capsule(points: np.ndarray) -> tuple[float, float, pin.SE3]:
-    """A capsule containing every point: the smallest over the three principal directions as axis.
-
-    Args:
-        points: ``(n, 3)`` points [m], ``n >= 1``.
-
-    Returns:
-        ``(radius, length, placement)``: radius [m], segment length [m] (``coal.Capsule(radius, length)``)
-        and the capsule's placement in the points' frame (its z axis is the capsule axis).
-    """
-    P = np.asarray(points, dtype=float).reshape(-1, 3)
-    if P.shape[0] == 0 or not np.all(np.isfinite(P)):
-        raise InvalidInputError("fit_capsule needs at least one finite point")
-    mean = P.mean(axis=0)
-    _, _, Vt = np.linalg.svd(P - mean, full_matrices=False)
-    if Vt.shape[0] < 3:  # fewer than three points: complete the basis
-        Vt = np.linalg.svd(np.vstack([P - mean, np.zeros((3, 3))]), full_matrices=False)[2]
-    best: tuple[float, float, float, np.ndarray, np.ndarray] | None = None
-    for axis in Vt:
-        radius, length, centre = _capsule_along(P, axis)
-        volume = np.pi * radius**2 * length + 4.0 / 3.0 * np.pi * radius**3
-        if best is None or volume < best[0]:
-            best = (volume, radius, length, centre, axis)
-    assert best is not None
-    _, radius, length, centre, axis = best
-    return radius, length, pin.SE3(rotation_onto_z(axis), centre)
-
-
-def _convex_hull(geometry: coal.CollisionGeometry) -> coal.CollisionGeometry | None:
-    """The convex hull of a mesh (``None`` if qhull cannot build it); other shapes are returned as is."""
-    if not isinstance(geometry, coal.BVHModelBase):
-        return geometry
-    mesh = geometry.clone()
-    for command in ("Qt", "Qt QJ"):  # QJ joggles flat inputs by ~1e-11 relative
-        try:
-            mesh.buildConvexHull(True, command)
-        except (RuntimeError, ValueError):
-            continue
-        if mesh.convex is not None:
-            return mesh.convex
-    return None
-
-
-def _capsule_object(obj: pin.GeometryObject) -> tuple[coal.CollisionGeometry, pin.SE3] | None:
-    """The capsule containing ``obj`` and its placement in the parent joint; spheres and capsules as is."""
-    geometry = obj.geometry
-    if isinstance(geometry, (coal.Sphere, coal.Capsule)):
-        return geometry, obj.placement
-    points = shape_points(geometry)
-    if points is None or points.shape[0] == 0:
-        return None
-    radius, length, placement = fit_capsule(points)
-    return coal.Capsule(radius, length), obj.placement * placement
 
 
 # -- helpers --------------------------------------------------------------------------------------------
@@ -205,143 +85,6 @@ def sample_configurations(robot: Robot, n: int, seed: int | np.random.Generator 
         if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
             Q[:, i] = rng.uniform(lo, hi, size=n)
     return Q
-
-
-def _requests(geom_data: pin.GeometryData, margins: Sequence[float]) -> None:
-    for request, margin in zip(geom_data.collisionRequests, margins, strict=True):
-        request.security_margin = margin
-        # with contacts off, coal's GJK (warm-started from the pair's previous call) occasionally reported
-        # a penetrating cylinder-hull pair of the G1 as free; with contacts on (EPA runs only on a hit, so
-        # the cost is the same) no such miss was seen in 8000 configurations
-        request.enable_contact = True
-
-
-class _Checker:
-    """One GeometryModel/GeometryData over a list of pairs (its own geometry objects, shared shapes).
-
-    Yes/no checks of meshes and hulls go through Pinocchio's broad phase (an AABB tree, AABBs inflated by
-    the margin), which skips the narrow phase of far-apart pairs; capsule pairs are cheap enough to test
-    one by one. Every-pair queries (:meth:`colliding`, :meth:`distances`) test each pair.
-
-    ``late`` pairs (exact meshes among hulls: ~100 us each near contact, against ~1 us for a hull pair) are
-    tested in the yes/no checks only where the other pairs found nothing: most colliding configurations are
-    then decided without them (PR2: 1.5-1.9x fewer microseconds per configuration).
-    """
-
-    def __init__(
-        self,
-        model: pin.Model,
-        pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]],
-        margin: float,
-        broadphase: bool,
-        pair_margins: Mapping[CollisionPair, float] | None = None,
-        late: Collection[CollisionPair] = (),
-    ) -> None:
-        """``margin`` [m] for every pair but those of ``pair_margins`` (smaller ones, near at neutral)."""
-        self.model = model
-        self.data = model.createData()
-        self.geom_model = pin.GeometryModel()
-        self.pairs: list[CollisionPair] = []
-        index: dict[int, int] = {}  # id of a geometry object -> its index in geom_model
-        for pair, obj_a, obj_b in pairs:
-            ids = []
-            for obj in (obj_a, obj_b):
-                if id(obj) not in index:
-                    index[id(obj)] = int(self.geom_model.addGeometryObject(obj))
-                ids.append(index[id(obj)])
-            self.geom_model.addCollisionPair(pin.CollisionPair(ids[0], ids[1]))
-            self.pairs.append(pair)
-        own = pair_margins or {}
-        self.margins = [float(own.get(p, margin)) for p in self.pairs]
-        self.geom_data = self._new_geom_data()
-        self.margin = margin
-        self._manager: pin.BroadPhaseManager_DynamicAABBTreeCollisionManager | None = None
-        if broadphase and self.pairs:
-            self._manager_data = self.model.createData()
-            self._manager_geom_data = self._new_geom_data()
-            self._manager = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
-                self.model, self.geom_model, self._manager_geom_data
-            )
-        self._pool: pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager | None = None
-        self._stages: tuple[_Checker, _Late] | None = None
-        first = [t for t in pairs if t[0] not in late]
-        if first and len(first) < len(pairs):
-            last = [t for t in pairs if t[0] in late]
-            self._stages = (_Checker(model, first, margin, broadphase, pair_margins), _Late(model, last, margin, own))
-
-    def _new_geom_data(self) -> pin.GeometryData:
-        geom_data = self.geom_model.createData()
-        _requests(geom_data, self.margins)
-        # placements start uninitialised; the broad phase computes bounding boxes from them at once
-        pin.updateGeometryPlacements(self.model, self.data, self.geom_model, geom_data, pin.neutral(self.model))
-        return geom_data
-
-    def in_collision(self, q: np.ndarray) -> bool:
-        if not self.pairs:
-            return False
-        if self._stages is not None:
-            return self._stages[0].in_collision(q) or self._stages[1].in_collision(q)
-        if self._manager is not None:
-            return bool(pin.computeCollisions(self.model, self._manager_data, self._manager, q, True))
-        return bool(pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, True))
-
-    def in_collision_batch(self, Q: np.ndarray, threads: int) -> np.ndarray:
-        if not self.pairs:
-            return np.zeros(Q.shape[0], dtype=bool)
-        if self._stages is not None:
-            hit = self._stages[0].in_collision_batch(Q, threads)
-            free = np.flatnonzero(~hit)
-            if free.size:
-                hit[free] = self._stages[1].in_collision_batch(np.ascontiguousarray(Q[free]), threads)
-            return hit
-        if self._pool is None or self._pool.size() != threads:
-            self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(self.model, self.geom_model, threads)
-            self._pool.update(self.geom_data)  # the margins
-        out = pin.computeCollisionsInParallel(threads, self._pool, np.asfortranarray(Q.T), True, False)
-        return np.asarray(out, dtype=bool).reshape(Q.shape[0])
-
-    def colliding(self, q: np.ndarray) -> list[CollisionPair]:
-        if not self.pairs:
-            return []
-        pin.computeCollisions(self.model, self.data, self.geom_model, self.geom_data, q, False)
-        return [p for p, r in zip(self.pairs, self.geom_data.collisionResults, strict=True) if r.isCollision()]
-
-    def distances(self, q: np.ndarray) -> np.ndarray:
-        if not self.pairs:
-            return np.zeros(0)
-        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
-        return np.array([r.min_distance for r in self.geom_data.distanceResults])
-
-
-class _Late:
-    """The exact-mesh pairs of a staged check, one by one; in batches each is skipped where its clearance
-    table (:class:`kinretarget.clearance.PairTable`) proves it free. Same answers as checking them all."""
-
-    def __init__(
-        self,
-        model: pin.Model,
-        pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]],
-        margin: float,
-        pair_margins: Mapping[CollisionPair, float],
-    ) -> None:
-        self.pairs = [p for p, _, _ in pairs]
-        self._exact = [_Checker(model, [t], margin, False, pair_margins) for t in pairs]
-        self.tables = [PairTable.build(model, a, b, float(pair_margins.get(p, margin))) for p, a, b in pairs]
-
-    def in_collision(self, q: np.ndarray) -> bool:
-        # one configuration at a time the tables do not pay: numpy's per-call overhead (~30 us) and the nodes
-        # a scattered sequence fills cost more than the exact checks they spare (iCub: 622 against 115 us)
-        return any(exact.in_collision(q) for exact in self._exact)
-
-    def in_collision_batch(self, Q: np.ndarray, threads: int) -> np.ndarray:
-        hit = np.zeros(Q.shape[0], dtype=bool)
-        for table, exact in zip(self.tables, self._exact, strict=True):
-            rows = np.flatnonzero(~hit)
-            if table is not None and rows.size:
-                rows = rows[~table.certified_free(Q[rows])]
-            if rows.size:
-                hit[rows] = exact.in_collision_batch(np.ascontiguousarray(Q[rows]), threads)
-        return hit
 
 
 class SelfCollision:
@@ -368,7 +111,7 @@ class SelfCollision:
         robot: Robot,
         shapes: Shapes,
         margin: float,
-        checkers: dict[str, _Checker],
+        checkers: dict[str, PairChecker],
         notes: list[str],
         removed: dict[str, int],
         fallback: dict[CollisionPair, Shapes],
@@ -432,40 +175,12 @@ class SelfCollision:
             objs = shape_objects[choice[p]]
             return p, objs[p.geom_a], objs[p.geom_b]
 
-        checkers: dict[str, _Checker] = {}
+        checkers: dict[str, PairChecker] = {}
         for side in [*robot.arms, BOTH]:
             mine = [triple(p) for p in kept if side == BOTH or side in (arm_of[p.geom_a], arm_of[p.geom_b])]
             late = [p for p, *_ in mine if choice[p] is Shapes.MESH and shapes is not Shapes.MESH]
-            checkers[side] = _Checker(model, mine, margin, _broadphase_pays(mine), pair_margins, late)
+            checkers[side] = PairChecker(model, mine, margin, broadphase_pays(mine), pair_margins, late)
         return cls(robot, shapes, margin, checkers, notes, removed, fallback, pair_margins)
-
-    @staticmethod
-    def _convert(
-        objects: Sequence[pin.GeometryObject], indices: Iterable[int], shapes: Shapes, notes: list[str]
-    ) -> dict[int, pin.GeometryObject]:
-        """The geometry objects ``indices`` in ``shapes`` form (missing where no such form exists)."""
-        out: dict[int, pin.GeometryObject] = {}
-        failed: list[str] = []
-        for k in indices:
-            obj = objects[k]
-            if shapes is Shapes.CONVEX:
-                hull = _convex_hull(obj.geometry)
-                if hull is None:
-                    failed.append(obj.name)
-                    continue
-                geometry, placement = hull, obj.placement
-            else:
-                fitted = _capsule_object(obj)
-                if fitted is None:
-                    failed.append(obj.name)
-                    continue
-                geometry, placement = fitted
-            out[k] = pin.GeometryObject(
-                f"{obj.name}_{shapes.value}", obj.parentJoint, obj.parentFrame, placement, geometry
-            )
-        if failed:
-            notes.append(f"no {shapes.name} form for {', '.join(failed)}: checked with a finer shape")
-        return out
 
     # -- queries ----------------------------------------------------------------------------------------
     def _q(self, q: np.ndarray | Sequence[float]) -> np.ndarray:
@@ -483,7 +198,7 @@ class SelfCollision:
             raise InvalidInputError("q contains NaN or infinite values")
         return a
 
-    def _checker(self, side: str | None) -> _Checker:
+    def _checker(self, side: str | None) -> PairChecker:
         key = BOTH if side is None else side
         if key not in self._checkers or (key == BOTH and side is not None):
             raise UnknownNameError("arm", str(side), self.sides, hint=f"robot {self.robot.name!r}")
@@ -576,32 +291,6 @@ class SelfCollision:
         )
 
 
-def _broadphase_pays(pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]]) -> bool:
-    """Whether Pinocchio's broad phase is expected to beat testing every pair (a rough cost model [µs]).
-
-    Either way gives the same answers; measured on the bundled robots, a capsule pair costs about 0.1 µs,
-    another primitive pair 0.3 µs, a pair with a mesh or a hull about 1 µs, and the broad phase about
-    10 µs plus 1 µs per geometry.
-    """
-
-    def cost(a: coal.CollisionGeometry, b: coal.CollisionGeometry) -> float:
-        heavy = (coal.BVHModelBase, coal.ConvexBase)
-        if isinstance(a, heavy) or isinstance(b, heavy):
-            return 1.0
-        cheap = (coal.Capsule, coal.Sphere)
-        return 0.1 if isinstance(a, cheap) and isinstance(b, cheap) else 0.3
-
-    plain = sum(cost(oa.geometry, ob.geometry) for _, oa, ob in pairs)
-    n_geometries = len({id(o) for _, oa, ob in pairs for o in (oa, ob)})
-    return 10.0 + 1.0 * n_geometries < plain
-
-
-def _finer_or_equal(candidate: Shapes, shapes: Shapes) -> bool:
-    """Whether ``candidate`` is ``shapes`` or finer (MESH finer than CONVEX finer than CAPSULE)."""
-    rank = {Shapes.CAPSULE: 0, Shapes.CONVEX: 1, Shapes.MESH: 2}
-    return rank[candidate] >= rank[shapes]
-
-
 def _arm_of(robot: Robot, objects: Sequence[pin.GeometryObject]) -> list[str | None]:
     """Per geometry object, the side of the arm that moves it (None: not on an arm).
 
@@ -688,9 +377,9 @@ def _neutral_contacts(
     shoulder unchecked against the torso as soon as the margin grows past their gap.
     """
     model, neutral, near_share = robot.model, robot.q_neutral, robot.spec.collision.near_share
-    exact = _Checker(model, [(p, objects[p.geom_a], objects[p.geom_b]) for p in candidates], margin, False)
+    exact = PairChecker(model, [(p, objects[p.geom_a], objects[p.geom_b]) for p in candidates], margin, False)
     near = exact.colliding(neutral)
-    at_zero = _Checker(model, [(p, objects[p.geom_a], objects[p.geom_b]) for p in near], 0.0, False)
+    at_zero = PairChecker(model, [(p, objects[p.geom_a], objects[p.geom_b]) for p in near], 0.0, False)
     touching = set(at_zero.colliding(neutral))
     if touching:
         removed["neutral"] = len(touching)
@@ -726,10 +415,10 @@ def _shape_choice(
     that do not touch at the neutral posture (the meshes at the end)."""
     model, neutral = robot.model, robot.q_neutral
     shape_objects: dict[Shapes, dict[int, pin.GeometryObject]] = {Shapes.MESH: dict(enumerate(objects))}
-    order = [s for s in (Shapes.CAPSULE, Shapes.CONVEX, Shapes.MESH) if _finer_or_equal(s, shapes)]
+    order = [s for s in (Shapes.CAPSULE, Shapes.CONVEX, Shapes.MESH) if finer_or_equal(s, shapes)]
     used = sorted({k for p in kept for k in (p.geom_a, p.geom_b)})
     for s in order[:-1]:
-        shape_objects[s] = SelfCollision._convert(objects, used, s, notes)
+        shape_objects[s] = convert_objects(objects, used, s, notes)
     choice: dict[CollisionPair, Shapes] = {}
     pending = kept
     for s in order:
@@ -739,7 +428,7 @@ def _shape_choice(
             break
         objs = shape_objects[s]
         usable = [p for p in pending if p.geom_a in objs and p.geom_b in objs]
-        trial = _Checker(model, [(p, objs[p.geom_a], objs[p.geom_b]) for p in usable], margin, False, pair_margins)
+        trial = PairChecker(model, [(p, objs[p.geom_a], objs[p.geom_b]) for p in usable], margin, False, pair_margins)
         bad = set(trial.colliding(neutral))
         for p in usable:
             if p not in bad:

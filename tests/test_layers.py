@@ -29,7 +29,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("ik", ("ik",)),
     ("robot and arms", ("arms", "robots", "proposal")),
     ("motion data", ("timeseries", "demonstration", "trajectory", "io")),
-    ("self-collision", ("pair_policy", "clearance", "collision")),
+    ("self-collision", ("pair_policy", "clearance", "shapes", "pair_checker", "collision")),
     ("valid poses", ("poses",)),
     ("reachable grids", ("grids",)),
     (
