@@ -27,7 +27,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("foundation", ("errors", "atomic", "caches", "outputs", "jit", "status", "checks", "files", "formats")),
     ("robot description", ("specs", "urdf_tools", "mujoco_model")),
     ("ik", ("ik",)),
-    ("robot and arms", ("arms", "robots", "proposal")),
+    ("robot and arms", ("arms", "y_up", "robots", "proposal")),
     ("motion data", ("timeseries", "demonstration", "trajectory", "io")),
     ("self-collision", ("pair_policy", "clearance", "shapes", "pair_checker", "collision")),
     ("valid poses", ("poses",)),
