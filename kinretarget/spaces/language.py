@@ -31,22 +31,23 @@ one ``.npz`` file (module :data:`FORMAT`, documented in :meth:`GesturalLanguage.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
+from kinretarget.errors import InvalidInputError, MotionFileError
 from kinretarget.files import read_versioned_npz, with_metadata
 from kinretarget.formats import atomic_write
-from kinretarget.spaces.cluster import Clusterer, Forest, NearestPairs, clusterer_from_dict
-from kinretarget.spaces.encode import check_n_via, decode, encode, spline_range
-from kinretarget.spaces.segment import Segmenter, Strokes, ZeroVelocity, segment, segmenter_from_dict
+from kinretarget.spaces.cluster import Forest
+from kinretarget.spaces.encode import decode, encode, spline_range
+from kinretarget.spaces.graphs import Links, TransitionGraph, unique_rows
+from kinretarget.spaces.params import LanguageParams, as_limits, chain_limits
+from kinretarget.spaces.segment import Strokes, segment
 from kinretarget.spaces.spaces import KinematicSpace, SpaceHierarchy
-from kinretarget.trajectory import JointTrajectory, robot_joints
+from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
@@ -65,207 +66,6 @@ __all__ = [
 FORMAT = "kinretarget-gestural-language"
 FORMAT_VERSION = 1
 LIMIT_TOL = 1e-9  # [rad] a decoded motion may pass a joint limit by this much (rounding)
-
-
-def _number(value: object, what: str, unit: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidInputError(f"{what} must be a number [{unit}], got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < 0.0 or (positive and v == 0.0):
-        raise InvalidInputError(
-            f"{what} must be a {'positive' if positive else 'non-negative'} finite number [{unit}], got {value!r}"
-        )
-    return v
-
-
-@dataclass(frozen=True)
-class LanguageParams:
-    """How a language is built.
-
-    Attributes:
-        epsilon: clustering threshold ε per dimension [rad]; a space of dimension d clusters at ε̂ = ε · d.
-        zeta: reconstruction threshold ζ per dimension [rad]; ζ̂ = ζ · d.
-        n_via: via points per joint (004: 3 to 5).
-        segmenter: the stroke criterion (:mod:`~kinretarget.spaces.segment`).
-        clusterer: :class:`~kinretarget.spaces.cluster.NearestPairs` (Fig. 3-6) or
-            :class:`~kinretarget.spaces.cluster.Upgma`.
-        min_duration: shorter strokes are dropped [s].
-        max_duration: longer strokes are dropped [s].
-        continuity_tol: joint tolerance for consecutive strokes to be continuous [rad].
-    """
-
-    epsilon: float = 0.02
-    zeta: float = 0.02
-    n_via: int = 5
-    segmenter: Segmenter = field(default_factory=ZeroVelocity)
-    clusterer: Clusterer = field(default_factory=NearestPairs)
-    min_duration: float = 0.2
-    max_duration: float = 4.0
-    continuity_tol: float = 0.05
-
-    def __post_init__(self) -> None:
-        _number(self.epsilon, "epsilon", "rad")
-        _number(self.zeta, "zeta", "rad")
-        check_n_via(self.n_via)
-        if not isinstance(self.segmenter, Segmenter):
-            raise InvalidInputError(f"segmenter must be a Segmenter (ZeroVelocity, ...), got {self.segmenter!r}")
-        if not isinstance(self.clusterer, Clusterer):
-            raise InvalidInputError(f"clusterer must be a Clusterer (NearestPairs, Upgma), got {self.clusterer!r}")
-        lo = _number(self.min_duration, "min_duration", "s", positive=True)
-        hi = _number(self.max_duration, "max_duration", "s", positive=True)
-        if lo >= hi:
-            raise InvalidInputError(f"min_duration ({lo:g} s) must be below max_duration ({hi:g} s)")
-        _number(self.continuity_tol, "continuity_tol", "rad")
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain values for JSON."""
-        return {
-            "epsilon": self.epsilon,
-            "zeta": self.zeta,
-            "n_via": self.n_via,
-            "segmenter": self.segmenter.to_dict(),
-            "clusterer": self.clusterer.to_dict(),
-            "min_duration": self.min_duration,
-            "max_duration": self.max_duration,
-            "continuity_tol": self.continuity_tol,
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> LanguageParams:
-        """The parameters :meth:`to_dict` described."""
-        return cls(
-            epsilon=d["epsilon"],
-            zeta=d["zeta"],
-            n_via=d["n_via"],
-            segmenter=segmenter_from_dict(d["segmenter"]),
-            clusterer=clusterer_from_dict(d["clusterer"]),
-            min_duration=d["min_duration"],
-            max_duration=d["max_duration"],
-            continuity_tol=d["continuity_tol"],
-        )
-
-
-def chain_limits(robot: Robot, chain: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper position limits ``(J,)`` [rad] of the chain's joints of ``robot``.
-
-    A continuous (unbounded revolute) joint gets ``(-inf, inf)``.
-
-    Raises:
-        UnknownNameError: a chain joint the robot does not have.
-    """
-    joints = {name: (i, n) for name, i, n in robot_joints(robot)}
-    lower, upper = np.empty(len(chain)), np.empty(len(chain))
-    for k, name in enumerate(chain):
-        if name not in joints:
-            raise UnknownNameError("joint", name, joints, hint=f"robot {robot.name!r}")
-        i, n = joints[name]
-        if n == 2:
-            lower[k], upper[k] = -np.inf, np.inf
-        else:
-            lower[k], upper[k] = robot.model.lowerPositionLimit[i], robot.model.upperPositionLimit[i]
-    return lower, upper
-
-
-def _limits(limits: object, chain: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    J = len(chain)
-    if limits is None:
-        return np.full(J, -np.inf), np.full(J, np.inf)
-    if hasattr(limits, "model") and hasattr(limits, "name"):
-        return chain_limits(limits, chain)  # type: ignore[arg-type]
-    try:
-        lower, upper = (np.asarray(a, dtype=float) for a in limits)  # type: ignore[attr-defined]
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(
-            f"limits must be a Robot, a pair (lower (J,), upper (J,)) [rad] or None: {exc}"
-        ) from exc
-    if lower.shape != (J,) or upper.shape != (J,):
-        raise InvalidInputError(
-            f"limits must have shape ({J},) each for the chain's {J} joints, got {lower.shape}, {upper.shape}"
-        )
-    if np.isnan(lower).any() or np.isnan(upper).any() or (lower > upper).any():
-        bad = [chain[k] for k in np.flatnonzero(~(lower <= upper))]
-        raise InvalidInputError(f"limits need lower <= upper (no NaN); not so for {', '.join(bad)}")
-    return lower, upper
-
-
-@dataclass(frozen=True, eq=False)
-class Links:
-    """The linked primitives ⟨P_j, P_k⟩ of one compound space (§3.4.4), one row per distinct pair.
-
-    Attributes:
-        space: the compound space's index; ``halves``: the indices of its two sub-spaces.
-        left: ``(L,)`` node in the first half's forest; ``right``: in the second half's.
-        count: ``(L,)`` strokes that made each link.
-    """
-
-    space: int
-    halves: tuple[int, int]
-    left: np.ndarray
-    right: np.ndarray
-    count: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.left.shape[0])
-
-
-@dataclass(frozen=True, eq=False)
-class TransitionGraph:
-    """The weighted transition graph Λ of one space (Fig. 3-9): primitive -> following primitive.
-
-    Attributes:
-        space: the space's index.
-        source: ``(E,)`` node of the first stroke of each edge; ``target``: of the next one.
-        count: ``(E,)`` how many continuous pairs of strokes gave the edge.
-    """
-
-    space: int
-    source: np.ndarray
-    target: np.ndarray
-    count: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.source.shape[0])
-
-    @property
-    def nodes(self) -> np.ndarray:
-        """The primitives on the graph, sorted."""
-        return np.union1d(self.source, self.target)
-
-    @property
-    def probability(self) -> np.ndarray:
-        """``(E,)`` count / (total count out of the edge's source): each node's out-weights sum to 1."""
-        if not len(self):
-            return np.zeros(0)
-        _, inv = np.unique(self.source, return_inverse=True)
-        out: np.ndarray = self.count / np.bincount(inv, weights=self.count)[inv]
-        return out
-
-    @property
-    def thesis_weight(self) -> np.ndarray:
-        """``(E,)`` count / number of edges, Fig. 3-9 step (b)."""
-        return self.count / max(len(self), 1)
-
-    def successors(self, node: int) -> tuple[np.ndarray, np.ndarray]:
-        """The primitives that follow ``node`` and their probabilities (most likely first)."""
-        rows = np.flatnonzero(self.source == node)
-        p = self.probability[rows]
-        order = np.argsort(-p, kind="stable")
-        return self.target[rows][order], p[order]
-
-    def matrix(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(nodes (n,), P (n, n))``: the row-stochastic matrix over :attr:`nodes` (zero rows for sinks)."""
-        nodes = self.nodes
-        P = np.zeros((nodes.size, nodes.size))
-        np.add.at(P, (np.searchsorted(nodes, self.source), np.searchsorted(nodes, self.target)), self.probability)
-        return nodes, P
-
-
-def _unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distinct rows (sorted), the row of each input and the counts."""
-    if not rows.shape[0]:
-        return rows.reshape(0, rows.shape[1]), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    uniq, inv, count = np.unique(rows, axis=0, return_inverse=True, return_counts=True)
-    return uniq, np.asarray(inv, dtype=np.int64).reshape(-1), count.astype(np.int64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -335,7 +135,7 @@ class GesturalLanguage:
         if not isinstance(p, LanguageParams):
             raise InvalidInputError(f"params must be LanguageParams, got {type(p).__name__}")
         hierarchy = SpaceHierarchy.build(chain, grouping)
-        bounds = _limits(limits, hierarchy.chain)
+        bounds = as_limits(limits, hierarchy.chain)
         if isinstance(trajectories, JointTrajectory) or not isinstance(trajectories, Sequence) or not trajectories:
             raise InvalidInputError("trajectories must be a non-empty sequence of JointTrajectory")
         strokes = segment(
@@ -377,7 +177,7 @@ class GesturalLanguage:
         if not isinstance(p, LanguageParams):
             raise InvalidInputError(f"params must be LanguageParams, got {type(p).__name__}")
         hierarchy = SpaceHierarchy.build(chain, grouping)
-        bounds = _limits(limits, hierarchy.chain)
+        bounds = as_limits(limits, hierarchy.chain)
         M = np.asarray(vectors, dtype=float)
         width = len(hierarchy.chain) * p.n_via
         if M.ndim != 2 or M.shape[1] != width or not M.shape[0]:
@@ -454,7 +254,7 @@ class GesturalLanguage:
                 links.append(None)
                 continue
             a, b = s.children
-            uniq, inv, count = _unique_rows(assignment[:, [a, b]])
+            uniq, inv, count = unique_rows(assignment[:, [a, b]])
             links.append(Links(s.index, (a, b), uniq[:, 0].copy(), uniq[:, 1].copy(), count))
             link_of[:, s.index] = inv
         return tuple(links), link_of
@@ -465,7 +265,7 @@ class GesturalLanguage:
         graphs = []
         for s in hierarchy:
             rows = np.stack([assignment[pairs[:, 0], s.index], assignment[pairs[:, 1], s.index]], axis=1)
-            uniq, _, count = _unique_rows(rows)
+            uniq, _, count = unique_rows(rows)
             graphs.append(TransitionGraph(s.index, uniq[:, 0].copy(), uniq[:, 1].copy(), count))
         return tuple(graphs)
 

@@ -1,0 +1,94 @@
+"""What a gestural language learns between its primitives: the links of compound spaces (:class:`Links`)
+and the transition graphs of the strokes' order (:class:`TransitionGraph`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    pass
+
+__all__ = ["Links", "TransitionGraph", "unique_rows"]
+
+
+@dataclass(frozen=True, eq=False)
+class Links:
+    """The linked primitives ⟨P_j, P_k⟩ of one compound space (§3.4.4), one row per distinct pair.
+
+    Attributes:
+        space: the compound space's index; ``halves``: the indices of its two sub-spaces.
+        left: ``(L,)`` node in the first half's forest; ``right``: in the second half's.
+        count: ``(L,)`` strokes that made each link.
+    """
+
+    space: int
+    halves: tuple[int, int]
+    left: np.ndarray
+    right: np.ndarray
+    count: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.left.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class TransitionGraph:
+    """The weighted transition graph Λ of one space (Fig. 3-9): primitive -> following primitive.
+
+    Attributes:
+        space: the space's index.
+        source: ``(E,)`` node of the first stroke of each edge; ``target``: of the next one.
+        count: ``(E,)`` how many continuous pairs of strokes gave the edge.
+    """
+
+    space: int
+    source: np.ndarray
+    target: np.ndarray
+    count: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.source.shape[0])
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """The primitives on the graph, sorted."""
+        return np.union1d(self.source, self.target)
+
+    @property
+    def probability(self) -> np.ndarray:
+        """``(E,)`` count / (total count out of the edge's source): each node's out-weights sum to 1."""
+        if not len(self):
+            return np.zeros(0)
+        _, inv = np.unique(self.source, return_inverse=True)
+        out: np.ndarray = self.count / np.bincount(inv, weights=self.count)[inv]
+        return out
+
+    @property
+    def thesis_weight(self) -> np.ndarray:
+        """``(E,)`` count / number of edges, Fig. 3-9 step (b)."""
+        return self.count / max(len(self), 1)
+
+    def successors(self, node: int) -> tuple[np.ndarray, np.ndarray]:
+        """The primitives that follow ``node`` and their probabilities (most likely first)."""
+        rows = np.flatnonzero(self.source == node)
+        p = self.probability[rows]
+        order = np.argsort(-p, kind="stable")
+        return self.target[rows][order], p[order]
+
+    def matrix(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(nodes (n,), P (n, n))``: the row-stochastic matrix over :attr:`nodes` (zero rows for sinks)."""
+        nodes = self.nodes
+        P = np.zeros((nodes.size, nodes.size))
+        np.add.at(P, (np.searchsorted(nodes, self.source), np.searchsorted(nodes, self.target)), self.probability)
+        return nodes, P
+
+
+def unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distinct rows (sorted), the row of each input and the counts."""
+    if not rows.shape[0]:
+        return rows.reshape(0, rows.shape[1]), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    uniq, inv, count = np.unique(rows, axis=0, return_inverse=True, return_counts=True)
+    return uniq, np.asarray(inv, dtype=np.int64).reshape(-1), count.astype(np.int64)
