@@ -12,12 +12,13 @@ violations, falls) and plots them (:func:`plot_execution`)::
     print(report.summary())
 """
 
+from kinretarget.sim.body import JointMap, RobotBody
 from kinretarget.sim.control import BoundController, Controller, PositionControl, SpringDamperControl, stability_index
 from kinretarget.sim.execute import execute, min_jerk
 from kinretarget.sim.model import PreparedUrdf, prepare_urdf
 from kinretarget.sim.plot import plot_execution
 from kinretarget.sim.report import Contact, Execution, Fall, LimitViolation, TrajectoryLike
-from kinretarget.sim.world import JointMap, Simulation
+from kinretarget.sim.world import Simulation
 
 __all__ = [
     "BoundController",
@@ -29,6 +30,7 @@ __all__ = [
     "LimitViolation",
     "PositionControl",
     "PreparedUrdf",
+    "RobotBody",
     "Simulation",
     "SpringDamperControl",
     "TrajectoryLike",

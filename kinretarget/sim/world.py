@@ -1,10 +1,11 @@
-"""A robot in its own PyBullet world, in the kinretarget world frame, its joints matched to Pinocchio's by name.
+"""A robot in its own PyBullet world, in the kinretarget world frame: the world and the robot's state in it.
 
-:class:`Simulation` owns one physics client (never PyBullet's global default one), loads the URDF written
-by :func:`kinretarget.sim.model.prepare_urdf` with the base placed so that PyBullet's world *is* the
-kinretarget world (z up, x forward; ``robot.T_world_model`` applied as the base orientation), and resolves
-joint and link names to PyBullet indices once. A free-base robot stands on a ground plane put under its
-lowest collision shape at the neutral posture, so the world frame stays where kinretarget puts it.
+:class:`Simulation` owns one physics client (never PyBullet's global default one): gravity, the time
+step, the ground, stepping, and the robot's state (reset, joint and base state, frame positions, contacts).
+The robot itself, loaded from the URDF written by :func:`kinretarget.sim.model.prepare_urdf` with its names
+resolved once and its pairs filtered, is a :class:`~kinretarget.sim.body.RobotBody`. A free-base robot
+stands on a ground plane put under its lowest collision shape at the neutral posture, so the world frame
+stays where kinretarget puts it.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import math
 import weakref
-from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING
@@ -21,106 +21,21 @@ import numpy as np
 import pinocchio as pin
 import pybullet as pb
 
-from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
-from kinretarget.pair_policy import nearest_carrying_ancestor, read_srdf_pairs
+from kinretarget.errors import InvalidInputError, RobotModelError
 from kinretarget.robots import Robot
+from kinretarget.sim.body import RobotBody, pose_of, quat_matrices, se3
 from kinretarget.sim.model import PreparedUrdf, prepare_urdf
 
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
     from kinretarget.specs import Base
 
-__all__ = ["GRAVITY", "JointMap", "Simulation"]
+__all__ = ["GRAVITY", "Simulation"]
 
 GRAVITY = 9.81
 """Gravitational acceleration [m/s^2] when gravity is on."""
 
 _GROUND_PROBE = 5.0  # [m] the ground is first put this far below the base, then raised to the lowest shape
-
-
-@dataclass(frozen=True, eq=False)
-class JointMap:
-    """The robot's 1-dof joints, in Pinocchio order, with their indices in both libraries and their limits.
-
-    Attributes:
-        names: joint names.
-        bullet: PyBullet joint indices ``(n,)``.
-        q_index: indices into the Pinocchio configuration ``(n,)`` (the ``cos`` slot of a continuous joint).
-        v_index: indices into the Pinocchio velocity ``(n,)``.
-        continuous: unbounded revolute joints ``(n,)`` (Pinocchio stores them as ``cos, sin``).
-        lower, upper: position limits ``(n,)`` [rad or m] (infinite for continuous joints).
-        effort: effort limits ``(n,)`` [N m or N].
-        velocity: velocity limits ``(n,)`` [rad/s or m/s].
-        q_neutral: the robot's neutral joint values ``(n,)``.
-    """
-
-    names: tuple[str, ...]
-    bullet: np.ndarray
-    q_index: np.ndarray
-    v_index: np.ndarray
-    continuous: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    effort: np.ndarray
-    velocity: np.ndarray
-    q_neutral: np.ndarray
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "_position", {n: i for i, n in enumerate(self.names)})
-
-    def __len__(self) -> int:
-        return len(self.names)
-
-    def position(self, name: str) -> int:
-        """The column of joint ``name`` in this map's arrays.
-
-        Raises:
-            UnknownNameError: not one of the robot's 1-dof joints.
-        """
-        found: dict[str, int] = self._position  # type: ignore[attr-defined]
-        if name not in found:
-            raise UnknownNameError("joint", name, self.names, hint="only the robot's 1-dof joints can be commanded")
-        return found[name]
-
-    def joints_from_configuration(self, q: np.ndarray) -> np.ndarray:
-        """Joint values ``(..., n)`` of Pinocchio configurations ``(..., nq)``."""
-        values = q[..., self.q_index].copy()
-        if self.continuous.any():
-            c = self.q_index[self.continuous]
-            values[..., self.continuous] = np.arctan2(q[..., c + 1], q[..., c])
-        return values
-
-    def set_in_configuration(self, q: np.ndarray, values: np.ndarray) -> None:
-        """Write joint values ``(..., n)`` into Pinocchio configurations ``(..., nq)`` (in place)."""
-        plain = ~self.continuous
-        q[..., self.q_index[plain]] = values[..., plain]
-        if self.continuous.any():
-            c = self.q_index[self.continuous]
-            q[..., c] = np.cos(values[..., self.continuous])
-            q[..., c + 1] = np.sin(values[..., self.continuous])
-
-
-def _se3(position: tuple[float, ...] | np.ndarray, quaternion_xyzw: tuple[float, ...] | np.ndarray) -> pin.SE3:
-    x, y, z, w = quaternion_xyzw
-    return pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), np.asarray(position, dtype=float))
-
-
-def _quat_matrices(q_xyzw: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(N, 3, 3)`` of unit quaternions ``(N, 4)`` in ``x y z w`` order."""
-    x, y, z, w = (q_xyzw / np.linalg.norm(q_xyzw, axis=1, keepdims=True)).T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=1,
-    )
-
-
-def _pose(T: pin.SE3) -> tuple[list[float], list[float]]:
-    """Position and ``xyzw`` quaternion of a transform, as PyBullet takes them."""
-    return T.translation.tolist(), pin.Quaternion(T.rotation).coeffs().tolist()
 
 
 class Simulation:
@@ -132,6 +47,9 @@ class Simulation:
     Attributes:
         robot: the kinretarget robot (its Pinocchio model gives the names, limits and forward kinematics).
         client: the PyBullet physics client id this simulation owns.
+        robot_body: the robot loaded in the client (:class:`~kinretarget.sim.body.RobotBody`: its links,
+            joints, frames and filtered pairs); ``body``, ``link_names``, ``base_link``, ``joints``,
+            ``notes`` and ``excluded_pairs`` are its.
         body: the robot's PyBullet body id.
         base: ``"fixed"`` or ``"free"``.
         time_step: physics step [s].
@@ -226,180 +144,23 @@ class Simulation:
         c = self.client
         pb.setTimeStep(self.time_step, physicsClientId=c)
         pb.setGravity(0.0, 0.0, -GRAVITY if self.gravity else 0.0, physicsClientId=c)
-        flags = pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_USE_IMPLICIT_CYLINDER
-        if self.self_collision:
-            flags |= pb.URDF_USE_SELF_COLLISION  # parent/child pairs stay excluded (PyBullet's default)
-        position, orientation = _pose(self.robot.T_world_model)
-        try:
-            self.body = int(
-                pb.loadURDF(
-                    str(self.model.path),
-                    position,
-                    orientation,
-                    useFixedBase=self.base == "fixed",
-                    flags=flags,
-                    physicsClientId=c,
-                )
-            )
-        except pb.error as exc:
-            raise RobotModelError(
-                f"PyBullet cannot load {self.model.path} (from {self.robot.urdf_path}): {exc}"
-            ) from exc
-        n = pb.getNumJoints(self.body, physicsClientId=c)
-        infos = [pb.getJointInfo(self.body, j, physicsClientId=c) for j in range(n)]
-        self.link_names: tuple[str, ...] = tuple(info[12].decode() for info in infos)
-        self.base_link = pb.getBodyInfo(self.body, physicsClientId=c)[0].decode()
-        self._link_index = {name: j for j, name in enumerate(self.link_names)}
-        self._link_index[self.base_link] = -1
-        self._parent_link = [int(info[16]) for info in infos]
-        self._joint_index = {info[1].decode(): j for j, info in enumerate(infos)}
-        self.joints = self._match_joints({info[1].decode(): (j, int(info[2])) for j, info in enumerate(infos)})
-        dyn = pb.getDynamicsInfo(self.body, -1, physicsClientId=c)
-        self._T_base_inertial = _se3(dyn[3], dyn[4])
-        self._wrist = {side: self._frame_link(arm.wrist_frame_id) for side, arm in self.robot.arms.items()}
-        self.notes: list[str] = []
-        if self.model.zero_inertials:
-            self.notes.append(
-                f"{len(self.model.zero_inertials)} welded links without <inertial> were given an explicit zero one "
-                f"(PyBullet would make each a 1 kg body): {', '.join(self.model.zero_inertials)}"
-            )
-        if self.model.repaired_inertias:
-            self.notes.append(
-                f"the mass properties of {len(self.model.repaired_inertias)} links were repaired "
-                f"(repair_inertia=True): {'; '.join(self.model.repaired_inertias)}"
-            )
-        if self.model.converted_meshes:
-            self.notes.append(f"{len(self.model.converted_meshes)} meshes were converted to binary STL for PyBullet")
-        # PyBullet applies a URDF joint <dynamics damping> as an explicit torque, which diverges on light
-        # links under torque control (talos' grippers: 1 N m s/rad on ~1e-5 kg m^2); the controllers
-        # bring their own damping, so it is switched off, and said so.
-        damped = [info[1].decode() for info in infos if info[6] > 0.0]
-        for j, info in enumerate(infos):
-            if info[6] > 0.0:
-                pb.changeDynamics(self.body, j, jointDamping=0.0, physicsClientId=c)
-        if damped:
-            self.notes.append(
-                f"URDF joint damping on {len(damped)} joints set to 0 (PyBullet would apply it explicitly, "
-                "unstable on light links); the control mode provides the damping"
-            )
+        self.robot_body = RobotBody(
+            c, self.robot, self.model, fixed_base=self.base == "fixed", self_collision=self.self_collision
+        )
+        self.body = self.robot_body.id
+        self.link_names = self.robot_body.link_names
+        self.base_link = self.robot_body.base_link
+        self.joints = self.robot_body.joints
+        self.notes = self.robot_body.notes
         # The default velocity motors (PyBullet's joint friction emulation) would fight every controller;
         # a controller sets its own mode when it binds.
         self.release_motors()
         self.reset()
-        self.excluded_pairs: tuple[tuple[str, str], ...] = ()
         if self.self_collision:
-            self._filter_pairs(touching_distance)
+            self.robot_body.filter_pairs(touching_distance)
+        self.excluded_pairs = self.robot_body.excluded_pairs
         want_ground = self.base == "free" if ground is None else bool(ground)
         self.ground_height: float | None = self._add_ground() if want_ground else None
-
-    def _match_joints(self, bullet_joints: dict[str, tuple[int, int]]) -> JointMap:
-        """Pair every Pinocchio 1-dof joint with the PyBullet joint of the same name."""
-        model = self.robot.model
-        movable = {
-            name: j for name, (j, kind) in bullet_joints.items() if kind in (pb.JOINT_REVOLUTE, pb.JOINT_PRISMATIC)
-        }
-        rows = []
-        for jid in range(1, model.njoints):
-            jm = model.joints[jid]
-            if jm.nv != 1 or jm.nq not in (1, 2):
-                continue
-            name = str(model.names[jid])
-            if name not in movable:
-                raise RobotModelError(
-                    f"robot {self.robot.name!r}: PyBullet has no movable joint {name!r} (its movable joints: "
-                    f"{', '.join(sorted(movable))}); the URDF it loaded is {self.model.path}"
-                )
-            rows.append((name, movable.pop(name), jm.idx_q, jm.idx_v, jm.nq == 2))
-        if movable:
-            raise RobotModelError(
-                f"robot {self.robot.name!r}: PyBullet moves joints Pinocchio does not: {', '.join(sorted(movable))}"
-            )
-        q_index = np.array([r[2] for r in rows], dtype=np.intp)
-        v_index = np.array([r[3] for r in rows], dtype=np.intp)
-        continuous = np.array([r[4] for r in rows], dtype=bool)
-        lower = np.where(continuous, -np.inf, model.lowerPositionLimit[q_index])
-        upper = np.where(continuous, np.inf, model.upperPositionLimit[q_index])
-        jmap = JointMap(
-            names=tuple(r[0] for r in rows),
-            bullet=np.array([r[1] for r in rows], dtype=np.intp),
-            q_index=q_index,
-            v_index=v_index,
-            continuous=continuous,
-            lower=lower,
-            upper=upper,
-            effort=np.asarray(model.effortLimit[v_index], dtype=float),
-            velocity=np.asarray(model.velocityLimit[v_index], dtype=float),
-            q_neutral=np.zeros(len(rows)),
-        )
-        object.__setattr__(jmap, "q_neutral", jmap.joints_from_configuration(self.robot.q_neutral))
-        for a in (jmap.bullet, jmap.q_index, jmap.v_index, jmap.continuous, jmap.lower, jmap.upper, jmap.effort):
-            a.setflags(write=False)
-        jmap.velocity.setflags(write=False)
-        jmap.q_neutral.setflags(write=False)
-        return jmap
-
-    def _frame_link(self, frame_id: int) -> tuple[int, pin.SE3]:
-        """The PyBullet link carrying Pinocchio frame ``frame_id`` and the frame's placement in that link."""
-        model = self.robot.model
-        frame = model.frames[frame_id]
-        joint = int(frame.parentJoint)
-        if joint == 0:  # on a fixed base: Pinocchio placed it in the world, with the re-orientation folded in
-            return -1, self.robot.T_world_model.inverse() * frame.placement
-        if model.joints[joint].nv == 6:  # the free flyer: its frame is the root link's
-            return -1, frame.placement
-        # A URDF joint's frame is its child link's frame, and a Pinocchio frame hangs off its parent joint.
-        return self._joint_index[str(model.names[joint])], frame.placement
-
-    def _collision_links(self) -> set[int]:
-        links = {-1, *range(len(self.link_names))}
-        return {j for j in links if pb.getCollisionShapeData(self.body, j, physicsClientId=self.client)}
-
-    def _filter_pairs(self, touching_distance: float) -> None:
-        """Disable self-collision for adjacent, SRDF-disabled and neutral-touching link pairs."""
-        c, body = self.client, self.body
-        carrying = self._collision_links()
-        if len(carrying) < 2:
-            self.notes.append(
-                "self-collision: the model has collision geometry on fewer than two links, so nothing can collide "
-                "(the capsules a robot spec adds for kinretarget's own checks are not simulated)"
-            )
-            return
-
-        # the pair policy of kinretarget.pair_policy: adjacent (through geometry-less links), SRDF, neutral contacts
-        disabled: set[tuple[int, int]] = set()
-        for j in carrying:
-            parent = nearest_carrying_ancestor(j, self._parent_link.__getitem__, carrying, -1)
-            if parent is not None:
-                disabled.add((min(j, parent), max(j, parent)))
-        n_adjacent = len(disabled)
-        n_srdf = 0
-        srdf = self.robot.spec.collision.srdf
-        if srdf:
-            pairs, _, _, _ = read_srdf_pairs(str(self.robot.spec.resolve(srdf)), self.robot.model)
-            for pair in pairs:
-                ia, ib = (self._link_index.get(name) for name in pair)
-                if ia is not None and ib is not None and ia in carrying and ib in carrying:
-                    key = (min(ia, ib), max(ia, ib))
-                    n_srdf += key not in disabled
-                    disabled.add(key)
-        for ia, ib in disabled:
-            pb.setCollisionFilterPair(body, body, ia, ib, 0, physicsClientId=c)
-        pb.performCollisionDetection(physicsClientId=c)
-        touching: set[tuple[int, int]] = set()
-        for cp in pb.getContactPoints(bodyA=body, bodyB=body, physicsClientId=c):
-            if cp[8] < touching_distance:
-                ia, ib = int(cp[3]), int(cp[4])
-                touching.add((min(ia, ib), max(ia, ib)))
-        for ia, ib in touching:
-            pb.setCollisionFilterPair(body, body, ia, ib, 0, physicsClientId=c)
-        named = (tuple(sorted((self.link_name(ia), self.link_name(ib)))) for ia, ib in touching)
-        self.excluded_pairs = tuple(sorted((a, b) for a, b in named))
-        self.notes.append(
-            f"self-collision: {n_adjacent} adjacent pairs (through geometry-less links too) and {n_srdf} further "
-            f"SRDF pairs disabled; {len(touching)} pairs closer than {touching_distance:g} m at the neutral posture "
-            "excluded (the model's meshes overlap there)"
-            + (": " + ", ".join(f"{a}-{b}" for a, b in self.excluded_pairs) if touching else "")
-        )
 
     def _add_ground(self) -> float | None:
         """A static plane touching the lowest collision shape at the current (neutral) posture; its height [m]."""
@@ -421,7 +182,7 @@ class Simulation:
     # -- names ------------------------------------------------------------------------------------------
     def link_name(self, index: int) -> str:
         """The URDF name of PyBullet link ``index`` (-1: the base link)."""
-        return self.base_link if index < 0 else self.link_names[index]
+        return self.robot_body.link_name(index)
 
     def link_index(self, name: str) -> int:
         """The PyBullet index of URDF link ``name`` (-1: the base link).
@@ -429,9 +190,7 @@ class Simulation:
         Raises:
             UnknownNameError: no such link.
         """
-        if name not in self._link_index:
-            raise UnknownNameError("link", name, self._link_index, hint=f"robot {self.robot.name!r}")
-        return self._link_index[name]
+        return self.robot_body.link_index(name)
 
     # -- state ------------------------------------------------------------------------------------------
     def release_motors(self) -> None:
@@ -470,7 +229,7 @@ class Simulation:
     def base_pose(self) -> pin.SE3:
         """Pose of the root link's URDF frame in the world (not PyBullet's base centre of mass frame)."""
         position, orientation = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        return _se3(position, orientation) * self._T_base_inertial.inverse()
+        return se3(position, orientation) * self.robot_body.T_base_inertial.inverse()
 
     def base_com_state(self) -> tuple[float, ...]:
         """PyBullet's raw base state: its centre-of-mass frame as ``x y z qx qy qz qw`` (cheap: for recording)."""
@@ -480,8 +239,8 @@ class Simulation:
     def base_poses_from_com(self, com: np.ndarray) -> np.ndarray:
         """Root link URDF frame poses ``(N, 7)`` (``x y z qx qy qz qw``) from raw states of :meth:`base_com_state`."""
         p_com, q_com = com[:, :3], com[:, 3:]
-        R_world_com = _quat_matrices(q_com)
-        T_com_base = self._T_base_inertial.inverse()
+        R_world_com = quat_matrices(q_com)
+        T_com_base = self.robot_body.T_base_inertial.inverse()
         p = p_com + np.einsum("nij,j->ni", R_world_com, T_com_base.translation)
         R = R_world_com @ T_com_base.rotation
         out = np.empty_like(com)
@@ -491,7 +250,7 @@ class Simulation:
 
     def set_base_pose(self, T_world_base: pin.SE3) -> None:
         """Move the root link's URDF frame to ``T_world_base`` (at rest)."""
-        position, orientation = _pose(T_world_base * self._T_base_inertial)
+        position, orientation = pose_of(T_world_base * self.robot_body.T_base_inertial)
         pb.resetBasePositionAndOrientation(self.body, position, orientation, physicsClientId=self.client)
         pb.resetBaseVelocity(self.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
 
@@ -510,18 +269,18 @@ class Simulation:
         Raises:
             UnknownNameError: the model has no such frame.
         """
-        return self._link_point(*self._frame_link(self.robot.frame_id(frame)))
+        return self._link_point(*self.robot_body.frame_link(self.robot.frame_id(frame)))
 
     def wrist_positions(self) -> dict[str, np.ndarray]:
         """World position [m] of each arm's wrist frame, from PyBullet's link state."""
-        return {side: self._link_point(link, offset) for side, (link, offset) in self._wrist.items()}
+        return {side: self._link_point(link, offset) for side, (link, offset) in self.robot_body.wrists.items()}
 
     def _link_point(self, link: int, offset: pin.SE3) -> np.ndarray:
         if link < 0:
             T_world_link = self.base_pose()
         else:
             state = pb.getLinkState(self.body, link, computeForwardKinematics=True, physicsClientId=self.client)
-            T_world_link = _se3(state[4], state[5])  # the URDF link frame, not the inertial one
+            T_world_link = se3(state[4], state[5])  # the URDF link frame, not the inertial one
         p: np.ndarray = (T_world_link * offset).translation.copy()
         return p
 
