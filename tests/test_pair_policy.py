@@ -24,11 +24,12 @@ def test_talos_srdf_pairs_are_read_and_used_by_the_checker(robots: dict[str, kr.
     robot = robots["talos"]
     assert robot.spec.collision.srdf
     pairs, n_entries, missing, _ = read_srdf_pairs(str(robot.spec.resolve(robot.spec.collision.srdf)), robot.model)
-    assert n_entries > 0 and len(pairs) + len(missing) > 0
+    assert n_entries >= len(pairs) > 10  # talos' SRDF disables dozens of pairs
     assert all(len(p) == 2 and all(robot.model.existFrame(name) for name in p) for p in pairs)
+    assert not any(name in p for p in pairs for name in missing)
     notes: list[str] = []
     assert srdf_pairs(robot, notes) == pairs
     checker = SelfCollision.build(robot)
     checked = {frozenset((p.link_a, p.link_b)) for p in checker.pairs()}
-    assert pairs and not (checked & pairs)  # no SRDF-disabled pair is checked
+    assert checked and not (checked & pairs)  # no SRDF-disabled pair is checked
     assert checker.removed["srdf"] > 0
