@@ -66,9 +66,11 @@ def test_pr2_tables_every_exact_mesh_pair_on_two_joints(pr2: tuple[kr.Robot, Sel
         assert stages is not None
         assert len(stages[1].pairs) == 4
         assert sum(t is not None for t in stages[1].tables) == 4
-        for t in late_tables(checker, side):
+        tables = late_tables(checker, side)
+        assert len(tables) == 4
+        for t in tables:
             assert 1 <= len(t.axes) <= 2
-            assert all(a.rate > 0.0 and a.n >= 2 for a in t.axes)
+            assert min(a.rate for a in t.axes) > 0.0 and min(a.n for a in t.axes) >= 2
             # the finest table moves a point at most 2 mm per joint between a configuration and its node,
             # unless that took more nodes than a table may have
             nodes = math.prod(a.n for a in t.axes)
@@ -86,7 +88,9 @@ def test_the_distance_moves_no_faster_than_the_rates(
     robot, checker = pr2
     rng = np.random.default_rng(seed)
     q = sample_configurations(robot, 1, seed=rng)[0]
-    for table in late_tables(checker, "left") + late_tables(checker, "right"):
+    tables = late_tables(checker, "left") + late_tables(checker, "right")
+    assert len(tables) == 8, "PR2's two arms table four exact-mesh pairs each"
+    for table in tables:
         q2 = q.copy()
         moved = 0.0
         for a in table.axes:
@@ -118,13 +122,16 @@ def test_pr2_tables_prove_most_free_configurations_and_never_a_colliding_one(
 ) -> None:
     robot, checker = pr2
     Q = arm_configurations(robot, "left", 500, seed=4)
-    for table in late_tables(checker, "left"):
+    tables = late_tables(checker, "left")
+    assert len(tables) == 4, "PR2's left arm tables four exact-mesh pairs"
+    for table in tables:
         proven = table.certified_free(Q)
         d = np.array([exact_distance(table, q) for q in Q])
         assert proven.sum() > 50, "the tables must prove configurations for this to test anything"
         assert d[proven].min() > table.margin, "a proven configuration is within the margin"
         # the pairs are 6-32 mm apart where their arm is free: the tables must spare most exact checks there
         far = d > table.margin + 5e-3
+        assert far.sum() > 50, "the sample must hold configurations far from the pair"
         assert proven[far].mean() > 0.9, table.geom_model.geometryObjects[0].name
         assert table.computed < 0.5 * sum(math.prod(a.n for a in level.axes) for level in table.levels)
 

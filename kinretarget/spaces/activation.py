@@ -22,7 +22,7 @@ from kinretarget.spaces.language import LIMIT_TOL, GesturalLanguage
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
 
-__all__ = ["Candidates", "SearchParams", "activate"]
+__all__ = ["Candidates", "SearchParams", "activate", "projected"]
 
 
 @dataclass(frozen=True)
@@ -175,7 +175,7 @@ def _basis_matrix(n_via: int, n_samples: int) -> np.ndarray:
     return out
 
 
-def _projected(
+def projected(
     language: GesturalLanguage,
     robot: Robot,
     arm: SideChain,

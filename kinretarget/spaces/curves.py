@@ -10,12 +10,17 @@ from scipy.interpolate import CubicSpline
 
 from kinretarget.errors import InvalidInputError
 
-__all__ = ["metric", "normalise", "project_path", "time_normalise"]
+__all__ = ["check_path", "metric", "normalise", "project_path", "time_normalise"]
 
 _MIN_EXTENT = 1e-9  # [input units] a path smaller than this has no shape
 
 
-def _check_path(path: object, what: str = "trajectory_2d") -> np.ndarray:
+def check_path(path: object, what: str = "trajectory_2d") -> np.ndarray:
+    """``path`` as a ``(T >= 4, 2)`` float array that moves.
+
+    Raises:
+        InvalidInputError: not numbers, another shape, NaN or infinite values, or a path without extent.
+    """
     try:
         P = np.asarray(path, dtype=float)
     except (TypeError, ValueError) as exc:

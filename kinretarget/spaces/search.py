@@ -51,9 +51,9 @@ import numpy as np
 from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
 from kinretarget.spaces._kernels import rms_distance
-from kinretarget.spaces.activation import Candidates, SearchParams, _projected
+from kinretarget.spaces.activation import Candidates, SearchParams, projected
 from kinretarget.spaces.chains import SideChain, gaze_plane
-from kinretarget.spaces.curves import _check_path, metric, normalise, project_path, time_normalise
+from kinretarget.spaces.curves import check_path, metric, normalise, project_path, time_normalise
 from kinretarget.spaces.encode import decode
 from kinretarget.spaces.language import GesturalLanguage
 from kinretarget.trajectory import JointTrajectory
@@ -227,7 +227,7 @@ class FeatureSearch:
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        out = _projected(self.language, self.robot, arm, space, q, plane, p)
+        out = projected(self.language, self.robot, arm, space, q, plane, p)
         if self.cache_size:
             self._cache[key] = out
             while len(self._cache) > self.cache_size:
@@ -285,7 +285,7 @@ class FeatureSearch:
         """
         language, robot = self.language, self.robot
         p = SearchParams() if params is None else params
-        P = _check_path(trajectory_2d)
+        P = check_path(trajectory_2d)
         q = _state(robot, state)
         target, _ = normalise(time_normalise(P, p.n_samples, time))
         J = len(language.hierarchy.chain)

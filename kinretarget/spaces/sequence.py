@@ -28,7 +28,7 @@ from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
 from kinretarget.spaces.activation import SearchParams
 from kinretarget.spaces.chains import gaze_plane
-from kinretarget.spaces.curves import _check_path, metric, normalise, project_path, time_normalise
+from kinretarget.spaces.curves import check_path, metric, normalise, project_path, time_normalise
 from kinretarget.spaces.search import _CHECKED, FeatureSearch, Match, _state, transition
 from kinretarget.trajectory import JointTrajectory
 
@@ -65,7 +65,7 @@ def split_path(
     Raises:
         InvalidInputError: a bad path or time, ``slow`` not in (0, 1], ``min_samples`` < 4, ``max_pieces`` < 1.
     """
-    P = _check_path(trajectory_2d)
+    P = check_path(trajectory_2d)
     t = _times(time, P.shape[0])
     if isinstance(slow, bool) or not isinstance(slow, (int, float)) or not 0.0 < slow <= 1.0:
         raise InvalidInputError(f"slow must be a fraction in (0, 1], got {slow!r}")
@@ -217,7 +217,7 @@ def mimic_sequence(
     if isinstance(beam, bool) or not isinstance(beam, (int, np.integer)) or beam < 1:
         raise InvalidInputError(f"beam must be an integer >= 1, got {beam!r}")
     p = SearchParams() if params is None else params
-    P = _check_path(trajectory_2d)
+    P = check_path(trajectory_2d)
     t = _times(time, P.shape[0])
     cut = (
         _check_pieces(pieces, P.shape[0])
