@@ -1,9 +1,10 @@
 """Real joint trajectories of the ``cog`` torso-arm chain for the kinematic-space tests and benchmarks.
 
-The recipe is the library's (:mod:`kinretarget.spaces.data`: chest and hips frames of the demonstrator
-give cog's torso angles, the arms follow the chest through :class:`~kinretarget.poses.PoseSelector`, the
-left arm is mirrored onto the right chain); this module only adds the clip lists of the benchmarks (the
-bundled CMU clip, the Bandai-Namco clips of ``../shared/data``, read-only) and keeps their names.
+The recipe is the library's (:func:`kinretarget.spaces.data.clip_trajectory`: the arms in the
+demonstrator's chest frame, ``Demonstration.arm_path`` scaled to cog's reach and tracked by
+:class:`~kinretarget.poses.PoseSelector`, the chest in the hips frame as cog's torso angles, the left arm
+mirrored onto the right chain); this module only adds the clip lists of the benchmarks (the bundled CMU
+clip, the Bandai-Namco clips of ``../shared/data``, read-only) and keeps their names.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import kinretarget as kr
+from kinretarget.caches import cache_folder
 from kinretarget.io import bundled_clip
 from kinretarget.poses import PoseSelector
 from kinretarget.spaces import cog_chain
@@ -29,6 +31,7 @@ __all__ = [
     "SHARED",
     "TORSO",
     "bandai_files",
+    "cache_dir",
     "cached_trajectories",
     "clip_trajectories",
     "cmu_file",
@@ -76,6 +79,11 @@ def cached_trajectories(
     if verbose:
         print(f"  {len(files)} clips (retargeted once, then cached)", flush=True)
     return file_trajectories([p for p, _ in files], robot, rate=rate, reach_share=reach_share)
+
+
+def cache_dir() -> Path:
+    """The folder :func:`cached_trajectories` keeps the trajectories in (the library's language-data cache)."""
+    return cache_folder("language-data").path
 
 
 def cmu_file() -> tuple[Path, str]:

@@ -1,10 +1,12 @@
 """Build the reachable grids of every bundled robot pair and write them to ``grids/prebuilt``.
 
 Run ``python grids/make_prebuilt.py`` after anything a grid depends on changed (a robot's URDF or spec, a
-pair file, the collision checker, the build, ``FORMAT_VERSION``): ``tests/test_grids.py`` fails while a
-bundled pair's grid is missing from ``prebuilt/``. Grids come from the user cache when there (a rerun
-takes seconds) and are written without their witness poses (the cells, 5-10 kB a grid); files of keys no
-pair uses any more are removed. ``--check`` only lists what is missing or stale and exits 1 if anything is.
+pair file, the collision checker, the build: ``BUILD_VERSION``): ``tests/test_grids.py`` fails while a
+bundled pair's grid is missing from ``prebuilt/``. The keys do not change with the file layout
+(``FILE_VERSION``): after a layout change, delete ``prebuilt/*.npz`` and run this again. Grids come from the
+user cache when there (a rerun takes seconds) and are written without their witness poses (the cells, 5-10
+kB a grid); files of keys no pair uses any more are removed. ``--check`` only lists what is missing or stale
+and exits 1 if anything is.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 An :class:`Arm` is built once from the model at a reference posture (the neutral one by default). Joint
 and frame names are resolved to indices here; the solver works on the constants of
-:class:`~kinretarget.ik.kernel.ArmGeometry` and never looks a name up again.
+:class:`~kinretarget.ik.geometry.ArmGeometry` and never looks a name up again, and how it solves the arm
+(closed form, or closed form and refinement) is chosen here too, once (``ArmChain.method``).
 """
 
 from __future__ import annotations
@@ -16,12 +17,12 @@ import numpy as np
 import pinocchio as pin
 
 from kinretarget.errors import ArmStructureError, InvalidInputError, RobotModelError, UnknownNameError
-from kinretarget.ik.chain import ArmChain
+from kinretarget.ik.chain import ArmChain, Refiner
 from kinretarget.ik.geometry import ArmGeometry, screw_forward
-from kinretarget.ik.kernel import pack
-from kinretarget.ik.refine import Refiner
+from kinretarget.ik.methods import method_for
 from kinretarget.ik.solution import ArmSolution
 from kinretarget.ik.solve import solve_arm
+from kinretarget.options import SIDES, choice
 from kinretarget.specs import ArmSpec
 
 __all__ = ["Arm"]
@@ -101,6 +102,103 @@ def _chain_ids(model: pin.Model, spec: ArmSpec, robot_name: str) -> tuple[list[i
     return ids, fid
 
 
+def _limits(model: pin.Model, spec: ArmSpec, q_index: np.ndarray, robot_name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The arm joints' lower and upper position limits [rad], checked.
+
+    Raises:
+        RobotModelError: a lower limit above its upper one.
+    """
+    lower = model.lowerPositionLimit[q_index].astype(float)
+    upper = model.upperPositionLimit[q_index].astype(float)
+    for j, lo, hi in zip(spec.joints, lower.tolist(), upper.tolist(), strict=True):
+        if not lo <= hi:
+            raise RobotModelError(
+                f"{robot_name} {spec.side} arm: joint {j!r} has lower limit {lo:g} above its upper limit {hi:g}"
+            )
+    return lower, upper
+
+
+def _screw_axes(
+    model: pin.Model, data: pin.Data, spec: ArmSpec, ids: list[int], v_index: np.ndarray, robot_name: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unit axes and a point on each ``(4, 3)`` of the arm joints, from the joint Jacobians in ``data`` [m].
+
+    Raises:
+        RobotModelError: a joint with a zero axis.
+    """
+    axes, points = [], []
+    for j, jid, vi in zip(spec.joints, ids, v_index, strict=True):
+        J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        a = J[3:, vi]
+        norm = float(np.linalg.norm(a))
+        if not norm > 1e-12:
+            raise RobotModelError(
+                f"{robot_name} {spec.side} arm: joint {j!r} has a zero axis, so it cannot rotate the arm; "
+                "give it a non-zero axis in the URDF"
+            )
+        axes.append(a / norm)
+        points.append(data.oMi[jid].translation.copy())
+    return np.array(axes), np.array(points)
+
+
+def _geometry(
+    axes: np.ndarray,
+    points: np.ndarray,
+    W: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    q_neutral: np.ndarray,
+    spec: ArmSpec,
+    robot_name: str,
+) -> ArmGeometry:
+    """The solver's constants of an arm with joint ``axes``, ``points (4, 3)`` and wrist ``W (3,)`` [m].
+
+    Raises:
+        ArmStructureError: the axes cannot form a shoulder, the elbow axis passes through the shoulder
+            centre, or the wrist lies on the elbow axis.
+    """
+    S, shoulder_offset = shoulder_centre(points[:3], axes[:3])
+    for i, k in ((0, 1), (1, 2)):
+        if np.linalg.norm(np.cross(axes[i], axes[k])) < 1e-3:
+            raise ArmStructureError(
+                f"{robot_name} {spec.side} arm: shoulder joints {spec.joints[i]!r} and {spec.joints[k]!r} "
+                "have parallel axes, so they cannot form a three-axis shoulder"
+            )
+    a4, p4 = axes[3], points[3]
+    E = p4 + a4 * np.dot(S - p4, a4)  # foot of the perpendicular from S onto the elbow axis
+    l1 = float(np.linalg.norm(E - S))
+    w = W - E
+    h = float(np.dot(w, a4))
+    w_perp = w - h * a4
+    rho = float(np.linalg.norm(w_perp))
+    if l1 < 1e-4:
+        raise ArmStructureError(
+            f"{robot_name} {spec.side} arm: the elbow axis of {spec.joints[3]!r} passes through the shoulder "
+            "centre, so the elbow cannot change the reach; is the joint order right (3 shoulder, then elbow)?"
+        )
+    if rho < 1e-4:
+        raise ArmStructureError(
+            f"{robot_name} {spec.side} arm: wrist frame {spec.wrist_frame!r} lies on the elbow axis"
+        )
+    u_s = (E - S) / l1
+    return ArmGeometry(
+        S=tuple(S.tolist()),
+        axes=tuple(tuple(a.tolist()) for a in axes),  # type: ignore[arg-type]
+        points=tuple(tuple(p.tolist()) for p in points),  # type: ignore[arg-type]
+        E=tuple(E.tolist()),
+        W=tuple(W.tolist()),
+        l1=l1,
+        l2=float(np.linalg.norm(w)),
+        h=h,
+        rho=rho,
+        phi0=math.atan2(float(np.dot(a4, np.cross(u_s, w_perp))), float(np.dot(u_s, w_perp))),
+        lower=tuple(lower.tolist()),
+        upper=tuple(upper.tolist()),
+        q_neutral=tuple(q_neutral.tolist()),
+        shoulder_offset=shoulder_offset,
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Arm(ArmChain):
     """One arm chain of a robot (see :class:`~kinretarget.ik.chain.ArmChain` for its fields), with its IK.
@@ -121,83 +219,24 @@ class Arm(ArmChain):
         ids, fid = _chain_ids(model, spec, robot_name)
         q_index = np.array([model.joints[j].idx_q for j in ids])
         v_index = np.array([model.joints[j].idx_v for j in ids])
-        lower = model.lowerPositionLimit[q_index].astype(float)
-        upper = model.upperPositionLimit[q_index].astype(float)
-        for j, lo, hi in zip(spec.joints, lower.tolist(), upper.tolist(), strict=True):
-            if not lo <= hi:
-                raise RobotModelError(
-                    f"{robot_name} {spec.side} arm: joint {j!r} has lower limit {lo:g} above its upper limit {hi:g}"
-                )
+        lower, upper = _limits(model, spec, q_index, robot_name)
         q_ref = np.array(q_reference, dtype=float)
-        q_neutral_arm = q_ref[q_index].copy()
         q0 = q_ref.copy()
         q0[q_index] = 0.0  # products of exponentials start from the arm at zero
         data = model.createData()
         pin.forwardKinematics(model, data, q0)
         pin.updateFramePlacements(model, data)
         pin.computeJointJacobians(model, data, q0)
-        axes, points = [], []
-        for j, jid, vi in zip(spec.joints, ids, v_index, strict=True):
-            J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            a = J[3:, vi]
-            norm = float(np.linalg.norm(a))
-            if not norm > 1e-12:
-                raise RobotModelError(
-                    f"{robot_name} {spec.side} arm: joint {j!r} has a zero axis, so it cannot rotate the arm; "
-                    "give it a non-zero axis in the URDF"
-                )
-            axes.append(a / norm)
-            points.append(data.oMi[jid].translation.copy())
-        axes_a = np.array(axes)
-        points_a = np.array(points)
-        S, shoulder_offset = shoulder_centre(points_a[:3], axes_a[:3])
-        for i, k in ((0, 1), (1, 2)):
-            if np.linalg.norm(np.cross(axes_a[i], axes_a[k])) < 1e-3:
-                raise ArmStructureError(
-                    f"{robot_name} {spec.side} arm: shoulder joints {spec.joints[i]!r} and {spec.joints[k]!r} "
-                    "have parallel axes, so they cannot form a three-axis shoulder"
-                )
-        a4, p4 = axes_a[3], points_a[3]
-        E = p4 + a4 * np.dot(S - p4, a4)  # foot of the perpendicular from S onto the elbow axis
+        axes, points = _screw_axes(model, data, spec, ids, v_index, robot_name)
         W = data.oMf[fid].translation.copy()
-        l1 = float(np.linalg.norm(E - S))
-        w = W - E
-        h = float(np.dot(w, a4))
-        w_perp = w - h * a4
-        rho = float(np.linalg.norm(w_perp))
-        if l1 < 1e-4:
-            raise ArmStructureError(
-                f"{robot_name} {spec.side} arm: the elbow axis of {spec.joints[3]!r} passes through the shoulder "
-                "centre, so the elbow cannot change the reach; is the joint order right (3 shoulder, then elbow)?"
-            )
-        if rho < 1e-4:
-            raise ArmStructureError(
-                f"{robot_name} {spec.side} arm: wrist frame {spec.wrist_frame!r} lies on the elbow axis"
-            )
-        u_s = (E - S) / l1
-        phi0 = math.atan2(float(np.dot(a4, np.cross(u_s, w_perp))), float(np.dot(u_s, w_perp)))
+        geometry = _geometry(axes, points, W, lower, upper, q_ref[q_index].copy(), spec, robot_name)
+        S, E = np.array(geometry.S), np.array(geometry.E)
         line = (W - S) / np.linalg.norm(W - S)
-        elbow_offset = float(np.linalg.norm((E - S) - np.dot(E - S, line) * line))
-        geometry = ArmGeometry(
-            S=tuple(S.tolist()),
-            axes=tuple(tuple(a.tolist()) for a in axes_a),  # type: ignore[arg-type]
-            points=tuple(tuple(p.tolist()) for p in points_a),  # type: ignore[arg-type]
-            E=tuple(E.tolist()),
-            W=tuple(W.tolist()),
-            l1=l1,
-            l2=float(np.linalg.norm(w)),
-            h=h,
-            rho=rho,
-            phi0=phi0,
-            lower=tuple(lower.tolist()),
-            upper=tuple(upper.tolist()),
-            q_neutral=tuple(q_neutral_arm.tolist()),
-            shoulder_offset=shoulder_offset,
-        )
         elbow_parent = int(model.parents[ids[3]])
+        spherical = geometry.shoulder_offset < SPHERICAL_TOL
         return Arm(
             robot_name=robot_name,
-            side=spec.side,
+            side=choice("side", spec.side, SIDES),
             joint_names=tuple(spec.joints),
             joint_ids=tuple(ids),
             q_index=q_index,
@@ -205,17 +244,17 @@ class Arm(ArmChain):
             wrist_frame=spec.wrist_frame,
             wrist_frame_id=fid,
             shoulder=S,
-            upper_arm_length=l1,
+            upper_arm_length=geometry.l1,
             forearm_length=geometry.l2,
-            elbow_offset=elbow_offset,
-            shoulder_offset=shoulder_offset,
-            spherical=shoulder_offset < SPHERICAL_TOL,
+            elbow_offset=float(np.linalg.norm((E - S) - np.dot(E - S, line) * line)),
+            shoulder_offset=geometry.shoulder_offset,
+            spherical=spherical,
             lower=lower,
             upper=upper,
             q_reference=q_ref,
             geometry=geometry,
             model=model,
-            constants=pack(geometry),
+            method=method_for(spherical=spherical),
             elbow_parent=elbow_parent,
             p_parent_elbow=data.oMi[elbow_parent].actInv(E),
         )

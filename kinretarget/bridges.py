@@ -70,7 +70,6 @@ def bridge_jumps(
         InvalidInputError: a trajectory of another robot; a bad ``fraction``.
     """
     from kinretarget.collision import SelfCollision
-    from kinretarget.timing import min_jerk
     from kinretarget.transitions import free_path
 
     trajectory.check_robot(robot)
@@ -82,45 +81,82 @@ def bridge_jumps(
         return trajectory, JumpBridges((), (), (), 0, 0.0)
     checker = SelfCollision.build(robot) if checker is None else checker
     Q = trajectory.configurations(robot)
-    v = np.full(Q.shape[1], np.inf)
-    one = [(name, i) for name, i, n in robot_joints(robot) if n == 1]
-    v[[i for _, i in one]] = robot.velocity_limits([name for name, _ in one])
+    v = _speed_limits(robot, Q.shape[1])
     dt = float(np.median(np.diff(trajectory.time)))
-    time, status = trajectory.time, trajectory.status
-    blocks_q, blocks_t, blocks_s = [], [], []
+    time = trajectory.time
+    splice = _Splice(Q, time, trajectory.status)
     bridged, planned, failed = [], [], []
-    last, shift = 0, 0.0
     for f in frames:
-        a, b = Q[f - 1], Q[f]
         try:
-            path = free_path(checker, a, b, step=step, seed=seed + int(f))
+            path = free_path(checker, Q[f - 1], Q[f], step=step, seed=seed + int(f))
         except InvalidInputError:  # an end frame in collision (not a selector's frame): leave it
             path = None
         if path is None:
             failed.append(int(f))
             continue
-        seg = np.abs(np.diff(path, axis=0)) / v  # [s] per segment and coordinate at the limits
-        lengths = seg.max(axis=1)
+        lengths = (np.abs(np.diff(path, axis=0)) / v).max(axis=1)  # [s] per segment at the limits
         duration = 1.875 * float(lengths.sum()) / fraction  # min-jerk: peak speed 1.875 x the mean
-        interval = float(time[f] - time[f - 1])
-        if duration <= interval:
+        if duration <= float(time[f] - time[f - 1]):
             continue
         bridged.append(int(f))
         if path.shape[0] > 2:
             planned.append(int(f))
-        n = max(math.ceil(duration / dt), 2)
-        s = min_jerk(np.arange(1, n) / n)[0] * lengths.sum()  # arc length of the inner samples [s]
-        knots = np.concatenate([[0.0], np.cumsum(lengths)])
-        inner = np.stack([np.interp(s, knots, path[:, j]) for j in range(path.shape[1])], axis=1)
-        blocks_q += [Q[last:f], inner]
-        blocks_t += [time[last:f] + shift, time[f - 1] + shift + duration * np.arange(1, n) / n]
-        blocks_s += [status[last:f], np.repeat(status[f : f + 1] | int(PoseStatus.DETOUR), n - 1, axis=0)]
-        shift += duration - interval
-        last = int(f)
-    blocks_q.append(Q[last:])
-    blocks_t.append(time[last:] + shift)
-    blocks_s.append(status[last:])
-    out = JointTrajectory.from_configurations(
-        robot, np.concatenate(blocks_t), np.concatenate(blocks_q), np.concatenate(blocks_s), arms=trajectory.arms
-    )
-    return out, JumpBridges(tuple(bridged), tuple(planned), tuple(failed), out.n_frames - trajectory.n_frames, shift)
+        splice.insert(int(f), _min_jerk_frames(path, lengths, duration, dt), duration)
+    out = splice.trajectory(robot, trajectory.arms)
+    added = out.n_frames - trajectory.n_frames
+    return out, JumpBridges(tuple(bridged), tuple(planned), tuple(failed), added, splice.shift)
+
+
+def _speed_limits(robot: Robot, nq: int) -> np.ndarray:
+    """Per configuration coordinate ``(nq,)``, its 1-dof joint's velocity limit [rad/s] (inf for the rest)."""
+    v = np.full(nq, np.inf)
+    one = [(name, i) for name, i, n in robot_joints(robot) if n == 1]
+    v[[i for _, i in one]] = robot.velocity_limits([name for name, _ in one])
+    return v
+
+
+def _min_jerk_frames(path: np.ndarray, lengths: np.ndarray, duration: float, dt: float) -> np.ndarray:
+    """The inner frames ``(n - 1, nq)`` of a move along ``path (K, nq)`` whose segments take ``lengths
+    (K - 1,)`` [s] at the limits, timed by a minimum-jerk profile over ``duration`` [s] in about ``dt`` [s]
+    steps (at least two)."""
+    from kinretarget.timing import min_jerk
+
+    n = max(math.ceil(duration / dt), 2)
+    s = min_jerk(np.arange(1, n) / n)[0] * lengths.sum()  # arc length of the inner samples [s]
+    knots = np.concatenate([[0.0], np.cumsum(lengths)])
+    return np.stack([np.interp(s, knots, path[:, j]) for j in range(path.shape[1])], axis=1)
+
+
+class _Splice:
+    """A trajectory's frames with moves inserted before some of them, the frames after each move delayed by
+    the time it adds."""
+
+    def __init__(self, Q: np.ndarray, time: np.ndarray, status: np.ndarray) -> None:
+        self.Q, self.time, self.status = Q, time, status
+        self.blocks_q: list[np.ndarray] = []
+        self.blocks_t: list[np.ndarray] = []
+        self.blocks_s: list[np.ndarray] = []
+        self.last = 0  # the first frame not yet in the blocks
+        self.shift = 0.0  # [s] added so far
+
+    def insert(self, f: int, inner: np.ndarray, duration: float) -> None:
+        """Replace the step into frame ``f`` by the frames ``inner (n - 1, nq)`` of a move of ``duration``
+        [s] from frame ``f - 1``, flagged ``DETOUR``."""
+        n = inner.shape[0] + 1
+        time, status, shift = self.time, self.status, self.shift
+        self.blocks_q += [self.Q[self.last : f], inner]
+        self.blocks_t += [time[self.last : f] + shift, time[f - 1] + shift + duration * np.arange(1, n) / n]
+        self.blocks_s += [status[self.last : f], np.repeat(status[f : f + 1] | int(PoseStatus.DETOUR), n - 1, axis=0)]
+        self.shift += duration - float(time[f] - time[f - 1])
+        self.last = f
+
+    def trajectory(self, robot: Robot, arms: tuple[str, ...]) -> JointTrajectory:
+        """The frames with the moves, as a trajectory of ``robot``."""
+        last = self.last
+        return JointTrajectory.from_configurations(
+            robot,
+            np.concatenate([*self.blocks_t, self.time[last:] + self.shift]),
+            np.concatenate([*self.blocks_q, self.Q[last:]]),
+            np.concatenate([*self.blocks_s, self.status[last:]]),
+            arms=arms,
+        )

@@ -16,6 +16,7 @@ import numpy as np
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.formats import write_demonstration_file
+from kinretarget.options import Side
 from kinretarget.timeseries import check_time, first_frames, frame_rate
 
 __all__ = ["KEYPOINTS", "RESERVED", "SIDES", "Demonstration", "facing_rotation", "missing_keypoints"]
@@ -60,6 +61,12 @@ def facing_rotation(p_left_shoulder: np.ndarray, p_right_shoulder: np.ndarray) -
     angle = math.pi / 2 - math.atan2(d[1], d[0])
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Each row of ``v (T, 3)`` divided by its length."""
+    out: np.ndarray = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return out
 
 
 def _interpolation(time: np.ndarray, t_new: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -365,6 +372,41 @@ class Demonstration:
         R_world_body, p_world_torso = self.body_frames()
         p_body: np.ndarray = np.einsum("tji,tj->ti", R_world_body, self[name] - p_world_torso)
         return p_body
+
+    def chest_frames(self) -> np.ndarray:
+        """The demonstrator's chest per frame, leaning with the spine: ``R_world_chest (T, 3, 3)``.
+
+        z from the ``pelvis`` (or ``torso``) to the ``neck`` (or ``head``), y along the shoulder line made
+        perpendicular to z, x = y × z. The frame of the arms of a robot whose torso joints follow the chest
+        (004 §3.2, :mod:`kinretarget.spaces.data`: the lean is the torso's); :meth:`body_frames` is the one
+        of a robot whose torso stays upright (:class:`~kinretarget.retarget.Retargeter`).
+        """
+        base = self["pelvis"] if "pelvis" in self.keypoints else self["torso"]
+        top = self["neck"] if "neck" in self.keypoints else self["head"]
+        z = _unit(top - base)
+        y = self["left_shoulder"] - self["right_shoulder"]
+        y = _unit(y - np.sum(y * z, axis=1, keepdims=True) * z)
+        R_world_chest: np.ndarray = np.stack([np.cross(y, z), y, z], axis=-1)
+        return R_world_chest
+
+    def in_frames(self, name: str, R_world_frame: np.ndarray, *, origin: str) -> np.ndarray:
+        """Positions ``(T, 3)`` [m] of keypoint ``name`` relative to keypoint ``origin`` in the axes of
+        ``R_world_frame (T, 3, 3)`` (:meth:`body_frames`, :meth:`chest_frames`)."""
+        p_frame: np.ndarray = np.einsum("tji,tj->ti", R_world_frame, self[name] - self[origin])
+        return p_frame
+
+    def arm_path(self, side: Side, R_world_frame: np.ndarray, *, arm_length: float) -> np.ndarray:
+        """``p_shoulder_wrist (T, 3)`` [m] in the axes of ``R_world_frame (T, 3, 3)``, scaled so that the
+        demonstrator's arm (:meth:`arm_lengths`, upper + fore) measures ``arm_length`` [m]: the one recipe
+        of the retargeter (a model's arm) and of the gestural language (a share of the robot's reach).
+
+        Raises:
+            UnknownNameError: ``side`` is not ``"left"`` or ``"right"``.
+        """
+        upper, fore = self.arm_lengths(side)
+        p_frame = self.in_frames(f"{side}_wrist", R_world_frame, origin=f"{side}_shoulder")
+        p_shoulder_wrist: np.ndarray = p_frame * (arm_length / (upper + fore))
+        return p_shoulder_wrist
 
     # -- files ----------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:

@@ -32,6 +32,7 @@ from kinretarget.errors import MotionFileError
 __all__ = [
     "MAX_ARRAY_BYTES",
     "Table",
+    "VersionedNpz",
     "check_regular_file",
     "load_npz",
     "npz_writer",
@@ -273,9 +274,16 @@ def with_metadata(
     return {"metadata": np.array(json.dumps(head, ensure_ascii=False)), **arrays}
 
 
-def read_versioned_npz(
-    path: Path, fmt: str, max_version: int, what: str
-) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+class VersionedNpz(NamedTuple):
+    """A file written with :func:`with_metadata`, as read by :func:`read_versioned_npz`."""
+
+    meta: dict[str, Any]
+    """The parsed metadata (``format``, ``version`` and the writer's fields)."""
+    arrays: dict[str, np.ndarray]
+    """The other members."""
+
+
+def read_versioned_npz(path: Path, fmt: str, max_version: int, what: str) -> VersionedNpz:
     """The metadata (parsed JSON) and the other arrays of a file written with :func:`with_metadata`.
 
     Every member is checked as by :func:`load_npz`; the metadata must name ``fmt`` and a version from 1
@@ -309,4 +317,4 @@ def read_versioned_npz(
     version = meta.get("version")
     if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= max_version:
         raise MotionFileError(f"{path} has {what} format version {version!r}; this kinretarget reads 1..{max_version}")
-    return meta, arrays
+    return VersionedNpz(meta, arrays)

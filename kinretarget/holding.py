@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -157,7 +157,12 @@ def _wrist_points(p: np.ndarray, down: np.ndarray, angles: np.ndarray, scales: n
 
 @dataclass(frozen=True)
 class _Search:
-    """The search for a holdable pose of one arm: its chain, checker and the swivels tried."""
+    """The search for a holdable pose of one arm: its chain, checker, the swivels and the wrist points tried.
+
+    Attributes:
+        down: the unit direction of gravity (3,); ``angles``: the turns of a wrist point towards it [rad];
+            ``scales``: the shares of its distance from the shoulder (:func:`_wrist_points`).
+    """
 
     arm: Arm
     side: str
@@ -165,6 +170,13 @@ class _Search:
     query: Callable[[np.ndarray], bool]
     fraction: float
     swivels: np.ndarray
+    down: np.ndarray
+    angles: np.ndarray
+    scales: np.ndarray
+
+    def points(self, p_shoulder_wrist: np.ndarray) -> np.ndarray:
+        """The wrist points ``(N, 3)`` [m] tried for a wrist at ``p_shoulder_wrist (3,)``, nearest first."""
+        return _wrist_points(p_shoulder_wrist, self.down, self.angles, self.scales)
 
     def pose(
         self, q: np.ndarray, previous: np.ndarray, following: np.ndarray, bound: float, points: np.ndarray
@@ -238,22 +250,13 @@ def hold_against_gravity(
     from kinretarget.collision import SelfCollision
 
     trajectory.check_robot(robot)
-    if not (isinstance(fraction, int | float) and math.isfinite(fraction) and 0.0 < fraction <= 1.0):
-        raise InvalidInputError(f"fraction must be in (0, 1] (a share of the effort limits), got {fraction!r}")
-    if not (isinstance(step, int | float) and math.isfinite(step) and 0.0 < step <= math.pi / 4.0):
-        raise InvalidInputError(f"step must be an angle in (0, pi/4] [rad], got {step!r}")
-    if not (isinstance(max_turn, int | float) and math.isfinite(max_turn) and 0.0 <= max_turn <= math.pi):
-        raise InvalidInputError(f"max_turn must be an angle in [0, pi] [rad], got {max_turn!r}")
-    if not (isinstance(min_scale, int | float) and math.isfinite(min_scale) and 0.0 < min_scale <= 1.0):
-        raise InvalidInputError(f"min_scale must be in (0, 1] (a share of the wrist's distance), got {min_scale!r}")
-    if not (isinstance(swivels, int) and swivels >= 2):
-        raise InvalidInputError(f"swivels must be an integer >= 2, got {swivels!r}")
+    _check_settings(fraction, step, max_turn, min_scale, swivels)
     sides = tuple(s for s in trajectory.arms if s in robot.arms)
     Q = trajectory.configurations(robot)
     Q0 = Q.copy()
     chains = _Chains(robot, sides)
     shares = chains.shares(Q)
-    worst = max((float(s.max(initial=0.0)) for s in shares.values()), default=0.0)
+    worst = _worst(shares)
     over = {side: np.flatnonzero(s > fraction) for side, s in shares.items()}
     if not any(f.size for f in over.values()):
         return trajectory, Holding(float(fraction), 0, 0, (), 0.0, worst, worst)
@@ -265,42 +268,99 @@ def hold_against_gravity(
     scales = np.arange(1.0, min_scale - 1e-9, -0.05)
     psi = np.linspace(-math.pi, math.pi, swivels, endpoint=False)
     status = trajectory.status.copy()
-    swivelled = moved = 0
-    largest = 0.0
-    unresolved: set[int] = set()
+    tally = _Tally()
     for side in sides:
-        arm = robot.arms[side]
-        search = _Search(arm, side, chains, checker.arm_query(side), float(fraction), psi)
-        column = trajectory.arms.index(side)
-        wrists, _ = arm.forward_fast(np.ascontiguousarray(Q[over[side]][:, arm.q_index]))
-        for k, wrist in zip(over[side], wrists, strict=True):
-            here = Q0[k, arm.q_index]
-            previous = Q[k - 1, arm.q_index] if k > 0 else here
-            # the next frame's pose where it stays (one that is replaced too will follow this one)
-            stays = k + 1 < len(Q) and shares[side][k + 1] <= fraction
-            following = Q0[k + 1, arm.q_index] if stays else previous
-            # a holdable pose that steps no more than the frame's own steps did, plus the slack (else the
-            # nearest one)
-            step_in = np.abs(here - Q0[k - 1, arm.q_index]).max() if k > 0 else 0.0
-            step_out = np.abs(Q0[k + 1, arm.q_index] - here).max() if k + 1 < len(Q) else 0.0
-            bound = max(step_in, step_out) + _SLACK
-            points = _wrist_points(wrist - arm.shoulder, down, angles, scales)
-            found = search.pose(Q[k], previous, following, bound, points)
-            if found is None:
-                unresolved.add(int(k))
-                continue
-            Q[k, arm.q_index] = found[0]
-            status[k, column] |= _GRAVITY
-            moved += found[1] > 0.0
-            swivelled += found[1] == 0.0
-            largest = max(largest, found[1])
+        query = checker.arm_query(side)
+        search = _Search(robot.arms[side], side, chains, query, float(fraction), psi, down, angles, scales)
+        _hold_arm(search, over[side], shares[side], Q, Q0, status[:, trajectory.arms.index(side)], tally)
+    out = _with_arm_joints(trajectory, robot, sides, Q, status)
+    done = Holding(
+        float(fraction),
+        tally.swivelled,
+        tally.moved,
+        tuple(sorted(tally.unresolved)),
+        tally.largest,
+        worst,
+        _worst(chains.shares(Q)),
+    )
+    return out, done
+
+
+def _check_settings(fraction: float, step: float, max_turn: float, min_scale: float, swivels: int) -> None:
+    """Refuse the settings of :func:`hold_against_gravity` out of range (``InvalidInputError``)."""
+    if not (isinstance(fraction, int | float) and math.isfinite(fraction) and 0.0 < fraction <= 1.0):
+        raise InvalidInputError(f"fraction must be in (0, 1] (a share of the effort limits), got {fraction!r}")
+    if not (isinstance(step, int | float) and math.isfinite(step) and 0.0 < step <= math.pi / 4.0):
+        raise InvalidInputError(f"step must be an angle in (0, pi/4] [rad], got {step!r}")
+    if not (isinstance(max_turn, int | float) and math.isfinite(max_turn) and 0.0 <= max_turn <= math.pi):
+        raise InvalidInputError(f"max_turn must be an angle in [0, pi] [rad], got {max_turn!r}")
+    if not (isinstance(min_scale, int | float) and math.isfinite(min_scale) and 0.0 < min_scale <= 1.0):
+        raise InvalidInputError(f"min_scale must be in (0, 1] (a share of the wrist's distance), got {min_scale!r}")
+    if not (isinstance(swivels, int) and swivels >= 2):
+        raise InvalidInputError(f"swivels must be an integer >= 2, got {swivels!r}")
+
+
+def _worst(shares: dict[str, np.ndarray]) -> float:
+    """The largest of the arms' gravity shares (0 without any)."""
+    return max((float(s.max(initial=0.0)) for s in shares.values()), default=0.0)
+
+
+@dataclass
+class _Tally:
+    """What the search changed, counted over the arms and frames."""
+
+    swivelled: int = 0
+    moved: int = 0
+    largest: float = 0.0  # the farthest a wrist point moved [m]
+    unresolved: set[int] = field(default_factory=set)
+
+    def add(self, shift: float) -> None:
+        """Count a frame made holdable by moving its wrist point by ``shift`` [m] (0: another swivel)."""
+        self.moved += shift > 0.0
+        self.swivelled += shift == 0.0
+        self.largest = max(self.largest, shift)
+
+
+def _hold_arm(
+    search: _Search,
+    frames: np.ndarray,
+    shares: np.ndarray,
+    Q: np.ndarray,
+    Q0: np.ndarray,
+    status: np.ndarray,
+    tally: _Tally,
+) -> None:
+    """Replace the arm's poses at ``frames`` (its gravity ``shares (T,)`` over the fraction) by holdable
+    ones, in ``Q (T, nq)`` and the arm's ``status (T,)`` column; ``Q0`` holds the poses before."""
+    arm = search.arm
+    wrists, _ = arm.forward_fast(np.ascontiguousarray(Q[frames][:, arm.q_index]))
+    for k, wrist in zip(frames, wrists, strict=True):
+        here = Q0[k, arm.q_index]
+        previous = Q[k - 1, arm.q_index] if k > 0 else here
+        # the next frame's pose where it stays (one that is replaced too will follow this one)
+        stays = k + 1 < len(Q) and shares[k + 1] <= search.fraction
+        following = Q0[k + 1, arm.q_index] if stays else previous
+        # a holdable pose that steps no more than the frame's own steps did, plus the slack (else the
+        # nearest one)
+        step_in = np.abs(here - Q0[k - 1, arm.q_index]).max() if k > 0 else 0.0
+        step_out = np.abs(Q0[k + 1, arm.q_index] - here).max() if k + 1 < len(Q) else 0.0
+        bound = max(step_in, step_out) + _SLACK
+        found = search.pose(Q[k], previous, following, bound, search.points(wrist - arm.shoulder))
+        if found is None:
+            tally.unresolved.add(int(k))
+            continue
+        Q[k, arm.q_index] = found[0]
+        status[k] |= _GRAVITY
+        tally.add(found[1])
+
+
+def _with_arm_joints(
+    trajectory: JointTrajectory, robot: Robot, sides: tuple[str, ...], Q: np.ndarray, status: np.ndarray
+) -> JointTrajectory:
+    """``trajectory`` with its arms' joints taken from the configurations ``Q (T, nq)`` and ``status``."""
     P = trajectory.positions.copy()
     for side in sides:
         for name, i in zip(robot.arms[side].joint_names, robot.arms[side].q_index, strict=True):
             if name in trajectory.joint_names:
                 P[:, trajectory.joint_names.index(name)] = Q[:, i]
-    out = JointTrajectory(trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, status)
-    after = chains.shares(Q)
-    worst_after = max((float(s.max(initial=0.0)) for s in after.values()), default=0.0)
-    done = Holding(float(fraction), swivelled, moved, tuple(sorted(unresolved)), largest, worst, worst_after)
-    return out, done
+    return JointTrajectory(trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, status)

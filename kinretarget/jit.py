@@ -3,7 +3,9 @@
 The kernels are plain Python on floats and tuples, so they run (slowly) without numba too.
 
 Compiled kernels are cached in ``<kinretarget cache>/numba/<hash of the files that define kernels>`` (the
-cache folder is ``$KINRETARGET_CACHE`` or the user's cache directory), unless ``NUMBA_CACHE_DIR`` is set. numba
+cache folder is ``$KINRETARGET_CACHE`` or the user's cache directory), unless ``NUMBA_CACHE_DIR`` is set.
+The folder is given to each kernel when it is defined (:func:`kernel_folder`); numba's process-wide
+``CACHE_DIR`` is left as the user set it. numba
 invalidates a cached kernel when its own file changes, but not when a function it calls from another file
 does (``sincos`` is inlined into kernels of two modules): a folder per version of the sources keeps an
 edited or upgraded package from running stale machine code.
@@ -11,20 +13,22 @@ edited or upgraded package from running stale machine code.
 The folder follows the rule of every kinretarget cache (:func:`kinretarget.caches.cache_folder`): created
 readable and writable by its owner only; one that another user owns or can write is not used (numba's cache
 files are pickles: a planted one would run its author's code), nor is one that cannot be written: the
-kernels are then compiled into a temporary folder of the process. At import, the cached kernels of any
-function whose files are damaged (truncated, garbled) are removed, so that they are compiled again instead
-of failing every run, and so are the temporary files of numba writers that were killed.
+kernels are then compiled into a temporary folder of the process. When the first kernel is defined, the
+cached kernels of any function whose files are damaged (truncated, garbled) are removed, so that they are
+compiled again instead of failing every run, and so are the temporary files of numba writers that were
+killed.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import logging
 import pickletools
 import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -108,50 +112,113 @@ def heal_kernel_cache(folder: Path) -> list[Path]:
     return removed
 
 
-def tolerate_failed_saves(cache_class: Any) -> None:
-    """Make ``cache_class.save_overload`` (numba's ``Cache``) log an ``OSError`` instead of raising it.
+def tolerate_failed_saves(cache: Any) -> None:
+    """Make ``cache.save_overload`` (one kernel's numba cache) log an ``OSError`` instead of raising it.
 
     numba raises when it cannot write a kernel it has just compiled (a full disk: the folder passed the
     rule's write probe, the data did not fit), and the call that compiled it fails with the kernel in hand.
     The kernel is kept in memory; only the next run compiles it again. numba's writer removes its own
-    temporary file when the write fails. The change is process-wide (numba has no hook for it) and applies
-    to every numba cache of the process: a failed save never loses a compiled function.
+    temporary file when the write fails. Only the given cache object changes (kinretarget's kernels; other
+    numba users of the process keep numba's behaviour).
     """
-    original = cache_class.save_overload
+    original = cache.save_overload
     if getattr(original, "_tolerant", False):
         return
 
-    def save_overload(self: Any, sig: Any, data: Any) -> None:
+    def save_overload(sig: Any, data: Any) -> None:
         try:
-            original(self, sig, data)
+            original(sig, data)
         except OSError as exc:
             if "numba" not in _warned:
                 _warned.add("numba")
                 _log.warning("cannot write compiled kernels to the cache (%s); they are compiled again next run", exc)
 
     save_overload._tolerant = True  # type: ignore[attr-defined]
-    cache_class.save_overload = save_overload
+    cache.save_overload = save_overload
+
+
+@functools.cache
+def kernel_folder() -> Path | None:
+    """The folder this process caches kinretarget's compiled kernels in (``None``: not cached).
+
+    ``NUMBA_CACHE_DIR`` when the user set it; else :func:`kernel_cache_dir` under the rule of every cache, or
+    the process's temporary folder when that one is refused or read-only. Chosen, and healed
+    (:func:`heal_kernel_cache`), when the first cached kernel is defined.
+    """
+    user = getattr(numba.config, "CACHE_DIR", "") if numba is not None else ""
+    if user:
+        return Path(user)
+    cache = cache_folder("numba", kernel_cache_dir().name)
+    folder = cache.work_folder()
+    if folder is not None and folder == cache.path:
+        heal_kernel_cache(folder)
+    return folder
+
+
+@contextlib.contextmanager
+def _numba_cache_dir(folder: Path) -> Iterator[None]:
+    """numba's ``CACHE_DIR`` set to ``folder`` while a kernel is defined, then restored.
+
+    numba reads the setting once per function, when ``@njit(cache=True)`` builds the function's cache
+    locator, and keeps the path: the process-wide setting need not outlive the definition.
+    """
+    config = numba.config
+    before = getattr(config, "CACHE_DIR", "")
+    setattr(config, "CACHE_DIR", str(folder))  # noqa: B010 - numba.config has no stubs
+    try:
+        yield
+    finally:
+        setattr(config, "CACHE_DIR", before)  # noqa: B010
+
+
+def _compile(function: Callable[..., Any], args: tuple[Any, ...], options: dict[str, Any]) -> Any:
+    """``numba.njit(*args, **options)(function)``, with kinretarget's kernel cache when ``cache=True``."""
+    if not options.get("cache"):
+        return numba.njit(*args, **options)(function)
+    folder = kernel_folder()
+    if folder is None:
+        return numba.njit(*args, **{**options, "cache": False})(function)
+    with _numba_cache_dir(folder):
+        dispatcher = numba.njit(*args, **options)(function)
+    cache = getattr(dispatcher, "_cache", None)  # numba's per-function cache; absent in other numba versions
+    if cache is not None and hasattr(cache, "save_overload"):
+        tolerate_failed_saves(cache)
+    return dispatcher
+
+
+def _njit(*args: Any, **options: Any) -> Any:
+    """numba's ``njit`` (``@njit`` or ``@njit(**options)``), caching kernels in :func:`kernel_folder`.
+
+    Defining a kernel changes no process-wide setting (see :func:`_numba_cache_dir`).
+    """
+    if len(args) == 1 and callable(args[0]) and not options:
+        return _compile(args[0], (), {})
+
+    def wrap(function: Callable[..., Any]) -> Any:
+        return _compile(function, args, options)
+
+    return wrap
 
 
 _log = logging.getLogger(__name__)
 _warned: set[str] = set()
 njit: Any
 prange: Any
+numba: Any
 try:
     import numba
-    from numba.core.caching import Cache
 
-    tolerate_failed_saves(Cache)
-
-    if not getattr(numba.config, "CACHE_DIR", ""):  # the user's NUMBA_CACHE_DIR wins
-        cache = cache_folder("numba", kernel_cache_dir().name)
-        folder = cache.work_folder()  # a refused or read-only cache: a temporary folder of this process
-        if folder is not None:
-            if folder == cache.path:
-                heal_kernel_cache(folder)
-            setattr(numba.config, "CACHE_DIR", str(folder))  # noqa: B010 - numba.config has no stubs
-    njit, prange = numba.njit, numba.prange
+    njit, prange = _njit, numba.prange
 except ImportError:  # pragma: no cover - numba is a dependency; this keeps a broken install usable
+    numba = None
     njit, prange = _identity, range
 
-__all__ = ["heal_kernel_cache", "kernel_cache_dir", "njit", "prange", "private_folder", "sources_tag"]
+__all__ = [
+    "heal_kernel_cache",
+    "kernel_cache_dir",
+    "kernel_folder",
+    "njit",
+    "prange",
+    "private_folder",
+    "sources_tag",
+]

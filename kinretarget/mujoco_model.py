@@ -1,10 +1,13 @@
 """Build a MuJoCo model from a URDF with the same bodies, joints and kinematics as Pinocchio's.
 
-MuJoCo's own URDF importer is used, after four fixes made on the XML first:
+MuJoCo's own URDF importer is used, after the preparation every simulator's URDF gets
+(:mod:`kinretarget.urdf`: read and written with yourdfpy) and one fix of MuJoCo's own:
 
 * ``package://`` and relative mesh paths are resolved against the given package folders;
 * meshes MuJoCo cannot decode (Collada, ASCII STL, ...) are converted once to binary STL in a cache;
-* degenerate inertias (which MuJoCo refuses to compile) are replaced by a tiny valid one;
+* mass properties MuJoCo would refuse to compile are repaired (the rule of :mod:`kinretarget.urdf.inertia`,
+  PyBullet's too), and welded links without ``<inertial>`` are made massless, as in Pinocchio (MuJoCo
+  would otherwise infer their mass from their geoms);
 * a ``<mujoco><compiler fusestatic="false" .../>`` block keeps every URDF link as a body of the same
   name, so frame names agree with Pinocchio's.
 
@@ -26,32 +29,31 @@ from lxml import etree
 from kinretarget.atomic import failed_io
 from kinretarget.caches import CacheFolder, cache_folder, cache_root
 from kinretarget.errors import RobotModelError
-from kinretarget.urdf_tools import (
+from kinretarget.urdf.document import UrdfDocument
+from kinretarget.urdf.inertia import (
     REPAIRED_INERTIA,
     REPAIRED_MASS,
-    convert_mesh,
-    float_or_nan,
-    is_binary_stl,
-    mesh_scale,
-    moving_links,
-    parse_urdf,
-    resolve_mesh,
-    root_link,
-    set_child,
-    write_inertial,
+    inertia_defects,
+    repair_inertias,
+    zero_welded_inertials,
 )
+from kinretarget.urdf.meshes import convert_mesh, is_binary_stl, rewrite_meshes, search_dirs
+
+__all__ = [
+    "FREE_JOINT_NAME",
+    "REPAIRED_INERTIA",
+    "REPAIRED_MASS",
+    "BuildReport",
+    "MujocoModelError",
+    "build_mujoco_model",
+    "build_mujoco_model_with_report",
+    "default_cache_dir",
+]
 
 logger = logging.getLogger(__name__)
 
 FREE_JOINT_NAME = "root_joint"
 """Name of the free joint added for a free base (Pinocchio's free-flyer is called the same)."""
-
-# Below these, MuJoCo either rejects a moving body (mjMINVAL = 1e-15) or the value is noise.
-_MIN_MASS = 1e-12
-_MIN_PRINCIPAL_INERTIA = 1e-14
-# MuJoCo checks A + B >= C exactly on its own eigen-decomposition; keep a relative margin so a
-# tensor on the boundary (thin ring, flat plate) cannot pass here and fail there through rounding.
-_TRIANGLE_MARGIN = 1e-9
 
 
 class MujocoModelError(RobotModelError):
@@ -65,12 +67,15 @@ class BuildReport:
     Attributes:
         urdf_path: the URDF that was built.
         converted_meshes: source meshes converted to binary STL (or found already converted in the cache).
-        repaired_inertias: ``"<link>: <reason>"`` for every link whose inertial was replaced.
+        repaired_inertias: ``"<link>: <reason>"`` for every link whose mass properties were repaired
+            (:func:`kinretarget.urdf.inertia.repair_inertial`).
+        zero_inertials: welded links without ``<inertial>``, given an explicit zero one.
     """
 
     urdf_path: Path
     converted_meshes: list[Path] = field(default_factory=list)
     repaired_inertias: list[str] = field(default_factory=list)
+    zero_inertials: list[str] = field(default_factory=list)
 
 
 def default_cache_dir() -> Path:
@@ -159,21 +164,26 @@ def build_mujoco_model_with_report(
     """
     urdf_path = Path(urdf_path)
     report = BuildReport(urdf_path=urdf_path)
-    robot = parse_urdf(urdf_path, MujocoModelError)
-    root = root_link(robot, urdf_path, MujocoModelError)
+    document = UrdfDocument.load(urdf_path, MujocoModelError)
+    root = document.root_link()
     if free_base and root == "world":
         raise MujocoModelError(
             f"{urdf_path}: the root link is 'world', i.e. the robot is fixed to the world; "
             "build it with free_base=False"
         )
 
-    _repair_inertias(robot, moving_links(robot, root if free_base else None), urdf_path, report)
-    _prepare_meshes(robot, urdf_path, package_dirs, cache_dir, collision_meshes, report)
+    moving = document.moving_links(free_root=root if free_base else None)
+    defects = inertia_defects(document.robot, moving)
+    report.repaired_inertias += repair_inertias(document.robot, defects, moving, urdf_path)
+    report.zero_inertials += zero_welded_inertials(document.robot, moving)
+    report.converted_meshes += _prepare_meshes(document, package_dirs, cache_dir, collision_meshes)
+    robot = document.write_xml()
+    # yourdfpy has no element for MuJoCo's compiler options: the block is added to its XML. A <mujoco>
+    # block of the file's (carried over) is replaced.
     for old in robot.findall("mujoco"):
         robot.remove(old)
-    mujoco_block = etree.SubElement(robot, "mujoco")
     etree.SubElement(
-        mujoco_block,
+        etree.SubElement(robot, "mujoco"),
         "compiler",
         fusestatic="false",
         discardvisual="true",
@@ -189,68 +199,45 @@ def build_mujoco_model_with_report(
     return model, report
 
 
-def _repair_inertias(robot: etree._Element, moving: set[str], urdf_path: Path, report: BuildReport) -> None:
-    """Replace the degenerate inertias of the URDF's links (MuJoCo refuses them), noted in ``report``."""
-    for link in robot.iterfind("link"):
-        reason = _repair_inertial(link, link.get("name", "") in moving)
-        if reason is not None:
-            report.repaired_inertias.append(f"{link.get('name')}: {reason}")
-    if report.repaired_inertias:
-        logger.info(
-            "%s: replaced %d degenerate inertias: %s",
-            urdf_path,
-            len(report.repaired_inertias),
-            "; ".join(report.repaired_inertias),
-        )
-
-
 def _prepare_meshes(
-    robot: etree._Element,
-    urdf_path: Path,
-    package_dirs: Sequence[Path],
-    cache_dir: Path | None,
-    collision_meshes: bool,
-    report: BuildReport,
-) -> None:
+    document: UrdfDocument, package_dirs: Sequence[Path], cache_dir: Path | None, collision_meshes: bool
+) -> list[Path]:
     """Resolve every mesh, convert the collision meshes MuJoCo cannot read, drop visuals (and collision
-    meshes unless ``collision_meshes``)."""
-    search_dirs = [urdf_path.resolve().parent, *(Path(d) for d in package_dirs)]
-    cache: Path | None = None  # found on the first mesh that needs converting: no folder made otherwise
-    cache_folder_: CacheFolder | None = None
-    for element in [*robot.iterfind("link/visual"), *robot.iterfind("link/collision")]:
-        is_visual = element.tag == "visual"
-        for mesh in element.iter("mesh"):
-            # Resolved even where the geometry is then dropped, so a broken URDF fails here and
-            # not later in Pinocchio or a viewer.
-            source = resolve_mesh(mesh.get("filename"), search_dirs, urdf_path, MujocoModelError)
-            if is_visual or not collision_meshes:
-                continue
-            if _mujoco_can_read(source):
-                mesh.set("filename", str(source))
-                continue
-            if cache is None:
-                cache, cache_folder_ = _mesh_folder(None if cache_dir is None else Path(cache_dir))
-            scale = mesh_scale(mesh, urdf_path, MujocoModelError)
-            try:
-                converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
-            except MujocoModelError as exc:
-                in_cache = cache_folder_ is not None and cache == cache_folder_.path
-                scratch = cache_folder_.scratch() if cache_folder_ is not None and in_cache else None
-                if not failed_io(exc) or scratch is None:
-                    raise
-                # the folder passed the write probe but the mesh did not fit (a full disk)
-                logger.warning("%s; converting the meshes in a temporary folder instead", exc)
-                cache = scratch
-                converted = convert_mesh(source, scale, cache, urdf_path, MujocoModelError)
-            mesh.set("filename", str(converted))
-            # The scale is baked into the converted file.
-            mesh.attrib.pop("scale", None)
-            report.converted_meshes.append(source)
-        # MuJoCo drops visuals anyway (discardvisual); removing them first also skips their meshes.
-        if is_visual or not collision_meshes:
-            parent = element.getparent()
-            assert parent is not None
-            parent.remove(element)
+    geometry unless ``collision_meshes``; MuJoCo drops visuals anyway, with ``discardvisual``).
+
+    Returns:
+        The source of every converted mesh.
+    """
+    urdf_path = document.path
+    folder: CacheFolder | None = None  # found on the first mesh that needs converting: no folder made otherwise
+    work: Path | None = None
+
+    def convert(source: Path, scale: tuple[float, float, float]) -> Path:
+        nonlocal folder, work
+        if folder is None or work is None:
+            work, folder = _mesh_folder(None if cache_dir is None else Path(cache_dir))
+        try:
+            return convert_mesh(source, scale, work, urdf_path, MujocoModelError)
+        except MujocoModelError as exc:
+            scratch = folder.scratch() if work == folder.path else None
+            if not failed_io(exc) or scratch is None:
+                raise
+            # the folder passed the write probe but the mesh did not fit (a full disk)
+            logger.warning("%s; converting the meshes in a temporary folder instead", exc)
+            work = scratch
+            return convert_mesh(source, scale, work, urdf_path, MujocoModelError)
+
+    return rewrite_meshes(
+        document.robot,
+        urdf_path,
+        search_dirs(urdf_path, package_dirs),
+        readable=_mujoco_can_read,
+        convert=convert,
+        visuals=False,
+        collisions=collision_meshes,
+        check_dropped=True,  # so a broken URDF fails here and not later in Pinocchio or a viewer
+        error=MujocoModelError,
+    )
 
 
 def _mujoco_spec(
@@ -262,7 +249,7 @@ def _mujoco_spec(
     sites: Sequence[tuple[str, str, npt.ArrayLike]],
     keep_joints: Sequence[str] | None,
 ) -> mujoco.MjSpec:
-    """The MuJoCo spec of the prepared URDF, welded to ``keep_joints``, with a free joint and ``sites``."""
+    """The MuJoCo spec of the prepared URDF ``robot``, welded to ``keep_joints``, with a free joint and ``sites``."""
     xml = etree.tostring(robot, encoding="unicode")
     try:
         spec = mujoco.MjSpec.from_string(xml)
@@ -306,64 +293,6 @@ def _weld_joints(spec: mujoco.MjSpec, keep: set[str], urdf_path: Path) -> None:
     for joint in list(spec.joints):
         if joint.name not in keep:
             spec.delete(joint)
-
-
-def _repair_inertial(link: etree._Element, moving: bool) -> str | None:
-    """Replace a link's inertial by a tiny valid one if MuJoCo would reject it.
-
-    Args:
-        link: a ``<link>`` element, edited in place.
-        moving: the link gets a joint in MuJoCo, so it needs a positive mass and inertia.
-
-    Returns:
-        Why the inertial was replaced, or None if it was kept.
-    """
-    inertial = link.find("inertial")
-    if inertial is None:
-        if not moving:
-            return None  # a massless welded body is fine in MuJoCo
-        inertial = etree.SubElement(link, "inertial")
-        write_inertial(inertial, REPAIRED_MASS, REPAIRED_INERTIA)
-        return "no <inertial> on a moving link"
-
-    mass_element = inertial.find("mass")
-    mass = float_or_nan(mass_element.get("value") if mass_element is not None else None)
-    inertia_element = inertial.find("inertia")
-    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-    values = [float_or_nan(inertia_element.get(k) if inertia_element is not None else None) for k in keys]
-
-    # A welded body may be massless or inertia-free (sensor frames, tool points); MuJoCo only rejects
-    # negative or non-physical values there. A moving body needs both strictly positive.
-    reasons = []
-    if not (np.isfinite(mass) and (mass > _MIN_MASS or (not moving and mass >= 0.0))):
-        reasons.append(f"mass {mass:g} kg")
-        mass = REPAIRED_MASS
-    inertia: float | None = None
-    welded_zero = not moving and all(v == 0.0 for v in values)
-    if not (welded_zero or _inertia_is_physical(values)):
-        shown = ", ".join(f"{v:g}" for v in values)
-        reasons.append(f"inertia [{shown}] not positive definite or violates A + B >= C")
-        inertia = REPAIRED_INERTIA
-    if not reasons:
-        return None
-    if inertia is None:
-        # Mass alone was bad; keep the (valid) tensor.
-        set_child(inertial, "mass", value=repr(mass))
-    else:
-        write_inertial(inertial, mass, inertia)
-    return ", ".join(reasons)
-
-
-def _inertia_is_physical(values: Sequence[float]) -> bool:
-    """The URDF tensor ``(ixx, ixy, ixz, iyy, iyz, izz)`` [kg m^2] is one MuJoCo accepts."""
-    if not all(np.isfinite(values)):
-        return False
-    ixx, ixy, ixz, iyy, iyz, izz = values
-    tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    a, b, c = np.linalg.eigvalsh(tensor)  # ascending, so c is the largest
-    if a <= _MIN_PRINCIPAL_INERTIA:
-        return False
-    return bool(a + b >= c * (1.0 + _TRIANGLE_MARGIN))
 
 
 def _mujoco_can_read(path: Path) -> bool:

@@ -28,12 +28,22 @@ import numpy as np
 
 from kinretarget.checks import as_numbers, check_plausible
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.ik.fast import OnePose, intervals_one, nearest_inside, refine_candidates, solve_batch, solve_single
+from kinretarget.ik.fast import (
+    MAX_ARCS,
+    Candidates,
+    OnePose,
+    intervals_one,
+    nearest_inside,
+    refine_candidates,
+    solve_batch,
+    solve_single,
+)
 from kinretarget.status import PoseStatus, Status
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
     from kinretarget.collision import SelfCollision
+    from kinretarget.options import Side
     from kinretarget.robots import Robot
 
 _UNUSABLE = int(Status.OUTSIDE_LIMITS | Status.NOT_CONVERGED)  # outside the limits, or refinement failed
@@ -41,19 +51,11 @@ _MOVED, _CLAMPED = int(Status.SWIVEL_MOVED), int(Status.CLAMPED)
 _NEAR_ONE_BY_ONE = 4  # offset arms: alternatives solved one at a time before the rest are batched
 
 
-class _Candidates(NamedTuple):
-    """Alternative poses of one arm: ``q (n, 4)``, ``elbow (n, 3)``, ``usable (n,)`` (limits, convergence)."""
-
-    q: np.ndarray
-    elbow: np.ndarray
-    usable: np.ndarray
-
-
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-__all__ = ["PoseResult", "PoseSelector", "PoseStatus", "TrackResult", "alternative_offsets"]
+__all__ = ["ArmPose", "PoseResult", "PoseSelector", "PoseStatus", "TrackResult", "alternative_offsets"]
 
 
 _F_ALTERNATIVE, _F_HELD, _F_CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)
@@ -75,6 +77,15 @@ def alternative_offsets(n_alternatives: int) -> np.ndarray:
     return out
 
 
+class ArmPose(NamedTuple):
+    """One arm's selection in one frame: its :class:`PoseStatus` flags, the swivel [rad] (NaN: held with no
+    swivel before) and the offset from the IK's swivel [rad]."""
+
+    status: int
+    swivel: float
+    offset: float
+
+
 @dataclass(frozen=True)
 class PoseResult:
     """One frame: the full configuration and, per arm, status flags, swivel [rad] and offset used [rad]."""
@@ -84,7 +95,7 @@ class PoseResult:
     swivel: dict[str, float]
     offset: dict[str, float]
 
-    def names(self, side: str) -> list[str]:
+    def names(self, side: Side) -> list[str]:
         """Readable status flags of one arm."""
         s = self.status[side]
         return [f.name for f in PoseStatus if f and s & f and f.name] or ["OK"]
@@ -99,7 +110,7 @@ class TrackResult:
     swivel: dict[str, np.ndarray]
     offset: dict[str, np.ndarray]
 
-    def count(self, side: str, flag: PoseStatus) -> int:
+    def count(self, side: Side, flag: PoseStatus) -> int:
         """Frames of one arm with ``flag`` set (``OK``: frames with no flag)."""
         s = self.status[side]
         return int(np.count_nonzero(s == 0 if flag == PoseStatus.OK else s & int(flag)))
@@ -143,7 +154,7 @@ class PoseSelector:
         # resolved once: the per-arm checks without input checks (the selector checks its inputs itself)
         self._query = {side: self.checker.arm_query(side) for side in self.robot.arms}
         self._scratch = np.empty(self.robot.model.nq)
-        self._arcs = np.empty((24, 2))
+        self._arcs = np.empty((MAX_ARCS, 2))
         self._nearest = float(self._offsets[0])
         self._jump = self.max_swivel_step + self._nearest
 
@@ -225,8 +236,8 @@ class PoseSelector:
         return PoseResult(q=q, status=status, swivel=swivel, offset=offset)
 
     def select_arm(
-        self, side: str, target: np.ndarray, q: np.ndarray, swivel_previous: float, swivel_wanted: float
-    ) -> tuple[int, float, float]:
+        self, side: Side, target: np.ndarray, q: np.ndarray, swivel_previous: float, swivel_wanted: float
+    ) -> ArmPose:
         """One arm's pose for one frame, written into ``q`` in place; inputs are not checked (hot loops).
 
         Args:
@@ -244,14 +255,6 @@ class PoseSelector:
         wanted = swivel_wanted if math.isfinite(swivel_wanted) else None
         return self._arm(side, target, q, psi_prev, wanted)
 
-    def _solve(self, arm: Arm, p: np.ndarray, psi: float | None, previous: np.ndarray) -> OnePose:
-        """One target: the compiled path, or the general one where an offset arm's tracking does not converge."""
-        one = solve_single(arm, p, psi, previous)
-        if one is None:
-            s = arm.solve(p, swivel=psi, previous=previous)
-            one = OnePose(s.q, s.elbow, s.wrist, float(s.swivel), int(s.status), int(s.iterations), float(s.error))
-        return one
-
     def _free(self, side: str, q: np.ndarray, q_arm: np.ndarray) -> bool:
         """Whether ``q`` with arm ``side`` at ``q_arm`` is free of collision for that arm."""
         scratch = self._scratch
@@ -261,7 +264,7 @@ class PoseSelector:
 
     def _arm(
         self, side: str, target: np.ndarray, q: np.ndarray, psi_prev: float | None, wanted: float | None
-    ) -> tuple[int, float, float]:
+    ) -> ArmPose:
         """Select arm ``side``'s pose in ``q`` (in place); return its status flags, swivel and offset [rad].
 
         ``wanted`` is the swivel the IK pose should have (e.g. the demonstrator's); ``None``: the one
@@ -269,16 +272,16 @@ class PoseSelector:
         """
         arm = self.robot.arms[side]
         q_prev_arm = q[arm.q_index]  # a copy (fancy indexing)
-        first = self._solve(arm, target, wanted, q_prev_arm)
+        first = solve_single(arm, target, wanted, q_prev_arm)
         if first.status & _MOVED:
-            first = self._solve(arm, target, None, q_prev_arm)  # the wanted swivel cannot be held there
+            first = solve_single(arm, target, None, q_prev_arm)  # the wanted swivel cannot be held there
         flags = _F_CLAMPED if first.status & _CLAMPED else 0  # plain ints: enum arithmetic costs microseconds
         if psi_prev is not None:
             # continuity: the swivel moves by at most max_swivel_step per frame unless it must
             step = _wrap(first.swivel - psi_prev)
             if abs(step) > self.max_swivel_step:
                 capped = psi_prev + math.copysign(self.max_swivel_step, step)
-                alt = self._solve(arm, first.wrist, capped, q_prev_arm)
+                alt = solve_single(arm, first.wrist, capped, q_prev_arm)
                 if alt.status & (_UNUSABLE | _MOVED) == 0 and self._free(side, q, alt.q):
                     first = alt
         psi0 = first.swivel
@@ -288,7 +291,7 @@ class PoseSelector:
             chosen_q = first.q
             if self.lower_elbow:
                 for o in self._lower_offsets(psi0):
-                    near = self._solve(arm, first.wrist, psi0 + o, first.q)
+                    near = solve_single(arm, first.wrist, psi0 + o, first.q)
                     if near.elbow[2] >= first.elbow[2] - 1e-9:
                         continue
                     if near.status & (_UNUSABLE | _MOVED | _CLAMPED) == 0 and self._free(side, q, near.q):
@@ -300,12 +303,12 @@ class PoseSelector:
             if chosen_q is not None:
                 flags |= _F_ALTERNATIVE
         if chosen_q is None:
-            return flags | _F_HELD, float("nan") if psi_prev is None else psi_prev, 0.0
+            return ArmPose(flags | _F_HELD, float("nan") if psi_prev is None else psi_prev, 0.0)
         q[arm.q_index] = chosen_q
         psi = _wrap(chosen_psi)
         if psi_prev is not None and abs(_wrap(psi - psi_prev)) > self._jump:
             flags |= _F_JUMPED  # a lowering nudge on top of a capped step is no jump
-        return flags, psi, chosen_psi - psi0
+        return ArmPose(flags, psi, chosen_psi - psi0)
 
     def _lower_offsets(self, psi0: float) -> tuple[float, ...]:
         """Of the two nearest alternatives, those nearer the lowest elbow (swivel 0), nearest it first.
@@ -332,7 +335,7 @@ class PoseSelector:
             # closed form: the arcs of the circle where every joint is inside its limits; none, and no
             # swivel can help (nothing is tested)
             arcs = self._arcs
-            k = intervals_one(arm.constants, first.wrist[0], first.wrist[1], first.wrist[2], arcs)
+            k = intervals_one(arm.constants, first.wrist, arcs)
             if k == 0:
                 return None, psi0
             arcs = arcs[:k]
@@ -343,7 +346,7 @@ class PoseSelector:
             # poses are repaired by one of them); the rest in one batch only if they are needed
             start = min(_NEAR_ONE_BY_ONE, offsets.size)
             for k in range(start):
-                one = self._solve(arm, first.wrist, psi0 + float(offsets[k]), q_prev_arm)
+                one = solve_single(arm, first.wrist, psi0 + float(offsets[k]), q_prev_arm)
                 if one.status & (_UNUSABLE | _MOVED | _CLAMPED) == 0 and self._free(side, q, one.q):
                     return one.q, psi0 + float(offsets[k])
         if start < offsets.size:
@@ -357,7 +360,7 @@ class PoseSelector:
                     return cands.q[k], psi0 + float(offsets[start + k])
         # the samples of eq. 9 can step over a narrow arc inside the limits: try each arc's nearest point
         for psi in nearest_inside(arcs, psi0, inset=1e-4):
-            one = self._solve(arm, first.wrist, float(psi), q_prev_arm)
+            one = solve_single(arm, first.wrist, float(psi), q_prev_arm)
             if one.status & _UNUSABLE == 0 and self._free(side, q, one.q):
                 return one.q, psi0 + _wrap(float(psi) - psi0)
         return None, psi0
@@ -365,18 +368,17 @@ class PoseSelector:
     @staticmethod
     def _candidates(
         arm: Arm, wrist: np.ndarray, psi0: float, offsets: np.ndarray, q_prev_arm: np.ndarray
-    ) -> _Candidates:
+    ) -> Candidates:
         """All alternatives of one arm in one batched solve (limits and convergence come with it)."""
         n = offsets.size
         targets = np.ascontiguousarray(np.broadcast_to(wrist, (n, 3)))
         if arm.spherical:
             ref = np.ascontiguousarray(np.broadcast_to(q_prev_arm, (n, 4)))
-            cf = solve_batch(arm.constants, targets, psi0 + offsets, ref, True)
-            return _Candidates(cf.q, cf.elbow, cf.inside)
+            cf = solve_batch(arm.constants, targets, psi0 + offsets, ref, ref_is_previous=True)
+            return Candidates(cf.q, cf.elbow, cf.inside)
         # an offset arm refines each from the closed form (seeded from the previous pose, the alternatives
         # far from it would stay in its basin)
-        q, elbow, usable = refine_candidates(arm, targets, psi0 + offsets, None)
-        return _Candidates(q, elbow, usable)
+        return refine_candidates(arm, targets, psi0 + offsets, None)
 
     def track(
         self,

@@ -26,8 +26,9 @@ import numpy as np
 import pinocchio as pin
 
 from kinretarget.arms import shoulder_centre
-from kinretarget.errors import ArmStructureError, InvalidInputError, RobotModelError, UnknownNameError
-from kinretarget.specs import SIDES, ArmSpec
+from kinretarget.errors import ArmStructureError, InvalidInputError, RobotModelError
+from kinretarget.options import SIDES, Side, choice
+from kinretarget.specs import ArmSpec
 
 __all__ = [
     "MAX_PRECEDING_DISTANCE",
@@ -78,7 +79,7 @@ class ArmProposal:
         torso_distance: shoulder centre to the origin of the joint the arm hangs from (the torso) [m].
     """
 
-    side: str
+    side: Side
     joints: tuple[str, str, str, str]
     wrist_frame: str
     hand_frame: str
@@ -131,17 +132,15 @@ def _side(name: str, y: float) -> str:
     return _named_side(name) or ("left" if y > 0 else "right")
 
 
-def _check_sides(sides: str | Sequence[str]) -> tuple[str, ...]:
+def _check_sides(sides: str | Sequence[str]) -> tuple[Side, ...]:
     """``sides`` as a tuple of distinct sides; a bare string is one side.
 
     Raises:
         UnknownNameError: a side that is not ``"left"`` or ``"right"``.
         InvalidInputError: no side, or one named twice.
     """
-    wanted = (sides,) if isinstance(sides, str) else tuple(sides)
-    for s in wanted:
-        if s not in SIDES:
-            raise UnknownNameError("side", str(s), SIDES, hint="e.g. sides=('right',) for a one-arm robot")
+    given = (sides,) if isinstance(sides, str) else tuple(sides)
+    wanted = [choice("side", s, SIDES, hint="e.g. sides=('right',) for a one-arm robot") for s in given]
     if not wanted or len(set(wanted)) != len(wanted):
         raise InvalidInputError(f"sides must name 'left' and/or 'right' once each, got {sides!r}")
     return tuple(s for s in SIDES if s in wanted)
@@ -293,36 +292,8 @@ def propose_arms(urdf_path: str | Path, *, sides: str | Sequence[str] = SIDES) -
     """
     wanted = _check_sides(sides)
     path = Path(urdf_path)
-    if not path.is_file():
-        raise RobotModelError(f"URDF file {path} does not exist")
-    try:
-        model = pin.buildModelFromUrdf(str(path))
-    except (RuntimeError, ValueError) as exc:
-        raise RobotModelError(f"Pinocchio cannot read URDF {path}: {exc}") from exc
-    data = model.createData()
-    q = pin.neutral(model)
-    pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-
-    hands, named = _hand_frames(model, data)
-    if not hands["left"] and not hands["right"]:
-        raise ArmStructureError(
-            f"{path.name}: found no hand-like frames (names with hand/wrist/gripper/palm, or end_effector/tool/"
-            f"tcp/flange) on either side; {_HINT}"
-        )
-    missing = [s for s in wanted if not hands[s]]
-    if missing and len(wanted) == 1 and not named:
-        # a one-arm robot whose hand is named for no side: it is the arm of whichever side is asked for
-        other = "right" if wanted[0] == "left" else "left"
-        hands = {wanted[0]: hands[other], other: []}
-    elif missing:
-        found = [s for s in SIDES if hands[s]]
-        shown = ", ".join(str(model.frames[f].name) for f in hands[found[0]][:4])
-        raise ArmStructureError(
-            f"{path.name}: found no hand-like frames (names with hand/wrist/gripper/palm) on both sides: none on "
-            f"the {missing[0]}, some on the {found[0]} ({shown}); for a one-arm robot ask for that side, "
-            f"propose_arms(path, sides=({found[0]!r},)), or {_HINT}"
-        )
+    model, data = _model_at_neutral(path)
+    hands = _hands_for(model, data, wanted, path)
 
     def chain(fid: int) -> list[int]:
         return [j for j in model.supports[model.frames[fid].parentJoint] if j > 0]
@@ -338,38 +309,88 @@ def propose_arms(urdf_path: str | Path, *, sides: str | Sequence[str] = SIDES) -
         left, right = chain(best["left"]), chain(best["right"])
         while common < min(len(left), len(right)) and left[common] == right[common]:
             common += 1
+    return {side: _propose_side(model, data, side, chain(best[side])[common:], best[side], path) for side in wanted}
 
-    proposals = {}
-    for side in wanted:
-        joints = chain(best[side])[common:]
-        revolute = [j for j in joints if model.joints[j].shortname() in _REVOLUTE]
-        names = [str(model.names[j]) for j in revolute]
-        if len(revolute) < 4:
-            unbounded = [str(model.names[j]) for j in joints if model.joints[j].shortname().startswith(_UNBOUNDED)]
-            note = f" (continuous joints, which the IK cannot use, are not counted: {unbounded})" if unbounded else ""
-            raise ArmStructureError(
-                f"{path.name} {side} arm: the chain {names} to {model.frames[best[side]].name} has fewer than four "
-                f"revolute joints (three shoulder rotations and an elbow){note}; {_HINT}"
-            )
-        torso_joint = int(model.parents[revolute[0]])
-        torso = data.oMi[torso_joint].translation.copy()
-        windows = [_window(model, data, revolute, i, best[side], torso) for i in range(len(revolute) - 3)]
-        chosen = _choose(model, windows)
-        if isinstance(chosen, str):
-            raise ArmStructureError(
-                f"{path.name} {side} arm: {chosen} in the chain {names} (torso: {model.names[torso_joint]}):\n"
-                f"{_describe(model, windows)}\n{_HINT}"
-            )
-        proposals[side] = ArmProposal(
-            side=side,
-            joints=tuple(str(model.names[j]) for j in chosen.joints),  # type: ignore[arg-type]
-            wrist_frame=str(model.frames[chosen.wrist].name),
-            hand_frame=str(model.frames[best[side]].name),
-            shoulder_offset=chosen.offset,
-            spherical=chosen.offset < MEET_TOL,
-            chain=tuple(names),
-            upper_arm_length=chosen.upper,
-            forearm_length=chosen.forearm,
-            torso_distance=chosen.torso,
+
+def _model_at_neutral(path: Path) -> tuple[pin.Model, pin.Data]:
+    """The URDF's Pinocchio model and its data with joint Jacobians and frames at the neutral posture."""
+    if not path.is_file():
+        raise RobotModelError(f"URDF file {path} does not exist")
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise RobotModelError(f"Pinocchio cannot read URDF {path}: {exc}") from exc
+    data = model.createData()
+    q = pin.neutral(model)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    return model, data
+
+
+def _hands_for(model: pin.Model, data: pin.Data, wanted: tuple[Side, ...], path: Path) -> dict[str, list[int]]:
+    """The hand-like frames by side, for the sides ``wanted`` (a one-arm robot's unnamed hand for its side).
+
+    Raises:
+        ArmStructureError: no hand-like frame on a side asked for.
+    """
+    hands, named = _hand_frames(model, data)
+    if not hands["left"] and not hands["right"]:
+        raise ArmStructureError(
+            f"{path.name}: found no hand-like frames (names with hand/wrist/gripper/palm, or end_effector/tool/"
+            f"tcp/flange) on either side; {_HINT}"
         )
-    return proposals
+    missing = [s for s in wanted if not hands[s]]
+    if missing and len(wanted) == 1 and not named:
+        # a one-arm robot whose hand is named for no side: it is the arm of whichever side is asked for
+        other = "right" if wanted[0] == "left" else "left"
+        return {wanted[0]: hands[other], other: []}
+    if missing:
+        found = [s for s in SIDES if hands[s]]
+        shown = ", ".join(str(model.frames[f].name) for f in hands[found[0]][:4])
+        raise ArmStructureError(
+            f"{path.name}: found no hand-like frames (names with hand/wrist/gripper/palm) on both sides: none on "
+            f"the {missing[0]}, some on the {found[0]} ({shown}); for a one-arm robot ask for that side, "
+            f"propose_arms(path, sides=({found[0]!r},)), or {_HINT}"
+        )
+    return hands
+
+
+def _propose_side(
+    model: pin.Model, data: pin.Data, side: Side, joints: list[int], hand: int, path: Path
+) -> ArmProposal:
+    """The arm of one side: the best window of four revolute joints of ``joints`` (the chain below the
+    torso to the ``hand`` frame).
+
+    Raises:
+        ArmStructureError: fewer than four revolute joints, or no window passes the checks of an arm.
+    """
+    revolute = [j for j in joints if model.joints[j].shortname() in _REVOLUTE]
+    names = [str(model.names[j]) for j in revolute]
+    if len(revolute) < 4:
+        unbounded = [str(model.names[j]) for j in joints if model.joints[j].shortname().startswith(_UNBOUNDED)]
+        note = f" (continuous joints, which the IK cannot use, are not counted: {unbounded})" if unbounded else ""
+        raise ArmStructureError(
+            f"{path.name} {side} arm: the chain {names} to {model.frames[hand].name} has fewer than four "
+            f"revolute joints (three shoulder rotations and an elbow){note}; {_HINT}"
+        )
+    torso_joint = int(model.parents[revolute[0]])
+    torso = data.oMi[torso_joint].translation.copy()
+    windows = [_window(model, data, revolute, i, hand, torso) for i in range(len(revolute) - 3)]
+    chosen = _choose(model, windows)
+    if isinstance(chosen, str):
+        raise ArmStructureError(
+            f"{path.name} {side} arm: {chosen} in the chain {names} (torso: {model.names[torso_joint]}):\n"
+            f"{_describe(model, windows)}\n{_HINT}"
+        )
+    return ArmProposal(
+        side=side,
+        joints=tuple(str(model.names[j]) for j in chosen.joints),  # type: ignore[arg-type]
+        wrist_frame=str(model.frames[chosen.wrist].name),
+        hand_frame=str(model.frames[hand].name),
+        shoulder_offset=chosen.offset,
+        spherical=chosen.offset < MEET_TOL,
+        chain=tuple(names),
+        upper_arm_length=chosen.upper,
+        forearm_length=chosen.forearm,
+        torso_distance=chosen.torso,
+    )

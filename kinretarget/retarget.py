@@ -19,16 +19,12 @@ collision checkers), then call :meth:`Retargeter.retarget` per demonstration.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import Any, Literal
 
 import numpy as np
 
-from kinretarget.atomic import atomic_write_text
 from kinretarget.continuity import ContinuityPlanner, PlanReport
 from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError, UnknownNameError
@@ -38,29 +34,18 @@ from kinretarget.grids import (
     NusmParams,
     PairSpec,
     ReachGrid,
-    list_mappings,
     load_pair,
     mapping,
     reach_grid,
 )
 from kinretarget.ik.refine import swivel_angles
-from kinretarget.poses import PoseSelector
+from kinretarget.options import MAPPINGS, MappingName, Side, choice
+from kinretarget.poses import PoseSelector, TrackResult
+from kinretarget.retarget_report import RetargetReport, Share
 from kinretarget.robots import Robot, list_robots, load_robot
-from kinretarget.status import PoseStatus
-from kinretarget.trajectory import JointSteps, JointTrajectory
+from kinretarget.trajectory import JointTrajectory
 
 __all__ = ["RetargetReport", "Retargeter", "Share"]
-
-#: What :meth:`RetargetReport.share` counts.
-Share = Literal["inside", "alternative", "held", "clamped"]
-
-_ALTERNATIVE, _HELD, _CLAMPED = int(PoseStatus.ALTERNATIVE), int(PoseStatus.HELD), int(PoseStatus.CLAMPED)
-
-
-def _percentiles(x: np.ndarray) -> dict[str, float] | None:
-    """Median and p95 of the finite values (None if there are none)."""
-    x = x[np.isfinite(x)]
-    return None if x.size == 0 else {"median": float(np.median(x)), "p95": float(np.percentile(x, 95))}
 
 
 def _elbow_swivel(p_shoulder_elbow: np.ndarray, p_shoulder_wrist: np.ndarray) -> np.ndarray:
@@ -98,139 +83,6 @@ def _as_demonstrator(demonstrator: object) -> Robot:
     )
 
 
-@dataclass(frozen=True)
-class RetargetReport:
-    """What happened to each frame of one retargeted demonstration.
-
-    Attributes:
-        robot: the imitator; ``demonstrator``: the model whose grid the demonstration was mapped from.
-        mapping: ``"usm"`` or ``"nusm"``; ``snap``: whether targets were snapped to cell centres.
-        source: the demonstration's source.
-        time: time stamps ``(T,)`` [s].
-        arms: the arms retargeted.
-        demonstrator_cells: per arm, the demonstrator grid cell of each frame ``(T, 3)``.
-        imitator_cells: per arm, the imitator grid cell of each frame ``(T, 3)``.
-        inside: per arm, whether the mapped target fell inside the imitator's reachable cells ``(T,)``.
-        status: per arm, :class:`~kinretarget.status.PoseStatus` flags ``(T,)``.
-        p_demonstrator: per arm, the demonstrator's wrist relative to its shoulder, scaled to the
-            ``human`` model (and fitted, if asked) ``(T, 3)`` [m], body frame.
-        p_target: per arm, the mapped wrist target relative to the imitator's shoulder ``(T, 3)`` [m].
-        p_robot: per arm, the wrist the robot's poses reach, relative to its shoulder ``(T, 3)`` [m].
-        seconds: retargeting time (reading the file excluded) [s].
-        max_joint_speed: largest joint speed of the trajectory [rad/s].
-        steps: the trajectory's joint steps against the robot's velocity limits.
-        swivel: per arm, the robot's swivel per frame ``(T,)`` [rad].
-        swivel_wanted: per arm, the demonstrator's elbow direction as a swivel on the robot's elbow circle
-            ``(T,)`` [rad] (empty when the elbow is not followed; NaN where the demonstration has no elbow).
-        plan: what the continuity plan did (``None`` without one).
-    """
-
-    robot: str
-    demonstrator: str
-    mapping: str
-    snap: bool
-    source: str
-    time: np.ndarray
-    arms: tuple[str, ...]
-    demonstrator_cells: dict[str, np.ndarray]
-    imitator_cells: dict[str, np.ndarray]
-    inside: dict[str, np.ndarray]
-    status: dict[str, np.ndarray]
-    p_demonstrator: dict[str, np.ndarray]
-    p_target: dict[str, np.ndarray]
-    p_robot: dict[str, np.ndarray]
-    seconds: float
-    max_joint_speed: float
-    steps: JointSteps
-    swivel: dict[str, np.ndarray]
-    swivel_wanted: dict[str, np.ndarray]
-    plan: PlanReport | None
-
-    @property
-    def n_frames(self) -> int:
-        return int(self.time.shape[0])
-
-    def share(self, what: Share) -> float:
-        """Share of arm-frames that are ``"inside"`` the reachable space, or took an ``"alternative"``,
-        were ``"held"`` or ``"clamped"``.
-
-        Raises:
-            UnknownNameError: another name (the message lists the four).
-        """
-        if what == "inside":
-            return float(np.mean(np.concatenate([self.inside[s] for s in self.arms])))
-        flags = {"alternative": _ALTERNATIVE, "held": _HELD, "clamped": _CLAMPED}
-        if what not in flags:
-            raise UnknownNameError("share", what, ["inside", *flags])
-        status = np.concatenate([self.status[s] for s in self.arms])
-        return float(np.mean(status & flags[what] != 0))
-
-    @property
-    def frames_per_second(self) -> float:
-        """Frames retargeted per second of computation (both arms)."""
-        return self.n_frames / self.seconds if self.seconds > 0 else math.inf
-
-    def fidelity(self, side: str) -> float:
-        """Shape fidelity of one hand path: Procrustes disparity between the demonstrator's and the robot's
-        wrist paths (each centred and scaled to unit size; 0 = the same shape, 1 = unrelated) ``[0, 1]``."""
-        from scipy.spatial import procrustes
-
-        a, b = self.p_demonstrator[side], self.p_robot[side]
-        if np.ptp(a, axis=0).max() < 1e-9 or np.ptp(b, axis=0).max() < 1e-9:
-            return 0.0 if np.ptp(a, axis=0).max() < 1e-9 and np.ptp(b, axis=0).max() < 1e-9 else 1.0
-        return float(procrustes(a, b)[2])
-
-    def summary(self) -> dict[str, Any]:
-        """The report's figures as plain numbers (what ``to_json`` writes besides the per-frame data)."""
-        return {
-            "robot": self.robot,
-            "demonstrator": self.demonstrator,
-            "mapping": self.mapping,
-            "snap": self.snap,
-            "source": self.source,
-            "frames": self.n_frames,
-            "duration_s": float(self.time[-1] - self.time[0]) if self.n_frames else 0.0,
-            "share_inside": self.share("inside"),
-            "share_alternative": self.share("alternative"),
-            "share_held": self.share("held"),
-            "share_clamped": self.share("clamped"),
-            "max_joint_speed_rad_s": self.max_joint_speed,
-            "frames_per_second": self.frames_per_second,
-            "fidelity": {side: self.fidelity(side) for side in self.arms},
-            "joint_steps": self.steps.summary(),
-            "swivel_deviation_deg": {
-                side: _percentiles(np.degrees(np.abs(d))) for side, d in self.swivel_deviation().items()
-            },
-            "continuity": self.plan.summary() if self.plan is not None else None,
-        }
-
-    def swivel_deviation(self) -> dict[str, np.ndarray]:
-        """Per arm followed, the robot's swivel minus the demonstrator's elbow direction ``(T,)`` [rad],
-        wrapped to ``[-pi, pi)`` (NaN where either is undefined)."""
-        return {
-            side: (self.swivel[side] - wanted + np.pi) % (2.0 * np.pi) - np.pi
-            for side, wanted in self.swivel_wanted.items()
-        }
-
-    def to_json(self) -> str:
-        """Summary plus per-frame cells and status, as JSON."""
-        data = self.summary()
-        data["per_frame"] = {
-            side: {
-                "demonstrator_cell": self.demonstrator_cells[side].tolist(),
-                "imitator_cell": self.imitator_cells[side].tolist(),
-                "inside": self.inside[side].tolist(),
-                "status": [int(s) for s in self.status[side]],
-            }
-            for side in self.arms
-        }
-        return json.dumps(data, indent=1)
-
-    def save_json(self, path: str | Path) -> Path:
-        """Write :meth:`to_json` atomically (a temporary file in the same folder, then a rename)."""
-        return atomic_write_text(path, self.to_json())
-
-
 @dataclass
 class Retargeter:
     """Demonstrator -> imitator retargeting through reachable grids and pose selection (003 §4.4).
@@ -264,7 +116,7 @@ class Retargeter:
 
     imitator: Robot
     demonstrator: Robot | str | None = None
-    mapping: str = "nusm"
+    mapping: MappingName = "nusm"
     snap: bool = False
     follow_elbow: bool = True
     fit_demonstrator: bool = False
@@ -274,6 +126,7 @@ class Retargeter:
     progress: bool = True
     pair: PairSpec | None = None
     continuity: ContinuityPlanner | None = field(default_factory=ContinuityPlanner)
+    _sides: tuple[Side, ...] = field(init=False, repr=False)
     _grids: dict[str, tuple[ReachGrid, ReachGrid]] = field(init=False, repr=False)
     _maps: dict[str, GridMapping] = field(init=False, repr=False)
     _selector: PoseSelector = field(init=False, repr=False)
@@ -288,9 +141,8 @@ class Retargeter:
         self.demonstrator = _as_demonstrator(self.demonstrator)
         if not (math.isfinite(self.max_swivel_speed) and self.max_swivel_speed > 0.0):
             raise InvalidInputError(f"max_swivel_speed must be a positive speed [rad/s], got {self.max_swivel_speed}")
-        if self.mapping not in list_mappings():
-            raise UnknownNameError("mapping", self.mapping, list_mappings())
-        sides = [s for s in self.imitator.arms if s in self.demonstrator.arms]
+        self.mapping = choice("mapping", self.mapping, MAPPINGS)  # the one check of a name given at run time
+        sides = [arm.side for s, arm in self.imitator.arms.items() if s in self.demonstrator.arms]
         if not sides:
             raise InvalidInputError(
                 f"robot {self.imitator.name!r} has no arm ({sorted(self.imitator.arms)}) that the demonstrator "
@@ -304,6 +156,7 @@ class Retargeter:
         demo_spec = GridSpec() if self.pair is None else self.pair.demonstrator_grid
         imit_spec = GridSpec() if self.pair is None else self.pair.imitator_grid
         nusm = NusmParams() if self.pair is None else self.pair.nusm
+        self._sides = tuple(sides)
         self._grids = {
             side: (
                 reach_grid(self.demonstrator, side, demo_spec, progress=self.progress),
@@ -322,9 +175,9 @@ class Retargeter:
         )
 
     @property
-    def arms(self) -> tuple[str, ...]:
+    def arms(self) -> tuple[Side, ...]:
         """The arms retargeted (those both bodies have)."""
-        return tuple(self._grids)
+        return self._sides
 
     def grids(self, side: str) -> tuple[ReachGrid, ReachGrid]:
         """The demonstrator's and the imitator's reachable grids of one arm."""
@@ -351,17 +204,13 @@ class Retargeter:
         paths: dict[str, np.ndarray] = {}
         elbows: dict[str, np.ndarray] = {}
         for side in self.arms:
-            shoulder = demo[f"{side}_shoulder"]
-            wrist = demo[f"{side}_wrist"]
-            # body axes: a person who turns or leans keeps its arms where they are relative to itself
-            p_body = np.einsum("tji,tj->ti", R_world_body, wrist - shoulder)
-            upper, fore = demo.arm_lengths(side)
             arm = self.demonstrator.arms[side]
-            paths[side] = p_body * ((arm.upper_arm_length + arm.forearm_length) / (upper + fore))
+            # body axes: a person who turns or leans keeps its arms where they are relative to itself
+            paths[side] = demo.arm_path(side, R_world_body, arm_length=arm.upper_arm_length + arm.forearm_length)
             if f"{side}_elbow" in demo.names:
-                elbows[side] = np.einsum("tji,tj->ti", R_world_body, demo[f"{side}_elbow"] - shoulder)
+                elbows[side] = demo.in_frames(f"{side}_elbow", R_world_body, origin=f"{side}_shoulder")
             else:
-                elbows[side] = np.full(p_body.shape, np.nan)
+                elbows[side] = np.full(paths[side].shape, np.nan)
         return paths, elbows
 
     def _fit(self, paths: dict[str, np.ndarray], swivels: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -429,59 +278,71 @@ class Retargeter:
         paths, elbows = self._body_arms(demo)
         if self._fitter is not None:
             paths = self._fit(paths, {side: _elbow_swivel(elbows[side], p) for side, p in paths.items()})
-        robot = self.imitator
-        targets: dict[str, np.ndarray] = {}
-        demo_cells: dict[str, np.ndarray] = {}
-        imit_cells: dict[str, np.ndarray] = {}
-        inside: dict[str, np.ndarray] = {}
-        p_target: dict[str, np.ndarray] = {}
-        for side, p in paths.items():
-            mapped = self._maps[side].map(p, snap=self.snap)
-            p_target[side] = mapped.p_shoulder
-            inside[side] = mapped.inside
-            demo_cells[side] = mapped.demo_cell
-            imit_cells[side] = mapped.imit_cell
-            targets[side] = robot.arms[side].shoulder + mapped.p_shoulder
-        q0 = robot.q_neutral if q_start is None else q_start
-        selector = self._selector
-        if demo.n_frames > 1:
-            step = self.max_swivel_speed * float(np.median(np.diff(demo.time)))
-            selector = replace(selector, max_swivel_step=step)  # the same checker: nothing is rebuilt
+        mapped = {side: self._maps[side].map(p, snap=self.snap) for side, p in paths.items()}
+        targets = {side: self.imitator.arms[side].shoulder + m.p_shoulder for side, m in mapped.items()}
+        q0 = self.imitator.q_neutral if q_start is None else q_start
         # the demonstrator's elbow direction on the robot's own elbow circle (not its swivel angle: where
         # an arm points up, the circles' reference directions of two slightly different wrists differ a lot)
-        wanted = {side: _elbow_swivel(elbows[side], p_target[side]) for side in paths} if self.follow_elbow else None
-        track = selector.track(targets, q0, swivels=wanted)
-        plan = None
-        if self.continuity is not None:
-            track, plan = self.continuity.plan(selector, targets, track, demo.time, q0, wanted)
+        wanted = (
+            {side: _elbow_swivel(elbows[side], mapped[side].p_shoulder) for side in paths}
+            if self.follow_elbow
+            else None
+        )
+        track, plan = self._track(demo.time, targets, q0, wanted)
         seconds = time.perf_counter() - t0
-        status = np.stack([track.status[s] for s in self.arms], axis=1).astype(np.int32)
-        trajectory = JointTrajectory.from_configurations(robot, demo.time, track.q, status, arms=self.arms)
-        p_robot = {}
-        for side in self.arms:
-            arm = robot.arms[side]
-            wrist, _ = arm.forward_fast(track.q[:, arm.q_index])
-            p_robot[side] = wrist - arm.shoulder
+        trajectory = self._trajectory(demo.time, track)
         report = RetargetReport(
-            robot=robot.name,
+            robot=self.imitator.name,
             demonstrator=self.demonstrator.name if isinstance(self.demonstrator, Robot) else "",
             mapping=self.mapping,
             snap=self.snap,
             source=demo.source,
             time=np.asarray(demo.time, dtype=float),
             arms=self.arms,
-            demonstrator_cells=demo_cells,
-            imitator_cells=imit_cells,
-            inside=inside,
+            demonstrator_cells={side: m.demo_cell for side, m in mapped.items()},
+            imitator_cells={side: m.imit_cell for side, m in mapped.items()},
+            inside={side: m.inside for side, m in mapped.items()},
             status={side: track.status[side].copy() for side in self.arms},
             p_demonstrator=paths,
-            p_target=p_target,
-            p_robot=p_robot,
+            p_target={side: m.p_shoulder for side, m in mapped.items()},
+            p_robot=self._robot_wrists(track),
             seconds=seconds,
             max_joint_speed=trajectory.max_speed() if len(demo.time) > 1 else 0.0,
-            steps=trajectory.steps(robot),
+            steps=trajectory.steps(self.imitator),
             swivel=dict(track.swivel),
             swivel_wanted=dict(wanted) if wanted is not None else {},
             plan=plan,
         )
         return trajectory, report
+
+    def _track(
+        self,
+        stamps: np.ndarray,
+        targets: dict[str, np.ndarray],
+        q0: np.ndarray,
+        wanted: dict[str, np.ndarray] | None,
+    ) -> tuple[TrackResult, PlanReport | None]:
+        """The robot's valid poses for wrist ``targets (T, 3)`` [m] at ``stamps (T,)`` [s] from ``q0``: frame
+        by frame, with the swivel capped at the clip's rate, then planned for continuity (if asked)."""
+        selector = self._selector
+        if stamps.size > 1:
+            step = self.max_swivel_speed * float(np.median(np.diff(stamps)))
+            selector = replace(selector, max_swivel_step=step)  # the same checker: nothing is rebuilt
+        track = selector.track(targets, q0, swivels=wanted)
+        if self.continuity is None:
+            return track, None
+        return self.continuity.plan(selector, targets, track, stamps, q0, wanted)
+
+    def _trajectory(self, stamps: np.ndarray, track: TrackResult) -> JointTrajectory:
+        """The track as a joint trajectory at ``stamps (T,)`` [s], its arms' status as the status columns."""
+        status = np.stack([track.status[s] for s in self.arms], axis=1).astype(np.int32)
+        return JointTrajectory.from_configurations(self.imitator, stamps, track.q, status, arms=self.arms)
+
+    def _robot_wrists(self, track: TrackResult) -> dict[str, np.ndarray]:
+        """Per arm, the wrist the track's poses reach, relative to the shoulder ``(T, 3)`` [m]."""
+        out: dict[str, np.ndarray] = {}
+        for side in self.arms:
+            arm = self.imitator.arms[side]
+            wrist, _ = arm.forward_fast(track.q[:, arm.q_index])
+            out[side] = wrist - arm.shoulder
+        return out

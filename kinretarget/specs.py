@@ -15,9 +15,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import Any, Literal, cast, get_args
+from typing import Any, cast
 
 from kinretarget.errors import RobotModelError, RobotSpecError, UnknownNameError
+from kinretarget.options import BASES, SIDES, Base, Side
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -25,12 +26,6 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 ERD_PREFIX = "example-robot-data:"
-#: An arm's side.
-Side = Literal["left", "right"]
-#: A robot's base: bolted to the world, or a free-flyer root joint.
-Base = Literal["fixed", "free"]
-SIDES: tuple[Side, ...] = get_args(Side)
-BASES: tuple[Base, ...] = get_args(Base)
 
 
 @cache
@@ -69,7 +64,7 @@ class ArmSpec:
         wrist_frame: the frame whose origin the IK places [any Pinocchio frame after the elbow].
     """
 
-    side: str
+    side: Side
     joints: tuple[str, str, str, str]
     wrist_frame: str
 
@@ -214,7 +209,7 @@ def parse_spec(table: Mapping[str, Any], source: str = "") -> RobotSpec:
         arms_table = _require(table, "arms", where)
         arms = {
             side: ArmSpec(
-                side=side,
+                side=cast(Side, side),  # checked by ArmSpec, which raises a RobotSpecError
                 joints=tuple(_require(a, "joints", f"{where} [arms.{side}]")),
                 wrist_frame=str(_require(a, "wrist_frame", f"{where} [arms.{side}]")),
             )

@@ -194,12 +194,7 @@ def retime(
         InvalidInputError: a fraction outside (0, 1], a bad ``spread`` or ``max_iterations``, or a
             trajectory for another robot.
     """
-    for label, value in (("velocity_fraction", velocity_fraction), ("effort_fraction", effort_fraction)):
-        if not (isinstance(value, int | float) and math.isfinite(value) and 0.0 < value <= 1.0):
-            raise InvalidInputError(f"{label} must be in (0, 1], got {value!r}")
-    for label, count in (("spread", spread), ("max_iterations", max_iterations)):
-        if isinstance(count, bool) or not isinstance(count, int) or count < (0 if label == "spread" else 1):
-            raise InvalidInputError(f"{label} must be a {'non-negative' if label == 'spread' else 'positive'} integer")
+    _check_settings(velocity_fraction, effort_fraction, spread, max_iterations)
     steps = trajectory.steps(robot)  # also checks the robot
     T = trajectory.n_frames
     duration = float(trajectory.time[-1] - trajectory.time[0])
@@ -211,29 +206,9 @@ def retime(
     h = h0 * np.maximum(1.0, steps.ratio / velocity_fraction)
     bound = effort_fraction * dyn.effort
     tau, grav = dyn.torques(trajectory.time)
-    effort_before, joint_before = 0.0, ""
-    if dyn.effort.size:
-        share = np.abs(tau) / dyn.effort
-        k, j = np.unravel_index(int(np.argmax(share)), share.shape)
-        effort_before, joint_before = float(share[k, j]), dyn.names[j]
+    effort_before, joint_before = _largest_share(tau, dyn)
     static = (np.abs(grav) > STATIC_SHARE * bound).any(axis=1)
-    settled = False
-    iterations = 0
-    while True:
-        tau, grav = dyn.torques(_stamps(trajectory.time[0], h))
-        s = _stretch(tau, grav, bound, dyn.effort)
-        if s.max() <= 1.0 + 1e-3:
-            settled = True
-        if settled or iterations == max_iterations:
-            break
-        iterations += 1
-        seg = np.maximum(s[:-1], s[1:])  # a step carries the stretch of both its frames
-        h = h * (_running_max(seg, spread) if spread else seg)
-    if not settled:
-        # The local stretches did not settle: slowing everything by the rest divides every dynamic torque
-        # by its square, which meets the bound.
-        h = h * float(s.max())
-        tau, grav = dyn.torques(_stamps(trajectory.time[0], h))
+    h, tau, iterations = _stretch_steps(dyn, trajectory.time[0], h, bound, spread, max_iterations)
     retimed = JointTrajectory(
         _stamps(trajectory.time[0], h),
         trajectory.joint_names,
@@ -253,6 +228,53 @@ def retime(
         static_frames=tuple(int(k) for k in np.flatnonzero(static)),
         iterations=iterations,
     )
+
+
+def _check_settings(velocity_fraction: float, effort_fraction: float, spread: int, max_iterations: int) -> None:
+    """Refuse the settings of :func:`retime` out of range (``InvalidInputError``)."""
+    for label, value in (("velocity_fraction", velocity_fraction), ("effort_fraction", effort_fraction)):
+        if not (isinstance(value, int | float) and math.isfinite(value) and 0.0 < value <= 1.0):
+            raise InvalidInputError(f"{label} must be in (0, 1], got {value!r}")
+    for label, count in (("spread", spread), ("max_iterations", max_iterations)):
+        if isinstance(count, bool) or not isinstance(count, int) or count < (0 if label == "spread" else 1):
+            raise InvalidInputError(f"{label} must be a {'non-negative' if label == 'spread' else 'positive'} integer")
+
+
+def _largest_share(tau: np.ndarray, dyn: _Dynamics) -> tuple[float, str]:
+    """The largest share of an effort limit that the torques ``tau (T, m)`` [N m] need, and its joint
+    (``0.0, ""`` without effort-limited joints)."""
+    if not dyn.effort.size:
+        return 0.0, ""
+    share = np.abs(tau) / dyn.effort
+    k, j = np.unravel_index(int(np.argmax(share)), share.shape)
+    return float(share[k, j]), dyn.names[j]
+
+
+def _stretch_steps(
+    dyn: _Dynamics, t0: float, h: np.ndarray, bound: np.ndarray, spread: int, max_iterations: int
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Step durations ``h (T-1,)`` [s] stretched until every frame's torque is inside ``bound (m,)`` [N m]
+    (module docstring): local stretches spread over ``spread`` steps on each side, at most
+    ``max_iterations`` passes, then the rest by slowing everything uniformly. Returns the durations, the
+    torques ``(T, m)`` [N m] at them and the passes made."""
+    settled = False
+    iterations = 0
+    while True:
+        tau, grav = dyn.torques(_stamps(t0, h))
+        s = _stretch(tau, grav, bound, dyn.effort)
+        if s.max() <= 1.0 + 1e-3:
+            settled = True
+        if settled or iterations == max_iterations:
+            break
+        iterations += 1
+        seg = np.maximum(s[:-1], s[1:])  # a step carries the stretch of both its frames
+        h = h * (_running_max(seg, spread) if spread else seg)
+    if not settled:
+        # The local stretches did not settle: slowing everything by the rest divides every dynamic torque
+        # by its square, which meets the bound.
+        h = h * float(s.max())
+        tau, _ = dyn.torques(_stamps(t0, h))
+    return h, tau, iterations
 
 
 def _stretch(tau: np.ndarray, grav: np.ndarray, bound: np.ndarray, effort: np.ndarray) -> np.ndarray:

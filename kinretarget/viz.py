@@ -20,6 +20,7 @@ from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.status import PoseStatus
 
 if TYPE_CHECKING:
+    from matplotlib.artist import Artist
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
@@ -249,15 +250,12 @@ def plot_joints(
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
 
     trajectory.check_robot(robot)
     groups = _joint_groups(trajectory, robot, joints)
     plotted = [n for _, names, _ in groups for n in names]
     fast_frames, fast_cols = over_limit_steps(trajectory, robot, plotted)
-    model = robot.model
-    t, P = trajectory.time, trajectory.positions
+    t = trajectory.time
     edges = _frame_edges(t)
 
     fig = Figure(figsize=(11.0, 0.6 + 2.8 * len(groups)), layout="constrained")
@@ -266,38 +264,8 @@ def plot_joints(
     for title, names, sides in groups:
         ax = fig.add_subplot(len(groups), 1, len(axes) + 1, sharex=axes[0] if axes else None)
         axes.append(ax)
-        handles: list[Line2D | Patch] = []
-        for k, name in enumerate(names):
-            colour = f"C{k % 10}"
-            c = trajectory.joint_names.index(name)
-            (line,) = ax.plot(t, P[:, c], color=colour, lw=1.1, label=name)
-            handles.append(line)
-            jm = model.joints[robot.joint_id(name)]
-            if jm.nq == 1:  # a continuous joint (cos, sin) has no position limits
-                for limit in (model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]):
-                    if np.isfinite(limit) and abs(limit) < 1e6:
-                        ax.axhline(float(limit), color=colour, ls="--", lw=0.8, alpha=0.8)
-            fast = fast_frames[fast_cols == c]
-            if fast.size:
-                ax.plot(t[fast], P[fast, c], "o", ms=5, mfc="none", mec="red", mew=1.2, zorder=5)
-        handles.append(Line2D([], [], color="0.3", ls="--", lw=0.8, label="position limits"))
-        n_fast = int(np.isin(fast_cols, [trajectory.joint_names.index(n) for n in names]).sum())
-        if n_fast:
-            handles.append(
-                Line2D([], [], ls="", marker="o", ms=5, mfc="none", mec="red", label=f"over velocity limit ({n_fast})")
-            )
-        for flag_name, colour, label in _FLAG_STYLES:
-            flag = int(PoseStatus[flag_name])
-            frames = 0
-            for side in sides:
-                mask = trajectory.arm_status(side) & flag != 0
-                frames += int(mask.sum())
-                for start, stop in _runs(mask):
-                    ax.axvspan(float(edges[start]), float(edges[stop]), color=colour, alpha=0.15, lw=0)
-            if frames:
-                handles.append(
-                    Patch(color=colour, alpha=0.3, label=f"{label} ({frames} frame{'s' if frames > 1 else ''})")
-                )
+        handles = _joint_lines(ax, trajectory, robot, names, fast_frames, fast_cols)
+        handles += _flag_shading(ax, trajectory, sides, edges)
         ax.set_title(title, fontsize=9, loc="left")
         ax.set_ylabel("angle [rad]", fontsize=8)
         ax.tick_params(labelsize=7)
@@ -311,3 +279,60 @@ def plot_joints(
         fontsize=10,
     )
     return save_figure(fig, path)
+
+
+def _joint_lines(
+    ax: Axes,
+    trajectory: JointTrajectory,
+    robot: Robot,
+    names: Sequence[str],
+    fast_frames: np.ndarray,
+    fast_cols: np.ndarray,
+) -> list[Artist]:
+    """Draw the joints ``names`` of one panel: each angle over time in its own colour, its position limits
+    dashed, red rings on the frames reached too fast (``fast_frames``, ``fast_cols`` of
+    :func:`over_limit_steps`). Returns the legend's handles."""
+    from matplotlib.lines import Line2D
+
+    model = robot.model
+    t, P = trajectory.time, trajectory.positions
+    handles: list[Artist] = []
+    for k, name in enumerate(names):
+        colour = f"C{k % 10}"
+        c = trajectory.joint_names.index(name)
+        (line,) = ax.plot(t, P[:, c], color=colour, lw=1.1, label=name)
+        handles.append(line)
+        jm = model.joints[robot.joint_id(name)]
+        if jm.nq == 1:  # a continuous joint (cos, sin) has no position limits
+            for limit in (model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]):
+                if np.isfinite(limit) and abs(limit) < 1e6:
+                    ax.axhline(float(limit), color=colour, ls="--", lw=0.8, alpha=0.8)
+        fast = fast_frames[fast_cols == c]
+        if fast.size:
+            ax.plot(t[fast], P[fast, c], "o", ms=5, mfc="none", mec="red", mew=1.2, zorder=5)
+    handles.append(Line2D([], [], color="0.3", ls="--", lw=0.8, label="position limits"))
+    n_fast = int(np.isin(fast_cols, [trajectory.joint_names.index(n) for n in names]).sum())
+    if n_fast:
+        handles.append(
+            Line2D([], [], ls="", marker="o", ms=5, mfc="none", mec="red", label=f"over velocity limit ({n_fast})")
+        )
+    return handles
+
+
+def _flag_shading(ax: Axes, trajectory: JointTrajectory, sides: Sequence[str], edges: np.ndarray) -> list[Artist]:
+    """Shade the frames whose status on the arms ``sides`` carries a flag of ``_FLAG_STYLES``, one colour per
+    flag, between the frames' time ``edges`` [s]. Returns the legend's handles (a flag no frame has: none)."""
+    from matplotlib.patches import Patch
+
+    handles: list[Artist] = []
+    for flag_name, colour, label in _FLAG_STYLES:
+        flag = int(PoseStatus[flag_name])
+        frames = 0
+        for side in sides:
+            mask = trajectory.arm_status(side) & flag != 0
+            frames += int(mask.sum())
+            for start, stop in _runs(mask):
+                ax.axvspan(float(edges[start]), float(edges[stop]), color=colour, alpha=0.15, lw=0)
+        if frames:
+            handles.append(Patch(color=colour, alpha=0.3, label=f"{label} ({frames} frame{'s' if frames > 1 else ''})"))
+    return handles

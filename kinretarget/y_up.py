@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.urdf_tools import collada_is_y_up
+from kinretarget.urdf.meshes import collada_is_y_up
 
 __all__ = ["R_ZUP_YUP", "YUpVote", "is_y_up", "turn_y_up", "y_up_votes"]
 

@@ -105,7 +105,7 @@ def test_an_internal_fault_is_one_clear_line(
     def broken(args: object) -> int:
         raise ZeroDivisionError("a fault")
 
-    monkeypatch.setattr(cli, "_cmd_robots", broken)
+    monkeypatch.setattr(cli.motion, "_cmd_robots", broken)
     assert cli.main(["robots"]) == 3
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "internal error (ZeroDivisionError: a fault)" in err[0] and "--debug" in err[0]

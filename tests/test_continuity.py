@@ -284,7 +284,7 @@ def test_nearest_turn_unwraps_only_where_the_limits_allow_another_turn() -> None
 def test_a_joint_with_more_than_a_turn_keeps_unwrapping_when_tracked(tmp_path) -> None:
     """hoap with its left shoulder pitch widened to +-7 rad: from a previous pose one turn up, the IK stays
     on that turn instead of jumping 2 pi back."""
-    from kinretarget.ik.single import solve_single
+    from kinretarget.ik.fast import solve_single
     from kinretarget.specs import get_spec
 
     spec = get_spec("hoap")
@@ -427,10 +427,10 @@ def test_keep_off_limits_moves_arm_joints_inside_the_margin_and_never_into_colli
 
 @pytest.mark.parametrize("name", ["hoap", "talos"])  # a spherical shoulder and an offset one
 def test_warm_up_loads_the_plans_kernels_before_a_clip_is_timed(robots: dict[str, kr.Robot], name: str) -> None:
-    from kinretarget import continuity
+    from kinretarget.continuity import kernels
 
     seconds = Retargeter(robots[name]).warm_up()
     assert seconds > 0.0
-    assert continuity._viterbi.signatures  # loaded (or compiled) although the warm-up wave has no jump
+    assert kernels.viterbi.signatures  # loaded (or compiled) although the warm-up wave has no jump
     if robots[name].arms["left"].spherical:
-        assert continuity._spherical_tracks.signatures
+        assert kernels.spherical_tracks.signatures

@@ -26,7 +26,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import numba
 import numpy as np
 import pybullet as pb
 import pytest
@@ -35,10 +34,12 @@ import trimesh
 import kinretarget as kr
 from kinretarget.atomic import STALE_AFTER, atomic_write_text
 from kinretarget.caches import CACHE_ENV, cache_folder
+from kinretarget.files import read_versioned_npz, with_metadata
 from kinretarget.grids import GridSpec, reach_grid
 from kinretarget.grids import cache as grid_cache
+from kinretarget.grids.cache import FILE_FORMAT, FILE_VERSION
 from kinretarget.io import bundled_clip, read_demonstration
-from kinretarget.jit import heal_kernel_cache, sources_tag
+from kinretarget.jit import heal_kernel_cache, kernel_folder, sources_tag
 from kinretarget.outputs import OutputSet, verify_output_set
 from kinretarget.sim.model import prepare_urdf
 
@@ -92,7 +93,7 @@ print("feasible" if execution.feasible else "infeasible")
 # -- running -----------------------------------------------------------------------------------------------
 def _env(cache: Path) -> dict[str, str]:
     # the session's compiled kernels (warm after the first run), the run's own grid and simulator caches
-    return {**os.environ, CACHE_ENV: str(cache), "NUMBA_CACHE_DIR": str(numba.config.CACHE_DIR), "MPLBACKEND": "Agg"}
+    return {**os.environ, CACHE_ENV: str(cache), "NUMBA_CACHE_DIR": str(kernel_folder()), "MPLBACKEND": "Agg"}
 
 
 def _start(script: Path, clip: Path, cache: Path, out: Path) -> subprocess.Popen[bytes]:
@@ -149,7 +150,7 @@ def clip(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def reference(script: Path, clip: Path, tmp_path_factory: pytest.TempPathFactory) -> Reference:
     folder = tmp_path_factory.mktemp("reference")
-    if not any(Path(numba.config.CACHE_DIR).rglob("*.nbi")):  # compile the kernels first: time a run, not that
+    if not any(Path(str(kernel_folder())).rglob("*.nbi")):  # compile the kernels first: time a run, not that
         _run(script, clip, folder / "warm-up", folder / "warm-up-out")
     sources, t0 = _sources(), time.perf_counter()
     log = _run(script, clip, folder / "cache", folder / "out")
@@ -200,9 +201,10 @@ def _same_outputs(out: Path, expected: Path) -> None:
         assert verify_output_set(out, stem) == []
 
 
-def _grid_arrays(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files if k != "stats"}  # stats holds the build's wall-clock time
+def _grid_arrays(path: Path) -> dict[str, object]:
+    meta, arrays = read_versioned_npz(path, FILE_FORMAT, FILE_VERSION, "reachable grid")
+    meta.pop("stats")  # the build's wall-clock time
+    return {**arrays, "metadata": meta}
 
 
 def _whole_cache(cache: Path, expected: Path) -> None:
@@ -364,16 +366,15 @@ def _planted(reference: Reference, folder: Path) -> Path:
     that has only every third reachable cell (a file someone else put there)."""
     shutil.copytree(reference.cache / "grids", folder / "grids")
     (planted,) = (folder / "grids").glob("hoap_left_*.npz")
-    with np.load(planted, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    shape = tuple(int(n) for n in arrays["shape"])
+    meta, arrays = read_versioned_npz(planted, FILE_FORMAT, FILE_VERSION, "reachable grid")
+    shape = tuple(int(n) for n in meta["shape"])
     reachable = np.unpackbits(arrays["reachable"], count=int(np.prod(shape))).astype(bool)
     cells = np.flatnonzero(reachable)
     keep = np.zeros(cells.size, dtype=bool)
     keep[::3] = True
     reachable[cells[~keep]] = False
     arrays.update(reachable=np.packbits(reachable), witness=arrays["witness"][keep])
-    np.savez_compressed(planted, **arrays)
+    np.savez_compressed(planted, **with_metadata(FILE_FORMAT, FILE_VERSION, meta, arrays))
     return planted
 
 

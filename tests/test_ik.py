@@ -287,7 +287,8 @@ def test_compiled_kernels_are_cached_per_version_of_the_sources(tmp_path: Path) 
     """A kernel that inlines a function of another file must not outlive an edit of that file."""
     import numba
 
-    from kinretarget.jit import kernel_cache_dir, sources_tag
+    from kinretarget.ik.kernel import nearest_turn
+    from kinretarget.jit import kernel_cache_dir, kernel_folder, sources_tag
 
     a, b = tmp_path / "a.py", tmp_path / "b.py"
     a.write_text("x = 1\n")
@@ -297,7 +298,10 @@ def test_compiled_kernels_are_cached_per_version_of_the_sources(tmp_path: Path) 
     b.write_text("y = 3\n")  # the other file changes: so does the folder
     assert sources_tag([a, b]) != tag
     folder = kernel_cache_dir()
-    assert folder.parent.name == "numba" and str(folder) == numba.config.CACHE_DIR
+    assert folder.parent.name == "numba" and kernel_folder() == folder
+    # the folder is given to each kernel: numba's process-wide setting stays the user's (none here)
+    assert nearest_turn._cache._cache_path.startswith(str(folder))
+    assert os.environ.get("NUMBA_CACHE_DIR", "") == numba.config.CACHE_DIR
 
 
 def _run(code: str, cache: Path) -> subprocess.CompletedProcess[str]:
@@ -308,7 +312,8 @@ def _run(code: str, cache: Path) -> subprocess.CompletedProcess[str]:
 
 _KERNEL = (
     "import numba; from kinretarget.ik.kernel import nearest_turn; "
-    "print(nearest_turn(7.0, 0.5, -10.0, 10.0)); print(numba.config.CACHE_DIR)"
+    "from kinretarget.jit import kernel_folder; "
+    "print(nearest_turn(7.0, 0.5, -10.0, 10.0)); print(kernel_folder())"
 )
 
 
@@ -346,11 +351,31 @@ def test_a_kernel_cache_others_can_write_is_not_loaded(tmp_path: Path) -> None:
 def test_the_serial_and_the_parallel_kernels_have_their_own_cache_files() -> None:
     # numba keys its cache files by the function's qualified name, not by its parallel flag: twins named
     # alike would share one entry, and a process would load the serial build for batches (one core)
-    from kinretarget.ik import kernel, refine
+    from kinretarget.ik import batch, refine_kernels
 
     for serial, parallel in (
-        (kernel._solve_serial, kernel._solve_parallel),
-        (refine._refine_serial, refine._refine_parallel),
+        (batch._solve_serial, batch._solve_parallel),
+        (refine_kernels._refine_serial, refine_kernels._refine_parallel),
     ):
         s, p = getattr(serial, "py_func", serial), getattr(parallel, "py_func", parallel)
         assert s.__qualname__ != p.__qualname__ and s.__code__ is p.__code__
+
+
+def test_the_method_is_chosen_once_when_the_arm_is_built(robots: dict[str, kr.Robot]) -> None:
+    from kinretarget.ik.fast import solve_single
+    from kinretarget.ik.methods import CLOSED_FORM, REFINED
+
+    for robot in robots.values():
+        for arm in robot.arms.values():
+            assert arm.method is (CLOSED_FORM if arm.spherical else REFINED)
+            assert arm.constants is arm.geometry.packed  # one packed chain array, built once
+    # the fast path answers one target like Arm.solve: in one compiled call, or through the batch path
+    for name in ("hoap", "talos"):
+        arm = robots[name].arms["left"]
+        q = random_arm_q(arm, 1, seed=3)[0]
+        p, _ = arm.forward(q)
+        for swivel, previous in ((0.4, None), (0.4, q + 0.05), (None, q + 0.05)):
+            one = solve_single(arm, p, swivel, previous)
+            sol = arm.solve(p, swivel=swivel, previous=previous)
+            np.testing.assert_array_equal(one.q, sol.q)
+            assert one.status == int(sol.status) and one.swivel == float(sol.swivel)

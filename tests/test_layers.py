@@ -24,8 +24,8 @@ PACKAGE = ROOT / "kinretarget"
 #: inside a layer the imports must not form a circle. A module's layer is the first match of its name
 #: below ``kinretarget.`` (a package name covers its submodules).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("errors", "atomic", "caches", "outputs", "jit", "status", "checks", "files", "formats")),
-    ("robot description", ("specs", "urdf_tools", "mujoco_model")),
+    ("foundation", ("errors", "options", "atomic", "caches", "outputs", "jit", "status", "checks", "files", "formats")),
+    ("robot description", ("specs", "urdf", "mujoco_model")),
     ("ik", ("ik",)),
     ("robot and arms", ("arms", "y_up", "robots", "proposal")),
     ("motion data", ("timeseries", "demonstration", "trajectory", "io")),
@@ -34,7 +34,17 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("reachable grids", ("grids",)),
     (
         "motion assembly",
-        ("transitions", "timing", "holding", "continuity", "bridges", "off_limits", "executable", "retarget"),
+        (
+            "transitions",
+            "timing",
+            "holding",
+            "continuity",
+            "bridges",
+            "off_limits",
+            "executable",
+            "retarget_report",
+            "retarget",
+        ),
     ),
     ("execution and plots", ("viz", "sim")),
     ("learning", ("recognition", "spaces")),
@@ -233,3 +243,51 @@ print(png.stat().st_size > 1000, "matplotlib.pyplot" in sys.modules, matplotlib.
     env = {**os.environ, "MPLBACKEND": "svg"}  # a backend set by the user stays set
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT, env=env)
     assert out.stdout.split() == ["True", "False", "False"]
+
+
+# -- sizes -------------------------------------------------------------------------------------------------
+MAX_MODULE_LINES = 450  # the issue's "about 400"
+MAX_FUNCTION_LINES = 80
+#: A function longer than the limit says why in a comment starting with this, on its ``def`` line or the
+#: line above its decorators.
+LONG_MARK = "# long:"
+#: Modules allowed over the limit, and why.
+LONG_MODULES: dict[str, str] = {}
+
+
+def _long_functions(path: Path, root: Path = ROOT) -> list[str]:
+    """The functions of ``path`` over the limit that do not say why."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    found = []
+    for node in ast.walk(ast.parse("\n".join(lines))):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            assert node.end_lineno is not None
+            if node.end_lineno - node.lineno + 1 <= MAX_FUNCTION_LINES:
+                continue
+            first = min([node.lineno, *(d.lineno for d in node.decorator_list)])
+            said = LONG_MARK in lines[node.lineno - 1] or (first >= 2 and LONG_MARK in lines[first - 2])
+            if not said:
+                found.append(f"{path.relative_to(root)}:{node.lineno} {node.name}")
+    return found
+
+
+def test_the_size_rule_sees_a_long_function(tmp_path: Path) -> None:
+    body = "\n".join(f"    x{i} = {i}" for i in range(MAX_FUNCTION_LINES))
+    plain = tmp_path / "plain.py"
+    plain.write_text(f"def f():\n{body}\n")
+    marked = tmp_path / "marked.py"
+    marked.write_text(f"{LONG_MARK} one loop the compiler must see whole\n@decorated\ndef f():\n{body}\n")
+    assert _long_functions(plain, tmp_path) == ["plain.py:1 f"]
+    assert _long_functions(marked, tmp_path) == []
+
+
+def test_modules_and_functions_stay_small() -> None:
+    """Modules of at most ~400 lines, functions of at most 80 unless a comment says why (issue 14)."""
+    modules = _modules()
+    assert len(modules) > 50
+    big = {
+        m: n for m, p in modules.items() if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES
+    }
+    assert big == {}, f"modules over {MAX_MODULE_LINES} lines: {big}; split them by concept"
+    long = [f for p in modules.values() for f in _long_functions(p)]
+    assert long == [], f"functions over {MAX_FUNCTION_LINES} lines without a '{LONG_MARK} <why>' comment: {long}"

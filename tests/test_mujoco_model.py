@@ -370,12 +370,14 @@ def test_degenerate_inertias_are_repaired(tmp_path: Path) -> None:
         '<inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
         '<link name="frame"><inertial><mass value="0"/>'
         '<inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        '<link name="sensor"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>'
     )
     joints = (
         revolute("j1", "base", "no_inertial")
         + revolute("j2", "no_inertial", "bad_triangle")
         + revolute("j3", "bad_triangle", "negative_mass")
         + '<joint name="fixed" type="fixed"><parent link="negative_mass"/><child link="frame"/></joint>'
+        + '<joint name="fixed_sensor" type="fixed"><parent link="frame"/><child link="sensor"/></joint>'
     )
     urdf = write_urdf(tmp_path / "r.urdf", links, joints)
     model, report = build_mujoco_model_with_report(urdf, [], free_base=False)
@@ -384,9 +386,12 @@ def test_degenerate_inertias_are_repaired(tmp_path: Path) -> None:
     assert model.body("no_inertial").mass[0] == pytest.approx(REPAIRED_MASS)
     np.testing.assert_allclose(model.body("no_inertial").inertia, REPAIRED_INERTIA)
     assert model.body("bad_triangle").mass[0] == pytest.approx(2.0)  # a valid mass is kept
-    np.testing.assert_allclose(model.body("bad_triangle").inertia, REPAIRED_INERTIA)
+    # the largest moment and the axes are kept, the two smaller moments raised just enough (with 1e-5 C)
+    np.testing.assert_allclose(np.sort(model.body("bad_triangle").inertia), [0.02500025, 0.02500025, 0.05])
     assert model.body("negative_mass").mass[0] == pytest.approx(REPAIRED_MASS)
     np.testing.assert_allclose(model.body("negative_mass").inertia, 0.1)  # a valid tensor is kept
+    # a welded link without <inertial> is massless, as in Pinocchio (not 1 kg inferred from its box)
+    assert report.zero_inertials == ["sensor"] and model.body("sensor").mass[0] == 0.0
 
 
 def test_human_virtual_links_get_a_tiny_inertia(built: Builder) -> None:

@@ -359,7 +359,7 @@ def test_behaviour_metadata_is_validated() -> None:
 
 
 def test_dtw_and_recognizer_refuse_bad_inputs() -> None:
-    with pytest.raises(InvalidInputError, match="metric"):
+    with pytest.raises(UnknownNameError, match="DTW metric 'cosine'; valid DTW metrics: 'euclidean', 'sqeuclidean'"):
         OnlineDtw([np.zeros((3, 1, 3))], metric="cosine")  # type: ignore[arg-type]
     with pytest.raises(InvalidInputError, match="band"):
         OnlineDtw([np.zeros((3, 1, 3))], band=-1.0)

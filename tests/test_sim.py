@@ -37,15 +37,22 @@ import kinretarget as kr
 from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
 from kinretarget.poses import PoseSelector
 from kinretarget.sim import (
+    CONTROL_MODES,
+    BaseComPose,
     Execution,
+    JointState,
     PositionControl,
+    RobotState,
+    SelfContact,
     Simulation,
     SpringDamperControl,
+    controller_for,
     execute,
     min_jerk,
     plot_execution,
     prepare_urdf,
 )
+from kinretarget.sim.control import PD_FREQUENCY
 from kinretarget.trajectory import JointTrajectory
 
 BANDAI = SHARED / "data" / "mocap" / "bandai"
@@ -131,12 +138,12 @@ def test_pybullet_world_is_the_kinretarget_world(name: str, base: str) -> None:
             sim.reset(q)
             data = robot.model.createData()
             pin.framesForwardKinematics(robot.model, data, q)
-            for side, p_world_wrist in sim.wrist_positions().items():
+            for side, p_world_wrist in sim.state.wrist_positions().items():
                 expected = data.oMf[robot.arms[side].wrist_frame_id].translation
                 np.testing.assert_allclose(p_world_wrist, expected, atol=1e-6)
-            np.testing.assert_allclose(sim.configuration()[7:], q[7:], atol=1e-9)
+            np.testing.assert_allclose(sim.state.configuration()[7:], q[7:], atol=1e-9)
             if base == "free":
-                T = pin.XYZQUATToSE3(sim.configuration()[:7])
+                T = pin.XYZQUATToSE3(sim.state.configuration()[:7])
                 assert np.allclose(T.homogeneous, pin.XYZQUATToSE3(q[:7]).homogeneous, atol=1e-9)
 
 
@@ -154,6 +161,51 @@ def test_each_simulation_owns_its_client() -> None:
         a.close()
         b.close()
     assert not a.connected
+
+
+def test_the_state_is_its_own_object_and_returns_named_records() -> None:
+    robot = _robot("hoap")
+    with Simulation(robot, self_collision=True) as sim:  # a free base: the base pose is state too
+        state = sim.state
+        assert isinstance(state, RobotState) and state.body is sim.body
+        assert not hasattr(sim, "joint_state") and not hasattr(sim, "wrist_positions")  # the state's, not the world's
+        joints = state.joint_state()
+        assert isinstance(joints, JointState) and joints.positions.shape == joints.velocities.shape == (
+            len(sim.body.joints),
+        )
+        np.testing.assert_allclose(joints.positions, sim.body.joints.q_neutral, atol=1e-12)
+        com = state.base_com_state()
+        assert isinstance(com, BaseComPose) and len(com) == 7
+        T_world_base = state.base_pose()
+        T_from_com = pin.XYZQUATToSE3(state.base_poses_from_com(np.array([com]))[0])
+        np.testing.assert_allclose(T_from_com.homogeneous, T_world_base.homogeneous, atol=1e-9)
+        raised = pin.SE3(T_world_base.rotation, T_world_base.translation + np.array([0.0, 0.0, 0.1]))
+        state.set_base_pose(raised)
+        np.testing.assert_allclose(state.base_pose().homogeneous, raised.homogeneous, atol=1e-9)
+        left = robot.arms["left"]
+        np.testing.assert_allclose(state.frame_position(left.wrist_frame), state.wrist_positions()["left"], atol=1e-12)
+        with pytest.raises(UnknownNameError):
+            state.frame_position("no_such_frame")
+        with pytest.raises(InvalidInputError, match="configuration"):
+            state.reset(np.zeros(3))
+    with Simulation(robot, base="fixed", self_collision=True) as sim:
+        q = robot.q_neutral.copy()
+        q[left.q_index] = [-1.4, -0.45, 0.0, -2.0]  # the left hand inside the torso
+        sim.state.reset(q)
+        sim.step()
+        contacts = sim.state.self_contacts()
+        assert contacts and all(isinstance(c, SelfContact) for c in contacts)
+        assert all(c.link_a < c.link_b and c.penetration > 0.0 for c in contacts)
+        assert not sim.state.self_contacts(tolerance=1.0)
+
+
+def test_a_control_mode_by_name_is_checked_once() -> None:
+    assert CONTROL_MODES == ("position", "pd")
+    with Simulation(_robot("hoap"), base="fixed") as sim:
+        assert controller_for("position", sim) == PositionControl()
+        assert controller_for("pd", sim) == SpringDamperControl.from_frequency(sim, PD_FREQUENCY)
+        with pytest.raises(UnknownNameError, match=r"unknown control mode 'torque'.*'pd', 'position'"):
+            controller_for("torque", sim)  # type: ignore[arg-type]
 
 
 # ------------------------------------------------------------------------------------------------ models
@@ -178,8 +230,8 @@ def test_the_human_model_is_refused_with_the_links_and_the_fix(tmp_path: Path) -
     with Simulation(robot, repair_inertia=True, cache_dir=tmp_path) as sim:
         assert len(sim.model.repaired_inertias) == 19
         assert any("repair_inertia=True" in note for note in sim.notes)
-        j = sim.link_index("left_upperleg_virtual")
-        assert pb.getDynamicsInfo(sim.body, j, physicsClientId=sim.client)[0] < 1e-4
+        j = sim.body.link_index("left_upperleg_virtual")
+        assert pb.getDynamicsInfo(sim.body.id, j, physicsClientId=sim.client)[0] < 1e-4
 
 
 def test_package_uris_and_ascii_stl_are_rewritten_for_pybullet(tmp_path: Path) -> None:
@@ -272,9 +324,9 @@ def test_a_wrist_circle_is_tracked_without_contact_and_the_fixed_base_stays(name
     robot = _robot(name)
     traj = _circle(name)
     with Simulation(robot, base="fixed", self_collision=True) as sim:
-        T_before = sim.base_pose()
+        T_before = sim.state.base_pose()
         report = execute(sim, traj)
-        T_after = sim.base_pose()
+        T_after = sim.state.base_pose()
     _check_tracking(robot, report)
     assert report.base_drift == 0.0
     np.testing.assert_allclose(T_after.homogeneous, T_before.homogeneous, atol=1e-12)
@@ -341,7 +393,7 @@ def test_pybullet_shapes_are_coal_hulls_grown_by_its_collision_margin() -> None:
     upper = robot.model.upperPositionLimit[arm.q_index]
     gaps = []
     with Simulation(robot, base="fixed") as sim:
-        link = {name: i for i, name in enumerate(sim.link_names)}
+        link = {name: i for i, name in enumerate(sim.body.link_names)}
         for _ in range(80):
             q = robot.q_neutral.copy()
             q[arm.q_index] = rng.uniform(lower, upper)
@@ -349,7 +401,7 @@ def test_pybullet_shapes_are_coal_hulls_grown_by_its_collision_margin() -> None:
             for pair, d in hulls.pair_distances(q, "left"):
                 if 0.003 < d < 0.02 and pair.link_a in link and pair.link_b in link:  # apart in both
                     points = pb.getClosestPoints(
-                        sim.body, sim.body, 0.1, link[pair.link_a], link[pair.link_b], physicsClientId=sim.client
+                        sim.body.id, sim.body.id, 0.1, link[pair.link_a], link[pair.link_b], physicsClientId=sim.client
                     )
                     gaps.append(min(p[8] for p in points) - d)
     assert len(gaps) > 50
@@ -375,13 +427,13 @@ def test_joints_without_urdf_limits_take_their_ancestors_effort_and_track() -> N
         assert "LElbowRoll" not in assumed  # the arm's own limits stay the URDF's
         effort, velocity, _ = _servo_limits(sim)
         for name in ("LFinger12", "RThumb1"):
-            k = sim.joints.position(name)
+            k = sim.body.joints.position(name)
             jid = model.parents[model.getJointId(name)]
             while not model.effortLimit[model.joints[jid].idx_v] > 0.0:
                 jid = model.parents[jid]
             assert effort[k] == pytest.approx(model.effortLimit[model.joints[jid].idx_v]) and effort[k] > 0.0
             assert velocity[k] == DEFAULT_VELOCITY_LIMIT
-        elbow = sim.joints.position("LElbowRoll")
+        elbow = sim.body.joints.position("LElbowRoll")
         assert effort[elbow] == pytest.approx(model.effortLimit[model.joints[model.getJointId("LElbowRoll")].idx_v])
         report = execute(sim, _circle("romeo", frames=60), PositionControl(), return_to_neutral=False)
     _check_tracking(robot, report)
@@ -419,9 +471,9 @@ def test_joints_not_in_the_trajectory_hold_their_neutral_values() -> None:
     left_only = JointTrajectory(full.time, arm.joint_names, full.positions[:, cols], robot.name, ("left",))
     with Simulation(robot, base="fixed") as sim:
         report = execute(sim, left_only, return_to_neutral=False)
-        q, _ = sim.joint_state()
-    others = [i for i, n in enumerate(sim.joints.names) if n not in arm.joint_names]
-    np.testing.assert_allclose(q[others], sim.joints.q_neutral[others], atol=0.01)
+        q, _ = sim.state.joint_state()
+    others = [i for i, n in enumerate(sim.body.joints.names) if n not in arm.joint_names]
+    np.testing.assert_allclose(q[others], sim.body.joints.q_neutral[others], atol=0.01)
     assert report.joint_rms.shape == (4,)
 
 
@@ -450,11 +502,11 @@ def test_the_robot_returns_to_neutral_after_the_trajectory() -> None:
     robot = _robot("hoap")
     with Simulation(robot, base="fixed") as sim:
         execute(sim, _circle("hoap", frames=30), return_to_neutral=True, return_duration=1.0)
-        q, _ = sim.joint_state()
-        np.testing.assert_allclose(q, sim.joints.q_neutral, atol=0.01)
+        q, _ = sim.state.joint_state()
+        np.testing.assert_allclose(q, sim.body.joints.q_neutral, atol=0.01)
         execute(sim, _circle("hoap", frames=30), return_to_neutral=False)
-        q, _ = sim.joint_state()
-        assert np.abs(q - sim.joints.q_neutral).max() > 0.05
+        q, _ = sim.state.joint_state()
+        assert np.abs(q - sim.body.joints.q_neutral).max() > 0.05
 
 
 # ------------------------------------------------------------------------------------------------ spring-damper
@@ -481,7 +533,7 @@ def test_soft_joints_sag_under_gravity_and_stiff_ones_do_not(name: str) -> None:
 def test_spring_damper_gains_are_by_joint_name_and_checked() -> None:
     robot = _robot("hoap")
     with Simulation(robot, base="fixed") as sim:
-        names = sim.joints.names
+        names = sim.body.joints.names
         with pytest.raises(UnknownNameError, match="not_a_joint"):
             SpringDamperControl({"not_a_joint": 1.0}, 0.01).bind(sim)
         with pytest.raises(InvalidInputError, match="missing"):
@@ -598,12 +650,12 @@ def test_invalid_arguments_are_refused() -> None:
 
 # ------------------------------------------------------------------------------------------------ frames
 def test_physics_steps_map_to_the_frame_playing_and_the_other_phases_to_none() -> None:
-    from kinretarget.sim.execute import _plan
+    from kinretarget.sim.plan import build_plan
 
     t = np.array([0.0, 0.1, 0.2, 0.3])  # frame i plays from t[i] to t[i + 1]
     Qd = np.zeros((4, 1))
     h = 0.01
-    plan = _plan(np.zeros((2, 1)), np.zeros((2, 1)), t, Qd, h, approach=0.05, hold=0.02, return_duration=0.05)
+    plan = build_plan(np.zeros((2, 1)), np.zeros((2, 1)), t, Qd, h, approach=0.05, hold=0.02, return_duration=0.05)
     assert plan.edges == (5, 7, 37) and plan.q.shape[0] == 42
     frames = plan.frames(np.arange(43))
     assert (frames[:8] == -1).all()  # the approach, the hold and its last state (at t[0]) play no frame

@@ -8,6 +8,7 @@ The trajectories come from real motion capture (the bundled CMU clip 13_26; Band
 from __future__ import annotations
 
 import importlib.util
+import inspect
 import json
 import sys
 import zipfile
@@ -20,9 +21,12 @@ import pytest
 from conftest import SHARED
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
 from sklearn.decomposition import PCA
 
 import kinretarget as kr
+import kinretarget.spaces.data as spaces_data
+from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.poses import PoseSelector
 from kinretarget.spaces import (
@@ -51,6 +55,7 @@ from kinretarget.spaces import (
     topological_error,
     via_times,
 )
+from kinretarget.spaces.data import read_clip, torso_angles
 from kinretarget.spaces.language import FORMAT
 from kinretarget.trajectory import JointTrajectory
 
@@ -629,3 +634,89 @@ def test_bad_inputs_raise_errors_that_name_the_problem() -> None:
         cmu_language().lookup("J(4:6)", np.zeros((2, 7)))
     with pytest.raises(InvalidInputError, match=r"start must have shape \(N,\)"):
         Strokes(np.zeros(2), np.zeros(3), np.ones(2), np.ones(2), np.zeros(2, dtype=bool))
+
+
+# ------------------------------------------------------------------------ the retargeting recipe (spaces.data)
+
+
+def _leant(demo: Demonstration, angle: float) -> tuple[Demonstration, np.ndarray]:
+    """``demo`` leant forward by ``angle`` [rad] at the waist, and the turns ``R (T, 3, 3)``: every keypoint but
+    the hips turned about the hip line (horizontal, :func:`torso_angles`) through the pelvis."""
+    y_hips = demo["left_hip"] - demo["right_hip"]
+    y_hips[:, 2] = 0.0
+    R = Rotation.from_rotvec(angle * y_hips / np.linalg.norm(y_hips, axis=1, keepdims=True)).as_matrix()
+    p_pelvis = demo["pelvis"]
+    keypoints = {
+        k: v if k.endswith("_hip") else np.einsum("tij,tj->ti", R, v - p_pelvis) + p_pelvis
+        for k, v in demo.keypoints.items()
+    }
+    return Demonstration.from_arrays(demo.time, keypoints, source="leant"), R
+
+
+def test_the_chest_frame_leans_with_the_spine_and_the_body_frame_does_not() -> None:
+    demo = read_clip(_data_module().cmu_file()[0]).slice(0, 200)
+    R_world_chest = demo.chest_frames()
+    assert np.allclose(np.einsum("tji,tjk->tik", R_world_chest, R_world_chest), np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(R_world_chest), 1.0)
+    spine = demo["neck"] - demo["pelvis"]
+    assert np.allclose(R_world_chest[:, :, 2], spine / np.linalg.norm(spine, axis=1, keepdims=True))
+    assert (np.einsum("ti,ti->t", R_world_chest[:, :, 1], demo["left_shoulder"] - demo["right_shoulder"]) > 0).all()
+    # a lean turns the chest frame with the body and leaves the upright body frame upright: the arms in the
+    # chest frame (the language, whose torso joints take the lean) do not move, in the body frame they do
+    leant, R_lean = _leant(demo, 0.3)
+    assert np.allclose(leant.chest_frames(), R_lean @ R_world_chest, atol=1e-12)
+    assert np.allclose(leant.body_frames()[0][:, :, 2], [0.0, 0.0, 1.0])
+    for side in ("left", "right"):
+        p_chest = demo.arm_path(side, R_world_chest, arm_length=0.5)
+        assert np.allclose(leant.arm_path(side, leant.chest_frames(), arm_length=0.5), p_chest, atol=1e-12)
+        assert not np.allclose(leant.arm_path(side, leant.body_frames()[0], arm_length=0.5), p_chest, atol=1e-3)
+    # the lean is the torso's: the chest in the hips frame turns by the lean about the hips' y axis
+    R_hips_chest = Rotation.from_euler("ZYX", torso_angles(demo, R_world_chest)).as_matrix()
+    R_hips_leant = Rotation.from_euler("ZYX", torso_angles(leant, leant.chest_frames())).as_matrix()
+    assert np.allclose(R_hips_leant, Rotation.from_euler("y", 0.3).as_matrix() @ R_hips_chest, atol=1e-9)
+
+
+def test_arm_path_scales_the_demonstrators_arm_to_the_given_length() -> None:
+    demo = read_clip(_data_module().cmu_file()[0]).slice(0, 200)
+    R_world_body, _ = demo.body_frames()
+    big = Demonstration.from_arrays(demo.time, {k: 1.7 * v for k, v in demo.keypoints.items()})
+    for side in ("left", "right"):
+        upper, fore = demo.arm_lengths(side)
+        p_body = demo.in_frames(f"{side}_wrist", R_world_body, origin=f"{side}_shoulder")
+        assert np.array_equal(demo.arm_path(side, R_world_body, arm_length=upper + fore), p_body)
+        # the retargeter's scaling is a length, so a taller demonstrator gives the same path
+        p_demo = demo.arm_path(side, R_world_body, arm_length=0.6)
+        assert np.allclose(big.arm_path(side, R_world_body, arm_length=0.6), p_demo)
+        stretched = np.linalg.norm(p_demo, axis=1)
+        assert stretched.max() <= 0.6 * 1.05  # a stretched arm reaches about the length, not past it
+    with pytest.raises(UnknownNameError, match="side 'middle'"):
+        demo.arm_path("middle", R_world_body, arm_length=0.6)  # type: ignore[arg-type]
+
+
+def test_the_trajectory_cache_key_covers_every_source_of_the_recipe() -> None:
+    """A change of any function the recipe calls gives a new cache key (``file_trajectories``)."""
+    package = ROOT / "kinretarget"
+    covered = {f for g in spaces_data._TRAJECTORY_RECIPE for f in package.glob(g)}
+    assert all(any(package.glob(g)) for g in spaces_data._TRAJECTORY_RECIPE), "a glob of the recipe matches nothing"
+    for piece in (
+        spaces_data.clip_trajectory,
+        spaces_data.torso_angles,
+        Demonstration.chest_frames,
+        Demonstration.arm_path,
+        Demonstration.arm_lengths,
+        PoseSelector.track,
+        JointTrajectory.from_configurations,
+    ):
+        assert Path(inspect.getsourcefile(piece) or "") in covered, piece.__qualname__
+    # the key is a hash of those sources: leaving one out changes it
+    without = [g for g in spaces_data._TRAJECTORY_RECIPE if g != "demonstration.py"]
+    assert spaces_data._recipe_code(spaces_data._TRAJECTORY_RECIPE) != spaces_data._recipe_code(without)
+
+
+def test_recipe_options_are_checked_at_the_edge() -> None:
+    with pytest.raises(UnknownNameError, match="preset 'kinect'; valid presets: 'bandai', 'cmu'"):
+        read_clip(_data_module().cmu_file()[0], "kinect")  # type: ignore[arg-type]
+    with pytest.raises(UnknownNameError, match="hand 'both'"):
+        spaces_data.read_path(_data_module().cmu_file()[0], "both")  # type: ignore[arg-type]
+    with pytest.raises(UnknownNameError, match="side 'up'"):
+        cog_chain("up")  # type: ignore[arg-type]

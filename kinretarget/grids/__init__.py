@@ -18,6 +18,7 @@ from kinretarget.grids.nusm import DirectionTable, NonUniformScaleMapping, NusmD
 from kinretarget.grids.reach import BuildStats, RadialReach, ReachGrid
 from kinretarget.grids.registry import list_mappings, mapping
 from kinretarget.grids.spec import GridSpec, NusmParams, PairSpec, list_pairs, load_pair, reach_bound
+from kinretarget.options import MappingName, Side
 
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
@@ -50,8 +51,8 @@ __all__ = [
 
 def pair_mapping(
     pair: PairSpec,
-    side: str,
-    name: str | None = None,
+    side: Side,
+    name: MappingName | None = None,
     demonstrator: Robot | None = None,
     imitator: Robot | None = None,
     *,

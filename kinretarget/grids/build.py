@@ -21,9 +21,14 @@ centre the IK reaches with a valid pose, stages 1-3 all of a random sample (``do
 *Guided checks.* Collision checks are the cost of a build, and most of them find a collision: cells the
 wrist reaches only through the body. With exact-mesh pairs in the checker (PR2's shoulder and elbow
 links: 0.2-0.5 ms per configuration) every stage settles its cells in waves, each sample judged by its
-nearest already-checked configurations in the joint box (:class:`_Odds`): a sample whose 8 nearest all
-collide is dropped unchecked, and of a cell's samples the one with the most free neighbours is checked
-first. On PR2 this takes 2.7x fewer checks for slightly more cells (``docs/grids.md``, Speed).
+nearest already-checked configurations in the joint box (:class:`~kinretarget.grids.guided.Odds`): a
+sample whose 8 nearest all collide is dropped unchecked, and of a cell's samples the one with the most
+free neighbours is checked first. On PR2 this takes 2.7x fewer checks for slightly more cells
+(``docs/grids.md``, Speed).
+
+The parts: :mod:`~kinretarget.grids.sampling` (stage 1's samples, cells), :mod:`~kinretarget.grids.guided`
+(the guided checks), :mod:`~kinretarget.grids.steering` (stage 3); this module holds the build's state and
+its stages.
 """
 
 from __future__ import annotations
@@ -34,136 +39,23 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 from tqdm import tqdm
 
+from kinretarget.grids.guided import Odds, settle_guided
 from kinretarget.grids.reach import BuildStats, ReachGrid
+from kinretarget.grids.sampling import ball_cells, dilate, group_by_cell, stage1_samples
 from kinretarget.grids.spec import GridSpec, reach_bound
-from kinretarget.ik.geometry import screw_forward
+from kinretarget.grids.steering import frontier_pairs, steer, steer_targets
 
 if TYPE_CHECKING:
-    from kinretarget.arms import Arm
     from kinretarget.collision import SelfCollision
+    from kinretarget.options import Side
     from kinretarget.robots import Robot
 
 __all__ = ["build_reach_grid"]
 
 _CHUNK = 1 << 16  # configurations per collision batch (memory: chunk x nq doubles)
 _FK_CHUNK = 1 << 18  # samples per forward-kinematics call
-# guided checks (_Odds, _Builder._settle_guided)
-_NEIGHBOURS = 8  # nearest checked configurations that judge a sample
-_MIN_FREE = 1  # of them free, or the sample is dropped unchecked
-_MIN_EVIDENCE = 2048  # checks before any sample is judged
-_LOOK = 4  # unchecked samples of a cell judged per wave; the most promising one is checked
-_EXAMINE = 4  # a settle looks at most at this many samples of a cell per check it may spend
-_FIRST_WAVE = 4096  # cells of a settle's first wave; a wave has at most as many cells as there are checks
-
-
-def _ball(origin: np.ndarray, shape: tuple[int, int, int], res: float, radius: float) -> np.ndarray:
-    """Cells ``(nx, ny, nz)`` whose nearest point to the shoulder is within ``radius`` [m]."""
-    d2 = np.zeros(shape)
-    for axis in range(3):
-        lo = origin[axis] + np.arange(shape[axis]) * res
-        gap = np.maximum(np.maximum(lo, -(lo + res)), 0.0)  # distance from 0 to [lo, lo + res]
-        view = [1, 1, 1]
-        view[axis] = shape[axis]
-        d2 = d2 + (gap**2).reshape(view)
-    out: np.ndarray = d2 <= radius**2
-    return out
-
-
-def _stage1_samples(
-    arm: Arm, lower: np.ndarray, upper: np.ndarray, n: int, face_fraction: float, seed: int
-) -> np.ndarray:
-    """Quasi-random arm configurations ``(M, 4)`` [rad]: the joint box, then its faces and the stretch.
-
-    The boundary of the reachable volume is the image of the joint box's faces (joint limits) and of the
-    arm's singular configurations (the elbow at its longest or shortest reach); a share ``face_fraction``
-    of the samples lies on those 3-D sets, where box samples are sparse. Sobol's balance holds for powers
-    of two, so every set gets a power of two.
-    """
-    from scipy.stats import qmc  # 0.7 s to import: only where a grid is built, not where one is loaded
-
-    box = qmc.Sobol(4, scramble=True, seed=seed).random_base2(max(1, round(math.log2(n * (1.0 - face_fraction)))))
-    parts = [lower + box * (upper - lower)]
-    faces: list[tuple[int, float]] = [(j, float(v)) for j in range(4) for v in (lower[j], upper[j])]
-    phi0 = arm.geometry.phi0
-    for q4 in (-phi0, np.pi - phi0):  # cos(phi0 + q4) = +-1: the longest and shortest wrist distance
-        shifted = q4 + 2.0 * np.pi * np.round((0.5 * (lower[3] + upper[3]) - q4) / (2.0 * np.pi))
-        if lower[3] < shifted < upper[3]:
-            faces.append((3, float(shifted)))
-    if face_fraction > 0:
-        m = max(1, round(math.log2(max(2.0, n * face_fraction / len(faces)))))
-        for k, (j, value) in enumerate(faces):
-            u = qmc.Sobol(3, scramble=True, seed=seed + 1 + k).random_base2(m)
-            free = [i for i in range(4) if i != j]
-            face = np.empty((u.shape[0], 4))
-            face[:, free] = lower[free] + u * (upper[free] - lower[free])
-            face[:, j] = value
-            parts.append(face)
-    return np.concatenate(parts)
-
-
-def _dilate(a: np.ndarray) -> np.ndarray:
-    """Dilation of a 3-D boolean array by its 26-neighbourhood (separably, one axis at a time)."""
-    out = a.copy()
-    for axis in range(3):
-        src = out.copy()
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[axis], hi[axis] = slice(None, -1), slice(1, None)
-        out[tuple(hi)] |= src[tuple(lo)]
-        out[tuple(lo)] |= src[tuple(hi)]
-    return out
-
-
-def _group(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Samples grouped by cell (cells >= 0 only): sort order, the cells, each group's start and size."""
-    order = np.argsort(flat, kind="stable")
-    order = order[flat[order] >= 0]
-    cells, start, count = np.unique(flat[order], return_index=True, return_counts=True)
-    return order, cells, start, count
-
-
-class _Odds:
-    """What the collision checks so far say about the configurations not yet checked.
-
-    Every checked configuration is kept, normalised to the joint box, with its verdict. A sample is judged
-    by its ``_NEIGHBOURS`` nearest checked configurations (a KD-tree, rebuilt whenever the checks have
-    grown by a quarter; approximate neighbours): with fewer than ``_MIN_FREE`` of them free it lies deep
-    in the colliding part of the joint box and is dropped unchecked. Only checks are saved this way: every
-    marked cell still has a witness the checker found free.
-    """
-
-    def __init__(self, lower: np.ndarray, upper: np.ndarray) -> None:
-        self.lower = lower
-        self.scale = 1.0 / np.maximum(upper - lower, 1e-12)
-        self.x: list[np.ndarray] = []
-        self.hit: list[np.ndarray] = []
-        self.n = 0
-        self._tree: cKDTree | None = None
-        self._tree_free = np.zeros(0, dtype=bool)
-        self._tree_n = 0
-
-    def add(self, q: np.ndarray, hit: np.ndarray) -> None:
-        self.x.append((q - self.lower) * self.scale)
-        self.hit.append(hit.copy())
-        self.n += q.shape[0]
-
-    def free_count(self, q: np.ndarray) -> np.ndarray:
-        """How many of the ``_NEIGHBOURS`` nearest checked configurations of each row of ``q (N, 4)`` are
-        free ``(N,)``; ``_NEIGHBOURS`` for all until there are ``_MIN_EVIDENCE`` checks."""
-        if self.n < _MIN_EVIDENCE or not q.shape[0]:
-            return np.full(q.shape[0], _NEIGHBOURS, dtype=np.int64)
-        if self._tree is None or self.n >= 1.25 * self._tree_n:
-            self.x = [np.concatenate(self.x)]
-            self.hit = [np.concatenate(self.hit)]
-            self._tree = cKDTree(self.x[0], leafsize=32)
-            self._tree_free, self._tree_n = ~self.hit[0], self.n
-        # approximate neighbours (within twice the true distances) are as good a guide and 2x faster
-        _, nearest = self._tree.query((q - self.lower) * self.scale, k=_NEIGHBOURS, eps=1.0, workers=-1)
-        out: np.ndarray = self._tree_free[nearest].sum(axis=1)
-        return out
 
 
 class _Builder:
@@ -172,7 +64,7 @@ class _Builder:
     def __init__(
         self,
         robot: Robot,
-        side: str,
+        side: Side,
         spec: GridSpec,
         checker: SelfCollision,
         threads: int | None,
@@ -192,7 +84,7 @@ class _Builder:
         upper = np.where(np.isfinite(arm.upper), arm.upper, np.pi)
         self.lower, self.upper = lower, np.minimum(upper, lower + 2.0 * np.pi)  # a wider range repeats itself
         self.radius = reach_bound(arm)
-        self.ball = _ball(self.origin, self.shape, self.res, self.radius)
+        self.ball = ball_cells(self.origin, self.shape, self.res, self.radius)
         self.marked = np.zeros(self.n_cells, dtype=bool)
         self.pos = np.full(self.n_cells, -1, dtype=np.int64)  # row of a marked cell's witness
         self.tries = np.zeros(self.n_cells, dtype=np.int32)  # failed collision checks of an unmarked cell
@@ -201,8 +93,7 @@ class _Builder:
         self.found_q: list[np.ndarray] = []
         self.n_found = 0
         self.checks = 0
-        self.skipped = 0  # samples not checked because their checked neighbours all collide
-        self.odds = _Odds(self.lower, self.upper) if guided else None
+        self.odds = Odds(self.lower, self.upper) if guided else None
         self.steered = np.zeros(0, dtype=np.int64)  # stage 3: (cell, source cell) pairs steered (guided)
         self.order_rng = np.random.default_rng(spec.seed + 7)  # the order in which cells are settled
         self.samples = 0
@@ -260,9 +151,19 @@ class _Builder:
         """
         flat = np.where(flat >= 0, flat, -1)
         flat[self.marked[np.maximum(flat, 0)]] = -1
-        order, cells, start, count = _group(flat)
+        groups = group_by_cell(flat)
         if self.odds is not None:
-            return self._settle_guided(q, order, cells, start, count, per_cell, spread)
+            return settle_guided(
+                self.odds,
+                q,
+                groups,
+                per_cell,
+                spread=spread,
+                rng=self.order_rng,
+                marked=self.marked,
+                check=lambda cells, rows: self._check(q, cells, rows),
+            )
+        order, cells, start, count = groups.order, groups.cells, groups.start, groups.count
         pending = np.arange(cells.size)
         new = 0
         for k in range(per_cell):
@@ -277,67 +178,11 @@ class _Builder:
             pending = sel[hit]
         return new
 
-    def _settle_guided(
-        self,
-        q: np.ndarray,
-        order: np.ndarray,
-        cells: np.ndarray,
-        start: np.ndarray,
-        count: np.ndarray,
-        per_cell: int,
-        spread: bool,
-    ) -> int:
-        """:meth:`settle` guided by the checks so far (:class:`_Odds`).
-
-        Cells are settled in waves, in a seeded random order, the least checked first. A wave looks at
-        the next ``_LOOK`` unchecked samples of each of its cells: the hopeless ones (fewer than
-        ``_MIN_FREE`` of their nearest checked configurations free) are dropped, and the one with the most
-        free neighbours is checked (ties: the first in the cell's order). The first waves are small
-        (``_FIRST_WAVE`` cells, then at most as many cells as there are checks so far), so that later ones
-        are guided everywhere in the joint box. A cell gets at most ``per_cell`` checks, and only its first
-        ``_EXAMINE * per_cell`` samples are looked at.
-        """
-        odds = self.odds
-        if odds is None or not cells.size:
-            return 0
-        cell_of = np.repeat(np.arange(cells.size), count)
-        rank = np.arange(order.size) - np.repeat(start, count)
-        if spread:  # a cell's samples in the order (r * per_cell) mod n, then r: spread over its samples
-            n = count[cell_of]
-            order = order[np.lexsort((rank, np.where(n <= per_cell, rank, (rank * per_cell) % n), cell_of))]
-        limit = np.minimum(count, _EXAMINE * per_cell)
-        done = rank >= limit[cell_of]  # checked, dropped, or beyond the samples a cell may look at
-        checked = np.zeros(cells.size, dtype=np.int64)
-        priority = self.order_rng.permutation(cells.size)
-        pending = np.argsort(priority)  # cells, in their settling order
-        new = 0
-        while pending.size:
-            wave = pending[: max(_FIRST_WAVE, odds.n)]
-            # each wave cell's first `limit` samples, then the first _LOOK of them not yet done
-            seg = np.cumsum(limit[wave]) - limit[wave]
-            owner = np.repeat(np.arange(wave.size), limit[wave])
-            at = start[wave[owner]] + np.arange(owner.size) - seg[owner]
-            open_ = ~done[at]
-            before = np.cumsum(open_) - open_  # open samples before each one
-            look = open_ & (before - before[seg][owner] < _LOOK)
-            owner, at = owner[look], at[look]
-            free = odds.free_count(q[order[at]])
-            keep = free >= _MIN_FREE
-            done[at[~keep]] = True
-            self.skipped += int(np.count_nonzero(~keep))
-            owner, at, free = owner[keep], at[keep], free[keep]
-            if owner.size:
-                best = np.lexsort((at, -free, owner))
-                best = best[np.r_[True, owner[best][1:] != owner[best][:-1]]]
-                who, pick = wave[owner[best]], order[at[best]]
-                done[at[best]] = True
-                checked[who] += 1
-                hit = self.collides(q[pick])
-                new += self._mark(cells[who], q[pick], hit).size
-            left = np.add.reduceat(~done, start)  # samples a cell may still look at
-            pending = pending[~self.marked[cells[pending]] & (checked[pending] < per_cell) & (left[pending] > 0)]
-            pending = pending[np.lexsort((priority[pending], checked[pending]))]  # the least checked first
-        return new
+    def _check(self, q: np.ndarray, cells: np.ndarray, rows: np.ndarray) -> int:
+        """Collision-check the samples ``q[rows]``, one per cell of ``cells``; mark the free ones. Returns
+        how many cells were marked."""
+        hit = self.collides(q[rows])
+        return self._mark(cells, q[rows], hit).size
 
     def witnesses(self) -> np.ndarray:
         return np.concatenate(self.found_q) if self.found_q else np.zeros((0, 4))
@@ -348,7 +193,7 @@ class _Builder:
         # per cell of the idealised arm's reach ball: the offset bound of talos' shoulder is loose
         cells = 4.0 / 3.0 * math.pi * self.arm.reach[1] ** 3 / self.res**3
         n = max(1 << 12, int(self.spec.samples_per_cell * cells))
-        q = _stage1_samples(self.arm, self.lower, self.upper, n, self.spec.face_fraction, self.spec.seed)
+        q = stage1_samples(self.arm, self.lower, self.upper, n, self.spec.face_fraction, self.spec.seed)
         self.samples = q.shape[0]
         self.settle(q, self.cells_of(q), self.spec.candidates, spread=True)
 
@@ -362,12 +207,12 @@ class _Builder:
             marked3 = self.marked.reshape(shape)
             open_ = self.ball & ~marked3
             open_ &= (self.tries.reshape(shape) < spec.max_tries) & (self.idle.reshape(shape) < spec.max_idle)
-            frontier = _dilate(marked3) & open_
+            frontier = dilate(marked3) & open_
             self.rounds += 1
             bar.update(1)
             if not frontier.any():
                 break
-            sources = np.flatnonzero(_dilate(frontier) & marked3)
+            sources = np.flatnonzero(dilate(frontier) & marked3)
             witness = self.witnesses()
             base = np.repeat(witness[self.pos[sources]], spec.refine_samples, axis=0)
             scale = step * np.exp(rng.uniform(math.log(0.3), math.log(4.0), size=(base.shape[0], 1)))
@@ -403,31 +248,10 @@ class _Builder:
         shape = self.shape
         marked3 = self.marked.reshape(shape)
         open_ = self.ball & ~marked3 & (self.tries.reshape(shape) < self.spec.max_tries)
-        targets_flat: list[np.ndarray] = []
-        sources_flat: list[np.ndarray] = []
-        have = np.zeros(shape, dtype=np.int8)
-        # the 26 neighbours, nearest first: faces, then edges, then corners
-        offsets = sorted(
-            ((i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)),
-            key=lambda o: abs(o[0]) + abs(o[1]) + abs(o[2]),
-        )
-        for o in offsets:
-            # cells whose neighbour at offset o is marked: shift the marked array by -o
-            src = np.zeros(shape, dtype=bool)
-            dst = tuple(slice(max(0, -d), n - max(0, d)) for d, n in zip(o, shape, strict=True))
-            from_ = tuple(slice(max(0, d), n - max(0, -d)) for d, n in zip(o, shape, strict=True))
-            src[dst] = marked3[from_]
-            take = src & open_ & (have < 2)
-            if not take.any():
-                continue
-            have[take] += 1
-            cells = np.argwhere(take)
-            targets_flat.append(cells)
-            sources_flat.append(np.ravel_multi_index(tuple((cells + np.asarray(o)).T), shape))
-        if not targets_flat:
+        pairs = frontier_pairs(marked3, open_)
+        if pairs is None:
             return 0
-        cells = np.concatenate(targets_flat)
-        source = np.concatenate(sources_flat)
+        cells, source = pairs
         if self.odds is not None:  # a witness steered into the same cell again gives the same poses
             pair = np.ravel_multi_index(tuple(cells.T), shape) * self.n_cells + source
             fresh = ~np.isin(pair, self.steered)
@@ -435,23 +259,9 @@ class _Builder:
             cells, source = cells[fresh], source[fresh]
             if not cells.size:
                 return 0
-        lo = self.origin + cells * self.res
-        hi = lo + self.res
-        centre = lo + 0.5 * self.res
-        near = np.clip(0.0, lo, hi)
-        far = np.where(np.abs(lo) > np.abs(hi), lo, hi)
-        target = np.concatenate([centre + 0.98 * (near - centre), centre + 0.98 * (far - centre), centre])
+        target = steer_targets(self.origin, cells, self.res)
         q = np.tile(self.witnesses()[self.pos[source]], (3, 1))
-        damping2 = self.res**2
-        for _ in range(iterations):
-            W, _, J, _ = screw_forward(self.arm.geometry, q, jacobian=True)
-            assert J is not None  # asked for
-            e = target - (W - self.arm.shoulder)
-            JJt = np.einsum("nij,nkj->nik", J, J) + damping2 * np.eye(3)
-            dq = np.einsum("nji,nj->ni", J, np.linalg.solve(JJt, e[..., None])[..., 0])
-            norm = np.linalg.norm(dq, axis=1, keepdims=True)
-            dq *= np.minimum(1.0, 0.5 / np.maximum(norm, 1e-12))  # at most 0.5 rad per step
-            q = np.clip(q + dq, self.lower, self.upper)
+        q = steer(self.arm, q, target, self.lower, self.upper, self.res, iterations)
         self.refine_samples += q.shape[0]
         flat = self.cells_of(q)  # the witness is what forward kinematics says, not what was aimed at
         flat[~open_.ravel()[np.maximum(flat, 0)]] = -1
@@ -484,7 +294,7 @@ class _Builder:
 
 def build_reach_grid(
     robot: Robot,
-    side: str,
+    side: Side,
     spec: GridSpec,
     checker: SelfCollision,
     threads: int | None = None,

@@ -24,21 +24,36 @@ import numpy as np
 
 from kinretarget.atomic import atomic_savez
 from kinretarget.caches import CACHE_ENV, cache_folder, cache_root
-from kinretarget.errors import FileWriteError, InvalidInputError, RobotModelError
+from kinretarget.errors import FileWriteError, InvalidInputError, MotionFileError, RobotModelError
+from kinretarget.files import read_versioned_npz, with_metadata
 from kinretarget.grids.build import build_reach_grid
 from kinretarget.grids.reach import BuildStats, ReachGrid
 from kinretarget.grids.spec import GridSpec
+from kinretarget.options import SIDES, Side, choice
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
     from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
 
-__all__ = ["CACHE_ENV", "FORMAT_VERSION", "atomic_savez", "cache_dir", "grid_key", "reach_grid", "shipped_path"]
+__all__ = [
+    "BUILD_VERSION",
+    "CACHE_ENV",
+    "FILE_FORMAT",
+    "FILE_VERSION",
+    "atomic_savez",
+    "cache_dir",
+    "grid_key",
+    "reach_grid",
+    "shipped_path",
+]
 
-# bump when the build or the file layout changes: old cache files are then ignored (2: the checker keeps the
-# pairs near at the neutral posture with their own margin)
-FORMAT_VERSION = 2
+# bump when the build changes: it enters every key, so old cache files are then ignored (2: the checker keeps
+# the pairs near at the neutral posture with their own margin)
+BUILD_VERSION = 2
+# the file layout (kinretarget.files.with_metadata): bump when it changes; the key need not change with it
+FILE_FORMAT = "kinretarget-reach-grid"
+FILE_VERSION = 1
 _log = logging.getLogger(__name__)
 
 
@@ -62,19 +77,19 @@ def _read(path: Path) -> bytes | None:
         return None
 
 
-def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", margin: float | None = None) -> str:
+def grid_key(robot: Robot, side: Side, spec: GridSpec, shapes: str = "convex", margin: float | None = None) -> str:
     """The cache key of a grid: a hash of everything the grid depends on.
 
     Robot name, the URDF file's content, the arm's joints, limits and wrist frame, the neutral posture (the
     other arm sits there), the collision checker's shapes, margin and near-pair share, the spec's capsules
     and SRDF, whether y-up Collada meshes are turned (robots with Collada meshes), the :class:`GridSpec` and
-    the format version.
+    the build version (:data:`BUILD_VERSION`).
     """
     arm = robot.arm(side)
     col = robot.spec.collision
     urdf = _read(robot.urdf_path)
     fields_: dict[str, Any] = {
-        "format": FORMAT_VERSION,
+        "format": BUILD_VERSION,
         "robot": robot.name,
         "urdf_sha256": hashlib.sha256(urdf).hexdigest() if urdf is not None else "missing",
         "side": side,
@@ -95,15 +110,15 @@ def grid_key(robot: Robot, side: str, spec: GridSpec, shapes: str = "convex", ma
     return hashlib.sha256(json.dumps(fields_, sort_keys=True).encode()).hexdigest()
 
 
-def _file_name(robot_name: str, side: str, key: str) -> str:
+def _file_name(robot_name: str, side: Side, key: str) -> str:
     return f"{robot_name}_{side}_{key[:24]}.npz"
 
 
-def _cache_path(robot_name: str, side: str, key: str) -> Path:
+def _cache_path(robot_name: str, side: Side, key: str) -> Path:
     return cache_dir() / "grids" / _file_name(robot_name, side, key)
 
 
-def shipped_path(robot_name: str, side: str, key: str) -> Path | None:
+def shipped_path(robot_name: str, side: Side, key: str) -> Path | None:
     """Where the shipped (prebuilt) grid of this key lives, or ``None`` when the package ships no grids."""
     from kinretarget.specs import shipped_dir
 
@@ -113,31 +128,51 @@ def shipped_path(robot_name: str, side: str, key: str) -> Path | None:
         return None
 
 
-_CORRUPT = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error)
+_CORRUPT = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error, MotionFileError)
 
 
 def _save(grid: ReachGrid, path: Path) -> None:
     """Write ``grid`` atomically; a grid without witnesses (a shipped one) is written without them."""
     s = grid.stats
-    arrays = {
-        "format": np.array(FORMAT_VERSION),
-        "key": np.array(grid.key),
-        "robot_name": np.array(grid.robot_name),
-        "side": np.array(grid.side),
-        "origin": grid.origin,
-        "shape": np.array(grid.shape),
-        "reachable": np.packbits(grid.reachable.ravel()),
-        "lengths": np.array([grid.upper_arm_length, grid.forearm_length, grid.max_reach]),
-        "stats": np.array(
-            [0, 0, 0, 0, 0.0] if s is None else [s.samples, s.refine_samples, s.rounds, s.collision_checks, s.seconds]
-        ),
+    meta = {
+        "key": grid.key,
+        "robot_name": grid.robot_name,
+        "side": grid.side,
+        "shape": [int(n) for n in grid.shape],
+        "lengths": [float(grid.upper_arm_length), float(grid.forearm_length), float(grid.max_reach)],
+        "stats": [0, 0, 0, 0, 0.0]
+        if s is None
+        else [s.samples, s.refine_samples, s.rounds, s.collision_checks, s.seconds],
     }
+    arrays = {"origin": grid.origin, "reachable": np.packbits(grid.reachable.ravel())}
     if grid.witness is not None:
         arrays["witness"] = grid.witness
-    atomic_savez(path, arrays)
+    atomic_savez(path, with_metadata(FILE_FORMAT, FILE_VERSION, meta, arrays))
 
 
-def _load(path: Path, key: str, spec: GridSpec, arm: Arm, shipped: bool = False) -> ReachGrid | None:
+def _reachable(meta: dict[str, Any], arrays: dict[str, np.ndarray], shape_expected: tuple[int, ...]) -> np.ndarray:
+    """The grid's cells, unpacked (``shape_expected`` booleans)."""
+    shape = tuple(int(n) for n in meta["shape"])
+    n_cells = int(np.prod(shape))
+    bits = arrays["reachable"]
+    if shape != shape_expected or bits.dtype != np.uint8 or bits.size != (n_cells + 7) // 8:
+        raise ValueError("reachable array has the wrong size")
+    return np.unpackbits(bits, count=n_cells).astype(bool).reshape(shape)
+
+
+def _witness(arrays: dict[str, np.ndarray], reachable: np.ndarray, arm: Arm) -> np.ndarray:
+    """The witness pose of every reachable cell ``(R, 4)`` [rad], checked."""
+    witness = np.asarray(arrays["witness"], dtype=float)
+    if witness.shape != (int(reachable.sum()), 4):
+        raise ValueError("arrays of inconsistent shapes")
+    if not np.all(np.isfinite(witness)):
+        raise ValueError("non-finite values")
+    if np.any((witness < arm.lower - 1e-9) | (witness > arm.upper + 1e-9)):
+        raise ValueError("witness poses outside the joint limits")
+    return witness
+
+
+def _load(path: Path, key: str, spec: GridSpec, arm: Arm, *, shipped: bool = False) -> ReachGrid | None:
     """The grid cached at ``path`` if the file is whole, was built for ``key`` and fits ``arm``, else ``None``.
 
     ``shipped``: the file is a shipped grid, which keeps no witness poses (a cache file must have them).
@@ -146,46 +181,34 @@ def _load(path: Path, key: str, spec: GridSpec, arm: Arm, shipped: bool = False)
         return None
     origin_expected, shape_expected = spec.layout(arm)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if int(z["format"]) != FORMAT_VERSION or str(z["key"]) != key:
-                return None
-            shape = tuple(int(n) for n in z["shape"])
-            n_cells = int(np.prod(shape))
-            bits = z["reachable"]
-            if shape != shape_expected or bits.dtype != np.uint8 or bits.size != (n_cells + 7) // 8:
-                raise ValueError("reachable array has the wrong size")
-            reachable = np.unpackbits(bits, count=n_cells).astype(bool).reshape(shape)
-            witness = None if shipped else np.asarray(z["witness"], dtype=float)
-            origin = np.asarray(z["origin"], dtype=float)
-            lengths = np.asarray(z["lengths"], dtype=float)
-            stats = np.asarray(z["stats"], dtype=float)
-            if lengths.shape != (3,) or stats.shape != (5,):
-                raise ValueError("arrays of inconsistent shapes")
-            if origin.shape != (3,) or not np.allclose(origin, origin_expected, rtol=0.0, atol=1e-12):
-                raise ValueError("the grid's origin does not fit the spec")
-            if not np.all(np.isfinite(lengths)):
-                raise ValueError("non-finite values")
-            if witness is not None:
-                if witness.shape != (int(reachable.sum()), 4):
-                    raise ValueError("arrays of inconsistent shapes")
-                if not np.all(np.isfinite(witness)):
-                    raise ValueError("non-finite values")
-                if np.any((witness < arm.lower - 1e-9) | (witness > arm.upper + 1e-9)):
-                    raise ValueError("witness poses outside the joint limits")
-            return ReachGrid(
-                robot_name=str(z["robot_name"]),
-                side=str(z["side"]),
-                spec=spec,
-                origin=origin,
-                shape=shape_expected,
-                reachable=reachable,
-                witness=witness,
-                upper_arm_length=float(lengths[0]),
-                forearm_length=float(lengths[1]),
-                max_reach=float(lengths[2]),
-                key=key,
-                stats=BuildStats(int(stats[0]), int(stats[1]), int(stats[2]), int(stats[3]), float(stats[4])),
-            )
+        meta, arrays = read_versioned_npz(path, FILE_FORMAT, FILE_VERSION, "reachable grid")
+        if meta.get("key") != key:
+            return None
+        reachable = _reachable(meta, arrays, shape_expected)
+        witness = None if shipped else _witness(arrays, reachable, arm)
+        origin = np.asarray(arrays["origin"], dtype=float)
+        lengths = np.asarray(meta["lengths"], dtype=float)
+        stats = np.asarray(meta["stats"], dtype=float)
+        if lengths.shape != (3,) or stats.shape != (5,):
+            raise ValueError("arrays of inconsistent shapes")
+        if origin.shape != (3,) or not np.allclose(origin, origin_expected, rtol=0.0, atol=1e-12):
+            raise ValueError("the grid's origin does not fit the spec")
+        if not np.all(np.isfinite(lengths)):
+            raise ValueError("non-finite values")
+        return ReachGrid(
+            robot_name=str(meta["robot_name"]),
+            side=choice("side", meta["side"], SIDES),
+            spec=spec,
+            origin=origin,
+            shape=shape_expected,
+            reachable=reachable,
+            witness=witness,
+            upper_arm_length=float(lengths[0]),
+            forearm_length=float(lengths[1]),
+            max_reach=float(lengths[2]),
+            key=key,
+            stats=BuildStats(int(stats[0]), int(stats[1]), int(stats[2]), int(stats[3]), float(stats[4])),
+        )
     except _CORRUPT as exc:
         _log.warning("cached grid %s is unreadable (%s); rebuilding it", path, exc)
         return None
@@ -193,7 +216,7 @@ def _load(path: Path, key: str, spec: GridSpec, arm: Arm, shipped: bool = False)
 
 def reach_grid(
     robot: Robot,
-    side: str,
+    side: Side,
     spec: GridSpec | None = None,
     *,
     cache: bool = True,

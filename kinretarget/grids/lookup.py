@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import math
-import zipfile
-import zlib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -15,13 +12,17 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from kinretarget.atomic import atomic_savez
-from kinretarget.errors import InvalidInputError
+from kinretarget.errors import InvalidInputError, MotionFileError
+from kinretarget.files import read_versioned_npz, with_metadata
 from kinretarget.grids.mappings import GridMapping, MappedPoints
 from kinretarget.grids.reach import as_points
+from kinretarget.options import MAPPINGS, MappingName, choice
 
 __all__ = ["LookupTable"]
 
-TABLE_FORMAT = 1
+#: The file layout (:func:`kinretarget.files.with_metadata`); version 2: metadata as JSON, read by the helper.
+FORMAT = "kinretarget-lookup-table"
+FORMAT_VERSION = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,7 +42,7 @@ class LookupTable:
         inside: whether each ``p_mapped`` lies in a reachable imitator cell ``(K,)``.
     """
 
-    mapping: str
+    mapping: MappingName
     meta: dict[str, str]
     demo_origin: np.ndarray
     demo_resolution: float
@@ -121,24 +122,23 @@ class LookupTable:
         p = Path(path)
         if p.suffix != ".npz":
             p = p.with_name(p.name + ".npz")
-        atomic_savez(
-            p,
-            {
-                "format": np.array(TABLE_FORMAT),
-                "mapping": np.array(self.mapping),
-                "meta": np.array(json.dumps(self.meta, sort_keys=True)),
-                "demo_origin": self.demo_origin,
-                "demo_resolution": np.array(self.demo_resolution),
-                "demo_shape": np.array(self.demo_shape),
-                "demo_cells": self.demo_cells,
-                "imit_origin": self.imit_origin,
-                "imit_resolution": np.array(self.imit_resolution),
-                "imit_shape": np.array(self.imit_shape),
-                "imit_cells": self.imit_cells,
-                "p_mapped": self.p_mapped,
-                "inside": self.inside,
-            },
-        )
+        meta = {
+            "mapping": self.mapping,
+            "tables": dict(sorted(self.meta.items())),
+            "demo_resolution": float(self.demo_resolution),
+            "demo_shape": [int(n) for n in self.demo_shape],
+            "imit_resolution": float(self.imit_resolution),
+            "imit_shape": [int(n) for n in self.imit_shape],
+        }
+        arrays = {
+            "demo_origin": self.demo_origin,
+            "demo_cells": self.demo_cells,
+            "imit_origin": self.imit_origin,
+            "imit_cells": self.imit_cells,
+            "p_mapped": self.p_mapped,
+            "inside": self.inside,
+        }
+        atomic_savez(p, with_metadata(FORMAT, FORMAT_VERSION, meta, arrays))
         return p
 
     @classmethod
@@ -150,44 +150,11 @@ class LookupTable:
         """
         p = Path(path)
         try:
-            with np.load(p, allow_pickle=False) as z:
-                if int(z["format"]) != TABLE_FORMAT:
-                    raise ValueError(f"format {int(z['format'])}, expected {TABLE_FORMAT}")
-                demo_cells = np.asarray(z["demo_cells"], dtype=np.int64)
-                imit_cells = np.asarray(z["imit_cells"], dtype=np.int64)
-                p_mapped = np.asarray(z["p_mapped"], dtype=float)
-                inside = np.asarray(z["inside"], dtype=bool)
-                demo_shape = tuple(int(n) for n in z["demo_shape"])
-                imit_shape = tuple(int(n) for n in z["imit_shape"])
-                K = demo_cells.shape[0]
-                if (
-                    demo_cells.shape != (K, 3)
-                    or imit_cells.shape != (K, 3)
-                    or p_mapped.shape != (K, 3)
-                    or inside.shape != (K,)
-                    or len(demo_shape) != 3
-                    or len(imit_shape) != 3
-                    or np.any((demo_cells < 0) | (demo_cells >= np.asarray(demo_shape)))
-                    or np.any((imit_cells < 0) | (imit_cells >= np.asarray(imit_shape)))
-                ):
-                    raise ValueError("arrays of inconsistent shapes or cells outside the grids")
-                table = cls(
-                    mapping=str(z["mapping"]),
-                    meta={str(k): str(v) for k, v in json.loads(str(z["meta"])).items()},
-                    demo_origin=np.asarray(z["demo_origin"], dtype=float).reshape(3),
-                    demo_resolution=float(z["demo_resolution"]),
-                    demo_shape=demo_shape,
-                    demo_cells=demo_cells,
-                    imit_origin=np.asarray(z["imit_origin"], dtype=float).reshape(3),
-                    imit_resolution=float(z["imit_resolution"]),
-                    imit_shape=imit_shape,
-                    imit_cells=imit_cells,
-                    p_mapped=p_mapped,
-                    inside=inside,
-                )
-        except FileNotFoundError as exc:
-            raise InvalidInputError(f"look-up table file {p} does not exist") from exc
-        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            meta, arrays = read_versioned_npz(p, FORMAT, FORMAT_VERSION, "look-up table")
+            table = _table(cls, meta, arrays)
+        except MotionFileError as exc:
+            raise InvalidInputError(str(exc)) from exc
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
             raise InvalidInputError(f"{p} is not a readable kinretarget look-up table: {exc}") from exc
         if not (math.isfinite(table.demo_resolution) and table.demo_resolution > 0):
             raise InvalidInputError(f"{p}: demonstrator resolution {table.demo_resolution} is not a positive number")
@@ -199,3 +166,39 @@ class LookupTable:
             f"LookupTable({self.mapping}: {m.get('demonstrator')} -> {m.get('imitator')} {m.get('side')}, "
             f"{len(self.demo_cells)} cells, {self.inside.mean():.1%} inside)"
         )
+
+
+def _table(cls: type[LookupTable], meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> LookupTable:
+    """The table of a file's metadata and arrays, checked for consistent shapes and cells inside the grids."""
+    demo_cells = np.asarray(arrays["demo_cells"], dtype=np.int64)
+    imit_cells = np.asarray(arrays["imit_cells"], dtype=np.int64)
+    p_mapped = np.asarray(arrays["p_mapped"], dtype=float)
+    inside = np.asarray(arrays["inside"], dtype=bool)
+    demo_shape = tuple(int(n) for n in meta["demo_shape"])
+    imit_shape = tuple(int(n) for n in meta["imit_shape"])
+    K = demo_cells.shape[0]
+    if (
+        demo_cells.shape != (K, 3)
+        or imit_cells.shape != (K, 3)
+        or p_mapped.shape != (K, 3)
+        or inside.shape != (K,)
+        or len(demo_shape) != 3
+        or len(imit_shape) != 3
+        or np.any((demo_cells < 0) | (demo_cells >= np.asarray(demo_shape)))
+        or np.any((imit_cells < 0) | (imit_cells >= np.asarray(imit_shape)))
+    ):
+        raise ValueError("arrays of inconsistent shapes or cells outside the grids")
+    return cls(
+        mapping=choice("mapping", meta["mapping"], MAPPINGS),
+        meta={str(k): str(v) for k, v in meta["tables"].items()},
+        demo_origin=np.asarray(arrays["demo_origin"], dtype=float).reshape(3),
+        demo_resolution=float(meta["demo_resolution"]),
+        demo_shape=(demo_shape[0], demo_shape[1], demo_shape[2]),
+        demo_cells=demo_cells,
+        imit_origin=np.asarray(arrays["imit_origin"], dtype=float).reshape(3),
+        imit_resolution=float(meta["imit_resolution"]),
+        imit_shape=(imit_shape[0], imit_shape[1], imit_shape[2]),
+        imit_cells=imit_cells,
+        p_mapped=p_mapped,
+        inside=inside,
+    )

@@ -23,6 +23,7 @@ import numpy as np
 
 from kinretarget.errors import InvalidInputError
 from kinretarget.grids.reach import ReachGrid, as_points
+from kinretarget.options import MappingName
 
 __all__ = ["GridMapping", "MappedPoints", "UniformScaleMapping"]
 
@@ -77,7 +78,7 @@ class GridMapping(abc.ABC):
         imit: the imitator's grid.
     """
 
-    name: ClassVar[str]
+    name: ClassVar[MappingName]
 
     def __init__(self, demo: ReachGrid, imit: ReachGrid) -> None:
         if not (isinstance(demo, ReachGrid) and isinstance(imit, ReachGrid)):

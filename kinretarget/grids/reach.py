@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 
 from kinretarget.errors import InvalidInputError
 from kinretarget.grids.spec import GridSpec
+from kinretarget.options import Side
 
 __all__ = ["BuildStats", "RadialReach", "ReachGrid", "as_points"]
 
@@ -91,7 +92,7 @@ class ReachGrid:
     """
 
     robot_name: str
-    side: str
+    side: Side
     spec: GridSpec
     origin: np.ndarray
     shape: tuple[int, int, int]

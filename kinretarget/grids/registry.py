@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.errors import InvalidInputError
 from kinretarget.grids.mappings import GridMapping, UniformScaleMapping
 from kinretarget.grids.nusm import NonUniformScaleMapping
 from kinretarget.grids.reach import ReachGrid
 from kinretarget.grids.spec import MAPPING_NAMES, NusmParams
+from kinretarget.options import MAPPINGS, MappingName, choice
 
 __all__ = ["MAPPING_NAMES", "list_mappings", "mapping"]
 
@@ -24,7 +25,9 @@ def list_mappings() -> list[str]:
     return list(_REGISTRY)
 
 
-def mapping(name: str, demo_grid: ReachGrid, imit_grid: ReachGrid, params: NusmParams | None = None) -> GridMapping:
+def mapping(
+    name: MappingName, demo_grid: ReachGrid, imit_grid: ReachGrid, params: NusmParams | None = None
+) -> GridMapping:
     """Build the mapping called ``name`` (see :func:`list_mappings`) between two grids.
 
     Args:
@@ -36,8 +39,7 @@ def mapping(name: str, demo_grid: ReachGrid, imit_grid: ReachGrid, params: NusmP
         UnknownNameError: no mapping has that name (the message lists them).
         InvalidInputError: the grids are of different sides, or ``params`` given to a mapping without any.
     """
-    if name not in _REGISTRY:
-        raise UnknownNameError("mapping", name, _REGISTRY)
+    name = choice("mapping", name, MAPPINGS)
     if name == "nusm":
         return NonUniformScaleMapping(demo_grid, imit_grid, params)
     if params is not None:

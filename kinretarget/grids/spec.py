@@ -18,6 +18,7 @@ import numpy as np
 
 from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError, RobotSpecError, UnknownNameError
+from kinretarget.options import MAPPINGS, MappingName, choice
 from kinretarget.specs import bundled_specs, shipped_dir
 
 if sys.version_info >= (3, 11):
@@ -31,7 +32,7 @@ if TYPE_CHECKING:
 __all__ = ["MAX_CELLS", "GridSpec", "NusmParams", "PairSpec", "list_pairs", "load_pair", "reach_bound"]
 
 MAX_CELLS = 5_000_000  # a grid larger than this is almost surely a unit mistake (cm given as m)
-MAPPING_NAMES = ("nusm", "usm")  # the registry of kinretarget.grids.mappings, sorted
+MAPPING_NAMES = MAPPINGS  # the registry of kinretarget.grids.mappings, sorted
 
 
 def reach_bound(arm: Arm) -> float:
@@ -207,7 +208,7 @@ class PairSpec:
     imitator: str
     demonstrator_grid: GridSpec = field(default_factory=GridSpec)
     imitator_grid: GridSpec = field(default_factory=GridSpec)
-    default_mapping: str = "nusm"
+    default_mapping: MappingName = "nusm"
     nusm: NusmParams = field(default_factory=NusmParams)
     description: str = ""
     source: str = ""
@@ -247,7 +248,7 @@ def parse_pair(table: Mapping[str, Any], source: str = "") -> PairSpec:
             imitator=str(table["imitator"]),
             demonstrator_grid=_grid_spec(grid.get("demonstrator", {}), f"{where} [grid.demonstrator]"),
             imitator_grid=_grid_spec(grid.get("imitator", {}), f"{where} [grid.imitator]"),
-            default_mapping=str(table.get("default_mapping", "nusm")),
+            default_mapping=choice("mapping", table.get("default_mapping", "nusm"), MAPPINGS, hint=where),
             nusm=NusmParams(**dict(nusm)),
             description=str(table.get("description", "")),
             source=source,

@@ -16,10 +16,33 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
+from kinretarget.ik.layout import (
+    _A1,
+    _A2,
+    _A3,
+    _A4,
+    _A12,
+    _AXES,
+    _E,
+    _HI,
+    _LO,
+    _P3,
+    _PTS,
+    _QN,
+    _S,
+    _SPHI,
+    _W,
+    _WP,
+    _WQ,
+    N_CONSTANTS,
+)
 from kinretarget.jit import njit
+
+__all__ = ["ArmGeometry", "ScrewForward", "screw_forward", "screw_one"]
 
 Axis = tuple[float, float, float]
 
@@ -69,12 +92,57 @@ class ArmGeometry:
     shoulder_offset: float
 
     @cached_property
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``axes (4, 3)``, ``points (4, 3)``, ``E (3,)``, ``W (3,)`` as arrays, for the compiled loops."""
-        return (np.array(self.axes), np.array(self.points), np.array(self.E), np.array(self.W))
+    def packed(self) -> np.ndarray:
+        """The constants as the one flat array every compiled kernel reads (:mod:`kinretarget.ik.layout`)."""
+        C = np.zeros(N_CONSTANTS)
+        a1, a2, a3, a4 = (np.asarray(a) for a in self.axes)
+        wp = np.asarray(self.wp)
+        C[_S : _S + 3] = self.S
+        C[_A1 : _A1 + 3] = a1
+        C[_A2 : _A2 + 3] = a2
+        C[_A3 : _A3 + 3] = a3
+        C[_A4 : _A4 + 3] = a4
+        C[_E : _E + 3] = self.E
+        C[_WP : _WP + 3] = wp
+        C[_WQ : _WQ + 3] = np.cross(a4, wp)
+        C[_P3 : _P3 + 3] = self.p3
+        C[_A12 : _A12 + 3] = np.cross(a1, a2)
+        C[_LO : _LO + 4] = self.lower
+        C[_HI : _HI + 4] = self.upper
+        C[_QN : _QN + 4] = self.q_neutral
+        c12 = float(a1 @ a2)
+        # the scalars _L1 ... _SPHI, in their order
+        C[_SPHI - 12 : _SPHI + 1] = [
+            self.l1,
+            self.l2,
+            self.h,
+            self.rho,
+            self.phi0,
+            self.d_min,
+            self.d_max,
+            c12,
+            1.0 / (1.0 - c12 * c12),
+            float(a2 @ a3),
+            1.0 if abs(self.h) > 1e-12 else 0.0,
+            math.cos(self.phi0),
+            math.sin(self.phi0),
+        ]
+        C[_PTS : _PTS + 12] = np.ravel(self.points)
+        C[_W : _W + 3] = self.W
+        return C
+
+    @cached_property
+    def q_neutral_array(self) -> np.ndarray:
+        """:attr:`q_neutral` as a ``(4,)`` array (a view of :attr:`packed`), the kernels' default reference."""
+        return self.packed[_QN : _QN + 4]
 
     def idealised(self) -> ArmGeometry:
         """The nearest spherical idealisation: the same arm with every shoulder axis moved through ``S``."""
+        return self._idealised
+
+    @cached_property
+    def _idealised(self) -> ArmGeometry:
+        # built once: the offset fixed point solves on it six times per batch
         return replace(self, points=(self.S, self.S, self.S, self.points[3]), shoulder_offset=0.0)
 
     @property
@@ -109,9 +177,17 @@ class ArmGeometry:
         return (v[0] / n, v[1] / n, v[2] / n)
 
 
-def screw_forward(
-    g: ArmGeometry, q: np.ndarray, jacobian: bool = False
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+class ScrewForward(NamedTuple):
+    """Forward kinematics of a batch: ``wrist``, ``elbow (N, 3)`` [m] and, when asked, their positional
+    Jacobians ``J_wrist``, ``J_elbow (N, 3, 4)`` [m/rad] (else ``None``)."""
+
+    wrist: np.ndarray
+    elbow: np.ndarray
+    J_wrist: np.ndarray | None
+    J_elbow: np.ndarray | None
+
+
+def screw_forward(g: ArmGeometry, q: np.ndarray, *, jacobian: bool = False) -> ScrewForward:
     """Exact forward kinematics of the arm chain by products of exponentials (compiled loop).
 
     Uses the true joint axes (not the spherical idealisation), so it equals Pinocchio's forward
@@ -121,54 +197,31 @@ def screw_forward(
         g: arm geometry.
         q: arm joint values, ``(N, 4)`` [rad].
         jacobian: also return the positional Jacobians.
-
-    Returns:
-        Wrist ``(N, 3)``, elbow point ``(N, 3)`` [m] and, when asked, their Jacobians ``(N, 3, 4)``.
     """
-    axes, points, E0, W0 = g.arrays
     N = q.shape[0]
     W = np.empty((N, 3))
     E = np.empty((N, 3))
     JW = np.zeros((N, 3, 4))
     JE = np.zeros((N, 3, 4))
-    _screw_loop(axes, points, E0, W0, np.ascontiguousarray(q, dtype=float), W, E, JW, JE)
+    _screw_loop(g.packed, np.ascontiguousarray(q, dtype=float), W, E, JW, JE)
     if not jacobian:
-        return W, E, None, None
-    return W, E, JW, JE
+        return ScrewForward(W, E, None, None)
+    return ScrewForward(W, E, JW, JE)
 
 
 @njit(cache=True)
-def _screw_loop(
-    axes: np.ndarray,
-    points: np.ndarray,
-    E0: np.ndarray,
-    W0: np.ndarray,
-    q: np.ndarray,
-    W: np.ndarray,
-    E: np.ndarray,
-    JW: np.ndarray,
-    JE: np.ndarray,
-) -> None:
+def _screw_loop(C: np.ndarray, q: np.ndarray, W: np.ndarray, E: np.ndarray, JW: np.ndarray, JE: np.ndarray) -> None:
     for n in range(q.shape[0]):
-        screw_one(axes, points, E0, W0, q[n], W[n], E[n], JW[n], JE[n])
+        screw_one(C, q[n], W[n], E[n], JW[n], JE[n])
 
 
 @njit(cache=True)
-def screw_one(
-    axes: np.ndarray,
-    points: np.ndarray,
-    E0: np.ndarray,
-    W0: np.ndarray,
-    q: np.ndarray,
-    W: np.ndarray,
-    E: np.ndarray,
-    JW: np.ndarray,
-    JE: np.ndarray,
-) -> None:
+def screw_one(C: np.ndarray, q: np.ndarray, W: np.ndarray, E: np.ndarray, JW: np.ndarray, JE: np.ndarray) -> None:
     """Forward kinematics of one arm configuration ``q (4,)`` into ``W, E (3,)`` and ``JW, JE (3, 4)``.
 
-    The Jacobians are always filled (a few dozen flops): a flag would make numba compile the function once
-    per literal value its callers pass, ~6 s each.
+    ``C`` is the packed chain array (axes, points, elbow and wrist points). The Jacobians are always filled
+    (a few dozen flops): a flag would make numba compile the function once per literal value its callers
+    pass, ~6 s each.
     """
     R = np.zeros((3, 3))
     R[0, 0] = R[1, 1] = R[2, 2] = 1.0
@@ -178,25 +231,25 @@ def screw_one(
     a_now = np.empty((4, 3))
     p_now = np.empty((4, 3))
     for i in range(4):
-        a = axes[i]
-        p = points[i]
-        # joint i's axis and a point on it, moved by joints 1..i-1
+        ia, ip = _AXES + 3 * i, _PTS + 3 * i
+        x, y, z = C[ia], C[ia + 1], C[ia + 2]  # joint i's axis
+        p0, p1, p2 = C[ip], C[ip + 1], C[ip + 2]  # and a point on it
+        # both moved by joints 1..i-1
         for r in range(3):
-            a_now[i, r] = R[r, 0] * a[0] + R[r, 1] * a[1] + R[r, 2] * a[2]
-            p_now[i, r] = R[r, 0] * p[0] + R[r, 1] * p[1] + R[r, 2] * p[2] + t[r]
+            a_now[i, r] = R[r, 0] * x + R[r, 1] * y + R[r, 2] * z
+            p_now[i, r] = R[r, 0] * p0 + R[r, 1] * p1 + R[r, 2] * p2 + t[r]
         if i == 3:
             for r in range(3):
-                E[r] = R[r, 0] * E0[0] + R[r, 1] * E0[1] + R[r, 2] * E0[2] + t[r]
-        # Rodrigues rotation about a, then about the line through p: x -> Ri x + (p - Ri p)
+                E[r] = R[r, 0] * C[_E] + R[r, 1] * C[_E + 1] + R[r, 2] * C[_E + 2] + t[r]
+        # Rodrigues rotation about the axis, then about the line through the point: x -> Ri x + (p - Ri p)
         c = math.cos(q[i])
         s = math.sin(q[i])
-        x, y, z = a[0], a[1], a[2]
         Ri[0, 0], Ri[0, 1], Ri[0, 2] = c + x * x * (1 - c), x * y * (1 - c) - z * s, x * z * (1 - c) + y * s
         Ri[1, 0], Ri[1, 1], Ri[1, 2] = y * x * (1 - c) + z * s, c + y * y * (1 - c), y * z * (1 - c) - x * s
         Ri[2, 0], Ri[2, 1], Ri[2, 2] = z * x * (1 - c) - y * s, z * y * (1 - c) + x * s, c + z * z * (1 - c)
-        ti0 = p[0] - (Ri[0, 0] * p[0] + Ri[0, 1] * p[1] + Ri[0, 2] * p[2])
-        ti1 = p[1] - (Ri[1, 0] * p[0] + Ri[1, 1] * p[1] + Ri[1, 2] * p[2])
-        ti2 = p[2] - (Ri[2, 0] * p[0] + Ri[2, 1] * p[1] + Ri[2, 2] * p[2])
+        ti0 = p0 - (Ri[0, 0] * p0 + Ri[0, 1] * p1 + Ri[0, 2] * p2)
+        ti1 = p1 - (Ri[1, 0] * p0 + Ri[1, 1] * p1 + Ri[1, 2] * p2)
+        ti2 = p2 - (Ri[2, 0] * p0 + Ri[2, 1] * p1 + Ri[2, 2] * p2)
         for r in range(3):
             t[r] += R[r, 0] * ti0 + R[r, 1] * ti1 + R[r, 2] * ti2
         for r in range(3):
@@ -206,7 +259,7 @@ def screw_one(
             for cc in range(3):
                 R[r, cc] = Rn[r, cc]
     for r in range(3):
-        W[r] = R[r, 0] * W0[0] + R[r, 1] * W0[1] + R[r, 2] * W0[2] + t[r]
+        W[r] = R[r, 0] * C[_W] + R[r, 1] * C[_W + 1] + R[r, 2] * C[_W + 2] + t[r]
     for i in range(4):
         dx = W[0] - p_now[i, 0]
         dy = W[1] - p_now[i, 1]

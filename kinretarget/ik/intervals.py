@@ -25,40 +25,18 @@ import numpy as np
 
 from kinretarget.checks import as_numbers, check_plausible
 from kinretarget.errors import InvalidInputError
-from kinretarget.ik.kernel import (
-    _A1,
-    _A2,
-    _A3,
-    _DMAX,
-    _DMIN,
-    _E,
-    _HI,
-    _L1,
-    _L2,
-    _LO,
-    _PHI0,
-    _QN,
-    _RHO,
-    _S,
-    FLAG,
-    TWO_PI,
-    UNBOUNDED,
-    _branch_frame,
-    _dot,
-    _rotate,
-    _v,
-    circle_basis_one,
-    solve_one,
-    wrap_one,
-)
+from kinretarget.ik.kernel import LIMITS_FIRST, UNBOUNDED, _branch_frame, solve_pose, wrap_one
+from kinretarget.ik.layout import _A1, _A2, _A3, _DMAX, _DMIN, _E, _HI, _L1, _L2, _LO, _PHI0, _QN, _RHO, _S
+from kinretarget.ik.numerics import TWO_PI, circle_basis_one, dot3, rotate3, vec3
 from kinretarget.jit import njit
 
 if TYPE_CHECKING:
     from kinretarget.ik.chain import ArmChain
 
-__all__ = ["nearest_inside", "swivel_intervals"]
+__all__ = ["MAX_ARCS", "intervals_one", "nearest_inside", "swivel_intervals"]
 
 _MAX_ROOTS = 24  # 2 elbow branches x 3 joints x 2 limits x 2 roots
+MAX_ARCS = _MAX_ROOTS  # rows of an ``out`` array that always suffice for :func:`intervals_one`
 Vec = tuple[float, float, float]
 
 
@@ -73,9 +51,9 @@ def _roots(
 ) -> int:
     """Append the swivels where ``u^T R(psi) x = rhs`` to ``out[m:]``; return the new count."""
     n, e1, e2, u0, w0, k0, beta = frame
-    g = _dot(u, n) * _dot(u0, x)
-    wx, kx = _dot(w0, x), _dot(k0, x)
-    ue1, ue2 = _dot(u, e1), _dot(u, e2)
+    g = dot3(u, n) * dot3(u0, x)
+    wx, kx = dot3(w0, x), dot3(k0, x)
+    ue1, ue2 = dot3(u, e1), dot3(u, e2)
     A = wx * ue1 + kx * ue2
     B = wx * ue2 - kx * ue1
     r = math.sqrt(A * A + B * B)
@@ -91,28 +69,21 @@ def _roots(
 
 
 @njit(cache=True)
-def _inside_at(C: np.ndarray, px: float, py: float, pz: float, psi: float) -> bool:
-    q = solve_one(C, px, py, pz, psi, FLAG[1], C[_QN], C[_QN + 1], C[_QN + 2], C[_QN + 3], FLAG[0], FLAG[1])
-    return q[9]
+def _inside_at(C: np.ndarray, target: np.ndarray, psi: float) -> bool:
+    return solve_pose(C, target, psi, C[_QN : _QN + 4], LIMITS_FIRST)[9]
 
 
 @njit(cache=True)
-def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarray) -> int:  # noqa: C901 (a numba kernel: the four limit cases inline)
-    """The feasible swivel arcs of one (clamped) target; see the module docstring.
-
-    Args:
-        C: packed arm constants.
-        px, py, pz: wrist target [m].
-        out: ``(>= 12, 2)`` array filled with arcs ``(start, end)`` [rad], ``start`` in ``[-pi, pi)``,
-            ``start < end <= start + 2 pi``, in increasing ``start``.
+def _limit_roots(C: np.ndarray, target: np.ndarray, roots: np.ndarray) -> int:
+    """The swivels where a shoulder joint reaches a limit, for both elbow branches, into ``roots``.
 
     Returns:
-        The number of arcs (0: no swivel is inside the limits; one arc of length 2 pi: every swivel is).
+        Their number, or -1 where neither elbow branch is inside the elbow's limits (no swivel helps).
     """
-    S = _v(C, _S)
-    a1, a2, a3 = _v(C, _A1), _v(C, _A2), _v(C, _A3)
+    S = vec3(C, _S)
+    a1, a2, a3 = vec3(C, _A1), vec3(C, _A2), vec3(C, _A3)
     l1, l2, rho, phi0 = C[_L1], C[_L2], C[_RHO], C[_PHI0]
-    vx, vy, vz = px - S[0], py - S[1], pz - S[2]
+    vx, vy, vz = target[0] - S[0], target[1] - S[1], target[2] - S[2]
     d = math.sqrt(vx * vx + vy * vy + vz * vz)
     n = (0.0, 0.0, -1.0) if d < 1e-12 else (vx / d, vy / d, vz / d)
     d = min(max(d, C[_DMIN]), C[_DMAX])
@@ -122,10 +93,9 @@ def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarra
     e1, e2 = circle_basis_one(n)
     es = (C[_E] - S[0], C[_E + 1] - S[1], C[_E + 2] - S[2])
     b = (d * d + l1 * l1 - l2 * l2) / (2.0 * d)
-    roots = np.empty(_MAX_ROOTS)
     m = 0
     any_branch = False
-    c12, c23 = _dot(a1, a2), _dot(a2, a3)
+    c12, c23 = dot3(a1, a2), dot3(a2, a3)
     for branch in range(2):
         sigma = 1.0 if branch == 0 else -1.0
         if not wrap_one(sigma * alpha - phi0, C[_LO + 3], C[_HI + 3])[1]:
@@ -140,20 +110,18 @@ def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarra
             for c in (lo, hi):
                 cc, sc = math.cos(c), math.sin(c)
                 if j == 0:
-                    m = _roots(_rotate(a1, a2, cc, sc), a3, c23, frame, roots, m)
+                    m = _roots(rotate3(a1, a2, cc, sc), a3, c23, frame, roots, m)
                 elif j == 1:
-                    m = _roots(a1, a3, _dot(a1, _rotate(a2, a3, cc, sc)), frame, roots, m)
+                    m = _roots(a1, a3, dot3(a1, rotate3(a2, a3, cc, sc)), frame, roots, m)
                 else:
-                    m = _roots(a1, _rotate(a3, a2, cc, -sc), c12, frame, roots, m)
-    if not any_branch:
-        return 0
-    if m == 0:
-        if _inside_at(C, px, py, pz, 0.0):
-            out[0, 0], out[0, 1] = -math.pi, math.pi
-            return 1
-        return 0
-    # wrapped and sorted in place (insertion sort: m <= 12; np.sort would add ~5 s to the first compile)
-    r = roots
+                    m = _roots(a1, rotate3(a3, a2, cc, -sc), c12, frame, roots, m)
+    return m if any_branch else -1
+
+
+@njit(cache=True)
+def _sort_wrapped(r: np.ndarray, m: int) -> None:
+    """Wrap ``r[:m]`` into ``[-pi, pi)`` and sort it, in place (insertion sort: ``m <= 24``; ``np.sort``
+    would add ~5 s to the first compilation)."""
     for i in range(m):
         x = r[i] - TWO_PI * math.floor((r[i] + math.pi) / TWO_PI)
         j = i
@@ -161,11 +129,16 @@ def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarra
             r[j] = r[j - 1]
             j -= 1
         r[j] = x
+
+
+@njit(cache=True)
+def _feasible_arcs(C: np.ndarray, target: np.ndarray, r: np.ndarray, m: int, out: np.ndarray) -> int:
+    """The arcs between the sorted swivels ``r[:m]`` that are inside the limits, merged, into ``out``."""
     k = 0
     for i in range(m):
         start = r[i]
         end = r[i + 1] if i + 1 < m else r[0] + TWO_PI
-        if end - start < 1e-12 or not _inside_at(C, px, py, pz, 0.5 * (start + end)):
+        if end - start < 1e-12 or not _inside_at(C, target, 0.5 * (start + end)):
             continue
         if k > 0 and abs(out[k - 1, 1] - start) < 1e-12:
             out[k - 1, 1] = end  # adjacent feasible arcs (a root that is no boundary)
@@ -181,6 +154,32 @@ def intervals_one(C: np.ndarray, px: float, py: float, pz: float, out: np.ndarra
     if k == 1 and out[0, 1] - out[0, 0] >= TWO_PI - 1e-12:
         out[0, 0], out[0, 1] = -math.pi, math.pi
     return k
+
+
+@njit(cache=True)
+def intervals_one(C: np.ndarray, target: np.ndarray, out: np.ndarray) -> int:
+    """The feasible swivel arcs of one (clamped) target; see the module docstring.
+
+    Args:
+        C: the packed chain array.
+        target: wrist target ``(3,)`` [m].
+        out: ``(>= 12, 2)`` array (:data:`MAX_ARCS` rows always suffice) filled with arcs ``(start, end)``
+            [rad], ``start`` in ``[-pi, pi)``, ``start < end <= start + 2 pi``, in increasing ``start``.
+
+    Returns:
+        The number of arcs (0: no swivel is inside the limits; one arc of length 2 pi: every swivel is).
+    """
+    roots = np.empty(_MAX_ROOTS)
+    m = _limit_roots(C, target, roots)
+    if m < 0:
+        return 0
+    if m == 0:
+        if _inside_at(C, target, 0.0):
+            out[0, 0], out[0, 1] = -math.pi, math.pi
+            return 1
+        return 0
+    _sort_wrapped(roots, m)
+    return _feasible_arcs(C, target, roots, m, out)
 
 
 def swivel_intervals(arm: ArmChain, p_world_wrist: np.ndarray) -> np.ndarray:
@@ -205,8 +204,8 @@ def swivel_intervals(arm: ArmChain, p_world_wrist: np.ndarray) -> np.ndarray:
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise InvalidInputError(f"the wrist target must be 3 finite numbers [m], got {p!r}")
     check_plausible(p, "the wrist target")
-    out = np.empty((_MAX_ROOTS, 2))
-    k = intervals_one(arm.constants, float(p[0]), float(p[1]), float(p[2]), out)
+    out = np.empty((MAX_ARCS, 2))
+    k = intervals_one(arm.constants, np.array(p, dtype=float), out)
     result: np.ndarray = out[:k].copy()
     return result
 

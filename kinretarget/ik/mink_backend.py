@@ -8,6 +8,7 @@ equality constraint, so targets are in the world frame of the rest configuration
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import mink
 import mujoco
@@ -15,7 +16,21 @@ import numpy as np
 import numpy.typing as npt
 import qpsolvers
 
-__all__ = ["MinkPointIK"]
+from kinretarget.errors import InvalidInputError
+
+__all__ = ["MinkPointIK", "PointSolution"]
+
+
+class PointSolution(NamedTuple):
+    """What :meth:`MinkPointIK.solve` returns."""
+
+    q: np.ndarray
+    """The arm joint values [rad]."""
+    iterations: int
+    """QP steps taken."""
+    error: float
+    """The final distance of the point from its target [m]."""
+
 
 # A descent counts as stalled when the hand error has not dropped below _PROGRESS x its last
 # reference value for _PATIENCE steps (Gauss-Newton gains orders of magnitude per step near a solution).
@@ -72,7 +87,7 @@ class _SubsetConfigurationLimit(mink.ConfigurationLimit):
         self.indices = indices
         self.projection_matrix = np.eye(model.nv)[indices] if len(indices) > 0 else None
         if len(getattr(self, "_ball_qposadr", ())) > 0:  # pragma: no cover - URDFs have no ball joints
-            raise ValueError("models with limited ball joints are not supported by MinkPointIK")
+            raise InvalidInputError("models with limited ball joints are not supported by MinkPointIK")
 
 
 class MinkPointIK:
@@ -102,7 +117,7 @@ class MinkPointIK:
         seed: seed of the restart configurations; each :meth:`solve` reuses it, so results repeat.
 
     Raises:
-        ValueError: an unknown joint or body name, a joint that is not 1-DOF, or a bad shape.
+        InvalidInputError: an unknown joint or body name, a joint that is not 1-DOF, or a bad shape.
     """
 
     def __init__(
@@ -125,12 +140,14 @@ class MinkPointIK:
         self.model = mj_model
         self.joint_names = tuple(joint_names)
         if not self.joint_names or len(set(self.joint_names)) != len(self.joint_names):
-            raise ValueError(f"joint_names must be distinct and non-empty, got {list(joint_names)}")
+            raise InvalidInputError(f"joint_names must be distinct and non-empty, got {list(joint_names)}")
         joint_ids = [_name_to_id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, name, "joint") for name in self.joint_names]
         one_dof = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
         for name, jid in zip(self.joint_names, joint_ids, strict=True):
             if int(mj_model.jnt_type[jid]) not in one_dof:
-                raise ValueError(f"joint {name!r} is not a hinge or slide joint; MinkPointIK moves 1-DOF joints only")
+                raise InvalidInputError(
+                    f"joint {name!r} is not a hinge or slide joint; MinkPointIK moves 1-DOF joints only"
+                )
         self._qposadr = np.array([mj_model.jnt_qposadr[j] for j in joint_ids], dtype=int)
         dofs = [int(mj_model.jnt_dofadr[j]) for j in joint_ids]
 
@@ -148,15 +165,15 @@ class MinkPointIK:
         else:
             self._q_rest = np.array(q_rest, dtype=float)
             if self._q_rest.shape != (mj_model.nq,):
-                raise ValueError(f"q_rest must have shape ({mj_model.nq},), got {self._q_rest.shape}")
+                raise InvalidInputError(f"q_rest must have shape ({mj_model.nq},), got {self._q_rest.shape}")
 
         available = list(qpsolvers.available_solvers)
         if solver is None:
             if not available:  # pragma: no cover - daqp is a dependency of mink
-                raise ValueError("no QP solver is installed for qpsolvers; install daqp")
+                raise InvalidInputError("no QP solver is installed for qpsolvers; install daqp")
             solver = "daqp" if "daqp" in available else available[0]
         elif solver not in available:
-            raise ValueError(f"QP solver {solver!r} is not installed; available: {available}")
+            raise InvalidInputError(f"QP solver {solver!r} is not installed; available: {available}")
         self.solver = solver
 
         self._configuration = mink.Configuration(mj_model, self._q_rest)
@@ -172,7 +189,7 @@ class MinkPointIK:
             point = np.zeros(3) if elbow_point_in_body is None else _vec3(elbow_point_in_body, "elbow_point_in_body")
             self._elbow = _BodyPointTask(mj_model, elbow_id, point, elbow_cost, 0.0)
         elif elbow_point_in_body is not None:
-            raise ValueError("elbow_point_in_body needs elbow_body_name")
+            raise InvalidInputError("elbow_point_in_body needs elbow_body_name")
 
     @property
     def n(self) -> int:
@@ -188,7 +205,7 @@ class MinkPointIK:
         tol: float = 1e-6,
         max_iters: int = 200,
         dt: float = 1.0,
-    ) -> tuple[np.ndarray, int, float]:
+    ) -> PointSolution:
         """Move the arm joints until the point is within ``tol`` of the target.
 
         Args:
@@ -203,15 +220,16 @@ class MinkPointIK:
                 and no velocity limit is used, so ``dt`` does not change the result.
 
         Returns:
-            The arm joint values [rad], the number of QP steps taken, and the final position error [m].
-            The error exceeds ``tol`` when the target is out of reach or the solver got stuck.
+            The arm joint values [rad], the number of QP steps taken and the final position error [m]
+            (:class:`PointSolution`). The error exceeds ``tol`` when the target is out of reach or the
+            solver got stuck.
         """
         target = _vec3(p_world_target, "p_world_target")
         q_arm = np.asarray(q_arm_init, dtype=float)
         if q_arm.shape != (self.n,) or not np.all(np.isfinite(q_arm)):
-            raise ValueError(f"q_arm_init must be {self.n} finite values, got {q_arm_init!r}")
+            raise InvalidInputError(f"q_arm_init must be {self.n} finite values, got {q_arm_init!r}")
         if p_world_elbow is not None and self._elbow is None:
-            raise ValueError("p_world_elbow needs an IK built with elbow_body_name")
+            raise InvalidInputError("p_world_elbow needs an IK built with elbow_body_name")
 
         tasks: list[mink.Task] = [self._hand]
         self._hand.target = target
@@ -230,7 +248,7 @@ class MinkPointIK:
             if error < best_error:
                 best_q, best_error = q_arm, error
             if best_error <= tol or iterations >= max_iters or not self.random_restarts:
-                return best_q, iterations, best_error
+                return PointSolution(best_q, iterations, float(best_error))
             # Stuck on a joint limit or a singularity (a straight arm cannot learn to bend from its
             # Jacobian): start again elsewhere. Seeded per call, so a solve is reproducible.
             if rng is None:
@@ -283,12 +301,12 @@ def _name_to_id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, label: st
     if index < 0:
         count = {"joint": model.njnt, "body": model.nbody}[label]
         valid = sorted(n for n in (mujoco.mj_id2name(model, kind, i) for i in range(count)) if n)
-        raise ValueError(f"unknown {label} {name!r}; valid {label}s: {valid}")
+        raise InvalidInputError(f"unknown {label} {name!r}; valid {label}s: {valid}")
     return index
 
 
 def _vec3(value: npt.ArrayLike, label: str) -> np.ndarray:
     vector = np.array(value, dtype=float)
     if vector.shape != (3,) or not np.all(np.isfinite(vector)):
-        raise ValueError(f"{label} must be 3 finite numbers [m], got {value!r}")
+        raise InvalidInputError(f"{label} must be 3 finite numbers [m], got {value!r}")
     return vector

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import pinocchio as pin
 
+from kinretarget.ik.chain import RefineResult
 from kinretarget.ik.geometry import screw_forward
 from kinretarget.ik.mink_backend import MinkPointIK
 from kinretarget.mujoco_model import FREE_JOINT_NAME, build_mujoco_model
@@ -79,9 +80,7 @@ class MinkRefiner:
             )
         return self._ik[arm.side]
 
-    def refine(
-        self, arm: ArmChain, q0: np.ndarray, target: np.ndarray, psi: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def refine(self, arm: ArmChain, q0: np.ndarray, target: np.ndarray, psi: np.ndarray) -> RefineResult:
         """See :class:`~kinretarget.ik.refine.Refiner`; the swivel is held through the elbow task."""
         del psi  # held through the elbow position the closed form chose
         ik = self._solver(arm)
@@ -100,4 +99,4 @@ class MinkRefiner:
             )
         wrist, elbow, _, _ = screw_forward(arm.geometry, q)
         error = np.linalg.norm(wrist - target, axis=1)
-        return q, elbow, wrist, iterations, error, error < max(self.tol, 1e-9)
+        return RefineResult(q, elbow, wrist, iterations, error, error < max(self.tol, 1e-9))

@@ -11,9 +11,11 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from kinretarget.ik.batch import solve_batch, wrap_to_limits
 from kinretarget.ik.geometry import screw_forward
-from kinretarget.ik.kernel import LIMIT_TOL, solve_batch, wrap_to_limits
-from kinretarget.ik.refine import DEFAULT_REFINER, Refiner, swivel_about
+from kinretarget.ik.kernel import LIMIT_TOL
+from kinretarget.ik.refine import DEFAULT_REFINER, Refiner, RefineResult, swivel_about
+from kinretarget.ik.solution import Candidates
 
 if TYPE_CHECKING:
     from kinretarget.ik.chain import ArmChain
@@ -85,7 +87,7 @@ def solve_offset(
         if bad.size == 0:
             break
         if k % 2 == 0:
-            seed = solve_batch(arm.constants, P[bad], psi[bad] + shift, None, False).q
+            seed = solve_batch(arm.constants, P[bad], psi[bad] + shift, None, ref_is_previous=False).q
         else:  # every other round a posture inside the limits, the same for every sample (so a
             # sample's result does not depend on the batch it came in), to leave a stubborn basin
             u = np.random.default_rng(k).uniform(size=4)
@@ -103,9 +105,7 @@ def solve_offset(
     )
 
 
-def refine_candidates(
-    arm: ArmChain, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def refine_candidates(arm: ArmChain, P: np.ndarray, psi: np.ndarray, previous: np.ndarray | None = None) -> Candidates:
     """Candidate poses of an offset arm at given swivels, without restarts (for pose selection).
 
     Seeds from ``previous`` (a candidate near the previous pose) or from the closed form; a candidate
@@ -118,11 +118,11 @@ def refine_candidates(
     if previous is not None:
         q, elbow, wrist, _, _, converged = r.refine(arm, previous.copy(), P, psi)
     else:
-        seed = solve_batch(arm.constants, P, psi, None, False).q
+        seed = solve_batch(arm.constants, P, psi, None, ref_is_previous=False).q
         q, elbow, wrist, _, _, converged = _refine_from(arm, r, seed, P, psi, psi)
     _wrap(arm, q)
     held = np.abs((swivel_about(arm, elbow, wrist) - psi + np.pi) % (2.0 * np.pi) - np.pi) < 1e-6
-    return q, elbow, converged & within_limits(arm, q) & held
+    return Candidates(q, elbow, converged & within_limits(arm, q) & held)
 
 
 def _out_of_reach(arm: ArmChain, q: np.ndarray, P: np.ndarray, converged: np.ndarray) -> np.ndarray:
@@ -148,7 +148,7 @@ def _out_of_reach(arm: ArmChain, q: np.ndarray, P: np.ndarray, converged: np.nda
 
 def _refine_from(
     arm: ArmChain, r: Refiner, q: np.ndarray, P: np.ndarray, psi_seed: np.ndarray, psi_goal: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> RefineResult:
     """Offset fixed point at ``psi_seed``, then the refiner towards ``psi_goal``."""
     return r.refine(arm, _offset_fixed_point(arm, q, P, psi_seed), P, psi_goal)
 
@@ -165,5 +165,5 @@ def _offset_fixed_point(arm: ArmChain, q: np.ndarray, P: np.ndarray, psi: np.nda
     for _ in range(FIXED_POINT_ROUNDS):
         W_real, _, _, _ = screw_forward(arm.geometry, q)
         W_ideal, _, _, _ = screw_forward(ideal, q)
-        q = solve_batch(arm.constants, P - (W_real - W_ideal), psi, q, True).q
+        q = solve_batch(arm.constants, P - (W_real - W_ideal), psi, q, ref_is_previous=True).q
     return q

@@ -1,14 +1,38 @@
-"""The result of an arm IK solve."""
+"""The results of the IK: a batch (:class:`ArmSolution`), one target (:class:`OnePose`), candidates."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from kinretarget.status import Status
 
-__all__ = ["ArmSolution", "Status"]
+__all__ = ["ArmSolution", "Candidates", "OnePose", "Status"]
+
+
+class OnePose(NamedTuple):
+    """The solution of one target: ``q (4,)`` [rad], ``elbow``/``wrist (3,)`` [m] (wrist: the target after
+    clamping), ``swivel`` [rad], :class:`~kinretarget.ik.solution.Status` flags, refinement iterations and
+    the wrist error [m]."""
+
+    q: np.ndarray
+    elbow: np.ndarray
+    wrist: np.ndarray
+    swivel: float
+    status: int
+    iterations: int
+    error: float
+
+
+class Candidates(NamedTuple):
+    """Candidate poses of one arm at given swivels: ``q (n, 4)`` [rad], ``elbow (n, 3)`` [m] and ``usable (n,)``
+    (inside the limits; for an offset arm also converged and at the swivel asked for)."""
+
+    q: np.ndarray
+    elbow: np.ndarray
+    usable: np.ndarray
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,10 @@
-"""Input checking and dispatch around the elbow-circle kernel: spherical arms in closed form, offset arms refined."""
+"""The IK's one checked entry point (``Arm.solve``): the inputs checked, then the arm's own method.
+
+:func:`solve_arm` refuses non-numbers, NaN, shapes that do not broadcast and implausible targets, then
+hands the checked inputs to the method the chain was built with (``ArmChain.method``,
+:mod:`kinretarget.ik.methods`): one target through :func:`~kinretarget.ik.methods.solve_single` (one
+compiled call where the method can), a batch through the method's batch path.
+"""
 
 from __future__ import annotations
 
@@ -9,15 +15,13 @@ import numpy as np
 
 from kinretarget.checks import MAX_COORDINATE, as_numbers, check_plausible
 from kinretarget.errors import InvalidInputError
-from kinretarget.ik.geometry import screw_forward
-from kinretarget.ik.kernel import solve_batch
-from kinretarget.ik.offset import solve_offset, within_limits
-from kinretarget.ik.refine import Refiner, swivel_about
-from kinretarget.ik.single import SWIVEL_TOL, OnePose, solve_single
-from kinretarget.ik.solution import ArmSolution, Status
+from kinretarget.ik.methods import solve_single
+from kinretarget.ik.solution import ArmSolution, OnePose, Status
 
 if TYPE_CHECKING:
-    from kinretarget.ik.chain import ArmChain
+    from kinretarget.ik.chain import ArmChain, Refiner
+
+__all__ = ["solve_arm"]
 
 
 _CLAMPED, _OUTSIDE = int(Status.CLAMPED), int(Status.OUTSIDE_LIMITS)
@@ -51,11 +55,6 @@ def _broadcast(name: str, x: Any, shape: tuple[int, ...], tail: tuple[int, ...])
     return out
 
 
-def _wrap_angle(a: np.ndarray) -> np.ndarray:
-    result: np.ndarray = (a + np.pi) % (2.0 * np.pi) - np.pi
-    return result
-
-
 def solve_arm(
     arm: ArmChain,
     p_world_wrist: Any,
@@ -66,67 +65,30 @@ def solve_arm(
     """See :meth:`kinretarget.arms.Arm.solve`."""
     P = _as_targets(p_world_wrist)
     shape = P.shape[:-1]
-    if arm.spherical and shape == () and _scalar_ok(swivel, previous):
-        return _solve_one(arm, P, swivel, previous)
-    if not arm.spherical and shape == () and previous is not None and refiner is None and _scalar_ok(swivel, previous):
-        tracked = _track_one(arm, P, swivel, previous)
-        if tracked is not None:
-            return tracked
+    # one target in one compiled call, unless a refiner other than the default must refine it
+    if shape == () and (refiner is None or not arm.method.refines) and _scalar_ok(swivel, previous):
+        return _as_solution(solve_single(arm, P, _checked_swivel(swivel), _checked_previous(previous)))
     N = int(np.prod(shape)) if shape else 1
-    flat = P.reshape(N, 3)
     psi = None if swivel is None else _broadcast("swivel", swivel, shape, ()).reshape(N)
     prev = None if previous is None else _broadcast("previous", previous, shape, (4,)).reshape(N, 4)
-    if prev is not None and psi is None and not arm.spherical:
-        # an offset arm keeps the previous real elbow's swivel (its elbow axis is not the idealised one)
-        _, E_prev, _, _ = screw_forward(arm.geometry, prev)
-        psi = swivel_about(arm, E_prev, flat)
-    iterations = np.zeros(N, dtype=np.int32)
-    error = np.zeros(N)
-    converged = np.ones(N, dtype=bool)
-    moved = np.zeros(N, dtype=bool)
-    if arm.spherical:
-        cf = solve_batch(arm.constants, flat, psi, prev, prev is not None)
-        q, elbow, target, swivel_out, clamped, inside = cf.q, cf.elbow, cf.target, cf.psi, cf.clamped, cf.inside
-    else:
-        # with previous values the refinement starts from them and the closed form is not needed
-        if prev is None or psi is None:
-            cf = solve_batch(arm.constants, flat, psi, prev, prev is not None)
-            q0, asked = cf.q, cf.psi
-        else:
-            q0, asked = prev, np.asarray(psi, dtype=float)
-        off = solve_offset(arm, refiner, q0, flat, asked, prev)
-        q, elbow, target, iterations, error = off.q, off.elbow, off.wrist, off.iterations, off.error
-        converged, clamped, inside = off.converged, off.clamped, within_limits(arm, off.q)
-        moved = converged & ~clamped & (np.abs(_wrap_angle(off.swivel - asked)) > SWIVEL_TOL)
-        swivel_out = off.swivel
-    status = (
-        clamped.astype(np.uint8) * np.uint8(Status.CLAMPED)
-        | (~inside).astype(np.uint8) * np.uint8(Status.OUTSIDE_LIMITS)
-        | (~converged).astype(np.uint8) * np.uint8(Status.NOT_CONVERGED)
-        | moved.astype(np.uint8) * np.uint8(Status.SWIVEL_MOVED)
-    )
+    sol = arm.method.batch(arm, P.reshape(N, 3), psi, prev, refiner)
     return ArmSolution(
-        q=q.reshape(*shape, 4),
-        elbow=elbow.reshape(*shape, 3),
-        wrist=target.reshape(*shape, 3),
-        swivel=swivel_out.reshape(shape),
-        reached=~clamped.reshape(shape),
-        within_limits=inside.reshape(shape),
-        status=status.reshape(shape),
-        iterations=iterations.reshape(shape),
-        error=error.reshape(shape),
+        q=sol.q.reshape(*shape, 4),
+        elbow=sol.elbow.reshape(*shape, 3),
+        wrist=sol.wrist.reshape(*shape, 3),
+        swivel=sol.swivel.reshape(shape),
+        reached=sol.reached.reshape(shape),
+        within_limits=sol.within_limits.reshape(shape),
+        status=sol.status.reshape(shape),
+        iterations=sol.iterations.reshape(shape),
+        error=sol.error.reshape(shape),
     )
 
 
-def _track_one(arm: ArmChain, P: np.ndarray, swivel: Any, previous: Any) -> ArmSolution | None:
-    """One target on an offset arm, refined from the previous pose in one compiled call.
-
-    Returns ``None`` when the refinement does not converge, so that the general path (with its
-    restarts and its out-of-reach test) decides.
-    """
-    prev = np.array(_broadcast("previous", previous, (), (4,)), dtype=float)
-    one = solve_single(arm, P, _checked_swivel(swivel), prev)
-    return None if one is None else _as_solution(one)
+def _scalar_ok(swivel: Any, previous: Any) -> bool:
+    if swivel is not None and np.ndim(swivel) != 0:
+        return False
+    return previous is None or np.shape(previous) == (4,)
 
 
 def _checked_swivel(swivel: Any) -> float | None:
@@ -137,6 +99,19 @@ def _checked_swivel(swivel: Any) -> float | None:
     if not math.isfinite(psi):
         raise InvalidInputError("swivel is NaN or infinite")
     return psi
+
+
+def _checked_previous(previous: Any) -> np.ndarray | None:
+    """Previous joint values ``(4,)`` (the caller checked the shape) as finite float64 [rad]."""
+    if previous is None:
+        return None
+    # the common case, a float64 array, checked without numpy reductions (NaN fails isfinite)
+    pv = previous if type(previous) is np.ndarray and previous.dtype == np.float64 else None
+    if pv is None or not (math.isfinite(pv[0]) and math.isfinite(pv[1]) and math.isfinite(pv[2])):
+        pv = np.array(_broadcast("previous", previous, (), (4,)))  # a copy: a broadcast view is read-only
+    if not math.isfinite(pv[3]):
+        raise InvalidInputError("previous contains NaN or infinite values")
+    return pv
 
 
 def _as_solution(one: OnePose) -> ArmSolution:
@@ -151,25 +126,3 @@ def _as_solution(one: OnePose) -> ArmSolution:
         iterations=np.array(one.iterations, dtype=np.int32),
         error=np.array(one.error),
     )
-
-
-def _scalar_ok(swivel: Any, previous: Any) -> bool:
-    if swivel is not None and np.ndim(swivel) != 0:
-        return False
-    return previous is None or np.shape(previous) == (4,)
-
-
-def _solve_one(arm: ArmChain, P: np.ndarray, swivel: Any, previous: Any) -> ArmSolution:
-    """One target on a spherical arm: the compiled kernel, called directly."""
-    psi = _checked_swivel(swivel)
-    prev = None
-    if previous is not None:
-        pv = previous if type(previous) is np.ndarray and previous.dtype == np.float64 else None
-        if pv is None or not (math.isfinite(pv[0]) and math.isfinite(pv[1]) and math.isfinite(pv[2])):
-            pv = _broadcast("previous", previous, (), (4,))
-        if not math.isfinite(pv[3]):
-            raise InvalidInputError("previous contains NaN or infinite values")
-        prev = pv
-    one = solve_single(arm, P, psi, prev)
-    assert one is not None  # a spherical arm always has a closed-form answer
-    return _as_solution(one)

@@ -3,7 +3,8 @@
 See ``docs/recognition.md``. The pieces, from the bottom:
 
 - :mod:`~kinretarget.recognition.behaviour`: :class:`Behaviour` and the two encodings (grid cells, wrist paths);
-- :mod:`~kinretarget.recognition.dtw`: offline and online (open-end) DTW, one compiled kernel for a whole repertoire;
+- :mod:`~kinretarget.recognition.dtw`: offline and online (open-end) DTW, one compiled kernel for a whole repertoire
+  (:mod:`~kinretarget.recognition.dtw_kernels`);
 - :mod:`~kinretarget.recognition.repertoire`: :class:`Repertoire` and its ``.npz`` file format;
 - :mod:`~kinretarget.recognition.recognizer`: :class:`Recognizer` (confidences, novelty, learning);
 - :mod:`~kinretarget.recognition.frontend`: :class:`FrontEnd`, demonstrations retargeted into behaviours.

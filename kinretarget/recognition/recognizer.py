@@ -143,7 +143,8 @@ class Recognizer:
             for a cells repertoire, so a raw stream of cell centres can be fed frame by frame.
 
     Raises:
-        InvalidInputError: a bad band, metric, tau, min_confidence or margin.
+        InvalidInputError: a bad band, tau, min_confidence or margin.
+        UnknownNameError: a metric other than those of :data:`~kinretarget.recognition.dtw.METRICS`.
     """
 
     def __init__(

@@ -1,10 +1,11 @@
 """Physical execution of joint trajectories in PyBullet (seed 004 §3.2, §5.4).
 
-Load a robot into its own physics client (:class:`Simulation`), pick a control mode
-(:class:`PositionControl`, or the spring-damper joints of 004 eq. 2.1, :class:`SpringDamperControl`),
-and :func:`execute` a :class:`~kinretarget.trajectory.JointTrajectory`: the :class:`Execution` report
-compares the realised motion with the plan (joint and hand errors, self-collisions, joint-limit
-violations, falls) and plots them (:func:`plot_execution`)::
+Load a robot into its own physics client (:class:`Simulation`, the world; ``sim.body``, the robot in it,
+a :class:`RobotBody`; ``sim.state``, its state, a :class:`RobotState`), pick a control mode
+(:class:`PositionControl`, or the spring-damper joints of 004 eq. 2.1, :class:`SpringDamperControl`; by
+name, :func:`controller_for`), and :func:`execute` a :class:`~kinretarget.trajectory.JointTrajectory`: the
+:class:`Execution` report compares the realised motion with the plan (joint and hand errors,
+self-collisions, joint-limit violations, falls) and plots them (:func:`plot_execution`)::
 
     robot = kinretarget.load_robot("hoap")
     with Simulation(robot, base="fixed", self_collision=True) as sim:
@@ -13,27 +14,49 @@ violations, falls) and plots them (:func:`plot_execution`)::
 """
 
 from kinretarget.sim.body import JointMap, RobotBody
-from kinretarget.sim.control import BoundController, Controller, PositionControl, SpringDamperControl, stability_index
-from kinretarget.sim.execute import execute, min_jerk
+from kinretarget.sim.control import (
+    CONTROL_MODES,
+    BoundController,
+    Controller,
+    ControlMode,
+    PositionControl,
+    SpringDamperControl,
+    controller_for,
+    stability_index,
+)
+from kinretarget.sim.events import Culprit, CulpritKind, Phase
+from kinretarget.sim.execute import execute
 from kinretarget.sim.model import PreparedUrdf, prepare_urdf
 from kinretarget.sim.plot import plot_execution
 from kinretarget.sim.report import Contact, Execution, Fall, LimitViolation, TrajectoryLike
+from kinretarget.sim.state import BaseComPose, JointState, RobotState, SelfContact
 from kinretarget.sim.world import Simulation
+from kinretarget.timing import min_jerk
 
 __all__ = [
+    "CONTROL_MODES",
+    "BaseComPose",
     "BoundController",
     "Contact",
+    "ControlMode",
     "Controller",
+    "Culprit",
+    "CulpritKind",
     "Execution",
     "Fall",
     "JointMap",
+    "JointState",
     "LimitViolation",
+    "Phase",
     "PositionControl",
     "PreparedUrdf",
     "RobotBody",
+    "RobotState",
+    "SelfContact",
     "Simulation",
     "SpringDamperControl",
     "TrajectoryLike",
+    "controller_for",
     "execute",
     "min_jerk",
     "plot_execution",

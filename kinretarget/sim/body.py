@@ -4,8 +4,8 @@
 PyBullet body placed so that PyBullet's world *is* the kinretarget world (``robot.T_world_model`` as the
 base orientation), its links and joints by name (:class:`JointMap`: the 1-dof joints matched to Pinocchio's),
 where each Pinocchio frame sits on a PyBullet link, and, with self-collision, the link pairs the policy of
-:mod:`kinretarget.pair_policy` skips. The world (gravity, steps, ground) and the state (reset, read) are the
-simulation's.
+:mod:`kinretarget.pair_policy` skips. The world (gravity, steps, ground) is the simulation's, the state the
+body is in (positions, velocities, base pose, contacts) a :class:`~kinretarget.sim.state.RobotState`'s.
 """
 
 from __future__ import annotations
@@ -116,6 +116,7 @@ class RobotBody:
         client: the physics client.
         robot: the kinretarget robot.
         id: the PyBullet body id.
+        fixed_base: whether the root link is bolted to the world (else it is free, on a free-flyer model).
         link_names: PyBullet link ``j``'s URDF name at ``j``; ``base_link`` the root link's.
         joints: the 1-dof joints, matched by name (:class:`JointMap`).
         T_base_inertial: the root link's inertial frame in its URDF frame (PyBullet's base pose is the former).
@@ -132,7 +133,7 @@ class RobotBody:
         Raises:
             RobotModelError: PyBullet cannot load it, or its movable joints are not Pinocchio's.
         """
-        self.client, self.robot = client, robot
+        self.client, self.robot, self.fixed_base = client, robot, fixed_base
         flags = pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_USE_IMPLICIT_CYLINDER
         if self_collision:
             flags |= pb.URDF_USE_SELF_COLLISION  # parent/child pairs stay excluded (PyBullet's default)
@@ -242,6 +243,13 @@ class RobotBody:
             return -1, frame.placement
         # A URDF joint's frame is its child link's frame, and a Pinocchio frame hangs off its parent joint.
         return self._joint_index[str(model.names[joint])], frame.placement
+
+    def release_motors(self) -> None:
+        """Switch PyBullet's default velocity motors off (zero force), so joints move only by what is applied."""
+        idx = self.joints.bullet.tolist()
+        pb.setJointMotorControlArray(
+            self.id, idx, pb.VELOCITY_CONTROL, forces=[0.0] * len(idx), physicsClientId=self.client
+        )
 
     def collision_links(self) -> set[int]:
         links = {-1, *range(len(self.link_names))}

@@ -6,6 +6,9 @@ returns a :class:`BoundController` whose :meth:`~BoundController.apply` is all t
 
 Every joint of the robot is controlled: joints a trajectory does not move are held at their target
 (their neutral value) by the same law.
+
+Where a mode arrives by name (the command line's ``--mode``), it is a :data:`ControlMode`, and
+:func:`controller_for` is where the name is checked and turned into a controller.
 """
 
 from __future__ import annotations
@@ -13,18 +16,36 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol, get_args
 
 import numpy as np
 import pinocchio as pin
 import pybullet as pb
 
 from kinretarget.errors import InvalidInputError
+from kinretarget.options import choice
 
 if TYPE_CHECKING:
     from kinretarget.sim.world import Simulation
 
-__all__ = ["BoundController", "Controller", "PositionControl", "SpringDamperControl", "stability_index"]
+__all__ = [
+    "CONTROL_MODES",
+    "PD_FREQUENCY",
+    "BoundController",
+    "ControlMode",
+    "Controller",
+    "PositionControl",
+    "SpringDamperControl",
+    "controller_for",
+    "stability_index",
+]
+
+#: A control mode by name: PyBullet's position servo (``"position"``, :class:`PositionControl`), or
+#: spring-damper joints (``"pd"``, :class:`SpringDamperControl` at :data:`PD_FREQUENCY`).
+ControlMode = Literal["position", "pd"]
+CONTROL_MODES: tuple[ControlMode, ...] = get_args(ControlMode)
+PD_FREQUENCY = 6.0
+"""[Hz] the natural frequency of the joints of the ``"pd"`` mode (:meth:`SpringDamperControl.from_frequency`)."""
 
 Gains = float | Mapping[str, float]
 """One value for every joint, or values by joint name (joints not named take ``default``)."""
@@ -82,7 +103,7 @@ def _joint_inverse_inertia(sim: Simulation) -> np.ndarray:
     data = model.createData()
     M = pin.crba(model, data, sim.robot.q_neutral)
     M = np.triu(M) + np.triu(M, 1).T
-    v = sim.joints.v_index
+    v = sim.body.joints.v_index
     if sim.base == "free":
         inverse: np.ndarray = np.linalg.inv(M)[np.ix_(v, v)]
     else:
@@ -148,7 +169,7 @@ class PositionControl:
             InvalidInputError: ``assume_missing`` is off and a joint has no positive effort or velocity limit
                 in the URDF, or no ancestor of a joint without an effort limit has one.
         """
-        j = sim.joints
+        j = sim.body.joints
         effort, velocity, assumed = _servo_limits(sim)
         if assumed and not self.assume_missing:
             raise InvalidInputError(
@@ -161,15 +182,15 @@ class PositionControl:
         # array call that runs every step cannot pass it.
         for index, force, vmax in zip(j.bullet.tolist(), forces.tolist(), velocity.tolist(), strict=True):
             pb.setJointMotorControl2(
-                sim.body, index, pb.POSITION_CONTROL, force=force, maxVelocity=vmax, physicsClientId=sim.client
+                sim.body.id, index, pb.POSITION_CONTROL, force=force, maxVelocity=vmax, physicsClientId=sim.client
             )
-        return _BoundPosition(self, sim.body, sim.client, j.bullet.tolist(), forces.tolist(), assumed)
+        return _BoundPosition(self, sim.body.id, sim.client, j.bullet.tolist(), forces.tolist(), assumed)
 
 
 def _servo_limits(sim: Simulation) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    """Effort [N m] and velocity [rad/s] limits per joint of ``sim.joints``, the missing ones assumed (see
+    """Effort [N m] and velocity [rad/s] limits per joint of ``sim.body.joints``, the missing ones assumed (see
     :class:`PositionControl`), and the names of the joints that had a limit missing."""
-    j = sim.joints
+    j = sim.body.joints
     model = sim.robot.model
     effort = j.effort.copy()
     usable_v = np.isfinite(j.velocity) & (j.velocity > 0.0)
@@ -274,7 +295,7 @@ class SpringDamperControl:
             raise InvalidInputError(f"damping_ratio must be positive, got {damping_ratio}")
         m = 1.0 / np.diag(_joint_inverse_inertia(sim))
         w = 2.0 * math.pi * frequency
-        names = sim.joints.names
+        names = sim.body.joints.names
         return cls(
             stiffness=dict(zip(names, (m * w * w).tolist(), strict=True)),
             damping=dict(zip(names, (2.0 * damping_ratio * m * w).tolist(), strict=True)),
@@ -288,7 +309,7 @@ class SpringDamperControl:
             UnknownNameError: a gain names a joint the robot lacks.
             InvalidInputError: a gain is negative or missing, or the gains would diverge at this time step.
         """
-        j = sim.joints
+        j = sim.body.joints
         kp = _per_joint(self.stiffness, j.names, "stiffness", "N m/rad")
         kd = _per_joint(self.damping, j.names, "damping", "N m s/rad")
         if self.check_stability:
@@ -300,8 +321,8 @@ class SpringDamperControl:
                     "Lower the stiffness or damping, use a smaller time_step, or use "
                     "SpringDamperControl.from_frequency(sim, ...) for gains scaled to each joint's inertia"
                 )
-        sim.release_motors()
-        return _BoundSpringDamper(self, sim.body, sim.client, j.bullet.tolist(), kp, kd, j.effort.copy())
+        sim.body.release_motors()
+        return _BoundSpringDamper(self, sim.body.id, sim.client, j.bullet.tolist(), kp, kd, j.effort.copy())
 
 
 class _BoundSpringDamper:
@@ -339,3 +360,22 @@ class _BoundSpringDamper:
             "stiffness": summary(self._kp),
             "damping": summary(self._kd),
         }
+
+
+def controller_for(mode: ControlMode, sim: Simulation, *, frequency: float = PD_FREQUENCY) -> Controller:
+    """The controller a mode name stands for, on ``sim``'s robot.
+
+    Args:
+        mode: ``"position"``: ``PositionControl()``; ``"pd"``: ``SpringDamperControl.from_frequency(sim,
+            frequency)``.
+        sim: the simulation (the spring-damper gains are scaled to its joints' inertia).
+        frequency: the spring-damper joints' natural frequency [Hz].
+
+    Raises:
+        UnknownNameError: ``mode`` is not one of :data:`CONTROL_MODES`.
+        InvalidInputError: ``frequency`` is not positive and finite.
+    """
+    mode = choice("control mode", mode, CONTROL_MODES)
+    if mode == "position":
+        return PositionControl()
+    return SpringDamperControl.from_frequency(sim, frequency)

@@ -3,7 +3,9 @@
 The motion is played as seed 004 §5.4.1 does it: a smooth interpolation (minimum jerk) from the current
 state to the trajectory's first pose, a short hold there, the trajectory itself (linear between its
 samples, its slope as the desired velocity), then optionally a minimum-jerk return to the neutral posture.
-Joints the trajectory does not name hold their neutral values throughout.
+Joints the trajectory does not name hold their neutral values throughout. The plan of every physics step
+is :mod:`kinretarget.sim.plan`'s; the loop commands the bound controller, steps the world and reads the
+robot's state (``sim.state``) after every step.
 
 The result is an :class:`~kinretarget.sim.report.Execution` (:mod:`kinretarget.sim.report`): joint and
 hand errors against the plan, contacts, limit violations, a fall.
@@ -20,7 +22,7 @@ from __future__ import annotations
 import math
 import numbers
 import time as wallclock
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -28,15 +30,16 @@ import pinocchio as pin
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.sim.control import BoundController, Controller, PositionControl
-from kinretarget.sim.report import PHASES, Contact, Execution, Fall, LimitViolation, TrajectoryLike
+from kinretarget.sim.plan import Plan, interp_rows, plan_execution
+from kinretarget.sim.report import Contact, Execution, Fall, LimitViolation, TrajectoryLike
+from kinretarget.sim.state import SelfContact
 from kinretarget.sim.world import Simulation
-from kinretarget.timing import min_jerk
 from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
 
-__all__ = ["execute", "min_jerk"]
+__all__ = ["execute"]
 
 
 def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
@@ -50,11 +53,11 @@ def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.n
         )
     names = tuple(str(n) for n in trajectory.joint_names)
     for n in names:
-        if n not in sim.joints.names:
+        if n not in sim.body.joints.names:
             raise UnknownNameError(
                 "joint",
                 n,
-                sim.joints.names,
+                sim.body.joints.names,
                 hint=f"robot {robot.name!r} has no 1-dof joint of that name; the trajectory cannot be executed",
             )
     if len(set(names)) != len(names):
@@ -71,21 +74,41 @@ def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.n
     return t, names, Q
 
 
+@dataclass(frozen=True)
+class _Target:
+    """A trajectory as the simulation plays it."""
+
+    time: np.ndarray  # (T,) its stamps [s]
+    names: tuple[str, ...]  # its joints
+    positions: np.ndarray  # (T, m) their positions [rad]
+    columns: np.ndarray  # (m,) their columns in the body's JointMap
+    desired: np.ndarray  # (T, n) every joint: the trajectory's, the others at their neutral values
+
+
+def _target(sim: Simulation, trajectory: TrajectoryLike) -> _Target:
+    """The validated trajectory, with every joint's desired value (the ones it does not name held neutral)."""
+    t, names, P = _check_trajectory(sim, trajectory)
+    joints = sim.body.joints
+    cols = np.array([joints.position(n) for n in names], dtype=np.intp)
+    Qd = np.tile(joints.q_neutral, (t.size, 1))
+    Qd[:, cols] = P
+    return _Target(t, names, P, cols, Qd)
+
+
+@dataclass(frozen=True)
+class _Thresholds:
+    """What counts as an event (see :func:`execute`)."""
+
+    contact_tolerance: float  # [m]
+    limit_tolerance: float  # [rad]
+    fall_height: float  # [m]
+    fall_tilt: float  # [rad]
+
+
 def _check_durations(**durations: float) -> None:
     for what, value in durations.items():
         if not (isinstance(value, numbers.Real) and math.isfinite(value) and value >= 0.0):
             raise InvalidInputError(f"{what} must be a finite duration >= 0 [s], got {value!r}")
-
-
-def _interp_rows(t_grid: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Rows ``values (N, ...)`` sampled at ``t_grid (N,)``, linearly interpolated at ``t`` (clamped at the ends)."""
-    if t_grid.size == 1:
-        return np.repeat(values[:1], t.size, axis=0)
-    i = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, t_grid.size - 2)
-    w = np.clip((t - t_grid[i]) / (t_grid[i + 1] - t_grid[i]), 0.0, 1.0)
-    w = w.reshape((-1,) + (1,) * (values.ndim - 1))
-    out: np.ndarray = (1.0 - w) * values[i] + w * values[i + 1]
-    return out
 
 
 def _episodes(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -96,145 +119,49 @@ def _episodes(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 @dataclass(frozen=True)
-class _Plan:
-    """The desired state at the end of every physics step, and where the phases end (step counts)."""
-
-    q: np.ndarray  # (N, n) [rad]
-    v: np.ndarray  # (N, n) [rad/s]
-    edges: tuple[int, int, int]  # last step of the approach, of the hold, of the trajectory
-    t_start: float  # the time of the state before the first step [s], on the trajectory's clock
-    time: np.ndarray  # (T,) the trajectory's stamps [s]
-    h: float  # the physics time step [s]
-
-    def phase(self, k: int) -> str:
-        """The phase the state after ``k`` steps belongs to."""
-        return PHASES[int(np.searchsorted(np.array(self.edges), k, side="left"))] if k > 0 else PHASES[0]
-
-    def frames(self, steps: np.ndarray) -> np.ndarray:
-        """The trajectory frame playing at the state after each of ``steps`` steps; ``-1`` outside the trajectory.
-
-        In the trajectory phase (``edges[1] < k <= edges[2]``) the state after ``k`` steps is at
-        ``τ = t[0] + (k - edges[1]) h`` and belongs to frame ``i`` with ``t[i] <= τ < t[i + 1]`` (the last
-        frame from its stamp on); a step landing on a stamp up to rounding belongs to that stamp's frame.
-        """
-        k = np.asarray(steps, dtype=np.intp)
-        tau = self.time[0] + (k - self.edges[1]) * self.h
-        i = np.searchsorted(self.time, tau + 1e-9 * self.h, side="right") - 1
-        i = np.clip(i, 0, self.time.size - 1)
-        inside = (k > self.edges[1]) & (k <= self.edges[2])
-        out: np.ndarray = np.where(inside, i, -1).astype(np.intp)
-        return out
-
-    def frame(self, k: int) -> int | None:
-        """:meth:`frames` of one step, ``None`` outside the trajectory."""
-        f = int(self.frames(np.array([k]))[0])
-        return None if f < 0 else f
-
-    def frame_range(self, start: int, stop: int) -> tuple[int | None, int | None]:
-        """The first and last frames played by the states after ``start`` to ``stop - 1`` steps (``None``: none)."""
-        f = self.frames(np.arange(start, stop))
-        f = f[f >= 0]
-        return (int(f.min()), int(f.max())) if f.size else (None, None)
-
-
-def _min_jerk_segment(path: np.ndarray, steps: int, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and velocities ``(steps, n)`` at the end of each step of a minimum-jerk move along the
-    waypoints ``path (K, n)`` (K >= 2), timed by its length in the largest joint change per segment."""
-    s, ds = min_jerk(np.arange(1, steps + 1) / max(steps, 1))
-    seg = np.diff(path, axis=0)
-    lengths = np.abs(seg).max(axis=1)
-    total = float(lengths.sum())
-    if path.shape[0] == 2 or total == 0.0:
-        delta = path[-1] - path[0]
-        return path[0] + s[:, None] * delta, ds[:, None] * delta / max(steps * h, h)
-    knots = np.concatenate([[0.0], np.cumsum(lengths)])
-    arc = s * total
-    q = np.stack([np.interp(arc, knots, path[:, j]) for j in range(path.shape[1])], axis=1)
-    k = np.clip(np.searchsorted(knots, arc, side="right") - 1, 0, lengths.size - 1)
-    direction = seg[k] / np.where(lengths[k] > 0.0, lengths[k], 1.0)[:, None]
-    return q, direction * (ds * total / max(steps * h, h))[:, None]
-
-
-def _waypoints(sim: Simulation, checker: SelfCollision | None, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Joint values ``(K, n)`` from ``a`` to ``b``: the straight move, or where it collides (``checker``) a
-    collision-free path (:func:`kinretarget.transitions.free_path`) if one is found."""
-    straight = np.stack([a, b])
-    if checker is None or np.array_equal(a, b):
-        return straight
-    from kinretarget.transitions import colliding_segments, free_path
-
-    joints = sim.joints
-    Q = np.tile(sim.robot.q_neutral, (2, 1))
-    joints.set_in_configuration(Q, straight)
-    try:
-        if not colliding_segments(checker, Q)[0]:
-            return straight
-        path = free_path(checker, Q[0], Q[1])
-    except InvalidInputError:  # an end in collision, or a continuous joint that moves: the straight move
-        return straight
-    return straight if path is None else joints.joints_from_configuration(path)
-
-
-def _plan(
-    approach_path: np.ndarray,
-    return_path: np.ndarray,
-    t: np.ndarray,
-    Qd: np.ndarray,
-    h: float,
-    approach: float,
-    hold: float,
-    return_duration: float,
-) -> _Plan:
-    """Minimum jerk from ``q0`` to ``Qd[0]`` (along ``approach_path``, whose ends they are), a hold, ``Qd``
-    linear between its stamps, minimum jerk to neutral (along ``return_path``)."""
-    n_approach, n_hold, n_return = round(approach / h), round(hold / h), round(return_duration / h)
-    n_traj = math.ceil((t[-1] - t[0]) / h - 1e-9)
-    q_approach, v_approach = _min_jerk_segment(approach_path, n_approach, h)
-    t_steps = t[0] + np.arange(1, n_traj + 1) * h
-    q_traj = _interp_rows(t, Qd, t_steps)
-    if t.size > 1:
-        slope = np.diff(Qd, axis=0) / np.diff(t)[:, None]
-        segment = np.clip(np.searchsorted(t, t_steps, side="left") - 1, 0, t.size - 2)
-        v_traj = np.where((t_steps <= t[-1])[:, None], slope[segment], 0.0)
-    else:
-        v_traj = np.zeros_like(q_traj)
-    q_return, v_return = _min_jerk_segment(return_path, n_return, h)
-    q = np.concatenate([q_approach, np.tile(Qd[0], (n_hold, 1)), q_traj, q_return])
-    v = np.concatenate([v_approach, np.zeros((n_hold, Qd.shape[1])), v_traj, v_return])
-    edges = (n_approach, n_approach + n_hold, n_approach + n_hold + n_traj)
-    return _Plan(q, v, edges, float(t[0] - (n_approach + n_hold) * h), t, h)
-
-
-@dataclass(frozen=True)
 class _Record:
     """What the physics loop saw after every step (row 0: before the first)."""
 
     q: np.ndarray  # (N + 1, n) joint positions [rad]
     base: np.ndarray  # (N + 1, 7) root link poses, x y z qx qy qz qw [m]
-    contacts: list[tuple[int, str, str, float]]  # (step, link_a, link_b, penetration [m])
+    contacts: list[tuple[int, SelfContact]]  # (step, contact)
     wall_time: float  # [s]
 
 
-def _run(sim: Simulation, bound: BoundController, plan: _Plan, contact_tolerance: float) -> _Record:
+def _run(sim: Simulation, bound: BoundController, plan: Plan, contact_tolerance: float) -> _Record:
     """The control loop: command, step, read the state (and the contacts), for every planned step."""
-    n_steps = plan.q.shape[0]
-    q, v = sim.joint_state()
+    state, n_steps = sim.state, plan.q.shape[0]
+    q, v = state.joint_state()
     q_rec = np.empty((n_steps + 1, q.size))
     base_rec = np.empty((n_steps + 1, 7))
     q_rec[0] = q
-    base_rec[0] = sim.base_com_state()
-    contacts: list[tuple[int, str, str, float]] = []
+    base_rec[0] = state.base_com_state()
+    contacts: list[tuple[int, SelfContact]] = []
     started = wallclock.perf_counter()
     for k in range(n_steps):
         bound.apply(plan.q[k], plan.v[k], q, v)
         sim.step()
-        q, v = sim.joint_state()
+        q, v = state.joint_state()
         q_rec[k + 1] = q
-        base_rec[k + 1] = sim.base_com_state()  # raw: converted once, after the loop
+        base_rec[k + 1] = state.base_com_state()  # raw: converted once, after the loop
         if sim.self_collision:
-            contacts.extend((k + 1, a, b, depth) for a, b, depth in sim.self_contacts(contact_tolerance))
+            contacts.extend((k + 1, contact) for contact in state.self_contacts(contact_tolerance))
     wall = wallclock.perf_counter() - started
-    return _Record(q_rec, sim.base_poses_from_com(base_rec), contacts, wall)
+    return _Record(q_rec, state.base_poses_from_com(base_rec), contacts, wall)
+
+
+def _configurations(sim: Simulation, values: np.ndarray, base: np.ndarray | None) -> np.ndarray:
+    """Pinocchio configurations ``(T, nq)`` of joint values ``(T, n)`` and, for a free base, of the root
+    link's world poses ``(T, 7)`` (``x y z qx qy qz qw``, normalised here)."""
+    robot = sim.robot
+    Q = np.tile(robot.q_neutral, (values.shape[0], 1))
+    sim.body.joints.set_in_configuration(Q, values)
+    if base is not None:
+        T_model_world = robot.T_world_model.inverse()
+        for i, xyzquat in enumerate(base):
+            xyzquat[3:] /= np.linalg.norm(xyzquat[3:])
+            Q[i, :7] = pin.SE3ToXYZQUAT(T_model_world * pin.XYZQUATToSE3(xyzquat))
+    return Q
 
 
 def _wrist_positions(sim: Simulation, Q: np.ndarray) -> dict[str, np.ndarray]:
@@ -250,9 +177,9 @@ def _wrist_positions(sim: Simulation, Q: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def _limit_violations(sim: Simulation, record: _Record, plan: _Plan, tolerance: float) -> list[LimitViolation]:
+def _limit_violations(sim: Simulation, record: _Record, plan: Plan, tolerance: float) -> list[LimitViolation]:
     """One event per joint and episode beyond a limit by more than ``tolerance``, at its worst sample."""
-    joints, h = sim.joints, sim.time_step
+    joints, h = sim.body.joints, sim.time_step
     events = []
     for limit, sign in ((joints.lower, -1.0), (joints.upper, 1.0)):
         excess = sign * (record.q - limit[None, :])  # > 0 beyond the limit
@@ -276,13 +203,13 @@ def _limit_violations(sim: Simulation, record: _Record, plan: _Plan, tolerance: 
     return sorted(events, key=lambda e: e.time)
 
 
-def _contact_episodes(record: _Record, plan: _Plan, h: float) -> list[Contact]:
+def _contact_episodes(record: _Record, plan: Plan, h: float) -> list[Contact]:
     """One event per link pair and run of consecutive steps in contact, with its deepest penetration."""
     depth: dict[tuple[str, str], np.ndarray] = {}
     n = record.q.shape[0]
-    for k, a, b, d in record.contacts:
-        per_step = depth.setdefault((a, b), np.zeros(n))
-        per_step[k] = max(per_step[k], d, np.finfo(float).tiny)  # a touch of zero depth still counts
+    for k, contact in record.contacts:
+        per_step = depth.setdefault((contact.link_a, contact.link_b), np.zeros(n))
+        per_step[k] = max(per_step[k], contact.penetration, np.finfo(float).tiny)  # a touch of zero depth still counts
     events = []
     for (a, b), per_step in depth.items():
         for start, stop in _episodes(per_step > 0.0):
@@ -302,7 +229,7 @@ def _contact_episodes(record: _Record, plan: _Plan, h: float) -> list[Contact]:
     return sorted(events, key=lambda e: e.time)
 
 
-def _fall(record: _Record, plan: _Plan, h: float, fall_height: float, fall_tilt: float) -> Fall | None:
+def _fall(record: _Record, plan: Plan, h: float, fall_height: float, fall_tilt: float) -> Fall | None:
     """The first step at which the base dropped more than ``fall_height`` or tilted more than ``fall_tilt``."""
     p_base, quats = record.base[:, :3], record.base[:, 3:]
     R0 = pin.Quaternion(quats[0, 3], *quats[0, :3]).matrix()
@@ -316,6 +243,62 @@ def _fall(record: _Record, plan: _Plan, h: float, fall_height: float, fall_tilt:
         return None
     k = int(np.argmax(fallen))
     return Fall(plan.t_start + k * h, float(drop[k]), float(tilt[k]), plan.phase(k), plan.frame(k))
+
+
+def _settings(sim: Simulation, bound: BoundController, plan: Plan, thresholds: _Thresholds) -> dict[str, Any]:
+    """The simulation and control parameters an execution used, for its report."""
+    h = sim.time_step
+    return {
+        "base": sim.base,
+        "gravity": sim.gravity,
+        "time_step": h,
+        "self_collision": sim.self_collision,
+        "control": bound.describe(),
+        "approach": plan.edges[0] * h,
+        "hold": (plan.edges[1] - plan.edges[0]) * h,
+        "return_duration": (plan.q.shape[0] - plan.edges[2]) * h,
+        **asdict(thresholds),
+    }
+
+
+def _report(
+    sim: Simulation, bound: BoundController, target: _Target, plan: Plan, record: _Record, thresholds: _Thresholds
+) -> Execution:
+    """Compare what the loop recorded with the plan, at the trajectory's stamps; list the events."""
+    robot, h = sim.robot, sim.time_step
+    t, names, P = target.time, target.names, target.positions
+    tau = plan.t_start + np.arange(record.q.shape[0]) * h  # the time of each recorded state
+    realised_all = interp_rows(tau, record.q, t)
+    realised = realised_all[:, target.columns]
+    error = realised - P
+    wrap = sim.body.joints.continuous[target.columns]
+    error[:, wrap] = (error[:, wrap] + np.pi) % (2.0 * np.pi) - np.pi
+    base_at = interp_rows(tau, record.base, t) if sim.base == "free" else None
+    hand_planned = _wrist_positions(sim, _configurations(sim, target.desired, None))
+    hand_realised = _wrist_positions(sim, _configurations(sim, realised_all, base_at))
+    distance = {side: np.linalg.norm(hand_realised[side] - hand_planned[side], axis=1) for side in robot.arms}
+    p_base = record.base[:, :3]
+    fall = _fall(record, plan, h, thresholds.fall_height, thresholds.fall_tilt) if sim.base == "free" else None
+    return Execution(
+        robot=robot.name,
+        planned=JointTrajectory(time=t, joint_names=names, positions=P, robot=robot.name, arms=()),
+        realised=JointTrajectory(time=t, joint_names=names, positions=realised, robot=robot.name, arms=()),
+        joint_rms=np.sqrt(np.mean(error**2, axis=0)),
+        joint_max=np.abs(error).max(axis=0),
+        joint_max_frame=np.argmax(np.abs(error), axis=0).astype(np.intp),
+        hand_planned=hand_planned,
+        hand_realised=hand_realised,
+        hand_rms={side: float(np.sqrt(np.mean(d**2))) for side, d in distance.items()},
+        hand_max={side: float(d.max()) for side, d in distance.items()},
+        contacts=tuple(_contact_episodes(record, plan, h)),
+        limit_violations=tuple(_limit_violations(sim, record, plan, thresholds.limit_tolerance)),
+        fall=fall,
+        base_drift=float(np.linalg.norm(p_base - p_base[0], axis=1).max()),
+        settings=_settings(sim, bound, plan, thresholds),
+        notes=tuple(sim.notes),
+        wall_time=record.wall_time,
+        simulated_time=plan.q.shape[0] * h,
+    )
 
 
 def execute(
@@ -362,81 +345,20 @@ def execute(
     """
     if not sim.connected:
         raise InvalidInputError("the simulation is closed; build a new Simulation")
-    t, names, P = _check_trajectory(sim, trajectory)
-    _check_durations(
-        approach=approach,
-        hold=hold,
-        return_duration=return_duration,
-        contact_tolerance=contact_tolerance,
-        limit_tolerance=limit_tolerance,
-        fall_height=fall_height,
-        fall_tilt=fall_tilt,
-    )
+    target = _target(sim, trajectory)
+    thresholds = _Thresholds(contact_tolerance, limit_tolerance, fall_height, fall_tilt)
+    _check_durations(approach=approach, hold=hold, return_duration=return_duration, **asdict(thresholds))
     bound = (controller if controller is not None else PositionControl()).bind(sim)
-    joints, robot, h = sim.joints, sim.robot, sim.time_step
-    cols = np.array([joints.position(n) for n in names], dtype=np.intp)
-    Qd = np.tile(joints.q_neutral, (t.size, 1))  # the trajectory's joints; the others neutral
-    Qd[:, cols] = P
-    q0, _ = sim.joint_state()
     if checker is None and sim.self_collision:
         checker = sim.collision_checker()
-    back = _waypoints(sim, checker, Qd[-1], joints.q_neutral) if return_to_neutral else np.stack([Qd[-1], Qd[-1]])
-    paths = (_waypoints(sim, checker, q0, Qd[0]), back)
-    plan = _plan(*paths, t, Qd, h, approach, hold, return_duration if return_to_neutral else 0.0)
-    record = _run(sim, bound, plan, contact_tolerance)
-
-    # The realised joints and base at the trajectory's stamps; the errors.
-    tau = plan.t_start + np.arange(record.q.shape[0]) * h  # the time of each recorded state
-    realised_all = _interp_rows(tau, record.q, t)
-    realised = realised_all[:, cols]
-    error = realised - P
-    wrap = joints.continuous[cols]
-    error[:, wrap] = (error[:, wrap] + np.pi) % (2.0 * np.pi) - np.pi
-    Q_plan = np.tile(robot.q_neutral, (t.size, 1))
-    joints.set_in_configuration(Q_plan, Qd)
-    Q_real = np.tile(robot.q_neutral, (t.size, 1))
-    joints.set_in_configuration(Q_real, realised_all)
-    if sim.base == "free":
-        base_at = _interp_rows(tau, record.base, t)
-        T_model_world = robot.T_world_model.inverse()
-        for i, xyzquat in enumerate(base_at):
-            xyzquat[3:] /= np.linalg.norm(xyzquat[3:])
-            Q_real[i, :7] = pin.SE3ToXYZQUAT(T_model_world * pin.XYZQUATToSE3(xyzquat))
-    hand_planned, hand_realised = _wrist_positions(sim, Q_plan), _wrist_positions(sim, Q_real)
-    distance = {side: np.linalg.norm(hand_realised[side] - hand_planned[side], axis=1) for side in robot.arms}
-
-    p_base = record.base[:, :3]
-    settings: dict[str, Any] = {
-        "base": sim.base,
-        "gravity": sim.gravity,
-        "time_step": h,
-        "self_collision": sim.self_collision,
-        "control": bound.describe(),
-        "approach": plan.edges[0] * h,
-        "hold": (plan.edges[1] - plan.edges[0]) * h,
-        "return_duration": (plan.q.shape[0] - plan.edges[2]) * h,
-        "contact_tolerance": contact_tolerance,
-        "limit_tolerance": limit_tolerance,
-        "fall_height": fall_height,
-        "fall_tilt": fall_tilt,
-    }
-    return Execution(
-        robot=robot.name,
-        planned=JointTrajectory(time=t, joint_names=names, positions=P, robot=robot.name, arms=()),
-        realised=JointTrajectory(time=t, joint_names=names, positions=realised, robot=robot.name, arms=()),
-        joint_rms=np.sqrt(np.mean(error**2, axis=0)),
-        joint_max=np.abs(error).max(axis=0),
-        joint_max_frame=np.argmax(np.abs(error), axis=0).astype(np.intp),
-        hand_planned=hand_planned,
-        hand_realised=hand_realised,
-        hand_rms={side: float(np.sqrt(np.mean(d**2))) for side, d in distance.items()},
-        hand_max={side: float(d.max()) for side, d in distance.items()},
-        contacts=tuple(_contact_episodes(record, plan, h)),
-        limit_violations=tuple(_limit_violations(sim, record, plan, limit_tolerance)),
-        fall=_fall(record, plan, h, fall_height, fall_tilt) if sim.base == "free" else None,
-        base_drift=float(np.linalg.norm(p_base - p_base[0], axis=1).max()),
-        settings=settings,
-        notes=tuple(sim.notes),
-        wall_time=record.wall_time,
-        simulated_time=plan.q.shape[0] * h,
+    plan = plan_execution(
+        sim,
+        checker,
+        target.time,
+        target.desired,
+        approach=approach,
+        hold=hold,
+        return_duration=return_duration if return_to_neutral else None,
     )
+    record = _run(sim, bound, plan, contact_tolerance)
+    return _report(sim, bound, target, plan, record, thresholds)

@@ -3,9 +3,10 @@
 The :class:`Execution` compares the realised motion with the planned one at the trajectory's own time
 stamps: joint errors, hand errors in Cartesian space (Pinocchio forward kinematics of both), and lists the
 events that make a motion infeasible on the body: self-collision contacts (:class:`Contact`), joint-limit
-violations (:class:`LimitViolation`) and, for a free base, a fall (:class:`Fall`). Every event and worst
-error names the trajectory frames that were playing (:meth:`Execution.culprits`, :class:`Culprit`); see
-:mod:`kinretarget.sim.execute` for how steps belong to frames.
+violations (:class:`LimitViolation`) and, for a free base, a fall (:class:`Fall`); the events live in
+:mod:`kinretarget.sim.events` and are exported here too. Every event and worst error names the trajectory
+frames that were playing (:meth:`Execution.culprits`, :class:`Culprit`); see :mod:`kinretarget.sim.execute`
+for how steps belong to frames.
 """
 
 from __future__ import annotations
@@ -15,20 +16,26 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from kinretarget.atomic import atomic_write_text
 from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.sim.events import PHASES, Contact, Culprit, CulpritKind, Fall, LimitViolation, Phase
 from kinretarget.trajectory import JointTrajectory
 
-if TYPE_CHECKING:
-    pass
-
-__all__ = ["PHASES", "Contact", "Culprit", "Execution", "Fall", "LimitViolation", "TrajectoryLike"]
-
-PHASES = ("approach", "hold", "trajectory", "return")
+__all__ = [
+    "PHASES",
+    "Contact",
+    "Culprit",
+    "CulpritKind",
+    "Execution",
+    "Fall",
+    "LimitViolation",
+    "Phase",
+    "TrajectoryLike",
+]
 
 
 class TrajectoryLike(Protocol):
@@ -51,114 +58,9 @@ class TrajectoryLike(Protocol):
         """The name of the robot the trajectory was made for."""
 
 
-@dataclass(frozen=True)
-class Contact:
-    """One self-collision episode of a link pair: its deepest point.
-
-    Contacts push the links apart, so the penetration stays small (often well under a millimetre) even when
-    an arm presses on the torso for a second: the duration says as much as the depth.
-
-    Attributes:
-        time: when the pair first touched [s], on the trajectory's clock (before its first stamp: approach
-            or hold).
-        link_a, link_b: the links (sorted).
-        penetration: the deepest penetration of the episode [m].
-        duration: how long the pair stayed in contact [s].
-        phase: the phase it started in: ``"approach"``, ``"hold"``, ``"trajectory"`` or ``"return"``.
-        first_frame, last_frame: the first and last trajectory frames played while in contact (see the
-            module's docstring); ``None`` when the whole episode fell in the approach, hold or return.
-    """
-
-    time: float
-    link_a: str
-    link_b: str
-    penetration: float
-    duration: float
-    phase: str
-    first_frame: int | None = None
-    last_frame: int | None = None
-
-
-@dataclass(frozen=True)
-class LimitViolation:
-    """One episode of a joint beyond its limit: its worst sample.
-
-    Attributes:
-        time: when it was worst [s], on the trajectory's clock.
-        joint: the joint.
-        value: the joint position then [rad].
-        limit: the limit it passed [rad].
-        duration: how long it stayed beyond [s].
-        phase: the execution phase.
-        frame: the trajectory frame playing at the worst sample (``None``: approach, hold or return).
-        first_frame, last_frame: the first and last frames played during the episode (``None``: none).
-    """
-
-    time: float
-    joint: str
-    value: float
-    limit: float
-    duration: float
-    phase: str
-    frame: int | None = None
-    first_frame: int | None = None
-    last_frame: int | None = None
-
-
-@dataclass(frozen=True)
-class Fall:
-    """The free base fell: its height dropped or it tilted beyond the thresholds.
-
-    Attributes:
-        time: the first time a threshold was crossed [s], on the trajectory's clock.
-        height_drop: the base's height loss then [m] (relative to the start).
-        tilt: the base's tilt then [rad] (angle of its start-up axis from the vertical).
-        phase: the execution phase.
-        frame: the trajectory frame playing then (``None``: approach, hold or return).
-    """
-
-    time: float
-    height_drop: float
-    tilt: float
-    phase: str
-    frame: int | None = None
-
-
-@dataclass(frozen=True)
-class Culprit:
-    """A failure or a worst tracking error of an execution, tied to the trajectory frames playing then.
-
-    Attributes:
-        kind: ``"joint_error"``, ``"hand_error"``, ``"contact"``, ``"limit_violation"`` or ``"fall"``.
-        subject: the joint (joint error, limit violation), the arm side (hand error), the link pair
-            ``"link_a/link_b"`` (contact), or ``"base"`` (fall).
-        value: the largest joint error [rad] or hand distance [m], the deepest penetration [m], the joint
-            position at the worst sample beyond the limit [rad], or the base's height drop [m].
-        time: when [s], on the trajectory's clock: the worst frame's stamp for an error, the event's time
-            for an event (first touch of a contact, worst sample of a limit violation, start of a fall).
-        frame: the frame of the worst error, of a limit violation's worst sample or of a fall; a contact's
-            first frame. ``None`` when it happened outside the trajectory phase (approach, hold, return).
-        first_frame, last_frame: the frames played during the episode (an error or a fall: ``frame``).
-        phase: the execution phase (``"trajectory"`` for the errors, measured at the frames' stamps).
-        description: one line for a person, e.g. ``"max joint error 0.8123 rad at frame 40 (t = 1.33 s,
-            left_shoulder_pitch)"``.
-    """
-
-    kind: str
-    subject: str
-    value: float
-    time: float
-    frame: int | None
-    first_frame: int | None
-    last_frame: int | None
-    phase: str
-    description: str
-
-
-def _frames_text(first: int | None, last: int | None, phase: str) -> str:
-    if first is None or last is None:
-        return f"in the {phase} (no trajectory frame)"
-    return f"frame {first}" if first == last else f"frames {first}-{last}"
+def _error_culprit(kind: CulpritKind, subject: str, value: float, time: float, frame: int, text: str) -> Culprit:
+    """A worst tracking error as a culprit: measured at a frame's stamp, in the trajectory phase."""
+    return Culprit(kind, subject, value, time, frame, frame, frame, "trajectory", text)
 
 
 def _json_default(value: object) -> object:
@@ -258,97 +160,32 @@ class Execution:
         """
         if joints < 0:
             raise InvalidInputError(f"joints must be >= 0 (how many joints' worst errors to list), got {joints}")
-        t = self.planned.time
-        names = self.planned.joint_names
-        out: list[Culprit] = []
+        events: list[Culprit] = [c.culprit() for c in self.contacts]
+        events += [v.culprit() for v in self.limit_violations]
+        if self.fall is not None:
+            events.append(self.fall.culprit())
+        return (*self._joint_culprits(joints), *self._hand_culprits(), *sorted(events, key=lambda c: c.time))
+
+    def _joint_culprits(self, joints: int) -> list[Culprit]:
+        """The ``joints`` largest joint errors, largest first, at the frames where they were measured."""
+        t, names = self.planned.time, self.planned.joint_names
         frames = self._joint_max_frames()
+        out = []
         for j in np.argsort(-self.joint_max, kind="stable")[:joints].tolist():
-            f = int(frames[j])
-            value = float(self.joint_max[j])
-            out.append(
-                Culprit(
-                    "joint_error",
-                    names[j],
-                    value,
-                    float(t[f]),
-                    f,
-                    f,
-                    f,
-                    "trajectory",
-                    f"max joint error {value:.4f} rad at frame {f} (t = {t[f]:.2f} s, {names[j]})",
-                )
-            )
+            f, value = int(frames[j]), float(self.joint_max[j])
+            text = f"max joint error {value:.4f} rad at frame {f} (t = {t[f]:.2f} s, {names[j]})"
+            out.append(_error_culprit("joint_error", names[j], value, float(t[f]), f, text))
+        return out
+
+    def _hand_culprits(self) -> list[Culprit]:
+        """Each hand's largest error, at the frame where it was measured."""
+        t = self.planned.time
+        out = []
         for side, f in self.hand_max_frame.items():
             value = float(self.hand_max[side])
-            out.append(
-                Culprit(
-                    "hand_error",
-                    side,
-                    value,
-                    float(t[f]),
-                    f,
-                    f,
-                    f,
-                    "trajectory",
-                    f"max {side} hand error {1000 * value:.1f} mm at frame {f} (t = {t[f]:.2f} s)",
-                )
-            )
-        events: list[Culprit] = []
-        for c in self.contacts:
-            events.append(
-                Culprit(
-                    "contact",
-                    f"{c.link_a}/{c.link_b}",
-                    c.penetration,
-                    c.time,
-                    c.first_frame,
-                    c.first_frame,
-                    c.last_frame,
-                    c.phase,
-                    f"contact {c.link_a}/{c.link_b} {_frames_text(c.first_frame, c.last_frame, c.phase)} "
-                    f"(t = {c.time:.3f} s, {c.phase}): for {c.duration:.3f} s, "
-                    f"up to {1000 * c.penetration:.2f} mm deep",
-                )
-            )
-        for v in self.limit_violations:
-            where = f"at frame {v.frame}" if v.frame is not None else f"in the {v.phase} (no trajectory frame)"
-            episode = (
-                f", {_frames_text(v.first_frame, v.last_frame, v.phase)}"
-                if v.first_frame is not None and v.first_frame != v.last_frame
-                else ""
-            )
-            events.append(
-                Culprit(
-                    "limit_violation",
-                    v.joint,
-                    v.value,
-                    v.time,
-                    v.frame,
-                    v.first_frame,
-                    v.last_frame,
-                    v.phase,
-                    f"limit {v.joint} = {v.value:.4f} rad beyond {v.limit:.4f} rad {where} "
-                    f"(t = {v.time:.3f} s, {v.phase}, for {v.duration:.3f} s{episode})",
-                )
-            )
-        if self.fall is not None:
-            fa = self.fall
-            where = f"at frame {fa.frame}" if fa.frame is not None else f"in the {fa.phase} (no trajectory frame)"
-            events.append(
-                Culprit(
-                    "fall",
-                    "base",
-                    fa.height_drop,
-                    fa.time,
-                    fa.frame,
-                    fa.frame,
-                    fa.frame,
-                    fa.phase,
-                    f"fall {where} (t = {fa.time:.3f} s, {fa.phase}): height drop {fa.height_drop:.3f} m, "
-                    f"tilt {fa.tilt:.3f} rad",
-                )
-            )
-        return tuple(out + sorted(events, key=lambda c: c.time))
+            text = f"max {side} hand error {1000 * value:.1f} mm at frame {f} (t = {t[f]:.2f} s)"
+            out.append(_error_culprit("hand_error", side, value, float(t[f]), f, text))
+        return out
 
     def summary(self) -> str:
         """A few lines for a person: feasibility, worst errors and events, with the frames they happened at."""

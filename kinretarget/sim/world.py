@@ -1,11 +1,12 @@
-"""A robot in its own PyBullet world, in the kinretarget world frame: the world and the robot's state in it.
+"""A robot in its own PyBullet world, in the kinretarget world frame.
 
-:class:`Simulation` owns one physics client (never PyBullet's global default one): gravity, the time
-step, the ground, stepping, and the robot's state (reset, joint and base state, frame positions, contacts).
-The robot itself, loaded from the URDF written by :func:`kinretarget.sim.model.prepare_urdf` with its names
-resolved once and its pairs filtered, is a :class:`~kinretarget.sim.body.RobotBody`. A free-base robot
-stands on a ground plane put under its lowest collision shape at the neutral posture, so the world frame
-stays where kinretarget puts it.
+:class:`Simulation` is the world: one physics client (never PyBullet's global default one), gravity, the
+time step, the ground, stepping and the client's lifetime. The robot in it, loaded from the URDF written
+by :func:`kinretarget.sim.model.prepare_urdf` with its names resolved once and its pairs filtered, is
+``sim.body`` (:class:`~kinretarget.sim.body.RobotBody`); the state it is in (joint and base state, frame
+positions, contacts), read and written, is ``sim.state`` (:class:`~kinretarget.sim.state.RobotState`). A
+free-base robot stands on a ground plane put under its lowest collision shape at the neutral posture, so
+the world frame stays where kinretarget puts it.
 """
 
 from __future__ import annotations
@@ -18,17 +19,17 @@ from types import TracebackType
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pinocchio as pin
 import pybullet as pb
 
 from kinretarget.errors import InvalidInputError, RobotModelError
 from kinretarget.robots import Robot
-from kinretarget.sim.body import RobotBody, pose_of, quat_matrices, se3
+from kinretarget.sim.body import RobotBody
 from kinretarget.sim.model import PreparedUrdf, prepare_urdf
+from kinretarget.sim.state import RobotState
 
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
-    from kinretarget.specs import Base
+    from kinretarget.options import Base
 
 __all__ = ["GRAVITY", "Simulation"]
 
@@ -47,20 +48,18 @@ class Simulation:
     Attributes:
         robot: the kinretarget robot (its Pinocchio model gives the names, limits and forward kinematics).
         client: the PyBullet physics client id this simulation owns.
-        robot_body: the robot loaded in the client (:class:`~kinretarget.sim.body.RobotBody`: its links,
-            joints, frames and filtered pairs); ``body``, ``link_names``, ``base_link``, ``joints``,
-            ``notes`` and ``excluded_pairs`` are its.
-        body: the robot's PyBullet body id.
+        body: the robot loaded in the client (:class:`~kinretarget.sim.body.RobotBody`): its PyBullet id
+            (``body.id``), links, joints matched by name (``body.joints``, a
+            :class:`~kinretarget.sim.body.JointMap`), frames, and the link pairs whose self-collision is
+            ignored because they touch at the neutral posture (``body.excluded_pairs``).
+        state: the robot's state in the client, read and written (:class:`~kinretarget.sim.state.RobotState`).
         base: ``"fixed"`` or ``"free"``.
         time_step: physics step [s].
         gravity: whether gravity acts.
         self_collision: whether self-collision is simulated (and reported).
-        joints: the 1-dof joints, matched by name (:class:`JointMap`).
         model: the URDF that was loaded and what had to change in it (:class:`PreparedUrdf`).
+        ground: the ground plane's PyBullet body id (None: no ground).
         ground_height: height of the ground plane [m] (None: no ground).
-        excluded_pairs: link pairs whose self-collision is ignored because they touch at the neutral
-            posture (overlapping meshes of the model, not collisions of the motion).
-        notes: what a user should know about the model and the pair filtering.
     """
 
     def __init__(
@@ -119,6 +118,8 @@ class Simulation:
         self.gravity = bool(gravity)
         self.self_collision = bool(self_collision)
         self._checker: SelfCollision | None = None
+        self._notes: list[str] = []  # the world's; the body keeps its own
+        self.ground: int | None = None
         self.model: PreparedUrdf = prepare_urdf(
             robot.urdf_path,
             list(robot.package_dirs),
@@ -144,21 +145,16 @@ class Simulation:
         c = self.client
         pb.setTimeStep(self.time_step, physicsClientId=c)
         pb.setGravity(0.0, 0.0, -GRAVITY if self.gravity else 0.0, physicsClientId=c)
-        self.robot_body = RobotBody(
+        self.body = RobotBody(
             c, self.robot, self.model, fixed_base=self.base == "fixed", self_collision=self.self_collision
         )
-        self.body = self.robot_body.id
-        self.link_names = self.robot_body.link_names
-        self.base_link = self.robot_body.base_link
-        self.joints = self.robot_body.joints
-        self.notes = self.robot_body.notes
+        self.state = RobotState(self.body)
         # The default velocity motors (PyBullet's joint friction emulation) would fight every controller;
         # a controller sets its own mode when it binds.
-        self.release_motors()
-        self.reset()
+        self.body.release_motors()
+        self.state.reset()
         if self.self_collision:
-            self.robot_body.filter_pairs(touching_distance)
-        self.excluded_pairs = self.robot_body.excluded_pairs
+            self.body.filter_pairs(touching_distance)
         want_ground = self.base == "free" if ground is None else bool(ground)
         self.ground_height: float | None = self._add_ground() if want_ground else None
 
@@ -166,136 +162,32 @@ class Simulation:
         """A static plane touching the lowest collision shape at the current (neutral) posture; its height [m]."""
         c = self.client
         shape = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
-        self.ground: int | None = int(
-            pb.createMultiBody(0.0, shape, basePosition=[0.0, 0.0, -_GROUND_PROBE], physicsClientId=c)
-        )
-        points = pb.getClosestPoints(self.body, self.ground, 2.0 * _GROUND_PROBE, physicsClientId=c)
+        self.ground = int(pb.createMultiBody(0.0, shape, basePosition=[0.0, 0.0, -_GROUND_PROBE], physicsClientId=c))
+        points = pb.getClosestPoints(self.body.id, self.ground, 2.0 * _GROUND_PROBE, physicsClientId=c)
         if not points:
             pb.removeBody(self.ground, physicsClientId=c)
             self.ground = None
-            self.notes.append("no ground: the robot has no collision geometry to stand on")
+            self._notes.append("no ground: the robot has no collision geometry to stand on")
             return None
         height = -_GROUND_PROBE + min(float(cp[8]) for cp in points)
         pb.resetBasePositionAndOrientation(self.ground, [0.0, 0.0, height], [0.0, 0.0, 0.0, 1.0], physicsClientId=c)
         return height
 
-    # -- names ------------------------------------------------------------------------------------------
-    def link_name(self, index: int) -> str:
-        """The URDF name of PyBullet link ``index`` (-1: the base link)."""
-        return self.robot_body.link_name(index)
-
-    def link_index(self, name: str) -> int:
-        """The PyBullet index of URDF link ``name`` (-1: the base link).
-
-        Raises:
-            UnknownNameError: no such link.
-        """
-        return self.robot_body.link_index(name)
-
-    # -- state ------------------------------------------------------------------------------------------
-    def release_motors(self) -> None:
-        """Switch PyBullet's default velocity motors off (zero force), so joints move only by what is applied."""
-        idx = self.joints.bullet.tolist()
-        pb.setJointMotorControlArray(
-            self.body, idx, pb.VELOCITY_CONTROL, forces=[0.0] * len(idx), physicsClientId=self.client
-        )
-
+    # -- the world --------------------------------------------------------------------------------------
     def reset(self, q: np.ndarray | None = None) -> None:
-        """Put the robot at Pinocchio configuration ``q`` ``(nq,)`` at rest (default: the neutral posture).
+        """Put the robot at Pinocchio configuration ``q`` ``(nq,)`` at rest (default: neutral): ``state.reset(q)``.
 
-        The base pose of a free-base robot is taken from ``q`` too; a fixed base stays where it was loaded.
+        The one state method kept on the world: putting the simulation back is what callers do between runs.
 
         Raises:
             InvalidInputError: ``q`` has the wrong shape or is not finite.
         """
-        q = self.robot.q_neutral if q is None else np.asarray(q, dtype=float)
-        if q.shape != (self.robot.model.nq,) or not np.isfinite(q).all():
-            raise InvalidInputError(
-                f"q must be {self.robot.model.nq} finite numbers (a configuration), got shape {q.shape}"
-            )
-        values = self.joints.joints_from_configuration(q)
-        for j, value in zip(self.joints.bullet.tolist(), values.tolist(), strict=True):
-            pb.resetJointState(self.body, j, value, 0.0, physicsClientId=self.client)
-        if self.base == "free":
-            T_model_root = pin.XYZQUATToSE3(q[:7])
-            self.set_base_pose(self.robot.T_world_model * T_model_root)
+        self.state.reset(q)
 
-    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Joint positions [rad] and velocities [rad/s] ``(n,)``, in :attr:`joints` order."""
-        states = pb.getJointStates(self.body, self.joints.bullet.tolist(), physicsClientId=self.client)
-        arr = np.array([s[:2] for s in states], dtype=float).reshape(-1, 2)
-        return arr[:, 0], arr[:, 1]
-
-    def base_pose(self) -> pin.SE3:
-        """Pose of the root link's URDF frame in the world (not PyBullet's base centre of mass frame)."""
-        position, orientation = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        return se3(position, orientation) * self.robot_body.T_base_inertial.inverse()
-
-    def base_com_state(self) -> tuple[float, ...]:
-        """PyBullet's raw base state: its centre-of-mass frame as ``x y z qx qy qz qw`` (cheap: for recording)."""
-        position, orientation = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        return (*position, *orientation)
-
-    def base_poses_from_com(self, com: np.ndarray) -> np.ndarray:
-        """Root link URDF frame poses ``(N, 7)`` (``x y z qx qy qz qw``) from raw states of :meth:`base_com_state`."""
-        p_com, q_com = com[:, :3], com[:, 3:]
-        R_world_com = quat_matrices(q_com)
-        T_com_base = self.robot_body.T_base_inertial.inverse()
-        p = p_com + np.einsum("nij,j->ni", R_world_com, T_com_base.translation)
-        R = R_world_com @ T_com_base.rotation
-        out = np.empty_like(com)
-        out[:, :3] = p
-        out[:, 3:] = [pin.Quaternion(Ri).coeffs() for Ri in R]
-        return out
-
-    def set_base_pose(self, T_world_base: pin.SE3) -> None:
-        """Move the root link's URDF frame to ``T_world_base`` (at rest)."""
-        position, orientation = pose_of(T_world_base * self.robot_body.T_base_inertial)
-        pb.resetBasePositionAndOrientation(self.body, position, orientation, physicsClientId=self.client)
-        pb.resetBaseVelocity(self.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
-
-    def configuration(self) -> np.ndarray:
-        """The current state as a Pinocchio configuration ``(nq,)`` (base pose included for a free base)."""
-        q = self.robot.q_neutral.copy()
-        positions, _ = self.joint_state()
-        self.joints.set_in_configuration(q, positions)
-        if self.base == "free":
-            q[:7] = pin.SE3ToXYZQUAT(self.robot.T_world_model.inverse() * self.base_pose())
-        return q
-
-    def frame_position(self, frame: str) -> np.ndarray:
-        """World position [m] of Pinocchio frame ``frame``, from PyBullet's link state.
-
-        Raises:
-            UnknownNameError: the model has no such frame.
-        """
-        return self._link_point(*self.robot_body.frame_link(self.robot.frame_id(frame)))
-
-    def wrist_positions(self) -> dict[str, np.ndarray]:
-        """World position [m] of each arm's wrist frame, from PyBullet's link state."""
-        return {side: self._link_point(link, offset) for side, (link, offset) in self.robot_body.wrists.items()}
-
-    def _link_point(self, link: int, offset: pin.SE3) -> np.ndarray:
-        if link < 0:
-            T_world_link = self.base_pose()
-        else:
-            state = pb.getLinkState(self.body, link, computeForwardKinematics=True, physicsClientId=self.client)
-            T_world_link = se3(state[4], state[5])  # the URDF link frame, not the inertial one
-        p: np.ndarray = (T_world_link * offset).translation.copy()
-        return p
-
-    def self_contacts(self, tolerance: float = 0.0) -> list[tuple[str, str, float]]:
-        """Self-collision contacts after the last step, deeper than ``tolerance`` [m].
-
-        Returns:
-            ``(link_a, link_b, penetration [m])`` per contact point, link names sorted within a pair.
-        """
-        out = []
-        for cp in pb.getContactPoints(bodyA=self.body, bodyB=self.body, physicsClientId=self.client):
-            if -cp[8] > tolerance:
-                a, b = sorted((self.link_name(int(cp[3])), self.link_name(int(cp[4]))))
-                out.append((a, b, -float(cp[8])))
-        return out
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """What a user should know about this simulation: the model and its pairs (the body's), the ground."""
+        return (*self.body.notes, *self._notes)
 
     def step(self, n: int = 1) -> None:
         """Advance the physics by ``n`` steps of :attr:`time_step`."""

@@ -6,13 +6,16 @@ The pieces, in the order a language is built:
   zero-acceleration crossing), duration limits, continuity;
 - :mod:`~kinretarget.spaces.encode`: strokes as via-point vectors on unit time (cubic splines) and back;
 - :mod:`~kinretarget.spaces.spaces`: the binary hierarchy of kinematic spaces of a chain;
-- :mod:`~kinretarget.spaces.cluster`: cluster trees (Fig. 3-6 with KD-trees, UPGMA) and lookup (Fig. 3-8);
-- :mod:`~kinretarget.spaces.language`: :class:`GesturalLanguage` (validity, reconstruction, links,
-  transition graphs, ``.npz`` files);
+- :mod:`~kinretarget.spaces.cluster`: the clusterers (Fig. 3-6 with KD-trees, UPGMA), building the cluster
+  trees of :mod:`~kinretarget.spaces.forest` (:class:`Forest`, and its lookup, Fig. 3-8);
+- :mod:`~kinretarget.spaces.language`: :class:`GesturalLanguage` (validity, reconstruction, queries), with
+  :mod:`~kinretarget.spaces.params` (its parameters), :mod:`~kinretarget.spaces.graphs` (links, transition
+  graphs) and :mod:`~kinretarget.spaces.language_file` (its ``.npz`` file);
 - :mod:`~kinretarget.spaces.analysis`: PCA reconstruction error and LLE/PCA topology (scikit-learn);
 - :mod:`~kinretarget.spaces.search`: feature search and motor mimicry (``FeatureSearch``, ``mimic``), built on
   :mod:`~kinretarget.spaces.activation` (which primitives are candidates), :mod:`~kinretarget.spaces.chains`
-  (chain kinematics, gaze plane, mirror joints) and :mod:`~kinretarget.spaces.curves` (normalisation, F);
+  (chain kinematics, gaze plane, mirror joints), :mod:`~kinretarget.spaces.curves` (normalisation, F) and
+  :mod:`~kinretarget.spaces.responses` (matches, responses, the moves between them);
 - :mod:`~kinretarget.spaces.sequence`: paths of several movements answered by sequences of primitives;
 - :mod:`~kinretarget.spaces.data`: motion files as torso-arm trajectories, 2-D paths from files.
 """
@@ -25,8 +28,9 @@ from kinretarget.spaces.analysis import (
     pca_reconstruction_error,
     topological_error,
 )
-from kinretarget.spaces.cluster import Clusterer, Forest, NearestPairs, Upgma, node_values
+from kinretarget.spaces.cluster import Clusterer, NearestPairs, Upgma
 from kinretarget.spaces.encode import column, decode, encode, encode_stroke, spline_range, via_times
+from kinretarget.spaces.forest import Forest, node_values
 from kinretarget.spaces.language import (
     FORMAT_VERSION,
     GesturalLanguage,

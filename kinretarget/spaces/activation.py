@@ -9,11 +9,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cache
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal, NamedTuple, get_args
 
 import numpy as np
 
-from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.errors import InvalidInputError
+from kinretarget.options import SIDES, Side, choice
 from kinretarget.spaces._kernels import mark_active, project_candidates
 from kinretarget.spaces.chains import SideChain
 from kinretarget.spaces.encode import decode, spline_range
@@ -22,7 +23,21 @@ from kinretarget.spaces.language import LIMIT_TOL, GesturalLanguage
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
 
-__all__ = ["Candidates", "SearchParams", "activate", "projected"]
+__all__ = [
+    "SOURCES",
+    "ActivationSource",
+    "Candidates",
+    "Projected",
+    "SearchParams",
+    "SpaceCandidates",
+    "activate",
+    "projected",
+]
+
+#: What activates a primitive: the state (strokes starting near it), or the transition graph (the
+#: successors of the state-activated primitives).
+ActivationSource = Literal["state", "transitions"]
+SOURCES: tuple[ActivationSource, ...] = get_args(ActivationSource)
 
 
 @dataclass(frozen=True)
@@ -42,12 +57,16 @@ class SearchParams:
         n_samples: samples of the time-normalised curves.
         max_candidates: per space and side, at most this many primitives (the nearest starts first).
         links: also search the links of compound spaces (new combinations of their halves' primitives).
+
+    Raises:
+        InvalidInputError: a negative or non-finite number, too few samples or candidates, no sides.
+        UnknownNameError: an unknown source or side (the message lists the valid ones).
     """
 
     activation: float = 0.6
-    source: str = "state"
+    source: ActivationSource = "state"
     spaces: tuple[str, ...] | None = None
-    sides: tuple[str, ...] = ("right", "left")
+    sides: tuple[Side, ...] = ("right", "left")
     bias: float = 0.25
     min_extent: float = 0.03
     n_samples: int = 32
@@ -59,14 +78,15 @@ class SearchParams:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise InvalidInputError(f"{name} must be a non-negative finite number, got {v!r}")
-        if self.source not in ("state", "transitions"):
-            raise UnknownNameError("activation source", str(self.source), ("state", "transitions"))
+        choice("activation source", self.source, SOURCES)
         for name, lo in (("n_samples", 4), ("max_candidates", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise InvalidInputError(f"{name} must be an integer >= {lo}, got {v!r}")
-        if not self.sides or any(s not in ("left", "right") for s in self.sides):
-            raise InvalidInputError(f"sides must be a non-empty subset of ('left', 'right'), got {self.sides!r}")
+        if isinstance(self.sides, str) or not self.sides:
+            raise InvalidInputError(f"sides must be a non-empty tuple of {SIDES}, got {self.sides!r}")
+        for side in self.sides:
+            choice("side", side, SIDES, hint="SearchParams.sides")
 
 
 def _starts(values: np.ndarray, n_via: int) -> np.ndarray:
@@ -93,7 +113,7 @@ def _state_mask(language: GesturalLanguage, space: int, theta: np.ndarray, activ
 
 
 def _active_mask(
-    language: GesturalLanguage, space: int, theta: np.ndarray, activation: float, source: str
+    language: GesturalLanguage, space: int, theta: np.ndarray, activation: float, source: ActivationSource
 ) -> np.ndarray:
     mark = _state_mask(language, space, theta, activation)
     if source == "transitions":
@@ -109,21 +129,24 @@ def activate(
     space: int | str,
     theta: np.ndarray,
     activation: float,
-    source: str = "state",
+    source: ActivationSource = "state",
 ) -> np.ndarray:
     """The active primitives (nodes, sorted) of one space for the chain state ``theta (J,)`` [rad].
 
     Strokes starting within ``activation`` (RMS over the space's joints) of ``theta`` activate their
     primitive, and activation trickles up to every ancestor; ``source="transitions"``: the targets of the
     transition-graph edges leaving those primitives instead.
+
+    Raises:
+        InvalidInputError: ``theta`` is not the chain's state.
+        UnknownNameError: an unknown space or ``source``.
     """
     s = language.space(space)
     th = np.asarray(theta, dtype=float)
     if th.shape != (len(language.hierarchy.chain),):
         raise InvalidInputError(f"theta must be the chain's state ({len(language.hierarchy.chain)},), got {th.shape}")
-    if source not in ("state", "transitions"):
-        raise UnknownNameError("activation source", str(source), ("state", "transitions"))
-    return np.flatnonzero(_active_mask(language, s.index, th, activation, source))
+    checked = choice("activation source", source, SOURCES)
+    return np.flatnonzero(_active_mask(language, s.index, th, activation, checked))
 
 
 @dataclass(frozen=True)
@@ -139,6 +162,25 @@ class Candidates:
     kind: np.ndarray
     index: np.ndarray
     vectors: np.ndarray
+
+
+class Projected(NamedTuple):
+    """The candidates of one space on one arm, projected (:func:`projected`)."""
+
+    candidates: Candidates
+    curves: np.ndarray  #: ``(C, n_samples, 2)`` their normalised projected paths
+    alpha: np.ndarray  #: ``(C,)`` their scale factors [1/m] (before the α filter)
+
+
+class SpaceCandidates(NamedTuple):
+    """What a search from a state compares the input with in one space and arm
+    (:meth:`~kinretarget.spaces.search.FeatureSearch.candidates`)."""
+
+    side: Side
+    space: str  #: the space's name
+    candidates: Candidates
+    curves: np.ndarray  #: ``(C, n_samples, 2)`` the normalised projected paths
+    alpha: np.ndarray  #: ``(C,)`` the scale factors [1/m] (before the α filter)
 
 
 def _candidates(language: GesturalLanguage, space: int, theta: np.ndarray, p: SearchParams) -> Candidates:
@@ -183,7 +225,7 @@ def projected(
     q: np.ndarray,
     plane: np.ndarray,
     p: SearchParams,
-) -> tuple[Candidates, np.ndarray, np.ndarray]:
+) -> Projected:
     """The active candidates of a space on one arm, their normalised projected paths and α."""
     s = language.hierarchy[space]
     n, block = language.params.n_via, slice(s.first, s.last + 1)
@@ -212,4 +254,4 @@ def projected(
             curves,
             alpha,
         )
-    return c, curves, alpha
+    return Projected(c, curves, alpha)

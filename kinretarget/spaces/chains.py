@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.options import SIDES, Side
 from kinretarget.spaces._kernels import chain_points
 from kinretarget.spaces.language import GesturalLanguage
 from kinretarget.trajectory import robot_joints
@@ -19,7 +20,22 @@ from kinretarget.trajectory import robot_joints
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
 
-__all__ = ["ChainKinematics", "SideChain", "chain_side", "gaze_plane", "mirror_signs"]
+__all__ = ["ChainKinematics", "SideChain", "chain_side", "check_state", "gaze_plane", "mirror_signs"]
+
+
+def check_state(robot: Robot, state: object) -> np.ndarray:
+    """``state`` as a float configuration ``(nq,)`` [rad, m] of ``robot``.
+
+    Raises:
+        InvalidInputError: not numbers, the wrong length, NaN or infinite values.
+    """
+    try:
+        q = np.asarray(state, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"state must be a configuration (nq,): {exc}") from exc
+    if q.shape != (robot.model.nq,) or not np.isfinite(q).all():
+        raise InvalidInputError(f"state must be a finite configuration ({robot.model.nq},) of {robot.name!r}")
+    return q
 
 
 def _local_axis(model: Any, j: int) -> np.ndarray:
@@ -33,14 +49,15 @@ def _local_axis(model: Any, j: int) -> np.ndarray:
     raise InvalidInputError(f"joint {model.names[j]!r} ({short}) is not a revolute joint")
 
 
-def chain_side(robot: Robot, chain: Sequence[str]) -> str:
+def chain_side(robot: Robot, chain: Sequence[str]) -> Side:
     """The arm whose joints the chain holds (``"left"`` or ``"right"``).
 
     Raises:
         InvalidInputError: the chain holds no arm joint of ``robot``.
     """
-    for side, arm in robot.arms.items():
-        if arm.joint_names[0] in chain:
+    for side in SIDES:  # the sides an arm can have (a chain holds the joints of one arm)
+        arm = robot.arms.get(side)
+        if arm is not None and arm.joint_names[0] in chain:
             return side
     raise InvalidInputError(f"the chain {list(chain)} holds none of {robot.name!r}'s arm joints")
 
@@ -102,7 +119,7 @@ def mirror_signs(robot: Robot, chain: Sequence[str]) -> tuple[tuple[str, ...], n
     return mirror, signs
 
 
-def gaze_plane(robot: Robot, state: np.ndarray, side: str = "right") -> np.ndarray:
+def gaze_plane(robot: Robot, state: np.ndarray, side: Side = "right") -> np.ndarray:
     """The frontal plane of the gaze at ``state``: ``(3, 2)`` world directions of its y and z axes.
 
     The plane is the y-z plane of the frame the arm's shoulder hangs from (the parent joint frame of its
@@ -229,7 +246,7 @@ class SideChain:
     """One arm's chain of a language: mirrored when the language was learnt on the other arm, with its joint
     signs, kinematics and limits (in the language's coordinates)."""
 
-    def __init__(self, language: GesturalLanguage, robot: Robot, side: str) -> None:
+    def __init__(self, language: GesturalLanguage, robot: Robot, side: Side) -> None:
         chain = language.hierarchy.chain
         native = chain_side(robot, chain)
         if side == native:

@@ -1,16 +1,22 @@
 """Real motion files as joint trajectories of a torso-arm chain, for building languages (004 §3.2).
 
-The library's copy of the recipe ``benchmarks/_spaces_data.py`` uses (the library must not import the
-benchmarks): a clip (BVH/C3D/... readable by :func:`kinretarget.io.read_demonstration`) becomes a
-trajectory of a robot with a 3-joint torso (``torso_yaw, torso_pitch, torso_roll``) by
+The recipe the CLI, the tests and ``benchmarks/_spaces_data.py`` use: a clip (BVH/C3D/... readable by
+:func:`kinretarget.io.read_demonstration`) becomes a trajectory of a robot with a 3-joint torso
+(``torso_yaw, torso_pitch, torso_roll``) by
 
-1. the demonstrator's **chest frame** per frame (z from the pelvis to the neck, y along the shoulder line
-   made perpendicular to z) and **hips frame** (y along the hip line made horizontal, z up);
-2. the **torso** angles: the chest frame in the hips frame as yaw, pitch, roll (z, y, x), clipped to the
+1. the demonstrator's **chest frame** per frame (:meth:`Demonstration.chest_frames
+   <kinretarget.demonstration.Demonstration.chest_frames>`: z from the pelvis to the neck, y along the
+   shoulder line made perpendicular to z): the arms' joints are relative to the torso, whose joints carry
+   the lean (004 §3.2), so the arms move in the chest frame, not in the upright body frame of the
+   :class:`~kinretarget.retarget.Retargeter` (whose robot's torso does not move);
+2. the **arms**: the retargeter's recipe (:meth:`Demonstration.arm_path
+   <kinretarget.demonstration.Demonstration.arm_path>`), each wrist relative to its shoulder in the chest
+   frame, scaled so that the demonstrator's arm measures ``reach_share`` · (the robot's reach) (no grids:
+   the robot's own reach instead of a demonstrator model's arm), placed at the robot's shoulder and
+   tracked by :meth:`kinretarget.poses.PoseSelector.track` from the neutral posture;
+3. the **torso** angles, the language's own part (:func:`torso_angles`): the chest frame in the **hips
+   frame** (y along the hip line made horizontal, z up) as yaw, pitch, roll (z, y, x), clipped to the
    robot's torso limits;
-3. the **arms**: each wrist relative to its shoulder in the chest frame, scaled by ``reach_share`` · (the
-   robot's reach) / (the demonstrator's arm length), placed at the robot's shoulder and tracked by
-   :meth:`kinretarget.poses.PoseSelector.track` from the neutral posture;
 
 and ``both_arms`` adds the clip mirrored through the sagittal plane (left ↔ right), so that the left arm's
 motion drives the right-arm chain too. Trajectories are cached per file in the user's cache folder.
@@ -23,7 +29,7 @@ import hashlib
 import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -31,6 +37,7 @@ from scipy.spatial.transform import Rotation
 from kinretarget.caches import CacheFolder, cache_folder
 from kinretarget.demonstration import Demonstration
 from kinretarget.errors import FileWriteError, InvalidInputError, MotionFileError
+from kinretarget.options import SIDES, Side, choice
 from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
@@ -41,23 +48,30 @@ if TYPE_CHECKING:
 _log = logging.getLogger(__name__)
 
 __all__ = [
+    "PRESETS",
     "REACH_SHARE",
     "TORSO",
+    "Preset",
     "bundled_language",
     "clip_trajectories",
+    "clip_trajectory",
     "file_trajectories",
     "mirrored",
     "read_clip",
     "read_path",
     "robot_chain",
+    "torso_angles",
 ]
 
 TORSO = ("torso_yaw", "torso_pitch", "torso_roll")
 REACH_SHARE = 0.95  # of the robot's reach: the demonstrator's stretched arm stays just inside it
-_HIPS = {"cmu": ("LeftUpLeg", "RightUpLeg"), "bandai": ("UpperLeg_L", "UpperLeg_R")}
+#: The skeleton presets :func:`read_clip` adds the hips to.
+Preset = Literal["cmu", "bandai"]
+PRESETS: tuple[Preset, ...] = get_args(Preset)
+_HIPS: dict[Preset, tuple[str, str]] = {"cmu": ("LeftUpLeg", "RightUpLeg"), "bandai": ("UpperLeg_L", "UpperLeg_R")}
 
 
-def read_clip(path: str | Path, preset: str | None = None) -> Demonstration:
+def read_clip(path: str | Path, preset: Preset | None = None) -> Demonstration:
     """A clip with two extra keypoints, ``left_hip`` and ``right_hip``; preset ``cmu`` or ``bandai``.
 
     None guesses the preset from the skeleton's joint names. Leading calibration frames are dropped
@@ -65,18 +79,17 @@ def read_clip(path: str | Path, preset: str | None = None) -> Demonstration:
 
     Raises:
         MotionFileError: an unreadable file.
-        InvalidInputError: a skeleton that is neither preset.
+        UnknownNameError: a preset that is neither.
     """
     from kinretarget.io import get_skeleton, read_demonstration
 
     if preset is None:
         text = Path(path).read_text(errors="replace")[:20000] if Path(path).is_file() else ""
         preset = "bandai" if "UpperLeg_L" in text else "cmu"
-    if preset not in _HIPS:
-        raise InvalidInputError(f"preset must be one of {sorted(_HIPS)}, got {preset!r}")
-    skeleton = get_skeleton(preset)
+    name = choice("preset", preset, PRESETS)
+    skeleton = get_skeleton(name)
     keypoints = dict(skeleton.keypoints)
-    keypoints["left_hip"], keypoints["right_hip"] = ((name,) for name in _HIPS[preset])
+    keypoints["left_hip"], keypoints["right_hip"] = ((joint,) for joint in _HIPS[name])
     # a leading calibration pose (the T-pose frame 0 of the CMU clips) is dropped by the reader
     return read_demonstration(path, dataclasses.replace(skeleton, keypoints=keypoints))
 
@@ -92,39 +105,48 @@ def mirrored(demo: Demonstration) -> Demonstration:
     return Demonstration.from_arrays(demo.time, keypoints, source=f"{demo.source} (mirrored)", skeleton=demo.skeleton)
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    out: np.ndarray = v / np.linalg.norm(v, axis=-1, keepdims=True)
-    return out
+def torso_angles(demo: Demonstration, R_world_chest: np.ndarray) -> np.ndarray:
+    """The chest ``R_world_chest (T, 3, 3)`` in the hips frame as yaw, pitch, roll ``(T, 3)`` [rad] (z, y, x).
 
+    The hips frame: y along the hip line (``right_hip`` to ``left_hip``, the keypoints :func:`read_clip`
+    adds) made horizontal, z up, x = y × z.
 
-def clip_trajectory(
-    demo: Demonstration, robot: Robot, selector: PoseSelector, reach_share: float = REACH_SHARE
-) -> JointTrajectory:
-    """The robot trajectory of a clip read by :func:`read_clip` (see the module docstring)."""
-    z_chest = _unit(demo["neck"] - demo["pelvis"])
-    y_chest = demo["left_shoulder"] - demo["right_shoulder"]
-    y_chest = _unit(y_chest - np.sum(y_chest * z_chest, axis=1, keepdims=True) * z_chest)
-    R_world_chest = np.stack([np.cross(y_chest, z_chest), y_chest, z_chest], axis=-1)
+    Raises:
+        UnknownNameError: a demonstration without hips.
+    """
     y_hips = demo["left_hip"] - demo["right_hip"]
     y_hips[:, 2] = 0.0
-    y_hips = _unit(y_hips)
+    y_hips = y_hips / np.linalg.norm(y_hips, axis=-1, keepdims=True)
     z_hips = np.broadcast_to([0.0, 0.0, 1.0], y_hips.shape)
     R_world_hips = np.stack([np.cross(y_hips, z_hips), y_hips, z_hips], axis=-1)
     R_hips_chest = np.einsum("tji,tjk->tik", R_world_hips, R_world_chest)
-    yaw_pitch_roll = Rotation.from_matrix(R_hips_chest).as_euler("ZYX")
-    paths = {}
-    for side, arm in robot.arms.items():
-        p_chest = np.einsum("tji,tj->ti", R_world_chest, demo[f"{side}_wrist"] - demo[f"{side}_shoulder"])
-        upper, fore = demo.arm_lengths(side)
-        paths[side] = arm.shoulder + p_chest * (reach_share * arm.reach[1] / (upper + fore))
-    track = selector.track(paths, robot.q_neutral)
-    Q = track.q.copy()
+    yaw_pitch_roll: np.ndarray = Rotation.from_matrix(R_hips_chest).as_euler("ZYX")
+    return yaw_pitch_roll
+
+
+def _with_torso(robot: Robot, Q: np.ndarray, yaw_pitch_roll: np.ndarray) -> np.ndarray:
+    """``Q (T, nq)`` with the robot's :data:`TORSO` joints at the angles, clipped to their limits [rad]."""
+    Q = Q.copy()
     model = robot.model
     for k, name in enumerate(TORSO):
         if not model.existJointName(name):
             continue  # a robot without this torso joint keeps its arms only
         i = model.joints[model.getJointId(name)].idx_q
         Q[:, i] = np.clip(yaw_pitch_roll[:, k], model.lowerPositionLimit[i], model.upperPositionLimit[i])
+    return Q
+
+
+def clip_trajectory(
+    demo: Demonstration, robot: Robot, selector: PoseSelector, reach_share: float = REACH_SHARE
+) -> JointTrajectory:
+    """The robot trajectory of a clip read by :func:`read_clip` (see the module docstring)."""
+    R_world_chest = demo.chest_frames()
+    targets: dict[str, np.ndarray] = {}
+    for name, arm in robot.arms.items():
+        side = choice("arm", name, SIDES)  # an arm is named by its side
+        targets[side] = arm.shoulder + demo.arm_path(side, R_world_chest, arm_length=reach_share * arm.reach[1])
+    track = selector.track(targets, robot.q_neutral)
+    Q = _with_torso(robot, track.q, torso_angles(demo, R_world_chest))
     return JointTrajectory.from_configurations(robot, demo.time, Q, track.status)
 
 
@@ -133,7 +155,7 @@ def clip_trajectories(
     robot: Robot,
     selector: PoseSelector,
     *,
-    preset: str | None = None,
+    preset: Preset | None = None,
     both_arms: bool = True,
     rate: float | None = 30.0,
     reach_share: float = REACH_SHARE,
@@ -162,6 +184,7 @@ _TRAJECTORY_RECIPE = (
     "checks.py",
     "formats.py",
     "files.py",
+    "options.py",
     "jit.py",
     "ik/*.py",
     "io/*.py",
@@ -256,7 +279,7 @@ def file_trajectories(
     return out
 
 
-def robot_chain(robot: Robot, side: str = "right") -> tuple[tuple[str, ...], tuple[int, ...]]:
+def robot_chain(robot: Robot, side: Side = "right") -> tuple[tuple[str, ...], tuple[int, ...]]:
     """The torso-arm chain of ``robot`` for a language, and its grouping.
 
     cog's 8-joint chain of 004 §3.2 (:func:`~kinretarget.spaces.cog_chain`) where the robot has its joints;
@@ -302,7 +325,7 @@ def bundled_language(robot: Robot) -> GesturalLanguage:
     return language
 
 
-def read_path(path: str | Path, hand: str = "right") -> tuple[np.ndarray, np.ndarray | None]:
+def read_path(path: str | Path, hand: Side = "right") -> tuple[np.ndarray, np.ndarray | None]:
     """A perceived 2-D path from a file: ``(T, 2)`` points and ``(T,)`` time stamps [s] or None.
 
     - ``.npy``: an array ``(T, 2)`` (uniform time) or ``(T, 3)`` (t, y, z);
@@ -314,12 +337,12 @@ def read_path(path: str | Path, hand: str = "right") -> tuple[np.ndarray, np.nda
 
     Raises:
         MotionFileError: an unreadable file.
-        InvalidInputError: an array of the wrong shape, an unknown hand.
+        InvalidInputError: an array of the wrong shape.
+        UnknownNameError: an unknown hand.
     """
     from kinretarget.io import read_demonstration
 
-    if hand not in ("left", "right"):
-        raise InvalidInputError(f"hand must be 'left' or 'right', got {hand!r}")
+    hand = choice("hand", hand, SIDES)
     p = Path(path)
     if not p.is_file():
         raise MotionFileError(f"{p}: no such file")

@@ -9,9 +9,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    pass
+    from kinretarget.spaces.segment import Strokes
+    from kinretarget.spaces.spaces import SpaceHierarchy
 
-__all__ = ["Links", "TransitionGraph", "unique_rows"]
+__all__ = ["Links", "TransitionGraph", "link_spaces", "transition_graphs", "unique_rows"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,3 +93,36 @@ def unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return rows.reshape(0, rows.shape[1]), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     uniq, inv, count = np.unique(rows, axis=0, return_inverse=True, return_counts=True)
     return uniq, np.asarray(inv, dtype=np.int64).reshape(-1), count.astype(np.int64)
+
+
+def link_spaces(hierarchy: SpaceHierarchy, assignment: np.ndarray) -> tuple[tuple[Links | None, ...], np.ndarray]:
+    """The links of every space (None for single joints) and each stroke's link ``(N, S)`` (-1: none).
+
+    Args:
+        hierarchy: the kinematic spaces.
+        assignment: ``(N, S)`` each stroke's primitive (node) in each space.
+    """
+    links: list[Links | None] = []
+    link_of = np.full(assignment.shape, -1, dtype=np.int64)
+    for s in hierarchy:
+        if s.children is None:
+            links.append(None)
+            continue
+        a, b = s.children
+        uniq, inv, count = unique_rows(assignment[:, [a, b]])
+        links.append(Links(s.index, (a, b), uniq[:, 0].copy(), uniq[:, 1].copy(), count))
+        link_of[:, s.index] = inv
+    return tuple(links), link_of
+
+
+def transition_graphs(
+    hierarchy: SpaceHierarchy, assignment: np.ndarray, strokes: Strokes
+) -> tuple[TransitionGraph, ...]:
+    """The transition graph of every space: an edge per continuous pair of strokes, counted (Fig. 3-9)."""
+    pairs = strokes.pairs()
+    graphs = []
+    for s in hierarchy:
+        rows = np.stack([assignment[pairs[:, 0], s.index], assignment[pairs[:, 1], s.index]], axis=1)
+        uniq, _, count = unique_rows(rows)
+        graphs.append(TransitionGraph(s.index, uniq[:, 0].copy(), uniq[:, 1].copy(), count))
+    return tuple(graphs)

@@ -14,7 +14,7 @@
    (:mod:`~kinretarget.spaces.cluster`) at ε̂ = ε · d;
 4. **reconstruction** (§3.4.4, Fig. 3-7): each stroke is mapped, in every space, to the top-most node
    within ζ̂ = ζ · d on its own path in that space's trees (``assignment``, see
-   :meth:`~kinretarget.spaces.cluster.Forest.path_search`); in every compound space J(x:z) with halves
+   :meth:`~kinretarget.spaces.forest.Forest.path_search`); in every compound space J(x:z) with halves
    J(x:y), J(y+1:z), the pair (the stroke's primitive in J(x:y), its primitive in J(y+1:z)) is a
    **link**, a primitive of J(x:z) ⟨P_j, P_k⟩. A link stands for every combination of a node under P_j
    with a node under P_k (the generalisation: motions not in the data), and the strokes that made it are
@@ -26,7 +26,7 @@
    node instead, so that each node's outgoing weights sum to 1 (the chance of what follows it).
 
 Queries (:meth:`GesturalLanguage.lookup`, Fig. 3-8) are separate from the build. ``save``/``load`` use
-one ``.npz`` file (module :data:`FORMAT`, documented in :meth:`GesturalLanguage.save`).
+one ``.npz`` file (:mod:`~kinretarget.spaces.language_file`, documented in :meth:`GesturalLanguage.save`).
 """
 
 from __future__ import annotations
@@ -34,16 +34,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from kinretarget.errors import InvalidInputError, MotionFileError
-from kinretarget.files import read_versioned_npz, with_metadata
-from kinretarget.formats import atomic_write
-from kinretarget.spaces.cluster import Forest
+from kinretarget.errors import InvalidInputError
 from kinretarget.spaces.encode import decode, encode, spline_range
-from kinretarget.spaces.graphs import Links, TransitionGraph, unique_rows
+from kinretarget.spaces.forest import Forest
+from kinretarget.spaces.graphs import Links, TransitionGraph, link_spaces, transition_graphs
+from kinretarget.spaces.language_file import FORMAT, FORMAT_VERSION, LanguageParts, read_language, write_language
 from kinretarget.spaces.params import LanguageParams, as_limits, chain_limits
 from kinretarget.spaces.segment import Strokes, segment
 from kinretarget.spaces.spaces import KinematicSpace, SpaceHierarchy
@@ -63,8 +62,6 @@ __all__ = [
     "chain_limits",
 ]
 
-FORMAT = "kinretarget-gestural-language"
-FORMAT_VERSION = 1
 LIMIT_TOL = 1e-9  # [rad] a decoded motion may pass a joint limit by this much (rounding)
 
 
@@ -226,8 +223,8 @@ class GesturalLanguage:
             forest = p.clusterer.cluster(M[:, s.columns(n)], p.epsilon * d)
             forests.append(forest)
             assignment[:, s.index] = forest.path_search(leaves, p.zeta * d)
-        links, link_of = cls._link(hierarchy, assignment)
-        graphs = cls._graphs(hierarchy, assignment, strokes)
+        links, link_of = link_spaces(hierarchy, assignment)
+        graphs = transition_graphs(hierarchy, assignment, strokes)
         return cls(
             hierarchy,
             p,
@@ -244,30 +241,6 @@ class GesturalLanguage:
             int(bad.sum()),
             robots,
         )
-
-    @staticmethod
-    def _link(hierarchy: SpaceHierarchy, assignment: np.ndarray) -> tuple[tuple[Links | None, ...], np.ndarray]:
-        links: list[Links | None] = []
-        link_of = np.full(assignment.shape, -1, dtype=np.int64)
-        for s in hierarchy:
-            if s.children is None:
-                links.append(None)
-                continue
-            a, b = s.children
-            uniq, inv, count = unique_rows(assignment[:, [a, b]])
-            links.append(Links(s.index, (a, b), uniq[:, 0].copy(), uniq[:, 1].copy(), count))
-            link_of[:, s.index] = inv
-        return tuple(links), link_of
-
-    @staticmethod
-    def _graphs(hierarchy: SpaceHierarchy, assignment: np.ndarray, strokes: Strokes) -> tuple[TransitionGraph, ...]:
-        pairs = strokes.pairs()
-        graphs = []
-        for s in hierarchy:
-            rows = np.stack([assignment[pairs[:, 0], s.index], assignment[pairs[:, 1], s.index]], axis=1)
-            uniq, _, count = unique_rows(rows)
-            graphs.append(TransitionGraph(s.index, uniq[:, 0].copy(), uniq[:, 1].copy(), count))
-        return tuple(graphs)
 
     # -- access ---------------------------------------------------------------------------------------
     def space(self, key: int | str) -> KinematicSpace:
@@ -341,7 +314,7 @@ class GesturalLanguage:
     def primitive(self, key: int | str, node: int) -> np.ndarray:
         """The vector ``(d,)`` of a node of a space."""
         f = self.forest(key)
-        f._check_node(node)
+        f.check_node(node)
         out: np.ndarray = f.values[int(node)]
         return out
 
@@ -371,7 +344,7 @@ class GesturalLanguage:
         for half, top, node in ((s.children[0], lk.left[link], left), (s.children[1], lk.right[link], right)):
             f = self.forests[half]
             q = int(top) if node is None else node
-            f._check_node(q)
+            f.check_node(q)
             if int(top) not in f.ancestors(q):
                 raise InvalidInputError(
                     f"node {q} of {self.hierarchy[half].name} is not under the link's primitive {int(top)}"
@@ -411,62 +384,12 @@ class GesturalLanguage:
     def save(self, path: str | Path) -> Path:
         """Write the language to ``path`` (``.npz``), atomically.
 
-        The file (read with ``np.load(path, allow_pickle=False)``; no pickles) holds:
-
-        - ``metadata``: a 0-d unicode array with one JSON object: ``format``
-          (``"kinretarget-gestural-language"``), ``version`` (1), ``chain``, ``groups``, ``params``
-          (:meth:`LanguageParams.to_dict`), ``spaces`` (names, in order), ``robots``, ``rejected``,
-          ``n_rejected``, ``strokes`` ({``n_short``, ``n_long``, ``continuity_tol``});
-        - ``data (N, J * n_via)`` float64: the encoded strokes; ``lower``, ``upper`` ``(J,)`` float64;
-        - ``stroke_source``, ``stroke_start``, ``stroke_stop`` ``(N,)`` int64, ``stroke_duration`` float64,
-          ``stroke_continues`` bool;
-        - ``assignment``, ``link_of`` ``(N, S)`` int64;
-        - per space ``k`` (two digits): ``merges_k (M, 2)`` int64, the children of nodes ``N..N+M-1``
-          (node values are recomputed from ``data`` by the same operations: bit-identical);
-          ``links_k (L, 3)`` int64 (left, right, count; absent for single joints);
-          ``edges_k (E, 3)`` int64 (source, target, count).
+        The file's members: :func:`~kinretarget.spaces.language_file.write_language`.
 
         Raises:
             MotionFileError: the file cannot be written.
         """
-        p = Path(path)
-        meta = {
-            **self.hierarchy.to_dict(),
-            "params": self.params.to_dict(),
-            "spaces": list(self.hierarchy.names),
-            "robots": list(self.robots),
-            "rejected": self.rejected,
-            "n_rejected": self.n_rejected,
-            "strokes": {
-                "n_short": self.strokes.n_short,
-                "n_long": self.strokes.n_long,
-                "continuity_tol": self.strokes.continuity_tol,
-            },
-        }
-        arrays: dict[str, np.ndarray] = {
-            "data": self.data,
-            "lower": self.lower,
-            "upper": self.upper,
-            "stroke_source": self.strokes.source,
-            "stroke_start": self.strokes.start,
-            "stroke_stop": self.strokes.stop,
-            "stroke_duration": self.strokes.duration,
-            "stroke_continues": self.strokes.continues,
-            "assignment": self.assignment,
-            "link_of": self.link_of,
-        }
-        for s, f, lk, g in zip(self.hierarchy, self.forests, self.links, self.graphs, strict=True):
-            arrays[f"merges_{s.index:02d}"] = f.children[f.n_leaves :]
-            if lk is not None:
-                arrays[f"links_{s.index:02d}"] = np.stack([lk.left, lk.right, lk.count], axis=1)
-            arrays[f"edges_{s.index:02d}"] = np.stack([g.source, g.target, g.count], axis=1)
-
-        stored = with_metadata(FORMAT, FORMAT_VERSION, meta, arrays)
-
-        def write(f: IO[bytes]) -> None:
-            np.savez_compressed(f, **stored)  # type: ignore[arg-type]
-
-        return atomic_write(p, write)
+        return write_language(path, LanguageParts(*(getattr(self, name) for name in LanguageParts._fields)))
 
     @classmethod
     def load(cls, path: str | Path) -> GesturalLanguage:
@@ -475,71 +398,4 @@ class GesturalLanguage:
         Raises:
             MotionFileError: a missing, corrupt or foreign file, a newer format version, inconsistent arrays.
         """
-        p = Path(path)
-        meta, arrays = read_versioned_npz(p, FORMAT, FORMAT_VERSION, "gestural language")
-        try:
-            return cls._from_file(meta, arrays)
-        except MotionFileError:
-            raise
-        except (KeyError, TypeError, ValueError, IndexError, InvalidInputError) as exc:
-            raise MotionFileError(f"{p}: inconsistent gestural language file: {type(exc).__name__}: {exc}") from exc
-
-    @classmethod
-    def _from_file(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> GesturalLanguage:
-        hierarchy = SpaceHierarchy.from_dict(meta)
-        params = LanguageParams.from_dict(meta["params"])
-        if list(hierarchy.names) != list(meta["spaces"]):
-            raise MotionFileError(f"the file's spaces {meta['spaces']} are not those of its chain and groups")
-        M = arrays["data"]
-        N, S, n = M.shape[0], len(hierarchy), params.n_via
-        if M.dtype != np.float64 or M.shape != (N, len(hierarchy.chain) * n):
-            raise MotionFileError(f"data must be float64 (N, {len(hierarchy.chain) * n}), got {M.dtype} {M.shape}")
-        sm = meta["strokes"]
-        strokes = Strokes(
-            arrays["stroke_source"],
-            arrays["stroke_start"],
-            arrays["stroke_stop"],
-            arrays["stroke_duration"],
-            arrays["stroke_continues"],
-            int(sm["n_short"]),
-            int(sm["n_long"]),
-            float(sm["continuity_tol"]),
-        )
-        assignment, link_of = arrays["assignment"].astype(np.int64), arrays["link_of"].astype(np.int64)
-        if len(strokes) != N or assignment.shape != (N, S) or link_of.shape != (N, S):
-            raise MotionFileError(f"strokes, assignment and link_of must have {N} rows and {S} spaces")
-        forests: list[Forest] = []
-        links: list[Links | None] = []
-        graphs: list[TransitionGraph] = []
-        for s in hierarchy:
-            merges = arrays[f"merges_{s.index:02d}"].astype(np.int64).reshape(-1, 2)
-            d = s.dimension(n)
-            forest = Forest.from_merges(
-                M[:, s.columns(n)], merges, params.epsilon * d, params.clusterer.name, params.clusterer.weighted
-            )
-            if (assignment[:, s.index] < 0).any() or (assignment[:, s.index] >= forest.n_nodes).any():
-                raise MotionFileError(f"assignment of {s.name} refers to nodes outside its forest")
-            forests.append(forest)
-            e = arrays[f"edges_{s.index:02d}"].astype(np.int64).reshape(-1, 3)
-            graphs.append(TransitionGraph(s.index, e[:, 0].copy(), e[:, 1].copy(), e[:, 2].copy()))
-            if s.children is None:
-                links.append(None)
-                continue
-            lk = arrays[f"links_{s.index:02d}"].astype(np.int64).reshape(-1, 3)
-            links.append(Links(s.index, s.children, lk[:, 0].copy(), lk[:, 1].copy(), lk[:, 2].copy()))
-        return cls(
-            hierarchy,
-            params,
-            arrays["lower"].astype(float),
-            arrays["upper"].astype(float),
-            M,
-            strokes,
-            tuple(forests),
-            assignment,
-            tuple(links),
-            link_of,
-            tuple(graphs),
-            {str(k): int(v) for k, v in meta["rejected"].items()},
-            int(meta["n_rejected"]),
-            tuple(meta["robots"]),
-        )
+        return cls(*read_language(path))

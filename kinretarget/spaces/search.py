@@ -43,19 +43,20 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
+from kinretarget.options import Side
 from kinretarget.spaces._kernels import rms_distance
-from kinretarget.spaces.activation import Candidates, SearchParams, projected
-from kinretarget.spaces.chains import SideChain, gaze_plane
-from kinretarget.spaces.curves import check_path, metric, normalise, project_path, time_normalise
+from kinretarget.spaces.activation import Projected, SearchParams, SpaceCandidates, projected
+from kinretarget.spaces.chains import SideChain, check_state, gaze_plane
+from kinretarget.spaces.curves import check_path, normalise, time_normalise
 from kinretarget.spaces.encode import decode
 from kinretarget.spaces.language import GesturalLanguage
+from kinretarget.spaces.responses import CHECKED_MATCHES, Match, MimicResponse, SearchResult, transition
 from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
@@ -66,49 +67,6 @@ if TYPE_CHECKING:
 __all__ = ["FeatureSearch", "Match", "MimicResponse", "SearchResult", "mimic", "search", "transition"]
 
 _DENSE = 201  # unit-time samples for a primitive's peak joint speed
-_CHECKED = 50  # matches ranked for a response when collisions are checked
-
-
-@dataclass(frozen=True)
-class Match:
-    """One answer of the search.
-
-    Attributes:
-        space: the space's name; ``kind``: ``"node"`` or ``"link"``; ``index``: the node or link row.
-        side: the arm that executes it.
-        F: the metric (dimensionless); ``score``: F with the larger-space bias (the ranking).
-        alpha: the projected path's scale factor [1/m].
-        vector: ``(d,)`` the primitive in the language's chain coordinates [rad].
-        curve: ``(n_samples, 2)`` its normalised projected path.
-    """
-
-    space: str
-    kind: str
-    index: int
-    side: str
-    F: float
-    score: float
-    alpha: float
-    vector: np.ndarray = field(repr=False)
-    curve: np.ndarray = field(repr=False)
-
-
-class SearchResult(NamedTuple):
-    """What :meth:`FeatureSearch.search` finds (a tuple: ``matches, curve, planes = ...`` works too)."""
-
-    matches: list[Match]  #: the best matches, best first
-    curve: np.ndarray  #: the normalised input curve ``(n_samples, 2)``
-    planes: dict[str, np.ndarray]  #: per side, the gaze plane ``(3, 2)`` the candidates were projected on
-
-
-def _state(robot: Robot, state: object) -> np.ndarray:
-    try:
-        q = np.asarray(state, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"state must be a configuration (nq,): {exc}") from exc
-    if q.shape != (robot.model.nq,) or not np.isfinite(q).all():
-        raise InvalidInputError(f"state must be a finite configuration ({robot.model.nq},) of {robot.name!r}")
-    return q
 
 
 def _searched(language: GesturalLanguage, p: SearchParams) -> list[int]:
@@ -117,57 +75,6 @@ def _searched(language: GesturalLanguage, p: SearchParams) -> list[int]:
         root = h.root
         return [root.index, *(root.children or ())]
     return [h[name].index for name in p.spaces]
-
-
-@dataclass(frozen=True)
-class MimicResponse:
-    """The answer to a perceived 2-D path.
-
-    Attributes:
-        best: the primitive executed; ``matches``: the best ones (collision-free ones, with a checker),
-            best first (``matches[0] is best``).
-        trajectory: the whole motion (state → primitive start, the primitive, → neutral), every joint.
-        interval: ``(t0, t1)`` [s] the primitive's part of ``trajectory``.
-        input_curve: ``(n_samples, 2)`` the normalised input.
-        plane: ``(3, 2)`` the gaze plane's world y and z directions of the executing arm's side.
-        skipped: better-ranked matches passed over because their motion collides (with a checker).
-    """
-
-    best: Match
-    matches: tuple[Match, ...]
-    trajectory: JointTrajectory
-    interval: tuple[float, float]
-    input_curve: np.ndarray = field(repr=False)
-    plane: np.ndarray = field(repr=False)
-    skipped: int = 0
-
-    def evaluate(self, time: np.ndarray, hand: np.ndarray) -> float:
-        """F of a realised hand path ``hand (T, 3)`` [m] at ``time (T,)`` [s], over the primitive's interval.
-
-        E.g. ``Execution.hand_realised[side]`` at ``Execution.planned.time`` of :func:`kinretarget.sim.execute`.
-
-        Raises:
-            InvalidInputError: fewer than 4 samples inside the interval.
-        """
-        t = np.asarray(time, dtype=float)
-        H = np.asarray(hand, dtype=float)
-        inside = (t >= self.interval[0] - 1e-9) & (t <= self.interval[1] + 1e-9)
-        if inside.sum() < 4 or H.shape != (t.size, 3):
-            raise InvalidInputError("hand must be (T, 3) with at least 4 samples inside the primitive's interval")
-        curve, _ = normalise(time_normalise(project_path(H[inside], self.plane), self.input_curve.shape[0], t[inside]))
-        return float(metric(self.input_curve, curve))
-
-
-def transition(a: np.ndarray, b: np.ndarray, rate: float, speed: float) -> np.ndarray:
-    """A minimum-jerk move from configuration ``a`` to ``b``, without ``a``: ``(k, nq)`` at ``rate`` [Hz].
-
-    It lasts the largest joint displacement over ``speed`` [rad/s] (an average speed), at least 0.5 s.
-    """
-    k = max(round(max(float(np.max(np.abs(b - a))) / speed, 0.5) * rate), 2)
-    tau = np.linspace(0.0, 1.0, k + 1)[1:, None]
-    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
-    out: np.ndarray = a + (b - a) * s
-    return out
 
 
 class FeatureSearch:
@@ -212,16 +119,14 @@ class FeatureSearch:
         self.cache_size = cache_size
         self.collision = collision
         self._sides: dict[str, SideChain] = {}
-        self._cache: OrderedDict[tuple[Any, ...], tuple[Candidates, np.ndarray, np.ndarray]] = OrderedDict()
+        self._cache: OrderedDict[tuple[Any, ...], Projected] = OrderedDict()
 
-    def _arm(self, side: str) -> SideChain:
+    def _arm(self, side: Side) -> SideChain:
         if side not in self._sides:
             self._sides[side] = SideChain(self.language, self.robot, side)
         return self._sides[side]
 
-    def _project(
-        self, arm: SideChain, space: int, q: np.ndarray, plane: np.ndarray, p: SearchParams
-    ) -> tuple[Candidates, np.ndarray, np.ndarray]:
+    def _project(self, arm: SideChain, space: int, q: np.ndarray, plane: np.ndarray, p: SearchParams) -> Projected:
         key = (arm.side, space, q.tobytes(), p.activation, p.source, p.links, p.max_candidates, p.n_samples)
         hit = self._cache.get(key)
         if hit is not None:
@@ -234,13 +139,12 @@ class FeatureSearch:
                 self._cache.popitem(last=False)
         return out
 
-    def candidates(
-        self, state: np.ndarray, params: SearchParams | None = None
-    ) -> list[tuple[str, str, Candidates, np.ndarray, np.ndarray]]:
+    def candidates(self, state: np.ndarray, params: SearchParams | None = None) -> list[SpaceCandidates]:
         """What a search from ``state`` compares the input with, per arm and space searched.
 
         Returns:
-            ``(side, space name, candidates, curves (C, n_samples, 2), alpha (C,))`` per arm and space, in
+            A :class:`~kinretarget.spaces.activation.SpaceCandidates` ``(side, space name, candidates,
+            curves (C, n_samples, 2), alpha (C,))`` per arm and space, in
             search order: the activated primitives (after the mirrored arm's limit check), their normalised
             projected paths and scale factors [1/m] (before the α filter).
 
@@ -248,14 +152,14 @@ class FeatureSearch:
             InvalidInputError: a bad state.
         """
         p = SearchParams() if params is None else params
-        q = _state(self.robot, state)
-        out = []
+        q = check_state(self.robot, state)
+        out: list[SpaceCandidates] = []
         for side in p.sides:
             arm = self._arm(side)
             plane = gaze_plane(self.robot, q, side)
             for si in _searched(self.language, p):
                 c, curves, alpha = self._project(arm, si, q, plane, p)
-                out.append((side, self.language.hierarchy[si].name, c, curves, alpha))
+                out.append(SpaceCandidates(side, self.language.hierarchy[si].name, c, curves, alpha))
         return out
 
     def search(
@@ -286,7 +190,7 @@ class FeatureSearch:
         language, robot = self.language, self.robot
         p = SearchParams() if params is None else params
         P = check_path(trajectory_2d)
-        q = _state(robot, state)
+        q = check_state(robot, state)
         target, _ = normalise(time_normalise(P, p.n_samples, time))
         J = len(language.hierarchy.chain)
         best: list[tuple[float, int, Match]] = []
@@ -352,7 +256,7 @@ class FeatureSearch:
             InvalidInputError: a bad state or rate; a match of another language.
         """
         positive("rate", rate, "Hz")
-        q0 = _state(self.robot, state)
+        q0 = check_state(self.robot, state)
         arm, s = self._arm_of(match)
         forest = self.language.forests[s.index]
         if match.kind == "node":
@@ -382,7 +286,7 @@ class FeatureSearch:
         """
         if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 2:
             raise InvalidInputError(f"n_samples must be an integer >= 2, got {n_samples!r}")
-        q = _state(self.robot, state)
+        q = check_state(self.robot, state)
         arm, s = self._arm_of(match)
         angles = np.tile(q[arm.q_index], (int(n_samples), 1))
         angles[:, s.first : s.last + 1] = self._decoded(match, int(n_samples))
@@ -416,11 +320,11 @@ class FeatureSearch:
         positive("rate", rate, "Hz")
         positive("speed", speed, "rad/s")
         robot = self.robot
-        q0 = _state(robot, state)
+        q0 = check_state(robot, state)
         neutral = np.asarray(robot.q_neutral, dtype=float)
         # with a checker, more of the ranking is searched: answers whose motion collides are passed over
         ranked, target, planes = self.search(
-            trajectory_2d, state, params, time=time, top=top if self.collision is None else _CHECKED
+            trajectory_2d, state, params, time=time, top=top if self.collision is None else CHECKED_MATCHES
         )
         kept: list[tuple[Match, np.ndarray, int, int]] = []  # the match, its motion, approach and primitive steps
         skipped = 0

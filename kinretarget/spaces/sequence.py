@@ -27,9 +27,10 @@ import numpy as np
 from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
 from kinretarget.spaces.activation import SearchParams
-from kinretarget.spaces.chains import gaze_plane
+from kinretarget.spaces.chains import check_state, gaze_plane
 from kinretarget.spaces.curves import check_path, metric, normalise, project_path, time_normalise
-from kinretarget.spaces.search import _CHECKED, FeatureSearch, Match, _state, transition
+from kinretarget.spaces.responses import CHECKED_MATCHES, Match, transition
+from kinretarget.spaces.search import FeatureSearch
 from kinretarget.trajectory import JointTrajectory
 
 __all__ = ["SequenceResponse", "mimic_sequence", "split_path"]
@@ -174,6 +175,89 @@ class _Partial:
     F: float
 
 
+@dataclass(frozen=True)
+class _Pieces:
+    """The input cut into pieces: per piece its path, time stamps (None: uniform), share of the samples and
+    time-normalised path (at its share)."""
+
+    paths: tuple[np.ndarray, ...]
+    times: tuple[np.ndarray | None, ...]
+    shares: tuple[int, ...]
+    targets: tuple[np.ndarray, ...]
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+
+@dataclass(frozen=True)
+class _Beam:
+    """The beam search of one arm: ``beam`` partial sequences, each extended by up to ``beam`` primitives."""
+
+    searcher: FeatureSearch
+    params: SearchParams  # of one arm
+    beam: int
+    rate: float  # [Hz]
+    speed: float  # [rad/s]
+
+    def run(self, pieces: _Pieces, q0: np.ndarray) -> _Partial | None:
+        """The best whole sequence from ``q0``, or None when some piece cannot be answered."""
+        entries = [_Partial((), (), q0, (), (), 0.0)]
+        for k in range(len(pieces)):
+            target, _ = normalise(np.concatenate(pieces.targets[: k + 1]))
+            grown = [g for e in entries for g in self._extend(e, pieces, k, target)]
+            entries = sorted(grown, key=lambda x: x.F)[: self.beam]
+            if not entries:
+                return None
+        return entries[0]
+
+    def _extend(self, e: _Partial, pieces: _Pieces, k: int, target: np.ndarray) -> list[_Partial]:
+        """``e`` extended by the best collision-free primitives of piece ``k`` (at most ``beam``)."""
+        searcher, robot = self.searcher, self.searcher.robot
+        # with a checker, more of the ranking is searched: spares for colliding motions
+        ranked = self.beam if searcher.collision is None else max(self.beam, CHECKED_MATCHES)
+        try:
+            matches = searcher.search(pieces.paths[k], e.end, self.params, time=pieces.times[k], top=ranked)[0]
+        except InvalidInputError:
+            return []  # nothing activated from here: this partial sequence ends
+        plane = gaze_plane(robot, e.end, self.params.sides[0])
+        neutral = np.asarray(robot.q_neutral, dtype=float)
+        grown: list[_Partial] = []
+        for m in matches:
+            if len(grown) == self.beam:
+                break
+            Q = searcher.motion(m, e.end, self.rate)
+            moves = [transition(e.end, Q[0], self.rate, self.speed), Q]
+            if k == len(pieces) - 1:
+                moves.append(transition(Q[-1], neutral, self.rate, self.speed))
+            if not searcher.is_free(np.concatenate(moves)):
+                continue  # with a checker: this motion collides
+            path = project_path(searcher.hand_path(m, e.end, pieces.shares[k]), plane)
+            answer, _ = normalise(np.concatenate([*e.answers, path]))
+            F = float(metric(target, answer))
+            grown.append(_Partial((*e.steps, m), (*e.starts, e.end), Q[-1], (*e.answers, path), (*e.planes, plane), F))
+        return grown
+
+
+def _play(
+    searcher: FeatureSearch, best: _Partial, q0: np.ndarray, rate: float, speed: float
+) -> tuple[JointTrajectory, tuple[tuple[float, float], ...]]:
+    """The whole motion of a sequence (state, moves and primitives, neutral) and each primitive's interval [s]."""
+    robot = searcher.robot
+    blocks, intervals, clock = [q0[None]], [], 0
+    q = q0
+    for m, start in zip(best.steps, best.starts, strict=True):
+        Q = searcher.motion(m, start, rate)
+        move = transition(q, Q[0], rate, speed)
+        blocks += [move, Q[1:]]
+        clock += move.shape[0]
+        intervals.append((clock / rate, (clock + Q.shape[0] - 1) / rate))
+        clock += Q.shape[0] - 1
+        q = Q[-1]
+    blocks.append(transition(q, np.asarray(robot.q_neutral, dtype=float), rate, speed))
+    Q_all = np.concatenate(blocks)
+    return JointTrajectory.from_configurations(robot, np.arange(Q_all.shape[0]) / rate, Q_all), tuple(intervals)
+
+
 def mimic_sequence(
     searcher: FeatureSearch,
     trajectory_2d: np.ndarray,
@@ -225,72 +309,21 @@ def mimic_sequence(
         else split_path(P, t, slow=slow, min_samples=min_samples)
     )
     shares = _shares(t, cut, p.n_samples)
-    robot = searcher.robot
-    q0 = _state(robot, state)
-    targets = [
-        time_normalise(P[a : b + 1], share, None if time is None else t[a : b + 1])
-        for (a, b), share in zip(cut, shares, strict=True)
-    ]
-    neutral = np.asarray(robot.q_neutral, dtype=float)
-    ranked = beam if searcher.collision is None else max(beam, _CHECKED)  # spares for colliding motions
+    q0 = check_state(searcher.robot, state)
+    times = tuple(None if time is None else t[a : b + 1] for a, b in cut)
+    targets = tuple(time_normalise(P[a : b + 1], n, ts) for (a, b), n, ts in zip(cut, shares, times, strict=True))
+    split = _Pieces(tuple(P[a : b + 1] for a, b in cut), times, tuple(shares), targets)
     best: _Partial | None = None
     for side in p.sides:
-        one_arm = replace(p, sides=(side,))
-        entries = [_Partial((), (), q0, (), (), 0.0)]
-        for k, ((a, b), share) in enumerate(zip(cut, shares, strict=True)):
-            target, _ = normalise(np.concatenate(targets[: k + 1]))
-            grown: list[_Partial] = []
-            for e in entries:
-                try:
-                    matches = searcher.search(
-                        P[a : b + 1], e.end, one_arm, time=None if time is None else t[a : b + 1], top=ranked
-                    )[0]
-                except InvalidInputError:
-                    continue  # nothing activated from here: this partial sequence ends
-                plane = gaze_plane(robot, e.end, side)
-                taken = 0
-                for m in matches:
-                    if taken == beam:
-                        break
-                    Q = searcher.motion(m, e.end, rate)
-                    moves = [transition(e.end, Q[0], rate, speed), Q]
-                    if k == len(cut) - 1:
-                        moves.append(transition(Q[-1], neutral, rate, speed))
-                    if not searcher.is_free(np.concatenate(moves)):
-                        continue  # with a checker: this motion collides
-                    taken += 1
-                    path = project_path(searcher.hand_path(m, e.end, share), plane)
-                    answer, _ = normalise(np.concatenate([*e.answers, path]))
-                    end = Q[-1]
-                    F = float(metric(target, answer))
-                    grown.append(
-                        _Partial((*e.steps, m), (*e.starts, e.end), end, (*e.answers, path), (*e.planes, plane), F)
-                    )
-            entries = sorted(grown, key=lambda x: x.F)[:beam]
-            if not entries:
-                break
-        if entries and len(entries[0].steps) == len(cut) and (best is None or entries[0].F < best.F):
-            best = entries[0]
+        found = _Beam(searcher, replace(p, sides=(side,)), int(beam), rate, speed).run(split, q0)
+        if found is not None and (best is None or found.F < best.F):
+            best = found
     if best is None:
         raise InvalidInputError(
             f"no sequence of primitives answers all {len(cut)} pieces: nothing was activated near the "
             "configurations some piece would start from, or (with a collision checker) every motion collided; "
             "raise SearchParams.activation"
         )
-    blocks, intervals, clock = [q0[None]], [], 0
-    q = q0
-    for m, start in zip(best.steps, best.starts, strict=True):
-        Q = searcher.motion(m, start, rate)
-        move = transition(q, Q[0], rate, speed)
-        blocks += [move, Q[1:]]
-        clock += move.shape[0]
-        intervals.append((clock / rate, (clock + Q.shape[0] - 1) / rate))
-        clock += Q.shape[0] - 1
-        q = Q[-1]
-    blocks.append(transition(q, np.asarray(robot.q_neutral, dtype=float), rate, speed))
-    Qall = np.concatenate(blocks)
-    trajectory = JointTrajectory.from_configurations(robot, np.arange(Qall.shape[0]) / rate, Qall)
+    trajectory, intervals = _play(searcher, best, q0, rate, speed)
     target, _ = normalise(np.concatenate(targets))
-    return SequenceResponse(
-        best.steps, tuple(cut), trajectory, tuple(intervals), best.F, target, tuple(shares), best.planes
-    )
+    return SequenceResponse(best.steps, tuple(cut), trajectory, intervals, best.F, target, tuple(shares), best.planes)

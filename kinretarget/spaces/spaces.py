@@ -25,11 +25,12 @@ from typing import Any
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.options import SIDES, Side, choice
 
 __all__ = ["KinematicSpace", "SpaceHierarchy", "cog_chain"]
 
 
-def cog_chain(side: str = "right") -> tuple[tuple[str, ...], tuple[int, ...]]:
+def cog_chain(side: Side = "right") -> tuple[tuple[str, ...], tuple[int, ...]]:
     """The 8-joint torso-arm chain of 004 §3.2 on the project's ``cog`` robot, and its grouping.
 
     Hips to wrist: torso_yaw, torso_pitch, torso_roll, S_shoulder_pitch, S_shoulder_roll,
@@ -39,8 +40,7 @@ def cog_chain(side: str = "right") -> tuple[tuple[str, ...], tuple[int, ...]]:
     Raises:
         UnknownNameError: ``side`` is not ``"left"`` or ``"right"``.
     """
-    if side not in ("left", "right"):
-        raise UnknownNameError("side", side, ("left", "right"))
+    side = choice("side", side, SIDES)
     arm = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_pitch")
     return ("torso_yaw", "torso_pitch", "torso_roll", *(f"{side}_{j}" for j in arm)), (3, 3, 2)
 

@@ -1,11 +1,9 @@
-"""Helpers shared by the simulators' URDF rewriters (:mod:`kinretarget.mujoco_model`, :mod:`kinretarget.sim`).
+"""The meshes of a URDF: found on disk, converted to a format the simulator decodes, written back.
 
-Each simulator reads URDFs a little differently, but they all need the same few repairs made on the XML
-first: ``package://`` mesh URIs resolved against package folders, meshes in formats the simulator cannot
-decode converted once to binary STL in a cache, inertials read and rewritten, files written atomically.
-
-Functions take the exception class to raise (a subclass of :class:`~kinretarget.errors.RobotModelError`),
-so each caller keeps its own error type.
+Every simulator reads mesh URIs and formats a little differently, but the preparation is the same: each
+``<mesh>`` of the elements it keeps is resolved (``package://`` URIs against package folders, relative
+paths against the URDF's folder), a file it cannot decode is converted once to a scaled binary STL in a
+cache (:func:`convert_mesh`), and the URDF is made to point at the file (:func:`rewrite_meshes`).
 """
 
 from __future__ import annotations
@@ -13,112 +11,101 @@ from __future__ import annotations
 import hashlib
 import logging
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from lxml import etree
 
 from kinretarget.atomic import atomic_write_bytes
 from kinretarget.errors import FileWriteError, RobotModelError
 
+if TYPE_CHECKING:
+    import yourdfpy
+
 logger = logging.getLogger(__name__)
 
 __all__ = [
-    "REPAIRED_INERTIA",
-    "REPAIRED_MASS",
-    "atomic_write_bytes",
+    "MeshConverter",
     "collada_is_y_up",
     "collada_unit",
     "convert_mesh",
-    "float_or_nan",
     "is_binary_stl",
     "mesh_scale",
-    "moving_links",
-    "parse_urdf",
     "resolve_mesh",
-    "root_link",
-    "set_child",
+    "rewrite_meshes",
+    "search_dirs",
     "whole_stl",
-    "write_inertial",
 ]
 
-REPAIRED_MASS = 1e-5
-"""Mass given to a link whose mass is missing, zero or negative [kg]."""
+MeshConverter = Callable[[Path, tuple[float, float, float]], Path]
+"""``convert(source, scale)``: the file a simulator reads for the mesh ``source`` at ``scale``."""
 
-REPAIRED_INERTIA = 1e-8
-"""Principal moment given to a link whose inertia is missing or not physical [kg m^2]."""
-
-_CACHE_FORMAT_VERSION = "1"
+_CACHE_FORMAT_VERSION = "1"  # bump when the conversion changes, so cached meshes are converted again
 _COLLADA_UNIT = re.compile(rb"<unit\b[^>]*\bmeter\s*=\s*[\"']([^\"']+)[\"']")
 _COLLADA_Y_UP = re.compile(rb"<up_axis>\s*Y_UP\s*</up_axis>")
 
 
-def parse_urdf(urdf_path: Path, error: type[RobotModelError] = RobotModelError) -> etree._Element:
-    """The ``<robot>`` element of a URDF file.
+def search_dirs(urdf_path: Path, package_dirs: Sequence[Path]) -> list[Path]:
+    """The folders :func:`resolve_mesh` looks in: the URDF's own folder, then the package folders."""
+    return [Path(urdf_path).resolve().parent, *(Path(d) for d in package_dirs)]
+
+
+def rewrite_meshes(
+    robot: yourdfpy.Robot,
+    urdf_path: Path,
+    folders: Sequence[Path],
+    *,
+    readable: Callable[[Path], bool],
+    convert: MeshConverter,
+    visuals: bool,
+    collisions: bool = True,
+    check_dropped: bool = False,
+    error: type[RobotModelError] = RobotModelError,
+) -> list[Path]:
+    """Point every mesh the simulator keeps at a file it decodes, and drop the elements it does not keep.
+
+    Visual elements are handled first, then collision elements, each in the file's order. A kept mesh is
+    resolved (:func:`resolve_mesh`); a file ``readable`` accepts is used as it is (absolute path), any other
+    is replaced by ``convert(source, scale)`` and its ``scale`` is dropped (baked into the converted file).
+
+    Args:
+        robot: the yourdfpy model, edited in place.
+        urdf_path: the URDF, for messages.
+        folders: where meshes are looked for (:func:`search_dirs`).
+        readable: the simulator decodes this file natively.
+        convert: the converted file of a mesh it does not decode.
+        visuals: keep the ``<visual>`` elements (else every link loses them).
+        collisions: keep the ``<collision>`` elements.
+        check_dropped: resolve the meshes of dropped elements too, so a broken URDF fails here and not
+            later in Pinocchio or a viewer.
+        error: the exception class to raise.
+
+    Returns:
+        The source mesh of every converted element, in that order (a mesh used twice is listed twice).
 
     Raises:
-        error: the file is missing, not well-formed XML, or its root is not ``<robot>``.
+        error: a mesh is not found, or has an invalid scale; or what ``convert`` raises.
     """
-    if not urdf_path.is_file():
-        raise error(f"URDF file not found: {urdf_path}")
-    # No entity expansion or network access: a URDF is plain XML.
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, remove_comments=True)
-    try:
-        tree = etree.parse(str(urdf_path), parser)
-    except (etree.XMLSyntaxError, OSError) as exc:
-        raise error(f"malformed URDF {urdf_path}: {exc}") from exc
-    robot = tree.getroot()
-    if robot.tag != "robot":
-        raise error(f"malformed URDF {urdf_path}: the root element is <{robot.tag}>, not <robot>")
-    return robot
-
-
-def root_link(robot: etree._Element, urdf_path: Path, error: type[RobotModelError] = RobotModelError) -> str:
-    """The one link that is no joint's child."""
-    links = [link.get("name", "") for link in robot.iterfind("link")]
-    children = {child.get("link") for child in robot.iterfind("joint/child")}
-    roots = [name for name in links if name not in children]
-    if len(roots) != 1:
-        raise error(f"malformed URDF {urdf_path}: expected one root link, found {roots}")
-    return roots[0]
-
-
-def moving_links(robot: etree._Element, free_root: str | None) -> set[str]:
-    """Links that move with a joint: children of non-fixed joints, plus ``free_root`` (a free base) if given."""
-    moving = {
-        child.get("link", "")
-        for joint in robot.iterfind("joint")
-        if joint.get("type") != "fixed"
-        for child in joint.iterfind("child")
-    }
-    if free_root is not None:
-        moving.add(free_root)
-    return moving
-
-
-def float_or_nan(text: str | None) -> float:
-    """``float(text)``, or NaN when it is missing or not a number."""
-    try:
-        return float(text) if text is not None else float("nan")
-    except ValueError:
-        return float("nan")
-
-
-def set_child(parent: etree._Element, tag: str, **attributes: str) -> None:
-    """Give ``parent`` one ``<tag>`` child with exactly ``attributes`` (created if missing)."""
-    child = parent.find(tag)
-    if child is None:
-        child = etree.SubElement(parent, tag)
-    child.attrib.clear()
-    child.attrib.update(attributes)
-
-
-def write_inertial(inertial: etree._Element, mass: float, inertia: float) -> None:
-    """Set the mass [kg] and a diagonal inertia [kg m^2] of an ``<inertial>``, keeping its ``<origin>``."""
-    set_child(inertial, "mass", value=repr(mass))
-    d = repr(inertia)
-    set_child(inertial, "inertia", ixx=d, iyy=d, izz=d, ixy="0", ixz="0", iyz="0")
+    converted: list[Path] = []
+    for kind, keep in (("visuals", visuals), ("collisions", collisions)):
+        for link in robot.links:
+            for element in getattr(link, kind):
+                mesh = element.geometry.mesh if element.geometry is not None else None
+                if mesh is None or not (keep or check_dropped):
+                    continue
+                source = resolve_mesh(mesh.filename, folders, urdf_path, error)
+                if not keep:
+                    continue
+                if readable(source):
+                    mesh.filename = str(source)
+                    continue
+                mesh.filename = str(convert(source, mesh_scale(mesh, urdf_path, error)))
+                mesh.scale = None  # baked into the converted file
+                converted.append(source)
+            if not keep:
+                setattr(link, kind, [])
+    return converted
 
 
 def resolve_mesh(
@@ -174,20 +161,20 @@ def is_binary_stl(path: Path) -> bool:
 
 
 def mesh_scale(
-    mesh: etree._Element, urdf_path: Path, error: type[RobotModelError] = RobotModelError
+    mesh: yourdfpy.Mesh, urdf_path: Path, error: type[RobotModelError] = RobotModelError
 ) -> tuple[float, float, float]:
-    """The URDF ``scale`` attribute of a ``<mesh>`` (default 1 1 1; one number scales all axes)."""
-    text = mesh.get("scale")
-    if text is None:
+    """The URDF ``scale`` of a ``<mesh>`` (default 1 1 1; one number scales all axes).
+
+    Raises:
+        error: the scale does not have 1 or 3 finite, non-zero numbers.
+    """
+    if mesh.scale is None:
         return (1.0, 1.0, 1.0)
-    try:
-        values = [float(v) for v in text.split()]
-    except ValueError:
-        values = []
+    values = [float(v) for v in np.atleast_1d(np.asarray(mesh.scale, dtype=float))]
     if len(values) == 1:
         values *= 3
     if len(values) != 3 or not all(np.isfinite(values)) or any(v == 0.0 for v in values):
-        raise error(f"{urdf_path}: mesh {mesh.get('filename')!r} has an invalid scale {text!r}")
+        raise error(f"{urdf_path}: mesh {mesh.filename!r} has an invalid scale {mesh.scale!r}")
     return (values[0], values[1], values[2])
 
 

@@ -1,0 +1,25 @@
+"""The ``kinretarget`` command.
+
+- ``kinretarget robots``: the arm table of every bundled robot;
+- ``kinretarget ik ROBOT SIDE X Y Z``: one wrist target through the elbow-circle IK;
+- ``kinretarget retarget INPUT --robot NAME``: a motion-capture file to a joint trajectory, a report and
+  a plot of the hand paths (``--simulate``: then executed in PyBullet);
+- ``kinretarget simulate TRAJECTORY.npz``: a trajectory executed in PyBullet, with its report and plot;
+- ``kinretarget demo``: what ``make demo`` runs (the bundled CMU clip, retargeted and executed);
+- ``kinretarget learn INPUT... --robot NAME --repertoire FILE``: demonstrations retargeted and memorised as
+  behaviours (003 §5.4);
+- ``kinretarget recognize INPUT --repertoire FILE``: a demonstration compared with the memorised
+  behaviours: confidences and verdict (003 §5.3), ``--plot`` their evolution over time;
+- ``kinretarget language build INPUT... --robot cog --out FILE``: a gestural language (004) learnt from
+  motion files;
+- ``kinretarget mimic INPUT [--language FILE]``: a 2-D hand path answered by the primitive that mimics it
+  best (``--sequence``: a sequence of primitives, one per piece of the path; ``--simulate``: executed in
+  PyBullet).
+
+Errors are one line (``--debug`` shows the traceback).
+"""
+
+from kinretarget.cli.command import build_parser, main
+from kinretarget.cli.common import arm_table, robot_from_arg
+
+__all__ = ["arm_table", "build_parser", "main", "robot_from_arg"]

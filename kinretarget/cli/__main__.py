@@ -1,0 +1,7 @@
+"""``python -m kinretarget.cli``: the ``kinretarget`` command."""
+
+import sys
+
+from kinretarget.cli.command import main
+
+sys.exit(main())
