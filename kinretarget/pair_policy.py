@@ -19,7 +19,7 @@ from __future__ import annotations
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Collection, Sequence
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, NamedTuple, TypeVar
 
 import pinocchio as pin
 
@@ -28,7 +28,7 @@ from kinretarget.errors import RobotModelError
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
 
-__all__ = ["nearest_carrying_ancestor", "read_srdf_pairs", "srdf_pairs"]
+__all__ = ["SrdfPairs", "nearest_carrying_ancestor", "read_srdf_pairs", "srdf_pairs"]
 
 K = TypeVar("K")
 
@@ -50,12 +50,25 @@ def nearest_carrying_ancestor(node: K, parent: Callable[[K], K], carrying: Colle
     return j if j in carrying else None
 
 
-def read_srdf_pairs(path: str, model: pin.Model) -> tuple[set[frozenset[str]], int, list[str], list[str]]:
+class SrdfPairs(NamedTuple):
+    """The ``disable_collisions`` entries of an SRDF, as :func:`read_srdf_pairs` reads them."""
+
+    pairs: set[frozenset[str]]
+    """Link-name pairs whose two links are in the model."""
+    entries: int
+    """Number of entries read."""
+    missing: list[str]
+    """Link names the model lacks."""
+    commented: list[str]
+    """Link names of entries that are commented out."""
+
+
+def read_srdf_pairs(path: str, model: pin.Model) -> SrdfPairs:
     """The SRDF's ``disable_collisions`` pairs whose two links are in ``model``.
 
     Returns:
-        ``(pairs, n_entries, missing, commented)``: link-name pairs, number of entries read, link names the
-        model lacks, link names of ``disable_collisions`` entries that are commented out.
+        The pairs, the number of entries read, the link names the model lacks and those of commented-out
+        entries (:class:`SrdfPairs`).
 
     Raises:
         RobotModelError: the file is missing or is not well-formed XML.
@@ -84,7 +97,7 @@ def read_srdf_pairs(path: str, model: pin.Model) -> tuple[set[frozenset[str]], i
         missing.update(absent)
         if not absent:
             pairs.add(frozenset((a, b)))
-    return pairs, n, sorted(missing), sorted(commented)
+    return SrdfPairs(pairs, n, sorted(missing), sorted(commented))
 
 
 def srdf_pairs(robot: Robot, notes: list[str]) -> set[frozenset[str]]:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,7 +46,16 @@ from kinretarget.retarget_report import RetargetReport, Share
 from kinretarget.robots import Robot, list_robots, load_robot
 from kinretarget.trajectory import JointTrajectory
 
-__all__ = ["RetargetReport", "Retargeter", "Share"]
+__all__ = ["DemonstratorPaths", "RetargetReport", "Retargeter", "Share"]
+
+
+class DemonstratorPaths(NamedTuple):
+    """The demonstrator's arms as the retargeter reads them (:meth:`Retargeter.demonstrator_paths`)."""
+
+    paths: dict[str, np.ndarray]
+    """Per arm, ``p_shoulder_wrist (T, 3)`` [m] in the body frame, scaled to the demonstrator model."""
+    swivels: dict[str, np.ndarray]
+    """Per arm, the elbow's swivel ``(T,)`` [rad] about that wrist (NaN where there is no elbow)."""
 
 
 def _elbow_swivel(p_shoulder_elbow: np.ndarray, p_shoulder_wrist: np.ndarray) -> np.ndarray:
@@ -186,15 +196,15 @@ class Retargeter:
         return self._grids[side]
 
     # -- the pipeline ----------------------------------------------------------------------------------
-    def demonstrator_paths(self, demo: Demonstration) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    def demonstrator_paths(self, demo: Demonstration) -> DemonstratorPaths:
         """The demonstrator's wrists relative to its shoulders, in its body frame, scaled to the model.
 
         Returns:
             Per arm, ``p_shoulder_wrist (T, 3)`` [m] and the elbow's swivel ``(T,)`` [rad] about that
-            wrist (NaN where the demonstration has no elbow).
+            wrist (NaN where the demonstration has no elbow): :class:`DemonstratorPaths`.
         """
         paths, elbows = self._body_arms(demo)
-        return paths, {side: _elbow_swivel(elbows[side], p) for side, p in paths.items()}
+        return DemonstratorPaths(paths, {side: _elbow_swivel(elbows[side], p) for side, p in paths.items()})
 
     def _body_arms(self, demo: Demonstration) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Per arm, the scaled ``p_shoulder_wrist (T, 3)`` [m] and the elbow ``p_shoulder_elbow (T, 3)``

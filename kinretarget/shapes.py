@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Iterable, Sequence
+from typing import NamedTuple
 
 import coal
 import numpy as np
@@ -17,7 +18,7 @@ from kinretarget.clearance import shape_points
 from kinretarget.errors import InvalidInputError
 from kinretarget.robots import rotation_onto_z
 
-__all__ = ["Shapes", "capsule_object", "convert_objects", "convex_hull", "finer_or_equal", "fit_capsule"]
+__all__ = ["Capsule", "Shapes", "capsule_object", "convert_objects", "convex_hull", "finer_or_equal", "fit_capsule"]
 
 _CONTAIN_EPS = 1e-6  # [m] fitted capsules are grown by this much so that no vertex sits on the surface
 
@@ -73,15 +74,25 @@ def _capsule_along(points: np.ndarray, axis: np.ndarray) -> tuple[float, float, 
     return radius, length, centre
 
 
-def fit_capsule(points: np.ndarray) -> tuple[float, float, pin.SE3]:
+class Capsule(NamedTuple):
+    """A fitted capsule (:func:`fit_capsule`): ``coal.Capsule(radius, length)`` at ``placement``."""
+
+    radius: float
+    """[m]"""
+    length: float
+    """The segment's length [m]."""
+    placement: pin.SE3
+    """The capsule's placement in the points' frame (its z axis is the capsule axis)."""
+
+
+def fit_capsule(points: np.ndarray) -> Capsule:
     """A capsule containing every point: the smallest over the three principal directions as axis.
 
     Args:
         points: ``(n, 3)`` points [m], ``n >= 1``.
 
     Returns:
-        ``(radius, length, placement)``: radius [m], segment length [m] (``coal.Capsule(radius, length)``)
-        and the capsule's placement in the points' frame (its z axis is the capsule axis).
+        The capsule's radius [m], segment length [m] and placement in the points' frame (:class:`Capsule`).
     """
     P = np.asarray(points, dtype=float).reshape(-1, 3)
     if P.shape[0] == 0 or not np.all(np.isfinite(P)):
@@ -98,7 +109,7 @@ def fit_capsule(points: np.ndarray) -> tuple[float, float, pin.SE3]:
             best = (volume, radius, length, centre, axis)
     assert best is not None
     _, radius, length, centre, axis = best
-    return radius, length, pin.SE3(rotation_onto_z(axis), centre)
+    return Capsule(radius, length, pin.SE3(rotation_onto_z(axis), centre))
 
 
 def convex_hull(geometry: coal.CollisionGeometry) -> coal.CollisionGeometry | None:

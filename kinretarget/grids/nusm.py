@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -41,6 +41,7 @@ __all__ = [
     "DirectionTable",
     "NonUniformScaleMapping",
     "NusmDetail",
+    "Spherical",
     "common_pole",
     "from_spherical",
     "pole_frame",
@@ -49,7 +50,18 @@ __all__ = [
 ]
 
 
-def to_spherical(p: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+class Spherical(NamedTuple):
+    """Points in spherical coordinates about a pole (:func:`to_spherical`)."""
+
+    r: np.ndarray
+    """Radius ``(N,)`` [m]."""
+    alpha: np.ndarray
+    """Azimuth ``(N,)`` [rad]."""
+    beta: np.ndarray
+    """Polar angle from the pole ``(N,)`` [rad]."""
+
+
+def to_spherical(p: np.ndarray, frame: np.ndarray) -> Spherical:
     """Radius [m], azimuth ``alpha`` and polar angle ``beta`` [rad] of points ``(N, 3)`` about a pole.
 
     Args:
@@ -61,7 +73,7 @@ def to_spherical(p: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarr
     r = np.linalg.norm(p, axis=1)
     beta = np.arccos(np.clip(local[:, 2] / np.maximum(r, 1e-300), -1.0, 1.0))
     alpha = np.arctan2(local[:, 1], local[:, 0])
-    return r, alpha, beta
+    return Spherical(r, alpha, beta)
 
 
 def from_spherical(r: np.ndarray, alpha: np.ndarray, beta: np.ndarray, frame: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from functools import cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -29,7 +29,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
 
-__all__ = ["MAX_CELLS", "GridSpec", "NusmParams", "PairSpec", "list_pairs", "load_pair", "reach_bound"]
+__all__ = ["MAX_CELLS", "GridLayout", "GridSpec", "NusmParams", "PairSpec", "list_pairs", "load_pair", "reach_bound"]
 
 MAX_CELLS = 5_000_000  # a grid larger than this is almost surely a unit mistake (cm given as m)
 MAPPING_NAMES = MAPPINGS  # the registry of kinretarget.grids.mappings, sorted
@@ -42,6 +42,15 @@ def reach_bound(arm: Arm) -> float:
     first axis is 137 mm off the centre) the wrist moves up to that much further than the idealised arm.
     """
     return float(arm.reach[1] + 2.0 * arm.shoulder_offset)
+
+
+class GridLayout(NamedTuple):
+    """Where a grid lies (:meth:`GridSpec.layout`)."""
+
+    origin: np.ndarray
+    """The corner of cell ``(0, 0, 0)`` in the shoulder frame ``(3,)`` [m]."""
+    shape: tuple[int, int, int]
+    """Cells along x, y, z."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +133,7 @@ class GridSpec:
                 "cells; use a coarser resolution (metres, not centimetres) or smaller bounds"
             )
 
-    def layout(self, arm: Arm) -> tuple[np.ndarray, tuple[int, int, int]]:
+    def layout(self, arm: Arm) -> GridLayout:
         """The grid's origin (corner of cell ``(0, 0, 0)``, shoulder frame) [m] and shape for ``arm``.
 
         Raises:
@@ -140,7 +149,7 @@ class GridSpec:
             shape = (n, n, n)
             lo = np.full(3, -0.5 * n * self.resolution)
         self._check_cells(shape)
-        return lo, shape
+        return GridLayout(lo, shape)
 
     def key_fields(self) -> dict[str, Any]:
         """The fields as plain JSON values, for cache keys."""

@@ -22,13 +22,14 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import NamedTuple
 
 import numpy as np
 
 from kinretarget.demonstration import KEYPOINTS, RESERVED, SIDES, Demonstration, facing_rotation, missing_keypoints
 from kinretarget.errors import InvalidInputError, MotionFileError
 
-__all__ = ["MAPPING_HINT", "Skeleton", "find_name", "name_tables", "shown_names"]
+__all__ = ["MAPPING_HINT", "NameTables", "Skeleton", "find_name", "name_tables", "shown_names"]
 
 #: How to map a file the presets do not fit (the end of every "names not found" message).
 MAPPING_HINT = (
@@ -48,7 +49,17 @@ def _strip(name: str) -> str:
     return name.rsplit(":", 1)[-1].strip()
 
 
-def name_tables(names: Sequence[str]) -> tuple[dict[str, int], dict[str, int]]:
+class NameTables(NamedTuple):
+    """A file's joint or marker names, for :func:`find_name`."""
+
+    exact: dict[str, int]
+    """Each name's index."""
+    stripped: dict[str, int]
+    """Each name without its namespace, where that is unambiguous."""
+
+
+def name_tables(names: Sequence[str]) -> NameTables:
+    """The index of each of a file's names, as written and without a namespace prefix."""
     exact = {n: i for i, n in enumerate(names)}
     stripped: dict[str, int] = {}
     clash: set[str] = set()
@@ -59,10 +70,11 @@ def name_tables(names: Sequence[str]) -> tuple[dict[str, int], dict[str, int]]:
         stripped[s] = i
     for s in clash:
         del stripped[s]  # ambiguous without its namespace: only an exact match will do
-    return exact, stripped
+    return NameTables(exact, stripped)
 
 
-def find_name(wanted: str, tables: tuple[dict[str, int], dict[str, int]]) -> int | None:
+def find_name(wanted: str, tables: NameTables) -> int | None:
+    """The index of ``wanted`` among a file's names: as written, else without its namespace; None if absent."""
     exact, stripped = tables
     if wanted in exact:
         return exact[wanted]
@@ -70,6 +82,7 @@ def find_name(wanted: str, tables: tuple[dict[str, int], dict[str, int]]) -> int
 
 
 def shown_names(names: Sequence[str], n: int = 80) -> str:
+    """The first ``n`` names, quoted, for a message."""
     more = f" ... ({len(names)} in all)" if len(names) > n else ""
     return ", ".join(repr(x) for x in names[:n]) + more
 

@@ -12,7 +12,7 @@ from dataclasses import replace
 from types import MappingProxyType
 
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
-from kinretarget.io.skeleton import MAPPING_HINT, Skeleton, find_name, name_tables, shown_names
+from kinretarget.io.skeleton import MAPPING_HINT, NameTables, Skeleton, find_name, name_tables, shown_names
 
 __all__ = [
     "SKELETONS",
@@ -156,12 +156,12 @@ def detect_skeleton(names: Sequence[str], source: str = "") -> Skeleton:
         MotionFileError: no preset fits; the message lists the file's names, the closest preset's missing
             ones, and how to pass a mapping.
     """
-    exact, stripped = name_tables(names)
-    for tables in ((exact, {}), (exact, stripped)):
+    both = name_tables(names)
+    for tables in (NameTables(both.exact, {}), both):
         for skeleton in SKELETONS.values():
             if all(find_name(n, tables) is not None for n in skeleton.source_names):
                 return skeleton
-    lacks = {s.name: [n for n in s.source_names if find_name(n, (exact, stripped)) is None] for s in SKELETONS.values()}
+    lacks = {s.name: [n for n in s.source_names if find_name(n, both) is None] for s in SKELETONS.values()}
     best = min(lacks, key=lambda k: len(lacks[k]) / len(SKELETONS[k].source_names))
     raise MotionFileError(
         f"{source or 'the file'}: unknown skeleton: no preset ({', '.join(SKELETONS)}) has all its names in the "

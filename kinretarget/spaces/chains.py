@@ -7,7 +7,7 @@ See :mod:`kinretarget.spaces.search` for the method.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -20,7 +20,27 @@ from kinretarget.trajectory import robot_joints
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
 
-__all__ = ["ChainKinematics", "SideChain", "chain_side", "check_state", "gaze_plane", "mirror_signs"]
+__all__ = ["ChainKinematics", "ChainSteps", "SideChain", "chain_side", "check_state", "gaze_plane", "mirror_signs"]
+
+
+class ChainSteps(NamedTuple):
+    """A chain's kinematics with some joints free (:meth:`ChainKinematics.steps`), tip to base, in the
+    layout the compiled chain kernels take (``chain_points(A, *steps, out)``)."""
+
+    cols: np.ndarray
+    """Per step, the chain column of the joint's angle ``(S,)`` (``-1``: held at the state)."""
+    axes: np.ndarray
+    """Per step, the joint's axis ``(S, 3)``."""
+    Rs: np.ndarray
+    """Per step, the rotation of the joint's placement in its parent ``(S, 3, 3)``."""
+    ps: np.ndarray
+    """Per step, the translation of that placement ``(S, 3)`` [m]."""
+    tip: np.ndarray
+    """The frame's position in the deepest moving joint's frame ``(3,)`` [m]."""
+    Rb: np.ndarray
+    """The rotation of the top-most moving joint's parent in the world ``(3, 3)``."""
+    pb: np.ndarray
+    """Its position in the world ``(3,)`` [m]."""
 
 
 def check_state(robot: Robot, state: object) -> np.ndarray:
@@ -199,16 +219,12 @@ class ChainKinematics:
         chain_points(np.ascontiguousarray(A), *steps, v)
         return v.reshape(*shape, 3)
 
-    def steps(
-        self, state: np.ndarray, moving: Sequence[int] | np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    def steps(self, state: np.ndarray, moving: Sequence[int] | np.ndarray) -> ChainSteps | None:
         """The kinematics with the chain columns ``moving`` free and every other joint at ``state``.
 
         Returns:
-            ``(cols, axes, Rs, ps, tip, Rb, pb)``, tip to base: per step the chain column of the joint's
-            angle (``-1``: held at the state), its axis, its placement in its parent (for a held joint: at
-            the state); the frame's position in the deepest moving joint's frame; the world pose of the
-            top-most moving joint's parent. None when nothing moves. The robot's data is left at ``state``.
+            The :class:`ChainSteps` (a held joint's placement is the one at the state); None when nothing
+            moves. The robot's data is left at ``state``.
         """
         import pinocchio as pin
 
@@ -239,7 +255,7 @@ class ChainKinematics:
             ]
         ).reshape(-1, 3)
         base = data.oMi[int(model.parents[self.path[top]])]
-        return cols, axes, Rs, ps, tip, np.array(base.rotation), np.array(base.translation)
+        return ChainSteps(cols, axes, Rs, ps, tip, np.array(base.rotation), np.array(base.translation))
 
 
 class SideChain:

@@ -4,7 +4,7 @@ and the transition graphs of the strokes' order (:class:`TransitionGraph`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -12,7 +12,7 @@ if TYPE_CHECKING:
     from kinretarget.spaces.segment import Strokes
     from kinretarget.spaces.spaces import SpaceHierarchy
 
-__all__ = ["Links", "TransitionGraph", "link_spaces", "transition_graphs", "unique_rows"]
+__all__ = ["Links", "TransitionGraph", "UniqueRows", "link_spaces", "transition_graphs", "unique_rows"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,12 +87,23 @@ class TransitionGraph:
         return nodes, P
 
 
-def unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+class UniqueRows(NamedTuple):
+    """What :func:`unique_rows` returns."""
+
+    rows: np.ndarray
+    """The distinct rows, sorted ``(U, D)``."""
+    inverse: np.ndarray
+    """The distinct row of each input row ``(N,)``."""
+    counts: np.ndarray
+    """How often each distinct row occurs ``(U,)``."""
+
+
+def unique_rows(rows: np.ndarray) -> UniqueRows:
     """Distinct rows (sorted), the row of each input and the counts."""
     if not rows.shape[0]:
-        return rows.reshape(0, rows.shape[1]), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return UniqueRows(rows.reshape(0, rows.shape[1]), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     uniq, inv, count = np.unique(rows, axis=0, return_inverse=True, return_counts=True)
-    return uniq, np.asarray(inv, dtype=np.int64).reshape(-1), count.astype(np.int64)
+    return UniqueRows(uniq, np.asarray(inv, dtype=np.int64).reshape(-1), count.astype(np.int64))
 
 
 def link_spaces(hierarchy: SpaceHierarchy, assignment: np.ndarray) -> tuple[tuple[Links | None, ...], np.ndarray]:
