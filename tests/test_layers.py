@@ -47,7 +47,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         ),
     ),
     ("execution and plots", ("viz", "sim")),
-    ("learning", ("recognition", "spaces")),
+    ("learning", ("learner", "recognition", "spaces")),
     ("entry points", ("cli",)),
 )
 

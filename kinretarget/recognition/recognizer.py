@@ -33,13 +33,22 @@ and 0.4 m with ``tau`` about 0.35 m, while a withheld gesture lies 0.7-0.8 m fro
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.errors import InvalidInputError
+from kinretarget.learner import InputKind, unlabelled_name
 from kinretarget.recognition.behaviour import Behaviour, Encoding, as_sequence
+from kinretarget.recognition.confidence import (
+    DEFAULT_MARGIN,
+    DEFAULT_MIN_CONFIDENCE,
+    DEFAULT_TAU_PER_ARM,
+    Recognition,
+    confidences_of,
+    repertoire_tau,
+)
 from kinretarget.recognition.dtw import Metric, OnlineDtw
 from kinretarget.recognition.repertoire import Repertoire
 
@@ -52,80 +61,6 @@ __all__ = [
     "confidences_of",
     "repertoire_tau",
 ]
-
-DEFAULT_MARGIN = 0.05
-DEFAULT_MIN_CONFIDENCE = 0.25
-DEFAULT_TAU_PER_ARM = 0.15  # [m] the nearest-neighbour median of the Bandai repertoire is ~0.3 m for two arms
-_TAU_FLOOR = 1e-3  # [m] identical memorised behaviours would otherwise give tau = 0
-
-
-def confidences_of(distances: Any, tau: float) -> np.ndarray:
-    """Confidences ``exp(-d / tau)`` in ``[0, 1]`` of normalised distances ``d`` [m] (``inf`` gives 0)."""
-    d = np.asarray(distances, dtype=float)
-    out: np.ndarray = np.exp(-d / tau)
-    return out
-
-
-def repertoire_tau(pairwise: Any, n_arms: int) -> float:
-    """The confidence scale ``tau`` [m] from a repertoire's pairwise normalised distances ``(n, n)``.
-
-    The median over behaviours of the distance to the nearest other one (each pair taken at the smaller of
-    its two directions); :data:`DEFAULT_TAU_PER_ARM` times ``n_arms`` with fewer than two behaviours or no
-    finite distance; never below 1 mm.
-    """
-    M = np.asarray(pairwise, dtype=float)
-    n = M.shape[0]
-    if n < 2:
-        return DEFAULT_TAU_PER_ARM * n_arms
-    S = np.fmin(M, M.T)
-    S[np.arange(n), np.arange(n)] = np.inf
-    nearest = S.min(axis=1)
-    finite = nearest[np.isfinite(nearest)]
-    if finite.size == 0:
-        return DEFAULT_TAU_PER_ARM * n_arms
-    return max(float(np.median(finite)), _TAU_FLOOR)
-
-
-@dataclass(frozen=True)
-class Recognition:
-    """The verdict on one performance.
-
-    Attributes:
-        names: the memorised behaviours, sorted.
-        distances: ``(n,)`` normalised DTW distances [m] (full or open-end, see ``complete``).
-        confidences: ``(n,)`` in ``[0, 1]``.
-        best: the behaviour with the highest confidence (``None`` for an empty repertoire).
-        novel: whether no confidence stands out (the module's margin rule): the performance is new.
-        margin: highest minus second-highest confidence (the highest alone for one behaviour; 0 for none).
-        complete: whether the distances are full (both ends aligned) or open-end (a partial performance).
-        tau: the confidence scale used [m].
-    """
-
-    names: tuple[str, ...]
-    distances: np.ndarray
-    confidences: np.ndarray
-    best: str | None
-    novel: bool
-    margin: float
-    complete: bool
-    tau: float
-
-    @property
-    def recognised(self) -> str | None:
-        """The behaviour recognised, or ``None`` when the performance is novel."""
-        return None if self.novel else self.best
-
-    def confidence(self, name: str) -> float:
-        """The confidence of behaviour ``name``."""
-        if name not in self.names:
-            raise UnknownNameError("behaviour", name, self.names)
-        return float(self.confidences[self.names.index(name)])
-
-    def __str__(self) -> str:
-        order = np.argsort(-self.confidences, kind="stable")
-        rows = ", ".join(f"{self.names[i]}={self.confidences[i]:.2f}" for i in order)
-        verdict = "novel" if self.novel else f"recognised as {self.best!r}"
-        return f"{verdict} (margin {self.margin:.2f}; {rows})"
 
 
 class Recognizer:
@@ -348,6 +283,57 @@ class Recognizer:
         self.repertoire.add(behaviour)
         self.reset()
         return behaviour
+
+    @property
+    def input_kind(self) -> InputKind:
+        """What a frame holds: the repertoire's encoding, ``"cells"`` or ``"paths"`` (``(A, 3)`` [m])."""
+        kind: InputKind = "cells" if self.repertoire.encoding is Encoding.CELLS else "paths"
+        return kind
+
+    def fit(self, performances: Sequence[Behaviour | Any], names: Sequence[str] | None = None) -> tuple[str, ...]:
+        """Learn from demonstrations (the :class:`~kinretarget.learner.BehaviourLearner` protocol); resets.
+
+        Labelled (``names``): each performance becomes the behaviour of its name. Unlabelled (``None``): each
+        performance in turn is recognised against what is known so far and learnt as
+        ``behaviour-<k>`` when it is novel (003 §5.4); a recognised one adds nothing.
+
+        Args:
+            performances: :class:`Behaviour` objects of the repertoire's encoding or ``(T, A, 3)``
+                sequences [m].
+            names: one name per performance, or ``None``.
+
+        Returns:
+            The names of the behaviours added, in order.
+
+        Raises:
+            InvalidInputError: names of another length than the performances, a name given twice or
+                already in the repertoire, or a bad sequence.
+        """
+        sequences = [self._as_observed(x) for x in performances]
+        if names is not None:
+            given = [str(n) for n in names]
+            if len(given) != len(sequences):
+                raise InvalidInputError(f"{len(given)} names for {len(sequences)} performances: give one name each")
+            twice = sorted({n for n in given if given.count(n) > 1})
+            if twice:
+                raise InvalidInputError(f"names given more than once: {twice}; the repertoire keeps one per name")
+            new = [self.repertoire.behaviour(n, x, "fit") for n, x in zip(given, sequences, strict=True)]
+            for b in new:
+                self.repertoire.add(b)
+            self.reset()
+            return tuple(given)
+        learnt: list[str] = []
+        for x in sequences:
+            self.reset()
+            if len(self.names) and not self.recognize(x).novel:
+                continue
+            k = len(self.repertoire)
+            while unlabelled_name(k) in self.repertoire:
+                k += 1
+            self.repertoire.add(self.repertoire.behaviour(unlabelled_name(k), x, "fit (unlabelled)"))
+            learnt.append(unlabelled_name(k))
+        self.reset()
+        return tuple(learnt)
 
     # ---------------------------------------------------------------------------------------- offline
 

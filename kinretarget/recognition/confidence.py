@@ -1,0 +1,96 @@
+"""What the 003 recognizer answers: confidences from distances, the repertoire's scale, the verdict.
+
+The formulas are in :mod:`kinretarget.recognition.recognizer`'s docstring.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from kinretarget.errors import UnknownNameError
+
+__all__ = [
+    "DEFAULT_MARGIN",
+    "DEFAULT_MIN_CONFIDENCE",
+    "DEFAULT_TAU_PER_ARM",
+    "Recognition",
+    "confidences_of",
+    "repertoire_tau",
+]
+
+DEFAULT_MARGIN = 0.05
+DEFAULT_MIN_CONFIDENCE = 0.25
+DEFAULT_TAU_PER_ARM = 0.15  # [m] the nearest-neighbour median of the Bandai repertoire is ~0.3 m for two arms
+_TAU_FLOOR = 1e-3  # [m] identical memorised behaviours would otherwise give tau = 0
+
+
+def confidences_of(distances: Any, tau: float) -> np.ndarray:
+    """Confidences ``exp(-d / tau)`` in ``[0, 1]`` of normalised distances ``d`` [m] (``inf`` gives 0)."""
+    d = np.asarray(distances, dtype=float)
+    out: np.ndarray = np.exp(-d / tau)
+    return out
+
+
+def repertoire_tau(pairwise: Any, n_arms: int) -> float:
+    """The confidence scale ``tau`` [m] from a repertoire's pairwise normalised distances ``(n, n)``.
+
+    The median over behaviours of the distance to the nearest other one (each pair taken at the smaller of
+    its two directions); :data:`DEFAULT_TAU_PER_ARM` times ``n_arms`` with fewer than two behaviours or no
+    finite distance; never below 1 mm.
+    """
+    M = np.asarray(pairwise, dtype=float)
+    n = M.shape[0]
+    if n < 2:
+        return DEFAULT_TAU_PER_ARM * n_arms
+    S = np.fmin(M, M.T)
+    S[np.arange(n), np.arange(n)] = np.inf
+    nearest = S.min(axis=1)
+    finite = nearest[np.isfinite(nearest)]
+    if finite.size == 0:
+        return DEFAULT_TAU_PER_ARM * n_arms
+    return max(float(np.median(finite)), _TAU_FLOOR)
+
+
+@dataclass(frozen=True)
+class Recognition:
+    """The verdict on one performance.
+
+    Attributes:
+        names: the memorised behaviours, sorted.
+        distances: ``(n,)`` normalised DTW distances [m] (full or open-end, see ``complete``).
+        confidences: ``(n,)`` in ``[0, 1]``.
+        best: the behaviour with the highest confidence (``None`` for an empty repertoire).
+        novel: whether no confidence stands out (the module's margin rule): the performance is new.
+        margin: highest minus second-highest confidence (the highest alone for one behaviour; 0 for none).
+        complete: whether the distances are full (both ends aligned) or open-end (a partial performance).
+        tau: the confidence scale used [m].
+    """
+
+    names: tuple[str, ...]
+    distances: np.ndarray
+    confidences: np.ndarray
+    best: str | None
+    novel: bool
+    margin: float
+    complete: bool
+    tau: float
+
+    @property
+    def recognised(self) -> str | None:
+        """The behaviour recognised, or ``None`` when the performance is novel."""
+        return None if self.novel else self.best
+
+    def confidence(self, name: str) -> float:
+        """The confidence of behaviour ``name``."""
+        if name not in self.names:
+            raise UnknownNameError("behaviour", name, self.names)
+        return float(self.confidences[self.names.index(name)])
+
+    def __str__(self) -> str:
+        order = np.argsort(-self.confidences, kind="stable")
+        rows = ", ".join(f"{self.names[i]}={self.confidences[i]:.2f}" for i in order)
+        verdict = "novel" if self.novel else f"recognised as {self.best!r}"
+        return f"{verdict} (margin {self.margin:.2f}; {rows})"
