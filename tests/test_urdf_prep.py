@@ -114,9 +114,12 @@ def test_the_pybullet_urdf_is_the_robot_pinocchio_reads(prepared: Callable, name
 
 @pytest.mark.parametrize("name", ROBOTS)
 def test_every_mesh_of_the_pybullet_urdf_is_a_binary_stl_or_obj(prepared: Callable, name: str) -> None:
-    _, prep = prepared(name)
+    source, prep = prepared(name)
     robot = etree.parse(str(prep.path)).getroot()
-    for mesh in robot.iter("mesh"):
+    meshes = list(robot.iter("mesh"))
+    # with visuals kept, every mesh of the robot's own URDF is there, rewritten (none dropped)
+    assert len(meshes) == len(list(etree.parse(str(source.urdf_path)).getroot().iter("mesh")))
+    for mesh in meshes:
         path = Path(mesh.get("filename", ""))
         assert path.is_absolute() and path.is_file(), path
         assert path.suffix.lower() == ".obj" or is_binary_stl(path), path
