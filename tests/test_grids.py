@@ -407,6 +407,22 @@ def test_cache_loads_the_same_grid_and_keys_follow_the_spec(
     assert grid_key(robots["talos"], "left", spec) != first.key
 
 
+def test_a_grid_file_of_an_earlier_layout_is_rebuilt_without_a_warning(
+    robots: dict[str, kr.Robot], _private_cache: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    robot = robots["hoap"]
+    spec = GridSpec(resolution=0.04)
+    good = reach_grid(robot, "left", spec, progress=False)
+    (path,) = (_private_cache / "grids").glob("*.npz")
+    # the members an earlier kinretarget wrote: a format number, no metadata
+    np.savez_compressed(path, format=np.array(2), key=np.array(good.key), reachable=np.packbits(good.reachable))
+    with caplog.at_level("WARNING", logger="kinretarget.grids.cache"):
+        rebuilt = reach_grid(robot, "left", spec, progress=False)
+    assert np.array_equal(rebuilt.reachable, good.reachable)
+    assert not [r for r in caplog.records if r.levelname == "WARNING"], "an old cache file is not an error"
+    assert cache_module._load(path, good.key, spec, robot.arms["left"]) is not None, "written back in the new layout"
+
+
 @pytest.mark.parametrize("damage", ["garbage", "truncated", "wrong_key", "bad_witness"])
 def test_corrupt_cache_is_rebuilt(robots: dict[str, kr.Robot], _private_cache: Path, damage: str) -> None:
     robot = robots["hoap"]

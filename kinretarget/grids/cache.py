@@ -172,12 +172,26 @@ def _witness(arrays: dict[str, np.ndarray], reachable: np.ndarray, arm: Arm) -> 
     return witness
 
 
+def _older_layout(path: Path) -> bool:
+    """Whether ``path`` is a grid file of the layout before :data:`FILE_VERSION` 1 (a ``format`` member, no
+    metadata): a cache an earlier kinretarget wrote, replaced without a warning."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
+    return "format.npy" in names and "metadata.npy" not in names
+
+
 def _load(path: Path, key: str, spec: GridSpec, arm: Arm, *, shipped: bool = False) -> ReachGrid | None:
     """The grid cached at ``path`` if the file is whole, was built for ``key`` and fits ``arm``, else ``None``.
 
     ``shipped``: the file is a shipped grid, which keeps no witness poses (a cache file must have them).
     """
     if not path.is_file():
+        return None
+    if _older_layout(path):
+        _log.debug("cached grid %s has the layout of an earlier kinretarget; not used", path)
         return None
     origin_expected, shape_expected = spec.layout(arm)
     try:
