@@ -88,6 +88,14 @@ def test_bad_labels_are_refused_and_nothing_is_learnt(names: list[str], match: s
     assert learner.names == ()
 
 
+def test_a_learner_that_knows_nothing_refuses_to_recognise() -> None:
+    learner = Recognizer(Repertoire("human", "paths"))
+    with pytest.raises(InvalidInputError, match="knows no behaviour yet"):
+        learner.recognize(_piece("wave"))
+    learner.update(_piece("wave")[0])  # online, an empty memory calls everything novel (003 learns from it)
+    assert learner.result(complete=False).novel
+
+
 def test_a_bad_sequence_is_refused_before_anything_is_learnt() -> None:
     learner = Recognizer(Repertoire("human", "paths"))
     bad = _piece("wave").copy()

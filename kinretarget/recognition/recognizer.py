@@ -368,10 +368,18 @@ class Recognizer:
             performance: a :class:`Behaviour` of the repertoire's encoding, or a ``(T, A, 3)`` sequence [m].
 
         Raises:
-            InvalidInputError: a bad sequence, another encoding or arms, or a repertoire changed during a
+            InvalidInputError: nothing learnt yet (an empty repertoire: :meth:`fit` or :meth:`learn`
+                first), a bad sequence, another encoding or arms, or a repertoire changed during a
                 performance.
         """
         self._sync()
+        if not self.names:
+            # online, an empty memory calls everything novel so that 003's learning can start; asked
+            # for a verdict on a whole performance, there is nothing to compare it with
+            raise InvalidInputError(
+                f"the recognizer knows no behaviour yet ({self.repertoire!r}): fit or learn some before "
+                "recognising a performance"
+            )
         trace = self._dtw.evaluate(self._as_observed(performance))
         return self._verdict(trace.normalised, True)
 
