@@ -69,7 +69,7 @@ def test_pr2_tables_every_exact_mesh_pair_on_two_joints(pr2: tuple[kr.Robot, Sel
         tables = late_tables(checker, side)
         assert len(tables) == 4
         for t in tables:
-            assert 1 <= len(t.axes) <= 2
+            assert len(t.axes) in (1, 2), f"a table spans one or two joints, not {len(t.axes)}"
             assert min(a.rate for a in t.axes) > 0.0 and min(a.n for a in t.axes) >= 2
             # the finest table moves a point at most 2 mm per joint between a configuration and its node,
             # unless that took more nodes than a table may have

@@ -190,9 +190,6 @@ def _load(path: Path, key: str, spec: GridSpec, arm: Arm, *, shipped: bool = Fal
     """
     if not path.is_file():
         return None
-    if _older_layout(path):
-        _log.debug("cached grid %s has the layout of an earlier kinretarget; not used", path)
-        return None
     origin_expected, shape_expected = spec.layout(arm)
     try:
         meta, arrays = read_versioned_npz(path, FILE_FORMAT, FILE_VERSION, "reachable grid")
@@ -224,7 +221,10 @@ def _load(path: Path, key: str, spec: GridSpec, arm: Arm, *, shipped: bool = Fal
             stats=BuildStats(int(stats[0]), int(stats[1]), int(stats[2]), int(stats[3]), float(stats[4])),
         )
     except _CORRUPT as exc:
-        _log.warning("cached grid %s is unreadable (%s); rebuilding it", path, exc)
+        if _older_layout(path):  # looked at only when the file did not load: no second read on the way
+            _log.debug("cached grid %s has the layout of an earlier kinretarget; not used", path)
+        else:
+            _log.warning("cached grid %s is unreadable (%s); rebuilding it", path, exc)
         return None
 
 
