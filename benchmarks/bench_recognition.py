@@ -18,6 +18,9 @@ Measured, for repertoires of 10, 50 and 200 behaviours:
   one-row ``block`` (serial and OpenMP-parallel); the ``sqeuclidean`` results are checked equal to
   dtaidistance's (sqrt) to 1e-9.
 
+A second per-frame table measures the default for wrist paths (:class:`StyleFeatures`: four feature
+groups, arm weights, DTW divided by ``n + m``) on the paths themselves (longer than cells: median ~150).
+
 Goal: at most 1 ms per frame for 50 behaviours on this machine. Run:
 ``python benchmarks/bench_recognition.py [--repeats 5]``.
 """
@@ -27,6 +30,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +38,15 @@ from bench_ik import machine
 from dtaidistance import dtw_ndim
 
 from kinretarget.io.bvh import read_bvh
-from kinretarget.recognition import OnlineDtw, Recognizer, Repertoire, encode_cells, shoulder_frame_paths
+from kinretarget.recognition import (
+    ConfidenceRule,
+    OnlineDtw,
+    RawFeatures,
+    Recognizer,
+    Repertoire,
+    encode_cells,
+    shoulder_frame_paths,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 BANDAI = ROOT.parent / "shared" / "data" / "mocap" / "bandai"
@@ -56,13 +68,19 @@ def cells_of(p: np.ndarray) -> np.ndarray:
     return encode_cells(np.floor(p / RESOLUTION).astype(np.int64), RESOLUTION)
 
 
-def real_behaviours(n: int) -> tuple[list[tuple[str, np.ndarray]], np.ndarray, str]:
-    """``n`` encoded real behaviours, one performance to stream (not among them), and where they came from."""
+def real_behaviours(
+    n: int, encode: Callable[[np.ndarray], np.ndarray] | None = None
+) -> tuple[list[tuple[str, np.ndarray]], np.ndarray, str]:
+    """``n`` encoded real behaviours, one performance to stream (not among them), and where they came from.
+
+    ``encode``: wrist paths to the sequences compared (default: 2 cm cells); pass ``paths_30hz`` for paths.
+    """
+    cells_of_ = encode or cells_of
     out: list[tuple[str, np.ndarray]] = []
     performance = None
     files = sorted(BANDAI.glob("dataset-*/*.bvh")) if BANDAI.is_dir() else []
     for f in files:
-        seq = cells_of(wrist_paths(f, ("UpperArm_L", "UpperArm_R"), ("Hand_L", "Hand_R"), 0.01))
+        seq = cells_of_(wrist_paths(f, ("UpperArm_L", "UpperArm_R"), ("Hand_L", "Hand_R"), 0.01))
         if f.name == "dataset-2_wave-left-hand_normal_002.bvh":
             performance = seq
         else:
@@ -73,12 +91,46 @@ def real_behaviours(n: int) -> tuple[list[tuple[str, np.ndarray]], np.ndarray, s
     while len(out) < n:
         length = (90, 127, 164)[k % 3]  # frames of paths: ~60-150 cells
         start = (53 * k) % (len(cmu) - length)  # overlapping stretches of real motion
-        out.append((f"cmu_13_26_{start}_{length}", cells_of(cmu[start : start + length])))
+        out.append((f"cmu_13_26_{start}_{length}", cells_of_(cmu[start : start + length])))
         k += 1
     if performance is None:
-        performance = cells_of(cmu[30:150])
+        performance = cells_of_(cmu[30:150])
     where = f"{min(n, n_bandai)} Bandai clips + {max(0, n - n_bandai)} CMU 13_26 stretches"
     return out[:n], performance, where
+
+
+def paths_30hz(p: np.ndarray) -> np.ndarray:
+    """Wrist paths as they are (the Bandai clips are at 30 Hz), for the paths encoding."""
+    return p
+
+
+def default_paths_table(repeats: int) -> None:
+    """``Recognizer.update`` with the defaults for wrist paths (features, arm weights, n + m), per frame."""
+    print("\nper frame, the default for wrist paths (StyleFeatures: 4 groups, arm weights; DTW / (n + m)):")
+    print(f"{'n':>4} {'elements':>9} | {'Recognizer.update [us]':>24} | {'003 raw paths [us]':>20} | goal")
+    for n in SIZES:
+        chosen, stream, _ = real_behaviours(n, paths_30hz)
+        rep = Repertoire("bench", "paths", reach=0.6)
+        for name, seq in chosen:
+            rep.add(rep.behaviour(name, seq, "real motion capture"))
+        rec = Recognizer(rep)
+        raw = Recognizer(rep, features=RawFeatures(), normalisation="path", novelty=ConfidenceRule())
+        times = {}
+        for label, r in (("default", rec), ("raw", raw)):
+            t: list[float] = []
+            for _ in range(repeats):
+                r.reset()
+                for frame in stream:
+                    t0 = time.perf_counter()
+                    r.update(frame)
+                    t.append(time.perf_counter() - t0)
+            times[label] = (statistics.median(t) * 1e6, float(np.percentile(t, 99)) * 1e6)
+        goal = ("met" if times["default"][0] <= 1000 else "MISSED") if n == 50 else ""
+        d, r99 = times["default"], times["raw"]
+        print(
+            f"{n:>4} {sum(len(s) for _, s in chosen):>9} | {f'{d[0]:.1f} (p99 {d[1]:.1f})':>24} | "
+            f"{f'{r99[0]:.1f} (p99 {r99[1]:.1f})':>20} | {goal}"
+        )
 
 
 def per_frame(rec: Recognizer, dtw: OnlineDtw, stream: np.ndarray, repeats: int) -> tuple[list[float], list[float]]:
@@ -149,6 +201,7 @@ def main() -> None:
         rows.append((n, rep, where, t_build))
     for n, _, where, t_build in rows:
         print(f"  n={n}: {where}; Recognizer built in {t_build * 1e3:.0f} ms (pairwise distances for tau)")
+    default_paths_table(args.repeats)
 
     print(f"\nbatch: one whole observed behaviour (full DTW) against the whole repertoire, best of {args.repeats} [ms]")
     print(

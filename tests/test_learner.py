@@ -11,7 +11,7 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.io import bundled_clip
 from kinretarget.io.bvh import read_bvh
 from kinretarget.learner import INPUT_KINDS, BehaviourLearner, Verdict, unlabelled_name
-from kinretarget.recognition import Recognizer, Repertoire, shoulder_frame_paths
+from kinretarget.recognition import Recognizer, Repertoire, SpreadRule, shoulder_frame_paths
 
 
 @cache
@@ -56,8 +56,13 @@ def test_labelled_demonstrations_are_learnt_and_recognised_online() -> None:
         assert learner.recognize(_piece(name, 0.01)).recognised == name  # the same, offline
 
 
+# one performer, one exemplar per gesture: a stricter threshold than the default's, which is calibrated to
+# accept other performers' styles of a known gesture (docs/recognition_experiment.md)
+ONE_PERFORMER = SpreadRule(alpha_single=0.5)
+
+
 def test_unlabelled_demonstrations_keep_what_is_new() -> None:
-    learner = Recognizer(Repertoire("human", "paths"))
+    learner = Recognizer(Repertoire("human", "paths"), novelty=ONE_PERFORMER)
     shown = [_piece("stand"), _piece("direct"), _piece("stand", 0.005), _piece("wave")]
     learnt = learner.fit(shown)
     # the second take of "stand" is recognised, so it adds nothing
@@ -67,7 +72,7 @@ def test_unlabelled_demonstrations_keep_what_is_new() -> None:
 
 
 def test_a_novel_performance_is_learnt_online() -> None:
-    learner = Recognizer(Repertoire("human", "paths"))
+    learner = Recognizer(Repertoire("human", "paths"), novelty=ONE_PERFORMER)
     learner.fit([_piece("stand"), _piece("direct")], ["stand", "direct"])
     learner.reset()
     for frame in _piece("wave"):
@@ -79,7 +84,7 @@ def test_a_novel_performance_is_learnt_online() -> None:
 
 @pytest.mark.parametrize(
     ("names", "match"),
-    [(["a"], "1 names for 2 performances"), (["a", "a"], "more than once")],
+    [(["a"], "1 names for 2 performances"), (["", "b"], "non-empty name")],
 )
 def test_bad_labels_are_refused_and_nothing_is_learnt(names: list[str], match: str) -> None:
     learner = Recognizer(Repertoire("human", "paths"))
@@ -103,3 +108,28 @@ def test_a_bad_sequence_is_refused_before_anything_is_learnt() -> None:
     with pytest.raises(InvalidInputError, match=r"NaN|finite"):
         learner.fit([_piece("stand"), bad], ["stand", "wave"])
     assert learner.names == ()
+
+
+def test_a_name_given_twice_is_one_gesture_with_two_exemplars() -> None:
+    learner = Recognizer(Repertoire("human", "paths"))
+    learnt = learner.fit([_piece("stand"), _piece("wave"), _piece("wave", 0.02)], ["stand", "wave", "wave"])
+    assert learnt == ("stand", "wave", "wave") and learner.names == ("stand", "wave")
+    rep = learner.repertoire
+    assert rep.names == ("stand", "wave", "wave#2") and [b.label for b in rep.exemplars("wave")] == ["wave"] * 2
+    # the gesture's distance is its nearest exemplar's: a copy of the second exemplar is at 0
+    verdict = learner.recognize(_piece("wave", 0.02))
+    assert verdict.recognised == "wave" and verdict.distances[learner.names.index("wave")] == pytest.approx(0, abs=1e-9)
+    # learning a known name online adds an exemplar, not a gesture
+    learner.reset()
+    for frame in _piece("wave", 0.04):
+        learner.update(frame)
+    assert learner.learn("wave", force=True).name == "wave#3" and learner.names == ("stand", "wave")
+
+
+def test_a_performance_of_one_frame_is_refused() -> None:
+    learner = Recognizer(Repertoire("human", "paths"))
+    with pytest.raises(InvalidInputError, match="1 frame"):
+        learner.fit([_piece("stand")[:1]], ["stand"])
+    learner.fit([_piece("stand"), _piece("wave")], ["stand", "wave"])
+    with pytest.raises(InvalidInputError, match="at least 2"):
+        learner.recognize(_piece("wave")[:1])

@@ -20,8 +20,10 @@ from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameEr
 from kinretarget.io.bvh import read_bvh
 from kinretarget.recognition import (
     Behaviour,
+    ConfidenceRule,
     Encoding,
     OnlineDtw,
+    RawFeatures,
     Recognizer,
     Repertoire,
     clean_cells,
@@ -387,7 +389,7 @@ def test_dtw_and_recognizer_refuse_bad_inputs() -> None:
     with pytest.raises(InvalidInputError, match="tau"):
         Recognizer(rep, tau=0.0)
     with pytest.raises(InvalidInputError, match="margin"):
-        Recognizer(rep, margin=2.0)
+        ConfidenceRule(margin=2.0)
     with pytest.raises(InvalidInputError, match="cannot be compared"):
         rec.recognize(Behaviour("x", p[:10], Encoding.CELLS, "human", "g", resolution=0.02))
 
@@ -411,7 +413,8 @@ def test_time_warped_real_gestures_are_recognised_as_their_source(factor: float)
         performance = warp(bandai_paths(dataset, content), factor)
         verdict = rec.recognize(performance)
         assert verdict.recognised == content, (factor, content, str(verdict))
-        assert verdict.confidence(content) > 0.9
+        # the direction features change a little with speed: a 0.7x or 1.4x copy still scores > 0.8
+        assert verdict.confidence(content) > 0.8
         # online, frame by frame: the same verdict, and the best already at the end of the stream
         rec.reset()
         for frame in performance:
@@ -497,7 +500,10 @@ def test_pairwise_distances_after_learning_equal_a_fresh_build() -> None:
     fresh = Recognizer(rep)
     assert rec.names == fresh.names and rec.tau == pytest.approx(fresh.tau, rel=1e-12)
     np.testing.assert_allclose(rec.pairwise, fresh.pairwise, rtol=1e-12)
-    np.testing.assert_allclose(fresh.pairwise, pairwise_distances(rep.sequences()), rtol=1e-12)
+    # each pair at the smaller direction: the features' running arm weights make DTW asymmetric
+    assert np.array_equal(fresh.pairwise, fresh.pairwise.T) and not np.any(np.isnan(fresh.pairwise))
+    raw = Recognizer(rep, features=RawFeatures(), normalisation="path")
+    np.testing.assert_allclose(raw.pairwise, pairwise_distances(rep.sequences()), rtol=1e-12)
 
 
 def test_a_band_that_excludes_the_end_gives_zero_confidence_not_nan() -> None:

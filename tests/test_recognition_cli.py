@@ -183,7 +183,8 @@ def _lines(capsys: pytest.CaptureFixture[str]) -> tuple[list[str], str]:
 
 def test_learn_then_recognize(segments: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rep_file = tmp_path / "sub" / "hoap.npz"
-    assert main(["learn", *(str(segments[n]) for n in LEARNT), "--robot", "hoap", "--repertoire", str(rep_file)]) == 0
+    learn = ["learn", *(str(segments[n]) for n in LEARNT), "--robot", "hoap", "--repertoire", str(rep_file)]
+    assert main([*learn, "--encoding", "cells"]) == 0
     out, _ = _lines(capsys)
     assert sum(line.startswith("learnt ") for line in out) == 4 and "4 behaviours" in out[-1]
     rep = Repertoire.load(rep_file)
@@ -218,33 +219,52 @@ def test_learn_and_recognize_with_paths(
 ) -> None:
     rep_file = tmp_path / "paths.npz"
     args = ["learn", str(segments["s0"]), str(segments["s4"]), "--robot", "hoap", "--repertoire", str(rep_file)]
-    assert main([*args, "--encoding", "paths"]) == 0
-    assert Repertoire.load(rep_file).encoding is Encoding.PATHS
+    assert main(args) == 0  # paths: the default encoding
+    rep = Repertoire.load(rep_file)
+    assert rep.encoding is Encoding.PATHS and rep.reach == pytest.approx(0.2, abs=0.01)  # hoap's arm reach [m]
     capsys.readouterr()
-    assert main(["recognize", str(segments["s4"]), "--repertoire", str(rep_file)]) == 0
-    assert any(line.startswith("recognised 's4'") for line in _lines(capsys)[0])
+    assert main(["recognize", str(segments["s4"]), "--repertoire", str(rep_file), "--online"]) == 0
+    out = _lines(capsys)[0]
+    assert any(line.startswith("recognised 's4'") for line in out)
+    # online: a line at 25, 50, 75 and 100 % of the performance at least, the last one the final verdict
+    online = [line.split() for line in out if line.startswith("  ") and "%" in line]
+    assert len(online) >= 4 and online[-1][2] == "100.0" and online[-1][4] == "s4", online
+
+
+def test_learn_adds_exemplars_of_a_known_gesture_and_replace_forgets_them(
+    segments: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rep_file = tmp_path / "ex.npz"
+    base = ["learn", "--robot", "hoap", "--repertoire", str(rep_file), "--name", "greet"]
+    assert main([*base, str(segments["s0"]), str(segments["s2"])]) == 0
+    assert main([*base, str(segments["s4"])]) == 0
+    rep = Repertoire.load(rep_file)
+    assert rep.labels == ("greet",) and rep.names == ("greet", "greet#2", "greet#3")
+    assert main([*base, str(segments["s6"]), "--replace"]) == 0
+    rep = Repertoire.load(rep_file)
+    assert rep.names == ("greet",) and Path(rep["greet"].source).name == "s6.npz", rep["greet"].source
+    capsys.readouterr()
 
 
 def test_learn_refuses_another_robot_encoding_or_a_taken_name(
     segments: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     rep_file = tmp_path / "r.npz"
-    assert main(["learn", str(segments["s0"]), "--robot", "hoap", "--repertoire", str(rep_file)]) == 0
+    assert (
+        main(["learn", str(segments["s0"]), "--robot", "hoap", "--repertoire", str(rep_file), "--encoding", "cells"])
+        == 0
+    )
     capsys.readouterr()
     before = rep_file.read_bytes()
     cases = [
         (["--robot", "talos"], ["'hoap'", "'talos'"]),
         (["--robot", "hoap", "--encoding", "paths"], ["cells", "paths"]),
-        (["--robot", "hoap"], ["'s0' already taken", "--replace"]),
     ]
     for extra, words in cases:
         assert main(["learn", str(segments["s0"]), "--repertoire", str(rep_file), *extra]) == 2
         _, err = _lines(capsys)
         assert err.count("\n") == 1 and err.startswith("kinretarget: error: "), err
         assert all(w in err for w in words), err
-    args = ["learn", str(segments["s2"]), str(segments["s4"]), "--robot", "hoap", "--repertoire", str(rep_file)]
-    assert main([*args, "--name", "x"]) == 2
-    assert "--name names one behaviour" in _lines(capsys)[1]
     assert rep_file.read_bytes() == before  # nothing written by a refused command
 
 
@@ -254,7 +274,7 @@ def test_recognize_errors_are_one_line(
     assert main(["recognize", str(segments["s0"]), "--repertoire", str(tmp_path / "none.npz")]) == 2
     err = _lines(capsys)[1]
     assert err.count("\n") == 1 and "does not exist" in err
-    empty = FrontEnd(retargeter).repertoire()
+    empty = FrontEnd(retargeter, "cells").repertoire()
     empty.save(tmp_path / "empty.npz")
     assert main(["recognize", str(segments["s0"]), "--repertoire", str(tmp_path / "empty.npz")]) == 2
     assert "holds no behaviour" in _lines(capsys)[1]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -13,6 +14,7 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.options import SIDES
 
 if TYPE_CHECKING:
+    from kinretarget.recognition import Recognizer
     from kinretarget.recognition.frontend import FrontEnd
 
 __all__ = ["add_commands"]
@@ -38,11 +40,6 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     from kinretarget.recognition import Repertoire
 
     path = Path(args.repertoire)
-    if args.name is not None and len(args.inputs) > 1:
-        raise InvalidInputError(
-            f"--name names one behaviour but {len(args.inputs)} inputs were given: learn them "
-            "one at a time, or let each take its file's name"
-        )
     existing = Repertoire.load(path) if path.exists() else None
     if existing is not None:
         if existing.robot != args.robot:
@@ -55,29 +52,31 @@ def _cmd_learn(args: argparse.Namespace) -> int:
                 f"{path} holds {existing.encoding.value} behaviours, not {args.encoding}: drop --encoding or use "
                 "another file"
             )
-    encoding = args.encoding or (existing.encoding.value if existing is not None else "cells")
-    names = [args.name] if args.name is not None else [Path(i).stem for i in args.inputs]
-    taken = sorted(
-        {n for n in names if existing is not None and n in existing} | {n for n in names if names.count(n) > 1}
-    )
-    if taken and not args.replace:
-        raise InvalidInputError(
-            f"behaviour name(s) {', '.join(map(repr, taken))} already taken in {path} or given twice: pass "
-            "--name, rename the file, or --replace"
-        )
+    encoding = args.encoding or (existing.encoding.value if existing is not None else "paths")
+    labels = [args.name] * len(args.inputs) if args.name is not None else [Path(i).stem for i in args.inputs]
     front = _repertoire_pipeline(args.robot, encoding)
     if existing is not None:
         _check_grid(path, existing.grid, front)
     repertoire = existing if existing is not None else front.repertoire()
-    for source, name in zip(args.inputs, names, strict=True):
-        obs = front.observe(source, name, args.skeleton)
-        repertoire.add(obs.behaviour, replace=args.replace)
+    if args.replace:
+        for label in sorted(set(labels) & set(repertoire.labels)):
+            for old in repertoire.exemplars(label):
+                repertoire.remove(old.name)
+    for source, label in zip(args.inputs, labels, strict=True):
+        obs = front.observe(source, label, args.skeleton)
+        behaviour = dataclasses.replace(
+            obs.behaviour, name=repertoire.free_name(label), label=label, performer=args.performer or ""
+        )
+        repertoire.add(behaviour)
         print(
-            f"learnt {name!r} from {Path(source).name}: {obs.report.n_frames} frames -> "
-            f"{obs.behaviour.n_frames} {encoding} elements on {front.robot}"
+            f"learnt {behaviour.name!r} (gesture {label!r}) from {Path(source).name}: {obs.report.n_frames} frames "
+            f"-> {behaviour.n_frames} {encoding} elements on {front.robot}"
         )
     repertoire.save(path)
-    print(f"wrote {path}: {len(repertoire)} behaviours of {front.robot} ({encoding}): {', '.join(repertoire.names)}")
+    print(
+        f"wrote {path}: {len(repertoire)} behaviours of {front.robot} ({encoding}), {len(repertoire.labels)} "
+        f"gestures: {', '.join(repertoire.labels)}"
+    )
     return 0
 
 
@@ -93,27 +92,44 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     _check_grid(path, repertoire.grid, front)
     obs = front.observe(args.input, skeleton=args.skeleton)
     recognizer = Recognizer(repertoire)
+    if args.online:
+        _print_online(recognizer, obs.behaviour.sequence, obs.times)
     verdict = recognizer.recognize(obs.behaviour)
     print(
         f"{Path(args.input).name}: {obs.report.n_frames} frames -> {obs.behaviour.n_frames} "
-        f"{repertoire.encoding.value} elements on {repertoire.robot}; {len(repertoire)} memorised behaviours "
-        f"(tau {verdict.tau:.3f} m)"
+        f"{repertoire.encoding.value} elements on {repertoire.robot}; {len(repertoire.labels)} gestures "
+        f"({len(repertoire)} exemplars; tau {verdict.tau:.3f})"
     )
-    width = max(len("behaviour"), *(len(n) for n in verdict.names))
-    print(f"  {'behaviour'.ljust(width)}  confidence  distance [m]")
+    width = max(len("gesture"), *(len(n) for n in verdict.names))
+    print(f"  {'gesture'.ljust(width)}  confidence  distance")
     for i in np.argsort(-verdict.confidences, kind="stable"):
-        print(f"  {verdict.names[i].ljust(width)}  {verdict.confidences[i]:10.3f}  {verdict.distances[i]:12.4f}")
+        print(f"  {verdict.names[i].ljust(width)}  {verdict.confidences[i]:10.3f}  {verdict.distances[i]:8.4f}")
+    why = recognizer.why(verdict)
     if verdict.novel:
-        print(
-            f"novel: no behaviour stands out (best {verdict.best!r} at {verdict.confidences.max():.2f}, margin "
-            f"{verdict.margin:.2f}; recognising needs >= {recognizer.min_confidence:.2f} and a margin >= "
-            f"{recognizer.margin:.2f})"
-        )
+        print(f"novel: {why}")
     else:
-        print(f"recognised {verdict.best!r} (confidence {verdict.confidences.max():.2f}, margin {verdict.margin:.2f})")
+        print(f"recognised {verdict.best!r} (confidence {verdict.confidences.max():.2f}; {why})")
     if args.plot:
         print(f"  wrote {plot_confidences(recognizer, obs, args.plot)}")
     return 0
+
+
+def _print_online(recognizer: Recognizer, sequence: np.ndarray, times: np.ndarray) -> None:
+    """The verdict as the performance unfolds: at each change, and at 25, 50, 75 and 100 % of it."""
+    T = len(sequence)
+    marks = {max(0, int(np.ceil(f * T)) - 1) for f in (0.25, 0.5, 0.75, 1.0)}
+    recognizer.reset()
+    shown = None
+    print("online (open end: the best-matching start of each gesture):")
+    for t, frame in enumerate(sequence):
+        recognizer.update(frame)
+        verdict = recognizer.result(complete=False)
+        now = verdict.recognised or "novel"
+        if now != shown or t in marks:
+            best = f"best {verdict.best!r} {verdict.confidences.max():.2f}" if verdict.best else "nothing known"
+            print(f"  {times[t]:6.2f} s  {100 * (t + 1) / T:5.1f} %  {now:<24} ({best})")
+            shown = now
+    recognizer.reset()
 
 
 def _cmd_language(args: argparse.Namespace) -> int:
@@ -196,16 +212,26 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         "--encoding",
         choices=["cells", "paths"],
         default=None,
-        help="behaviour encoding (default: the file's, or cells)",
+        help="behaviour encoding (default: the file's, or paths)",
     )
-    p.add_argument("--name", default=None, help="the behaviour's name (one INPUT; default: the file's stem)")
-    p.add_argument("--replace", action="store_true", help="overwrite behaviours of the same name")
+    p.add_argument(
+        "--name",
+        default=None,
+        help="the gesture every INPUT is an exemplar of (default: each file's stem); a known one gets more exemplars",
+    )
+    p.add_argument("--replace", action="store_true", help="forget the gesture's earlier exemplars first")
+    p.add_argument(
+        "--performer",
+        default=None,
+        help="who performed the INPUTs (a person or a style): novelty is calibrated across performers",
+    )
     p.add_argument("--skeleton", default=None, help="skeleton preset (default: detected from the joint names)")
     p.set_defaults(func=_cmd_learn)
     p = sub.add_parser("recognize", help="recognise a demonstration against a repertoire file")
     p.add_argument("input", help="the demonstration file (BVH, C3D, npz, csv)")
     p.add_argument("--repertoire", required=True, help="a repertoire written by `kinretarget learn`")
     p.add_argument("--plot", default=None, metavar="PNG", help="write the confidences over time (003 Fig. 8)")
+    p.add_argument("--online", action="store_true", help="print the verdict as the performance unfolds")
     p.add_argument("--skeleton", default=None, help="skeleton preset (default: detected from the joint names)")
     p.set_defaults(func=_cmd_recognize)
     _add_language(sub)

@@ -14,6 +14,7 @@ size.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -103,6 +104,11 @@ class Behaviour:
         arms: the arm names, one per column of ``sequence`` (e.g. ``("left", "right")``).
         source: where it came from (a file, a description).
         resolution: the cell edge [m] for cells; ``None`` for paths.
+        label: what the behaviour is an exemplar of, the name recognition reports (``""``: its own
+            name). Several behaviours with one label are several exemplars of one gesture.
+        performer: who performed it (a person, or a style), ``""`` when unknown. The novelty rule
+            measures how far apart a gesture's exemplars by *different* performers are; untagged
+            exemplars each count as their own performer.
     """
 
     name: str
@@ -113,13 +119,15 @@ class Behaviour:
     arms: tuple[str, ...] = ("left", "right")
     source: str = ""
     resolution: float | None = None
+    label: str = ""
+    performer: str = ""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
             raise InvalidInputError(f"a behaviour needs a non-empty name, got {self.name!r}")
         if not isinstance(self.robot, str) or not self.robot.strip():
             raise InvalidInputError(f"behaviour {self.name!r} needs the imitator's name (robot), got {self.robot!r}")
-        for field_name in ("grid", "source"):
+        for field_name in ("grid", "source", "label", "performer"):
             if not isinstance(getattr(self, field_name), str):
                 raise InvalidInputError(f"behaviour {self.name!r}: {field_name} must be a string")
         encoding = Encoding.of(self.encoding)
@@ -142,6 +150,7 @@ class Behaviour:
         object.__setattr__(self, "arms", arms)
         object.__setattr__(self, "sequence", seq)
         object.__setattr__(self, "resolution", resolution)
+        object.__setattr__(self, "label", self.label.strip() or self.name)
 
     @property
     def n_frames(self) -> int:
@@ -154,17 +163,28 @@ class Behaviour:
         return len(self.arms)
 
     def renamed(self, name: str) -> Behaviour:
-        """The same behaviour under another name."""
-        return Behaviour(
-            name, self.sequence, self.encoding, self.robot, self.grid, self.arms, self.source, self.resolution
+        """The same behaviour under another name (and label, when it was its own)."""
+        label = name if self.label == self.name else self.label
+        return dataclasses.replace(self, name=name, label=label)
+
+    def _key(self) -> tuple[object, ...]:
+        return (
+            self.name,
+            self.label,
+            self.performer,
+            self.encoding,
+            self.robot,
+            self.grid,
+            self.arms,
+            self.source,
+            self.resolution,
         )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Behaviour):
             return NotImplemented
         return (
-            (self.name, self.encoding, self.robot, self.grid, self.arms, self.source, self.resolution)
-            == (other.name, other.encoding, other.robot, other.grid, other.arms, other.source, other.resolution)
+            self._key() == other._key()
             and self.sequence.shape == other.sequence.shape
             and bool(np.array_equal(self.sequence, other.sequence))
         )
@@ -173,8 +193,9 @@ class Behaviour:
 
     def __repr__(self) -> str:
         res = f", resolution={self.resolution}" if self.resolution is not None else ""
+        label = f", label={self.label!r}" if self.label != self.name else ""
         return (
-            f"Behaviour({self.name!r}, {self.n_frames} frames x {self.arms}, {self.encoding.value}, "
+            f"Behaviour({self.name!r}{label}, {self.n_frames} frames x {self.arms}, {self.encoding.value}, "
             f"robot={self.robot!r}, grid={self.grid!r}{res})"
         )
 

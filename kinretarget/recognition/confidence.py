@@ -13,16 +13,12 @@ import numpy as np
 from kinretarget.errors import UnknownNameError
 
 __all__ = [
-    "DEFAULT_MARGIN",
-    "DEFAULT_MIN_CONFIDENCE",
     "DEFAULT_TAU_PER_ARM",
     "Recognition",
     "confidences_of",
     "repertoire_tau",
 ]
 
-DEFAULT_MARGIN = 0.05
-DEFAULT_MIN_CONFIDENCE = 0.25
 DEFAULT_TAU_PER_ARM = 0.15  # [m] the nearest-neighbour median of the Bandai repertoire is ~0.3 m for two arms
 _TAU_FLOOR = 1e-3  # [m] identical memorised behaviours would otherwise give tau = 0
 
@@ -34,19 +30,21 @@ def confidences_of(distances: Any, tau: float) -> np.ndarray:
     return out
 
 
-def repertoire_tau(pairwise: Any, n_arms: int) -> float:
+def repertoire_tau(pairwise: Any, n_arms: int, gesture_of: Any = None) -> float:
     """The confidence scale ``tau`` [m] from a repertoire's pairwise normalised distances ``(n, n)``.
 
-    The median over behaviours of the distance to the nearest other one (each pair taken at the smaller of
-    its two directions); :data:`DEFAULT_TAU_PER_ARM` times ``n_arms`` with fewer than two behaviours or no
+    The median over exemplars of the distance to the nearest exemplar of another gesture (``gesture_of``
+    ``(n,)``: each exemplar's gesture; ``None``: every exemplar its own), each pair taken at the smaller
+    of its two directions; :data:`DEFAULT_TAU_PER_ARM` times ``n_arms`` with fewer than two gestures or no
     finite distance; never below 1 mm.
     """
     M = np.asarray(pairwise, dtype=float)
     n = M.shape[0]
-    if n < 2:
+    g = np.arange(n) if gesture_of is None else np.asarray(gesture_of)
+    if n < 2 or len(np.unique(g)) < 2:
         return DEFAULT_TAU_PER_ARM * n_arms
     S = np.fmin(M, M.T)
-    S[np.arange(n), np.arange(n)] = np.inf
+    S[g[:, None] == g[None, :]] = np.inf
     nearest = S.min(axis=1)
     finite = nearest[np.isfinite(nearest)]
     if finite.size == 0:
@@ -59,11 +57,12 @@ class Recognition:
     """The verdict on one performance.
 
     Attributes:
-        names: the memorised behaviours, sorted.
-        distances: ``(n,)`` normalised DTW distances [m] (full or open-end, see ``complete``).
+        names: the known gestures (behaviour labels), sorted.
+        distances: ``(n,)`` normalised DTW distances [m] to each gesture's nearest exemplar (full or
+            open-end, see ``complete``).
         confidences: ``(n,)`` in ``[0, 1]``.
         best: the behaviour with the highest confidence (``None`` for an empty repertoire).
-        novel: whether no confidence stands out (the module's margin rule): the performance is new.
+        novel: whether the performance is none of the gestures (:mod:`kinretarget.recognition.novelty`).
         margin: highest minus second-highest confidence (the highest alone for one behaviour; 0 for none).
         complete: whether the distances are full (both ends aligned) or open-end (a partial performance).
         tau: the confidence scale used [m].

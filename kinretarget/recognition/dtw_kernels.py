@@ -23,33 +23,48 @@ __all__ = ["frame_costs", "pair_distance", "run_columns", "step_columns"]
 
 
 @njit(cache=True, error_model="numpy")
-def frame_costs(x: np.ndarray, cols: np.ndarray, start: int, sq: bool, cost: np.ndarray) -> None:
-    """Local costs of frame ``x (A, 3)`` against every row ``r >= start`` of the buffer ``cols (3A, N)``."""
-    # slices indexed from 0: numba then knows every index is non-negative, drops its wrap-around check
-    # and vectorises the loops (twice as fast as indexing from ``start``)
-    out = cost[start:]
-    n = out.shape[0]
-    for r in range(n):
-        out[r] = 0.0
-    for a in range(x.shape[0]):
-        x0 = x[a, 0]
-        x1 = x[a, 1]
-        x2 = x[a, 2]
-        c0 = cols[3 * a, start:]
-        c1 = cols[3 * a + 1, start:]
-        c2 = cols[3 * a + 2, start:]
-        if sq:
-            for r in range(n):
-                dx = x0 - c0[r]
-                dy = x1 - c1[r]
-                dz = x2 - c2[r]
-                out[r] += dx * dx + dy * dy + dz * dz
-        else:
-            for r in range(n):
-                dx = x0 - c0[r]
-                dy = x1 - c1[r]
-                dz = x2 - c2[r]
-                out[r] += math.sqrt(dx * dx + dy * dy + dz * dz)
+def frame_costs(
+    x: np.ndarray,
+    cols: np.ndarray,
+    offsets: np.ndarray,
+    first: int,
+    wx: np.ndarray,
+    wy: np.ndarray,
+    sq: bool,
+    cost: np.ndarray,
+) -> None:
+    """Local costs of frame ``x (G, 3)`` against the rows of behaviours ``first..n-1`` of ``cols (3G, N)``.
+
+    The cost of group ``g`` is weighted by ``max(wx[g], wy[b, g])`` for behaviour ``b``.
+    """
+    for b in range(first, offsets.shape[0] - 1):
+        o = offsets[b]
+        m = offsets[b + 1] - o
+        # slices indexed from 0: numba then knows every index is non-negative, drops its wrap-around check
+        # and vectorises the loops (twice as fast as indexing from the offset)
+        out = cost[o : o + m]
+        for r in range(m):
+            out[r] = 0.0
+        for g in range(x.shape[0]):
+            w = max(wx[g], wy[b, g])
+            x0 = x[g, 0]
+            x1 = x[g, 1]
+            x2 = x[g, 2]
+            c0 = cols[3 * g, o : o + m]
+            c1 = cols[3 * g + 1, o : o + m]
+            c2 = cols[3 * g + 2, o : o + m]
+            if sq:
+                for r in range(m):
+                    dx = x0 - c0[r]
+                    dy = x1 - c1[r]
+                    dz = x2 - c2[r]
+                    out[r] += w * (dx * dx + dy * dy + dz * dz)
+            else:
+                for r in range(m):
+                    dx = x0 - c0[r]
+                    dy = x1 - c1[r]
+                    dz = x2 - c2[r]
+                    out[r] += w * math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @njit(cache=True, error_model="numpy")
@@ -60,17 +75,24 @@ def step_columns(
     widths: np.ndarray,
     first: int,
     i: int,
+    wx: np.ndarray,
+    wy: np.ndarray,
+    sq: bool,
+    by_lengths: bool,
     D: np.ndarray,
     K: np.ndarray,
     cost: np.ndarray,
-    sq: bool,
     open_d: np.ndarray,
     full_d: np.ndarray,
     full_k: np.ndarray,
 ) -> None:
-    """Advance the columns of behaviours ``first..n-1`` from observed frame ``i - 1`` to ``i`` (in place)."""
+    """Advance the columns of behaviours ``first..n-1`` from observed frame ``i - 1`` to ``i`` (in place).
+
+    ``open_d`` gets the open-end normalised distances: ``min_j D / K`` (path) or ``min_j D / (i + j + 2)``
+    (``by_lengths``).
+    """
     inf = np.inf
-    frame_costs(x, cols, offsets[first], sq, cost)
+    frame_costs(x, cols, offsets, first, wx, wy, sq, cost)
     for b in range(first, offsets.shape[0] - 1):
         o = offsets[b]
         m = offsets[b + 1] - o
@@ -121,8 +143,12 @@ def step_columns(
                 left_k = new_k
         # the open end in its own pass: inside the recurrence it would lengthen the dependency chain
         best = inf
-        for j in range(m):
-            best = min(best, Db[j] / Kb[j])  # inf / 0 = inf outside the band
+        if by_lengths:
+            for j in range(m):
+                best = min(best, Db[j] / (i + j + 2.0))  # inf outside the band
+        else:
+            for j in range(m):
+                best = min(best, Db[j] / Kb[j])  # inf / 0 = inf outside the band
         open_d[b] = best
         full_d[b] = Db[m - 1]
         full_k[b] = Kb[m - 1]
@@ -135,7 +161,10 @@ def run_columns(
     offsets: np.ndarray,
     widths: np.ndarray,
     first: int,
+    wxs: np.ndarray,
+    wy: np.ndarray,
     sq: bool,
+    by_lengths: bool,
     D: np.ndarray,
     K: np.ndarray,
     cost: np.ndarray,
@@ -143,9 +172,26 @@ def run_columns(
     full_d: np.ndarray,
     full_k: np.ndarray,
 ) -> None:
-    """Feed all frames ``xs (T, A, 3)`` from a fresh state; open-end distances per frame into ``open_trace (T, n)``."""
+    """Feed all frames ``xs (T, G, 3)`` (weights ``wxs (T, G)``) from a fresh state; open ends into ``open_trace``."""
     for i in range(xs.shape[0]):
-        step_columns(xs[i], cols, offsets, widths, first, i, D, K, cost, sq, open_trace[i], full_d, full_k)
+        step_columns(
+            xs[i],
+            cols,
+            offsets,
+            widths,
+            first,
+            i,
+            wxs[i],
+            wy,
+            sq,
+            by_lengths,
+            D,
+            K,
+            cost,
+            open_trace[i],
+            full_d,
+            full_k,
+        )
 
 
 @njit(cache=True)

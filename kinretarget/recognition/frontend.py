@@ -94,7 +94,7 @@ class FrontEnd:
     def __init__(
         self,
         retargeter: Retargeter,
-        encoding: Encoding | str = Encoding.CELLS,
+        encoding: Encoding | str = Encoding.PATHS,
         rate: float | None = DEFAULT_RATE,
         window: int = DEFAULT_WINDOW,
         tolerance: int = DEFAULT_TOLERANCE,
@@ -124,13 +124,15 @@ class FrontEnd:
         self._cell = float(grids[0].resolution)  # [m]
         self.resolution: float | None = self._cell if self.encoding is Encoding.CELLS else None
         self.origin = np.stack([g.origin for g in grids])  # (A, 3) [m], corner of each arm's cell (0, 0, 0)
+        imitator = retargeter.imitator
+        self.reach = max(float(imitator.arm(side).reach[1]) for side in self.arms)  # [m], scales the features
 
     def __repr__(self) -> str:
         return f"FrontEnd({self.robot!r}, {self.encoding.value}, rate={self.rate}, grid={self.grid!r})"
 
     def repertoire(self) -> Repertoire:
         """An empty repertoire that this front end's behaviours fit."""
-        return Repertoire(self.robot, self.encoding, self.arms, self.grid, self.resolution)
+        return Repertoire(self.robot, self.encoding, self.arms, self.grid, self.resolution, reach=self.reach)
 
     def from_report(self, report: RetargetReport, name: str, source: str | None = None) -> Observation:
         """Encode a retargeting report of this front end's retargeter (at the report's own frame rate).

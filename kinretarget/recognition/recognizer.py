@@ -1,33 +1,32 @@
 r"""Recognising and learning behaviours while they unfold (003 §5.3-5.4, Table 1, Fig. 8-9).
 
-Confidence. For memorised behaviour ``i`` at normalised DTW distance :math:`d_i` [m]
-(:mod:`kinretarget.recognition.dtw`),
+What is compared. Each memorised behaviour is an *exemplar* of a gesture (its label; several exemplars
+may share one). A performance and the exemplars are mapped by the same causal feature map
+(:mod:`kinretarget.recognition.features`): for wrist paths, by default, centred and scaled positions and
+directions of motion with the arms weighted by how much each moves (:class:`StyleFeatures`, what makes
+recognition work across performers); for grid cells, the cell centres themselves (:class:`RawFeatures`,
+003's comparison). DTW (:mod:`kinretarget.recognition.dtw`) gives a normalised distance to every
+exemplar (by default divided by the two lengths' sum for paths, by the path length for cells), and a
+gesture's distance :math:`d_i` is that of its nearest exemplar.
+
+Confidence. For gesture ``i``,
 
 .. math:: c_i = \exp(-d_i / \tau) \in [0, 1], \qquad c_i = 1 \iff d_i = 0 \quad (c_i = 0 \text{ for } d_i = \infty),
 
-not normalised across behaviours: like 003's Table 1, a performance identical to a memorised behaviour
-scores 1 and every other behaviour keeps its own value; "none stands out" is then visible as several
-similar values. ``tau`` [m] is the repertoire's own scale: the median, over memorised behaviours, of the
-normalised distance to their nearest other memorised behaviour (symmetrised by the smaller of the two
-directions). A performance as far from a behaviour as two neighbouring known behaviours are from each
-other gets :math:`e^{-1} \approx 0.37`, so confidences read the same whatever the units, the robot's size
-or the encoding; with fewer than two behaviours ``tau`` is :data:`DEFAULT_TAU_PER_ARM` times the number
-of arms. Online (:meth:`Recognizer.update`) the open-end distance is used, so a partly seen behaviour is
-already scored against the best-matching prefix of each memorised one (Fig. 8); a whole performance
+not normalised across gestures: like 003's Table 1, a performance identical to an exemplar scores 1 and
+every other gesture keeps its own value. ``tau`` is the repertoire's own scale: the median, over
+exemplars, of the normalised distance to the nearest exemplar of another gesture (symmetrised by the
+smaller of the two directions), so confidences read the same whatever the units, the robot's size or
+the encoding; with fewer than two gestures it is :data:`DEFAULT_TAU_PER_ARM` times the number of arms.
+Online (:meth:`Recognizer.update`) the open-end distance is used, so a partly seen behaviour is already
+scored against the best-matching prefix of each exemplar (Fig. 8); a whole performance
 (:meth:`Recognizer.recognize`, :meth:`Recognizer.result` with ``complete=True``) uses the full distance,
 both ends aligned, so that a behaviour that is a prefix of another (raising a hand, then waving) is not
 mistaken for it.
 
-Novelty (003 §5.4, "none of the confidence values stands out"): with :math:`c_{(1)} \ge c_{(2)}` the two
-highest confidences, the performance is recognised as the best behaviour when
-
-.. math:: c_{(1)} \ge c_\text{min} \quad\text{and}\quad c_{(1)} - c_{(2)} \ge \text{margin},
-
-and is novel otherwise. The first condition is a distance threshold, :math:`d_{(1)} \le -\tau \ln
-c_\text{min}`; the second asks that the runner-up be clearly worse. Defaults: :data:`DEFAULT_MIN_CONFIDENCE`
-= 0.25 (:math:`d_{(1)} \le 1.39\,\tau`) and :data:`DEFAULT_MARGIN` = 0.05, chosen on the Bandai gestures
-(wrist paths, normal-style repertoire): performances of other styles are recognised at ``d`` between 0.1
-and 0.4 m with ``tau`` about 0.35 m, while a withheld gesture lies 0.7-0.8 m from everything.
+Novelty (003 §5.4): a rule of :mod:`kinretarget.recognition.novelty`, calibrated on the repertoire
+whenever it changes: for paths, a distance threshold per gesture scaled by how far apart its exemplars
+are (:class:`SpreadRule`); for cells, 003's "no confidence stands out" (:class:`ConfidenceRule`).
 """
 
 from __future__ import annotations
@@ -42,25 +41,26 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.learner import InputKind, unlabelled_name
 from kinretarget.recognition.behaviour import Behaviour, Encoding, as_sequence
 from kinretarget.recognition.confidence import (
-    DEFAULT_MARGIN,
-    DEFAULT_MIN_CONFIDENCE,
     DEFAULT_TAU_PER_ARM,
     Recognition,
     confidences_of,
     repertoire_tau,
 )
-from kinretarget.recognition.dtw import Metric, OnlineDtw
+from kinretarget.recognition.dtw import DtwTrace, Metric, Normalisation, OnlineDtw, check_frame
+from kinretarget.recognition.exemplars import ExemplarDistances
+from kinretarget.recognition.features import FeatureMap, default_features
+from kinretarget.recognition.novelty import ConfidenceRule, Judge, NoveltyRule, SpreadRule
 from kinretarget.recognition.repertoire import Repertoire
 
 __all__ = [
-    "DEFAULT_MARGIN",
-    "DEFAULT_MIN_CONFIDENCE",
     "DEFAULT_TAU_PER_ARM",
     "Recognition",
     "Recognizer",
     "confidences_of",
     "repertoire_tau",
 ]
+
+_MIN_FRAMES = 2  # a whole performance of one frame has no motion to recognise
 
 
 class Recognizer:
@@ -69,17 +69,18 @@ class Recognizer:
     Args:
         repertoire: the memorised behaviours; :meth:`learn` adds to it.
         band: Sakoe-Chiba half-width as a fraction of each memorised length, or ``None`` (no band).
-        metric: local cost, ``"euclidean"`` (sum over arms of wrist distances [m]) or ``"sqeuclidean"``.
-        tau: confidence scale [m]; ``None`` derives it from the repertoire (module docstring) and
-            re-derives it whenever the repertoire changes.
-        min_confidence: lowest best confidence of a recognised performance.
-        margin: lowest lead of the best confidence over the second.
+        metric: local cost, ``"euclidean"`` (sum over groups of distances) or ``"sqeuclidean"``.
+        tau: confidence scale; ``None`` derives it from the repertoire (module docstring) and re-derives
+            it whenever the repertoire changes.
+        novelty: the novelty rule; ``None``: :class:`SpreadRule` for paths, :class:`ConfidenceRule` for cells.
+        features: the feature map; ``None``: :func:`default_features`.
+        normalisation: ``"lengths"`` or ``"path"``; ``None``: lengths for paths, path for cells.
         skip_repeats: ignore an observed frame equal to the previous one (self-transitions); default true
             for a cells repertoire, so a raw stream of cell centres can be fed frame by frame.
 
     Raises:
-        InvalidInputError: a bad band, tau, min_confidence or margin.
-        UnknownNameError: a metric other than those of :data:`~kinretarget.recognition.dtw.METRICS`.
+        InvalidInputError: a bad band or tau.
+        UnknownNameError: a metric or normalisation not among :mod:`~kinretarget.recognition.dtw`'s.
     """
 
     def __init__(
@@ -88,27 +89,26 @@ class Recognizer:
         band: float | None = None,
         metric: Metric = "euclidean",
         tau: float | None = None,
-        min_confidence: float = DEFAULT_MIN_CONFIDENCE,
-        margin: float = DEFAULT_MARGIN,
         *,
+        novelty: NoveltyRule | None = None,
+        features: FeatureMap | None = None,
+        normalisation: Normalisation | None = None,
         skip_repeats: bool | None = None,
     ) -> None:
         if not isinstance(repertoire, Repertoire):
             raise InvalidInputError(f"a Recognizer needs a Repertoire, got {type(repertoire).__name__}")
         if tau is not None and not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau > 0):
             raise InvalidInputError(f"tau must be a positive distance [m] or None, got {tau!r}")
-        for name, value in (("min_confidence", min_confidence), ("margin", margin)):
-            if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
-                raise InvalidInputError(f"{name} must be in [0, 1], got {value!r}")
+        cells = repertoire.encoding is Encoding.CELLS
         self.repertoire = repertoire
         self.band = band
         self.metric: Metric = metric
-        self.min_confidence = float(min_confidence)
-        self.margin = float(margin)
-        self.skip_repeats = repertoire.encoding is Encoding.CELLS if skip_repeats is None else bool(skip_repeats)
+        self.novelty: NoveltyRule = novelty if novelty is not None else (ConfidenceRule() if cells else SpreadRule())
+        self._features_fixed = features
+        self.normalisation: Normalisation = normalisation or ("path" if cells else "lengths")
+        self.skip_repeats = cells if skip_repeats is None else bool(skip_repeats)
         self._tau_fixed = None if tau is None else float(tau)
-        self._previous: dict[str, tuple[Behaviour, int]] = {}
-        self._previous_matrix: np.ndarray | None = None
+        self._distances = ExemplarDistances()  # every pair seen, kept: learning costs one row
         self._revision = -1
         self._build()
 
@@ -117,56 +117,61 @@ class Recognizer:
     def _build(self) -> None:
         rep = self.repertoire
         behaviours = list(rep)
-        self.names: tuple[str, ...] = tuple(b.name for b in behaviours)
+        self.features: FeatureMap = self._features_fixed or default_features(rep)
+        self.names: tuple[str, ...] = rep.labels
+        index = {name: k for k, name in enumerate(self.names)}
+        self._gesture_of = np.array([index[b.label] for b in behaviours], dtype=np.int64)
+        # an untagged exemplar is its own performer
+        who = {p: k for k, p in enumerate(sorted({b.performer for b in behaviours if b.performer}))}
+        self._performer_of = np.array(
+            [who[b.performer] if b.performer else len(who) + k for k, b in enumerate(behaviours)], dtype=np.int64
+        )
         self._behaviours = behaviours
-        self._dtw = OnlineDtw([b.sequence for b in behaviours], self.metric, self.band, arms=len(rep.arms))
+        A = len(rep.arms)
+        mapped = [self.features.transform(b.sequence) for b in behaviours]
+        self._mapped = mapped
+        weights = np.stack([f.final_weights for f in mapped]) if mapped else None
+        self._dtw = OnlineDtw(
+            [f.sequence for f in mapped],
+            self.metric,
+            self.band,
+            arms=self.features.groups(A),
+            weights=weights,
+            normalisation=self.normalisation,
+        )
+        self._stream = self.features.stream(A)
         self._pairwise: np.ndarray | None = None
-        if self._tau_fixed is None:
-            self.tau = repertoire_tau(self.pairwise, len(rep.arms))
-        else:
-            self.tau = self._tau_fixed
+        pairwise = self.pairwise
+        self.tau = self._tau_fixed if self._tau_fixed is not None else repertoire_tau(pairwise, A, self._gesture_of)
+        self._judge: Judge = self.novelty.calibrate(
+            pairwise, self._gesture_of, len(self.names), self.tau, self._performer_of
+        )
         self._revision = rep.revision
         self._observed: list[np.ndarray] = []
-        self._conf = np.zeros(len(behaviours))
+        self._conf = np.zeros(len(self.names))
 
-    def _pairwise_distances(self) -> np.ndarray:
-        """``(n, n)`` symmetric normalised full distances, reusing the pairs of unchanged behaviours."""
-        behaviours = self._behaviours
-        n = len(behaviours)
-        M = np.zeros((n, n))
-        prev = self._previous
-        same = [k for k, b in enumerate(behaviours) if prev.get(b.name, (None, -1))[0] is b]
-        kept = set(same)
-        new = [k for k in range(n) if k not in kept]
-        if same and self._previous_matrix is not None:
-            old = [prev[behaviours[k].name][1] for k in same]
-            M[np.ix_(same, same)] = self._previous_matrix[np.ix_(old, old)]
-        if len(new) > n // 2:
-            # a fresh build: each pair once, the earlier behaviour played against the later ones
-            for a in range(n - 1):
-                d = self._dtw.evaluate(behaviours[a].sequence, first=a + 1).normalised[a + 1 :]
-                M[a, a + 1 :] = d
-                M[a + 1 :, a] = d
-        else:
-            for a in new:
-                d = self._dtw.evaluate(behaviours[a].sequence).normalised
-                M[a, :] = d
-                M[:, a] = d
-                M[a, a] = 0.0
-        self._previous = {b.name: (b, k) for k, b in enumerate(behaviours)}
-        self._previous_matrix = M
-        return M
+    def _by_gesture(self, distances: np.ndarray) -> np.ndarray:
+        """``(C,)`` each gesture's nearest exemplar distance from ``(n,)`` exemplar distances."""
+        out = np.full(len(self.names), np.inf)
+        np.minimum.at(out, self._gesture_of, distances)
+        return out
 
     @property
     def pairwise(self) -> np.ndarray:
-        """``(n, n)`` normalised full distances [m] between memorised behaviours, symmetric.
+        """``(n, n)`` normalised full distances between the exemplars (in :attr:`exemplars` order), symmetric.
 
-        Each pair is computed once (the earlier name played against the later, or a newly added behaviour
-        against the others) and kept while both behaviours stay unchanged, so :meth:`learn` costs one row.
+        Each pair is computed once, both directions, and kept for as long as the recognizer lives (while
+        the feature map stays the same), so :meth:`learn` costs one row and a column, and an exemplar
+        removed and added back costs nothing.
         """
         if self._pairwise is None:
-            self._pairwise = self._pairwise_distances()
+            self._pairwise = self._distances.matrix(self._behaviours, self._mapped, self._dtw, self.features)
         return self._pairwise.copy()
+
+    @property
+    def exemplars(self) -> tuple[str, ...]:
+        """The exemplars' behaviour names, in the order of :attr:`pairwise`."""
+        return tuple(b.name for b in self._behaviours)
 
     @property
     def t(self) -> int:
@@ -178,11 +183,12 @@ class Recognizer:
         if self._revision != self.repertoire.revision:
             self._build()
         self._dtw.reset()
+        self._stream.reset()
         self._observed = []
         self._conf = np.zeros(len(self.names))
 
     def update(self, frame: Any) -> np.ndarray:
-        """Take one observed frame ``(A, 3)`` [m]; returns the confidences ``(n,)`` (open-end, names order).
+        """Take one observed frame ``(A, 3)`` [m]; returns the confidences ``(C,)`` (open-end, names order).
 
         Raises:
             InvalidInputError: a frame of the wrong shape or with NaN / infinite values, or a repertoire
@@ -194,23 +200,24 @@ class Recognizer:
                     "the repertoire changed during a performance: call reset() before the next frame"
                 )
             self._build()
-        x = self._dtw.check_frame(frame)
+        x = check_frame(frame, len(self.repertoire.arms), self._dtw.t)
         if self.skip_repeats and self._observed and bool((x == self._observed[-1]).all()):
             return self._conf.copy()
         self._observed.append(x)
-        d = self._dtw.update(x)
+        fx, wx = self._stream.update(x)
+        d = self._by_gesture(self._dtw.update(fx, wx))
         self._conf = confidences_of(d, self.tau)
         return self._conf.copy()
 
     @property
     def confidences(self) -> np.ndarray:
-        """``(n,)`` the latest confidences (zeros before any frame)."""
+        """``(C,)`` the latest confidences (zeros before any frame)."""
         return self._conf.copy()
 
     @property
     def distances(self) -> np.ndarray:
-        """``(n,)`` the latest open-end normalised distances [m] (``inf`` before any frame)."""
-        return self._dtw.open_end
+        """``(C,)`` the latest open-end normalised distances of each gesture (``inf`` before any frame)."""
+        return self._by_gesture(self._dtw.open_end)
 
     @property
     def observed(self) -> np.ndarray:
@@ -220,7 +227,7 @@ class Recognizer:
         return np.stack(self._observed)
 
     def best(self) -> str:
-        """The behaviour with the highest confidence now (first in name order on ties).
+        """The gesture with the highest confidence now (first in name order on ties).
 
         Raises:
             InvalidInputError: nothing observed yet, or an empty repertoire.
@@ -237,9 +244,8 @@ class Recognizer:
             return Recognition(self.names, distances, conf, None, True, 0.0, complete, self.tau)
         order = np.argsort(-conf, kind="stable")
         c1 = float(conf[order[0]])
-        c2 = float(conf[order[1]]) if conf.size > 1 else 0.0
-        lead = c1 - c2
-        novel = not (c1 >= self.min_confidence and lead >= self.margin)
+        lead = c1 - (float(conf[order[1]]) if conf.size > 1 else 0.0)
+        novel = self._judge.novel(distances, conf)
         return Recognition(self.names, distances, conf, self.names[int(order[0])], novel, lead, complete, self.tau)
 
     def result(self, *, complete: bool = True) -> Recognition:
@@ -255,23 +261,30 @@ class Recognizer:
         if not self._observed:
             raise InvalidInputError("no frame observed since reset(): call update(frame) first")
         d = self._dtw.normalised if complete else self._dtw.open_end
-        return self._verdict(d, complete)
+        return self._verdict(self._by_gesture(d), complete)
+
+    def why(self, verdict: Recognition) -> str:
+        """One line on what a verdict of this recognizer rests on (the novelty rule's reading)."""
+        return self._judge.why(verdict.distances, verdict.confidences)
 
     def novel(self, *, complete: bool = True) -> bool:
         """Whether what was observed since :meth:`reset` is novel (see :meth:`result`)."""
         return self.result(complete=complete).novel
 
-    def learn(self, name: str, source: str = "learnt online", *, force: bool = False) -> Behaviour:
-        """Add what was observed since :meth:`reset` to the repertoire as ``name`` (003 §5.4), then reset.
+    def learn(self, name: str, source: str = "learnt online", *, force: bool = False, performer: str = "") -> Behaviour:
+        """Add what was observed since :meth:`reset` as an exemplar of gesture ``name`` (003 §5.4), then reset.
+
+        A new name is a new gesture; a known one gets another exemplar (behaviour ``name#k``).
 
         Args:
-            name: the new behaviour's name.
+            name: the gesture's name.
             source: its provenance.
             force: learn it even when it was recognised as a known behaviour.
+            performer: who performed it (``""``: unknown).
 
         Raises:
-            InvalidInputError: nothing observed; the performance was recognised (and not ``force``); the
-                name is taken.
+            InvalidInputError: fewer than two frames observed; the performance was recognised (and not
+                ``force``); an empty name.
         """
         verdict = self.result(complete=True)
         if not verdict.novel and not force:
@@ -279,7 +292,9 @@ class Recognizer:
                 f"the performance was recognised as {verdict.best!r} ({verdict}): it is not novel. "
                 "Pass force=True to learn it anyway"
             )
-        behaviour = self.repertoire.behaviour(name, self.observed, source)
+        observed = self._check_length(self.observed, "the performance observed since reset()")
+        rep = self.repertoire
+        behaviour = rep.behaviour(rep.free_name(str(name)), observed, source, str(name), performer)
         self.repertoire.add(behaviour)
         self.reset()
         return behaviour
@@ -290,36 +305,44 @@ class Recognizer:
         kind: InputKind = "cells" if self.repertoire.encoding is Encoding.CELLS else "paths"
         return kind
 
-    def fit(self, performances: Sequence[Behaviour | Any], names: Sequence[str] | None = None) -> tuple[str, ...]:
+    def fit(
+        self,
+        performances: Sequence[Behaviour | Any],
+        names: Sequence[str] | None = None,
+        *,
+        performers: Sequence[str] | None = None,
+    ) -> tuple[str, ...]:
         """Learn from demonstrations (the :class:`~kinretarget.learner.BehaviourLearner` protocol); resets.
 
-        Labelled (``names``): each performance becomes the behaviour of its name. Unlabelled (``None``): each
-        performance in turn is recognised against what is known so far and learnt as
-        ``behaviour-<k>`` when it is novel (003 §5.4); a recognised one adds nothing.
+        Labelled (``names``): each performance becomes an exemplar of the gesture of its name (a name given
+        several times, or already known, gets several exemplars). Unlabelled (``None``): each performance
+        in turn is recognised against what is known so far and learnt as ``behaviour-<k>`` when it is
+        novel (003 §5.4); a recognised one adds nothing.
 
         Args:
             performances: :class:`Behaviour` objects of the repertoire's encoding or ``(T, A, 3)``
-                sequences [m].
-            names: one name per performance, or ``None``.
+                sequences [m], each of two frames or more.
+            names: one gesture name per performance, or ``None``.
+            performers: who performed each (a person or a style; labelled only), or ``None`` (unknown).
 
         Returns:
-            The names of the behaviours added, in order.
+            The gestures learnt, one per performance added, in order.
 
         Raises:
-            InvalidInputError: names of another length than the performances, a name given twice or
-                already in the repertoire, or a bad sequence.
+            InvalidInputError: names or performers of another length than the performances, an empty
+                name, or a bad or too short sequence.
         """
-        sequences = [self._as_observed(x) for x in performances]
+        sequences = [self._as_observed(x, f"performance {k}") for k, x in enumerate(performances)]
         if names is not None:
             given = [str(n) for n in names]
             if len(given) != len(sequences):
                 raise InvalidInputError(f"{len(given)} names for {len(sequences)} performances: give one name each")
-            twice = sorted({n for n in given if given.count(n) > 1})
-            if twice:
-                raise InvalidInputError(f"names given more than once: {twice}; the repertoire keeps one per name")
-            new = [self.repertoire.behaviour(n, x, "fit") for n, x in zip(given, sequences, strict=True)]
-            for b in new:
-                self.repertoire.add(b)
+            who = [""] * len(given) if performers is None else [str(p) for p in performers]
+            if len(who) != len(given):
+                raise InvalidInputError(f"{len(who)} performers for {len(given)} performances: give one each")
+            rep = self.repertoire
+            for label, x, performer in zip(given, sequences, who, strict=True):
+                rep.add(rep.behaviour(rep.free_name(label), x, "fit", label, performer))
             self.reset()
             return tuple(given)
         learnt: list[str] = []
@@ -337,7 +360,16 @@ class Recognizer:
 
     # ---------------------------------------------------------------------------------------- offline
 
-    def _as_observed(self, performance: Behaviour | Any) -> np.ndarray:
+    @staticmethod
+    def _check_length(x: np.ndarray, what: str) -> np.ndarray:
+        if x.shape[0] < _MIN_FRAMES:
+            raise InvalidInputError(
+                f"{what} has {x.shape[0]} frame(s): a performance needs at least {_MIN_FRAMES} to be compared "
+                "(record a longer one)"
+            )
+        return x
+
+    def _as_observed(self, performance: Behaviour | Any, what: str = "performance") -> np.ndarray:
         if isinstance(performance, Behaviour):
             rep = self.repertoire
             cells = rep.encoding is Encoding.CELLS
@@ -354,12 +386,17 @@ class Recognizer:
                 )
             x = performance.sequence
         else:
-            x = as_sequence(performance, "performance", arms=len(self.repertoire.arms))
+            x = as_sequence(performance, what, arms=len(self.repertoire.arms))
+        self._check_length(x, what)
         if self.skip_repeats and x.shape[0] > 1:
             change = np.ones(x.shape[0], dtype=bool)
             change[1:] = np.any(x[1:] != x[:-1], axis=(1, 2))
             x = x[change]
         return x
+
+    def _trace(self, performance: Behaviour | Any) -> DtwTrace:
+        mapped = self.features.transform(self._as_observed(performance))
+        return self._dtw.evaluate(mapped.sequence, weights=mapped.weights)
 
     def recognize(self, performance: Behaviour | Any) -> Recognition:
         """The verdict on a whole performance (full distances); the online state is untouched.
@@ -369,8 +406,8 @@ class Recognizer:
 
         Raises:
             InvalidInputError: nothing learnt yet (an empty repertoire: :meth:`fit` or :meth:`learn`
-                first), a bad sequence, another encoding or arms, or a repertoire changed during a
-                performance.
+                first), a bad sequence or one of fewer than two frames, another encoding or arms, or a
+                repertoire changed during a performance.
         """
         self._sync()
         if not self.names:
@@ -380,14 +417,16 @@ class Recognizer:
                 f"the recognizer knows no behaviour yet ({self.repertoire!r}): fit or learn some before "
                 "recognising a performance"
             )
-        trace = self._dtw.evaluate(self._as_observed(performance))
-        return self._verdict(trace.normalised, True)
+        return self._verdict(self._by_gesture(self._trace(performance).normalised), True)
 
     def confidence_trace(self, performance: Behaviour | Any) -> np.ndarray:
-        """``(T, n)`` online confidences after each frame of a performance (003 Fig. 8); state untouched."""
+        """``(T, C)`` online confidences after each frame of a performance (003 Fig. 8); state untouched."""
         self._sync()
-        trace = self._dtw.evaluate(self._as_observed(performance))
-        return confidences_of(trace.open_trace, self.tau)
+        open_trace = self._trace(performance).open_trace
+        out = np.full((open_trace.shape[0], len(self.names)), np.inf)
+        for c in range(len(self.names)):
+            out[:, c] = open_trace[:, self._gesture_of == c].min(axis=1)
+        return confidences_of(out, self.tau)
 
     def _sync(self) -> None:
         if self._revision != self.repertoire.revision:

@@ -9,8 +9,13 @@ File format (``.npz``, read with ``np.load(path, allow_pickle=False)``; no pickl
 
       {"format": "kinretarget-repertoire", "version": 1,
        "robot": "talos", "grid": "3f2a...", "encoding": "cells" | "paths",
-       "arms": ["left", "right"], "resolution": 0.02 | null,
-       "behaviours": [{"name": "wave", "array": "b0000", "source": "...", "frames": 57}, ...]}
+       "arms": ["left", "right"], "resolution": 0.02 | null, "reach": 0.2 | null,
+       "behaviours": [{"name": "wave", "label": "wave", "performer": "", "array": "b0000", "source": "...",
+                       "frames": 57}, ...]}
+
+  ``reach`` (the imitator's arm reach [m], which scales :class:`~kinretarget.recognition.StyleFeatures`)
+  ``label`` (the gesture a behaviour is an exemplar of) and ``performer`` were added within version 1: a
+  file without them reads as ``reach`` unknown, each behaviour its own label, performers unknown.
 
 - ``b0000``, ``b0001``, ...: one float64 array ``(T, A, 3)`` [m] per behaviour (shoulder frame of each
   arm), in the order of ``behaviours``; array keys do not depend on the names, which may be any string.
@@ -53,6 +58,7 @@ class Repertoire:
         grid: the imitator grid's identifier; required (non-empty) for cells.
         resolution: the cell edge [m]; required for cells, ``None`` for paths.
         behaviours: initial behaviours (added in order).
+        reach: the imitator's arm reach [m] (its largest shoulder-to-wrist distance), or ``None``.
 
     Raises:
         InvalidInputError: missing or inconsistent metadata, or a behaviour that does not fit.
@@ -66,8 +72,11 @@ class Repertoire:
         grid: str = "",
         resolution: float | None = None,
         behaviours: Iterable[Behaviour] = (),
+        *,
+        reach: float | None = None,
     ) -> None:
         self._encoding = Encoding.of(encoding)
+        self._reach = None if reach is None else positive("reach of a repertoire's imitator", reach, "m")
         if not isinstance(robot, str) or not robot.strip():
             raise InvalidInputError(f"a repertoire needs the imitator's name (robot), got {robot!r}")
         arms_t = (arms,) if isinstance(arms, str) else tuple(arms)
@@ -116,9 +125,39 @@ class Repertoire:
         return self._resolution
 
     @property
+    def reach(self) -> float | None:
+        """The imitator's arm reach [m], or ``None`` when unknown."""
+        return self._reach
+
+    @property
     def names(self) -> tuple[str, ...]:
         """Behaviour names, sorted."""
         return tuple(sorted(self._behaviours))
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The gestures the behaviours are exemplars of, sorted (each once)."""
+        return tuple(sorted({b.label for b in self._behaviours.values()}))
+
+    def exemplars(self, label: str) -> tuple[Behaviour, ...]:
+        """The behaviours of ``label``, in name order.
+
+        Raises:
+            UnknownNameError: no behaviour has that label (the message lists the labels).
+        """
+        out = tuple(b for b in self if b.label == label)
+        if not out:
+            raise UnknownNameError("gesture label", label, self.labels, hint=self._where())
+        return out
+
+    def free_name(self, label: str) -> str:
+        """``label`` if no behaviour is named so, else the first free ``label#k`` (``k = 2, 3, ...``)."""
+        if label not in self._behaviours:
+            return label
+        k = 2
+        while f"{label}#{k}" in self._behaviours:
+            k += 1
+        return f"{label}#{k}"
 
     def __len__(self) -> int:
         return len(self._behaviours)
@@ -142,9 +181,20 @@ class Repertoire:
         grid = f", grid={self._grid!r}" if self._grid else ""
         return f"Repertoire({self._robot!r}, {self._encoding.value}, arms={self._arms}{grid}, names={self.names})"
 
-    def behaviour(self, name: str, sequence: Any, source: str = "") -> Behaviour:
+    def behaviour(self, name: str, sequence: Any, source: str = "", label: str = "", performer: str = "") -> Behaviour:
         """A behaviour with this repertoire's metadata (not added)."""
-        return Behaviour(name, sequence, self._encoding, self._robot, self._grid, self._arms, source, self._resolution)
+        return Behaviour(
+            name,
+            sequence,
+            self._encoding,
+            self._robot,
+            self._grid,
+            self._arms,
+            source,
+            self._resolution,
+            label,
+            performer,
+        )
 
     def _check_fits(self, b: Behaviour) -> None:
         if not isinstance(b, Behaviour):
@@ -215,8 +265,16 @@ class Repertoire:
             "encoding": self._encoding.value,
             "arms": list(self._arms),
             "resolution": self._resolution,
+            "reach": self._reach,
             "behaviours": [
-                {"name": b.name, "array": f"b{k:04d}", "source": b.source, "frames": b.n_frames}
+                {
+                    "name": b.name,
+                    "label": b.label,
+                    "performer": b.performer,
+                    "array": f"b{k:04d}",
+                    "source": b.source,
+                    "frames": b.n_frames,
+                }
                 for k, b in enumerate(behaviours)
             ],
         }
@@ -281,7 +339,9 @@ class Repertoire:
     def _read(cls, path: Path) -> Repertoire:
         meta, arrays = read_versioned_npz(path, FORMAT, FORMAT_VERSION, "repertoire")
         try:
-            rep = cls(meta["robot"], meta["encoding"], meta["arms"], meta["grid"], meta["resolution"])
+            rep = cls(
+                meta["robot"], meta["encoding"], meta["arms"], meta["grid"], meta["resolution"], reach=meta.get("reach")
+            )
             for e in meta["behaviours"]:
                 seq = arrays[e["array"]]
                 if seq.dtype != np.float64 or seq.ndim != 3 or seq.shape[0] != e["frames"]:
@@ -289,7 +349,7 @@ class Repertoire:
                         f"{path}: behaviour {e['name']!r} has an array of {seq.dtype} {seq.shape}, "
                         f"expected float64 ({e['frames']}, {len(rep.arms)}, 3)"
                     )
-                rep.add(rep.behaviour(e["name"], seq, e["source"]))
+                rep.add(rep.behaviour(e["name"], seq, e["source"], e.get("label", ""), e.get("performer", "")))
         except (KeyError, TypeError, InvalidInputError) as exc:
             raise MotionFileError(f"repertoire file {path} is malformed: {exc}") from exc
         return rep
@@ -324,9 +384,10 @@ class Repertoire:
             except (TypeError, ValueError):
                 raise InvalidInputError(f"arm_lengths must be (recorded, requested) [m], got {arm_lengths!r}") from None
             k = positive("requested arm length", requested, "m") / positive("recorded arm length", recorded, "m")
-            out = Repertoire(robot, self._encoding, self._arms, grid)
+            reach = None if self._reach is None else self._reach * k
+            out = Repertoire(robot, self._encoding, self._arms, grid, reach=reach)
             for b in self:
-                out.add(out.behaviour(b.name, b.sequence * k, b.source))
+                out.add(out.behaviour(b.name, b.sequence * k, b.source, b.label, b.performer))
             return out
         if cell_mapper is None or not callable(cell_mapper):
             raise InvalidInputError(
@@ -343,5 +404,5 @@ class Repertoire:
             )
             change = np.ones(mapped.shape[0], dtype=bool)
             change[1:] = np.any(mapped[1:] != mapped[:-1], axis=(1, 2))
-            out.add(out.behaviour(b.name, mapped[change], b.source))
+            out.add(out.behaviour(b.name, mapped[change], b.source, b.label, b.performer))
         return out
