@@ -9,7 +9,8 @@ Protocol (``docs/recognition_experiment.md`` has the results and their discussio
   every clip retargeted once and encoded both ways by :class:`~kinretarget.recognition.FrontEnd`
   (``cells``, ``paths``);
 - the repertoire: the ``normal`` style, take 001, of each gesture; every other style and take is a new
-  demonstrator, recognised as a whole (:meth:`Recognizer.recognize`, full DTW, the default novelty rule);
+  demonstrator, recognised as a whole (:meth:`Recognizer.recognize`, full DTW) by 003's recognizer as the
+  paper has it (:data:`SEED_003`: raw points, DTW by path length, the confidence rule);
 - reported: the confidence matrix (stored behaviours x performed gestures, mean confidence, like 003
   Table 1), recognition per gesture and overall (correct / novel / wrong, and the nearest behaviour alone,
   without the novelty rule), per style, the most frequent confusions;
@@ -42,11 +43,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from kinretarget.recognition import FrontEnd, Observation, Recognition, Recognizer, Repertoire
+from kinretarget.recognition import (
+    ConfidenceRule,
+    FrontEnd,
+    Observation,
+    RawFeatures,
+    Recognition,
+    Recognizer,
+    Repertoire,
+)
 from kinretarget.recognition.plots import draw_confidences
 from kinretarget.retarget import Retargeter
 from kinretarget.robots import load_robot
 from kinretarget.viz import save_figure
+
+# this experiment measures 003's recognizer as the paper describes it (the library's default before issue
+# 15): points compared as they are, DTW divided by the path length, "no confidence stands out" for novelty.
+# The cross-style default is measured by benchmarks/bench_recognition_styles.py.
+SEED_003: dict[str, Any] = {"features": RawFeatures(), "normalisation": "path", "novelty": ConfidenceRule()}
 
 ROOT = Path(__file__).resolve().parents[1]
 BANDAI = ROOT.parent / "shared" / "data" / "mocap" / "bandai"
@@ -163,7 +177,7 @@ def repertoire_of(observed: dict[str, Observation], clips: list[Clip], without: 
 def evaluate(observed: dict[str, Observation], clips: list[Clip]) -> dict[str, Any]:
     """Recognition with the full repertoire, and novelty/learning with each gesture withheld."""
     full = repertoire_of(observed, clips)
-    recognizer = Recognizer(full)
+    recognizer = Recognizer(full, **SEED_003)
     names = recognizer.names
     tests = [c for c in clips if not c.training]
     verdicts: dict[str, Recognition] = {c.label: recognizer.recognize(observed[c.label].behaviour) for c in tests}
@@ -200,7 +214,7 @@ def evaluate(observed: dict[str, Observation], clips: list[Clip]) -> dict[str, A
     withheld_conf: dict[str, list[tuple[np.ndarray, tuple[str, ...]]]] = {}
     for g in names:
         rep = repertoire_of(observed, clips, without=g)
-        rec = Recognizer(rep)
+        rec = Recognizer(rep, **SEED_003)
         own = [c for c in tests if c.gesture == g]
         vs = [rec.recognize(observed[c.label].behaviour) for c in own]
         train = next(c for c in clips if c.training and c.gesture == g)
@@ -293,7 +307,7 @@ def incremental(observed: dict[str, Observation], clips: list[Clip]) -> dict[str
     names it), a recognised one counts as right when the behaviour it matched is of the same gesture.
     """
     rep = repertoire_of(observed, clips)
-    rec = Recognizer(rep)
+    rec = Recognizer(rep, **SEED_003)
     order = sorted((c for c in clips if not c.training), key=lambda c: (c.take, c.style, c.gesture))
     outcome = []
     for c in order:
@@ -357,7 +371,7 @@ def figures(
     for r, robot in enumerate(robots):
         for e, enc in enumerate(ENCODINGS):
             observed = results[robot][enc]
-            rec = Recognizer(repertoire_of(observed, clips))
+            rec = Recognizer(repertoire_of(observed, clips), **SEED_003)
             plot_over_time(axes[r, e], rec, observed[clip_label], gesture, f"{robot}, {enc}: {clip_label}")
     fig.suptitle("Confidence of the 14 memorised behaviours while a gesture unfolds (cf. 003 Fig. 8)", fontsize=10)
     fig.tight_layout()
@@ -369,7 +383,7 @@ def figures(
     robot, enc = withheld_on
     observed = results[robot][enc]
     g = withheld
-    rec = Recognizer(repertoire_of(observed, clips, without=g))
+    rec = Recognizer(repertoire_of(observed, clips, without=g), **SEED_003)
     train = next(c for c in clips if c.training and c.gesture == g)
     fig, axes = plt.subplots(1, 2, figsize=(10.4, 3.8))
     plot_over_time(axes[0], rec, observed[train.label], g, f"{robot}, {enc}: {train.label}, '{g}' not memorised")

@@ -15,10 +15,12 @@ robot's joint values ``(n,)`` [rad] per frame (a :class:`~kinretarget.trajectory
 
 The protocol, for a learner ``L``:
 
-- ``L.fit(performances, names)`` learns from demonstrations: labelled (one name per performance; a
-  name given more than once is one behaviour with several exemplars where the learner keeps exemplars,
-  else the learner's own rule) or unlabelled (``names=None``: the learner decides what is new, as 003
-  §5.4 does, and names what it learns ``behaviour-<k>``);
+- ``L.fit(performances, names, performers=None)`` learns from demonstrations: labelled (one name per
+  performance; a name given more than once is one behaviour with several exemplars where the learner
+  keeps exemplars, else the learner's own rule) or unlabelled (``names=None``: the learner decides what
+  is new, as 003 §5.4 does, and names what it learns ``behaviour-<k>``); ``performers`` says who
+  performed each (a person or a style), which a learner may use (the 003 recognizer calibrates its
+  novelty rule across performers) or ignore;
 - ``L.reset()``, then ``L.update(frame)`` frame by frame: the confidences ``(B,)`` in ``[0, 1]`` of the
   ``B`` behaviours ``L.names`` after that frame;
 - ``L.result(complete=...)``: the :class:`Verdict` on what was seen since the reset (``complete``: the
@@ -53,16 +55,31 @@ def unlabelled_name(k: int) -> str:
 class Verdict(Protocol):
     """A learner's answer on one performance (:class:`kinretarget.recognition.Recognition` is one)."""
 
-    names: tuple[str, ...]
-    """The behaviours the learner knows, in the order of :attr:`confidences`."""
-    confidences: np.ndarray
-    """``(B,)`` in ``[0, 1]``: how confident the learner is that the performance is each behaviour."""
-    best: str | None
-    """The most confident behaviour (``None`` when the learner knows none)."""
-    novel: bool
-    """Whether the performance is none of the behaviours."""
-    complete: bool
-    """Whether the performance had ended (its end was matched too)."""
+    # read-only members, so that a frozen dataclass (as :class:`~kinretarget.recognition.Recognition`) is one
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The behaviours the learner knows, in the order of :attr:`confidences`."""
+        ...
+
+    @property
+    def confidences(self) -> np.ndarray:
+        """``(B,)`` in ``[0, 1]``: how confident the learner is that the performance is each behaviour."""
+        ...
+
+    @property
+    def best(self) -> str | None:
+        """The most confident behaviour (``None`` when the learner knows none)."""
+        ...
+
+    @property
+    def novel(self) -> bool:
+        """Whether the performance is none of the behaviours."""
+        ...
+
+    @property
+    def complete(self) -> bool:
+        """Whether the performance had ended (its end was matched too)."""
+        ...
 
     @property
     def recognised(self) -> str | None:
@@ -84,8 +101,15 @@ class BehaviourLearner(Protocol):
         """What a frame holds (:data:`INPUT_KINDS`)."""
         ...
 
-    def fit(self, performances: Sequence[Any], names: Sequence[str] | None = None) -> tuple[str, ...]:
-        """Learn from demonstrations, labelled by ``names`` or not; returns the names learnt, in order."""
+    def fit(
+        self,
+        performances: Sequence[Any],
+        names: Sequence[str] | None = None,
+        *,
+        performers: Sequence[str] | None = None,
+    ) -> tuple[str, ...]:
+        """Learn from demonstrations, labelled by ``names`` or not, performed by ``performers`` (or unknown);
+        returns the names learnt, in order."""
         ...
 
     def reset(self) -> None:

@@ -7,9 +7,11 @@
 - ``kinretarget simulate TRAJECTORY.npz``: a trajectory executed in PyBullet, with its report and plot;
 - ``kinretarget demo``: what ``make demo`` runs (the bundled CMU clip, retargeted and executed);
 - ``kinretarget learn INPUT... --robot NAME --repertoire FILE``: demonstrations retargeted and memorised as
-  behaviours (003 §5.4);
+  exemplars of gestures (003 §5.4; ``--name``, ``--performer``);
 - ``kinretarget recognize INPUT --repertoire FILE``: a demonstration compared with the memorised
-  behaviours: confidences and verdict (003 §5.3), ``--plot`` their evolution over time;
+  gestures: confidences and verdict (003 §5.3), ``--online`` as it unfolds, ``--plot`` over time;
+- ``kinretarget benchmark recognition [--robot NAME]``: the recognizer on the Bandai-Namco gestures
+  across styles (P1, P2, P3, novelty; issue 15);
 - ``kinretarget language build INPUT... --robot cog --out FILE``: a gestural language (004) learnt from
   motion files;
 - ``kinretarget mimic INPUT [--language FILE]``: a 2-D hand path answered by the primitive that mimics it

@@ -125,7 +125,8 @@ def _print_online(recognizer: Recognizer, sequence: np.ndarray, times: np.ndarra
         recognizer.update(frame)
         verdict = recognizer.result(complete=False)
         now = verdict.recognised or "novel"
-        if now != shown or t in marks:
+        # the first frame ties every gesture (nothing has moved yet): the verdict starts from the second
+        if t > 0 and (now != shown or t in marks):
             best = f"best {verdict.best!r} {verdict.confidences.max():.2f}" if verdict.best else "nothing known"
             print(f"  {times[t]:6.2f} s  {100 * (t + 1) / T:5.1f} %  {now:<24} ({best})")
             shown = now

@@ -8,7 +8,9 @@ against the whole buffer (stored coordinate-major), the recurrence down each col
 selects), then a vectorised pass for the open end. About 7 ns per memorised element and frame on a 2-core
 AMD EPYC (``benchmarks/bench_recognition.py``).
 
-The kernels take the metric as a flag (``sq``: squared euclidean) and update the columns in place.
+The kernels take the metric (``sq``: squared euclidean) and the normalisation (``by_lengths``) as flags,
+the group weights as arrays (``wx`` of the observed frame, ``wy`` per memorised behaviour: each group
+costs ``max(wx, wy)`` times its distance), and update the columns in place.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 
 from kinretarget.jit import njit
 
-__all__ = ["frame_costs", "pair_distance", "run_columns", "step_columns"]
+__all__ = ["frame_costs", "open_end", "pair_distance", "run_columns", "step_columns"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -65,6 +67,19 @@ def frame_costs(
                     dy = x1 - c1[r]
                     dz = x2 - c2[r]
                     out[r] += w * math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, error_model="numpy")
+def open_end(Db: np.ndarray, Kb: np.ndarray, i: int, by_lengths: bool) -> float:
+    """``min_j D(i, j) / K(i, j)``, or ``min_j D(i, j) / (i + j + 2)`` (``by_lengths``), over one column."""
+    best = np.inf
+    if by_lengths:
+        for j in range(Db.shape[0]):
+            best = min(best, Db[j] / (i + j + 2.0))  # inf outside the band
+    else:
+        for j in range(Db.shape[0]):
+            best = min(best, Db[j] / Kb[j])  # inf / 0 = inf outside the band
+    return best
 
 
 @njit(cache=True, error_model="numpy")
@@ -142,14 +157,7 @@ def step_columns(
                 left_d = new_d
                 left_k = new_k
         # the open end in its own pass: inside the recurrence it would lengthen the dependency chain
-        best = inf
-        if by_lengths:
-            for j in range(m):
-                best = min(best, Db[j] / (i + j + 2.0))  # inf outside the band
-        else:
-            for j in range(m):
-                best = min(best, Db[j] / Kb[j])  # inf / 0 = inf outside the band
-        open_d[b] = best
+        open_d[b] = open_end(Db, Kb, i, by_lengths)
         full_d[b] = Db[m - 1]
         full_k[b] = Kb[m - 1]
 
