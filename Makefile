@@ -41,8 +41,8 @@ lock:
 	rm -rf .venv-lock
 	$(PYTHON) -m venv .venv-lock
 	.venv-lock/bin/python -m pip install --quiet --upgrade pip
-	.venv-lock/bin/python -m pip install --quiet -e ".[dev]"
-	{ head -n 2 requirements.lock; .venv-lock/bin/python -m pip freeze --exclude-editable | grep -v '^kinretarget'; } > requirements.lock.tmp
+	.venv-lock/bin/python -m pip install --quiet -e ".[dev,bench]"
+	{ head -n 3 requirements.lock; .venv-lock/bin/python -m pip freeze --exclude-editable | grep -v '^kinretarget'; } > requirements.lock.tmp
 	mv requirements.lock.tmp requirements.lock
 	rm -rf .venv-lock
 
