@@ -39,7 +39,17 @@ from typing import Any, Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 
-__all__ = ["INPUT_KINDS", "BehaviourLearner", "InputKind", "Verdict", "unlabelled_name"]
+from kinretarget.errors import UnknownNameError
+
+__all__ = [
+    "INPUT_KINDS",
+    "BehaviourLearner",
+    "InputKind",
+    "Verdict",
+    "confidence_of",
+    "ranked_confidences",
+    "unlabelled_name",
+]
 
 #: What a frame of a performance holds: grid cells or wrist paths ``(A, 3)`` [m], or joint values ``(n,)`` [rad].
 InputKind = Literal["cells", "paths", "joints"]
@@ -49,6 +59,23 @@ INPUT_KINDS: tuple[InputKind, ...] = get_args(InputKind)
 def unlabelled_name(k: int) -> str:
     """The name a learner gives the ``k``-th behaviour it learns from unlabelled demonstrations."""
     return f"behaviour-{k}"
+
+
+def confidence_of(names: Sequence[str], confidences: np.ndarray, name: str) -> float:
+    """The confidence of behaviour ``name`` in a verdict's ``names`` / ``confidences``.
+
+    Raises:
+        UnknownNameError: no such behaviour (the message lists the names).
+    """
+    if name not in names:
+        raise UnknownNameError("behaviour", name, names)
+    return float(confidences[list(names).index(name)])
+
+
+def ranked_confidences(names: Sequence[str], confidences: np.ndarray) -> str:
+    """``"a=0.91, b=0.40, ..."``: the behaviours by decreasing confidence (ties in name order)."""
+    order = np.argsort(-np.asarray(confidences), kind="stable")
+    return ", ".join(f"{names[i]}={confidences[i]:.2f}" for i in order)
 
 
 @runtime_checkable

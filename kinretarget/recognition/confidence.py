@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from kinretarget.errors import UnknownNameError
+from kinretarget.learner import confidence_of, ranked_confidences
 
 __all__ = [
     "DEFAULT_TAU_PER_ARM",
@@ -84,12 +84,9 @@ class Recognition:
 
     def confidence(self, name: str) -> float:
         """The confidence of behaviour ``name``."""
-        if name not in self.names:
-            raise UnknownNameError("behaviour", name, self.names)
-        return float(self.confidences[self.names.index(name)])
+        return confidence_of(self.names, self.confidences, name)
 
     def __str__(self) -> str:
-        order = np.argsort(-self.confidences, kind="stable")
-        rows = ", ".join(f"{self.names[i]}={self.confidences[i]:.2f}" for i in order)
+        rows = ranked_confidences(self.names, self.confidences)
         verdict = "novel" if self.novel else f"recognised as {self.best!r}"
         return f"{verdict} (margin {self.margin:.2f}; {rows})"

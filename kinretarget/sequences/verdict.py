@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kinretarget.errors import UnknownNameError
+from kinretarget.learner import confidence_of, ranked_confidences
 
 __all__ = ["Presentation", "SequenceVerdict", "posterior", "verdict_of"]
 
@@ -77,13 +77,10 @@ class SequenceVerdict:
         Raises:
             UnknownNameError: no such behaviour.
         """
-        if name not in self.names:
-            raise UnknownNameError("behaviour", name, self.names)
-        return float(self.confidences[self.names.index(name)])
+        return confidence_of(self.names, self.confidences, name)
 
     def __str__(self) -> str:
-        order = np.argsort(-self.confidences, kind="stable")
-        rows = ", ".join(f"{self.names[i]}={self.confidences[i]:.2f}" for i in order)
+        rows = ranked_confidences(self.names, self.confidences)
         verdict = "novel" if self.novel else f"recognised as {self.best!r}"
         return f"{verdict} ({len(self.symbols)} movements, {self.per_symbol:.2f} nats/symbol; {rows})"
 
