@@ -10,6 +10,8 @@
   exemplars of gestures (003 §5.4; ``--name``, ``--performer``);
 - ``kinretarget recognize INPUT --repertoire FILE``: a demonstration compared with the memorised
   gestures: confidences and verdict (003 §5.3), ``--online`` as it unfolds, ``--plot`` over time;
+- ``kinretarget sequences learn|recognize TRAJECTORY... --model FILE``: movement sequences learnt from joint
+  trajectories without labels (000: primitives, specializers, HMMs), or recognised (``--online``);
 - ``kinretarget benchmark recognition [--robot NAME]``: the recognizer on the Bandai-Namco gestures
   across styles (P1, P2, P3, novelty; issue 15);
 - ``kinretarget language build INPUT... --robot cog --out FILE``: a gestural language (004) learnt from
