@@ -6,7 +6,10 @@ gestures of ``../shared/data/mocap/bandai`` (read-only, CC BY-NC: only counts, a
 matrices are written), retargeted once per robot (cached in the kinretarget cache, not in the repository).
 
 Learners: the library's :class:`~kinretarget.recognition.Recognizer` (defaults: StyleFeatures, DTW normalised by
-both lengths, SpreadRule novelty). With ``--baselines``, on the same features (``StyleFeatures(reach).transform``,
+both lengths, SpreadRule novelty). With ``--sequences``, also seed 000's
+:class:`~kinretarget.sequences.MovementSequences` on the robot's joint values of the same retargeting (every
+protocol: it is online and has a novelty rule; settings chosen on the dev part, :func:`movement_sequences`).
+With ``--baselines``, on the same features (``StyleFeatures(reach).transform``,
 ``(T, 12)``) and the same P1/P2 splits (they are batch classifiers: no online or novelty figures):
 
 - 1-NN DTW (tslearn ``KNeighborsTimeSeriesClassifier(metric="dtw")``);
@@ -16,7 +19,7 @@ both lengths, SpreadRule novelty). With ``--baselines``, on the same features (`
 
 A baseline whose library is missing is reported as not installed (``pip install kinretarget[bench]``). Run::
 
-    python benchmarks/bench_recognition_styles.py [--robots hoap talos] [--part eval [dev]] [--baselines]
+    python benchmarks/bench_recognition_styles.py [--robots hoap talos] [--part eval [dev]] [--baselines] [--sequences]
         [--out docs/figures/recognition_benchmark] [--data DIR] [--cache DIR]
 
 Writes ``results_<part>.json`` and ``.md`` (every figure; Recognizer / baseline ratios of the same run) and one
@@ -51,6 +54,8 @@ from kinretarget.recognition.benchmark import (
     markdown_table,
     plot_confusions,
 )
+from kinretarget.robots import load_robot
+from kinretarget.sequences import HierarchyParams, LearnerParams, MovementSequences, PrimitiveParams, arm_primitives
 
 ROOT = Path(__file__).resolve().parents[1]
 BANDAI = ROOT.parent / "shared" / "data" / "mocap" / "bandai"
@@ -165,6 +170,16 @@ class BaselineLearner:
     reset = update = result = learn = _offline
 
 
+def movement_sequences(template: Repertoire) -> BehaviourLearner:
+    """Seed 000's hierarchy on the robot's joint values (30 Hz), with the settings chosen on the dev part:
+    shoulder + elbow primitives, ``min_travel`` 0.1 rad (the gestures' smaller movements), 16 HMMs."""
+    robot = load_robot(template.robot)
+    params = HierarchyParams(primitive=PrimitiveParams(min_travel=0.1), learner=LearnerParams(n_learners=16))
+    return MovementSequences.for_robot(
+        robot, rng=np.random.default_rng(0), rate=30.0, params=params, primitives=arm_primitives(robot)
+    )
+
+
 def installed(module: str) -> bool:
     try:
         __import__(module)
@@ -180,10 +195,15 @@ def run(robot: str, parts: Sequence[str], args: argparse.Namespace) -> tuple[lis
     seconds = time.perf_counter() - start
     print(f"{robot}: {len(performances)} performances (retargeted or read from the cache in {seconds:.0f} s)")
     results, missing = [], {}
+    joints = bandai_performances(args.data, robot, args.cache, kind="joints")[0] if args.sequences else []
     for part in parts:
         start = time.perf_counter()
         results.append(evaluate(performances, template, part))
         print(f"  {part}: Recognizer in {time.perf_counter() - start:.0f} s", flush=True)
+        if args.sequences:
+            start = time.perf_counter()
+            results.append(evaluate(joints, template, part, movement_sequences, "MovementSequences"))
+            print(f"  {part}: MovementSequences (joints) in {time.perf_counter() - start:.0f} s", flush=True)
         for name, (module, maker) in BASELINES.items() if args.baselines else ():
             if not installed(module):
                 missing[name] = MISSING
@@ -253,6 +273,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--robots", nargs="+", default=["hoap", "talos"], help="bundled robots (default: hoap talos)")
     parser.add_argument("--part", nargs="+", choices=["dev", "eval"], default=["eval"], help="the parts tested")
     parser.add_argument("--baselines", action="store_true", help="also the tslearn, aeon and hmmlearn baselines")
+    parser.add_argument("--sequences", action="store_true", help="also seed 000's MovementSequences (joint space)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "recognition_benchmark")
     parser.add_argument("--data", type=Path, default=BANDAI, help="the Bandai folder (dataset-1/, dataset-2/)")
     parser.add_argument("--cache", type=Path, default=None, help="cache root (default: the kinretarget cache)")

@@ -30,6 +30,8 @@ from kinretarget.recognition.benchmark import (
     plot_confusions,
 )
 from kinretarget.recognition.frontend import FrontEnd
+from kinretarget.robots import load_robot
+from kinretarget.trajectory import robot_joints
 
 BANDAI = SHARED / "data" / "mocap" / "bandai"
 needs_bandai = pytest.mark.skipif(
@@ -277,10 +279,25 @@ def test_real_clips_are_retargeted_once_and_cached(tmp_path: Path, monkeypatch: 
     files[0].write_bytes(b"PK\x03\x04 not a zip")  # a damaged cache is rebuilt, never trusted
     rebuilt, _ = bandai_performances(BANDAI, "hoap", tmp_path, gestures=["call", "respond"])
     assert all(np.array_equal(a.sequence, b.sequence) for a, b in zip(perfs, rebuilt, strict=True))
-    meta, _ = read_versioned_npz(files[0], "kinretarget-recognition-benchmark", 1, "cache")
+    meta, _ = read_versioned_npz(files[0], "kinretarget-recognition-benchmark", 2, "cache")
     assert [c["file"] for c in meta["clips"]] == sorted(
         f"dataset-1_{n}.bvh" for n in ("call_normal_001", "call_normal_002", "respond_normal_001")
     )
+    # the same pass kept the joint values: the joint-space learners' performances, every frame, hoap's joints
+    with monkeypatch.context() as m:
+        m.setattr(FrontEnd, "observe", refuse)
+        joints, template_q = bandai_performances(BANDAI, "hoap", tmp_path, gestures=["call", "respond"], kind="joints")
+    hoap = load_robot("hoap")
+    names = [n for n, _, _ in robot_joints(hoap)]
+    assert template_q.robot == "hoap" and meta["joints"] == names
+    for p, q in zip(perfs, joints, strict=True):
+        assert (q.gesture, q.style, q.take) == (p.gesture, p.style, p.take)
+        assert q.sequence.shape[1] == len(names) and q.sequence.shape[0] >= p.sequence.shape[0]
+        low = np.array([hoap.model.lowerPositionLimit[i] for _, i, _ in robot_joints(hoap)])
+        high = np.array([hoap.model.upperPositionLimit[i] for _, i, _ in robot_joints(hoap)])
+        assert (q.sequence >= low - 1e-9).all() and (q.sequence <= high + 1e-9).all()  # valid poses: within limits
+    with pytest.raises(UnknownNameError, match="paths"):
+        bandai_performances(BANDAI, "hoap", tmp_path, gestures=["call"], kind="cells")  # type: ignore[arg-type]
 
 
 def test_the_recognizer_plugs_in_as_a_behaviour_learner() -> None:

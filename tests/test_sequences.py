@@ -169,11 +169,12 @@ def test_the_shoulder_primitives_own_three_shoulder_joints_per_arm() -> None:
 def test_a_specializer_within_the_threshold_moves_toward_the_vector() -> None:
     pool = SpecializerPool(2, SpecializerParams(pool_size=4, d_thresh=0.5, alpha=0.25))
     rng = np.random.default_rng(7)
-    first = pool.present(np.array([1.0, 0.0]), rng)
+    first = pool.present(np.array([1.0, 0.0]), rng, duration=0.8)
     assert first.event == "assigned" and pool.n_assigned == 1 and first.distance == math.inf
-    again = pool.present(np.array([1.2, 0.0]), rng)
+    again = pool.present(np.array([1.2, 0.0]), rng, duration=0.4)
     assert again.event == "matched" and again.index == first.index
     np.testing.assert_allclose(pool.centres[first.index], [1.0 + 0.25 * 0.2, 0.0], atol=1e-15)
+    assert pool.durations[first.index] == pytest.approx(0.8 + 0.25 * (0.4 - 0.8), abs=1e-15)  # the same rule [s]
     far = pool.present(np.array([3.0, 0.0]), rng)
     assert far.event == "assigned" and far.index != first.index and pool.n_assigned == 2
     np.testing.assert_array_equal(pool.centres[far.index], [3.0, 0.0])
@@ -385,6 +386,24 @@ def test_labelled_demonstrations_get_a_learner_each() -> None:
         assert h.recognize(X).recognised == name
 
 
+def test_a_still_labelled_demonstration_is_passed_over_when_its_behaviour_moved(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    h = _hierarchy(4)
+    takes = _takes(THREE, 2, seed=4)
+    still = np.tile(hoap().q_neutral[7:], (50, 1))
+    names = [n for n, _ in takes]
+    with caplog.at_level("WARNING", logger="kinretarget.sequences.hierarchy"):
+        assert h.fit([X for _, X in takes] + [still], [*names, "cross"]) == (*names, "cross")
+    assert "performance 6 ('cross'): nothing moved" in caplog.text
+    reference = _hierarchy(4)
+    reference.fit([X for _, X in takes], names)
+    for a, b in zip(h.learners.arrays().values(), reference.learners.arrays().values(), strict=True):
+        np.testing.assert_array_equal(a, b)  # the still one taught nothing
+    with pytest.raises(InvalidInputError, match=r"performance 1 \('stand'\): no primitive moved"):
+        _hierarchy(4).fit([takes[0][1], still], [names[0], "stand"])  # nothing of "stand" moved
+
+
 def test_too_many_names_are_refused_before_anything_is_learnt() -> None:
     h = _hierarchy(5, n_learners=2)
     takes = _takes(THREE, 1, seed=4)
@@ -430,14 +449,20 @@ def test_a_model_of_another_robot_or_version_is_refused(tmp_path: Path) -> None:
         meta = json.loads(str(f["metadata"]))
     newer = tmp_path / "newer.npz"
     atomic_savez(
-        newer, with_metadata(FORMAT, 2, {k: v for k, v in meta.items() if k not in ("format", "version")}, arrays)
+        newer, with_metadata(FORMAT, 3, {k: v for k, v in meta.items() if k not in ("format", "version")}, arrays)
     )
-    with pytest.raises(MotionFileError, match=r"version 2; this kinretarget reads 1\.\.1"):
+    with pytest.raises(MotionFileError, match=r"version 3; this kinretarget reads 1\.\.2"):
         MovementSequences.load(newer)
+    older = tmp_path / "older.npz"
+    atomic_savez(
+        older, with_metadata(FORMAT, 1, {k: v for k, v in meta.items() if k not in ("format", "version")}, arrays)
+    )
+    with pytest.raises(MotionFileError, match="version 1, without the specializers. timing.*learn it again"):
+        MovementSequences.load(older)
     broken = tmp_path / "broken.npz"
     arrays["centres_00"] = arrays["centres_00"][:, :4]
     atomic_savez(
-        broken, with_metadata(FORMAT, 1, {k: v for k, v in meta.items() if k not in ("format", "version")}, arrays)
+        broken, with_metadata(FORMAT, 2, {k: v for k, v in meta.items() if k not in ("format", "version")}, arrays)
     )
     with pytest.raises(MotionFileError, match="centres_00"):
         MovementSequences.load(broken)

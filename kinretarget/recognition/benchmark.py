@@ -12,28 +12,34 @@ eval part (:attr:`GesturePerformance.part`); an answer is the most confident ges
 - novelty: per P2 case, each tested gesture withheld in turn: the share of its performances called novel
   (hit rate); the share of known performances called novel (false alarms).
 
-The Bandai clips (CC BY-NC) stay where they are: :func:`bandai_performances` caches their retargeted sequences.
+The performances and the dev / eval split: :mod:`kinretarget.recognition.bandai` (re-exported here).
 """
 
 from __future__ import annotations
 
 import json
-import logging
 import math
 import re
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
+from kinretarget.errors import InvalidInputError
 from kinretarget.learner import BehaviourLearner
+from kinretarget.recognition.bandai import (
+    EVAL_D1_STYLES,
+    GESTURES,
+    GesturePerformance,
+    bandai_performances,
+    find_bandai_clips,
+)
 from kinretarget.recognition.repertoire import Repertoire
 
 __all__ = [
+    "EVAL_D1_STYLES",
     "BenchmarkResult",
     "GesturePerformance",
     "bandai_performances",
@@ -43,146 +49,14 @@ __all__ = [
     "plot_confusions",
 ]
 
-_log = logging.getLogger(__name__)
-GESTURES: tuple[str, ...] = ("bow", "bye", "byebye", "guide", "call", "respond", "punch", "slash", "wave-left-hand")
-GESTURES += ("wave-right-hand", "wave-both-hands", "raise-up-left-hand", "raise-up-right-hand", "raise-up-both-hands")
-D2_GESTURES = GESTURES[8:]  # dataset 2: 7 styles x 3 takes each; dataset 1: 15 styles x 1 take, or normal only
-D1_STYLES: tuple[str, ...] = ("active", "angry", "childish", "chimpira", "feminine", "giant", "happy", "masculinity")
-D1_STYLES += ("musical", "not-confident", "old", "proud", "sad", "tired")
-# the study's draw (angry, childish, feminine, masculinity, sad), kept so that its eval part stays unseen
-EVAL_D1_STYLES = tuple(sorted(np.random.default_rng(2024).choice(D1_STYLES, 5, replace=False).tolist()))
 FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 #: The keys of :attr:`BenchmarkResult.figures`, in table order.
 FIGURES = ("P1", "P1 d2", "P2", "P2 d2", *(f"P3 {100 * f:.0f} %" for f in FRACTIONS), "P3 final", "P3 50 %/final")
 FIGURES += ("novelty hit", "novelty false alarm")
 NOVEL = "novel"  # the answer column of the performances called novel
-_SOLE_TAKES = ("call", "punch", "slash", "respond")  # dataset-1 gestures performed in the normal style only
-_CACHE_FORMAT, _CACHE_VERSION = "kinretarget-recognition-benchmark", 1
 
 LearnerFactory = Callable[[Repertoire], BehaviourLearner]
-Entries = dict[str, tuple[list[int], np.ndarray]]  # cached clips: file name -> ([size, mtime_ns], sequence)
-Performances = Sequence["GesturePerformance"]
-
-
-@dataclass(frozen=True, eq=False)
-class GesturePerformance:
-    """One performance: ``gesture``, ``style``, ``take`` (``"001"``...), Bandai ``dataset`` (1 or 2) and its
-    ``sequence`` ``(T, A, 3)`` of wrist paths [m] in the shoulder frames at 30 Hz."""
-
-    gesture: str
-    style: str
-    take: str
-    dataset: int
-    sequence: np.ndarray
-
-    def __post_init__(self) -> None:
-        s = self.sequence
-        ok = isinstance(s, np.ndarray) and s.ndim == 3 and s.shape[0] >= 2 and s.shape[2] == 3 and np.isfinite(s).all()
-        if self.dataset not in (1, 2) or not ok:
-            what = f"{self.gesture}/{self.style}_{self.take}: dataset {self.dataset}, {getattr(s, 'shape', type(s))}"
-            raise InvalidInputError(f"{what}: give dataset 1 or 2 and a finite (T >= 2, A, 3) sequence [m]")
-
-    @property
-    def exemplar(self) -> bool:
-        """Whether it is its gesture's exemplar (style ``normal``, take ``001``): the P1 training."""
-        return self.style == "normal" and self.take == "001"
-
-    @property
-    def part(self) -> str:
-        """``"dev"`` or ``"eval"`` by the study's rule: exemplars are dev; dataset 2: take 003 is eval, the
-        others dev; dataset 1: call, punch, slash, respond (normal style only) are eval, the others are eval
-        when their style is one of :data:`EVAL_D1_STYLES` (5 of the 14 non-normal styles, seed 2024)."""
-        if self.exemplar:
-            return "dev"
-        if self.dataset == 2:
-            return "eval" if self.take == "003" else "dev"
-        return "eval" if self.gesture in _SOLE_TAKES or self.style in EVAL_D1_STYLES else "dev"
-
-
-def find_bandai_clips(
-    root: str | Path, gestures: Sequence[str] | None = None, limit: int | None = None
-) -> list[tuple[Path, str, str, str, int]]:
-    """The clips ``(path, gesture, style, take, dataset)`` of the 14 gestures (or ``gestures``), parsed from
-    ``root/dataset-N/dataset-N_<gesture>_<style>_<take>.bvh``; ``limit``: the first ones of each gesture. Raises
-    :class:`~kinretarget.errors.MotionFileError` when a gesture has no clip there (UnknownNameError: no gesture)."""
-    root = Path(root)
-    if not all((root / f"dataset-{d}").is_dir() for d in (1, 2)):
-        raise MotionFileError(f"no Bandai-Namco data at {root}: pass the folder of dataset-1/ and dataset-2/ (*.bvh)")
-    clips = []
-    for g in gestures or GESTURES:
-        if g not in GESTURES:
-            raise UnknownNameError("gesture", g, GESTURES)
-        dataset = 2 if g in D2_GESTURES else 1
-        prefix = f"dataset-{dataset}_{g}_"
-        paths = sorted((root / f"dataset-{dataset}").glob(f"{prefix}*_*.bvh"))[:limit]
-        if not paths:
-            raise MotionFileError(f"{root / f'dataset-{dataset}'} has no clip {prefix}<style>_<take>.bvh of {g!r}")
-        for path in paths:
-            style, take = path.stem.removeprefix(prefix).rsplit("_", 1)
-            clips.append((path, g, style, take, dataset))
-    return clips
-
-
-def _read_cache(path: Path, expect: Mapping[str, Any], arms: int) -> Entries:
-    """The clips of a cache file made with ``expect``; none when it is absent, damaged or stale."""
-    from kinretarget.files import read_versioned_npz
-
-    try:
-        meta, arrays = read_versioned_npz(path, _CACHE_FORMAT, _CACHE_VERSION, "recognition benchmark cache")
-        if any(meta.get(k) != v for k, v in expect.items()):
-            _log.info("%s was made with other settings: rebuilt", path)
-            return {}
-        out = {}
-        for k, e in enumerate(meta["clips"]):
-            s = arrays[f"s{k:04d}"]
-            if s.dtype == np.float64 and s.shape == (e["frames"], arms, 3) and np.isfinite(s).all():
-                out[str(e["file"])] = ([int(v) for v in e["stamp"]], s)
-        return out
-    except (MotionFileError, KeyError, TypeError, ValueError) as exc:
-        if path.exists():
-            _log.warning("recognition benchmark cache %s is unreadable (%s): rebuilt", path, exc)
-        return {}
-
-
-def bandai_performances(
-    root: str | Path, robot: str, cache_dir: str | Path | None = None, *, gestures: Sequence[str] | None = None,
-    limit: int | None = None,
-) -> tuple[list[GesturePerformance], Repertoire]:  # fmt: skip
-    """The clips of :func:`find_bandai_clips` retargeted onto the bundled ``robot`` as wrist paths
-    (:class:`~kinretarget.recognition.FrontEnd`), and the empty repertoire they fit (robot, arms, reach).
-
-    Each is retargeted once: cached in ``<cache_dir or the kinretarget cache>/recognition-benchmark/<robot>-<grids>
-    .npz`` with its file's size and modification time; a changed clip or a damaged file is rebuilt, never trusted.
-    Raises MotionFileError (no data at ``root``, a clip unreadable) or UnknownNameError (robot, gesture).
-    """
-    from kinretarget import __version__
-    from kinretarget.atomic import atomic_savez
-    from kinretarget.caches import cache_folder
-    from kinretarget.files import with_metadata
-    from kinretarget.recognition.frontend import FrontEnd
-    from kinretarget.retarget import Retargeter
-    from kinretarget.robots import load_robot
-
-    clips = find_bandai_clips(root, gestures, limit)
-    front = FrontEnd(Retargeter(load_robot(robot)), "paths")
-    folder = cache_folder("recognition-benchmark", root=cache_dir)
-    path = folder.path / f"{front.robot}-{re.sub(r'[^A-Za-z0-9]+', '-', front.grid).strip('-')}.npz"
-    meta = {"robot": front.robot, "grid": front.grid, "rate": front.rate, "kinretarget": __version__}
-    entries = _read_cache(path, meta, len(front.arms)) if folder.readable else {}
-    out, fresh = [], 0
-    for k, (clip, gesture, style, take, dataset) in enumerate(clips):
-        stamp = [(st := clip.stat()).st_size, st.st_mtime_ns]
-        if clip.name not in entries or entries[clip.name][0] != stamp:
-            entries[clip.name] = (stamp, front.observe(clip, gesture).behaviour.sequence)
-            fresh += 1
-            _log.info("%s: retargeted %d/%d %s", front.robot, k + 1, len(clips), clip.name)
-        out.append(GesturePerformance(gesture, style, take, dataset, entries[clip.name][1]))
-    if fresh and folder.writable:
-        names = sorted(entries)
-        clips_meta = [{"file": n, "stamp": entries[n][0], "frames": len(entries[n][1])} for n in names]
-        arrays = {f"s{k:04d}": np.ascontiguousarray(entries[n][1], dtype=np.float64) for k, n in enumerate(names)}
-        atomic_savez(path, with_metadata(_CACHE_FORMAT, _CACHE_VERSION, {**meta, "clips": clips_meta}, arrays))
-    return out, front.repertoire()
+Performances = Sequence[GesturePerformance]
 
 
 @dataclass(frozen=True)

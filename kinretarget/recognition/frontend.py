@@ -21,7 +21,7 @@ The behaviour's ``robot`` is the imitator's name and its ``grid`` the identifier
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -43,6 +43,7 @@ from kinretarget.recognition.repertoire import Repertoire
 if TYPE_CHECKING:
     from kinretarget.demonstration import Demonstration
     from kinretarget.retarget import Retargeter, RetargetReport
+    from kinretarget.trajectory import JointTrajectory
 
 __all__ = ["DEFAULT_RATE", "FrontEnd", "Observation", "behaviour_from_report", "grid_id"]
 
@@ -69,11 +70,14 @@ class Observation:
         behaviour: the encoded behaviour.
         times: ``(K,)`` time stamp of each element of ``behaviour.sequence`` [s] (the frame it came from).
         report: the retargeting report it was encoded from.
+        trajectory: the robot's joint trajectory it was retargeted to (every frame, at the report's rate;
+            ``None`` when encoded from a report alone).
     """
 
     behaviour: Behaviour
     times: np.ndarray
     report: RetargetReport
+    trajectory: JointTrajectory | None = None
 
 
 class FrontEnd:
@@ -190,8 +194,8 @@ class FrontEnd:
                 raise InvalidInputError("the demonstration has no source to name the behaviour after: pass name=")
         if self.rate is not None and demo.n_frames > 1 and not math.isclose(demo.frame_rate, self.rate, rel_tol=1e-6):
             demo = demo.resample(self.rate)
-        _, report = self.retargeter.retarget(demo)
-        return self.from_report(report, name, source)
+        trajectory, report = self.retargeter.retarget(demo)
+        return replace(self.from_report(report, name, source), trajectory=trajectory)
 
     def behaviour(
         self, demonstration: Demonstration | str | Path, name: str | None = None, skeleton: str | None = None

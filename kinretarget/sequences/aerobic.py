@@ -22,8 +22,8 @@ import numpy as np
 
 from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError, UnknownNameError
-from kinretarget.sequences.primitives import SHOULDER_JOINTS, frame_joints
-from kinretarget.trajectory import JointTrajectory, robot_joints
+from kinretarget.sequences.primitives import SHOULDER_JOINTS, frame_joints, frame_limits, neutral_frame
+from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
@@ -33,7 +33,6 @@ __all__ = [
     "AEROBIC_SEQUENCES",
     "AerobicSequence",
     "AerobicTiming",
-    "frame_limits",
     "key_frames",
     "perform",
     "performance_trajectory",
@@ -126,21 +125,10 @@ def _arm_columns(robot: Robot, side: str, frame: tuple[str, ...]) -> list[int]:
     return [frame.index(j) for j in robot.arm(side).joint_names]
 
 
-def frame_limits(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
-    """The lower and upper position limits ``(n,)`` [rad] of a frame's joints (a continuous one: unbounded)."""
-    joints = robot_joints(robot)
-    model = robot.model
-    lower = np.array([model.lowerPositionLimit[i] if n == 1 else -np.inf for _, i, n in joints])
-    upper = np.array([model.upperPositionLimit[i] if n == 1 else np.inf for _, i, n in joints])
-    return lower, upper
-
-
 def key_frames(robot: Robot, sequence: AerobicSequence) -> np.ndarray:
     """``(K, n)`` the sequence's key poses as frames of ``robot`` [rad], clipped to its limits."""
     frame = frame_joints(robot)
-    q = robot.q_neutral
-    neutral = np.array([q[i] if n == 1 else np.arctan2(q[i + 1], q[i]) for _, i, n in robot_joints(robot)])
-    out = np.tile(neutral, (len(sequence.poses), 1))
+    out = np.tile(neutral_frame(robot), (len(sequence.poses), 1))
     for side, mirror in (("left", 1.0), ("right", -1.0)):
         cols = _arm_columns(robot, side, frame)
         for r, pair in enumerate(sequence.poses):

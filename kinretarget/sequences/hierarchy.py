@@ -16,6 +16,7 @@ behaviours ``behaviour-<k>`` in the order their HMMs first win, labelled ones gi
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,6 +27,7 @@ from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.learner import InputKind, unlabelled_name
 from kinretarget.sequences.competition import SequenceLearners
 from kinretarget.sequences.inputs import FrameLayout
+from kinretarget.sequences.memory import PlaybackMemory
 from kinretarget.sequences.model_file import HierarchyParts, read_hierarchy, write_hierarchy
 from kinretarget.sequences.ordering import Event, OnlineOrder, grouped
 from kinretarget.sequences.params import HierarchyParams
@@ -40,6 +42,16 @@ if TYPE_CHECKING:
 __all__ = ["MovementSequences"]
 
 Events = list[Event]  # (primitive, segment) of the moving segments, in symbol order
+_log = logging.getLogger(__name__)
+
+
+def _delays(events: Events) -> np.ndarray:
+    """``(L,)`` each event's delay [s]: from the end of the one before (the first: frame 0) to its end. Events
+    ordered within the simultaneity window may end before the one before them: 0 then (made together)."""
+    stops = np.array([segment.stop for _, segment in events], dtype=float)
+    dt = events[0][1].frame_time if events else 0.0
+    out: np.ndarray = np.maximum(0.0, np.diff(stops, prepend=0.0)) * dt
+    return out
 
 
 class MovementSequences:
@@ -63,6 +75,8 @@ class MovementSequences:
         self.n_symbols = int(sum(sizes)) + 1
         if self.learners.n_symbols != self.n_symbols:
             raise InvalidInputError(f"the learners have {self.learners.n_symbols} symbols, the pools {self.n_symbols}")
+        #: the demonstrations' first frames and the delays between their movements, for playback
+        self.memory = parts.memory or PlaybackMemory(self.learners.n_learners, self.layout.n_joints, self.n_symbols)
         self._learner_of = {name: h for name, h, _ in parts.behaviours}
         self.sources = {name: source for name, _, source in parts.behaviours}
         self._table = GramTable(1.0 / self.layout.rate)
@@ -110,7 +124,7 @@ class MovementSequences:
         pools = tuple(SpecializerPool(3 * p.n_joints, params.specializer) for p in prims)
         learners = SequenceLearners(sum(pool.size for pool in pools) + 1, params.learner, rng)
         layout = FrameLayout(robot.name, joints, float(rate), params.primitive.min_frames)
-        return cls(HierarchyParts(layout, params, prims, pools, learners, (), rng))
+        return cls(HierarchyParts(layout, params, prims, pools, learners, (), rng, None))
 
     # -- the protocol's names -------------------------------------------------------------------------------
     @property
@@ -122,6 +136,11 @@ class MovementSequences:
     def input_kind(self) -> InputKind:
         """A frame holds the robot's joint values ``(n,)`` [rad]."""
         return "joints"
+
+    @property
+    def symbol_offsets(self) -> np.ndarray:
+        """``(P,)`` the first symbol of each primitive's pool (its specializer ``i`` is symbol ``offset + i``)."""
+        return self._offsets.copy()
 
     @property
     def unknown_symbol(self) -> int:
@@ -157,7 +176,7 @@ class MovementSequences:
         symbols = np.empty(len(events), dtype=np.intp)
         assigned = overflows = 0
         for j, (k, segment) in enumerate(events):
-            act = self.pools[k].present(segment.parameters, self.rng)
+            act = self.pools[k].present(segment.parameters, self.rng, segment.duration)
             assigned += act.event == "assigned"
             overflows += act.event == "overflow"
             symbols[j] = int(self._offsets[k]) + act.index
@@ -168,7 +187,7 @@ class MovementSequences:
         taken = set(self._learner_of.values())
         return [h for h in range(self.learners.n_learners) if h not in taken]
 
-    def _present(self, events: Events, name: str | None, source: str) -> Presentation:
+    def _present(self, events: Events, name: str | None, source: str, first: np.ndarray) -> Presentation:
         if name is not None and name not in self._learner_of and not self._free_learners():
             raise InvalidInputError(
                 f"all {self.learners.n_learners} sequence learners have learnt a behaviour: none is free for {name!r}; "
@@ -192,6 +211,7 @@ class MovementSequences:
         else:
             behaviour = known[h]
         self.learners.update(h, symbols)
+        self.memory.record(h, first, symbols, _delays(events))
         return Presentation(h, behaviour, new, tuple(int(s) for s in symbols), ll, assigned, overflows)
 
     def _next_name(self) -> str:
@@ -209,6 +229,18 @@ class MovementSequences:
             )
         return events
 
+    def _fit_events(self, frames: list[np.ndarray], labels: list[str | None]) -> list[Events]:
+        """Each performance's events; a labelled one in which nothing moved is passed over (with a warning)
+        when another of its behaviour moved, so that a gesture made mostly with the body still fits."""
+        events = [self._events(X) for X in frames]
+        moved = {label for ev, label in zip(events, labels, strict=True) if ev}
+        for k, (ev, label) in enumerate(zip(events, labels, strict=True)):
+            if not ev and (label is None or label not in moved):
+                self._moving_events(frames[k], f"performance {k}" + (f" ({label!r})" if label else ""))
+            if not ev:
+                _log.warning("performance %d (%r): nothing moved by min_travel: passed over", k, label)
+        return events
+
     def present(self, performance: Any, name: str | None = None, source: str = "presented") -> Presentation:
         """Learn one demonstration (000 §4.3): the specializers learn online, then the winning HMM (or ``name``'s).
 
@@ -217,8 +249,9 @@ class MovementSequences:
         Raises:
             InvalidInputError: a bad performance, one in which nothing moved, or a new name with no free HMM.
         """
-        events = self._moving_events(self.layout.performance(performance), "the performance")
-        out = self._present(events, self._checked_name(name) if name is not None else None, source)
+        X = self.layout.performance(performance)
+        events = self._moving_events(X, "the performance")
+        out = self._present(events, self._checked_name(name) if name is not None else None, source, X[0])
         self.reset()
         return out
 
@@ -239,12 +272,14 @@ class MovementSequences:
 
         Unlabelled (``names=None``): winner-takes-all; returns the behaviours that were new, in order.
         Labelled: each name's demonstrations are learnt by its own HMM; returns ``names``. Every
-        performance is checked before anything is learnt. ``performers`` is accepted for the protocol and
-        not used (the hierarchy has no per-performer calibration).
+        performance is checked before anything is learnt; a labelled one in which no primitive moved is
+        passed over (logged) when another demonstration of its behaviour moved. ``performers`` is accepted
+        for the protocol and not used (the hierarchy has no per-performer calibration).
 
         Raises:
             InvalidInputError: names of another length or empty, more new names than free HMMs, a bad
-                performance, or one in which nothing moved.
+                performance, an unlabelled one in which nothing moved, or a behaviour none of whose
+                demonstrations moved.
         """
         frames = [self.layout.performance(x, f"performance {k}") for k, x in enumerate(performances)]
         labels: list[str | None] = [None] * len(frames)
@@ -258,10 +293,12 @@ class MovementSequences:
                     f"{len(new)} new behaviours but {len(self._free_learners())} free sequence learners; make the "
                     "hierarchy with more (LearnerParams.n_learners)"
                 )
-        events = [self._moving_events(X, f"performance {k}") for k, X in enumerate(frames)]
+        events = self._fit_events(frames, labels)
         learnt = []
-        for ev, label in zip(events, labels, strict=True):
-            shown = self._present(ev, label, "fit" if names is not None else "fit (unlabelled)")
+        for X, ev, label in zip(frames, events, labels, strict=True):
+            if not ev:
+                continue  # a still demonstration of a behaviour that has moving ones (_fit_events warned)
+            shown = self._present(ev, label, "fit" if names is not None else "fit (unlabelled)", X[0])
             if names is None and shown.new:
                 learnt.append(shown.name)
         self.reset()
@@ -348,7 +385,7 @@ class MovementSequences:
                 "to learn it anyway"
             )
         X = self.layout.performance(np.stack(self._observed), "the performance observed since reset()")
-        shown = self._present(self._moving_events(X, "the performance observed since reset()"), name, source)
+        shown = self._present(self._moving_events(X, "the performance observed since reset()"), name, source, X[0])
         self.reset()
         return shown
 
@@ -357,7 +394,7 @@ class MovementSequences:
         """What the hierarchy is made of (shared, not copied)."""
         behaviours = tuple((n, h, self.sources.get(n, "")) for n, h in self._learner_of.items())
         return HierarchyParts(
-            self.layout, self.params, self.primitives, self.pools, self.learners, behaviours, self.rng
+            self.layout, self.params, self.primitives, self.pools, self.learners, behaviours, self.rng, self.memory
         )
 
     def save(self, path: str | Path) -> Path:

@@ -12,7 +12,10 @@ The file (``np.load(path, allow_pickle=False)`` reads it; no pickles) holds:
   ``behaviours`` (``name``, ``learner``, ``source``, in the order learnt), ``overflows`` (per primitive)
   and ``rng`` (the state of the random generator, so that learning goes on as if never saved);
 - per primitive ``p`` (two digits): ``centres_p (S, D)`` float64, ``assigned_p (S,)`` bool,
-  ``activations_p (S,)`` int64;
+  ``activations_p (S,)`` int64, ``durations_p (S,)`` float64 [s] (version 2; a version-1 file is
+  refused with the advice to learn the model again);
+- the :class:`~kinretarget.sequences.memory.PlaybackMemory` (version 2): ``first_frames (H, n)`` [rad],
+  ``first_counts (H,)``, ``delay_sums (M + 1, M)`` [s], ``delay_counts (M + 1, M)``, all float64;
 - the sequence learners' counts: ``stats_start (H, N)``, ``stats_transitions (H, N, N)``,
   ``stats_emissions (H, N, M)``, the same three ``prior_*``, all float64, and ``wins (H,)`` int64.
 """
@@ -29,6 +32,7 @@ from kinretarget.errors import InvalidInputError, MotionFileError
 from kinretarget.files import read_versioned_npz, with_metadata
 from kinretarget.sequences.competition import SequenceLearners
 from kinretarget.sequences.inputs import FrameLayout
+from kinretarget.sequences.memory import PlaybackMemory
 from kinretarget.sequences.params import HierarchyParams
 from kinretarget.sequences.primitives import BasePrimitive, make_primitive
 from kinretarget.sequences.specializers import SpecializerPool
@@ -36,7 +40,7 @@ from kinretarget.sequences.specializers import SpecializerPool
 __all__ = ["FORMAT", "FORMAT_VERSION", "HierarchyParts", "read_hierarchy", "write_hierarchy"]
 
 FORMAT = "kinretarget-movement-sequences"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the specializers' durations, the playback memory
 _GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
 
 
@@ -50,6 +54,7 @@ class HierarchyParts(NamedTuple):
     learners: SequenceLearners
     behaviours: tuple[tuple[str, int, str], ...]  #: (name, learner, source), in the order learnt
     rng: np.random.Generator
+    memory: PlaybackMemory | None = None  #: the timing kept for playback (None: nothing learnt yet)
 
 
 def _to_json(x: Any) -> Any:
@@ -100,6 +105,9 @@ def write_hierarchy(path: str | Path, parts: HierarchyParts) -> Path:
         arrays[f"centres_{p:02d}"] = pool.centres
         arrays[f"assigned_{p:02d}"] = pool.assigned
         arrays[f"activations_{p:02d}"] = pool.activations
+        arrays[f"durations_{p:02d}"] = pool.durations
+    if parts.memory is not None:
+        arrays |= parts.memory.arrays()
     return atomic_savez(Path(path), with_metadata(FORMAT, FORMAT_VERSION, meta, arrays))
 
 
@@ -111,6 +119,12 @@ def read_hierarchy(path: str | Path) -> HierarchyParts:
     """
     p = Path(path)
     meta, arrays = read_versioned_npz(p, FORMAT, FORMAT_VERSION, "movement-sequence model")
+    if meta.get("version") != FORMAT_VERSION:
+        raise MotionFileError(
+            f"{p} is a movement-sequence model of version {meta.get('version')}, without the specializers' "
+            f"timing and first frames that version {FORMAT_VERSION} keeps: learn it again (kinretarget sequences "
+            "learn)"
+        )
     try:
         return _parts(meta, arrays)
     except MotionFileError as exc:
@@ -134,7 +148,12 @@ def _parts(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> HierarchyPart
             raise MotionFileError(f"centres_{k:02d} must have {3 * prim.n_joints} columns, got shape {centres.shape}")
         pools.append(
             SpecializerPool.from_arrays(
-                params.specializer, centres, arrays[f"assigned_{k:02d}"], arrays[f"activations_{k:02d}"], overflows[k]
+                params.specializer,
+                centres,
+                arrays[f"assigned_{k:02d}"],
+                arrays[f"activations_{k:02d}"],
+                overflows[k],
+                arrays[f"durations_{k:02d}"],
             )
         )
     n_symbols = sum(pool.size for pool in pools) + 1
@@ -142,4 +161,6 @@ def _parts(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> HierarchyPart
     behaviours = tuple((str(b["name"]), int(b["learner"]), str(b["source"])) for b in meta["behaviours"])
     if any(not 0 <= h < learners.n_learners for _, h, _ in behaviours):
         raise MotionFileError(f"a behaviour refers to a learner outside 0..{learners.n_learners - 1}")
-    return HierarchyParts(layout, params, primitives, tuple(pools), learners, behaviours, _generator(meta["rng"]))
+    memory = PlaybackMemory.from_arrays(learners.n_learners, len(joint_names), n_symbols, arrays)
+    rng = _generator(meta["rng"])
+    return HierarchyParts(layout, params, primitives, tuple(pools), learners, behaviours, rng, memory)

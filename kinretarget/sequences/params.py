@@ -30,7 +30,7 @@ def _number(
 ) -> float:
     ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
     v = float(value) if ok else math.nan  # type: ignore[arg-type]
-    inside = math.isfinite(v) and (v > low if open_low else v >= low) and v <= high
+    inside = not math.isnan(v) and (v > low if open_low else v >= low) and v <= high
     if not inside:
         bracket = "(" if open_low else "["
         raise InvalidInputError(f"{what} must be a number in {bracket}{low:g}, {high:g}] [{unit}], got {value!r}")
@@ -59,6 +59,11 @@ class PrimitiveParams:
         error_bound: the largest root-mean-square distance [rad] between the observed configurations
             of a segment and those its linear velocity model integrates to; a segment grows while its
             fit stays within it. Smaller: more, shorter segments, a closer reconstruction, more symbols.
+        end_bound: the largest distance [rad] between a segment's newest frame and its model; farther, the
+            segment closes too. The fit error is a mean, so a movement that starts after a long hold barely
+            raises it and ends up split across segments; this catches it at once. ``inf`` (default): the fit
+            error alone, as 000. 0.25 rad aligns segments with the movements (played-back sequences resemble
+            their demonstrations more closely) at a cost in recognition under noise (docs/sequences.md).
         min_frames: a segment is not tested before it has this many frames (a quadratic path needs 3);
             guards against a new segment at every noisy frame.
         min_travel: a segment whose configuration changes by less than this [rad] (Euclidean, initial to
@@ -68,12 +73,14 @@ class PrimitiveParams:
     """
 
     error_bound: float = 0.12
+    end_bound: float = math.inf
     min_frames: int = 5
     min_travel: float = 0.25
     slope_weight: float = 0.01
 
     def __post_init__(self) -> None:
         _number("PrimitiveParams.error_bound", self.error_bound, "rad")
+        _number("PrimitiveParams.end_bound", self.end_bound, "rad")
         _integer("PrimitiveParams.min_frames", self.min_frames, 3)
         _number("PrimitiveParams.min_travel", self.min_travel, "rad", open_low=False)
         _number("PrimitiveParams.slope_weight", self.slope_weight, "s²", open_low=False)

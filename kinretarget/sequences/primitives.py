@@ -21,7 +21,15 @@ from kinretarget.trajectory import robot_joints
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
 
-__all__ = ["BasePrimitive", "frame_joints", "make_primitive", "shoulder_primitives"]
+__all__ = [
+    "BasePrimitive",
+    "arm_primitives",
+    "frame_joints",
+    "frame_limits",
+    "make_primitive",
+    "neutral_frame",
+    "shoulder_primitives",
+]
 
 #: Shoulder joints per arm: the first three of an arm's four (three shoulder rotations, then the elbow).
 SHOULDER_JOINTS = 3
@@ -55,6 +63,21 @@ class BasePrimitive:
 def frame_joints(robot: Robot) -> tuple[str, ...]:
     """The joints of a frame of ``robot``: its 1-dof joints in Pinocchio order (a joint trajectory's)."""
     return tuple(name for name, _, _ in robot_joints(robot))
+
+
+def frame_limits(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """The lower and upper position limits ``(n,)`` [rad] of a frame's joints (a continuous one: unbounded)."""
+    joints = robot_joints(robot)
+    model = robot.model
+    lower = np.array([model.lowerPositionLimit[i] if n == 1 else -np.inf for _, i, n in joints])
+    upper = np.array([model.upperPositionLimit[i] if n == 1 else np.inf for _, i, n in joints])
+    return lower, upper
+
+
+def neutral_frame(robot: Robot) -> np.ndarray:
+    """``(n,)`` the robot's neutral posture as a frame (:func:`frame_joints` order) [rad]."""
+    q = robot.q_neutral
+    return np.array([q[i] if n == 1 else np.arctan2(q[i + 1], q[i]) for _, i, n in robot_joints(robot)])
 
 
 def make_primitive(name: str, joints: Sequence[str], frame: Sequence[str], robot: str = "") -> BasePrimitive:
@@ -96,3 +119,21 @@ def shoulder_primitives(robot: Robot, frame: Sequence[str] | None = None) -> tup
         make_primitive(f"{side} shoulder", robot.arm(side).joint_names[:SHOULDER_JOINTS], layout, robot.name)
         for side in sorted(robot.arms)
     )
+
+
+def arm_primitives(robot: Robot, frame: Sequence[str] | None = None) -> dict[str, tuple[str, ...]]:
+    """Primitive name -> joints for :meth:`~kinretarget.sequences.MovementSequences.for_robot`: one per arm,
+    its three shoulder joints and its elbow (the arm's first four joints), arms in side order.
+
+    Real gestures move the forearm as much as the upper arm: on the Bandai gestures retargeted onto hoap
+    (development part) these primitives recognise more than the shoulders alone (docs/sequences.md).
+
+    Args:
+        robot: the robot.
+        frame: the frame layout (default :func:`frame_joints`): each joint is checked to be in it.
+    """
+    layout = tuple(frame) if frame is not None else frame_joints(robot)
+    out = {f"{side} arm": tuple(robot.arm(side).joint_names[: SHOULDER_JOINTS + 1]) for side in sorted(robot.arms)}
+    for name, joints in out.items():
+        make_primitive(name, joints, layout, robot.name)
+    return out

@@ -150,10 +150,21 @@ def _fit(inverse: np.ndarray, sums: np.ndarray, k: int) -> tuple[np.ndarray, np.
     return c, a, b, rss
 
 
-def _fit_errors(inverse: np.ndarray, sums: np.ndarray, n: np.ndarray | float, k: int) -> np.ndarray:
-    """The fit errors [rad] of segments of ``n`` frames (``(...)``; 0 below 3 frames, where the fit is exact)."""
-    rss = _fit(inverse, sums, k)[3]
-    out: np.ndarray = np.sqrt(np.maximum(rss, 0.0) / n)
+def _over(
+    inverse: np.ndarray, sums: np.ndarray, n: np.ndarray | float, tau: np.ndarray | float, dq: np.ndarray,
+    params: PrimitiveParams,
+) -> np.ndarray:  # fmt: skip
+    """Whether segments of ``n`` frames, whose last frame is at ``tau`` [s] with offset ``dq (..., k)``, break
+    a bound: the fit error above ``error_bound``, or the last frame farther than ``end_bound`` [rad] from the
+    model (the joints have left it: a movement that starts after a long hold)."""
+    k = dq.shape[-1]
+    c, a, b, rss = _fit(inverse, sums, k)
+    error = np.sqrt(np.maximum(rss, 0.0) / n)
+    off = dq - (c + a * tau + 0.5 * b * (tau * tau))
+    end = off[..., 0] * off[..., 0]
+    for j in range(1, k):  # an explicit order, as in _fit
+        end = end + off[..., j] * off[..., j]
+    out: np.ndarray = (error > params.error_bound) | (np.sqrt(end) > params.end_bound)
     return out
 
 
@@ -211,16 +222,16 @@ class OnlineSegmenter:
             self._sums = _joint_rows(0.0, q - q)
             return None
         n = self._t - self._start  # frames of the segment before this one
-        grown = self._sums + _joint_rows(n * self.table.frame_time, q - self._q_start)
+        tau, dq = n * self.table.frame_time, q - self._q_start
+        grown = self._sums + _joint_rows(tau, dq)
         closed = None
-        if n + 1 >= self.params.min_frames:
-            error = float(_fit_errors(self.table.rows(n + 1)[n], grown, n + 1, self.n_joints))
-            if error > self.params.error_bound:
-                closed = _make_segment(self._start, n, self._q_start, self._sums, self.table, self.params)
-                # the next segment starts at the last valid frame, as segment_movement's does
-                self._start, self._q_start = self._t - 1, self._q_last
-                first = _joint_rows(0.0, self._q_last - self._q_last)
-                grown = first + _joint_rows(1 * self.table.frame_time, q - self._q_last)
+        tested = n + 1 >= self.params.min_frames
+        if tested and bool(_over(self.table.rows(n + 1)[n], grown, n + 1, tau, dq, self.params)):
+            closed = _make_segment(self._start, n, self._q_start, self._sums, self.table, self.params)
+            # the next segment starts at the last valid frame, as segment_movement's does
+            self._start, self._q_start = self._t - 1, self._q_last
+            first = _joint_rows(0.0, self._q_last - self._q_last)
+            grown = first + _joint_rows(1 * self.table.frame_time, q - self._q_last)
         self._sums = grown
         self._q_last = q
         return closed
@@ -238,7 +249,7 @@ def segment_movement(Q: np.ndarray, table: GramTable, params: PrimitiveParams) -
     The same segments, bit for bit, as :class:`OnlineSegmenter` fed frame by frame then finished.
     Consecutive segments share their boundary frame; together they cover frames ``0 .. T-1``.
     """
-    T, k = Q.shape
+    T = Q.shape[0]
     dt = table.frame_time
     segments: list[Segment] = []
     start = 0
@@ -249,8 +260,10 @@ def segment_movement(Q: np.ndarray, table: GramTable, params: PrimitiveParams) -
         sums = np.cumsum(_joint_rows((np.arange(n) * dt)[:, None], Q[start : start + n] - Q[start]), axis=0)
         tested = params.min_frames - 1  # a segment shorter than min_frames grows untested
         while True:
-            errors = _fit_errors(table.rows(n)[tested:], sums[tested:], np.arange(tested + 1, n + 1), k)
-            over = np.flatnonzero(errors > params.error_bound)
+            tau = (np.arange(tested, n) * dt)[:, None]
+            dq = Q[start + tested : start + n] - Q[start]
+            lengths = np.arange(tested + 1, n + 1)[:, None]
+            over = np.flatnonzero(_over(table.rows(n)[tested:], sums[tested:], lengths[:, 0], tau, dq, params))
             if over.size or n == left:
                 break
             grown = min(2 * n, left)

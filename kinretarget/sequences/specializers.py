@@ -14,6 +14,11 @@ Each specializer of a pool is free or *assigned* (it represents a movement). For
 
 Recognition (:meth:`SpecializerPool.classify`) activates what learning would, without learning: a vector
 that learning would give to a free specializer is *unknown* (``-1``).
+
+Each specializer also keeps the duration [s] of the movements it represents, learnt by the same rule
+(set when assigned, then :math:`D \leftarrow D + \alpha (d - D)`): the parameter vector holds where a
+movement starts and ends and its velocity slopes, not how long it takes, which playing a learnt sequence
+back needs (:mod:`~kinretarget.sequences.playback`).
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ class SpecializerPool:
         centres: ``(size, dimension)`` the specializers [rad] (rows of free ones are zero).
         assigned: ``(size,)`` which represent a movement.
         activations: ``(size,)`` how often each has been active while learning.
+        durations: ``(size,)`` the duration of the movements each represents [s] (0 for free ones).
         overflows: vectors a full pool gave to its nearest specializer beyond the threshold.
     """
 
@@ -68,6 +74,7 @@ class SpecializerPool:
         self.centres = np.zeros((params.pool_size, dimension))
         self.assigned = np.zeros(params.pool_size, dtype=bool)
         self.activations = np.zeros(params.pool_size, dtype=np.int64)
+        self.durations = np.zeros(params.pool_size)
         self.overflows = 0
 
     @property
@@ -105,8 +112,9 @@ class SpecializerPool:
             return i
         return -1
 
-    def present(self, phi: np.ndarray, rng: np.random.Generator) -> Activation:
-        """Learn from ``phi`` (the module docstring's rule); returns the specializer activated."""
+    def present(self, phi: np.ndarray, rng: np.random.Generator, duration: float = 0.0) -> Activation:
+        """Learn from ``phi`` and the movement's ``duration`` [s] (the module docstring's rule); returns the
+        specializer activated."""
         x = self._check(phi)
         i, d = self.nearest(x)
         if i >= 0 and d <= self.params.d_thresh:
@@ -114,6 +122,7 @@ class SpecializerPool:
         elif self.n_assigned < self.size:
             i = int(rng.choice(np.flatnonzero(~self.assigned)))
             self.centres[i] = x
+            self.durations[i] = duration
             self.assigned[i] = True
             self.activations[i] += 1
             return Activation(i, d, "assigned")
@@ -121,6 +130,7 @@ class SpecializerPool:
             event = "overflow"
             self.overflows += 1
         self.centres[i] += self.params.alpha * (x - self.centres[i])
+        self.durations[i] += self.params.alpha * (duration - self.durations[i])
         self.activations[i] += 1
         return Activation(i, d, event)
 
@@ -132,24 +142,30 @@ class SpecializerPool:
         assigned: np.ndarray,
         activations: np.ndarray,
         overflows: int,
+        durations: np.ndarray,
     ) -> SpecializerPool:
         """A pool in a saved state (what a model file holds).
 
         Raises:
-            InvalidInputError: arrays that do not fit the pool size or each other, or non-finite centres.
+            InvalidInputError: arrays that do not fit the pool size or each other, non-finite centres or
+                durations that are not finite and >= 0.
         """
         centres = np.asarray(centres, dtype=float)
-        shape_ok = centres.ndim == 2 and centres.shape[0] == params.pool_size
-        if not shape_ok or np.shape(assigned) != (params.pool_size,) or np.shape(activations) != (params.pool_size,):
+        durations = np.asarray(durations, dtype=float)
+        n = (params.pool_size,)
+        shape_ok = centres.ndim == 2 and centres.shape[0] == params.pool_size and durations.shape == n
+        if not shape_ok or np.shape(assigned) != n or np.shape(activations) != n:
             raise InvalidInputError(
-                f"a pool of {params.pool_size} specializers needs centres ({params.pool_size}, D), assigned and "
-                f"activations ({params.pool_size},); got {centres.shape}, {np.shape(assigned)}, {np.shape(activations)}"
+                f"a pool of {params.pool_size} specializers needs centres ({params.pool_size}, D), assigned, "
+                f"activations and durations ({params.pool_size},); got {centres.shape}, {np.shape(assigned)}, "
+                f"{np.shape(activations)}, {durations.shape}"
             )
-        if not np.isfinite(centres).all():
-            raise InvalidInputError("specializer centres must be finite numbers [rad]")
+        if not np.isfinite(centres).all() or not (np.isfinite(durations).all() and (durations >= 0).all()):
+            raise InvalidInputError("specializer centres must be finite [rad], durations finite and >= 0 [s]")
         pool = cls(centres.shape[1], params)
         pool.centres = centres.copy()
         pool.assigned = np.asarray(assigned, dtype=bool).copy()
         pool.activations = np.asarray(activations, dtype=np.int64).copy()
+        pool.durations = durations.copy()
         pool.overflows = int(overflows)
         return pool
