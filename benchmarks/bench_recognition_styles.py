@@ -170,7 +170,7 @@ class BaselineLearner:
     reset = update = result = learn = _offline
 
 
-def movement_sequences(template: Repertoire) -> BehaviourLearner:
+def movement_sequences(template: Repertoire) -> MovementSequences:
     """Seed 000's hierarchy on the robot's joint values (30 Hz), with the settings chosen on the dev part:
     shoulder + elbow primitives, ``min_travel`` 0.1 rad (the gestures' smaller movements), 16 HMMs."""
     robot = load_robot(template.robot)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import kinretarget as kr
 from kinretarget.cli import main
 from kinretarget.cli.sequences import frames_at
 from kinretarget.errors import InvalidInputError
@@ -51,6 +52,25 @@ def test_learn_then_recognise_from_files(
         assert out[-1].startswith(f"{name}-2.npz: recognised as {name!r}"), out
         quarters = [line for line in out if "% of" in line]
         assert len(quarters) == 4 and quarters[-1].strip().startswith("100% of"), quarters
+
+
+def test_a_learnt_behaviour_is_played_back_written_and_executed(
+    files: dict[str, list[Path]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model, out = tmp_path / "m.npz", tmp_path / "played"
+    name = sorted(files)[0]
+    assert main(["sequences", "learn", *map(str, files[name]), "--model", str(model), "--name", name]) == 0
+    capsys.readouterr()
+    assert main(["sequences", "play", name, "--model", str(model), "--out", str(out), "--simulate"]) == 0
+    text = capsys.readouterr().out
+    assert f"{name}: " in text and "movements" in text and ": feasible" in text, text
+    played = JointTrajectory.load(out / f"{name}_played.npz")
+    robot = kr.load_robot("hoap")
+    assert played.robot == "hoap" and played.steps(robot).ratio.max() <= 1.0 + 1e-9  # executable: within limits
+    assert (out / f"{name}_played.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / f"{name}_played_execution.json").is_file()
+    assert main(["sequences", "play", "moonwalk", "--model", str(model), "--out", str(out)]) == 2
+    assert "moonwalk" in capsys.readouterr().err
 
 
 def test_a_retimed_trajectory_is_resampled_to_the_model_rate() -> None:

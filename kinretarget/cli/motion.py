@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from kinretarget.sim.control import ControlMode
     from kinretarget.timing import Retiming
 
-__all__ = ["add_commands"]
+__all__ = ["add_commands", "simulate_trajectory"]
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
@@ -198,7 +198,7 @@ def _retiming_line(timing: Retiming) -> str:
     )
 
 
-def _simulate(
+def simulate_trajectory(
     trajectory: JointTrajectory, robot: Robot, stem: Path, *, mode: ControlMode, gui: bool, slow: bool
 ) -> bool:
     """Execute in PyBullet, write the execution report and plot; print the feasibility summary."""
@@ -235,7 +235,7 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
         retime=not args.keep_time,
     )
     if args.simulate:
-        _simulate(trajectory, robot_from_arg(args.robot), stem, mode=args.mode, gui=args.gui, slow=args.slow)
+        simulate_trajectory(trajectory, robot_from_arg(args.robot), stem, mode=args.mode, gui=args.gui, slow=args.slow)
     return 0
 
 
@@ -244,7 +244,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     robot = robot_from_arg(args.robot or trajectory.robot)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     stem = Path(args.out) / Path(args.trajectory).stem
-    _simulate(trajectory, robot, stem, mode=args.mode, gui=args.gui, slow=args.slow)
+    simulate_trajectory(trajectory, robot, stem, mode=args.mode, gui=args.gui, slow=args.slow)
     return 0
 
 
@@ -255,7 +255,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     trajectory, stem = _retarget_files(None, args.robot, out, mapping="nusm", snap=False, skeleton=None, progress=True)
     print()
     robot = robot_from_arg(args.robot)
-    _simulate(trajectory, robot, stem, mode="position", gui=False, slow=False)  # retimed already
+    simulate_trajectory(trajectory, robot, stem, mode="position", gui=False, slow=False)  # retimed already
     return 0
 
 

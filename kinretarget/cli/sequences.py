@@ -1,4 +1,5 @@
-"""The ``sequences`` command: learn movement sequences from joint trajectories (000), recognise them."""
+"""The ``sequences`` command: learn movement sequences from joint trajectories (000), recognise them, play
+them back as executable trajectories."""
 
 from __future__ import annotations
 
@@ -53,9 +54,47 @@ def _model(args: argparse.Namespace, first: JointTrajectory) -> MovementSequence
     return MovementSequences.for_robot(robot, rng=np.random.default_rng(args.seed), rate=rate)
 
 
+def _cmd_play(args: argparse.Namespace) -> int:
+    """Each behaviour named in INPUT played back, made valid and executable, written; executed if asked."""
+    from kinretarget.cli.motion import simulate_trajectory
+    from kinretarget.executable import make_executable
+    from kinretarget.outputs import OutputSet
+    from kinretarget.robots import load_robot
+    from kinretarget.sequences import MovementSequences, play, valid_motion
+    from kinretarget.viz import plot_joints
+
+    if not Path(args.model).exists():
+        raise InvalidInputError(f"{args.model} does not exist: `kinretarget sequences learn ... --model` it first")
+    model = MovementSequences.load(Path(args.model))
+    robot = load_robot(model.layout.robot)
+    missing = [name for name in args.inputs if name not in model.names]
+    if missing:
+        from kinretarget.errors import UnknownNameError
+
+        raise UnknownNameError("behaviour", missing[0], model.names, hint=f"the behaviours {args.model} learnt")
+    out = Path(args.out)
+    for name in args.inputs:
+        shown = play(model, name, robot)
+        motion = valid_motion(shown, robot)
+        trajectory, _ = make_executable(motion, robot)
+        stem = out / f"{name}_played"
+        with OutputSet(out, stem.name) as files:
+            trajectory.save(files.path(".npz"))
+            plot_joints(trajectory, robot, files.path(".png"))
+        print(
+            f"{name}: {len(shown.movements)} movements, {shown.trajectory.time[-1]:.2f} s played, "
+            f"{trajectory.time[-1]:.2f} s executable; wrote {files.final('.npz')} and {files.final('.png')}"
+        )
+        if args.simulate:
+            simulate_trajectory(trajectory, robot, stem, mode="position", gui=False, slow=False)
+    return 0
+
+
 def _cmd_sequences(args: argparse.Namespace) -> int:
     from kinretarget.io import read_joint_trajectory
 
+    if args.action == "play":
+        return _cmd_play(args)
     if args.action == "recognize" and not Path(args.model).exists():
         raise InvalidInputError(f"{args.model} does not exist: `kinretarget sequences learn ... --model` it first")
     trajectories = [read_joint_trajectory(p) for p in args.inputs]  # every input read before anything is learnt
@@ -90,8 +129,12 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     p = sub.add_parser(
         "sequences", help="movement sequences (000): learn them from joint trajectories without labels, recognise"
     )
-    p.add_argument("action", choices=["learn", "recognize"], help="learn into --model, or recognise with it")
-    p.add_argument("inputs", nargs="+", metavar="INPUT", help="joint trajectories (.npz/.csv) of the model's robot")
+    p.add_argument(
+        "action", choices=["learn", "recognize", "play"], help="learn into --model, recognise with it, or play back"
+    )
+    p.add_argument(
+        "inputs", nargs="+", metavar="INPUT", help="joint trajectories (.npz/.csv) of the model's robot; play: names"
+    )
     p.add_argument("--model", required=True, help="the model .npz; learn creates it when missing, else learns on")
     p.add_argument("--robot", default=None, help="learn, new model: the robot (default: the first trajectory's)")
     p.add_argument("--name", default=None, help="learn: the behaviour every INPUT is (default: winner-takes-all)")
@@ -100,4 +143,6 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     )
     p.add_argument("--seed", type=int, default=0, help="learn, new model: the random generator's seed (default 0)")
     p.add_argument("--online", action="store_true", help="recognize: the verdict at 25, 50, 75 and 100 %% of each")
+    p.add_argument("--out", default="out", help="play: the folder of the trajectories and plots (default out/)")
+    p.add_argument("--simulate", action="store_true", help="play: then execute each in PyBullet (headless)")
     p.set_defaults(func=_cmd_sequences)
