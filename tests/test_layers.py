@@ -47,7 +47,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         ),
     ),
     ("execution and plots", ("viz", "sim")),
-    ("learning", ("learner", "recognition", "spaces", "sequences")),
+    ("learning", ("learner", "recognition", "spaces", "sequences", "actions")),
     ("entry points", ("cli",)),
 )
 

@@ -3,10 +3,11 @@ r"""Playing back what a sequence learner represents: symbols -> linear velocity 
 000 had no execution stage. A behaviour's HMM is turned into a motion in three steps:
 
 1. **The most likely specializer sequence** (:func:`most_likely_symbols`): the symbols :math:`o_{1..L}` of
-   largest :math:`P(o_{1..L})` under the HMM, summed over its state paths (the forward recursion), found by
-   a beam search over the assigned specializers (the unknown movement is not one to play). Not the Viterbi
-   path's symbols: a left-right model that splits a movement between states gives it little weight on any
-   one path, and the joint maximum then drops it or repeats its neighbour (measured on the aerobic
+   largest :math:`P(o_{1..L})` under the HMM, summed over its state paths (the forward recursion), plus a
+   Gaussian term per movement for the gap between where it starts and where its primitive was, found by a
+   beam search over the assigned specializers (the unknown movement is not one to play). Not the Viterbi
+   path's symbols: a left-right model that learns two movements in one state gives each little weight on
+   any one path, and the joint maximum over (path, symbols) then drops one (measured on the aerobic
    sequences: docs/sequences.md). ``L`` defaults to the mean length of the sequences the HMM learnt (its
    expected emission counts over its expected starts).
 2. **Each symbol's linear model** (:func:`play`): a specializer holds a movement's initial and final
@@ -46,7 +47,7 @@ if TYPE_CHECKING:
     from kinretarget.robots import Robot
     from kinretarget.sequences.hierarchy import MovementSequences
 
-__all__ = ["Playback", "PlayedMovement", "most_likely_symbols", "play"]
+__all__ = ["Playback", "PlayedMovement", "joint_dtw_distance", "most_likely_symbols", "play", "valid_motion"]
 
 _BEAM = 64
 _MIN_DURATION_FRAMES = 2  # a movement lasts at least two frame steps (a duration of 0: never learnt one)

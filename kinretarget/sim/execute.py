@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import numbers
 import time as wallclock
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -39,7 +40,10 @@ from kinretarget.trajectory import JointTrajectory
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
 
-__all__ = ["execute"]
+#: ``on_step(step, t)``: called after each physics step (index from 1, time [s] on the trajectory's clock).
+StepObserver = Callable[[int, float], None]
+
+__all__ = ["StepObserver", "execute"]
 
 
 def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
@@ -128,7 +132,9 @@ class _Record:
     wall_time: float  # [s]
 
 
-def _run(sim: Simulation, bound: BoundController, plan: Plan, contact_tolerance: float) -> _Record:
+def _run(
+    sim: Simulation, bound: BoundController, plan: Plan, contact_tolerance: float, on_step: StepObserver | None
+) -> _Record:
     """The control loop: command, step, read the state (and the contacts), for every planned step."""
     state, n_steps = sim.state, plan.q.shape[0]
     q, v = state.joint_state()
@@ -146,6 +152,8 @@ def _run(sim: Simulation, bound: BoundController, plan: Plan, contact_tolerance:
         base_rec[k + 1] = state.base_com_state()  # raw: converted once, after the loop
         if sim.self_collision:
             contacts.extend((k + 1, contact) for contact in state.self_contacts(contact_tolerance))
+        if on_step is not None:
+            on_step(k + 1, plan.t_start + (k + 1) * sim.time_step)
     wall = wallclock.perf_counter() - started
     return _Record(q_rec, state.base_poses_from_com(base_rec), contacts, wall)
 
@@ -315,6 +323,7 @@ def execute(
     fall_height: float = 0.1,
     fall_tilt: float = 0.5,
     checker: SelfCollision | None = None,
+    on_step: StepObserver | None = None,
 ) -> Execution:
     """Play a joint trajectory on the simulated robot and compare what it did with the plan.
 
@@ -334,6 +343,9 @@ def execute(
         checker: the collision checker for the approach and the return: where their straight move collides
             they follow a collision-free path. Default: the simulation's
             (:meth:`~kinretarget.sim.world.Simulation.collision_checker`) when it checks self-collision.
+        on_step: called after every physics step with the step's index (1 ..) and its time on the
+            trajectory's clock [s] (negative during the approach): to record what else the simulation
+            holds (an object the robot pushes), without a second loop.
 
     Returns:
         The :class:`Execution` report; events are timed on the trajectory's clock and name the frames of
@@ -360,5 +372,5 @@ def execute(
         hold=hold,
         return_duration=return_duration if return_to_neutral else None,
     )
-    record = _run(sim, bound, plan, contact_tolerance)
+    record = _run(sim, bound, plan, contact_tolerance, on_step)
     return _report(sim, bound, target, plan, record, thresholds)
