@@ -509,6 +509,24 @@ def test_the_robot_returns_to_neutral_after_the_trajectory() -> None:
         assert np.abs(q - sim.body.joints.q_neutral).max() > 0.05
 
 
+def test_an_observer_sees_every_physics_step_on_the_trajectory_clock() -> None:
+    robot = _robot("hoap")
+    seen: list[tuple[int, float]] = []
+    traj = _circle("hoap", frames=30)
+    with Simulation(robot, base="fixed") as sim:
+
+        def record(step: int, t: float) -> None:
+            seen.append((step, t))
+
+        execute(sim, traj, approach=0.5, hold=0.1, return_duration=0.5, on_step=record)
+    steps = np.array([s for s, _ in seen])
+    times = np.array([t for _, t in seen])
+    np.testing.assert_array_equal(steps, np.arange(1, steps.size + 1))  # every step, once, in order
+    np.testing.assert_allclose(np.diff(times), sim.time_step, rtol=1e-9)
+    assert times[0] < 0.0 < traj.time[-1] < times[-1]  # the approach before the trajectory, the return after
+    assert times[-1] == pytest.approx(traj.time[-1] + 0.5, abs=2 * sim.time_step)
+
+
 # ------------------------------------------------------------------------------------------------ spring-damper
 @pytest.mark.parametrize("name", ["talos", "hoap"])
 def test_soft_joints_sag_under_gravity_and_stiff_ones_do_not(name: str) -> None:
