@@ -276,6 +276,7 @@ class PoseSelector:
         if first.status & _MOVED:
             first = solve_single(arm, target, None, q_prev_arm)  # the wanted swivel cannot be held there
         flags = _F_CLAMPED if first.status & _CLAMPED else 0  # plain ints: enum arithmetic costs microseconds
+        free = False  # first is known to be usable and free
         if psi_prev is not None:
             # continuity: the swivel moves by at most max_swivel_step per frame unless it must
             step = _wrap(first.swivel - psi_prev)
@@ -283,11 +284,11 @@ class PoseSelector:
                 capped = psi_prev + math.copysign(self.max_swivel_step, step)
                 alt = solve_single(arm, first.wrist, capped, q_prev_arm)
                 if alt.status & (_UNUSABLE | _MOVED) == 0 and self._free(side, q, alt.q):
-                    first = alt
+                    first, free = alt, True  # not checked again below (~40 % of a resumed plan's checks)
         psi0 = first.swivel
         chosen_q: np.ndarray | None = None
         chosen_psi = psi0
-        if first.status & _UNUSABLE == 0 and self._free(side, q, first.q):
+        if free or (first.status & _UNUSABLE == 0 and self._free(side, q, first.q)):
             chosen_q = first.q
             if self.lower_elbow:
                 for o in self._lower_offsets(psi0):

@@ -164,6 +164,114 @@ def test_the_plan_prefers_one_jump_to_a_flip_spread_over_several_fast_steps(weig
     assert q[-1] == pytest.approx(3.6)
 
 
+@pytest.mark.parametrize("has_before", [True, False])
+def test_the_shortest_path_over_the_step_table_is_the_cheapest_of_all_paths(has_before: bool) -> None:
+    # the steps' costs are tabled once per window and shared by its shortest paths: the path over the table
+    # must be the cheapest by brute force, with nodes removed (inf) as collisions are found
+    from itertools import product
+
+    from kinretarget.continuity.kernels import step_cost
+    from kinretarget.continuity.paths import path_over, step_costs
+
+    rng = np.random.default_rng(3)
+    L, K = 4, 3
+    limits, jumps = rng.uniform(0.2, 1.0, (L, 4)), rng.uniform(0.2, 0.6, L)
+    for trial in range(30):
+        cand = rng.normal(0.0, 0.8, (L, K, 4))
+        node = rng.uniform(0.0, 2.0, (L, K))
+        node[rng.uniform(size=(L, K)) < 0.25] = np.inf
+        node[:, trial % K] = rng.uniform(0.0, 2.0, L)  # one column stays: a path exists
+        before = rng.normal(0.0, 0.8, 4) if has_before else None
+        table = step_costs(cand, before, limits, jumps, 1e3, 1e4)
+        path = path_over(node, table, has_before)
+
+        def cost(p: tuple[int, ...], node=node, cand=cand, before=before) -> float:
+            c = sum(node[t, k] for t, k in enumerate(p))
+            if before is not None:
+                c += step_cost(before, cand[0, p[0]], limits[0], jumps[0], 1e3, 1e4)
+            for t in range(1, L):
+                c += step_cost(cand[t - 1, p[t - 1]], cand[t, p[t]], limits[t], jumps[t], 1e3, 1e4)
+            return c
+
+        best = min(cost(p) for p in product(range(K), repeat=L))
+        assert cost(tuple(int(k) for k in path)) == pytest.approx(best, rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["g1", "talos"])  # offset shoulders
+def test_the_compiled_offset_tracks_are_the_frame_by_frame_refinement(robots: dict[str, kr.Robot], name: str) -> None:
+    # one compiled call per window must give, bit for bit, the tracks of refine_candidates called frame by
+    # frame (the loop it replaces), also where tracks leave the limits and stay
+    from kinretarget.continuity.candidates import _offset_tracks
+    from kinretarget.continuity.jumps import wrap
+    from kinretarget.continuity.kernels import swivels
+    from kinretarget.ik.fast import refine_candidates
+
+    robot = robots[name]
+    rng = np.random.default_rng(5)
+    for side, arm in robot.arms.items():
+        L, M, cap = 40, 12, 0.2
+        P = smooth_paths(arm, list(rng.uniform(-1.0, 1.0, 9)), L)
+        ref = rng.uniform(-np.pi, np.pi, L)
+        offsets = wrap(2.0 * np.pi * np.arange(M) / M)
+        q_before = robot.q_neutral[arm.q_index].copy()
+        _, elbow0 = arm.forward_fast(q_before[None, :])
+        q, psi, valid = np.zeros((L, M + 1, 4)), np.zeros((L, M + 1)), np.zeros((L, M + 1), dtype=bool)
+        _offset_tracks(arm, P, ref, offsets, cap, q_before, elbow0, q, psi, valid)
+        prev, prev_elbow = np.repeat(q_before[None, :], M, axis=0), np.repeat(elbow0, M, axis=0)
+        for t in range(L):
+            Pm = np.ascontiguousarray(np.broadcast_to(P[t], (M, 3)))
+            here = swivels(arm.shoulder, prev_elbow, Pm)
+            psis = here + np.clip(wrap(ref[t] + offsets - here), -cap, cap)
+            q_t, elbow, inside = refine_candidates(arm, Pm, psis, prev)
+            prev = np.where(inside[:, None], q_t, prev)
+            prev_elbow = np.where(inside[:, None], elbow, prev_elbow)
+            np.testing.assert_array_equal(q[t, :M], q_t, err_msg=f"{side} frame {t}")
+            np.testing.assert_array_equal(psi[t, :M], psis)
+            np.testing.assert_array_equal(valid[t, :M], inside)
+        assert valid[:, :M].any() and not valid[:, :M].all()  # both kinds of frames were compared
+
+
+def test_a_frame_is_selected_with_no_configuration_checked_twice(robots: dict[str, kr.Robot]) -> None:
+    # the capped swivel's pose, once found free, is not checked again as the frame's pose: no configuration
+    # is checked twice in one frame, and every pose selected is still free and inside the limits
+    robot = robots["hoap"]
+    checker = SelfCollision.build(robot)
+
+    class Counting:
+        """The checker, with its per-arm queries counted (the selector resolves them once)."""
+
+        def __init__(self) -> None:
+            self.seen: list[bytes] = []
+
+        def arm_query(self, side: str):
+            query = checker.arm_query(side)
+
+            def counted(q: np.ndarray) -> bool:
+                self.seen.append(q.tobytes())
+                return query(q)
+
+            return counted
+
+    counting = Counting()
+    selector = PoseSelector(robot, checker=counting, lower_elbow=False, max_swivel_step=0.05)  # type: ignore[arg-type]
+    arm = robot.arms["left"]
+    paths = smooth_paths(arm, [1.0, 0.8, 0.6, 0.1, 0.5, 0.9, 2.0, 1.0, 0.5], 90)
+    wanted = np.random.default_rng(0).uniform(-np.pi, np.pi, 90)  # far from the previous: the cap is taken
+    q = robot.q_neutral.copy()
+    psi = float("nan")
+    capped = 0
+    for t in range(paths.shape[0]):
+        counting.seen.clear()
+        got = selector.select_arm("left", paths[t], q, psi, float(wanted[t]))
+        assert len(set(counting.seen)) == len(counting.seen)
+        if not got.status & int(PoseStatus.HELD):
+            assert not checker.arm_in_collision("left", q)
+            assert np.all((q[arm.q_index] >= arm.lower - 1e-7) & (q[arm.q_index] <= arm.upper + 1e-7))
+        capped += bool(np.isfinite(psi) and np.isfinite(got.swivel) and abs(got.swivel - psi) <= 0.05 + 1e-9)
+        psi = got.swivel if np.isfinite(got.swivel) else psi
+    assert capped > 10  # the capped branch was exercised
+
+
 def smooth_paths(arm: kr.Arm, c: list[float], T: int) -> np.ndarray:
     """A smooth wrist path inside the arm's reach: a point in front of the shoulder moved by sinusoids
     (amplitudes ``c[0:3]``, phases ``c[3:6]``, frequencies ``1 + |c[6:9]|`` per second) [m]."""

@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinretarget.continuity.jumps import wrap
-from kinretarget.continuity.kernels import spherical_tracks, swivels
-from kinretarget.ik.fast import refine_candidates
+from kinretarget.continuity.kernels import offset_tracks, spherical_tracks
+from kinretarget.ik.fast import DEFAULT_REFINER
 
 if TYPE_CHECKING:
     from kinretarget.arms import Arm
@@ -112,17 +112,11 @@ def _offset_tracks(
     psi: np.ndarray,
     valid: np.ndarray,
 ) -> None:
-    """The tracks of an offset shoulder (refined numerically), as :func:`spherical_tracks` does in closed
-    form, into the first ``M`` columns of ``q``, ``psi`` and ``valid``; a track that leaves the joint limits
-    stays where it was."""
-    M = offsets.shape[0]
-    prev = np.repeat(q_before[None, :], M, axis=0)
-    prev_elbow = np.repeat(elbow0, M, axis=0)
-    for t in range(P.shape[0]):
-        Pm = np.ascontiguousarray(np.broadcast_to(P[t], (M, 3)))
-        here = swivels(arm.shoulder, prev_elbow, Pm)
-        psis = here + np.clip(wrap(ref[t] + offsets - here), -cap, cap)
-        q_t, elbow, inside = refine_candidates(arm, Pm, psis, prev)
-        prev = np.where(inside[:, None], q_t, prev)
-        prev_elbow = np.where(inside[:, None], elbow, prev_elbow)
-        q[t, :M], psi[t, :M], valid[t, :M] = q_t, psis, inside
+    """The tracks of an offset shoulder (refined numerically, :func:`offset_tracks`), as
+    :func:`spherical_tracks` does in closed form, into the first ``M`` columns of ``q``, ``psi`` and
+    ``valid``; a track that leaves the joint limits stays where it was."""
+    offset_tracks(
+        arm.constants, arm.shoulder, np.ascontiguousarray(P, dtype=float), ref, offsets, cap,
+        np.ascontiguousarray(q_before, dtype=float), elbow0[0], DEFAULT_REFINER.options,
+        np.ascontiguousarray(arm.lower, dtype=float), np.ascontiguousarray(arm.upper, dtype=float), q, psi, valid,
+    )  # fmt: skip

@@ -1,5 +1,6 @@
-"""The continuity plan's compiled kernels: the step cost and the shortest path over a window's candidates
-(:func:`viterbi`), swivels of small batches, and the closed-form candidate tracks of a spherical arm."""
+"""The continuity plan's compiled kernels: the step cost, the table of a window's steps and the shortest
+path over its candidates (:func:`step_table`, :func:`viterbi`), swivels of small batches, and the
+closed-form candidate tracks of a spherical arm."""
 
 from __future__ import annotations
 
@@ -7,10 +8,19 @@ import math
 
 import numpy as np
 
-from kinretarget.ik.fast import PREVIOUS, circle_basis_one, solve_pose
+from kinretarget.ik.fast import (
+    LIMIT_TOL,
+    PREVIOUS,
+    REFINE_TOL,
+    circle_basis_one,
+    refine_one,
+    screw_one,
+    solve_pose,
+    wrap_one,
+)
 from kinretarget.jit import njit
 
-__all__ = ["spherical_tracks", "step_cost", "swivels", "viterbi"]
+__all__ = ["offset_tracks", "spherical_tracks", "step_cost", "step_table", "swivels", "viterbi"]
 
 
 @njit(cache=True)
@@ -37,8 +47,7 @@ def step_cost(a: np.ndarray, b: np.ndarray, limit: np.ndarray, jump: float, over
 
 
 @njit(cache=True)
-def viterbi(
-    node: np.ndarray,
+def step_table(
     cand: np.ndarray,
     before: np.ndarray,
     has_before: bool,
@@ -47,9 +56,26 @@ def viterbi(
     overspeed: float,
     weight: float,
 ) -> np.ndarray:
-    """The cheapest path through ``node (L, K)`` (inf: not a node) over candidates ``cand (L, K, 4)``;
-    ``limits (L, 4)``: the step limits into each frame [rad]; ``jumps (L,)``: the smallest jump into each
-    frame [rad]. Ties go to the lower index."""
+    """The cost of every step of a window ``(L, K, K)``: entry ``[t, k, i]`` of the step from candidate ``i``
+    of frame ``t - 1`` to candidate ``k`` of frame ``t`` (row 0: from ``before`` in ``[0, k, 0]``, if
+    ``has_before``), over candidates ``cand (L, K, 4)``; ``limits (L, 4)`` and ``jumps (L,)`` as in
+    :func:`viterbi`. A plan runs several shortest paths over the same steps (one per collision found)."""
+    L, K = cand.shape[0], cand.shape[1]
+    table = np.zeros((L, K, K))
+    if has_before:
+        for k in range(K):
+            table[0, k, 0] = step_cost(before, cand[0, k], limits[0], jumps[0], overspeed, weight)
+    for t in range(1, L):
+        for k in range(K):
+            for i in range(K):
+                table[t, k, i] = step_cost(cand[t - 1, i], cand[t, k], limits[t], jumps[t], overspeed, weight)
+    return table
+
+
+@njit(cache=True)
+def viterbi(node: np.ndarray, table: np.ndarray, has_before: bool) -> np.ndarray:
+    """The cheapest path through ``node (L, K)`` (inf: not a node) with the step costs of
+    :func:`step_table`. Ties go to the lower index."""
     L, K = node.shape
     cost = np.empty(K)
     new = np.empty(K)
@@ -57,7 +83,7 @@ def viterbi(
     for k in range(K):
         c = node[0, k]
         if has_before and c < np.inf:
-            c += step_cost(before, cand[0, k], limits[0], jumps[0], overspeed, weight)
+            c += table[0, k, 0]
         cost[k] = c
     for t in range(1, L):
         for k in range(K):
@@ -65,7 +91,7 @@ def viterbi(
             if node[t, k] < np.inf:
                 for i in range(K):
                     if cost[i] < np.inf:
-                        c = cost[i] + step_cost(cand[t - 1, i], cand[t, k], limits[t], jumps[t], overspeed, weight)
+                        c = cost[i] + table[t, k, i]
                         if c < best:
                             best, arg = c, i
             new[k] = best + node[t, k]
@@ -144,3 +170,89 @@ def spherical_tracks(
             psi[t, m] = p
             clamped[t, m] = out[8]
             inside[t, m] = out[9]
+
+
+@njit(cache=True)
+def _swivel_of(S: np.ndarray, elbow: np.ndarray, wrist: np.ndarray) -> float:
+    """The swivel [rad] of one ``elbow (3,)`` about the line from ``S`` to ``wrist (3,)``, operation for
+    operation as :func:`kinretarget.ik.refine.swivel_angles` computes it with numpy (its ``einsum`` adds the
+    three products as ``(x + z) + y``, measured): the offset tracks' swivel test gives the same answers."""
+    v0, v1, v2 = wrist[0] - S[0], wrist[1] - S[1], wrist[2] - S[2]
+    d = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if not d > 0.0:
+        d = 1.0
+    e1, e2 = circle_basis_one((v0 / d, v1 / d, v2 / d))
+    r0, r1, r2 = elbow[0] - S[0], elbow[1] - S[1], elbow[2] - S[2]
+    y = (r0 * e2[0] + r2 * e2[2]) + r1 * e2[1]
+    x = (r0 * e1[0] + r2 * e1[2]) + r1 * e1[1]
+    return math.atan2(y, x)
+
+
+@njit(cache=True)
+def offset_tracks(
+    C: np.ndarray,
+    S: np.ndarray,
+    P: np.ndarray,
+    ref: np.ndarray,
+    offsets: np.ndarray,
+    cap: float,
+    q_before: np.ndarray,
+    elbow_before: np.ndarray,
+    options: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    cand: np.ndarray,
+    psi: np.ndarray,
+    inside: np.ndarray,
+) -> None:
+    """The candidate tracks of an offset arm over a window (refined numerically), into ``cand (L, >=M, 4)``,
+    ``psi`` and ``inside (L, >=M)``: what :func:`spherical_tracks` does in closed form, each frame's ``M``
+    tracks as :func:`kinretarget.ik.fast.refine_candidates` refines them from their previous poses (the
+    same kernels in the same order, in one compiled call per window instead of ~20 numpy calls per frame);
+    a track that leaves the joint limits ``lower``, ``upper (4,)`` [rad] (or whose refinement fails) stays
+    where it was. ``options``: the refiner's (``DEFAULT_REFINER.options``)."""
+    L, M = P.shape[0], offsets.shape[0]
+    converged_below = max(options[REFINE_TOL], 1e-9)
+    prev = np.empty((M, 4))
+    elbow = np.empty((M, 3))
+    for m in range(M):  # element-wise, as in viterbi
+        for j in range(4):
+            prev[m, j] = q_before[j]
+        for j in range(3):
+            elbow[m, j] = elbow_before[j]
+    wrists = np.empty((M, 3))
+    q = np.empty(4)
+    W, E = np.empty(3), np.empty(3)
+    JW, JE = np.empty((3, 4)), np.empty((3, 4))
+    e1, e2 = np.empty(3), np.empty(3)
+    for t in range(L):
+        for m in range(M):
+            wrists[m, 0], wrists[m, 1], wrists[m, 2] = P[t, 0], P[t, 1], P[t, 2]
+        here = swivels(S, elbow, wrists)
+        v0, v1, v2 = P[t, 0] - S[0], P[t, 1] - S[1], P[t, 2] - S[2]
+        d = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        a, b = circle_basis_one((v0 / d, v1 / d, v2 / d))  # the target's swivel frame
+        e1[0], e1[1], e1[2] = a
+        e2[0], e2[1], e2[2] = b
+        for m in range(M):
+            w = (ref[t] + offsets[m] - here[m] + math.pi) % (2.0 * math.pi) - math.pi
+            p = here[m] + min(max(w, -cap), cap)
+            for j in range(4):
+                q[j] = prev[m, j]
+            refine_one(C, q, P[t], p, e1, e2, options)
+            screw_one(C, q, W, E, JW, JE)
+            dx, dy, dz = W[0] - P[t, 0], W[1] - P[t, 1], W[2] - P[t, 2]
+            ok = math.sqrt(dx * dx + dy * dy + dz * dz) < converged_below
+            for j in range(4):
+                q[j] = wrap_one(q[j], lower[j], upper[j])[0]
+                ok = ok and q[j] >= lower[j] - LIMIT_TOL and q[j] <= upper[j] + LIMIT_TOL
+            ok = ok and abs((_swivel_of(S, E, W) - p + math.pi) % (2.0 * math.pi) - math.pi) < 1e-6
+            for j in range(4):
+                cand[t, m, j] = q[j]
+            psi[t, m] = p
+            inside[t, m] = ok
+            if ok:
+                for j in range(4):
+                    prev[m, j] = q[j]
+                for j in range(3):
+                    elbow[m, j] = E[j]

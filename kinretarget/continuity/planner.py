@@ -13,7 +13,7 @@ import numpy as np
 
 from kinretarget.continuity.candidates import WindowCandidates, window_candidates
 from kinretarget.continuity.jumps import arm_jumps, hand_steps, wrap
-from kinretarget.continuity.paths import free_path, shortest_path
+from kinretarget.continuity.paths import free_path, path_over, shortest_path, step_costs
 from kinretarget.errors import InvalidInputError
 from kinretarget.poses import PoseSelector, TrackResult
 from kinretarget.status import PoseStatus
@@ -271,9 +271,12 @@ class ContinuityPlanner:
         query = checker.arm_query(side)  # one row at a time: a batch's threads cost more than a few checks
         frames = Q[a:b]
 
+        # the steps' costs do not change as collisions are found: computed once for every shortest path
+        table = step_costs(window.q, start, step_limits, jump_steps, self.overspeed_weight, self.jump_weight)
+
         def free(costs: np.ndarray) -> np.ndarray:
             def shortest(c: np.ndarray) -> np.ndarray:
-                return self._shortest_path(c, window.q, start, step_limits, jump_steps)
+                return path_over(c, table, start is not None)
 
             return free_path(np.where(window.valid, costs, np.inf), shortest, window, frames, idx, query)
 

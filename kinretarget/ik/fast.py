@@ -26,24 +26,35 @@ The pieces:
   and the swivel nearest a given one in each.
 - for callers that are compiled too: :func:`solve_pose` (the closed-form kernel: chain array, target,
   swivel, reference joint values, options :data:`PREVIOUS` / :data:`LIMITS_FIRST`), :func:`solve_one`
-  (the same with every number apart), :func:`circle_basis_one`, :data:`FLAG`.
+  (the same with every number apart), :func:`circle_basis_one`, :data:`FLAG`; for offset arms the
+  refiner's own kernels, :func:`refine_one` (one sample's three phases, ``q`` in place, with
+  :data:`DEFAULT_REFINER`'s ``options``; :data:`REFINE_TOL` indexes their tolerance), :func:`screw_one`
+  (the screw model's forward kinematics), :func:`wrap_one` and :data:`LIMIT_TOL`, so that a compiled loop
+  (:func:`kinretarget.continuity.kernels.offset_tracks`) runs them in the order ``refine_candidates`` does.
 """
 
 from __future__ import annotations
 
 from kinretarget.ik.batch import ClosedForm, solve_batch
+from kinretarget.ik.geometry import screw_one
 from kinretarget.ik.intervals import MAX_ARCS, intervals_one, nearest_inside
-from kinretarget.ik.kernel import LIMITS_FIRST, PREVIOUS, PoseTuple, solve_one, solve_pose
+from kinretarget.ik.kernel import LIMIT_TOL, LIMITS_FIRST, PREVIOUS, PoseTuple, solve_one, solve_pose, wrap_one
 from kinretarget.ik.methods import solve_single
 from kinretarget.ik.numerics import FLAG, circle_basis_one
 from kinretarget.ik.offset import refine_candidates
+from kinretarget.ik.refine import DEFAULT_REFINER
+from kinretarget.ik.refine_kernels import _TOL as REFINE_TOL
+from kinretarget.ik.refine_kernels import _refine_one as refine_one
 from kinretarget.ik.solution import Candidates, OnePose
 
 __all__ = [
+    "DEFAULT_REFINER",
     "FLAG",
     "LIMITS_FIRST",
+    "LIMIT_TOL",
     "MAX_ARCS",
     "PREVIOUS",
+    "REFINE_TOL",
     "Candidates",
     "ClosedForm",
     "OnePose",
@@ -52,8 +63,11 @@ __all__ = [
     "intervals_one",
     "nearest_inside",
     "refine_candidates",
+    "refine_one",
+    "screw_one",
     "solve_batch",
     "solve_one",
     "solve_pose",
     "solve_single",
+    "wrap_one",
 ]
