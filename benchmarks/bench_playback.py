@@ -8,7 +8,8 @@ position control, DIRECT). Per sequence: the symbols against the demonstrations'
 pose selector's convex checker) before and after, feasibility and the worst joint RMS tracking error, the
 joint-space DTW distance of the valid motion to its own demonstrations and to the nearest other
 sequence's (:func:`~kinretarget.sequences.joint_dtw_distance`), and the time of each stage; with
-``end_bound`` off (000's segmentation) and at 0.25 rad.
+``end_bound`` off (000's segmentation) and at 0.25 rad. The demonstrations themselves (the first of each
+sequence) are made executable and executed too: 000's data shown in PyBullet.
 
 Run: ``python benchmarks/bench_playback.py [--out docs/figures/sequences]``.
 """
@@ -38,6 +39,7 @@ from kinretarget.sequences import (
     PrimitiveParams,
     joint_dtw_distance,
     perform,
+    performance_trajectory,
     play,
     valid_motion,
 )
@@ -107,6 +109,25 @@ def play_and_execute(
     )  # fmt: skip
 
 
+def demonstrations_executed(robot: kr.Robot, demos: Mapping[str, Sequence[np.ndarray]]) -> list[str]:
+    """Rows: the first demonstration of each sequence made executable and executed (000 §4.3 shown in
+    PyBullet): feasible, worst joint RMS, colliding frames, the retimed duration."""
+    checker = SelfCollision.build(robot)
+    rows = ["| sequence | frames | colliding frames | motion [s] (executable) | PyBullet | worst joint RMS [rad] |"]
+    rows.append("|---|---:|---:|---|---|---:|")
+    for name, performances in demos.items():
+        shown = performance_trajectory(robot, performances[0])
+        colliding = int(checker.in_collision_batch(shown.configurations(robot)).sum())
+        executable, _ = make_executable(shown, robot, checker)
+        with Simulation(robot, base="fixed") as sim:
+            run = execute(sim, executable)
+        rows.append(
+            f"| {name} | {shown.n_frames} | {colliding} | {shown.time[-1]:.2f} → {executable.time[-1]:.2f} | "
+            f"{'yes' if run.feasible else 'NO'} | {np.max(run.joint_rms):.4f} |"
+        )
+    return rows
+
+
 def summary(robot: str, label: str, played: Sequence[Played]) -> str:
     """The last row: feasible behaviours, the ones nearest their own references, the largest DTW ratio."""
     scored = [p for p in played if not math.isnan(p.own)]
@@ -134,9 +155,13 @@ def main() -> int:
         played = [play_and_execute(h, robot, name, demos) for name in h.names]
         rows += [p.row(robot.name, label) for p in played] + [summary(robot.name, label, played)]
         print("\n".join(rows[-len(played) - 1 :]), flush=True)
+    shown = demonstrations_executed(robot, demos)
+    print("\n".join(shown), flush=True)
     command = "python benchmarks/bench_playback.py " + " ".join(sys.argv[1:])
     text = ["# Seed 000: learnt aerobic sequences played back and executed", "", f"`{command}` ({machine()})", ""]
     text += ["4 labelled demonstrations of each sequence, 1 deg of noise; DTW against those demonstrations.", ""]
+    text += ["The demonstrations (the first of each sequence), made executable and executed:", "", *shown, ""]
+    text += ["Each learnt sequence played back:", ""]
     path = atomic_write_text(args.out / "playback.md", "\n".join([*text, *rows, ""]))
     print(f"wrote {path}")
     return 0

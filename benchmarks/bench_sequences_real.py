@@ -8,7 +8,8 @@ in the kinretarget cache). The development / evaluation split is the recognition
 every figure below is measured on the eval part:
 
 1. **Reconstruction** (000 Fig. 4) of novel real movements by the base primitives' linear velocity
-   models: per eval clip and primitive, the RMS and the largest joint-space error [rad] of
+   models (the Bandai eval clips, and the bundled CMU clip 13_26 retargeted the same way): per clip and
+   primitive, the RMS and the largest joint-space error [rad] of
    :func:`~kinretarget.sequences.reconstruct` against the clip, the largest among the clips without a
    joint step above 1 rad (the jumps the retargeting still leaves, issue 12: a linear model cannot follow
    them), and the segments per second, with ``end_bound`` off (000's rule) and at 0.25 rad; and a figure
@@ -39,8 +40,10 @@ from bench_recognition_styles import BANDAI, movement_sequences
 
 import kinretarget as kr
 from kinretarget.atomic import atomic_write_text
-from kinretarget.recognition import Repertoire
+from kinretarget.io import bundled_clip
+from kinretarget.recognition import FrontEnd, Repertoire
 from kinretarget.recognition.bandai import GesturePerformance, bandai_performances
+from kinretarget.retarget import Retargeter
 from kinretarget.sequences import (
     MovementSequences,
     PrimitiveParams,
@@ -61,8 +64,17 @@ def _arms(robot: kr.Robot) -> MovementSequences:
     return MovementSequences.for_robot(robot, rng=np.random.default_rng(0), rate=RATE, primitives=arm_primitives(robot))
 
 
-def reconstruction(robot: kr.Robot, perfs: list[GesturePerformance], end_bound: float) -> list[str]:
-    """Rows: the reconstruction error of the eval clips' primitives at ``end_bound``."""
+def cmu_clip(robot: kr.Robot) -> GesturePerformance:
+    """The bundled CMU clip (13_26) retargeted onto ``robot`` at 30 Hz, as a performance of joint values."""
+    seen = FrontEnd(Retargeter(robot), "paths").observe(bundled_clip(), "cmu-13-26")
+    assert seen.trajectory is not None  # observe() retargets
+    return GesturePerformance("cmu-13-26", "cmu", "026", 1, seen.trajectory.positions)
+
+
+def reconstruction(
+    robot: kr.Robot, perfs: list[GesturePerformance], end_bound: float, what: str = "Bandai eval"
+) -> list[str]:
+    """Rows: the reconstruction error of the clips' primitives at ``end_bound``."""
     params = PrimitiveParams(min_travel=0.1, end_bound=end_bound)
     h = _arms(robot)
     table = GramTable(1.0 / RATE)
@@ -79,9 +91,9 @@ def reconstruction(robot: kr.Robot, perfs: list[GesturePerformance], end_bound: 
     r, w, ok = np.degrees(rms), np.degrees(worst), np.array(smooth)
     label = "off (000)" if not np.isfinite(end_bound) else f"{end_bound:g} rad"
     return [
-        f"| {robot.name} | {label} | {len(rms)} | {np.median(r):.2f} | {np.percentile(r, 95):.2f} | "
+        f"| {robot.name} | {what} | {label} | {len(rms)} | {np.median(r):.2f} | {np.percentile(r, 95):.2f} | "
         f"{np.median(w):.2f} | {np.percentile(w, 95):.2f} | {w.max():.1f} | {int((~ok).sum())} | "
-        f"{w[ok].max():.1f} | {np.median(per_second):.2f} |"
+        f"{f'{w[ok].max():.1f}' if ok.any() else 'n/a'} | {np.median(per_second):.2f} |"
     ]
 
 
@@ -104,17 +116,19 @@ def main() -> int:
     if not BANDAI.is_dir():
         print(f"no Bandai data at {BANDAI}: nothing to measure")
         return 1
-    head = ["| robot | end_bound | clip x primitive | RMS median [deg] | RMS p95 | max median [deg] | max p95 | max |"]
-    head[0] += " with a > 1 rad step | max without [deg] | segments / s |"
-    recon = [*head, "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    head = ["| robot | clips | end_bound | clip x primitive | RMS median [deg] | RMS p95 | max median [deg] |"]
+    head[0] += " max p95 | max | with a > 1 rad step | max without [deg] | segments / s |"
+    recon = [*head, "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     play_rows = list(HEADER)
     for name in args.robots:
         robot = kr.load_robot(name)
         perfs, template = bandai_performances(BANDAI, name, kind="joints")
         evals = [p for p in perfs if p.part == "eval"]
+        cmu = cmu_clip(robot)
         for bound in (np.inf, 0.25):
             recon += reconstruction(robot, evals, bound)
-            print(recon[-1], flush=True)
+            recon += reconstruction(robot, [cmu], bound, "CMU 13_26 (bundled)")
+            print("\n".join(recon[-2:]), flush=True)
         clip = next(p for p in evals if (p.gesture, p.style, p.take) == FIGURE_CLIP)
         h = MovementSequences.for_robot(
             robot, rng=np.random.default_rng(0), rate=RATE, primitives=arm_primitives(robot)
