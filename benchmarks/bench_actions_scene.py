@@ -1,0 +1,139 @@
+"""Seed 001 in PyBullet (issue 17 §1, §3): the robot pushes a box, the pushes are learnt, requested pushes made.
+
+1. **Scene**: ``push_setup(robot)`` then ``run_push`` for each direction of the scene and distances of 0.1 to
+   0.25 of the arm's reach: the box's displacement against the request (direction error [deg], distance
+   error [%]), the simulated time over the wall time.
+2. **Learning**: an :class:`~kinretarget.actions.ActionLearner` is shown the recorded box trajectories
+   (seeded order): the classes found, and the parameter (the distance the learner measures) against the
+   box's real displacement.
+3. **Generation**: for each learnt class and requested distances across the demonstrated range, the class's
+   learnt object path (``object_path``) gives the push direction (the scene's direction nearest its end),
+   the robot pushes in PyBullet, and the box's real displacement is compared with the request. Goal (issue
+   17): direction right in >= 95 % of requests, distance error <= 20 %.
+
+Run: ``python benchmarks/bench_actions_scene.py [--robots hoap]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+from bench_ik import machine
+
+import kinretarget as kr
+from kinretarget.actions import ActionLearner, ObjectDemo
+from kinretarget.actions.scene import PushRecord, PushSetup, direction_error, learner_params, push_setup, run_push
+from kinretarget.errors import InvalidInputError
+from kinretarget.poses import PoseSelector
+
+SHARES = (0.1, 0.15, 0.2, 0.25)  # push distances [reach]
+REQUESTS = (0.12, 0.18, 0.22)  # requested distances [reach], inside the demonstrated range
+
+
+def scene(robot: kr.Robot, setup: PushSetup, selector: PoseSelector) -> tuple[list[PushRecord], list[str]]:
+    """Every push of the scene, and its table rows."""
+    records, rows = [], []
+    for direction in setup.directions:
+        for share in SHARES:
+            distance = share * setup.reach
+            record = run_push(setup, robot, direction, distance, selector)
+            records.append(record)
+            along = float(record.moved @ setup.direction(direction))
+            simulated = float(record.time[-1] - record.time[0])
+            rows.append(
+                f"| {robot.name} | {direction} | {1000 * distance:.1f} | {1000 * along:.1f} | "
+                f"{100 * (along - distance) / distance:+.0f} | {math.degrees(direction_error(record, setup)):.1f} | "
+                f"{'yes' if record.feasible else 'NO'} | {simulated / record.wall_time:.1f} |"
+            )
+    return records, rows
+
+
+def learn(records: list[PushRecord], setup: PushSetup, seed: int = 0) -> tuple[ActionLearner, list[str]]:
+    """The learner after the recorded pushes in a seeded order; rows: classes and parameter errors."""
+    learner = ActionLearner(learner_params(setup))
+    order = np.random.default_rng(seed).permutation(len(records))
+    labels: dict[str, set[int]] = {}
+    errors = []
+    for k in order:
+        r = records[k]
+        shown = learner.present(ObjectDemo(r.p_world_box, r.time))
+        labels.setdefault(r.direction, set()).add(-1 if shown.label is None else shown.label)
+        real = float(np.linalg.norm(r.moved[:2]))
+        errors.append(abs(shown.parameter - real) / real)
+    pure = all(len(v) == 1 for v in labels.values()) and len({next(iter(v)) for v in labels.values()}) == len(labels)
+    found = "one per direction" if pure else str(labels)
+    rows = [
+        f"- {setup.robot}: {len(records)} pushes, {len(learner.classes)} classes ({found}); the parameter against "
+        f"the real displacement: median {100 * np.median(errors):.1f} %, max {100 * max(errors):.1f} %"
+    ]
+    return learner, rows
+
+
+def generate(
+    robot: kr.Robot, setup: PushSetup, selector: PoseSelector, learner: ActionLearner
+) -> tuple[list[str], float, float]:
+    """Rows of the requested pushes; the share with the right direction, the median distance error."""
+    rows, right, errors = [], 0, []
+    for label in learner.classes:
+        path = learner.object_path(label, setup.max_distance)
+        end = path[-1] / max(float(np.linalg.norm(path[-1])), 1e-12)
+        direction = max(setup.directions, key=lambda d: float(setup.direction(d) @ end))
+        for share in REQUESTS:
+            wanted = share * setup.reach
+            try:
+                record = run_push(setup, robot, direction, wanted, selector)
+            except InvalidInputError as exc:
+                rows.append(f"| {label} | {direction} | {1000 * wanted:.1f} | failed: {exc} | | |")
+                continue
+            moved = record.moved
+            error_deg = math.degrees(
+                math.acos(np.clip(moved[:2] @ end[:2] / max(np.linalg.norm(moved[:2]), 1e-12), -1, 1))
+            )
+            along = float(moved @ end)
+            right += error_deg < 20.0
+            errors.append(abs(along - wanted) / wanted)
+            rows.append(
+                f"| {label} | {direction} | {1000 * wanted:.1f} | {1000 * along:.1f} | {error_deg:.1f} | "
+                f"{100 * (along - wanted) / wanted:+.0f} |"
+            )
+    n = len(learner.classes) * len(REQUESTS)
+    return rows, right / n, float(np.median(errors)) if errors else math.nan
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=["hoap"])
+    args = ap.parse_args()
+    print(f"machine: {machine()}")
+    head = "| robot | direction | requested [mm] | moved [mm] | distance error [%] | direction error [deg] | PyBullet |"
+    print(head + " simulated / wall time |")
+    print("|---|---|---:|---:|---:|---:|---|---:|")
+    for name in args.robots:
+        robot = kr.load_robot(name)
+        setup, selector = push_setup(robot), PoseSelector(robot)
+        start = time.perf_counter()
+        try:
+            records, rows = scene(robot, setup, selector)
+        except InvalidInputError as exc:
+            print(f"| {name} | failed: {exc} |")
+            continue
+        print("\n".join(rows), flush=True)
+        print(f"({len(records)} pushes in {time.perf_counter() - start:.0f} s)")
+        learner, learnt = learn(records, setup)
+        print("\n".join(learnt))
+        gen, right, error = generate(robot, setup, selector, learner)
+        print("| class | direction | requested [mm] | moved along the class [mm] | direction error [deg] | error |")
+        print("|---|---|---:|---:|---:|---:|")
+        print("\n".join(gen))
+        print(
+            f"{name}: direction right (< 20 deg) in {100 * right:.0f} % of requests (goal >= 95 %), median distance "
+            f"error {100 * error:.1f} % (goal <= 20 %)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,85 @@
+"""The push scene in PyBullet (issue 17 §1): the box moves where and as far as it was pushed."""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+import pytest
+
+import kinretarget as kr
+from kinretarget.actions import ActionLearner, ObjectDemo
+from kinretarget.actions.scene import (
+    PushRecord,
+    PushSetup,
+    direction_error,
+    learner_params,
+    plan_push,
+    push_setup,
+    run_push,
+)
+from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.poses import PoseSelector
+from kinretarget.status import PoseStatus
+
+
+@cache
+def _hoap() -> tuple[kr.Robot, PushSetup, PoseSelector]:
+    robot = kr.load_robot("hoap")
+    return robot, push_setup(robot), PoseSelector(robot)
+
+
+@cache
+def _pushed(direction: str, share: float) -> PushRecord:
+    robot, setup, selector = _hoap()
+    return run_push(setup, robot, direction, share * setup.reach, selector)
+
+
+def test_the_scene_is_sized_to_the_arm_and_every_planned_frame_is_valid() -> None:
+    robot, setup, selector = _hoap()
+    assert setup.directions == ("forward", "left", "right")
+    assert setup.box_half == pytest.approx(0.125 * robot.arms["right"].reach[1])
+    assert setup.max_distance == pytest.approx(0.25 * setup.reach)
+    for direction in setup.directions:
+        trajectory = plan_push(setup, robot, direction, setup.max_distance, selector)
+        bad = PoseStatus.HELD | PoseStatus.CLAMPED
+        assert not np.any(trajectory.status & int(bad)), direction  # valid poses all along
+        assert trajectory.steps(robot).ratio.max() <= 1.0 + 1e-9  # retimed into the velocity limits
+
+
+@pytest.mark.parametrize(("direction", "share"), [("forward", 0.2), ("left", 0.2), ("right", 0.25)])
+def test_the_box_moves_the_way_and_about_as_far_as_it_was_pushed(direction: str, share: float) -> None:
+    _, setup, _ = _hoap()
+    record = _pushed(direction, share)
+    wanted = share * setup.reach
+    along = float(record.moved @ setup.direction(direction))
+    assert abs(along - wanted) <= 0.25 * wanted, (along, wanted)  # [m] within a quarter of the request
+    assert direction_error(record, setup) < math.radians(10.0)
+    assert record.clearance > 0.0 and record.feasible  # free before the push; no self-collision, no limit
+    n = record.time.size
+    assert record.p_world_box.shape == record.v_world_box.shape == record.p_world_hand.shape == (n, 3)
+    assert np.all(np.diff(record.time) > 0)
+    rest = record.p_world_box[0]
+    np.testing.assert_allclose(rest[:2], setup.p_world_box[direction][:2], atol=1e-3)  # resting where placed
+    assert abs(record.p_world_box[:, 2] - rest[2]).max() < 0.2 * setup.box_half  # it slides, it does not jump
+    assert float(np.linalg.norm(record.v_world_box[-1])) < 0.01  # at rest at the end [m/s]
+
+
+def test_pushes_in_the_scene_are_learnt_as_one_class_per_direction() -> None:
+    learner = ActionLearner(learner_params(_hoap()[1]))
+    labels = {}
+    for direction, share in (("forward", 0.2), ("left", 0.2), ("right", 0.25)):
+        record = _pushed(direction, share)
+        labels[direction] = learner.present(ObjectDemo(record.p_world_box, record.time)).label
+    assert len(set(labels.values())) == 3  # three directions, three classes
+
+
+def test_bad_pushes_are_refused_with_the_valid_values() -> None:
+    robot, setup, selector = _hoap()
+    with pytest.raises(UnknownNameError, match="forward"):
+        plan_push(setup, robot, "back", 0.02, selector)
+    with pytest.raises(InvalidInputError, match=r"push distance must be in \(0, 0\.05"):
+        plan_push(setup, robot, "forward", setup.max_distance * 2, selector)
+    with pytest.raises(InvalidInputError, match="push distance"):
+        plan_push(setup, robot, "forward", -0.01, selector)
