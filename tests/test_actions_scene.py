@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import kinretarget as kr
 from kinretarget.actions import ActionLearner, ObjectDemo
+from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
 from kinretarget.actions.scene import (
     PushRecord,
     PushSetup,
@@ -66,13 +68,17 @@ def test_the_box_moves_the_way_and_about_as_far_as_it_was_pushed(direction: str,
     assert float(np.linalg.norm(record.v_world_box[-1])) < 0.01  # at rest at the end [m/s]
 
 
-def test_pushes_in_the_scene_are_learnt_as_one_class_per_direction() -> None:
+def test_pushes_in_the_scene_are_learnt_as_one_class_per_direction(tmp_path: Path) -> None:
     learner = ActionLearner(learner_params(_hoap()[1]))
     labels = {}
     for direction, share in (("forward", 0.2), ("left", 0.2), ("right", 0.25)):
         record = _pushed(direction, share)
         labels[direction] = learner.present(ObjectDemo(record.p_world_box, record.time)).label
     assert len(set(labels.values())) == 3  # three directions, three classes
+    for png in (plot_covered_paths(learner, tmp_path / "fig2.png"), plot_primitive_graph(learner, tmp_path / "f3.png")):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(InvalidInputError, match="learnt no demonstration"):
+        plot_covered_paths(ActionLearner(), tmp_path / "empty.png")
 
 
 def test_bad_pushes_are_refused_with_the_valid_values() -> None:

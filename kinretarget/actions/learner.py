@@ -23,7 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kinretarget.actions.classes import String, longest_common_substring, primitive_graph, state_changes
+from kinretarget.actions.classes import (
+    PrimitiveGraph,
+    String,
+    longest_common_substring,
+    primitive_graph,
+    state_changes,
+)
 from kinretarget.actions.cover import cover_path
 from kinretarget.actions.decode import Decoder
 from kinretarget.actions.demo import ObjectDemo, check_positions
@@ -92,6 +98,7 @@ class ActionLearner:
         #: each presented demonstration's class label (``None``: no class), as of the latest presentation
         self.labels: list[int | None] = []
         self.strings: list[String] = []
+        self.graph: PrimitiveGraph | None = None  #: the primitive graph of the last relabelling
         self._label_of_first: dict[int, int] = {}
         self._state_labels: dict[int, frozenset[int]] = {}
         self._decoder: Decoder | None = None
@@ -136,6 +143,7 @@ class ActionLearner:
         """The classes of every sequence from the primitive graph, keeping labels (module docstring)."""
         origin = frozenset(np.flatnonzero(self.model.mean_arcs < self.params.cover.arc_step).tolist())
         graph = primitive_graph(self.strings, self._cached_lcs, origin)
+        self.graph = graph
         first: dict[int, int] = {}
         for i, c in enumerate(graph.classes):
             if c >= 0:
