@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from functools import cache
 from pathlib import Path
@@ -21,6 +22,7 @@ from kinretarget.actions.scene import (
     push_setup,
     run_push,
 )
+from kinretarget.cli import main
 from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.poses import PoseSelector
 from kinretarget.status import PoseStatus
@@ -89,3 +91,17 @@ def test_bad_pushes_are_refused_with_the_valid_values() -> None:
         plan_push(setup, robot, "forward", setup.max_distance * 2, selector)
     with pytest.raises(InvalidInputError, match="push distance"):
         plan_push(setup, robot, "forward", -0.01, selector)
+
+
+def test_the_actions_command_pushes_learns_and_makes_the_requested_push(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["actions", "demo", "--robot", "hoap", "--push", "forward:0.03", "--out", str(tmp_path)]) == 0
+    report = json.loads((tmp_path / "hoap_actions.json").read_text())
+    assert len(report["classes"]) == 3 and len(report["pushes"]) == 12
+    assert abs(report["request"]["moved"] - 0.03) < 0.25 * 0.03 and report["request"]["direction_error_deg"] < 10
+    assert (tmp_path / "hoap_actions_paths.png").read_bytes()[:4] == b"\x89PNG"
+    assert "asked: class" in capsys.readouterr().out
+    assert main(["actions", "demo", "--push", "up:0.02", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "forward" in err and err.count("\n") == 1

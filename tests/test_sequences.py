@@ -457,7 +457,7 @@ def test_a_model_of_another_robot_or_version_is_refused(tmp_path: Path) -> None:
     atomic_savez(
         older, with_metadata(FORMAT, 1, {k: v for k, v in meta.items() if k not in ("format", "version")}, arrays)
     )
-    with pytest.raises(MotionFileError, match="version 1, without the specializers. timing.*learn it again"):
+    with pytest.raises(MotionFileError, match=r"version 1, without the specializers. timing.*learn it again"):
         MovementSequences.load(older)
     broken = tmp_path / "broken.npz"
     arrays["centres_00"] = arrays["centres_00"][:, :4]

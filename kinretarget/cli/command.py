@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from kinretarget.cli import bench, learning, motion, sequences
+from kinretarget.cli import actions, bench, learning, motion, sequences
 from kinretarget.errors import KinRetargetError
 
 __all__ = ["build_parser", "main"]
@@ -24,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     motion.add_commands(sub)
     learning.add_commands(sub)
     sequences.add_commands(sub)
+    actions.add_commands(sub)
     bench.add_commands(sub)
     return parser
 

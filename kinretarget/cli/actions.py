@@ -1,0 +1,89 @@
+"""The ``actions`` command: the 001 push scene in PyBullet, learnt and asked for a push."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from kinretarget.errors import InvalidInputError
+
+__all__ = ["add_commands"]
+
+SHARES = (0.1, 0.15, 0.2, 0.25)  # the scene's push distances [share of the arm's reach]
+
+
+def _request(text: str) -> tuple[str, float]:
+    """``"forward:0.04"`` -> ``("forward", 0.04)`` [m]."""
+    direction, _, distance = text.partition(":")
+    try:
+        return direction, float(distance)
+    except ValueError:
+        raise InvalidInputError(f"--push takes DIRECTION:DISTANCE, e.g. forward:0.04 [m], got {text!r}") from None
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from kinretarget.actions import ActionLearner, ObjectDemo
+    from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
+    from kinretarget.actions.scene import direction_error, learner_params, push_setup, run_push
+    from kinretarget.atomic import atomic_write_text
+    from kinretarget.cli.common import robot_from_arg
+    from kinretarget.poses import PoseSelector
+
+    robot = robot_from_arg(args.robot)
+    setup = push_setup(robot, args.side)
+    direction, wanted = _request(args.push)
+    setup.direction(direction)  # an unknown direction is refused before anything runs
+    selector = PoseSelector(robot)
+    learner = ActionLearner(learner_params(setup))
+    records = [run_push(setup, robot, d, share * setup.reach, selector) for d in setup.directions for share in SHARES]
+    shown: list[dict[str, object]] = []
+    for k in np.random.default_rng(args.seed).permutation(len(records)):  # demonstrations come in any order
+        record = records[k]
+        verdict = learner.present(ObjectDemo(record.p_world_box, record.time))
+        moved = float(np.linalg.norm(record.moved[:2]))
+        shown.append({"direction": record.direction, "requested": record.distance, "moved": moved})
+        print(
+            f"{record.direction:8s} {1000 * record.distance:5.1f} mm -> moved {1000 * moved:5.1f} mm, "
+            f"class {verdict.label} when shown"
+        )
+    for entry, final in zip(shown, learner.labels, strict=True):
+        entry["label"] = final  # the classes as they are after every push (a later push can join two)
+    labels = {s["label"] for s in shown if s["direction"] == direction}
+    if len(labels) != 1 or None in labels:
+        raise InvalidInputError(f"the {direction} pushes were not learnt as one class ({labels}): nothing to perform")
+    label = labels.pop()
+    record = run_push(setup, robot, direction, wanted, selector)
+    along = float(record.moved @ setup.direction(direction))
+    error = math.degrees(direction_error(record, setup))
+    print(
+        f"asked: class {label} ({direction}), {1000 * wanted:.1f} mm -> the box moved {1000 * along:.1f} mm "
+        f"({100 * (along - wanted) / wanted:+.0f} %), {error:.1f} deg off"
+    )
+    out = Path(args.out)
+    request = {"direction": direction, "distance": wanted, "moved": along, "direction_error_deg": error}
+    report: dict[str, object] = {"robot": robot.name, "side": setup.side, "classes": list(learner.classes)}
+    report |= {"pushes": shown, "request": request, "class": label}
+    files = [
+        plot_covered_paths(learner, out / f"{robot.name}_actions_paths.png"),
+        plot_primitive_graph(learner, out / f"{robot.name}_actions_graph.png"),
+        atomic_write_text(out / f"{robot.name}_actions.json", json.dumps(report, indent=1) + "\n"),
+    ]
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """The ``actions`` command."""
+    p = sub.add_parser("actions", help="parametric actions (001): the robot pushes a box in PyBullet, learns, pushes")
+    p.add_argument("action", choices=["demo"], help="demo: push, learn the classes, then make a requested push")
+    p.add_argument("--robot", default="hoap", help="a bundled robot (default hoap)")
+    p.add_argument("--side", default="right", help="the pushing arm (default right)")
+    p.add_argument("--push", default="forward:0.04", help="the requested push DIRECTION:DISTANCE [m]")
+    p.add_argument("--seed", type=int, default=0, help="the order the pushes are shown in (default 0)")
+    p.add_argument("--out", default="out", help="the folder of the plots and the report (default out/)")
+    p.set_defaults(func=_cmd_demo)
