@@ -12,6 +12,7 @@ import pytest
 
 import kinretarget as kr
 from kinretarget.actions import ActionLearner, ObjectDemo
+from kinretarget.actions.files import read_object_demo, write_object_demo
 from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
 from kinretarget.actions.scene import (
     PushRecord,
@@ -22,8 +23,9 @@ from kinretarget.actions.scene import (
     push_setup,
     run_push,
 )
+from kinretarget.actions.synthetic import push_set
 from kinretarget.cli import main
-from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.poses import PoseSelector
 from kinretarget.status import PoseStatus
 
@@ -105,3 +107,32 @@ def test_the_actions_command_pushes_learns_and_makes_the_requested_push(
     assert main(["actions", "demo", "--push", "up:0.02", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "forward" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_recorded_pushes_round_trip_through_files_and_are_learnt_from_them(
+    suffix: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rng = np.random.default_rng(3)
+    pushes = push_set(rng, [0.1, 0.3], directions=("forward", "left"), noise=0.001)
+    paths = []
+    for k, push in enumerate(pushes):
+        path = write_object_demo(tmp_path / f"push{k}{suffix}", push.demo)
+        again = read_object_demo(path)
+        np.testing.assert_allclose(again.positions, push.demo.positions, atol=1e-8)  # 9 digits in a CSV [m]
+        np.testing.assert_allclose(again.times, push.demo.times, atol=1e-8)
+        assert again.hand is not None and push.demo.hand is not None
+        np.testing.assert_allclose(again.hand, push.demo.hand, atol=1e-8)
+        paths.append(str(path))
+    assert main(["actions", "learn", *paths, "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "4 demonstrations -> 2 classes" in out, out
+    assert (tmp_path / "actions_graph.png").is_file()
+    bad = tmp_path / f"bad{suffix}"
+    if suffix == ".npz":
+        np.savez(bad, positions=np.zeros((5, 3)))
+    else:
+        bad.write_text("t,x,y,z\n0,0,0,0\n")
+    with pytest.raises(MotionFileError, match="object"):
+        read_object_demo(bad)
+    assert main(["actions", "learn", str(bad)]) == 2

@@ -33,6 +33,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from kinretarget.cli.common import robot_from_arg
     from kinretarget.poses import PoseSelector
 
+    if args.inputs:
+        raise InvalidInputError("actions demo takes no INPUT files (actions learn does)")
     robot = robot_from_arg(args.robot)
     setup = push_setup(robot, args.side)
     direction, wanted = _request(args.push)
@@ -77,13 +79,46 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_learn(args: argparse.Namespace) -> int:
+    """Learn recorded object demonstrations in the order given; print each one's class and parameter."""
+    from kinretarget.actions import ActionLearner
+    from kinretarget.actions.files import read_object_demo
+    from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
+
+    if not args.inputs:
+        raise InvalidInputError("actions learn needs INPUT files: recorded object (and hand) trajectories, .npz/.csv")
+    demos = [read_object_demo(Path(p)) for p in args.inputs]  # every file read before anything is learnt
+    learner = ActionLearner()
+    for path, demo in zip(args.inputs, demos, strict=True):
+        verdict = learner.present(demo)
+        print(f"{Path(path).name}: class {verdict.label} when shown, moved {1000 * verdict.parameter:.1f} mm")
+    print(f"{len(demos)} demonstrations -> {len(learner.classes)} classes, {learner.model.n_states} states")
+    for label in learner.classes:
+        names = ", ".join(Path(args.inputs[i]).name for i in learner.members(label))
+        print(f"  class {label}: {names}")
+    out = Path(args.out)
+    for png in (
+        plot_covered_paths(learner, out / "actions_paths.png"),
+        plot_primitive_graph(learner, out / "actions_graph.png"),
+    ):
+        print(f"wrote {png}")
+    return 0
+
+
+def _cmd_actions(args: argparse.Namespace) -> int:
+    return _cmd_demo(args) if args.action == "demo" else _cmd_learn(args)
+
+
 def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """The ``actions`` command."""
     p = sub.add_parser("actions", help="parametric actions (001): the robot pushes a box in PyBullet, learns, pushes")
-    p.add_argument("action", choices=["demo"], help="demo: push, learn the classes, then make a requested push")
+    p.add_argument(
+        "action", choices=["demo", "learn"], help="demo: push, learn, make a requested push; learn: from INPUT files"
+    )
+    p.add_argument("inputs", nargs="*", metavar="INPUT", help="learn: object trajectories (.npz/.csv, see docs)")
     p.add_argument("--robot", default="hoap", help="a bundled robot (default hoap)")
     p.add_argument("--side", default="right", help="the pushing arm (default right)")
     p.add_argument("--push", default="forward:0.04", help="the requested push DIRECTION:DISTANCE [m]")
     p.add_argument("--seed", type=int, default=0, help="the order the pushes are shown in (default 0)")
     p.add_argument("--out", default="out", help="the folder of the plots and the report (default out/)")
-    p.set_defaults(func=_cmd_demo)
+    p.set_defaults(func=_cmd_actions)
