@@ -22,7 +22,7 @@ import numpy as np
 from kinretarget.actions.params import CoverParams
 from kinretarget.errors import InvalidInputError
 
-__all__ = ["LAST_SHARE", "Covering", "cover_path", "gaussian_of"]
+__all__ = ["LAST_SHARE", "Covering", "PooledGaussians", "cover_path", "gaussian_of"]
 
 #: A last piece shorter than this share of θ joins the piece before it.
 LAST_SHARE = 0.5
@@ -38,8 +38,28 @@ def gaussian_of(count: np.ndarray, total: np.ndarray, outer: np.ndarray, floor: 
     return mean, cov
 
 
+class PooledGaussians:
+    """Gaussians kept as pooled moments (frames ``counts``, position ``sums``, ``outers`` products) with a
+    covariance ``floor`` [m]: what a covering's pieces and the model's states both are."""
+
+    counts: np.ndarray
+    sums: np.ndarray
+    outers: np.ndarray
+    floor: float
+
+    @property
+    def means(self) -> np.ndarray:
+        """``(K, 3)`` the Gaussians' means [m]."""
+        return gaussian_of(self.counts, self.sums, self.outers, self.floor)[0]
+
+    @property
+    def covariances(self) -> np.ndarray:
+        """``(K, 3, 3)`` the Gaussians' covariances [m²], floor included."""
+        return gaussian_of(self.counts, self.sums, self.outers, self.floor)[1]
+
+
 @dataclass(frozen=True)
-class Covering:
+class Covering(PooledGaussians):
     """The Gaussians covering one object path, in path order.
 
     Attributes:
@@ -66,16 +86,6 @@ class Covering:
     def n_gaussians(self) -> int:
         """The number of Gaussians ``K``."""
         return int(self.counts.shape[0])
-
-    @property
-    def means(self) -> np.ndarray:
-        """``(K, 3)`` the Gaussians' means [m]."""
-        return gaussian_of(self.counts, self.sums, self.outers, self.floor)[0]
-
-    @property
-    def covariances(self) -> np.ndarray:
-        """``(K, 3, 3)`` the Gaussians' covariances [m²], floor included."""
-        return gaussian_of(self.counts, self.sums, self.outers, self.floor)[1]
 
     @property
     def arc_length(self) -> float:

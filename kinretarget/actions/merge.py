@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kinretarget.actions.cover import Covering, gaussian_of
+from kinretarget.actions.cover import Covering, PooledGaussians
 from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
 
@@ -89,7 +89,7 @@ class Merge:
     added: int
 
 
-class ActionModel:
+class ActionModel(PooledGaussians):
     """λM: states as pooled frame statistics, transitions and starts as counts.
 
     Args:
@@ -112,16 +112,6 @@ class ActionModel:
     def n_states(self) -> int:
         """The number of states of λM."""
         return int(self.counts.shape[0])
-
-    @property
-    def means(self) -> np.ndarray:
-        """``(N, 3)`` the states' means [m]."""
-        return gaussian_of(self.counts, self.sums, self.outers, self.floor)[0]
-
-    @property
-    def covariances(self) -> np.ndarray:
-        """``(N, 3, 3)`` the states' covariances [m²], floor included."""
-        return gaussian_of(self.counts, self.sums, self.outers, self.floor)[1]
 
     @property
     def mean_arcs(self) -> np.ndarray:
