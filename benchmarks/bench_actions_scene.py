@@ -51,6 +51,21 @@ def scene(robot: kr.Robot, setup: PushSetup, selector: PoseSelector) -> tuple[li
     return records, rows
 
 
+def long_scene(robot: kr.Robot, setup: PushSetup, selector: PoseSelector, n: int) -> str:
+    """A scene of ``n`` pushes (directions in turn, distances spread over the range), timed as a whole."""
+    shares = np.linspace(0.1, 0.25, max(1, -(-n // len(setup.directions))))
+    requests = [(d, s) for s in shares for d in setup.directions][:n]
+    start = time.perf_counter()
+    records = [run_push(setup, robot, d, s * setup.reach, selector) for d, s in requests]
+    wall = time.perf_counter() - start
+    simulated = sum(float(r.time[-1] - r.time[0]) for r in records)
+    feasible = sum(r.feasible for r in records)
+    return (
+        f"a {n}-push scene: {simulated:.1f} s simulated in {wall:.1f} s (planning included): {simulated / wall:.1f}x "
+        f"real time (goal >= 5x); {feasible} of {n} feasible"
+    )
+
+
 def learn(records: list[PushRecord], setup: PushSetup, seed: int = 0) -> tuple[ActionLearner, list[str]]:
     """The learner after the recorded pushes in a seeded order; rows: classes and parameter errors."""
     learner = ActionLearner(learner_params(setup))
@@ -106,6 +121,7 @@ def generate(
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["hoap"])
+    ap.add_argument("--pushes", type=int, default=40, help="the long scene's pushes, timed as a whole (0: none)")
     args = ap.parse_args()
     print(f"machine: {machine()}")
     head = "| robot | direction | requested [mm] | moved [mm] | distance error [%] | direction error [deg] | PyBullet |"
@@ -121,7 +137,16 @@ def main() -> int:
             print(f"| {name} | failed: {exc} |")
             continue
         print("\n".join(rows), flush=True)
-        print(f"({len(records)} pushes in {time.perf_counter() - start:.0f} s)")
+        wall = time.perf_counter() - start
+        simulated = sum(float(r.time[-1] - r.time[0]) for r in records)
+        stepping = sum(r.wall_time for r in records)
+        print(
+            f"({len(records)} pushes: {simulated:.1f} s simulated in {wall:.1f} s of wall time, planning and set-up "
+            f"included: {simulated / wall:.1f}x real time; the physics steps alone {simulated / stepping:.1f}x)"
+        )
+        if args.pushes > len(records):
+            many = long_scene(robot, setup, selector, args.pushes)
+            print(many)
         learner, learnt = learn(records, setup)
         print("\n".join(learnt))
         gen, right, error = generate(robot, setup, selector, learner)
