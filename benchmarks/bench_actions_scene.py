@@ -51,6 +51,11 @@ def scene(robot: kr.Robot, setup: PushSetup, selector: PoseSelector) -> tuple[li
     return records, rows
 
 
+def simulated_time(records: list[PushRecord]) -> float:
+    """The pushes' simulated time [s], all together."""
+    return sum(float(r.time[-1] - r.time[0]) for r in records)
+
+
 def long_scene(robot: kr.Robot, setup: PushSetup, selector: PoseSelector, n: int) -> str:
     """A scene of ``n`` pushes (directions in turn, distances spread over the range), timed as a whole."""
     shares = np.linspace(0.1, 0.25, max(1, -(-n // len(setup.directions))))
@@ -58,7 +63,7 @@ def long_scene(robot: kr.Robot, setup: PushSetup, selector: PoseSelector, n: int
     start = time.perf_counter()
     records = [run_push(setup, robot, d, s * setup.reach, selector) for d, s in requests]
     wall = time.perf_counter() - start
-    simulated = sum(float(r.time[-1] - r.time[0]) for r in records)
+    simulated = simulated_time(records)
     feasible = sum(r.feasible for r in records)
     return (
         f"a {n}-push scene: {simulated:.1f} s simulated in {wall:.1f} s (planning included): {simulated / wall:.1f}x "
@@ -138,7 +143,7 @@ def main() -> int:
             continue
         print("\n".join(rows), flush=True)
         wall = time.perf_counter() - start
-        simulated = sum(float(r.time[-1] - r.time[0]) for r in records)
+        simulated = simulated_time(records)
         stepping = sum(r.wall_time for r in records)
         print(
             f"({len(records)} pushes: {simulated:.1f} s simulated in {wall:.1f} s of wall time, planning and set-up "
