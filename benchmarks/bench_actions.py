@@ -12,9 +12,10 @@ of each), distances drawn uniformly in ``[0.05, 0.4]`` m, shown in a random orde
 - online accuracy: 8 new pushes (2 per direction) classified, without learning, from the frames seen up
   to 25, 50, 75 and 100 % of the box's motion (by time, from its true start to its true stop);
 - the online update time per frame (``ActionLearner.update``: segmentation of the frames so far and
-  Viterbi decoding), goal at most 5 ms, on a learner of the largest set.
+  the Viterbi lattice grown by the new frame), goal at most 5 ms at the 95th percentile, on a learner of
+  the largest set; against classifying each prefix from scratch on the same frames (the baseline).
 
-Run: ``python benchmarks/bench_actions.py [--seeds 10] [--quick]``; prints markdown tables.
+Run: ``python benchmarks/bench_actions.py [--seeds 10] [--quick] [--online-only]``; prints markdown tables.
 """
 
 from __future__ import annotations
@@ -31,7 +32,14 @@ from scipy.optimize import linear_sum_assignment
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_ik import machine
 
-from kinretarget.actions import DIRECTION_NAMES, ActionLearner, SyntheticPush, synthetic_push
+from kinretarget.actions import (
+    DIRECTION_NAMES,
+    ActionBehaviours,
+    ActionLearner,
+    ObjectDemo,
+    SyntheticPush,
+    synthetic_push,
+)
 
 FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 FRAME_GOAL = 5.0  # [ms] per online frame
@@ -106,19 +114,72 @@ def experiment(seed: int, noise: float, per_direction: int) -> Run:
     )
 
 
-def frame_times(seed: int, per_direction: int, noise: float) -> np.ndarray:
-    """[ms] the time of each online update while 8 new pushes are watched, after learning."""
+def novelty(seed: int, noise: float, per_direction: int = 4) -> tuple[float, float, float]:
+    """Through the learner interface (:class:`ActionBehaviours`, labelled by direction): one direction left
+    out of the learning; new pushes of the known directions recognised right and called novel [%], and
+    those of the left-out direction called novel [%], over each direction left out in turn."""
+    right = false_alarm = hit = known = unknown = 0
+    for left_out in DIRECTION_NAMES:
+        rng = np.random.default_rng(seed)
+        pushes = [p for p in _pushes(rng, per_direction, noise) if p.direction != left_out]
+        behaviours = ActionBehaviours(100.0)
+        behaviours.fit([p.demo for p in pushes], [p.direction for p in pushes])
+        for p in _pushes(rng, 2, noise):
+            verdict = behaviours.recognize(p.demo)
+            if p.direction == left_out:
+                unknown += 1
+                hit += verdict.novel
+            else:
+                known += 1
+                right += verdict.recognised == p.direction
+                false_alarm += verdict.novel
+    return 100.0 * right / known, 100.0 * false_alarm / known, 100.0 * hit / unknown
+
+
+def novelty_table(seeds: int, noises: list[float]) -> None:
+    """Print the novelty figures (the actions' own table beside the recognition harness's)."""
+    print("\nthrough the learner interface, one direction left out in turn (4 pushes per known direction, 8 "
+          f"new pushes; {seeds} seeds):")  # fmt: skip
+    print("| noise [mm] | known recognised [%] | known called novel [%] | left-out called novel [%] |")
+    print("|---:|---:|---:|---:|")
+    for noise in noises:
+        rows = np.array([novelty(seed, noise / 1000.0) for seed in range(seeds)])
+        print(f"| {noise:g} | " + " | ".join(f"{v:.1f}" for v in rows.mean(axis=0)) + " |", flush=True)
+
+
+def frame_times(seed: int, per_direction: int, noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """[ms] the time of each online update while 8 new pushes are watched, after learning, and of the
+    baseline measured on the same frames: classifying the frames seen so far from scratch (``classify``:
+    segmentation and hmmlearn's Viterbi over the whole prefix)."""
     rng = np.random.default_rng(seed)
     learner = ActionLearner()
     learner.fit([p.demo for p in _pushes(rng, per_direction, noise)])
-    out = []
+    online, scratch = [], []
     for p in _pushes(rng, 2, noise):
         learner.reset()
-        for x, t in zip(p.demo.positions, p.demo.times, strict=True):
+        for n, (x, t) in enumerate(zip(p.demo.positions, p.demo.times, strict=True), start=1):
             start = time.perf_counter()
-            learner.update(x, t)
-            out.append(1e3 * (time.perf_counter() - start))
-    return np.array(out)
+            verdict = learner.update(x, t)
+            online.append(1e3 * (time.perf_counter() - start))
+            if verdict is not None:
+                start = time.perf_counter()
+                learner.classify(ObjectDemo(p.demo.positions[:n], p.demo.times[:n]))
+                scratch.append(1e3 * (time.perf_counter() - start))
+    return np.array(online), np.array(scratch)
+
+
+def online_figures(per_direction: int) -> None:
+    """Print the online update's time per frame against classifying each prefix from scratch."""
+    times = [frame_times(seed, per_direction, 0.002) for seed in range(2)]
+    ms = np.concatenate([t[0] for t in times])
+    base = np.concatenate([t[1] for t in times])
+    verdict = "meets" if np.quantile(ms, 0.95) <= FRAME_GOAL else "misses"
+    print(f"\nonline update per frame ({4 * per_direction} pushes learnt, 2 mm noise, {ms.size} frames): median "
+          f"{np.median(ms):.2f} ms, 95th percentile {np.quantile(ms, 0.95):.2f} ms, max {ms.max():.2f} ms "
+          f"({verdict} the {FRAME_GOAL:g} ms goal at the 95th percentile)")  # fmt: skip
+    print(f"baseline, each prefix classified from scratch ({base.size} frames): median {np.median(base):.2f} ms, "
+          f"95th percentile {np.quantile(base, 0.95):.2f} ms; ratio of medians {np.median(base) / np.median(ms):.1f}x, "
+          f"of 95th percentiles {np.quantile(base, 0.95) / np.quantile(ms, 0.95):.1f}x")  # fmt: skip
 
 
 def main() -> None:
@@ -127,7 +188,15 @@ def main() -> None:
     parser.add_argument("--noise", type=float, nargs="+", default=[0.0, 1.0, 2.0, 3.0, 4.0], help="[mm]")
     parser.add_argument("--per-direction", type=int, nargs="+", default=[2, 4, 8])
     parser.add_argument("--quick", action="store_true", help="3 seeds, two noise levels, two sizes")
+    parser.add_argument("--online-only", action="store_true", help="only the online update's time per frame")
+    parser.add_argument("--novelty-only", action="store_true", help="only the learner interface's novelty table")
     args = parser.parse_args()
+    if args.online_only:
+        online_figures(max(args.per_direction))
+        return
+    if args.novelty_only:
+        novelty_table(args.seeds, args.noise)
+        return
     if args.quick:
         args.seeds, args.noise, args.per_direction = 3, [0.0, 2.0], [2, 4]
     print(f"machine: {machine()}; {args.seeds} seeds per row\n")
@@ -151,12 +220,8 @@ def main() -> None:
                 f"{np.mean([r.learn_time for r in runs]):.2f}",
             ]
             print("| " + " | ".join(cells) + " |", flush=True)
-    largest = max(args.per_direction)
-    ms = np.concatenate([frame_times(seed, largest, 0.002) for seed in range(2)])
-    verdict = "meets" if np.median(ms) <= FRAME_GOAL else "misses"
-    print(f"\nonline update per frame ({4 * largest} pushes learnt, 2 mm noise, {ms.size} frames): median "
-          f"{np.median(ms):.2f} ms, 95th percentile {np.quantile(ms, 0.95):.2f} ms, max {ms.max():.2f} ms "
-          f"({verdict} the {FRAME_GOAL:g} ms goal)")  # fmt: skip
+    online_figures(max(args.per_direction))
+    novelty_table(args.seeds, args.noise)
 
 
 if __name__ == "__main__":

@@ -6,12 +6,13 @@
 2. **Learning**: an :class:`~kinretarget.actions.ActionLearner` is shown the recorded box trajectories
    (seeded order): the classes found, and the parameter (the distance the learner measures) against the
    box's real displacement.
-3. **Generation**: for each learnt class and requested distances across the demonstrated range, the class's
-   learnt object path (``object_path``) gives the push direction (the scene's direction nearest its end),
-   the robot pushes in PyBullet, and the box's real displacement is compared with the request. Goal (issue
-   17): direction right in >= 95 % of requests, distance error <= 20 %.
+3. **Generation**: the setup calibrated (``calibrate``: two pushes per direction), then for each learnt
+   class and requested distances across the demonstrated range, the class's learnt object path
+   (``object_path``) gives the push direction (the scene's direction nearest its end), the robot pushes in
+   PyBullet, and the box's real displacement is compared with the request. Goal (issue 17): direction
+   right in >= 95 % of requests, distance error <= 20 %.
 
-Run: ``python benchmarks/bench_actions_scene.py [--robots hoap]``.
+Run: ``python benchmarks/bench_actions_scene.py [--robots hoap talos] [--pushes 40]``.
 """
 
 from __future__ import annotations
@@ -25,21 +26,25 @@ from bench_ik import machine
 
 import kinretarget as kr
 from kinretarget.actions import ActionLearner, ObjectDemo
-from kinretarget.actions.scene import PushRecord, PushSetup, direction_error, learner_params, push_setup, run_push
+from kinretarget.actions.push import PushRecord, calibrate, direction_error, run_push
+from kinretarget.actions.scene import PushSetup, learner_params, push_setup, push_simulation
 from kinretarget.errors import InvalidInputError
 from kinretarget.poses import PoseSelector
+from kinretarget.sim.world import Simulation
 
 SHARES = (0.1, 0.15, 0.2, 0.25)  # push distances [reach]
 REQUESTS = (0.12, 0.18, 0.22)  # requested distances [reach], inside the demonstrated range
 
 
-def scene(robot: kr.Robot, setup: PushSetup, selector: PoseSelector) -> tuple[list[PushRecord], list[str]]:
+def scene(
+    robot: kr.Robot, setup: PushSetup, selector: PoseSelector, sim: Simulation
+) -> tuple[list[PushRecord], list[str]]:
     """Every push of the scene, and its table rows."""
     records, rows = [], []
     for direction in setup.directions:
         for share in SHARES:
             distance = share * setup.reach
-            record = run_push(setup, robot, direction, distance, selector)
+            record = run_push(setup, robot, direction, distance, selector, sim)
             records.append(record)
             along = float(record.moved @ setup.direction(direction))
             simulated = float(record.time[-1] - record.time[0])
@@ -57,11 +62,13 @@ def simulated_time(records: list[PushRecord]) -> float:
 
 
 def long_scene(robot: kr.Robot, setup: PushSetup, selector: PoseSelector, n: int) -> str:
-    """A scene of ``n`` pushes (directions in turn, distances spread over the range), timed as a whole."""
+    """A scene of ``n`` pushes (directions in turn, distances spread over the range), timed as a whole: one
+    simulation, loaded once (timed too), serves every push."""
     shares = np.linspace(0.1, 0.25, max(1, -(-n // len(setup.directions))))
     requests = [(d, s) for s in shares for d in setup.directions][:n]
     start = time.perf_counter()
-    records = [run_push(setup, robot, d, s * setup.reach, selector) for d, s in requests]
+    with push_simulation(robot) as sim:
+        records = [run_push(setup, robot, d, s * setup.reach, selector, sim) for d, s in requests]
     wall = time.perf_counter() - start
     simulated = simulated_time(records)
     feasible = sum(r.feasible for r in records)
@@ -93,7 +100,7 @@ def learn(records: list[PushRecord], setup: PushSetup, seed: int = 0) -> tuple[A
 
 
 def generate(
-    robot: kr.Robot, setup: PushSetup, selector: PoseSelector, learner: ActionLearner
+    robot: kr.Robot, setup: PushSetup, selector: PoseSelector, learner: ActionLearner, sim: Simulation
 ) -> tuple[list[str], float, float]:
     """Rows of the requested pushes; the share with the right direction, the median distance error."""
     rows, right, errors = [], 0, []
@@ -104,7 +111,7 @@ def generate(
         for share in REQUESTS:
             wanted = share * setup.reach
             try:
-                record = run_push(setup, robot, direction, wanted, selector)
+                record = run_push(setup, robot, direction, wanted, selector, sim)
             except InvalidInputError as exc:
                 rows.append(f"| {label} | {direction} | {1000 * wanted:.1f} | failed: {exc} | | |")
                 continue
@@ -125,7 +132,7 @@ def generate(
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", nargs="+", default=["hoap"])
+    ap.add_argument("--robots", nargs="+", default=["hoap", "talos"])
     ap.add_argument("--pushes", type=int, default=40, help="the long scene's pushes, timed as a whole (0: none)")
     args = ap.parse_args()
     print(f"machine: {machine()}")
@@ -136,10 +143,12 @@ def main() -> int:
         robot = kr.load_robot(name)
         setup, selector = push_setup(robot), PoseSelector(robot)
         start = time.perf_counter()
+        sim = push_simulation(robot)
         try:
-            records, rows = scene(robot, setup, selector)
+            records, rows = scene(robot, setup, selector, sim)
         except InvalidInputError as exc:
             print(f"| {name} | failed: {exc} |")
+            sim.close()
             continue
         print("\n".join(rows), flush=True)
         wall = time.perf_counter() - start
@@ -154,7 +163,11 @@ def main() -> int:
             print(many)
         learner, learnt = learn(records, setup)
         print("\n".join(learnt))
-        gen, right, error = generate(robot, setup, selector, learner)
+        calibrated = calibrate(setup, robot, selector, sim)
+        lines = ", ".join(f"{d} {1000 * u:+.1f} mm + {v:.3f} D" for d, (u, v) in calibrated.calibration.items())
+        print(f"calibration (the box moved u + v D for a push planned for D): {lines}")
+        gen, right, error = generate(robot, calibrated, selector, learner, sim)
+        sim.close()
         print("| class | direction | requested [mm] | moved along the class [mm] | direction error [deg] | error |")
         print("|---|---|---:|---:|---:|---:|")
         print("\n".join(gen))

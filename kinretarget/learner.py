@@ -11,7 +11,9 @@ A performance is a sequence of frames. What a frame holds is the learner's input
 (:data:`INPUT_KINDS`): the imitator's grid cells or wrist paths, ``(A, 3)`` [m] per frame for ``A``
 arms (what :class:`kinretarget.recognition.FrontEnd` produces from a retargeted demonstration), or the
 robot's joint values ``(n,)`` [rad] per frame (a :class:`~kinretarget.trajectory.JointTrajectory`'s
-``positions``), for the learners that work in joint space.
+``positions``), for the learners that work in joint space, or an object's position ``(3,)`` [m] per frame
+(the parametric actions of 001 recognise an action by what it does to an object:
+:class:`kinretarget.actions.ActionBehaviours`).
 
 The protocol, for a learner ``L``:
 
@@ -51,8 +53,9 @@ __all__ = [
     "unlabelled_name",
 ]
 
-#: What a frame of a performance holds: grid cells or wrist paths ``(A, 3)`` [m], or joint values ``(n,)`` [rad].
-InputKind = Literal["cells", "paths", "joints"]
+#: What a frame of a performance holds: grid cells or wrist paths ``(A, 3)`` [m], joint values ``(n,)`` [rad],
+#: or an object's position ``(3,)`` [m].
+InputKind = Literal["cells", "paths", "joints", "objects"]
 INPUT_KINDS: tuple[InputKind, ...] = get_args(InputKind)
 
 

@@ -11,6 +11,7 @@ from hmmlearn.hmm import GaussianHMM
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
+from scipy.signal import savgol_filter
 from scipy.stats import multivariate_normal
 
 from kinretarget.actions import (
@@ -35,6 +36,8 @@ from kinretarget.actions import (
     state_changes,
     synthetic_push,
 )
+from kinretarget.actions.decode import Decoder, OnlineViterbi
+from kinretarget.actions.smoothing import savgol
 from kinretarget.errors import InvalidInputError, UnknownNameError
 
 DISTANCES = (0.06, 0.12, 0.2, 0.3)  # [m]
@@ -209,6 +212,46 @@ def test_the_vectorised_emissions_are_hmmlearns() -> None:
     assert np.array_equal(ours.decode(X)[1], theirs.decode(X)[1])
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(5, 80),
+    st.integers(2, 15),
+    st.integers(0, 3),
+    st.integers(0, 1),
+    st.floats(1e-3, 1.0),
+    st.integers(0, 99),
+)
+def test_the_smoothing_operators_are_scipys(
+    frames: int, half: int, order: int, deriv: int, step: float, seed: int
+) -> None:
+    window = min(2 * half + 1, frames if frames % 2 else frames - 1)
+    order = min(order, window - 1)
+    X = np.random.default_rng(seed).normal(size=(frames, 3)).cumsum(axis=0)
+    theirs = savgol_filter(X, window, order, deriv=deriv, delta=step, axis=0, mode="interp")
+    assert np.allclose(savgol(X, window, order, deriv, step), theirs, rtol=1e-9, atol=1e-9 * np.abs(theirs).max())
+
+
+def test_the_smoothing_refuses_a_window_it_cannot_fit() -> None:
+    with pytest.raises(InvalidInputError, match="odd window"):
+        savgol(np.zeros((4, 3)), 5, 2)
+    with pytest.raises(InvalidInputError, match="odd window"):
+        savgol(np.zeros((10, 3)), 4, 2)
+
+
+def test_the_online_viterbi_finds_hmmlearns_paths_as_the_sequence_grows() -> None:
+    learner, pushes = _learnt()
+    decoder = Decoder(learner.model)
+    online = OnlineViterbi(decoder)
+    rng = np.random.default_rng(5)
+    for i, push in enumerate(pushes[:4]):
+        X = segment_motion(push.demo).positions
+        # grow, shrink and grow again under one key, as an online segment's end does
+        for n in [*sorted(rng.choice(np.arange(1, X.shape[0] + 1), size=6, replace=False).tolist()), 3, X.shape[0]]:
+            assert np.array_equal(online.decode(X[:n], key=i), decoder.decode(X[:n])[1])
+    with pytest.raises(InvalidInputError, match="no frames"):
+        online.decode(np.zeros((0, 3)), key=0)
+
+
 # -- strings, primitives, classes -------------------------------------------------------------------------------------
 def test_strings_and_their_longest_common_substring() -> None:
     assert state_changes([3, 3, 1, 1, 1, 4, 3, 3]) == (3, 1, 4, 3)
@@ -266,6 +309,11 @@ def test_a_new_push_is_classified_online() -> None:
         learner.reset()
         verdicts = [learner.update(p, t) for p, t in zip(push.demo.positions, push.demo.times, strict=True)]
         assert verdicts[5] is None  # the box rests
+        # each frame's verdict is what classifying the frames so far from scratch says
+        seen = [n for n, v in enumerate(verdicts, start=1) if v is not None]
+        for n in [*seen[:: max(1, len(seen) // 6)], len(verdicts)]:
+            v, fresh = verdicts[n - 1], learner.classify(ObjectDemo(push.demo.positions[:n], push.demo.times[:n]))
+            assert v is not None and (v.label, v.states, v.parameter) == (fresh.label, fresh.states, fresh.parameter)
         final = verdicts[-1]
         assert final is not None and final.label == label_of[direction]
         assert final.parameter == pytest.approx(0.17, rel=0.08)
@@ -316,3 +364,54 @@ def test_the_learner_refuses_bad_input() -> None:
         ActionLearner(params=SegmentParams())  # type: ignore[arg-type]
     with pytest.raises(UnknownNameError, match="push direction"):
         synthetic_push("up", 0.2, np.random.default_rng(0))  # type: ignore[arg-type]
+
+
+# -- the common learner interface -----------------------------------------------------------------------------------
+def test_the_actions_are_a_behaviour_learner_of_object_motion() -> None:
+    from kinretarget.actions import ActionBehaviours
+    from kinretarget.learner import INPUT_KINDS, BehaviourLearner, Verdict
+
+    _, pushes = _learnt()
+    rate = 1.0 / float(np.median(np.diff(pushes[0].demo.times)))
+    unlabelled = ActionBehaviours(rate)
+    assert isinstance(unlabelled, BehaviourLearner) and unlabelled.input_kind in INPUT_KINDS
+    assert unlabelled.fit([p.demo for p in pushes]) == ("behaviour-0", "behaviour-1", "behaviour-2", "behaviour-3")
+    named = ActionBehaviours(rate)
+    names = named.fit([p.demo for p in pushes], [p.direction for p in pushes])
+    assert sorted(names) == sorted(DIRECTIONS)
+    rng = np.random.default_rng(21)
+    for direction in DIRECTIONS:
+        push = synthetic_push(direction, 0.15, rng, noise=0.002)
+        whole = named.recognize(push.demo)
+        assert isinstance(whole, Verdict) and whole.recognised == direction and not whole.novel
+        assert np.all((whole.confidences >= 0.0) & (whole.confidences <= 1.0))
+        assert whole.parameter == pytest.approx(0.15, rel=0.08)
+        named.reset()
+        for x in push.demo.positions:
+            confidences = named.update(x)
+        online = named.result()
+        np.testing.assert_array_equal(confidences, online.confidences)
+        assert online.recognised == direction and online.parameter == pytest.approx(0.15, rel=0.08)
+    with pytest.raises(InvalidInputError, match="known action"):
+        named.learn("again")  # the last push was a known action
+    with pytest.raises(InvalidInputError, match="2 names"):
+        named.fit([p.demo for p in pushes[:3]], ["a", "b"])
+
+
+def test_an_unknown_action_is_novel_until_it_is_learnt_by_name() -> None:
+    from kinretarget.actions import ActionBehaviours
+
+    rng = np.random.default_rng(8)
+    known = push_set(rng, DISTANCES, directions=("forward", "left", "back"), noise=0.002)
+    rate = 1.0 / float(np.median(np.diff(known[0].demo.times)))
+    behaviours = ActionBehaviours(rate)
+    behaviours.fit([p.demo for p in known], [p.direction for p in known])
+    with pytest.raises(InvalidInputError, match="nothing seen"):
+        behaviours.learn("right")
+    new = synthetic_push("right", 0.2, rng, noise=0.002)
+    for x in new.demo.positions:
+        behaviours.update(x)
+    assert behaviours.result().novel and behaviours.result().recognised is None
+    behaviours.learn("right")
+    assert sorted(behaviours.names) == ["back", "forward", "left", "right"]
+    assert behaviours.recognize(synthetic_push("right", 0.1, rng, noise=0.002).demo).recognised == "right"

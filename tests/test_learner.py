@@ -38,7 +38,7 @@ def test_the_recognizer_is_a_behaviour_learner() -> None:
     assert isinstance(learner, BehaviourLearner)
     assert learner.input_kind == "paths" and learner.input_kind in INPUT_KINDS
     assert Recognizer(Repertoire("human", "cells", grid="left:0,right:0", resolution=0.02)).input_kind == "cells"
-    assert INPUT_KINDS == ("cells", "paths", "joints")
+    assert INPUT_KINDS == ("cells", "paths", "joints", "objects")
 
 
 def test_labelled_demonstrations_are_learnt_and_recognised_online() -> None:

@@ -512,15 +512,20 @@ def test_the_robot_returns_to_neutral_after_the_trajectory() -> None:
 def test_an_observer_sees_every_physics_step_on_the_trajectory_clock() -> None:
     robot = _robot("hoap")
     seen: list[tuple[int, float]] = []
+    joints: list[np.ndarray] = []
     traj = _circle("hoap", frames=30)
     with Simulation(robot, base="fixed") as sim:
 
-        def record(step: int, t: float) -> None:
+        def record(step: int, t: float, q: np.ndarray) -> None:
             seen.append((step, t))
+            joints.append(q.copy())
 
         execute(sim, traj, approach=0.5, hold=0.1, return_duration=0.5, on_step=record)
+        q_last, _ = sim.state.joint_state()
     steps = np.array([s for s, _ in seen])
     times = np.array([t for _, t in seen])
+    np.testing.assert_array_equal(joints[-1], q_last)  # the joints as read after that step
+    assert np.abs(joints[len(joints) // 2] - joints[0]).max() > 0.05  # they move
     np.testing.assert_array_equal(steps, np.arange(1, steps.size + 1))  # every step, once, in order
     np.testing.assert_allclose(np.diff(times), sim.time_step, rtol=1e-9)
     assert times[0] < 0.0 < traj.time[-1] < times[-1]  # the approach before the trajectory, the return after

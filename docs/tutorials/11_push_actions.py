@@ -24,7 +24,8 @@ import numpy as np
 import kinretarget as kr
 from kinretarget.actions import ActionLearner, ObjectDemo
 from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
-from kinretarget.actions.scene import direction_error, learner_params, push_setup, run_push
+from kinretarget.actions.push import direction_error, run_push
+from kinretarget.actions.scene import learner_params, push_setup, push_simulation
 from kinretarget.actions.synthetic import push_set
 from kinretarget.poses import PoseSelector
 
@@ -53,7 +54,8 @@ def main(out_dir: Path) -> None:
     selector = PoseSelector(robot)
     scene = ActionLearner(learner_params(setup))  # sized to hoap's reach: its pushes are a few cm
     shares = (0.1, 0.15, 0.2, 0.25)
-    records = [run_push(setup, robot, d, s * setup.reach, selector) for d in setup.directions for s in shares]
+    with push_simulation(robot) as sim:  # one simulation serves every push (loading hoap costs 0.1 s)
+        records = [run_push(setup, robot, d, s * setup.reach, selector, sim) for d in setup.directions for s in shares]
     order = np.random.default_rng(1).permutation(len(records))  # demonstrations come in any order
     for k in order:
         scene.present(ObjectDemo(records[k].p_world_box, records[k].time))

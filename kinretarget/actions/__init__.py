@@ -13,11 +13,18 @@ See ``docs/actions.md``. The steps, each a module:
   primitive graph and its classes (:func:`primitive_graph`);
 - :mod:`~kinretarget.actions.learner`: :class:`ActionLearner`, online learning and classification, and
   each class's path for generation;
-- :mod:`~kinretarget.actions.synthetic`: synthetic pushes in four directions (:func:`synthetic_push`).
+- :mod:`~kinretarget.actions.behaviours`: the learner behind the common learner interface
+  (:class:`ActionBehaviours`, a :class:`~kinretarget.learner.BehaviourLearner` of object motion);
+- :mod:`~kinretarget.actions.synthetic`: synthetic pushes in four directions (:func:`synthetic_push`);
+- :mod:`~kinretarget.actions.smoothing`: the Savitzky-Golay operators of the segmentation;
+- :mod:`~kinretarget.actions.files`: recorded demonstrations (npz, csv, C3D markers);
+  :mod:`~kinretarget.actions.scene` and :mod:`~kinretarget.actions.push`: a robot pushing a box in
+  PyBullet (imported on their own: they load the robot and the simulator).
 
 Importing this package loads numpy, scipy and hmmlearn only (no robot, no simulator).
 """
 
+from kinretarget.actions.behaviours import ActionBehaviours, ActionVerdict
 from kinretarget.actions.classes import (
     PrimitiveGraph,
     find_primitives,
@@ -27,7 +34,7 @@ from kinretarget.actions.classes import (
     state_changes,
 )
 from kinretarget.actions.cover import Covering, cover_path
-from kinretarget.actions.decode import Decoder, VectorisedGaussianHMM
+from kinretarget.actions.decode import Decoder, OnlineViterbi, VectorisedGaussianHMM
 from kinretarget.actions.demo import ObjectDemo
 from kinretarget.actions.learner import ActionLearner, ClassGaussians, Classification
 from kinretarget.actions.merge import ActionModel, Merge, kl_divergence, kl_matrix
@@ -47,9 +54,11 @@ from kinretarget.actions.synthetic import (
 __all__ = [
     "DIRECTIONS",
     "DIRECTION_NAMES",
+    "ActionBehaviours",
     "ActionLearner",
     "ActionModel",
     "ActionParams",
+    "ActionVerdict",
     "ClassGaussians",
     "Classification",
     "CoverParams",
@@ -59,6 +68,7 @@ __all__ = [
     "Merge",
     "MergeParams",
     "ObjectDemo",
+    "OnlineViterbi",
     "PrimitiveGraph",
     "Segment",
     "SegmentParams",

@@ -31,7 +31,7 @@ from kinretarget.actions.classes import (
     state_changes,
 )
 from kinretarget.actions.cover import cover_path
-from kinretarget.actions.decode import Decoder
+from kinretarget.actions.decode import Decoder, OnlineViterbi
 from kinretarget.actions.demo import ObjectDemo, check_positions
 from kinretarget.actions.merge import ActionModel, Merge
 from kinretarget.actions.params import ActionParams
@@ -39,7 +39,11 @@ from kinretarget.actions.segment import Segment, segment_motion
 from kinretarget.checks import as_numbers, positive
 from kinretarget.errors import InvalidInputError, UnknownNameError
 
-__all__ = ["ActionLearner", "ClassGaussians", "Classification"]
+__all__ = ["EXPLAINED_CHI2", "ActionLearner", "ClassGaussians", "Classification"]
+
+#: 99.9 % of a 3-D Gaussian's frames lie within this squared Mahalanobis distance of its mean (chi-square, 3
+#: degrees of freedom)
+EXPLAINED_CHI2 = 16.27
 
 _LCS_CACHE = 200_000  # pairs of strings kept (per learner) before the cache is cleared
 
@@ -55,6 +59,9 @@ class Classification:
         states: its Viterbi path with the runs collapsed.
         segment: its segment (the object's motion, from the origin).
         merge: what it did to λM (``None`` when it was only classified).
+        explained: the share of its frames inside their state's ellipsoid (squared Mahalanobis distance at
+            most :data:`EXPLAINED_CHI2`): a motion no class has shown is decoded through the nearest states
+            all the same, and only this tells (:class:`~kinretarget.actions.behaviours.ActionBehaviours`).
     """
 
     label: int | None
@@ -63,6 +70,7 @@ class Classification:
     states: String
     segment: Segment
     merge: Merge | None = None
+    explained: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -117,10 +125,10 @@ class ActionLearner:
         merge = self.model.merge(covering, self.params.merge.kl_threshold)
         self.segments.append(segment)
         decoder = self._current_decoder()
-        self.strings = [state_changes(decoder.decode(s.positions)[1]) for s in self.segments]
+        paths = [decoder.decode(s.positions)[1] for s in self.segments]
+        self.strings = [state_changes(p) for p in paths]
         self._relabel()
-        i = len(self.segments) - 1
-        return self._classification(self.labels[i], self.strings[i], segment, merge)
+        return self._classification(self.labels[-1], paths[-1], segment, merge)
 
     def fit(self, demos: list[ObjectDemo]) -> list[Classification]:
         """:meth:`present` each demonstration in turn; the classification of each as it came."""
@@ -161,10 +169,17 @@ class ActionLearner:
 
     # -- classifying ---------------------------------------------------------------------------------------------
     def _classification(
-        self, label: int | None, states: String, segment: Segment, merge: Merge | None
+        self, label: int | None, path: np.ndarray, segment: Segment, merge: Merge | None
     ) -> Classification:
+        states = state_changes(path)
         reach = float(self.model.reaches[states[-1]])
-        return Classification(label, segment.arc_length, reach, states, segment, merge)
+        d2 = self._current_decoder().squared_distances(segment.positions, path)
+        explained = float(np.mean(d2 <= EXPLAINED_CHI2))
+        return Classification(label, segment.arc_length, reach, states, segment, merge, explained)
+
+    def state_classes(self, state: int) -> frozenset[int]:
+        """The labels of the classes whose primitives hold λM's state ``state`` (none: no class owns it)."""
+        return self._state_labels.get(state, frozenset())
 
     def _vote(self, states: String) -> int | None:
         """The class owning most of ``states`` (ties: the one owning the latest of them)."""
@@ -187,8 +202,8 @@ class ActionLearner:
         if not self.segments:
             raise InvalidInputError("classify: nothing learnt yet (present a demonstration first)")
         segment = segment_motion(demo, self.params.segment)
-        states = state_changes(self._current_decoder().decode(segment.positions)[1])
-        return self._classification(self._vote(states), states, segment, None)
+        path = self._current_decoder().decode(segment.positions)[1]
+        return self._classification(self._vote(state_changes(path)), path, segment, None)
 
     def parameter_of(self, demo: ObjectDemo) -> float:
         """The parameter [m] of a demonstration: the distance its object moved (the arc length of its segment)."""
@@ -199,6 +214,7 @@ class ActionLearner:
         """Start watching a new demonstration frame by frame (:meth:`update`)."""
         self._positions: list[np.ndarray] = []
         self._times: list[float] = []
+        self._online: OnlineViterbi | None = None
 
     def update(self, position: object, time: float) -> Classification | None:
         """Take one frame of the object [m] at ``time`` [s]; the classification of what was seen since
@@ -216,9 +232,15 @@ class ActionLearner:
         if not self.segments or len(self._times) < self.params.segment.min_frames:
             return None
         try:
-            return self.classify(ObjectDemo(np.array(self._positions), np.array(self._times)))
+            segment = segment_motion(ObjectDemo(np.array(self._positions), np.array(self._times)), self.params.segment)
         except InvalidInputError:
             return None  # the object has not moved yet
+        decoder = self._current_decoder()
+        if self._online is None or self._online.version != decoder.version:
+            self._online = OnlineViterbi(decoder)
+        # the same start and origin: the segment's earlier frames are those already decoded
+        path = self._online.decode(segment.positions, (segment.start, segment.origin.tobytes()))
+        return self._classification(self._vote(state_changes(path)), path, segment, None)
 
     # -- the classes, for generation --------------------------------------------------------------------------------
     @property

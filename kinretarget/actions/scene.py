@@ -1,9 +1,9 @@
-"""A robot pushing a box on a table in PyBullet (issue 17 §1): where things are, the push, its record.
+"""A robot pushing a box on a table in PyBullet (issue 17 §1): where things are, and the push as a plan.
 
-A fixed-base robot pushes a box with one hand, forward (+x), left (+y) or right (-y), by a requested
-distance (back, -x towards the robot, has no placement yet: :attr:`PushSetup.directions`). Everything is
-sized by the arm's reach ``R``: the box is a cube of half size ``0.125 R`` resting on a thin static table
-under its whole path; each direction has its own box position.
+A fixed-base robot pushes a box with one hand, forward (+x), back (-x, towards the robot), left (+y) or
+right (-y), by a requested distance. Everything is sized by the arm's reach ``R``: the box is a cube of half
+size ``0.125 R`` resting on a thin static table under its whole path; each direction has its own box
+position (:func:`push_setup`).
 
 The push starts from a *ready* pose: the hand already behind the box at push height (the robot is put
 there, then the table and the box are placed; approaching from the neutral posture would sweep the hand
@@ -12,17 +12,17 @@ through the table, and planning that approach is another problem). The controlle
 direction of the previous solution, a few fixed-point passes of the pose selector), so that the hand, not
 the wrist, meets the box. The hand's surface is ahead of that point: the gap measured in PyBullet at the
 ready pose (``Simulation`` closest points) gives the hand's extent along the push, and the hand point stops
-that much short, so that the box moves the requested distance. The hand then backs off; the record holds
-the box and hand per physics step (:class:`PushRecord`), which :class:`~kinretarget.actions.demo.ObjectDemo`
-reads.
+that much short; the gap left at the end of the longest push stretches the travel (the forearm turns as the
+hand goes), so that the box moves the requested distance. The hand then backs off.
+:func:`~kinretarget.actions.push.run_push` executes and records a push.
 """
 
 from __future__ import annotations
 
 import math
-import time as wallclock
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Literal, get_args
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 
@@ -37,39 +37,83 @@ if TYPE_CHECKING:
     from kinretarget.trajectory import JointTrajectory
 
 __all__ = [
+    "GRAZE",
+    "PHYSICS_STEP",
+    "PLACEMENTS",
     "PUSH_DIRECTIONS",
+    "ROBOT_PLACEMENTS",
+    "Placement",
     "PushDirection",
-    "PushRecord",
     "PushSetup",
-    "direction_error",
     "learner_params",
+    "place_bodies",
     "plan_push",
     "push_setup",
-    "run_push",
+    "push_simulation",
 ]
 
 PushDirection = Literal["forward", "back", "left", "right"]
 PUSH_DIRECTIONS: tuple[PushDirection, ...] = get_args(PushDirection)
 _UNIT = {"forward": (1.0, 0.0, 0.0), "back": (-1.0, 0.0, 0.0), "left": (0.0, 1.0, 0.0), "right": (0.0, -1.0, 0.0)}
-# per direction, in reach units: box centre from the shoulder, hand point beyond the wrist, the hand point's
-# height above the box centre (in box half sizes), and the start gap behind the box (chosen on hoap)
-# (no placement found for back on hoap: the hand that pulls the box towards the body must reach over and
-# beyond it, and every ready pose tried touched the box or lost its valid poses; see docs/actions.md)
-_PLACES: dict[str, tuple[tuple[float, float, float], float, float, float]] = {
-    "forward": ((0.75, 0.0, -0.6), 0.22, 0.0, 0.1),
-    "left": ((0.75, 0.0, -0.6), 0.22, 0.0, 0.1),
-    "right": ((0.75, -0.1, -0.6), 0.15, 0.0, 0.1),
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where the box and the hand are for one push direction, in units of the arm's reach ``R`` (a right
+    arm's; a left arm's scene is its mirror image).
+
+    Attributes:
+        box: the box centre from the shoulder ``(x, y, z)`` [R].
+        hand_offset: the hand point beyond the wrist along the forearm [R].
+        lift: the hand point's height above the box centre [box half sizes].
+        gap: how far behind the box the hand point starts [R].
+        swivel: the elbow's wanted swivel [rad] (NaN: the pose selector's own, nearest the previous pose).
+    """
+
+    box: tuple[float, float, float]
+    hand_offset: float
+    lift: float
+    gap: float = 0.1
+    swivel: float = math.nan
+
+
+#: The placements chosen on hoap (the default for every robot). Back: the hand reaches beyond the box and
+#: pulls it in, so its forearm crosses above the box: with the elbow raised high and out (-2.4 rad) and the
+#: hand on the box's upper half the forearm clears the box's top edge; every other placement tried touched
+#: the box (docs/actions.md).
+PLACEMENTS: dict[str, Placement] = {
+    "forward": Placement((0.75, 0.0, -0.6), 0.22, 0.0),
+    "back": Placement((0.55, -0.2, -0.5), 0.1, 0.9, 0.15, -2.4),
+    "left": Placement((0.75, 0.0, -0.6), 0.22, 0.0),
+    "right": Placement((0.75, -0.1, -0.6), 0.15, 0.0),
 }
+#: Per robot, its own placements instead of :data:`PLACEMENTS` (chosen on that robot; a direction left out
+#: has no placement on it). talos: its gripper
+#: hangs about 0.2 m below the wrist frame, so the hand point rides 1.5-2 box half sizes above the box centre
+#: and the gripper's fingers meet the box (at hoap's heights every ready pose touched the table).
+ROBOT_PLACEMENTS: dict[str, dict[str, Placement]] = {
+    "talos": {
+        "forward": Placement((0.6, -0.15, -0.6), 0.0, 2.0),
+        "back": Placement((0.5, -0.15, -0.6), 0.1, 1.5, 0.15, -2.4),
+        "left": Placement((0.6, 0.0, -0.8), 0.1, 1.5),
+        "right": Placement((0.6, -0.15, -0.8), 0.1, 2.0),
+    },
+}
+_MIRRORED = {"left": "right", "right": "left"}
 BOX_HALF = 0.125  #: the box's half size [reach]
 MAX_DISTANCE = 0.25  #: the longest push [reach]
 RATE = 100.0  #: frames per second of the planned push [Hz]
+#: the push scene's physics step [s]: half PyBullet's default 1/240 s rate; on hoap's 12 pushes the box moved
+#: the same distances within 2 % of the pushed distance but one (+17 % at 1/240 s, -7 % here), 0.3-6 deg off
+#: the direction either way, in 60 % of the wall time (docs/actions.md)
+PHYSICS_STEP = 1.0 / 120.0
 _DENSITY = 400.0  # [kg/m^3] a light wooden box
-_FRICTION = 0.5  # box-table (PyBullet multiplies the two bodies' coefficients; the table's is 1)
+_FRICTION = 0.3  # box-table (PyBullet multiplies the two bodies' coefficients; the table's is 1)
 _HAND_PASSES = 6
 # [m] how far the ready pose may overlap the box's edge: the contact shift measured at the unshifted pose
 # moves the hand across the face, and on hoap left / right that brings the hand's side 4-5 mm into the box's
 # corner before the push (the box is nudged at the reset); measuring again from the shifted pose was worse
-_GRAZE = 0.006
+GRAZE = 0.006
 
 
 @dataclass(frozen=True)
@@ -91,6 +135,13 @@ class PushSetup:
             (measured in PyBullet at the ready pose: the hand point travels ``gap - extent`` before contact).
         shift: per direction, ``(3,)`` [m] moving the hand path across the push so that the hand meets the
             box's face at its middle (measured there too) and does not turn it.
+        swivel: per direction, the elbow's wanted swivel [rad] (0: lowest on its circle, pi: highest; NaN:
+            the pose selector's own, nearest the previous pose).
+        stretch: per direction, the factor on the hand point's travel that makes the hand's surface reach
+            the box's final place (measured at the end of the longest push; 1: none).
+        calibration: per direction, ``(u, v)``: a push planned for ``D`` moved the box ``u + v D`` [m, -] in
+            the simulation (:func:`~kinretarget.actions.push.calibrate`); a request is planned for
+            ``(D - u) / v``. ``(0, 1)``: not calibrated.
     """
 
     robot: str
@@ -105,6 +156,9 @@ class PushSetup:
     max_distance: float
     extent: dict[str, float]
     shift: dict[str, np.ndarray]
+    swivel: dict[str, float]
+    stretch: dict[str, float]
+    calibration: dict[str, tuple[float, float]]
 
     @property
     def directions(self) -> tuple[str, ...]:
@@ -120,35 +174,58 @@ class PushSetup:
         return np.array(_UNIT[choice("push direction", direction, self.directions)])
 
 
-def push_setup(robot: Robot, side: str = "right", selector: PoseSelector | None = None) -> PushSetup:
-    """The scene of ``robot``'s ``side`` arm, sized to its reach, with each direction's hand extent and
-    contact shift measured in PyBullet at its ready pose.
+def push_setup(
+    robot: Robot,
+    side: str = "right",
+    selector: PoseSelector | None = None,
+    placements: Mapping[str, Placement] | None = None,
+) -> PushSetup:
+    """The scene of ``robot``'s ``side`` arm, sized to its reach, with each direction's hand extent,
+    contact shift and travel stretch measured in PyBullet.
+
+    Args:
+        robot: the robot.
+        side: the pushing arm.
+        selector: the pose selector (default ``PoseSelector(robot)``).
+        placements: per direction (a subset of :data:`PUSH_DIRECTIONS`), where the box and the hand are;
+            default: the robot's :data:`ROBOT_PLACEMENTS`, else :data:`PLACEMENTS`.
 
     Raises:
-        UnknownNameError: an arm the robot does not have.
+        UnknownNameError: an arm the robot does not have, or a direction that is not a push direction.
         InvalidInputError: a ready pose that touches the table or the box, or that has no valid pose.
     """
     from kinretarget.options import SIDES
     from kinretarget.poses import PoseSelector
 
     side = choice("arm", side, tuple(s for s in SIDES if s in robot.arms))
+    if placements is None:
+        placements = ROBOT_PLACEMENTS.get(robot.name, PLACEMENTS)
+    for d in placements:
+        choice("push direction", d, PUSH_DIRECTIONS)
     arm = robot.arms[side]
     R = float(arm.reach[1])
     mirror = np.array([1.0, 1.0 if side == "right" else -1.0, 1.0])  # a left arm's scene is mirrored
+    # ... so its left push is the mirror image of the right arm's right push (outwards), and so on
+    places = {d: placements[_MIRRORED.get(d, d) if side == "left" else d] for d in placements}
     half = BOX_HALF * R
-    boxes = {d: np.asarray(arm.shoulder) + R * np.array(p[0]) * mirror for d, p in _PLACES.items()}
     nominal = PushSetup(
-        robot.name, side, R, half, _DENSITY * (2 * half) ** 3, boxes,
-        {d: p[1] * R for d, p in _PLACES.items()}, {d: p[2] * half for d, p in _PLACES.items()},
-        {d: p[3] * R for d, p in _PLACES.items()}, MAX_DISTANCE * R,
-        dict.fromkeys(_PLACES, 0.0), {d: np.zeros(3) for d in _PLACES},
+        robot.name, side, R, half, _DENSITY * (2 * half) ** 3,
+        {d: np.asarray(arm.shoulder) + R * np.array(p.box) * mirror for d, p in places.items()},
+        {d: p.hand_offset * R for d, p in places.items()}, {d: p.lift * half for d, p in places.items()},
+        {d: p.gap * R for d, p in places.items()}, MAX_DISTANCE * R,
+        dict.fromkeys(places, 0.0), {d: np.zeros(3) for d in places},
+        {d: p.swivel * mirror[1] for d, p in places.items()}, dict.fromkeys(places, 1.0),
+        dict.fromkeys(places, (0.0, 1.0)),
     )  # fmt: skip
     selector = selector if selector is not None else PoseSelector(robot)
-    # both from the unshifted ready pose: measured again from the shifted one, the hand's nearest point is
-    # another part of it, and left / right pushes fell 30 % short (measured on hoap)
-    measured = {d: _contact(nominal, robot, selector, d) for d in nominal.directions}
-    extent = {d: m[0] for d, m in measured.items()}
-    return replace(nominal, extent=extent, shift={d: m[1] for d, m in measured.items()})
+    with push_simulation(robot) as sim:
+        # both from the unshifted ready pose: measured again from the shifted one, the hand's nearest point
+        # is another part of it, and left / right pushes fell 30 % short (measured on hoap)
+        measured = {d: _contact(sim, nominal, robot, selector, d) for d in nominal.directions}
+        setup = replace(
+            nominal, extent={d: m[0] for d, m in measured.items()}, shift={d: m[1] for d, m in measured.items()}
+        )
+        return replace(setup, stretch={d: _stretch(sim, setup, robot, selector, d) for d in setup.directions})
 
 
 def _ready_pose(setup: PushSetup, robot: Robot, selector: PoseSelector, direction: str) -> np.ndarray:
@@ -156,32 +233,61 @@ def _ready_pose(setup: PushSetup, robot: Robot, selector: PoseSelector, directio
     from kinretarget.status import PoseStatus
 
     start = _hand_path(setup, direction, setup.gap[direction] - setup.extent[direction], setup.shift[direction])[:1]
-    Q, flags = _poses(robot, selector, setup.side, start, setup.hand_offset[direction])
+    Q, flags = _poses(robot, selector, setup.side, start, setup.hand_offset[direction], setup.swivel[direction])
     if flags[0] & int(PoseStatus.HELD | PoseStatus.CLAMPED):
         raise InvalidInputError(f"{setup.robot}'s {setup.side} arm has no valid ready pose for a {direction} push")
     out: np.ndarray = Q[0]
     return out
 
 
-def _contact(setup: PushSetup, robot: Robot, selector: PoseSelector, direction: str) -> tuple[float, np.ndarray]:
-    """The hand's extent ahead of the hand point [m] and the shift ``(3,)`` [m] that centres its contact."""
+def _nearest(sim: Simulation, setup: PushSetup, direction: str, q: np.ndarray, distance: float) -> list[Any]:
+    """PyBullet's closest points between the robot at ``q (nq,)`` and the box (moved ``distance`` [m] along
+    the push), then the table; the bodies are removed after."""
     import pybullet as pb
 
-    from kinretarget.sim.world import Simulation
-
-    with Simulation(robot, base="fixed", self_collision=True) as sim:
-        sim.reset(_ready_pose(setup, robot, selector, direction))
-        table, box = _bodies(sim, setup, direction, setup.max_distance)
-        c, d = sim.client, setup.direction(direction)
-        nearest = [
+    c = sim.client
+    sim.reset(q)
+    moved = {**setup.p_world_box, direction: setup.p_world_box[direction] + setup.direction(direction) * distance}
+    table, box = place_bodies(sim, replace(setup, p_world_box=moved), direction, setup.max_distance - distance)
+    try:
+        return [
             min(pb.getClosestPoints(sim.body.id, b, setup.reach, physicsClientId=c), key=lambda p: p[8])
             for b in (box, table)
         ]
+    finally:
+        pb.removeBody(box, physicsClientId=c)
+        pb.removeBody(table, physicsClientId=c)
+
+
+def _contact(
+    sim: Simulation, setup: PushSetup, robot: Robot, selector: PoseSelector, direction: str
+) -> tuple[float, np.ndarray]:
+    """The hand's extent ahead of the hand point [m] and the shift ``(3,)`` [m] that centres its contact."""
+    d = setup.direction(direction)
+    nearest = _nearest(sim, setup, direction, _ready_pose(setup, robot, selector, direction), 0.0)
     if min(p[8] for p in nearest) <= 0.0:
         raise InvalidInputError(f"{setup.robot}'s ready pose for a {direction} push touches the table or the box")
     off_centre = np.asarray(nearest[0][5]) - setup.p_world_box[direction]  # the hand's point nearest the box
     shift = -(off_centre - (off_centre @ d) * d) * np.array([1.0, 1.0, 0.0])  # across the push, level
     return setup.gap[direction] - float(nearest[0][8]), shift
+
+
+def _stretch(sim: Simulation, setup: PushSetup, robot: Robot, selector: PoseSelector, direction: str) -> float:
+    """How much farther than planned the hand point must go (a factor): at the end of the longest push the
+    hand's surface is a few millimetres short of where the box's face should be, since the forearm turns as
+    the hand goes and the hand's extent along the push changes with it (right pushes on hoap: 5 mm of 55,
+    which was the whole of their 11 % shortfall). Taken as growing with the travel."""
+    travel = setup.gap[direction] - setup.extent[direction] + setup.max_distance
+    hand = _hand_path(setup, direction, travel, setup.shift[direction])
+    Q, _ = _poses(robot, selector, setup.side, hand, setup.hand_offset[direction], setup.swivel[direction])
+    deepest = int(np.argmax(hand @ setup.direction(direction)))
+    short = float(_nearest(sim, setup, direction, Q[deepest], setup.max_distance)[0][8])
+    if not -0.5 * travel < short < 0.5 * travel:
+        raise InvalidInputError(
+            f"{setup.robot}'s hand ends a {direction} push {short:+.4f} m from the box's face after {travel:.4f} m: "
+            "its placement does not make a push"
+        )
+    return 1.0 / (1.0 - short / travel)
 
 
 def _minimum_jerk(n: int) -> np.ndarray:
@@ -203,13 +309,15 @@ def _hand_path(setup: PushSetup, direction: str, travel: float, shift: np.ndarra
 
 
 def _poses(
-    robot: Robot, selector: PoseSelector, side: str, hand: np.ndarray, offset: float
+    robot: Robot, selector: PoseSelector, side: str, hand: np.ndarray, offset: float, swivel: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Configurations ``(T, nq)`` putting the hand point on ``hand (T, 3)``, and the selector's flags."""
+    """Configurations ``(T, nq)`` putting the hand point on ``hand (T, 3)`` (the elbow at ``swivel`` [rad]
+    where it is not NaN), and the selector's flags."""
     arm = robot.arms[side]
     wrist = hand - offset * np.array([0.0, 0.0, -1.0])
+    wanted = {side: np.full(hand.shape[0], swivel)}
     for _ in range(_HAND_PASSES):  # the forearm direction of the last solution moves the wrist target
-        track = selector.track({side: wrist}, robot.q_neutral)
+        track = selector.track({side: wrist}, robot.q_neutral, wanted)
         W, E = arm.forward_fast(track.q[:, arm.q_index])
         u = (W - E) / np.linalg.norm(W - E, axis=1, keepdims=True)
         wrist = hand - offset * u
@@ -244,9 +352,12 @@ def plan_push(
             f"got {distance!r}"
         )
     selector = selector if selector is not None else PoseSelector(robot)
-    travel = setup.gap[direction] - setup.extent[direction] + distance  # to the contact, then the push
+    u, v = setup.calibration[direction]
+    planned = (distance - u) / v  # what the calibration says moves the box ``distance``
+    # to the contact, then the push, stretched by what the hand's turning surface gives away
+    travel = (setup.gap[direction] - setup.extent[direction] + planned) * setup.stretch[direction]
     hand = _hand_path(setup, direction, travel, setup.shift[direction])
-    Q, flags = _poses(robot, selector, setup.side, hand, setup.hand_offset[direction])
+    Q, flags = _poses(robot, selector, setup.side, hand, setup.hand_offset[direction], setup.swivel[direction])
     bad = flags & int(PoseStatus.HELD | PoseStatus.CLAMPED) != 0
     if bad.any():
         raise InvalidInputError(
@@ -259,39 +370,7 @@ def plan_push(
     return retimed
 
 
-@dataclass(frozen=True)
-class PushRecord:
-    """One push as the simulation saw it, every physics step.
-
-    Attributes:
-        direction: the push's direction; ``distance``: the one asked for [m].
-        time: ``(N,)`` [s] on the push's clock.
-        p_world_box: ``(N, 3)`` the box centre [m]; ``v_world_box``: its velocity [m/s].
-        p_world_hand: ``(N, 3)`` the hand point [m] (from the realised joints).
-        feasible: what the execution report says (self-collision, limits).
-        clearance: the ready pose's distance to the box [m] (negative: it grazes the box's edge, at most
-            6 mm, see the module docstring).
-        wall_time: the simulation's wall-clock time [s].
-    """
-
-    direction: str
-    distance: float
-    time: np.ndarray
-    p_world_box: np.ndarray
-    v_world_box: np.ndarray
-    p_world_hand: np.ndarray
-    feasible: bool
-    clearance: float
-    wall_time: float
-
-    @property
-    def moved(self) -> np.ndarray:
-        """``(3,)`` the box's displacement, last step minus first [m]."""
-        out: np.ndarray = self.p_world_box[-1] - self.p_world_box[0]
-        return out
-
-
-def _bodies(sim: Simulation, setup: PushSetup, direction: str, distance: float) -> tuple[int, int]:
+def place_bodies(sim: Simulation, setup: PushSetup, direction: str, distance: float) -> tuple[int, int]:
     """The static table under the box's whole path and the box, in ``sim``'s client."""
     import pybullet as pb
 
@@ -310,62 +389,13 @@ def _bodies(sim: Simulation, setup: PushSetup, direction: str, distance: float) 
     return table, body
 
 
-def run_push(
-    setup: PushSetup, robot: Robot, direction: str, distance: float, selector: PoseSelector | None = None
-) -> PushRecord:
-    """Plan, then execute a push in PyBullet (DIRECT, fixed base, self-collision on) and record it.
-
-    Raises:
-        InvalidInputError: see :func:`plan_push`; or a ready pose that touches the box or the table.
-    """
-    import pybullet as pb
-
-    from kinretarget.poses import PoseSelector
-    from kinretarget.sim.execute import execute
+def push_simulation(robot: Robot, time_step: float = PHYSICS_STEP) -> Simulation:
+    """A simulation for pushes (DIRECT, fixed base, self-collision on, physics step ``time_step`` [s]): one
+    serves a whole scene, since loading the robot costs more than a short push's physics (0.1 s on hoap).
+    Use it as a context manager."""
     from kinretarget.sim.world import Simulation
 
-    selector = selector if selector is not None else PoseSelector(robot)
-    trajectory = plan_push(setup, robot, direction, distance, selector)
-    with Simulation(robot, base="fixed", self_collision=True) as sim:
-        c = sim.client
-        sim.reset(trajectory.configurations(robot)[0])
-        table, box = _bodies(sim, setup, direction, distance)
-        to_table = min(p[8] for p in pb.getClosestPoints(sim.body.id, table, setup.reach, physicsClientId=c))
-        to_box = min(p[8] for p in pb.getClosestPoints(sim.body.id, box, setup.reach, physicsClientId=c))
-        if to_table <= 0.0 or to_box < -_GRAZE:
-            raise InvalidInputError(
-                f"{setup.robot}'s ready pose for a {direction} push is {to_table:.4f} m from the table and "
-                f"{to_box:.4f} m from the box: it must clear the table and graze the box by at most {_GRAZE} m"
-            )
-        steps: list[tuple[float, tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = []
-
-        def record(step: int, t: float) -> None:
-            p, _ = pb.getBasePositionAndOrientation(box, physicsClientId=c)
-            v, _ = pb.getBaseVelocity(box, physicsClientId=c)
-            q, _ = sim.state.joint_state()
-            steps.append((t, p, v, tuple(q)))
-
-        start = wallclock.perf_counter()
-        run = execute(sim, trajectory, approach=0.05, hold=0.3, return_to_neutral=False, on_step=record)
-        wall = wallclock.perf_counter() - start
-        joints = np.array([s[3] for s in steps])
-        hand = _hand_points(sim, robot, setup, direction, joints)
-    times = np.array([s[0] for s in steps])
-    return PushRecord(
-        direction, float(distance), times, np.array([s[1] for s in steps]), np.array([s[2] for s in steps]), hand,
-        bool(run.feasible), float(to_box), wall,
-    )  # fmt: skip
-
-
-def _hand_points(sim: Simulation, robot: Robot, setup: PushSetup, direction: str, joints: np.ndarray) -> np.ndarray:
-    """``(N, 3)`` the hand point [m] at the simulation's joint values ``(N, n)`` (Pinocchio kinematics)."""
-    arm = robot.arms[setup.side]
-    Q = np.tile(robot.q_neutral, (len(joints), 1))
-    sim.body.joints.set_in_configuration(Q, joints)
-    W, E = arm.forward_fast(Q[:, arm.q_index])
-    u = (W - E) / np.maximum(np.linalg.norm(W - E, axis=1, keepdims=True), 1e-12)
-    out: np.ndarray = W + setup.hand_offset[direction] * u
-    return out
+    return Simulation(robot, base="fixed", self_collision=True, time_step=time_step)
 
 
 def learner_params(setup: PushSetup) -> ActionParams:
@@ -378,12 +408,3 @@ def learner_params(setup: PushSetup) -> ActionParams:
     return ActionParams(
         segment=SegmentParams(min_speed=0.025 * R), cover=CoverParams(arc_step=0.1 * R, covariance_floor=0.01 * R)
     )
-
-
-def direction_error(record: PushRecord, setup: PushSetup) -> float:
-    """The angle [rad] between the box's displacement and the push direction (``pi`` if it did not move)."""
-    moved = record.moved
-    norm = float(np.linalg.norm(moved[:2]))
-    if norm == 0.0:
-        return math.pi
-    return float(np.arccos(np.clip(moved[:2] @ setup.direction(record.direction)[:2] / norm, -1.0, 1.0)))

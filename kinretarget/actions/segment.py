@@ -18,10 +18,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from kinretarget.actions.demo import ObjectDemo
 from kinretarget.actions.params import SegmentParams
+from kinretarget.actions.smoothing import savgol
 from kinretarget.errors import InvalidInputError
 
 __all__ = ["Segment", "arc_lengths", "segment_motion", "smoothed_speed"]
@@ -99,9 +99,9 @@ def smoothed_speed(demo: ObjectDemo, params: SegmentParams) -> tuple[np.ndarray,
             f"a demonstration needs at least {params.min_frames} frames (SegmentParams.min_frames), got {demo.n_frames}"
         )
     window = _window(demo.times, params.smoothing)
-    smooth = savgol_filter(demo.positions, window, 2, axis=0, mode="interp")
+    smooth = savgol(demo.positions, window, 2)
     step = float(np.median(np.diff(demo.times)))
-    velocity = savgol_filter(demo.positions, window, 2, deriv=1, delta=step, axis=0, mode="interp")
+    velocity = savgol(demo.positions, window, 2, deriv=1, delta=step)
     speed = np.linalg.norm(velocity, axis=1)
     return smooth, speed
 

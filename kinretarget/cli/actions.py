@@ -6,10 +6,15 @@ import argparse
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kinretarget.errors import InvalidInputError
+
+if TYPE_CHECKING:
+    from kinretarget.actions import ActionLearner
+    from kinretarget.actions.push import PushRecord
 
 __all__ = ["add_commands"]
 
@@ -25,10 +30,36 @@ def _request(text: str) -> tuple[str, float]:
         raise InvalidInputError(f"--push takes DIRECTION:DISTANCE, e.g. forward:0.04 [m], got {text!r}") from None
 
 
+def _learn_scene(
+    learner: ActionLearner, records: list[PushRecord], seed: int, direction: str
+) -> tuple[list[dict[str, object]], int]:
+    """Show the recorded pushes to ``learner`` in a seeded order; what each did, and ``direction``'s class."""
+    from kinretarget.actions import ObjectDemo
+
+    shown: list[dict[str, object]] = []
+    for k in np.random.default_rng(seed).permutation(len(records)):  # demonstrations come in any order
+        record = records[k]
+        verdict = learner.present(ObjectDemo(record.p_world_box, record.time))
+        moved = float(np.linalg.norm(record.moved[:2]))
+        shown.append({"direction": record.direction, "requested": record.distance, "moved": moved})
+        print(
+            f"{record.direction:8s} {1000 * record.distance:5.1f} mm -> moved {1000 * moved:5.1f} mm, "
+            f"class {verdict.label} when shown"
+        )
+    for entry, final in zip(shown, learner.labels, strict=True):
+        entry["label"] = final  # the classes as they are after every push (a later push can join two)
+    labels = {final for entry, final in zip(shown, learner.labels, strict=True) if entry["direction"] == direction}
+    label = labels.pop() if len(labels) == 1 else None
+    if label is None:
+        raise InvalidInputError(f"the {direction} pushes were not learnt as one class ({labels}): nothing to perform")
+    return shown, label
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from kinretarget.actions import ActionLearner, ObjectDemo
+    from kinretarget.actions import ActionLearner
     from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
-    from kinretarget.actions.scene import direction_error, learner_params, push_setup, run_push
+    from kinretarget.actions.push import calibrate, direction_error, run_push
+    from kinretarget.actions.scene import learner_params, push_setup, push_simulation
     from kinretarget.atomic import atomic_write_text
     from kinretarget.cli.common import robot_from_arg
     from kinretarget.poses import PoseSelector
@@ -41,24 +72,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     setup.direction(direction)  # an unknown direction is refused before anything runs
     selector = PoseSelector(robot)
     learner = ActionLearner(learner_params(setup))
-    records = [run_push(setup, robot, d, share * setup.reach, selector) for d in setup.directions for share in SHARES]
-    shown: list[dict[str, object]] = []
-    for k in np.random.default_rng(args.seed).permutation(len(records)):  # demonstrations come in any order
-        record = records[k]
-        verdict = learner.present(ObjectDemo(record.p_world_box, record.time))
-        moved = float(np.linalg.norm(record.moved[:2]))
-        shown.append({"direction": record.direction, "requested": record.distance, "moved": moved})
-        print(
-            f"{record.direction:8s} {1000 * record.distance:5.1f} mm -> moved {1000 * moved:5.1f} mm, "
-            f"class {verdict.label} when shown"
-        )
-    for entry, final in zip(shown, learner.labels, strict=True):
-        entry["label"] = final  # the classes as they are after every push (a later push can join two)
-    labels = {s["label"] for s in shown if s["direction"] == direction}
-    if len(labels) != 1 or None in labels:
-        raise InvalidInputError(f"the {direction} pushes were not learnt as one class ({labels}): nothing to perform")
-    label = labels.pop()
-    record = run_push(setup, robot, direction, wanted, selector)
+    with push_simulation(robot) as sim:  # one simulation for the whole scene
+        records = [
+            run_push(setup, robot, d, share * setup.reach, selector, sim) for d in setup.directions for share in SHARES
+        ]
+        shown, label = _learn_scene(learner, records, args.seed, direction)
+        if args.calibrate:  # two pushes per direction: what the box really does for a planned distance
+            setup = calibrate(setup, robot, selector, sim)
+        record = run_push(setup, robot, direction, wanted, selector, sim)
     along = float(record.moved @ setup.direction(direction))
     error = math.degrees(direction_error(record, setup))
     print(
@@ -68,7 +89,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     request = {"direction": direction, "distance": wanted, "moved": along, "direction_error_deg": error}
     report: dict[str, object] = {"robot": robot.name, "side": setup.side, "classes": list(learner.classes)}
-    report |= {"pushes": shown, "request": request, "class": label}
+    report |= {"pushes": shown, "request": request, "class": label, "calibration": setup.calibration}
     files = [
         plot_covered_paths(learner, out / f"{robot.name}_actions_paths.png"),
         plot_primitive_graph(learner, out / f"{robot.name}_actions_graph.png"),
@@ -82,12 +103,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_learn(args: argparse.Namespace) -> int:
     """Learn recorded object demonstrations in the order given; print each one's class and parameter."""
     from kinretarget.actions import ActionLearner
-    from kinretarget.actions.files import read_object_demo
+    from kinretarget.actions.files import C3dObjectMarkers, read_object_demo
     from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
 
     if not args.inputs:
-        raise InvalidInputError("actions learn needs INPUT files: recorded object (and hand) trajectories, .npz/.csv")
-    demos = [read_object_demo(Path(p)) for p in args.inputs]  # every file read before anything is learnt
+        raise InvalidInputError(
+            "actions learn needs INPUT files: recorded object (and hand) trajectories, .npz/.csv/.c3d"
+        )
+    markers = None
+    if args.object_markers:
+        markers = C3dObjectMarkers(
+            tuple(args.object_markers), tuple(args.hand_markers or ()), args.c3d_scale, args.fill_gaps
+        )
+    demos = [read_object_demo(Path(p), markers) for p in args.inputs]  # every file read before anything is learnt
     learner = ActionLearner()
     for path, demo in zip(args.inputs, demos, strict=True):
         verdict = learner.present(demo)
@@ -115,10 +143,20 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     p.add_argument(
         "action", choices=["demo", "learn"], help="demo: push, learn, make a requested push; learn: from INPUT files"
     )
-    p.add_argument("inputs", nargs="*", metavar="INPUT", help="learn: object trajectories (.npz/.csv, see docs)")
+    p.add_argument("inputs", nargs="*", metavar="INPUT", help="learn: object trajectories (.npz/.csv/.c3d, see docs)")
+    p.add_argument("--object-markers", nargs="+", metavar="LABEL", help="learn, C3D: the object's marker labels")
+    p.add_argument("--hand-markers", nargs="+", metavar="LABEL", help="learn, C3D: the hand's marker labels")
+    p.add_argument("--c3d-scale", type=float, help="learn, C3D: file units -> metres (default: POINT:UNITS)")
+    p.add_argument("--fill-gaps", action="store_true", help="learn, C3D: interpolate the markers across gaps")
     p.add_argument("--robot", default="hoap", help="a bundled robot (default hoap)")
     p.add_argument("--side", default="right", help="the pushing arm (default right)")
     p.add_argument("--push", default="forward:0.04", help="the requested push DIRECTION:DISTANCE [m]")
     p.add_argument("--seed", type=int, default=0, help="the order the pushes are shown in (default 0)")
+    p.add_argument(
+        "--calibrate",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="demo: calibrate the push distances in the simulation before the request (two pushes per direction)",
+    )
     p.add_argument("--out", default="out", help="the folder of the plots and the report (default out/)")
     p.set_defaults(func=_cmd_actions)

@@ -21,7 +21,7 @@ from kinretarget.errors import MotionFileError
 from kinretarget.files import check_regular_file
 from kinretarget.io.skeletons import Skeleton, resolve_skeleton
 
-__all__ = ["C3D_UNITS", "C3dMarkers", "read_c3d", "read_c3d_markers"]
+__all__ = ["C3D_UNITS", "C3dMarkers", "fill_marker_gaps", "read_c3d", "read_c3d_markers"]
 
 #: POINT:UNITS values and their size [m].
 C3D_UNITS: Mapping[str, float] = {"mm": 1e-3, "cm": 1e-2, "dm": 0.1, "m": 1.0, "in": 0.0254}
@@ -156,6 +156,47 @@ def read_c3d_markers(path: str | Path) -> C3dMarkers:
     return C3dMarkers(path=p, labels=tuple(labels), rate=rate, units=units, points=p_file)
 
 
+def fill_marker_gaps(
+    markers: C3dMarkers,
+    columns: Sequence[int],
+    *,
+    source: str,
+    fill: bool,
+    hint: str = "name other markers",
+    flagged: str = "the frames are flagged in Demonstration.filled",
+) -> np.ndarray:
+    """The markers' points ``(F, M, 3)`` (file units) with the gaps of ``columns`` interpolated linearly in
+    time (held at the ends); the other markers keep their NaNs.
+
+    Raises:
+        MotionFileError: one of ``columns`` is missing in every frame (``hint`` says what to do), or has gaps
+            and ``fill`` is False.
+    """
+    p_file = markers.points.copy()
+    valid = markers.valid[:, list(columns)]
+    missing = ~valid.all(axis=1)
+    if not missing.any():
+        return p_file
+    gaps = [(markers.labels[c], ~valid[:, k]) for k, c in enumerate(columns) if not valid[:, k].all()]
+    listing = "; ".join(f"{label}: {int(m.sum())} frames (first {int(np.argmax(m))})" for label, m in gaps[:20])
+    never = [label for label, m in gaps if m.all()]
+    if never:
+        raise MotionFileError(f"{source}: markers {', '.join(never)} are missing in every frame; {hint}")
+    if not fill:
+        raise MotionFileError(
+            f"{source}: needed markers are missing in {int(missing.sum())} of {markers.n_frames} frames "
+            f"({listing}). Pass fill_gaps=True to interpolate across the gaps ({flagged}), or fill them in your "
+            "capture software"
+        )
+    frames = np.arange(markers.n_frames)
+    for k, c in enumerate(columns):
+        ok = valid[:, k]
+        if not ok.all():
+            for axis in range(3):
+                p_file[~ok, c, axis] = np.interp(frames[~ok], frames[ok], p_file[ok, c, axis])
+    return p_file
+
+
 def read_c3d(
     path: str | Path,
     skeleton: Skeleton | str | Mapping[str, str | Sequence[str]] | None = None,
@@ -193,30 +234,10 @@ def read_c3d(
     )
     index = skel.locate(markers.labels, source)
     cols = sorted(set(index.values()))
-    p_file = markers.points.copy()
-    valid = markers.valid[:, cols]
-    filled = np.asarray(~valid.all(axis=1))
-    if filled.any():
-        gaps = [(markers.labels[c], ~valid[:, k]) for k, c in enumerate(cols) if not valid[:, k].all()]
-        listing = "; ".join(f"{label}: {int(m.sum())} frames (first {int(np.argmax(m))})" for label, m in gaps[:20])
-        never = [label for label, m in gaps if m.all()]
-        if never:
-            raise MotionFileError(
-                f"{source}: markers {', '.join(never)} are missing in every frame; map the keypoints to other "
-                "markers with skeleton={...}"
-            )
-        if not fill_gaps:
-            raise MotionFileError(
-                f"{source}: needed markers are missing in {int(filled.sum())} of {markers.n_frames} frames "
-                f"({listing}). Pass fill_gaps=True to interpolate across the gaps (the frames are flagged in "
-                "Demonstration.filled), or fill them in your capture software"
-            )
-        frames = np.arange(markers.n_frames)
-        for k, c in enumerate(cols):
-            ok = valid[:, k]
-            if not ok.all():
-                for axis in range(3):
-                    p_file[~ok, c, axis] = np.interp(frames[~ok], frames[ok], p_file[ok, c, axis])
+    filled = np.asarray(~markers.valid[:, cols].all(axis=1))
+    p_file = fill_marker_gaps(
+        markers, cols, source=source, fill=fill_gaps, hint="map the keypoints to other markers with skeleton={...}"
+    )
     # markers the skeleton does not read may keep their NaNs: the conversion only touches the needed ones
     p_needed = np.zeros_like(p_file)
     p_needed[:, cols] = p_file[:, cols]

@@ -40,8 +40,9 @@ from kinretarget.trajectory import JointTrajectory
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
 
-#: ``on_step(step, t)``: called after each physics step (index from 1, time [s] on the trajectory's clock).
-StepObserver = Callable[[int, float], None]
+#: ``on_step(step, t, q)``: called after each physics step (index from 1, time [s] on the trajectory's clock,
+#: the joint positions [rad] just read, in ``sim.body.joints`` order: read-only, copy to keep).
+StepObserver = Callable[[int, float, np.ndarray], None]
 
 __all__ = ["StepObserver", "execute"]
 
@@ -153,7 +154,7 @@ def _run(
         if sim.self_collision:
             contacts.extend((k + 1, contact) for contact in state.self_contacts(contact_tolerance))
         if on_step is not None:
-            on_step(k + 1, plan.t_start + (k + 1) * sim.time_step)
+            on_step(k + 1, plan.t_start + (k + 1) * sim.time_step, q_rec[k + 1])
     wall = wallclock.perf_counter() - started
     return _Record(q_rec, state.base_poses_from_com(base_rec), contacts, wall)
 
@@ -343,9 +344,10 @@ def execute(
         checker: the collision checker for the approach and the return: where their straight move collides
             they follow a collision-free path. Default: the simulation's
             (:meth:`~kinretarget.sim.world.Simulation.collision_checker`) when it checks self-collision.
-        on_step: called after every physics step with the step's index (1 ..) and its time on the
-            trajectory's clock [s] (negative during the approach): to record what else the simulation
-            holds (an object the robot pushes), without a second loop.
+        on_step: called after every physics step with the step's index (1 ..), its time on the
+            trajectory's clock [s] (negative during the approach) and the joint positions [rad] read after
+            it: to record what else the simulation holds (an object the robot pushes), without a second
+            loop or a second read of the joints.
 
     Returns:
         The :class:`Execution` report; events are timed on the trajectory's clock and name the frames of
