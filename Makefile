@@ -11,7 +11,7 @@ STAMP := $(VENV)/.kinretarget-installed
 $(STAMP): pyproject.toml requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -c requirements.lock -e ".[dev]"
+	$(PY) -m pip install --quiet -c requirements.lock -e ".[dev,batch,view,browser]"
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -41,7 +41,7 @@ lock:
 	rm -rf .venv-lock
 	$(PYTHON) -m venv .venv-lock
 	.venv-lock/bin/python -m pip install --quiet --upgrade pip
-	.venv-lock/bin/python -m pip install --quiet -e ".[dev,bench]"
+	.venv-lock/bin/python -m pip install --quiet -e ".[dev,bench,batch,view,browser]"
 	{ head -n 3 requirements.lock; .venv-lock/bin/python -m pip freeze --exclude-editable | grep -v '^kinretarget'; } > requirements.lock.tmp
 	mv requirements.lock.tmp requirements.lock
 	rm -rf .venv-lock

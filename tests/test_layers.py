@@ -46,8 +46,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
             "retarget",
         ),
     ),
-    ("execution and plots", ("viz", "sim")),
-    ("learning", ("learner", "recognition", "spaces", "sequences", "actions")),
+    ("execution and plots", ("viz", "sim", "viewer")),
+    ("learning", ("learner", "recognition", "spaces", "sequences", "actions", "mpma")),
+    ("corpus", ("batch",)),
     ("entry points", ("cli",)),
 )
 

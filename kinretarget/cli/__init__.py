@@ -19,6 +19,12 @@
 - ``kinretarget mimic INPUT [--language FILE]``: a 2-D hand path answered by the primitive that mimics it
   best (``--sequence``: a sequence of primitives, one per piece of the path; ``--simulate``: executed in
   PyBullet).
+- ``kinretarget actions demo|learn``: parametric actions (001): the robot pushes a box in PyBullet, the
+  pushes are learnt and a requested push made; or recorded pushes (npz, CSV, C3D) learnt;
+- ``kinretarget mpma train|play``: paired inverse/forward models (002) trained on the YMCA, then danced
+  in PyBullet;
+- ``kinretarget view INPUT``: the demonstrator beside the robot in a browser (viser);
+- ``kinretarget retarget-batch DIR_OR_MANIFEST --robot NAME --out DIR``: a corpus retargeted on Dask.
 
 Errors are one line (``--debug`` shows the traceback).
 """

@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from kinretarget.cli import actions, bench, learning, motion, sequences
+from kinretarget.cli import actions, batch, bench, learning, motion, mpma, sequences, view
 from kinretarget.errors import KinRetargetError
 
 __all__ = ["build_parser", "main"]
@@ -25,7 +25,10 @@ def build_parser() -> argparse.ArgumentParser:
     learning.add_commands(sub)
     sequences.add_commands(sub)
     actions.add_commands(sub)
+    mpma.add_commands(sub)
     bench.add_commands(sub)
+    batch.add_commands(sub)
+    view.add_commands(sub)
     return parser
 
 

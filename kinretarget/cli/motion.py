@@ -9,9 +9,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kinretarget.batch.pipeline import Retargeted
 from kinretarget.cli.common import arm_table, robot_from_arg
 from kinretarget.options import MAPPINGS, MappingName
-from kinretarget.outputs import OutputSet
 from kinretarget.robots import Robot, list_robots
 from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory
@@ -77,11 +77,11 @@ def _print_steps(report: RetargetReport) -> None:
 
 def _read_clip(input_path: str | None, skeleton: str | None) -> tuple[Demonstration, Path]:
     """The demonstration (the bundled clip when no path is given), its leading T-pose dropped; printed."""
-    from kinretarget.io import bundled_clip, drop_calibration, read_demonstration
+    from kinretarget.batch.pipeline import read_clip
+    from kinretarget.io import bundled_clip
 
     source = bundled_clip() if input_path is None else Path(input_path)
-    # a leading T-pose is dropped the same way whether the clip is given by name or by path
-    demo, dropped = drop_calibration(read_demonstration(source, skeleton, calibration="keep"))
+    demo, dropped = read_clip(source, skeleton)  # the batch reads each clip with the same call
     note = f"; {dropped} calibration frame(s) at the start dropped" if dropped else ""
     print(f"read {source.name}: {demo.n_frames} frames at {demo.frame_rate:.0f} fps ({demo.skeleton} skeleton){note}")
     return demo, source
@@ -143,18 +143,14 @@ def _print_made_executable(report: RetargetReport, done: Executable) -> None:
         print(_retiming_line(done.retiming))
 
 
-def _write_retargeted(trajectory: JointTrajectory, report: RetargetReport, robot: Robot, out: Path, stem: str) -> Path:
+def _write_retargeted(
+    trajectory: JointTrajectory, report: RetargetReport, done: Executable, robot: Robot, out: Path, stem: str
+) -> Path:
     """The five files of a retargeted clip, written as one set; returns their common stem (a path)."""
-    from kinretarget.viz import plot_hand_paths, plot_joints
+    from kinretarget.batch.pipeline import RETARGET_SUFFIXES, write_retargeted
 
-    # the five files are one set: staged, put in place together, a manifest written last
-    with OutputSet(out, stem) as files:
-        trajectory.save(files.path(".npz"))
-        trajectory.save(files.path(".csv"))
-        report.save_json(files.path("_report.json"))
-        plot_hand_paths(report, files.path("_hands.png"))
-        plot_joints(trajectory, robot, files.path("_joints.png"))
-    for suffix in (".npz", ".csv", "_report.json", "_hands.png", "_joints.png"):
+    files = write_retargeted(Retargeted(trajectory, report, done), robot, out, stem)
+    for suffix in RETARGET_SUFFIXES:
         print(f"  wrote {files.final(suffix)}")
     return out / files.stem
 
@@ -173,20 +169,20 @@ def _retarget_files(
     """Read, retarget, make executable (:func:`kinretarget.executable.make_executable`; retimed unless
     ``retime`` is false), save (trajectory npz + csv, report json, hand-path and joint plots); print what was
     done and written."""
-    from kinretarget.executable import make_executable
+    from kinretarget.batch.pipeline import retarget_demo
 
     demo, source = _read_clip(input_path, skeleton)
     robot = robot_from_arg(robot_name)
-    trajectory, report = _retargeter(robot, mapping, snap=snap, progress=progress).retarget(demo)
-    # jumps left bridged, a margin kept from the limits, grazing moves detoured, retimed to the joints' limits
-    trajectory, done = make_executable(trajectory, robot, keep_time=not retime)
+    # the batch (kinretarget retarget-batch) runs each clip through the same call
+    clip = retarget_demo(_retargeter(robot, mapping, snap=snap, progress=progress), demo, keep_time=not retime)
+    trajectory, report, done = clip.trajectory, clip.report, clip.done
     _print_retargeted(report, robot, mapping)
     _print_made_executable(report, done)
     print(
         f"trajectory written: {trajectory.n_frames} frames over {trajectory.time[-1] - trajectory.time[0]:.2f} s, "
         f"the fastest step at {trajectory.speed_ratio(robot):.2f} x a joint's velocity limit"
     )
-    return trajectory, _write_retargeted(trajectory, report, robot, out, f"{source.stem}_{robot.name}")
+    return trajectory, _write_retargeted(trajectory, report, done, robot, out, f"{source.stem}_{robot.name}")
 
 
 def _retiming_line(timing: Retiming) -> str:
@@ -202,20 +198,11 @@ def simulate_trajectory(
     trajectory: JointTrajectory, robot: Robot, stem: Path, *, mode: ControlMode, gui: bool, slow: bool
 ) -> bool:
     """Execute in PyBullet, write the execution report and plot; print the feasibility summary."""
-    from kinretarget.sim import Simulation, controller_for, execute, plot_execution
+    from kinretarget.batch.pipeline import execute_trajectory
 
-    if slow:
-        from kinretarget.timing import retime
-
-        trajectory, timing = retime(trajectory, robot)
-        if timing.steps_slowed:
-            print(_retiming_line(timing))
-    with Simulation(robot, base="fixed", self_collision=True, gui=gui) as sim:
-        controller = controller_for(mode, sim)
-        execution = execute(sim, trajectory, controller)
-    with OutputSet(stem.parent, f"{stem.name}_execution") as files:
-        execution.save_json(files.path(".json"))
-        plot_execution(execution, files.path(".png"))
+    execution, timing, files = execute_trajectory(trajectory, robot, stem, mode=mode, gui=gui, slow=slow)
+    if timing is not None and timing.steps_slowed:
+        print(_retiming_line(timing))
     print(execution.summary())
     print(f"  wrote {files.final('.json')}")
     print(f"  wrote {files.final('.png')}")

@@ -1,0 +1,147 @@
+"""Seed 002's YMCA experiment (§4, Table 1) and the time of one training epoch.
+
+1. Time per YMCA epoch (144 time steps, 4 joints, 4 modules): the kinematic plant (computation only) and
+   the PyBullet plant (hoap, 60 Hz physics), wall and CPU time, the PyBullet epoch split into computation
+   and simulation (wall time in the plant's steps).
+2. Table 1: ``--runs`` seeded trainings per condition (self-organised; predictors pre-trained on the
+   context) on the kinematic plant, to the stopping rule or ``--max-epochs``; our figures beside the paper's.
+3. ``--figures DIR``: the λ plot (Fig. 4-5) of each condition's first run, written there.
+
+Run: ``python benchmarks/bench_mpma.py [--runs 20] [--workers 2] [--figures docs/figures/mpma]`` (``--runs 0``:
+the times only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_ik import machine
+
+import kinretarget as kr
+from kinretarget.mpma import (
+    CONDITIONS,
+    BulletPlant,
+    Condition,
+    KinematicPlant,
+    Mpma,
+    MpmaParams,
+    RunResult,
+    plot_responsibilities,
+    run_condition,
+    table_1,
+    ymca,
+)
+
+
+class TimedPlant:
+    """A plant whose steps are timed: what the simulation costs, apart from the networks."""
+
+    def __init__(self, plant: BulletPlant) -> None:
+        self.plant = plant
+        self.seconds = 0.0
+
+    @property
+    def n_joints(self) -> int:
+        return self.plant.n_joints
+
+    @property
+    def dt(self) -> float:
+        return self.plant.dt
+
+    def reset(self, x: np.ndarray) -> np.ndarray:
+        return self.plant.reset(x)
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        x = self.plant.step(u)
+        self.seconds += time.perf_counter() - start
+        return x
+
+    def close(self) -> None:
+        self.plant.close()
+
+
+def epoch_times(epochs_kinematic: int = 100, epochs_bullet: int = 5) -> None:
+    """Print the time of one training epoch on each plant."""
+    robot = kr.load_robot("hoap")
+    dance = ymca(robot)
+    params = MpmaParams()
+    rng = np.random.default_rng(0)
+    for name, n in (("kinematic", epochs_kinematic), ("pybullet", epochs_bullet)):
+        mpma = Mpma(params, 4, 4, rng)
+        timed = TimedPlant(BulletPlant(robot, dance.scale.names, params.dt)) if name == "pybullet" else None
+        plant = timed if timed is not None else KinematicPlant(4, params.dt)
+        per, cpu = [], []
+        for _ in range(n):
+            targets = dance.states[1:] + rng.normal(0.0, params.data_noise, dance.states[1:].shape)
+            start, start_cpu = time.perf_counter(), time.process_time()
+            mpma.run(plant, targets, dance.context, dance.states[0])
+            per.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
+        plant.close()
+        total = 1000 * float(np.median(per))
+        sim = 1000 * timed.seconds / n if timed is not None else 0.0
+        print(
+            f"| {name} | {dance.n_steps} | {n} | {total:.1f} | {1000 * float(np.median(cpu)):.1f} | "
+            f"{total - sim:.1f} | {sim:.1f} | {1000 * float(np.min(per)):.1f} |"
+        )
+
+
+def _one(condition: Condition, seed: int, max_epochs: int) -> RunResult:
+    dance = ymca(kr.load_robot("hoap"))
+    params = MpmaParams(max_epochs=max_epochs)
+    (result,) = run_condition(condition, dance, lambda: KinematicPlant(4, params.dt), runs=1, seed=seed, params=params)
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=int, default=20, help="runs per condition (the paper: 20)")
+    parser.add_argument("--seed", type=int, default=0, help="the first run's seed")
+    parser.add_argument("--max-epochs", type=int, default=MpmaParams().max_epochs)
+    parser.add_argument("--workers", type=int, default=1, help="processes (the machine has 2 cores)")
+    parser.add_argument("--figures", default="", help="write each condition's first λ plot into this folder")
+    parser.add_argument("--skip-times", action="store_true", help="only the table")
+    args = parser.parse_args()
+    print(machine())
+    if not args.skip_times:
+        print("\n| plant | time steps | epochs | ms/epoch (median, wall) | CPU | computation | simulation | fastest |")
+        print("|---|---|---|---|---|---|---|---|")
+        epoch_times()
+    if args.runs < 1:
+        return
+    start = time.perf_counter()
+    jobs = [(c, args.seed + k, args.max_epochs) for c in CONDITIONS for k in range(args.runs)]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        done = list(pool.map(_one, *zip(*jobs, strict=True)))
+    results: dict[Condition, list[RunResult]] = {c: [] for c in CONDITIONS}
+    for (condition, _, _), result in zip(jobs, done, strict=True):
+        results[condition].append(result)
+    seconds = time.perf_counter() - start
+    epochs = sum(r.epochs for rows in results.values() for r in rows)
+    print(f"\nTable 1 ({args.runs} runs per condition, kinematic plant; {epochs} epochs in {seconds:.0f} s):\n")
+    print(table_1(results))
+    for condition, rows in results.items():
+        switches = [int(s) + 1 for r in rows for s in np.flatnonzero(np.diff(r.last.controller))]
+        print(f"{condition}: switch steps of all runs' last epochs: {sorted(switches)}")
+    if args.figures:
+        dance = ymca(kr.load_robot("hoap"))
+        for condition, rows in results.items():
+            r = rows[0]
+            title = (
+                f"condition {condition}, seed {r.seed}: {r.epochs} epochs, {r.transitions} transitions, pe {r.pe:.1f}"
+            )
+            print(
+                f"wrote {plot_responsibilities(r.last, dance, Path(args.figures) / f'lambda_{condition}.png', title)}"
+            )
+
+
+if __name__ == "__main__":
+    main()

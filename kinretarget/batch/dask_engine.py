@@ -1,0 +1,136 @@
+"""The batch on Dask distributed: a local cluster of worker processes, or an existing scheduler.
+
+Import it only through :func:`kinretarget.batch.engine.dask_engine`, which says how to install Dask when
+it is missing. Each worker holds its :class:`~kinretarget.batch.worker.RobotTools` in a worker plugin,
+so a robot's grids, collision models and kernels load once per worker process. A worker process that dies
+(killed, out of memory) is restarted by its nanny, and the scheduler gives its jobs to another worker, up
+to ``distributed.scheduler.allowed-failures`` times per job; past that the job fails with the reason.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+import dask
+from distributed import Client, Future, KilledWorker, LocalCluster, Worker, WorkerPlugin, as_completed, get_worker
+
+from kinretarget.batch.jobs import Job, Outcome
+from kinretarget.batch.worker import RobotTools, run_job
+
+__all__ = ["PLUGIN_NAME", "ToolsPlugin", "connect", "noop_task", "retarget_task", "run_futures", "worker_tools"]
+
+PLUGIN_NAME = "kinretarget-robot-tools"
+#: The worker processes' environment: one numba and BLAS thread each, since the engine spreads the clips;
+#: and no statistical profiler (it samples the running job's Python stack every 10 ms, a cost on every clip).
+WORKER_ENV = {
+    "NUMBA_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
+}
+
+
+class ToolsPlugin(WorkerPlugin):
+    """Holds a worker's retargeters for the worker's lifetime (a restarted worker starts a new one)."""
+
+    name = PLUGIN_NAME
+
+    def __init__(self) -> None:
+        self.tools = RobotTools()
+
+    def setup(self, worker: object) -> None:
+        """A fresh cache per worker (the plugin is copied to each)."""
+        self.tools = RobotTools()
+
+
+def worker_tools(worker: Worker | None = None) -> tuple[RobotTools, str]:
+    """The retargeters of ``worker`` (default: the one this task runs on), and its name (address and pid)."""
+    worker = get_worker() if worker is None else worker
+    plugin = worker.plugins.get(PLUGIN_NAME)
+    if not isinstance(plugin, ToolsPlugin):  # a worker that joined without the plugin: give it one
+        plugin = ToolsPlugin()
+        worker.plugins[PLUGIN_NAME] = plugin
+    return plugin.tools, f"{worker.address} (pid {os.getpid()})"
+
+
+def retarget_task(job: Job, out: Path, digest: str) -> Outcome:
+    """One job on the worker that runs it, with that worker's retargeters."""
+    tools, name = worker_tools()
+    return run_job(job, out, digest, tools, worker=name)
+
+
+def noop_task(job: Job, out: Path, digest: str) -> Outcome:
+    """A job that does nothing but travel: the scheduler's own overhead per task (benchmarks)."""
+    return Outcome(job.key, "done", worker=os.getpid().__str__())
+
+
+@contextmanager
+def connect(workers: int, address: str | None, retries: int) -> Iterator[Client]:
+    """A client of the scheduler at ``address``, or of a new local cluster of ``workers`` processes.
+
+    ``retries`` is how often a job whose worker died is given to another (the local scheduler's
+    ``allowed-failures``; a remote scheduler keeps its own setting).
+    """
+    if address is not None:
+        with Client(address) as client:
+            # no registration: registering again would replace the workers' warm plugins of an earlier batch;
+            # each worker makes its own on its first job (worker_tools)
+            yield client
+        return
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            env=WORKER_ENV,
+        )
+    with cluster, Client(cluster) as client:
+        client.register_plugin(ToolsPlugin(), name=PLUGIN_NAME)
+        yield client
+
+
+def run_futures(
+    client: Client,
+    jobs: Sequence[tuple[Job, str]],
+    out: Path,
+    on_outcome: Callable[[Outcome], None],
+    task: Callable[[Job, Path, str], Outcome] = retarget_task,
+) -> list[Outcome]:
+    """Submit every ``(job, digest)``, call ``on_outcome`` as each ends; returns the outcomes.
+
+    A job whose workers kept dying ends ``failed`` with that reason. On ``KeyboardInterrupt`` the jobs not
+    yet finished are cancelled and the interrupt is raised again (the caller writes the summary so far).
+    """
+    # one map call: the tasks travel to the scheduler in one message, not one round per job
+    futures: list[Future] = client.map(
+        task, [job for job, _ in jobs], [out] * len(jobs), [digest for _, digest in jobs], pure=False
+    )
+    keys: dict[object, Job] = {future.key: job for future, (job, _) in zip(futures, jobs, strict=True)}
+    outcomes: list[Outcome] = []
+    try:
+        for future in as_completed(futures):
+            outcome = _outcome(future, keys[future.key])
+            outcomes.append(outcome)
+            on_outcome(outcome)
+    finally:
+        pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending)
+    return outcomes
+
+
+def _outcome(future: Future, job: Job) -> Outcome:
+    try:
+        result = future.result()
+    except KilledWorker as exc:
+        return Outcome(job.key, "failed", f"its worker died on every try (KilledWorker: {exc})")
+    except Exception as exc:  # the task itself cannot fail (run_job catches), but its transport can
+        return Outcome(job.key, "failed", f"{type(exc).__name__}: {str(exc).strip()[:200]}")
+    if not isinstance(result, Outcome):
+        return Outcome(job.key, "failed", f"the task returned {type(result).__name__}, not an Outcome")
+    return result
