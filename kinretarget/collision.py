@@ -59,6 +59,7 @@ __all__ = [
     "CollisionPair",
     "SelfCollision",
     "Shapes",
+    "default_threads",
     "fit_capsule",
     "sample_configurations",
     "shape_points",
@@ -85,6 +86,19 @@ def sample_configurations(robot: Robot, n: int, seed: int | np.random.Generator 
         if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
             Q[:, i] = rng.uniform(lo, hi, size=n)
     return Q
+
+
+def default_threads() -> int:
+    """The threads of a batch check: ``OMP_NUM_THREADS`` when it is set (the usual knob where processes share
+    the cores: a Dask worker of ``kinretarget retarget-batch`` sets it to 1), else the cores this process
+    may run on. Read at each call, so a worker's environment counts."""
+    value = os.environ.get("OMP_NUM_THREADS", "")
+    if value.isdigit() and int(value) > 0:
+        return int(value)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return int(os.cpu_count() or 1)
 
 
 class SelfCollision:
@@ -235,7 +249,7 @@ class SelfCollision:
         Args:
             Q: configurations ``(N, nq)``.
             side: check only this arm's pairs (default: every arm).
-            threads: worker threads (default: the machine's cores); 1 checks the rows one by one in Python.
+            threads: worker threads (default :func:`default_threads`); 1 checks the rows one by one in Python.
 
         Returns:
             ``(N,)`` booleans.
@@ -249,7 +263,7 @@ class SelfCollision:
             raise InvalidInputError(f"Q must have shape (N, {nq}) for robot {self.robot.name!r}, got {A.shape}")
         if not np.all(np.isfinite(A)):
             raise InvalidInputError("Q contains NaN or infinite values")
-        n_threads = max(1, int(os.cpu_count() or 1) if threads is None else int(threads))
+        n_threads = max(1, default_threads() if threads is None else int(threads))
         return self._checker(side).in_collision_batch(np.ascontiguousarray(A), n_threads)
 
     def colliding_pairs(self, q: np.ndarray | Sequence[float], side: str | None = None) -> list[tuple[str, str]]:

@@ -433,3 +433,17 @@ def test_rotation_onto_z_near_minus_z() -> None:
 
     a = np.array([1e-9, -2e-9, -1.0])
     np.testing.assert_allclose(rotation_onto_z(a)[:, 2], a / np.linalg.norm(a), rtol=0, atol=4e-16)
+
+
+def test_batch_checks_take_their_threads_from_omp_num_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+
+    from kinretarget.collision import default_threads
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # what a Dask worker of retarget-batch sets
+    assert default_threads() == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    assert default_threads() == 3
+    for unset in ("", "0", "two"):
+        monkeypatch.setenv("OMP_NUM_THREADS", unset)
+        assert default_threads() == len(os.sched_getaffinity(0))
