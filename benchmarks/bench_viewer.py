@@ -31,19 +31,10 @@ from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter
 from kinretarget.trajectory import JointTrajectory
 from kinretarget.viewer import Viewer, ViewerSettings, build_scene, view
+from kinretarget.viewer.backend import HEADLESS_CHROMIUM_ARGS
 
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--enable-unsafe-swiftshader",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+CHROMIUM_ARGS = list(HEADLESS_CHROMIUM_ARGS)
 PLAIN = {"port": 0, "environment_map": False, "shadows": False}
 
 

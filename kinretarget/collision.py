@@ -89,9 +89,8 @@ def sample_configurations(robot: Robot, n: int, seed: int | np.random.Generator 
 
 
 def default_threads() -> int:
-    """The threads of a batch check: ``OMP_NUM_THREADS`` when it is set (the usual knob where processes share
-    the cores: a Dask worker of ``kinretarget retarget-batch`` sets it to 1), else the cores this process
-    may run on. Read at each call, so a worker's environment counts."""
+    """The threads of a batch check: ``OMP_NUM_THREADS`` when set (a Dask worker of ``retarget-batch`` sets
+    1: processes share the cores), else the cores this process may run on; read at each call."""
     value = os.environ.get("OMP_NUM_THREADS", "")
     if value.isdigit() and int(value) > 0:
         return int(value)

@@ -33,24 +33,13 @@ from kinretarget.retarget import Retargeter
 from kinretarget.status import PoseStatus
 from kinretarget.trajectory import Demonstration, JointTrajectory
 from kinretarget.viewer import ClosestPairs, ViewerMissingError, badge, build_scene, require_viser, source_frames
+from kinretarget.viewer.backend import HEADLESS_CHROMIUM_ARGS
 from kinretarget.viewer.model import BONES
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures" / "viewer"
 CHROMIUM = os.environ.get("KR_CHROMIUM", "/usr/bin/chromium")
-#: Chromium as the probe of this machine runs it: headless, and no background connections (the closed
-#: network refuses them); SwiftShader renders WebGL without a GPU
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--enable-unsafe-swiftshader",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+CHROMIUM_ARGS = list(HEADLESS_CHROMIUM_ARGS)
 FRAMES = (380, 500)  # 1 s of the bundled clip at 120 fps, where hoap takes alternative poses (frames 54-61)
 
 

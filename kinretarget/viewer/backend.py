@@ -13,9 +13,23 @@ from kinretarget.urdf.meshes import resolve_mesh, search_dirs
 if TYPE_CHECKING:
     from kinretarget.robots import Robot
 
-__all__ = ["ViewerMissingError", "load_visual_urdf", "require_viser"]
+__all__ = ["HEADLESS_CHROMIUM_ARGS", "ViewerMissingError", "load_visual_urdf", "require_viser"]
 
 INSTALL_HINT = "pip install 'kinretarget[view]'"
+#: Chromium's flags for a headless page of the viewer on a machine without a GPU or an open network (the
+#: tests and ``benchmarks/bench_viewer.py`` use them): no background connections (a closed network
+#: refuses them), and SwiftShader to render WebGL in software
+HEADLESS_CHROMIUM_ARGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+)
 
 
 class ViewerMissingError(KinRetargetError, ImportError):
