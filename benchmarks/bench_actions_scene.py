@@ -130,6 +130,41 @@ def generate(
     return rows, right / n, float(np.median(errors)) if errors else math.nan
 
 
+def report_robot(robot: kr.Robot, sim: Simulation, pushes: int) -> None:
+    """Print one robot's scene, learning, calibration and generation figures."""
+    name = robot.name
+    setup, selector = push_setup(robot), PoseSelector(robot)
+    start = time.perf_counter()
+    try:
+        records, rows = scene(robot, setup, selector, sim)
+    except InvalidInputError as exc:
+        print(f"| {name} | failed: {exc} |")
+        return
+    print("\n".join(rows), flush=True)
+    wall = time.perf_counter() - start
+    simulated = simulated_time(records)
+    stepping = sum(r.wall_time for r in records)
+    print(
+        f"({len(records)} pushes: {simulated:.1f} s simulated in {wall:.1f} s of wall time, planning and set-up "
+        f"included: {simulated / wall:.1f}x real time; the physics steps alone {simulated / stepping:.1f}x)"
+    )
+    if pushes > len(records):
+        print(long_scene(robot, setup, selector, pushes))
+    learner, learnt = learn(records, setup)
+    print("\n".join(learnt))
+    calibrated = calibrate(setup, robot, selector, sim)
+    lines = ", ".join(f"{d} {1000 * u:+.1f} mm + {v:.3f} D" for d, (u, v) in calibrated.calibration.items())
+    print(f"calibration (the box moved u + v D for a push planned for D): {lines}")
+    gen, right, error = generate(robot, calibrated, selector, learner, sim)
+    print("| class | direction | requested [mm] | moved along the class [mm] | direction error [deg] | error |")
+    print("|---|---|---:|---:|---:|---:|")
+    print("\n".join(gen))
+    print(
+        f"{name}: direction right (< 20 deg) in {100 * right:.0f} % of requests (goal >= 95 %), median distance "
+        f"error {100 * error:.1f} % (goal <= 20 %)"
+    )
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["hoap", "talos"])
@@ -141,40 +176,8 @@ def main() -> int:
     print("|---|---|---:|---:|---:|---:|---|---:|")
     for name in args.robots:
         robot = kr.load_robot(name)
-        setup, selector = push_setup(robot), PoseSelector(robot)
-        start = time.perf_counter()
-        sim = push_simulation(robot)
-        try:
-            records, rows = scene(robot, setup, selector, sim)
-        except InvalidInputError as exc:
-            print(f"| {name} | failed: {exc} |")
-            sim.close()
-            continue
-        print("\n".join(rows), flush=True)
-        wall = time.perf_counter() - start
-        simulated = simulated_time(records)
-        stepping = sum(r.wall_time for r in records)
-        print(
-            f"({len(records)} pushes: {simulated:.1f} s simulated in {wall:.1f} s of wall time, planning and set-up "
-            f"included: {simulated / wall:.1f}x real time; the physics steps alone {simulated / stepping:.1f}x)"
-        )
-        if args.pushes > len(records):
-            many = long_scene(robot, setup, selector, args.pushes)
-            print(many)
-        learner, learnt = learn(records, setup)
-        print("\n".join(learnt))
-        calibrated = calibrate(setup, robot, selector, sim)
-        lines = ", ".join(f"{d} {1000 * u:+.1f} mm + {v:.3f} D" for d, (u, v) in calibrated.calibration.items())
-        print(f"calibration (the box moved u + v D for a push planned for D): {lines}")
-        gen, right, error = generate(robot, calibrated, selector, learner, sim)
-        sim.close()
-        print("| class | direction | requested [mm] | moved along the class [mm] | direction error [deg] | error |")
-        print("|---|---|---:|---:|---:|---:|")
-        print("\n".join(gen))
-        print(
-            f"{name}: direction right (< 20 deg) in {100 * right:.0f} % of requests (goal >= 95 %), median distance "
-            f"error {100 * error:.1f} % (goal <= 20 %)"
-        )
+        with push_simulation(robot) as sim:  # one simulation for the robot's scene, calibration and requests
+            report_robot(robot, sim, args.pushes)
     return 0
 
 
