@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from kinretarget.arms import Arm
     from kinretarget.errors import KinRetargetError
     from kinretarget.ik.solution import ArmSolution
+    from kinretarget.leg_proposal import LegProposal, propose_legs
     from kinretarget.proposal import ArmProposal, propose_arms
     from kinretarget.robots import Robot, list_robots, load_robot
     from kinretarget.specs import ArmSpec, RobotSpec
@@ -27,12 +28,14 @@ __all__ = [
     "ArmSolution",
     "ArmSpec",
     "KinRetargetError",
+    "LegProposal",
     "Robot",
     "RobotSpec",
     "Status",
     "list_robots",
     "load_robot",
     "propose_arms",
+    "propose_legs",
 ]
 __version__ = "0.1.0"
 
@@ -43,12 +46,14 @@ _HOMES = {
     "ArmSolution": "kinretarget.ik.solution",
     "ArmSpec": "kinretarget.specs",
     "KinRetargetError": "kinretarget.errors",
+    "LegProposal": "kinretarget.leg_proposal",
     "Robot": "kinretarget.robots",
     "RobotSpec": "kinretarget.specs",
     "Status": "kinretarget.status",
     "list_robots": "kinretarget.robots",
     "load_robot": "kinretarget.robots",
     "propose_arms": "kinretarget.proposal",
+    "propose_legs": "kinretarget.leg_proposal",
 }
 
 

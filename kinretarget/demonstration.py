@@ -19,7 +19,7 @@ from kinretarget.formats import write_demonstration_file
 from kinretarget.options import Side
 from kinretarget.timeseries import check_time, first_frames, frame_rate
 
-__all__ = ["KEYPOINTS", "RESERVED", "SIDES", "Demonstration", "facing_rotation", "missing_keypoints"]
+__all__ = ["KEYPOINTS", "LEG_KEYPOINTS", "RESERVED", "SIDES", "Demonstration", "facing_rotation", "missing_keypoints"]
 
 #: The standard keypoint names, in their canonical order.
 KEYPOINTS: tuple[str, ...] = (
@@ -33,6 +33,10 @@ KEYPOINTS: tuple[str, ...] = (
     "right_shoulder",
     "right_elbow",
     "right_wrist",
+)
+#: The leg keypoints a whole-body retargeting needs (hip and knee joint centres, ankle, toe), in order.
+LEG_KEYPOINTS: tuple[str, ...] = tuple(
+    f"{side}_{part}" for side in ("left", "right") for part in ("hip", "knee", "ankle", "toe")
 )
 SIDES: tuple[str, ...] = ("left", "right")
 #: Names a keypoint may not take: they are the other entries of a demonstration file.
@@ -118,7 +122,7 @@ class Demonstration:
                     f"{what}: keypoint name {name!r} must be an identifier (letters, digits, '_') other than "
                     f"{', '.join(RESERVED)}; the standard names are {', '.join(KEYPOINTS)}"
                 )
-        order = {n: i for i, n in enumerate(KEYPOINTS)}
+        order = {n: i for i, n in enumerate(KEYPOINTS + LEG_KEYPOINTS)}
         names = sorted(self.keypoints, key=lambda n: (order.get(n, len(order)), n))
         keypoints: dict[str, np.ndarray] = {}
         for name in names:

@@ -11,9 +11,12 @@ Demonstration files hold keypoints already in the kinretarget world (metres, z u
 Joint-trajectory files (see :class:`~kinretarget.trajectory.JointTrajectory`):
 
 - ``.npz``: ``time``, ``joint_names`` (unicode array), ``positions (T, n)`` [rad], ``robot`` (0-d
-  unicode), ``arms`` (unicode array), ``status (T, n_arms)`` (int32); no pickles.
-- ``.csv``: a first line ``# robot: talos; arms: left,right``, the header
-  ``time,<joint names...>,status_<arm>...``, one row per frame.
+  unicode), ``arms`` (unicode array), ``status (T, n_arms)`` (int32); no pickles. Format 2 (a
+  whole-body trajectory) adds ``format_version`` (2) and ``base (T, 7)``: the floating base's position
+  [m] and quaternion ``(x, y, z, w)``; a file without ``format_version`` is format 1 (no base).
+- ``.csv``: a first line ``# robot: talos; arms: left,right`` (format 2: ``...; format: 2``), the header
+  ``time,<joint names...>,status_<arm>...`` (format 2: ``time,base_x,base_y,base_z,base_qx,base_qy,
+  base_qz,base_qw,<joint names...>,status_<arm>...``), one row per frame.
 
 Numbers are written with 17 significant digits, so a CSV file reads back exactly. Every writer writes a
 temporary file in the target's folder and renames it over the target: a reader never sees a half-written
@@ -48,7 +51,12 @@ __all__ = [
 ]
 
 _FORMATS = (".npz", ".csv")
-_ROBOT_LINE = re.compile(r"^#\s*robot:\s*(?P<robot>[^;]*?)\s*;\s*arms:\s*(?P<arms>.*?)\s*$")
+_ROBOT_LINE = re.compile(
+    r"^#\s*robot:\s*(?P<robot>[^;]*?)\s*;\s*arms:\s*(?P<arms>[^;]*?)\s*(;\s*format:\s*(?P<format>\S+)\s*)?$"
+)
+#: The joint-trajectory format this version writes when a base pose is present (format 1 has none).
+TRAJECTORY_FORMAT_VERSION = 2
+BASE_COLUMNS = ("base_x", "base_y", "base_z", "base_qx", "base_qy", "base_qz", "base_qw")
 
 
 def _suffix(path: Path, what: str) -> str:
@@ -184,8 +192,10 @@ def write_joint_trajectory_file(
     robot: str,
     arms: Sequence[str],
     status: np.ndarray,
+    base: np.ndarray | None = None,
 ) -> Path:
-    """Write a joint trajectory's fields to ``.npz`` or ``.csv`` (by suffix), atomically.
+    """Write a joint trajectory's fields to ``.npz`` or ``.csv`` (by suffix), atomically; format 2 when
+    ``base (T, 7)`` is given, else format 1.
 
     Raises:
         InvalidInputError: another suffix.
@@ -201,12 +211,18 @@ def write_joint_trajectory_file(
             "arms": np.array(arms, dtype=str).reshape(-1),
             "status": status,
         }
+        if base is not None:
+            arrays["base"] = base
+            arrays["format_version"] = np.array(TRAJECTORY_FORMAT_VERSION)
         return atomic_write(p, npz_writer(arrays))
+    version = f"; format: {TRAJECTORY_FORMAT_VERSION}" if base is not None else ""
+    base_columns = list(BASE_COLUMNS) if base is not None else []
     lines = [
-        f"# robot: {robot}; arms: {','.join(arms)}",
-        ",".join(["time", *joint_names, *(f"status_{a}" for a in arms)]),
+        f"# robot: {robot}; arms: {','.join(arms)}{version}",
+        ",".join(["time", *base_columns, *joint_names, *(f"status_{a}" for a in arms)]),
     ]
-    table = np.hstack([time[:, None], positions, status.astype(float)])
+    parts = [time[:, None]] + ([base] if base is not None else []) + [positions, status.astype(float)]
+    table = np.hstack(parts)
     return atomic_write(p, table_writer(lines, table, int_columns=len(arms)))
 
 
@@ -222,6 +238,12 @@ def _trajectory_npz(path: Path) -> dict[str, Any]:
     for key in ("time", "positions", "status"):
         if arrays[key].dtype.kind not in "iuf":
             raise MotionFileError(f"{path}: {key!r} must hold numbers, got dtype {arrays[key].dtype}")
+    version = int(arrays["format_version"]) if "format_version" in arrays else 1
+    if version not in (1, TRAJECTORY_FORMAT_VERSION) or (version == 2) != ("base" in arrays):
+        raise MotionFileError(
+            f"{path}: joint-trajectory format {version} with{'' if 'base' in arrays else 'out'} a base is not one this "
+            f"kinretarget reads (1: no base, {TRAJECTORY_FORMAT_VERSION}: a base); update kinretarget"
+        )
     return {
         "time": arrays["time"],
         "joint_names": tuple(str(n) for n in arrays["joint_names"]),
@@ -229,6 +251,7 @@ def _trajectory_npz(path: Path) -> dict[str, Any]:
         "robot": string_member(arrays["robot"], "robot", path),
         "arms": tuple(str(a) for a in arrays["arms"]),
         "status": arrays["status"],
+        "base": arrays["base"] if version == 2 else None,
     }
 
 
@@ -242,6 +265,15 @@ def _trajectory_csv(path: Path) -> dict[str, Any]:
             f"got {comments[0] if comments else '(no comment line)'!r}"
         )
     arms = tuple(a.strip() for a in m["arms"].split(",") if a.strip())
+    version = m["format"] or "1"
+    if version not in ("1", str(TRAJECTORY_FORMAT_VERSION)):
+        raise MotionFileError(f"{path}, line 1: joint-trajectory format {version!r} is not 1 or 2; update kinretarget")
+    n_base = len(BASE_COLUMNS) if version == "2" else 0
+    if n_base and tuple(header[1 : 1 + n_base]) != BASE_COLUMNS:
+        raise MotionFileError(
+            f"{path}, line {table.header_line}: a format-2 header starts with time,{','.join(BASE_COLUMNS)}; "
+            f"got {','.join(header[: 1 + n_base])}"
+        )
     n_status = len(arms)
     expected_status = [f"status_{a}" for a in arms]
     if header[0] != "time" or len(header) < 1 + n_status or header[len(header) - n_status :] != expected_status:
@@ -255,11 +287,12 @@ def _trajectory_csv(path: Path) -> dict[str, Any]:
         raise MotionFileError(f"{path}: the status columns must hold whole numbers (PoseStatus flags)")
     return {
         "time": rows[:, 0],
-        "joint_names": tuple(header[1 : len(header) - n_status]),
-        "positions": rows[:, 1 : len(header) - n_status],
+        "joint_names": tuple(header[1 + n_base : len(header) - n_status]),
+        "positions": rows[:, 1 + n_base : len(header) - n_status],
         "robot": m["robot"],
         "arms": arms,
         "status": status.astype(np.int64),
+        "base": rows[:, 1 : 1 + n_base] if n_base else None,
     }
 
 

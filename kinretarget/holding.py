@@ -363,4 +363,6 @@ def _with_arm_joints(
         for name, i in zip(robot.arms[side].joint_names, robot.arms[side].q_index, strict=True):
             if name in trajectory.joint_names:
                 P[:, trajectory.joint_names.index(name)] = Q[:, i]
-    return JointTrajectory(trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, status)
+    return JointTrajectory(
+        trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, status, trajectory.base
+    )

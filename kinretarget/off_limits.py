@@ -83,13 +83,25 @@ def keep_off_limits(
         return trajectory, OffLimits(float(margin), (), (), 0.0)
     checker = SelfCollision.build(robot) if checker is None else checker
     candidate = JointTrajectory(
-        trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, trajectory.status
+        trajectory.time,
+        trajectory.joint_names,
+        P,
+        trajectory.robot,
+        trajectory.arms,
+        trajectory.status,
+        trajectory.base,
     )
     colliding = checker.in_collision_batch(candidate.configurations(robot)[moved])
     kept = moved[colliding]
     P[kept] = trajectory.positions[kept]
     out = JointTrajectory(
-        trajectory.time, trajectory.joint_names, P, trajectory.robot, trajectory.arms, trajectory.status
+        trajectory.time,
+        trajectory.joint_names,
+        P,
+        trajectory.robot,
+        trajectory.arms,
+        trajectory.status,
+        trajectory.base,
     )
     done = moved[~colliding]
     shift = float(np.abs(P - trajectory.positions).max()) if done.size else 0.0

@@ -13,7 +13,7 @@ from typing import Literal, TypeVar, get_args
 
 from kinretarget.errors import UnknownNameError
 
-__all__ = ["BASES", "MAPPINGS", "SIDES", "Base", "MappingName", "Side", "choice"]
+__all__ = ["BASES", "BODIES", "MAPPINGS", "SIDES", "Base", "Body", "MappingName", "Side", "choice"]
 
 #: An arm's side.
 Side = Literal["left", "right"]
@@ -21,10 +21,13 @@ Side = Literal["left", "right"]
 Base = Literal["fixed", "free"]
 #: A grid mapping (seed 003 §4): non-uniform (``"nusm"``, the default) or uniform scale mapping.
 MappingName = Literal["nusm", "usm"]
+#: What a retargeting moves: the two arms (the rest at the neutral posture) or the whole body.
+Body = Literal["arms", "whole"]
 
 SIDES: tuple[Side, ...] = get_args(Side)
 BASES: tuple[Base, ...] = get_args(Base)
 MAPPINGS: tuple[MappingName, ...] = get_args(MappingName)
+BODIES: tuple[Body, ...] = get_args(Body)
 
 _T = TypeVar("_T", bound=str)
 

@@ -386,6 +386,7 @@ class PoseSelector:
         target_paths: Mapping[str, np.ndarray],
         q_start: np.ndarray,
         swivels: Mapping[str, np.ndarray] | None = None,
+        rest: np.ndarray | None = None,
     ) -> TrackResult:
         """Select valid poses along whole paths, frame by frame, with continuity.
 
@@ -396,6 +397,9 @@ class PoseSelector:
             swivels: wanted swivel ``(T,)`` [rad] per arm (e.g. the demonstrator's elbow, measured with
                 :func:`kinretarget.ik.refine.swivel_angles`); NaN or a missing arm: the swivel nearest the
                 previous pose. Alternatives, the lower-elbow move and the per-frame cap work as without.
+            rest: ``(T, nq)`` the configuration of the joints this selector does not set, per frame (e.g.
+                the arms' poses while the legs are selected: they are checked against them); default: those
+                of ``q_start`` throughout.
 
         Returns:
             Configurations ``(T, nq)`` and per-arm ``(T,)`` status, swivel and offset.
@@ -414,6 +418,13 @@ class PoseSelector:
                 raise InvalidInputError(f"the {side} swivels must have shape ({T},) like the paths, got {a.shape}")
             wanted[side] = a
         q = self.check_q(q_start, "q_start")
+        if rest is not None:
+            rest = np.asarray(rest, dtype=float)
+            if rest.shape != (T, q.size) or not np.isfinite(rest).all():
+                raise InvalidInputError(
+                    f"rest must be {T} finite configurations (T, nq) = ({T}, {q.size}), got {rest.shape}"
+                )
+            own = np.concatenate([arm.q_index for side, arm in self.robot.arms.items() if side in paths])
         out_q = np.empty((T, q.size))
         status = {side: np.zeros(T, dtype=np.int32) for side in paths}
         swivel = {side: np.zeros(T) for side in paths}
@@ -421,7 +432,11 @@ class PoseSelector:
         prev_swivel: dict[str, float] = {}
         for t in range(T):
             want = {side: float(a[t]) for side, a in wanted.items()} if wanted else None
-            res = self._frame({side: p[t] for side, p in paths.items()}, q.copy(), prev_swivel, want)
+            q_frame = q.copy()
+            if rest is not None:
+                q_frame = rest[t].copy()
+                q_frame[own] = q[own]
+            res = self._frame({side: p[t] for side, p in paths.items()}, q_frame, prev_swivel, want)
             q = res.q
             out_q[t] = q
             for side in paths:

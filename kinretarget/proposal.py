@@ -31,22 +31,30 @@ from kinretarget.options import SIDES, Side, choice
 from kinretarget.specs import ArmSpec
 
 __all__ = [
+    "HAND_NAMES",
     "MAX_PRECEDING_DISTANCE",
     "MAX_SEGMENT_RATIO",
     "MAX_SHOULDER_OFFSET",
     "MAX_TORSO_DISTANCE",
     "MIN_SEGMENT",
+    "REVOLUTE_JOINTS",
+    "TOOL_NAMES",
     "ArmProposal",
+    "axis_line",
+    "checked_sides",
+    "model_at_neutral",
+    "named_side",
     "propose_arms",
+    "side_of",
 ]
 
-_HAND = re.compile(r"hand|wrist|gripper|palm", re.IGNORECASE)
+HAND_NAMES = re.compile(r"hand|wrist|gripper|palm", re.IGNORECASE)
 # looked for only where no frame is hand-like (industrial arms: kinova's end_effector, a tool flange)
-_TOOL = re.compile(r"end_?effector|eef|(^|_)ee(_|$)|tool|tcp|flange", re.IGNORECASE)
+TOOL_NAMES = re.compile(r"end_?effector|eef|(^|_)ee(_|$)|tool|tcp|flange", re.IGNORECASE)
 # "LShoulder", "RARM": a capital L or R before a capital, case-sensitively ("link_eef" names no side)
 _LEFT = re.compile(r"(^|_)(l|left)(_|$)|(?-i:^L[A-Z])|left", re.IGNORECASE)
 _RIGHT = re.compile(r"(^|_)(r|right)(_|$)|(?-i:^R[A-Z])|right", re.IGNORECASE)
-_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
+REVOLUTE_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
 _UNBOUNDED = ("JointModelRUB", "JointModelRevoluteUnbounded")  # continuous joints: q is (cos, sin)
 ELBOW_SPLIT = 0.25  # the elbow must lie between a quarter and three quarters of shoulder-to-hand
 MEET_TOL = 1e-6  # [m] shoulder axes closer than this to one point are proposed as a spherical shoulder
@@ -120,7 +128,7 @@ class _Window:
         return not self.structural and not self.problems
 
 
-def _named_side(name: str) -> str | None:
+def named_side(name: str) -> str | None:
     if _LEFT.search(name) and not _RIGHT.search(name):
         return "left"
     if _RIGHT.search(name) and not _LEFT.search(name):
@@ -128,11 +136,11 @@ def _named_side(name: str) -> str | None:
     return None
 
 
-def _side(name: str, y: float) -> str:
-    return _named_side(name) or ("left" if y > 0 else "right")
+def side_of(name: str, y: float) -> str:
+    return named_side(name) or ("left" if y > 0 else "right")
 
 
-def _check_sides(sides: str | Sequence[str]) -> tuple[Side, ...]:
+def checked_sides(sides: str | Sequence[str]) -> tuple[Side, ...]:
     """``sides`` as a tuple of distinct sides; a bare string is one side.
 
     Raises:
@@ -146,7 +154,7 @@ def _check_sides(sides: str | Sequence[str]) -> tuple[Side, ...]:
     return tuple(s for s in SIDES if s in wanted)
 
 
-def _axis(model: pin.Model, data: pin.Data, j: int) -> tuple[np.ndarray, np.ndarray]:
+def axis_line(model: pin.Model, data: pin.Data, j: int) -> tuple[np.ndarray, np.ndarray]:
     """Origin and unit axis of revolute joint ``j`` in the world (``computeJointJacobians`` done)."""
     J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     a = J[3:, model.joints[j].idx_v]
@@ -168,7 +176,7 @@ def _window(model: pin.Model, data: pin.Data, revolute: Sequence[int], i: int, h
     """Measure and judge the window ``revolute[i : i + 4]`` (three shoulder joints, the elbow)."""
     ids = (revolute[i], revolute[i + 1], revolute[i + 2], revolute[i + 3])
     names = [str(model.names[j]) for j in ids]
-    lines = [_axis(model, data, j) for j in ids]
+    lines = [axis_line(model, data, j) for j in ids]
     for k in range(2):
         if np.linalg.norm(np.cross(lines[k][1], lines[k + 1][1])) < 1e-3:
             return _Window(i, ids, structural=f"{names[k]} and {names[k + 1]} have parallel axes")
@@ -212,7 +220,7 @@ def _window(model: pin.Model, data: pin.Data, revolute: Sequence[int], i: int, h
         )
     if i > 0:
         # a joint before a shoulder sits at it (a clavicle); one an upper arm away makes this an elbow or a wrist
-        p, a = _axis(model, data, revolute[i - 1])
+        p, a = axis_line(model, data, revolute[i - 1])
         r = S - p
         before = float(np.linalg.norm(r - np.dot(r, a) * a))
         if before > MAX_PRECEDING_DISTANCE * length:
@@ -261,11 +269,11 @@ def _hand_frames(model: pin.Model, data: pin.Data) -> tuple[dict[str, list[int]]
     names a side."""
     hands: dict[str, list[int]] = {"left": [], "right": []}
     named = False
-    for pattern in (_HAND, _TOOL):
+    for pattern in (HAND_NAMES, TOOL_NAMES):
         for fid, f in enumerate(model.frames):
             if f.type == pin.FrameType.BODY and pattern.search(f.name) and f.parentJoint > 0:
-                named = named or _named_side(f.name) is not None
-                hands[_side(f.name, float(data.oMf[fid].translation[1]))].append(fid)
+                named = named or named_side(f.name) is not None
+                hands[side_of(f.name, float(data.oMf[fid].translation[1]))].append(fid)
         if hands["left"] or hands["right"]:
             break
     return hands, named
@@ -290,9 +298,9 @@ def propose_arms(urdf_path: str | Path, *, sides: str | Sequence[str] = SIDES) -
         ArmStructureError: no hand-like frame on a side asked for, or no window of a chain passes the
             checks of a plausible arm (the message lists every window tried and why it failed).
     """
-    wanted = _check_sides(sides)
+    wanted = checked_sides(sides)
     path = Path(urdf_path)
-    model, data = _model_at_neutral(path)
+    model, data = model_at_neutral(path)
     hands = _hands_for(model, data, wanted, path)
 
     def chain(fid: int) -> list[int]:
@@ -312,7 +320,7 @@ def propose_arms(urdf_path: str | Path, *, sides: str | Sequence[str] = SIDES) -
     return {side: _propose_side(model, data, side, chain(best[side])[common:], best[side], path) for side in wanted}
 
 
-def _model_at_neutral(path: Path) -> tuple[pin.Model, pin.Data]:
+def model_at_neutral(path: Path) -> tuple[pin.Model, pin.Data]:
     """The URDF's Pinocchio model and its data with joint Jacobians and frames at the neutral posture."""
     if not path.is_file():
         raise RobotModelError(f"URDF file {path} does not exist")
@@ -364,7 +372,7 @@ def _propose_side(
     Raises:
         ArmStructureError: fewer than four revolute joints, or no window passes the checks of an arm.
     """
-    revolute = [j for j in joints if model.joints[j].shortname() in _REVOLUTE]
+    revolute = [j for j in joints if model.joints[j].shortname() in REVOLUTE_JOINTS]
     names = [str(model.names[j]) for j in revolute]
     if len(revolute) < 4:
         unbounded = [str(model.names[j]) for j in joints if model.joints[j].shortname().startswith(_UNBOUNDED)]

@@ -46,7 +46,7 @@ from kinretarget.retarget_report import RetargetReport, Share
 from kinretarget.robots import Robot, list_robots, load_robot
 from kinretarget.trajectory import JointTrajectory
 
-__all__ = ["DemonstratorPaths", "RetargetReport", "Retargeter", "Share"]
+__all__ = ["DemonstratorPaths", "RetargetReport", "Retargeter", "Share", "elbow_swivel"]
 
 
 class DemonstratorPaths(NamedTuple):
@@ -58,7 +58,7 @@ class DemonstratorPaths(NamedTuple):
     """Per arm, the elbow's swivel ``(T,)`` [rad] about that wrist (NaN where there is no elbow)."""
 
 
-def _elbow_swivel(p_shoulder_elbow: np.ndarray, p_shoulder_wrist: np.ndarray) -> np.ndarray:
+def elbow_swivel(p_shoulder_elbow: np.ndarray, p_shoulder_wrist: np.ndarray) -> np.ndarray:
     """The swivel [rad] that points an elbow circle about ``p_shoulder_wrist (T, 3)`` towards the elbow
     direction ``p_shoulder_elbow (T, 3)`` (NaN where the elbow is NaN)."""
     out = np.full(p_shoulder_wrist.shape[0], np.nan)
@@ -189,6 +189,11 @@ class Retargeter:
         """The arms retargeted (those both bodies have)."""
         return self._sides
 
+    @property
+    def selector(self) -> PoseSelector:
+        """The pose selector of the imitator's arms (its checker is the arms' self-collision check)."""
+        return self._selector
+
     def grids(self, side: str) -> tuple[ReachGrid, ReachGrid]:
         """The demonstrator's and the imitator's reachable grids of one arm."""
         if side not in self._grids:
@@ -204,7 +209,7 @@ class Retargeter:
             wrist (NaN where the demonstration has no elbow): :class:`DemonstratorPaths`.
         """
         paths, elbows = self._body_arms(demo)
-        return DemonstratorPaths(paths, {side: _elbow_swivel(elbows[side], p) for side, p in paths.items()})
+        return DemonstratorPaths(paths, {side: elbow_swivel(elbows[side], p) for side, p in paths.items()})
 
     def _body_arms(self, demo: Demonstration) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Per arm, the scaled ``p_shoulder_wrist (T, 3)`` [m] and the elbow ``p_shoulder_elbow (T, 3)``
@@ -273,13 +278,15 @@ class Retargeter:
         return time.perf_counter() - t0
 
     def retarget(
-        self, demo: Demonstration, q_start: np.ndarray | None = None
+        self, demo: Demonstration, q_start: np.ndarray | None = None, *, rest: np.ndarray | None = None
     ) -> tuple[JointTrajectory, RetargetReport]:
         """Retarget one demonstration.
 
         Args:
             demo: the demonstration (world frame, metres).
             q_start: the robot's configuration before the first frame (default: its neutral posture).
+            rest: ``(T, nq)`` the other joints per frame (the legs of a whole-body retargeting), which the
+                arms are checked against and the trajectory carries; default: those of ``q_start``.
 
         Returns:
             The joint trajectory (at the demonstration's time stamps) and the report.
@@ -287,18 +294,16 @@ class Retargeter:
         t0 = time.perf_counter()
         paths, elbows = self._body_arms(demo)
         if self._fitter is not None:
-            paths = self._fit(paths, {side: _elbow_swivel(elbows[side], p) for side, p in paths.items()})
+            paths = self._fit(paths, {side: elbow_swivel(elbows[side], p) for side, p in paths.items()})
         mapped = {side: self._maps[side].map(p, snap=self.snap) for side, p in paths.items()}
         targets = {side: self.imitator.arms[side].shoulder + m.p_shoulder for side, m in mapped.items()}
         q0 = self.imitator.q_neutral if q_start is None else q_start
         # the demonstrator's elbow direction on the robot's own elbow circle (not its swivel angle: where
         # an arm points up, the circles' reference directions of two slightly different wrists differ a lot)
         wanted = (
-            {side: _elbow_swivel(elbows[side], mapped[side].p_shoulder) for side in paths}
-            if self.follow_elbow
-            else None
+            {side: elbow_swivel(elbows[side], mapped[side].p_shoulder) for side in paths} if self.follow_elbow else None
         )
-        track, plan = self._track(demo.time, targets, q0, wanted)
+        track, plan = self._track(demo.time, targets, q0, wanted, rest)
         seconds = time.perf_counter() - t0
         trajectory = self._trajectory(demo.time, track)
         report = RetargetReport(
@@ -331,6 +336,7 @@ class Retargeter:
         targets: dict[str, np.ndarray],
         q0: np.ndarray,
         wanted: dict[str, np.ndarray] | None,
+        rest: np.ndarray | None = None,
     ) -> tuple[TrackResult, PlanReport | None]:
         """The robot's valid poses for wrist ``targets (T, 3)`` [m] at ``stamps (T,)`` [s] from ``q0``: frame
         by frame, with the swivel capped at the clip's rate, then planned for continuity (if asked)."""
@@ -338,7 +344,7 @@ class Retargeter:
         if stamps.size > 1:
             step = self.max_swivel_speed * float(np.median(np.diff(stamps)))
             selector = replace(selector, max_swivel_step=step)  # the same checker: nothing is rebuilt
-        track = selector.track(targets, q0, swivels=wanted)
+        track = selector.track(targets, q0, swivels=wanted, rest=rest)
         if self.continuity is None:
             return track, None
         return self.continuity.plan(selector, targets, track, stamps, q0, wanted)

@@ -7,23 +7,26 @@ kinretarget world (z up, x forward, y left, base at the origin): every layer abo
 
 from __future__ import annotations
 
+import copy
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from kinretarget.arms import Arm
 from kinretarget.errors import InvalidInputError, RobotModelError, RobotSpecError, UnknownNameError
+from kinretarget.model_checks import check_model as _check_model
+from kinretarget.model_checks import check_rpy as _check_rpy
+from kinretarget.model_checks import check_urdf as _check_urdf
 from kinretarget.specs import (
     ArmSpec,
     Base,
     CapsuleSpec,
     CollisionSpec,
+    LegSpec,
     RobotSpec,
     bundled_specs,
     example_robot_data_share,
@@ -39,15 +42,16 @@ DEFAULT_VELOCITY_LIMIT = 6.0
 
 
 class _Arms(dict[str, Arm]):
-    """A robot's arms by side: an unknown side raises :class:`UnknownNameError` (a ``KeyError``) that lists
-    the sides, not a bare ``KeyError``."""
+    """A robot's arms (or legs) by side: an unknown side raises :class:`UnknownNameError` (a ``KeyError``)
+    that lists the sides, not a bare ``KeyError``."""
 
-    def __init__(self, robot: str, arms: Mapping[str, Arm]) -> None:
+    def __init__(self, robot: str, arms: Mapping[str, Arm], kind: str = "arm") -> None:
         super().__init__(arms)
         self.robot = robot
+        self.kind = kind
 
     def __missing__(self, side: str) -> Arm:
-        raise UnknownNameError("arm", side, self, hint=f"robot {self.robot!r}")
+        raise UnknownNameError(self.kind, side, self, hint=f"robot {self.robot!r}")
 
 
 def rotation_onto_z(axis: np.ndarray) -> np.ndarray:
@@ -75,66 +79,6 @@ def load_robot(name: str) -> Robot:
         UnknownNameError: no bundled robot has that name.
     """
     return Robot.from_spec(get_spec(name))
-
-
-def _check_urdf(path: Path) -> None:
-    """Fail early and clearly on a URDF that is missing or not well-formed XML."""
-    if not path.is_file():
-        raise RobotModelError(f"URDF file {path} does not exist")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise RobotModelError(f"URDF file {path} is not well-formed XML: {exc}") from exc
-    if root.tag != "robot":
-        raise RobotModelError(f"URDF file {path} has root element <{root.tag}>, expected <robot>")
-
-
-_UNALIGNED = {"JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned", "JointModelPrismaticUnaligned"}
-
-
-def _check_model(model: pin.Model, path: Path) -> None:
-    """Refuse joints the URDF parser lets through but no kinematics can use.
-
-    Raises:
-        RobotModelError: a joint whose lower position limit is above its upper one, or whose axis is zero
-            (the message names the joint and its values).
-    """
-    for jid in range(1, model.njoints):
-        name = str(model.names[jid])
-        joint = model.joints[jid]
-        lo = model.lowerPositionLimit[joint.idx_q : joint.idx_q + joint.nq]
-        hi = model.upperPositionLimit[joint.idx_q : joint.idx_q + joint.nq]
-        for a, b in zip(lo.tolist(), hi.tolist(), strict=True):
-            if a > b:
-                raise RobotModelError(
-                    f"URDF {path}: joint {name!r} has lower limit {a:g} above its upper limit {b:g}; "
-                    "swap them in its <limit> element"
-                )
-        if joint.shortname() in _UNALIGNED:
-            axis = np.asarray(joint.extract().axis, dtype=float)
-            if not float(np.linalg.norm(axis)) > 1e-12:
-                raise RobotModelError(
-                    f"URDF {path}: joint {name!r} has a zero axis ({' '.join(f'{v:g}' for v in axis)}); give its "
-                    '<axis xyz="..."/> a non-zero direction'
-                )
-
-
-def _check_rpy(rpy: Any, where: str) -> tuple[float, float, float]:
-    """``rpy`` as three finite angles [rad].
-
-    Raises:
-        InvalidInputError: not three finite numbers (``where`` names the argument in the message).
-    """
-    message = f"{where} must be three finite angles (roll, pitch, yaw) [rad], got {rpy!r}"
-    if isinstance(rpy, (str, bytes)):
-        raise InvalidInputError(message)
-    try:
-        values = tuple(float(v) for v in rpy)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(message) from exc
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise InvalidInputError(message)
-    return values[0], values[1], values[2]
 
 
 def _reorient(model: pin.Model, T_world_model: pin.SE3) -> None:
@@ -169,6 +113,8 @@ class Robot:
         data: Pinocchio data for ``model`` (scratch space of this Robot; not thread-safe).
         q_neutral: neutral configuration, ``(nq,)``.
         arms: the arms by side, built at the neutral posture.
+        legs: the legs by side (hip and knee chains, the ankle as their wrist), built at the neutral
+            posture; empty for a robot whose spec names none.
     """
 
     def __init__(self, spec: RobotSpec, package_dirs: Sequence[Path] | None = None) -> None:
@@ -198,6 +144,14 @@ class Robot:
                 for side, arm_spec in spec.arms.items()
             },
         )
+        self.legs: dict[str, Arm] = _Arms(
+            self.name,
+            {
+                side: Arm.build(self.model, leg.chain, self.q_neutral, robot_name=self.name)
+                for side, leg in spec.legs.items()
+            },
+            kind="leg",
+        )
 
     # -- construction ---------------------------------------------------------------------------------
     @classmethod
@@ -220,6 +174,8 @@ class Robot:
         capsules: Sequence[CapsuleSpec] = (),
         margin: float = 0.0,
         turn_y_up: bool | None = None,
+        legs: Mapping[str, LegSpec] | None = None,
+        torso: Sequence[str] = (),
     ) -> Robot:
         """Build a user's robot from a URDF.
 
@@ -238,6 +194,9 @@ class Robot:
             turn_y_up: turn Collada collision meshes that declare ``<up_axis>Y_UP`` z-up (``True``), keep them
                 as the loader reads them (``False``), or decide from the geometry (``None``, see
                 :attr:`turns_y_up`).
+            legs: per side, a :class:`LegSpec` for whole-body retargeting (:func:`kinretarget.propose_legs`
+                proposes them); none: arms only.
+            torso: the torso joints (a vertical-axis one takes the shoulders' twist in whole-body use).
 
         Raises:
             InvalidInputError: ``rpy_world_model`` is not three finite angles.
@@ -274,6 +233,8 @@ class Robot:
                 margin=margin,
                 turn_y_up=turn_y_up,
             ),
+            legs=dict(legs or {}),
+            torso=tuple(torso),
         )
         return cls(spec, [Path(d) for d in package_dirs] if package_dirs else None)
 
@@ -342,6 +303,25 @@ class Robot:
         if side not in self.arms:
             raise UnknownNameError("arm", side, self.arms, hint=f"robot {self.name!r}")
         return self.arms[side]
+
+    def with_limbs(self, limbs: Mapping[str, Arm], label: str) -> Robot:
+        """This robot with ``limbs`` in the place of its arms: the view through which the pose selector and
+        the self-collision checker, which work on ``robot.arms``, solve and check other four-joint chains
+        (the legs: ``robot.with_limbs(robot.legs, "legs")``).
+
+        The view shares the model, its data and the collision model with this robot; its name carries the
+        label (``"g1[legs]"``) so that its messages say which chains they mean.
+
+        Raises:
+            InvalidInputError: ``limbs`` is empty.
+        """
+        if not limbs:
+            raise InvalidInputError(f"robot {self.name!r}: with_limbs needs at least one limb, got none")
+        _ = self.collision_model  # loaded once, shared by the view
+        view = copy.copy(self)
+        view.name = f"{self.name}[{label}]"
+        view.arms = _Arms(view.name, dict(limbs), kind=label.rstrip("s") or "limb")
+        return view
 
     # -- geometry -------------------------------------------------------------------------------------
     @cached_property

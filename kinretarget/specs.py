@@ -79,6 +79,47 @@ class ArmSpec:
 
 
 @dataclass(frozen=True)
+class LegSpec:
+    """One leg: three hip rotations and the knee, in chain order, the ankle point, and the foot.
+
+    A leg has the structure of an arm (a three-axis hip is a shoulder, the knee an elbow): the IK places
+    the ankle on the knee circle, with the same machinery (:meth:`chain`).
+
+    Attributes:
+        side: ``"left"`` or ``"right"``.
+        joints: four revolute joint names: three hip rotations, then the knee.
+        ankle_frame: the frame whose origin the IK places (the ankle centre) [a frame after the knee].
+        ankle_joints: the foot's joints after the knee (usually ankle pitch then roll), in chain order.
+        foot_frame: the link that carries the sole (the last link of the ankle).
+    """
+
+    side: Side
+    joints: tuple[str, str, str, str]
+    ankle_frame: str
+    ankle_joints: tuple[str, ...]
+    foot_frame: str
+
+    def __post_init__(self) -> None:
+        if self.side not in SIDES:
+            raise RobotSpecError(f"leg side {self.side!r} is not one of {SIDES}")
+        if len(self.joints) != 4 or len(set(self.joints)) != 4:
+            raise RobotSpecError(
+                f"the {self.side} leg needs four distinct joints (three hip rotations, then the knee); "
+                f"got {list(self.joints)}"
+            )
+        if set(self.ankle_joints) & set(self.joints) or len(set(self.ankle_joints)) != len(self.ankle_joints):
+            raise RobotSpecError(
+                f"the {self.side} leg's ankle joints {list(self.ankle_joints)} must be distinct and not among its "
+                f"hip and knee joints {list(self.joints)}"
+            )
+
+    @property
+    def chain(self) -> ArmSpec:
+        """The hip-knee chain as an arm's spec: the ankle is its wrist."""
+        return ArmSpec(side=self.side, joints=self.joints, wrist_frame=self.ankle_frame)
+
+
+@dataclass(frozen=True)
 class CapsuleSpec:
     """A capsule of collision geometry for a model that has none (the ``human`` demonstrator).
 
@@ -140,6 +181,9 @@ class RobotSpec:
         neutral: joint values [rad] of the neutral posture; joints not named are at Pinocchio's neutral.
         arms: the arm specs, by side.
         collision: collision settings.
+        legs: the leg specs, by side (none: an upper-body robot, retargeted arms only).
+        torso: the torso joints (yaw, pitch, roll ones in chain order), empty if none.
+        head: the head joints, in chain order, empty if none.
         source: the spec file, for messages.
     """
 
@@ -152,8 +196,14 @@ class RobotSpec:
     neutral: Mapping[str, float] = field(default_factory=dict)
     collision: CollisionSpec = CollisionSpec()
     source: str = ""
+    legs: Mapping[str, LegSpec] = field(default_factory=dict)
+    torso: tuple[str, ...] = ()
+    head: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        for side, leg in self.legs.items():
+            if side != leg.side:
+                raise RobotSpecError(f"robot {self.name!r}: leg keyed {side!r} says it is {leg.side!r}")
         if self.base not in BASES:
             raise RobotSpecError(f"robot {self.name!r}: base must be one of {BASES}, got {self.base!r}")
         if not self.arms:
@@ -215,6 +265,16 @@ def parse_spec(table: Mapping[str, Any], source: str = "") -> RobotSpec:
             )
             for side, a in arms_table.items()
         }
+        legs = {
+            side: LegSpec(
+                side=cast(Side, side),  # checked by LegSpec
+                joints=tuple(_require(leg, "joints", f"{where} [legs.{side}]")),
+                ankle_frame=str(_require(leg, "ankle_frame", f"{where} [legs.{side}]")),
+                ankle_joints=tuple(str(j) for j in leg.get("ankle_joints", ())),
+                foot_frame=str(_require(leg, "foot_frame", f"{where} [legs.{side}]")),
+            )
+            for side, leg in table.get("legs", {}).items()
+        }
         col = table.get("collision", {})
         collision = CollisionSpec(
             srdf=col.get("srdf"),
@@ -239,6 +299,9 @@ def parse_spec(table: Mapping[str, Any], source: str = "") -> RobotSpec:
             neutral={str(k): float(v) for k, v in table.get("neutral", {}).items()},
             collision=collision,
             source=source,
+            legs=legs,
+            torso=tuple(str(j) for j in table.get("torso", ())),
+            head=tuple(str(j) for j in table.get("head", ())),
         )
     except (TypeError, ValueError, KeyError) as exc:
         if isinstance(exc, RobotSpecError):

@@ -216,6 +216,7 @@ def retime(
         trajectory.robot,
         trajectory.arms,
         trajectory.status,
+        trajectory.base,
     )
     after = float((np.abs(tau) / dyn.effort).max()) if dyn.effort.size else 0.0
     return retimed, Retiming(

@@ -12,13 +12,14 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kinretarget.demonstration import KEYPOINTS, RESERVED, SIDES, Demonstration, facing_rotation, missing_keypoints
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.formats import read_joint_trajectory_fields, write_joint_trajectory_file
+from kinretarget.joint_steps import JointSteps
 from kinretarget.status import POSE_STATUS_BITS, PoseStatus, flag_names
 from kinretarget.timeseries import check_time, first_frames, frame_rate
 
@@ -68,56 +69,45 @@ def robot_joints(robot: Robot) -> list[tuple[str, int, int]]:
     return out
 
 
-@dataclass(frozen=True, eq=False)
-class JointSteps:
-    """The steps of a joint trajectory between consecutive frames, against the joints' velocity limits.
+def _checked_base(base: object, T: int, what: str) -> np.ndarray:
+    """``base`` as a ``(T, 7)`` array of finite positions and unit quaternions (normalised).
 
-    Step ``k`` goes from frame ``k`` to frame ``k + 1``.
-
-    Attributes:
-        time: the trajectory's time stamps ``(T,)`` [s].
-        joint_names: its joints.
-        limits: their velocity limits ``(n,)`` [rad/s].
-        step: per step, the largest joint change ``(T-1,)`` [rad].
-        ratio: per step, the largest ratio of a joint's speed to its velocity limit ``(T-1,)`` (> 1: too
-            fast for the robot).
-        joint: per step, the index of the joint with that ratio ``(T-1,)``.
+    Raises:
+        InvalidInputError: another shape, NaN, or a quaternion far from unit length.
     """
+    try:
+        out = np.array(base, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{what}: base must be an array of numbers (T, 7): {exc}") from exc
+    if out.shape != (T, 7) or not np.isfinite(out).all():
+        raise InvalidInputError(
+            f"{what}: base must be (T, 7) = ({T}, 7) finite values (position [m], quaternion x, y, z, w), "
+            f"got shape {out.shape}"
+        )
+    norm = np.linalg.norm(out[:, 3:], axis=1)
+    bad = ~(np.abs(norm - 1.0) <= 1e-3)
+    if bad.any():
+        raise InvalidInputError(
+            f"{what}: the base quaternions must have unit length; frames {first_frames(bad)} do not "
+            f"(length {float(norm[bad][0]):.4g})"
+        )
+    # normalised only where it is off by more than rounding: x / |x| is not idempotent in floating point,
+    # and a saved base must load back bit-identical
+    off = np.abs(norm - 1.0) > 1e-12
+    out[off, 3:] /= norm[off, None]
+    return out
 
-    time: np.ndarray
-    joint_names: tuple[str, ...]
-    limits: np.ndarray
-    step: np.ndarray
-    ratio: np.ndarray
-    joint: np.ndarray
 
-    def above(self, fraction: float = 1.0) -> np.ndarray:
-        """Indices of the steps faster than ``fraction`` of a joint's limit (small rounding allowed)."""
-        out: np.ndarray = np.flatnonzero(self.ratio > fraction * (1.0 + 1e-9))
-        return out
+def _free_flyer(robot: Robot, Q: np.ndarray) -> np.ndarray:
+    """The free-flyer pose ``Q[:, :7]`` of a floating-base robot.
 
-    def joints_above(self, fraction: float = 1.0) -> dict[str, int]:
-        """Per joint, how many steps it was the fastest joint of and above ``fraction`` of its limit."""
-        k = self.above(fraction)
-        names, counts = np.unique(self.joint[k], return_counts=True)
-        return {self.joint_names[int(j)]: int(c) for j, c in zip(names, counts, strict=True)}
-
-    def summary(self) -> dict[str, Any]:
-        """Plain figures: step percentiles [rad], the largest ratio, the steps above the limit and their joints."""
-        if self.step.size == 0:
-            return {"steps": 0, "frames_above_limit": 0, "max_step_rad": 0.0, "max_ratio": 0.0}
-        k = int(np.argmax(self.ratio))
-        return {
-            "steps": int(self.step.size),
-            "median_step_rad": float(np.median(self.step)),
-            "p99_step_rad": float(np.percentile(self.step, 99)),
-            "max_step_rad": float(self.step.max()),
-            "max_ratio": float(self.ratio[k]),
-            "max_ratio_step": k,
-            "max_ratio_joint": self.joint_names[int(self.joint[k])],
-            "frames_above_limit": int(self.above().size),
-            "joints_above_limit": self.joints_above(),
-        }
+    Raises:
+        InvalidInputError: the robot's base is fixed.
+    """
+    if robot.spec.base != "free":
+        raise InvalidInputError(f"robot {robot.name!r} has a fixed base: there is no base pose to keep (with_base)")
+    out: np.ndarray = Q[:, :7]
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,6 +122,9 @@ class JointTrajectory:
         robot: the robot's name.
         arms: the arm sides the status columns belong to, e.g. ``("left", "right")``.
         status: ``(T, len(arms))`` int32 flags of :class:`kinretarget.status.PoseStatus` per frame and arm.
+        base: ``(T, 7)`` the floating base's pose per frame, position [m] then unit quaternion
+            ``(x, y, z, w)`` (Pinocchio's free-flyer layout), or ``None`` for a base that stays where the
+            robot stands (an arms-only trajectory, a fixed-base robot).
     """
 
     time: np.ndarray
@@ -140,6 +133,7 @@ class JointTrajectory:
     robot: str
     arms: tuple[str, ...] = ("left", "right")
     status: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int32))
+    base: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot, str) or not self.robot or self.robot != self.robot.strip():
@@ -185,8 +179,10 @@ class JointTrajectory:
                 f"{int(status[unknown].flat[0])} in frames {first_frames(unknown.any(axis=1))}"
             )
         status = status.astype(np.int32)
-        for a in (positions, status):
+        base = None if self.base is None else _checked_base(self.base, T, what)
+        for a in (positions, status) if base is None else (positions, status, base):
             a.setflags(write=False)
+        object.__setattr__(self, "base", base)
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "joint_names", joint_names)
         object.__setattr__(self, "arms", arms)
@@ -203,19 +199,22 @@ class JointTrajectory:
         status: np.ndarray | Mapping[str, np.ndarray] | None = None,
         *,
         arms: Sequence[str] | None = None,
+        with_base: bool = False,
     ) -> JointTrajectory:
         """A trajectory from full configurations ``Q (T, nq)`` of ``robot``.
 
         Args:
             robot: the robot ``Q`` belongs to.
             time: ``(T,)`` time stamps [s].
-            Q: ``(T, nq)`` Pinocchio configurations; the free-flyer base (if any) is dropped.
+            Q: ``(T, nq)`` Pinocchio configurations; the free-flyer base (if any) is dropped unless
+                ``with_base``.
             status: ``(T, len(arms))`` flags, or per side a ``(T,)`` array (like ``TrackResult.status``);
                 None: all ``OK``.
             arms: the status columns' sides (default: the mapping's keys, else the robot's arms).
+            with_base: keep the free-flyer's pose ``Q[:, :7]`` as the trajectory's ``base``.
 
         Raises:
-            InvalidInputError: ``Q`` or ``status`` of the wrong shape.
+            InvalidInputError: ``Q`` or ``status`` of the wrong shape, ``with_base`` on a fixed-base robot.
             UnknownNameError: an arm the robot does not have.
         """
         Q = np.asarray(Q, dtype=float)
@@ -243,6 +242,7 @@ class JointTrajectory:
             robot=robot.name,
             arms=sides,
             status=np.zeros((0, 0), dtype=np.int32) if S is None else S,
+            base=_free_flyer(robot, Q) if with_base else None,
         )
 
     def check_robot(self, robot: Robot) -> None:
@@ -290,6 +290,8 @@ class JointTrajectory:
                 Q[:, i + 1] = np.sin(self.positions[:, k])
             else:
                 Q[:, i] = self.positions[:, k]
+        if self.base is not None and robot.spec.base == "free":
+            Q[:, :7] = self.base
         return Q
 
     # -- access ---------------------------------------------------------------------------------------
@@ -376,7 +378,7 @@ class JointTrajectory:
             return self
         dt = np.diff(self.time) * np.maximum(1.0, self._step_ratios(robot) / fraction)
         time = self.time[0] + np.concatenate([[0.0], np.cumsum(dt)])
-        return JointTrajectory(time, self.joint_names, self.positions, self.robot, self.arms, self.status)
+        return JointTrajectory(time, self.joint_names, self.positions, self.robot, self.arms, self.status, self.base)
 
     def slowed_to_limits(self, robot: Robot, fraction: float = 1.0) -> JointTrajectory:
         """The same poses, slowed uniformly so that no joint steps faster than ``fraction`` of its velocity
@@ -385,9 +387,8 @@ class JointTrajectory:
             raise InvalidInputError(f"fraction must be a positive number, got {fraction}")
         scale = max(1.0, self.speed_ratio(robot) / fraction)
         t0 = self.time[0]
-        return JointTrajectory(
-            t0 + (self.time - t0) * scale, self.joint_names, self.positions, self.robot, self.arms, self.status
-        )
+        t = t0 + (self.time - t0) * scale
+        return JointTrajectory(t, self.joint_names, self.positions, self.robot, self.arms, self.status, self.base)
 
     def __repr__(self) -> str:
         return (
@@ -411,6 +412,7 @@ class JointTrajectory:
             robot=self.robot,
             arms=self.arms,
             status=self.status,
+            base=self.base,
         )
 
     @classmethod

@@ -336,3 +336,89 @@ def _flag_shading(ax: Axes, trajectory: JointTrajectory, sides: Sequence[str], e
         if frames:
             handles.append(Patch(color=colour, alpha=0.3, label=f"{label} ({frames} frame{'s' if frames > 1 else ''})"))
     return handles
+
+
+if TYPE_CHECKING:
+    from kinretarget.body.balance import Balance
+
+
+def plot_balance(balance: Balance, path: str | Path, *, time: np.ndarray | None = None, title: str = "") -> Path:
+    """Static balance (:func:`kinretarget.body.balance.balance`) over time and on the ground; a PNG written
+    atomically.
+
+    Top: the margin [mm] of the CoM's ground projection in the support polygon (> 0 inside) over time, the
+    stance phases shaded (left foot, right foot, both, none: a gap in the line). Bottom: the CoM's ground track
+    (x, y) [m] and the support polygons of up to six frames spread over the supported ones, the frame of the
+    least margin among them, each with its CoM point.
+
+    Args:
+        balance: the balance of a motion.
+        path: the PNG to write (parent folders are made).
+        time: ``(T,)`` the frames' times [s], non-decreasing (default: the frame index).
+        title: the figure's title (default: the robot's name and the summary's numbers).
+
+    Returns:
+        The PNG written.
+
+    Raises:
+        InvalidInputError: ``time`` is not ``(T,)`` finite non-decreasing values.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    T = balance.n_frames
+    t = np.arange(T, dtype=float) if time is None else np.asarray(time, dtype=float)
+    if t.shape != (T,) or not np.isfinite(t).all() or bool((np.diff(t) < 0.0).any()):
+        raise InvalidInputError(
+            f"time must be ({T},) finite non-decreasing times [s], one per frame of the balance; got shape {t.shape}"
+        )
+    edges = _frame_edges(t)
+    left, right = balance.support_feet[:, 0], balance.support_feet[:, 1]
+    phases = [
+        (left & right, "tab:purple", "both feet"),
+        (left & ~right, _COLOURS["left"], "left foot"),
+        (right & ~left, _COLOURS["right"], "right foot"),
+        (~balance.supported, "0.6", "no foot"),
+    ]
+    fig = Figure(figsize=(10.0, 8.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_m, ax_xy = fig.subplots(2, 1, height_ratios=[1.0, 1.5])
+    handles: list[Artist] = []
+    for mask, colour, label in phases:
+        for start, stop in _runs(mask):
+            ax_m.axvspan(float(edges[start]), float(edges[stop]), color=colour, alpha=0.15, lw=0)
+        if mask.any():
+            handles.append(Patch(color=colour, alpha=0.3, label=f"{label} ({int(mask.sum())} frames)"))
+    margin_mm = np.where(balance.supported, balance.margin * 1e3, np.nan)  # a gap where no foot is in stance
+    (line,) = ax_m.plot(t, margin_mm, color="k", lw=1.0, label="margin")
+    ax_m.axhline(0.0, color="0.3", ls="--", lw=0.8)
+    ax_m.set_xlabel("time [s]" if time is not None else "frame")
+    ax_m.set_ylabel("CoM margin in the support polygon [mm]", fontsize=8)
+    ax_m.legend(handles=[line, *handles], fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    com = balance.p_world_com
+    ax_xy.plot(com[:, 0], com[:, 1], color="k", lw=1.0, label="CoM ground track")
+    supported = np.flatnonzero(balance.supported)
+    picks = np.unique(supported[np.linspace(0, supported.size - 1, min(6, supported.size)).astype(int)])
+    if picks.size:
+        picks = np.union1d(picks, picks[[int(np.argmin(balance.margin[picks]))]])
+    for f in picks.tolist():
+        colour, poly = next(c for mask, c, _ in phases if mask[f]), balance.polygon(f)
+        tag = "support polygons (time: margin)" if f == picks[0] else None
+        ax_xy.add_patch(PolygonPatch(poly, closed=True, fc=colour, ec=colour, alpha=0.25, lw=1.0, label=tag))
+        ax_xy.plot(com[f, 0], com[f, 1], "o", ms=4, color=colour)
+        label = f"{t[f]:.3g}: {balance.margin[f] * 1e3:.0f} mm"
+        ax_xy.annotate(label, com[f, :2], fontsize=6, xytext=(3, 3), textcoords="offset points")
+    ax_xy.set(xlabel="x forward [m]", ylabel="y left [m]")
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_xy.grid(True, lw=0.3)
+    ax_xy.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    s = balance.summary()
+    fig.suptitle(
+        title
+        or f"{balance.robot or 'robot'}: {T} frames, {s['supported']:.0%} supported, {s['inside']:.0%} of them with "
+        f"the CoM inside; margin min {s['min_margin'] * 1e3:.0f} mm, median {s['median_margin'] * 1e3:.0f} mm",
+        fontsize=10,
+    )
+    return save_figure(fig, path)

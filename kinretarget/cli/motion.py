@@ -11,7 +11,7 @@ import numpy as np
 
 from kinretarget.batch.pipeline import Retargeted
 from kinretarget.cli.common import arm_table, robot_from_arg
-from kinretarget.options import MAPPINGS, MappingName
+from kinretarget.options import BODIES, MAPPINGS, MappingName
 from kinretarget.robots import Robot, list_robots
 from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory
@@ -211,6 +211,17 @@ def simulate_trajectory(
 
 def _cmd_retarget(args: argparse.Namespace) -> int:
     out = Path(args.out)
+    if args.body == "whole":
+        from kinretarget.cli.body import retarget_whole_body, simulate_whole_body
+
+        demo, source = _read_clip(args.input, args.skeleton)
+        robot = robot_from_arg(args.robot)
+        whole, stem = retarget_whole_body(
+            demo, source, robot, out, mapping=args.mapping, snap=args.snap, progress=not args.quiet
+        )
+        if args.simulate:
+            simulate_whole_body(whole, robot, stem)
+        return 0
     trajectory, stem = _retarget_files(
         args.input,
         args.robot,
@@ -281,6 +292,13 @@ def _add_retarget(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
         "--robot", default="hoap", help="the imitator: a bundled robot or a spec file (.toml) (default: hoap)"
     )
     p.add_argument("--mapping", choices=MAPPINGS, default="nusm", help="grid mapping (default: nusm)")
+    p.add_argument(
+        "--body",
+        choices=BODIES,
+        default="arms",
+        help="arms: the two arms, the rest at the neutral posture (default); whole: legs, feet on the floor and "
+        "the floating base too (robots whose spec has legs)",
+    )
     p.add_argument("--snap", action="store_true", help="snap targets to grid cell centres (003's look-up tables)")
     p.add_argument("--skeleton", default=None, help="skeleton preset (default: detected from the joint names)")
     p.add_argument("--out", default="out", help="output folder (default: out)")

@@ -24,6 +24,16 @@ __all__ = [
 ]
 
 
+def _legs(hip: str, knee: str, ankle: str, toe: str, left: str, right: str) -> dict[str, tuple[str, ...]]:
+    """The leg keypoints of a rig whose left leg's joints are named ``hip``, ..., and whose right leg's names
+    are those with ``left`` replaced by ``right``."""
+    out: dict[str, tuple[str, ...]] = {}
+    for side, tag in (("left", left), ("right", right)):
+        for part, name in (("hip", hip), ("knee", knee), ("ankle", ankle), ("toe", toe)):
+            out[f"{side}_{part}"] = (name.replace(left, tag),)
+    return out
+
+
 def _cmu() -> Skeleton:
     return Skeleton(
         name="cmu",
@@ -38,6 +48,7 @@ def _cmu() -> Skeleton:
             "right_shoulder": ("RightArm",),
             "right_elbow": ("RightForeArm",),
             "right_wrist": ("RightHand",),
+            **_legs("LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "Left", "Right"),
         },
         # the CMU BVH conversions are in units of 1/0.45 inch
         scale=(1.0 / 0.45) * 2.54 / 100.0,
@@ -64,6 +75,7 @@ def _bandai() -> Skeleton:
             "right_shoulder": ("UpperArm_R",),
             "right_elbow": ("LowerArm_R",),
             "right_wrist": ("Hand_R",),
+            **_legs("UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L", "_L", "_R"),
         },
         scale=0.01,
         up="y",
@@ -91,6 +103,14 @@ def _mixamo() -> Skeleton:
             "right_shoulder": m("RightArm"),
             "right_elbow": m("RightForeArm"),
             "right_wrist": m("RightHand"),
+            **_legs(
+                "mixamorig:LeftUpLeg",
+                "mixamorig:LeftLeg",
+                "mixamorig:LeftFoot",
+                "mixamorig:LeftToeBase",
+                "Left",
+                "Right",
+            ),
         },
         scale=0.01,
         up="y",

@@ -11,6 +11,15 @@ self-collisions, joint-limit violations, falls) and plots them (:func:`plot_exec
     with Simulation(robot, base="fixed", self_collision=True) as sim:
         report = execute(sim, trajectory)
     print(report.summary())
+
+A whole-body trajectory (joints and floating base, from
+:class:`~kinretarget.body.retarget.WholeBodyRetargeter`) is played by :func:`execute_whole_body` over the
+ground at ``z = 0``, its base along the plan or free (:data:`BaseMode`); the :class:`WholeBodyExecution`
+reports each foot's penetration and the slip of its stances (:class:`FootReport`, :class:`Stance`), the
+joint errors and, for a free base, the fall, judged on :class:`WholeBodyThresholds`::
+
+    report = execute_whole_body(robot, trajectory, base="free")
+    print(report.summary())
 """
 
 from kinretarget.sim.body import JointMap, RobotBody
@@ -30,12 +39,23 @@ from kinretarget.sim.model import PreparedUrdf, prepare_urdf
 from kinretarget.sim.plot import plot_execution
 from kinretarget.sim.report import Contact, Execution, Fall, LimitViolation, TrajectoryLike
 from kinretarget.sim.state import BaseComPose, JointState, RobotState, SelfContact
+from kinretarget.sim.whole_body import (
+    BASE_MODES,
+    BaseMode,
+    FootReport,
+    Stance,
+    WholeBodyExecution,
+    WholeBodyThresholds,
+    execute_whole_body,
+)
 from kinretarget.sim.world import Simulation
 from kinretarget.timing import min_jerk
 
 __all__ = [
+    "BASE_MODES",
     "CONTROL_MODES",
     "BaseComPose",
+    "BaseMode",
     "BoundController",
     "Contact",
     "ControlMode",
@@ -44,6 +64,7 @@ __all__ = [
     "CulpritKind",
     "Execution",
     "Fall",
+    "FootReport",
     "JointMap",
     "JointState",
     "LimitViolation",
@@ -55,9 +76,13 @@ __all__ = [
     "SelfContact",
     "Simulation",
     "SpringDamperControl",
+    "Stance",
     "TrajectoryLike",
+    "WholeBodyExecution",
+    "WholeBodyThresholds",
     "controller_for",
     "execute",
+    "execute_whole_body",
     "min_jerk",
     "plot_execution",
     "prepare_urdf",

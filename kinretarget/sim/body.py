@@ -10,13 +10,15 @@ body is in (positions, velocities, base pose, contacts) a :class:`~kinretarget.s
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 import pybullet as pb
 
-from kinretarget.errors import RobotModelError, UnknownNameError
+from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
 from kinretarget.pair_policy import nearest_carrying_ancestor, read_srdf_pairs
 from kinretarget.robots import Robot
 from kinretarget.sim.model import PreparedUrdf
@@ -154,6 +156,7 @@ class RobotBody:
         self._link_index = {name: j for j, name in enumerate(self.link_names)}
         self._link_index[self.base_link] = -1
         self._parent_link = [int(info[16]) for info in infos]
+        self._joint_type = [int(info[2]) for info in infos]
         self._joint_index = {info[1].decode(): j for j, info in enumerate(infos)}
         self.joints = self._match_joints({info[1].decode(): (j, int(info[2])) for j, info in enumerate(infos)}, model)
         dyn = pb.getDynamicsInfo(self.id, -1, physicsClientId=c)
@@ -301,6 +304,29 @@ class RobotBody:
             "excluded (the model's meshes overlap there)"
             + (": " + ", ".join(f"{a}-{b}" for a, b in self.excluded_pairs) if touching else "")
         )
+
+    def set_friction(self, links: Iterable[int], coefficient: float) -> None:
+        """Give PyBullet links ``links`` (-1: the base link) the lateral friction ``coefficient`` (>= 0).
+
+        PyBullet's friction between two bodies is the product of their coefficients (the links' are 0.5
+        unless their URDF ``<contact>`` says otherwise).
+
+        Raises:
+            InvalidInputError: a coefficient that is not finite and >= 0.
+        """
+        if not (isinstance(coefficient, (int, float)) and math.isfinite(coefficient) and coefficient >= 0.0):
+            raise InvalidInputError(f"a friction coefficient must be finite and >= 0, got {coefficient!r}")
+        for link in links:
+            pb.changeDynamics(self.id, int(link), lateralFriction=float(coefficient), physicsClientId=self.client)
+
+    def welded_below(self, links: Iterable[int]) -> dict[int, int]:
+        """Every PyBullet link rigidly attached below one of ``links`` (through fixed joints), with that link;
+        each of ``links`` maps to itself."""
+        out = {int(link): int(link) for link in links}
+        for j, parent in enumerate(self._parent_link):  # a parent link comes before its children
+            if self._joint_type[j] == pb.JOINT_FIXED and parent in out:
+                out[j] = out[parent]
+        return out
 
     def link_name(self, index: int) -> str:
         """The URDF name of PyBullet link ``index`` (-1: the base link)."""

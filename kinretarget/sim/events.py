@@ -158,10 +158,15 @@ class LimitViolation:
 class Fall:
     """The free base fell: its height dropped or it tilted beyond the thresholds.
 
+    The reference is the base's pose at the start for :func:`~kinretarget.sim.execute.execute` (a base that
+    should stay where it stands), its planned pose at that time for
+    :func:`~kinretarget.sim.whole_body.execute_whole_body` (a base that moves with the motion).
+
     Attributes:
         time: the first time a threshold was crossed [s], on the trajectory's clock.
-        height_drop: the base's height loss then [m] (relative to the start).
-        tilt: the base's tilt then [rad] (angle of its start-up axis from the vertical).
+        height_drop: the base's height loss then [m], below the reference's height.
+        tilt: the base's tilt then [rad]: the angle from the vertical of the base axis that is vertical in the
+            reference orientation.
         phase: the execution phase.
         frame: the trajectory frame playing then (``None``: approach, hold or return).
     """

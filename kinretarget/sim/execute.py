@@ -29,10 +29,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.errors import InvalidInputError
 from kinretarget.sim.control import BoundController, Controller, PositionControl
-from kinretarget.sim.plan import Plan, interp_rows, plan_execution
-from kinretarget.sim.report import Contact, Execution, Fall, LimitViolation, TrajectoryLike
+from kinretarget.sim.plan import Plan, Target, interp_rows, plan_execution, target_of
+from kinretarget.sim.records import Record, contact_episodes, limit_violations
+from kinretarget.sim.report import Execution, Fall, TrajectoryLike
 from kinretarget.sim.state import SelfContact
 from kinretarget.sim.world import Simulation
 from kinretarget.trajectory import JointTrajectory
@@ -45,59 +46,6 @@ if TYPE_CHECKING:
 StepObserver = Callable[[int, float, np.ndarray], None]
 
 __all__ = ["StepObserver", "execute"]
-
-
-def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
-    """Time ``(T,)``, joint names and positions ``(T, n)`` of a trajectory for ``sim``'s robot, validated."""
-    robot = sim.robot
-    name = getattr(trajectory, "robot", None)
-    if name != robot.name:
-        raise InvalidInputError(
-            f"this trajectory is for robot {name!r}, but the simulation runs {robot.name!r}; "
-            f"simulate it with kinretarget.load_robot({name!r}) or retarget again for {robot.name!r}"
-        )
-    names = tuple(str(n) for n in trajectory.joint_names)
-    for n in names:
-        if n not in sim.body.joints.names:
-            raise UnknownNameError(
-                "joint",
-                n,
-                sim.body.joints.names,
-                hint=f"robot {robot.name!r} has no 1-dof joint of that name; the trajectory cannot be executed",
-            )
-    if len(set(names)) != len(names):
-        dup = sorted({n for n in names if names.count(n) > 1})
-        raise InvalidInputError(f"the trajectory names joints more than once: {', '.join(dup)}")
-    t = np.asarray(trajectory.time, dtype=float)
-    if t.ndim != 1 or t.size < 1 or not np.isfinite(t).all() or (np.diff(t) <= 0).any():
-        raise InvalidInputError("trajectory time must be (T,) finite, strictly increasing time stamps [s], T >= 1")
-    Q = np.asarray(trajectory.positions, dtype=float)
-    if Q.shape != (t.size, len(names)) or not np.isfinite(Q).all():
-        raise InvalidInputError(
-            f"trajectory positions must be finite with shape (T, n) = ({t.size}, {len(names)}), got {Q.shape}"
-        )
-    return t, names, Q
-
-
-@dataclass(frozen=True)
-class _Target:
-    """A trajectory as the simulation plays it."""
-
-    time: np.ndarray  # (T,) its stamps [s]
-    names: tuple[str, ...]  # its joints
-    positions: np.ndarray  # (T, m) their positions [rad]
-    columns: np.ndarray  # (m,) their columns in the body's JointMap
-    desired: np.ndarray  # (T, n) every joint: the trajectory's, the others at their neutral values
-
-
-def _target(sim: Simulation, trajectory: TrajectoryLike) -> _Target:
-    """The validated trajectory, with every joint's desired value (the ones it does not name held neutral)."""
-    t, names, P = _check_trajectory(sim, trajectory)
-    joints = sim.body.joints
-    cols = np.array([joints.position(n) for n in names], dtype=np.intp)
-    Qd = np.tile(joints.q_neutral, (t.size, 1))
-    Qd[:, cols] = P
-    return _Target(t, names, P, cols, Qd)
 
 
 @dataclass(frozen=True)
@@ -116,26 +64,9 @@ def _check_durations(**durations: float) -> None:
             raise InvalidInputError(f"{what} must be a finite duration >= 0 [s], got {value!r}")
 
 
-def _episodes(mask: np.ndarray) -> list[tuple[int, int]]:
-    """``[start, stop)`` index ranges of the runs of True in a 1-D mask."""
-    padded = np.concatenate([[False], mask, [False]])
-    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
-    return list(zip(edges[0::2].tolist(), edges[1::2].tolist(), strict=True))
-
-
-@dataclass(frozen=True)
-class _Record:
-    """What the physics loop saw after every step (row 0: before the first)."""
-
-    q: np.ndarray  # (N + 1, n) joint positions [rad]
-    base: np.ndarray  # (N + 1, 7) root link poses, x y z qx qy qz qw [m]
-    contacts: list[tuple[int, SelfContact]]  # (step, contact)
-    wall_time: float  # [s]
-
-
 def _run(
     sim: Simulation, bound: BoundController, plan: Plan, contact_tolerance: float, on_step: StepObserver | None
-) -> _Record:
+) -> Record:
     """The control loop: command, step, read the state (and the contacts), for every planned step."""
     state, n_steps = sim.state, plan.q.shape[0]
     q, v = state.joint_state()
@@ -156,7 +87,7 @@ def _run(
         if on_step is not None:
             on_step(k + 1, plan.t_start + (k + 1) * sim.time_step, q_rec[k + 1])
     wall = wallclock.perf_counter() - started
-    return _Record(q_rec, state.base_poses_from_com(base_rec), contacts, wall)
+    return Record(q_rec, state.base_poses_from_com(base_rec), contacts, wall)
 
 
 def _configurations(sim: Simulation, values: np.ndarray, base: np.ndarray | None) -> np.ndarray:
@@ -186,59 +117,7 @@ def _wrist_positions(sim: Simulation, Q: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def _limit_violations(sim: Simulation, record: _Record, plan: Plan, tolerance: float) -> list[LimitViolation]:
-    """One event per joint and episode beyond a limit by more than ``tolerance``, at its worst sample."""
-    joints, h = sim.body.joints, sim.time_step
-    events = []
-    for limit, sign in ((joints.lower, -1.0), (joints.upper, 1.0)):
-        excess = sign * (record.q - limit[None, :])  # > 0 beyond the limit
-        for j in np.flatnonzero((excess > tolerance).any(axis=0)):
-            for start, stop in _episodes(excess[:, j] > tolerance):
-                k = start + int(np.argmax(excess[start:stop, j]))
-                first, last = plan.frame_range(start, stop)
-                events.append(
-                    LimitViolation(
-                        time=plan.t_start + k * h,
-                        joint=joints.names[j],
-                        value=float(record.q[k, j]),
-                        limit=float(limit[j]),
-                        duration=(stop - start) * h,
-                        phase=plan.phase(k),
-                        frame=plan.frame(k),
-                        first_frame=first,
-                        last_frame=last,
-                    )
-                )
-    return sorted(events, key=lambda e: e.time)
-
-
-def _contact_episodes(record: _Record, plan: Plan, h: float) -> list[Contact]:
-    """One event per link pair and run of consecutive steps in contact, with its deepest penetration."""
-    depth: dict[tuple[str, str], np.ndarray] = {}
-    n = record.q.shape[0]
-    for k, contact in record.contacts:
-        per_step = depth.setdefault((contact.link_a, contact.link_b), np.zeros(n))
-        per_step[k] = max(per_step[k], contact.penetration, np.finfo(float).tiny)  # a touch of zero depth still counts
-    events = []
-    for (a, b), per_step in depth.items():
-        for start, stop in _episodes(per_step > 0.0):
-            first, last = plan.frame_range(start, stop)
-            events.append(
-                Contact(
-                    time=plan.t_start + start * h,
-                    link_a=a,
-                    link_b=b,
-                    penetration=float(per_step[start:stop].max()),
-                    duration=(stop - start) * h,
-                    phase=plan.phase(start),
-                    first_frame=first,
-                    last_frame=last,
-                )
-            )
-    return sorted(events, key=lambda e: e.time)
-
-
-def _fall(record: _Record, plan: Plan, h: float, fall_height: float, fall_tilt: float) -> Fall | None:
+def _fall(record: Record, plan: Plan, h: float, fall_height: float, fall_tilt: float) -> Fall | None:
     """The first step at which the base dropped more than ``fall_height`` or tilted more than ``fall_tilt``."""
     p_base, quats = record.base[:, :3], record.base[:, 3:]
     R0 = pin.Quaternion(quats[0, 3], *quats[0, :3]).matrix()
@@ -271,7 +150,7 @@ def _settings(sim: Simulation, bound: BoundController, plan: Plan, thresholds: _
 
 
 def _report(
-    sim: Simulation, bound: BoundController, target: _Target, plan: Plan, record: _Record, thresholds: _Thresholds
+    sim: Simulation, bound: BoundController, target: Target, plan: Plan, record: Record, thresholds: _Thresholds
 ) -> Execution:
     """Compare what the loop recorded with the plan, at the trajectory's stamps; list the events."""
     robot, h = sim.robot, sim.time_step
@@ -299,8 +178,8 @@ def _report(
         hand_realised=hand_realised,
         hand_rms={side: float(np.sqrt(np.mean(d**2))) for side, d in distance.items()},
         hand_max={side: float(d.max()) for side, d in distance.items()},
-        contacts=tuple(_contact_episodes(record, plan, h)),
-        limit_violations=tuple(_limit_violations(sim, record, plan, thresholds.limit_tolerance)),
+        contacts=tuple(contact_episodes(record, plan, h)),
+        limit_violations=tuple(limit_violations(sim, record, plan, thresholds.limit_tolerance)),
         fall=fall,
         base_drift=float(np.linalg.norm(p_base - p_base[0], axis=1).max()),
         settings=_settings(sim, bound, plan, thresholds),
@@ -359,7 +238,7 @@ def execute(
     """
     if not sim.connected:
         raise InvalidInputError("the simulation is closed; build a new Simulation")
-    target = _target(sim, trajectory)
+    target = target_of(sim, trajectory)
     thresholds = _Thresholds(contact_tolerance, limit_tolerance, fall_height, fall_tilt)
     _check_durations(approach=approach, hold=hold, return_duration=return_duration, **asdict(thresholds))
     bound = (controller if controller is not None else PositionControl()).bind(sim)

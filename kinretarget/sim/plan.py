@@ -1,10 +1,12 @@
 """What an execution commands at every physics step: approach, hold, the trajectory, return (seed 004 §5.4.1).
 
-A :class:`Plan` holds the desired joint state at the end of every physics step and where its phases end;
-it also says which trajectory frame plays at a step (see :mod:`kinretarget.sim.execute` for the rule).
-:func:`plan_execution` builds it for a simulation: a minimum-jerk approach from the current state to the
-first pose (around the body where the straight move collides), a hold, the trajectory linear between its
-stamps with its slope as the desired velocity, and a minimum-jerk return to neutral.
+:func:`target_of` checks a trajectory against a simulation's robot and gives every joint's desired value at
+its stamps (a :class:`Target`: the joints it does not name held at their neutral values). A :class:`Plan`
+holds the desired joint state at the end of every physics step and where its phases end; it also says which
+trajectory frame plays at a step (see :mod:`kinretarget.sim.execute` for the rule). :func:`plan_execution`
+builds it for a simulation: a minimum-jerk approach from the current state to the first pose (around the
+body where the straight move collides), a hold, the trajectory linear between its stamps with its slope as
+the desired velocity, and a minimum-jerk return to neutral.
 """
 
 from __future__ import annotations
@@ -15,15 +17,82 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinretarget.errors import InvalidInputError
+from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.sim.events import PHASES, Phase
 from kinretarget.timing import min_jerk
 
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
+    from kinretarget.sim.report import TrajectoryLike
     from kinretarget.sim.world import Simulation
 
-__all__ = ["Plan", "build_plan", "interp_rows", "plan_execution", "waypoints"]
+__all__ = ["Plan", "Target", "build_plan", "interp_rows", "plan_execution", "target_of", "waypoints"]
+
+
+def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+    """Time ``(T,)``, joint names and positions ``(T, n)`` of a trajectory for ``sim``'s robot, validated."""
+    robot = sim.robot
+    name = getattr(trajectory, "robot", None)
+    if name != robot.name:
+        raise InvalidInputError(
+            f"this trajectory is for robot {name!r}, but the simulation runs {robot.name!r}; "
+            f"simulate it with kinretarget.load_robot({name!r}) or retarget again for {robot.name!r}"
+        )
+    names = tuple(str(n) for n in trajectory.joint_names)
+    for n in names:
+        if n not in sim.body.joints.names:
+            raise UnknownNameError(
+                "joint",
+                n,
+                sim.body.joints.names,
+                hint=f"robot {robot.name!r} has no 1-dof joint of that name; the trajectory cannot be executed",
+            )
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise InvalidInputError(f"the trajectory names joints more than once: {', '.join(dup)}")
+    t = np.asarray(trajectory.time, dtype=float)
+    if t.ndim != 1 or t.size < 1 or not np.isfinite(t).all() or (np.diff(t) <= 0).any():
+        raise InvalidInputError("trajectory time must be (T,) finite, strictly increasing time stamps [s], T >= 1")
+    Q = np.asarray(trajectory.positions, dtype=float)
+    if Q.shape != (t.size, len(names)) or not np.isfinite(Q).all():
+        raise InvalidInputError(
+            f"trajectory positions must be finite with shape (T, n) = ({t.size}, {len(names)}), got {Q.shape}"
+        )
+    return t, names, Q
+
+
+@dataclass(frozen=True)
+class Target:
+    """A trajectory as the simulation plays it.
+
+    Attributes:
+        time: its stamps ``(T,)`` [s].
+        names: its joints.
+        positions: their positions ``(T, m)`` [rad].
+        columns: their columns ``(m,)`` in the body's :class:`~kinretarget.sim.body.JointMap`.
+        desired: every joint's desired value ``(T, n)`` [rad]: the trajectory's, the others' neutral.
+    """
+
+    time: np.ndarray
+    names: tuple[str, ...]
+    positions: np.ndarray
+    columns: np.ndarray
+    desired: np.ndarray
+
+
+def target_of(sim: Simulation, trajectory: TrajectoryLike) -> Target:
+    """The validated trajectory, with every joint's desired value (the ones it does not name held neutral).
+
+    Raises:
+        InvalidInputError: the trajectory is for another robot, names a joint twice, or is malformed.
+        UnknownNameError: it names a joint the robot does not have.
+    """
+    t, names, P = _check_trajectory(sim, trajectory)
+    joints = sim.body.joints
+    cols = np.array([joints.position(n) for n in names], dtype=np.intp)
+    Qd = np.tile(joints.q_neutral, (t.size, 1))
+    Qd[:, cols] = P
+    return Target(t, names, P, cols, Qd)
 
 
 @dataclass(frozen=True)

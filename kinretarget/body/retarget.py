@@ -1,0 +1,345 @@
+"""Whole-body retargeting: the arms as before, then the legs on the same machinery, the feet, the base.
+
+:class:`WholeBodyRetargeter` runs, per demonstration:
+
+1. the targets of the base and the ankles (:func:`~kinretarget.body.targets.body_targets`: scaled by
+   leg length, feet locked in stance, pelvis lowered where a leg would not reach);
+2. the legs: a :class:`~kinretarget.poses.PoseSelector` of the robot seen with its legs as the limbs
+   (:func:`~kinretarget.body.limbs.legs_view`): the ankle on the knee circle, the swivel pointing the
+   knee where the demonstrator's points (in stance: along its foot), alternatives on the knee circle where
+   a pose breaks a limit or collides with the other leg or the trunk, held where none is valid;
+3. the ankles (:func:`~kinretarget.body.ankles.solve_ankles`): the sole flat in stance, the
+   demonstrator's foot pitch in swing; a frame whose ankles made it collide takes the ankles of its
+   nearest valid neighbour (flagged);
+4. the arms: :class:`~kinretarget.retarget.Retargeter` (grids, pose selection on the elbow circle,
+   continuity) with the legs' final poses as the rest of the body, so that the arms are checked against
+   the legs (with the arms' margin);
+5. a last check of every frame with both checkers (the arms' and the legs'); a frame that fails takes the
+   previous valid frame's joints (flagged ``held``): none on the bundled clip; where an arm has no valid
+   pose beside a leg from the first frame on (romeo's hanging hand at its thigh on some Bandai clips), the
+   clip holds the neutral posture while the base moves: reported, not hidden.
+
+The legs are selected frame by frame: the lookahead plan of the arms (``continuity``) can be given, but
+on the legs it chose knee-backward branches on g1 (hip yaw to 2.4 rad) that the frame-by-frame selection
+does not, so it is off by default.
+
+The legs' pairs are checked with their own margin (``leg_margin``): the spec's margin is the arms',
+sized for arms that lag behind their plan in PyBullet, and on g1 its 25 mm keep the convex hull of the hip
+roll link off the pelvis' for any roll beyond 0.1 rad (their meshes are far apart).
+
+The torso and head joints stay at their neutral posture (the arms are retargeted in the upright body
+frame, which assumes a still torso).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pinocchio as pin
+
+from kinretarget.body.ankles import AnkleChain, solve_ankles
+from kinretarget.body.balance import balance
+from kinretarget.body.feet import Foot, robot_feet
+from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view
+from kinretarget.body.report import WholeBodyReport, foot_paths
+from kinretarget.body.stance import StanceParams
+from kinretarget.body.targets import BodyTargets, body_targets
+from kinretarget.collision import SelfCollision
+from kinretarget.continuity import ContinuityPlanner, PlanReport
+from kinretarget.demonstration import Demonstration
+from kinretarget.errors import InvalidInputError
+from kinretarget.poses import PoseSelector, TrackResult
+from kinretarget.retarget import Retargeter, elbow_swivel
+from kinretarget.robots import Robot
+from kinretarget.status import PoseStatus
+from kinretarget.trajectory import JointTrajectory
+
+__all__ = ["WholeBodyRetargeter"]
+
+_SIDES = ("left", "right")
+_FLOOR_TOLERANCE = 5e-4  # [m] how deep a sole corner may go before its ankle is raised
+
+
+@dataclass
+class WholeBodyRetargeter:
+    """Demonstration -> whole-body joint trajectory with a floating base (see the module's steps).
+
+    Attributes:
+        arms: the arms' retargeter (its ``imitator`` is the robot); build it as for arms-only use.
+        stance: the stance detection's thresholds.
+        alternatives: ``N`` of 003 eq. 9 on the knee circle.
+        leg_margin: the safety distance of the pairs a leg moves [m].
+        max_swivel_speed: the knee swivel's largest change per second unless it must change more [rad/s].
+        continuity: the lookahead plan of the legs (``None``: frame by frame).
+    """
+
+    arms: Retargeter
+    stance: StanceParams = field(default_factory=StanceParams)
+    alternatives: int = 20
+    leg_margin: float = 0.005
+    max_swivel_speed: float = 6.0
+    continuity: ContinuityPlanner | None = None
+    _robot: Robot = field(init=False, repr=False)
+    _selector: PoseSelector = field(init=False, repr=False)
+    _checkers: tuple[SelfCollision | None, SelfCollision] = field(init=False, repr=False)
+    _feet: dict[str, Foot] = field(init=False, repr=False)
+    _ankles: dict[str, AnkleChain] = field(init=False, repr=False)
+    _soles: dict[str, np.ndarray] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.arms, Retargeter):
+            raise InvalidInputError(
+                "WholeBodyRetargeter takes the arms' Retargeter, e.g. "
+                f"WholeBodyRetargeter(Retargeter(load_robot('g1'))), got {self.arms!r}"
+            )
+        robot = self.arms.imitator
+        if robot.spec.base != "free":
+            raise InvalidInputError(
+                f"robot {robot.name!r} has a fixed base: whole-body retargeting moves a floating base; retarget "
+                "its arms only"
+            )
+        self._robot = robot
+        legs = legs_view(robot)  # raises the no-legs error
+        checker = SelfCollision.build(legs, margin=self.leg_margin)
+        self._selector = PoseSelector(legs, checker, alternatives=self.alternatives, lower_elbow=False)
+        self._checkers = (self.arms.selector.checker, checker)
+        self._feet = robot_feet(robot)
+        self._soles = _soles(robot, self._feet)
+        self._ankles = {
+            side: AnkleChain.build(robot, robot.spec.legs[side].ankle_joints, robot.spec.legs[side].foot_frame)
+            for side in _SIDES
+        }
+
+    @property
+    def robot(self) -> Robot:
+        """The imitator."""
+        return self._robot
+
+    def in_collision(self, Q: np.ndarray) -> np.ndarray:
+        """Per configuration of ``Q (N, nq)``, whether the arms' or the legs' checker finds a collision."""
+        out = np.zeros(Q.shape[0], dtype=bool)
+        for checker in self._checkers:
+            if checker is not None:
+                out |= checker.in_collision_batch(Q)
+        return out
+
+    def targets(self, demo: Demonstration) -> BodyTargets:
+        """The base and ankle targets of ``demo`` (step 2)."""
+        return body_targets(demo, self._robot, self._soles, stance_params=self.stance)
+
+    def retarget(self, demo: Demonstration) -> tuple[JointTrajectory, WholeBodyReport]:
+        """Retarget the whole body of one demonstration.
+
+        Returns:
+            The trajectory (with its ``base``) and the report.
+
+        Raises:
+            InvalidInputError: the demonstration has no leg keypoints.
+        """
+        t0 = _time.perf_counter()
+        targets = self.targets(demo)  # first: its checks say what a demonstration lacks
+        robot = self._robot
+        T = demo.n_frames
+        rest = np.tile(robot.q_neutral, (T, 1))
+        for joint, angle in targets.torso.items():
+            rest[:, robot.model.joints[robot.joint_id(joint)].idx_q] = angle
+        legs, plan = self._legs(targets, rest)
+        Q_legs, ankle_error, lifted = self._soles_on_floor(targets, legs.q)
+        reverted, legs_invalid = self._keep_valid(Q_legs, legs.q)
+        # the arms last, checked against the legs' final poses (arm-leg pairs at the arms' margin)
+        arm_trajectory, arm_report = self.arms.retarget(demo, Q_legs[0], rest=Q_legs)
+        Q = arm_trajectory.configurations(robot)
+        # each pose was checked when it was chosen; a held arm (its last valid pose) meets legs that moved on
+        arm_held = np.zeros(T, dtype=bool)
+        for side in arm_trajectory.arms:
+            arm_held |= arm_trajectory.arm_status(side) & int(PoseStatus.HELD) != 0
+        invalid = legs_invalid.copy()
+        if arm_held.any() and self._checkers[0] is not None:
+            invalid[arm_held] |= self._checkers[0].in_collision_batch(Q[arm_held])
+        held = _hold_invalid(Q, invalid, robot.q_neutral)
+        Q[:, :3] = targets.p_world_base
+        Q[:, 3:7] = _quaternions(targets.R_world_base)
+        seconds = _time.perf_counter() - t0
+        status = {side: arm_trajectory.arm_status(side) for side in arm_trajectory.arms}
+        trajectory = JointTrajectory.from_configurations(
+            self._robot, demo.time, Q, status, arms=arm_trajectory.arms, with_base=True
+        )
+        report = WholeBodyReport(
+            arms=arm_report,
+            targets=targets,
+            leg_status={side: legs.status[side].copy() for side in _SIDES},
+            leg_plan=plan,
+            ankle_error=ankle_error,
+            ankles_reverted=reverted,
+            lifted=lifted,
+            held=held,
+            invalid=invalid & ~held,
+            feet=foot_paths(self._robot, self._feet, Q),
+            seconds=seconds,
+            balance=balance(self._robot, Q, targets.stance, self._feet),
+        )
+        return trajectory, report
+
+    def _legs(self, targets: BodyTargets, Q_arms: np.ndarray) -> tuple[TrackResult, PlanReport | None]:
+        """The legs' valid poses (step 3) with the arms' configurations ``Q_arms (T, nq)`` as the rest."""
+        selector = self._selector
+        stamps = targets.time
+        if stamps.size > 1:
+            selector = replace(selector, max_swivel_step=self.max_swivel_speed * float(np.median(np.diff(stamps))))
+        legs = selector.robot.arms  # in the chain frame
+        paths = {side: targets.p_base_ankle(side) @ R_CHAIN_WORLD.T for side in _SIDES}
+        wanted = {
+            side: elbow_swivel(targets.p_base_knee[side] @ R_CHAIN_WORLD.T, paths[side] - legs[side].shoulder)
+            for side in _SIDES
+        }
+        q0 = _start(selector, paths, wanted, Q_arms[0])
+        track = selector.track(paths, q0, swivels=wanted, rest=Q_arms)
+        if self.continuity is None:
+            return track, None
+        return self.continuity.plan(selector, paths, track, stamps, q0, wanted)
+
+    def _soles_on_floor(
+        self, targets: BodyTargets, Q: np.ndarray
+    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+        """The ankles of the legs' poses ``Q (T, nq)`` (step 3), and the frames lifted because a sole went
+        into the floor (an ankle limit left it tilted; a swing foot turned otherwise than the demonstrator's).
+
+        Returns:
+            The configurations with the ankles, per foot the normal's error ``(T,)`` [rad], the ``(T,)``
+            frames lifted.
+        """
+        Q = Q.copy()
+        error = {}
+        lifted = np.zeros(Q.shape[0], dtype=bool)
+        for side, chain in self._ankles.items():
+            normals = targets.n_base_sole(side)
+            solution = solve_ankles(self._robot, chain, Q, normals)
+            Q[:, chain.q_index] = solution.q
+            error[side] = solution.error
+            tilted = np.flatnonzero(self._below_floor(side, Q, targets.p_world_base[:, 2]))
+            if tilted.size:
+                lifted[tilted] |= self._lift(side, Q, tilted, targets, normals)
+                error[side][tilted] = solve_ankles(self._robot, chain, Q[tilted], normals[tilted]).error
+        return Q, error, lifted
+
+    def _below_floor(self, side: str, Q: np.ndarray, base_z: np.ndarray) -> np.ndarray:
+        """Per frame of ``Q (T, nq)`` (base at the origin, raised by ``base_z (T,)`` [m]), whether a corner
+        of the ``side`` sole is deeper than the tolerance below the floor."""
+        foot = self._feet[side]
+        model, data = self._robot.model, self._robot.model.createData()
+        out = np.zeros(Q.shape[0], dtype=bool)
+        for t in range(Q.shape[0]):
+            pin.forwardKinematics(model, data, Q[t])
+            M = pin.updateFramePlacement(model, data, foot.frame_id)
+            lowest = float((foot.p_foot_sole @ M.rotation[2]).min()) + float(M.translation[2]) + float(base_z[t])
+            out[t] = lowest < -_FLOOR_TOLERANCE
+        return out
+
+    def _lift(
+        self, side: str, Q: np.ndarray, frames: np.ndarray, targets: BodyTargets, normals: np.ndarray
+    ) -> np.ndarray:
+        """Frames whose tilted sole goes into the floor: the ankle raised until the lowest corner is on it
+        (the heel or the toe lifts, as a person's does), the leg re-solved with its swivel, kept if valid;
+        in place. Returns which of ``frames`` were lifted."""
+        leg, chain, foot = self._selector.robot.arms[side], self._ankles[side], self._feet[side]
+        checker = self._checkers[1]
+        data = self._robot.model.createData()
+        out = np.zeros(frames.size, dtype=bool)
+        base_z = targets.p_world_base[:, 2]
+        for k, t in enumerate(frames):
+            q = Q[t].copy()
+            for _ in range(3):  # the shank turns a little as the ankle rises: a few rounds settle it
+                pin.framesForwardKinematics(self._robot.model, data, q)
+                M = data.oMf[foot.frame_id]
+                low = float((foot.p_foot_sole @ M.rotation.T + M.translation)[:, 2].min()) + base_z[t]
+                if low > -_FLOOR_TOLERANCE:
+                    break
+                ankle, _ = leg.forward_fast(q[leg.q_index][None, :])
+                target = ankle + np.array([[-low, 0.0, 0.0]])  # chain +x is the world's up
+                solution = leg.solve(target, previous=q[leg.q_index][None, :])
+                candidate = q.copy()
+                candidate[leg.q_index] = solution.q[0]
+                candidate[chain.q_index] = solve_ankles(self._robot, chain, candidate[None], normals[t : t + 1]).q[0]
+                if int(solution.status[0]) != 0 or checker.in_collision(candidate):
+                    break
+                q = candidate
+                out[k] = True
+            Q[t] = q
+        return out
+
+    def _keep_valid(self, Q: np.ndarray, Q_flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Frames of ``Q`` the ankles made collide (legs' checker) take the ankle angles of the nearest valid
+        frame, else those of ``Q_flat`` (the legs' own valid poses), in place.
+
+        Returns:
+            The ``(T,)`` frames changed, and the ``(T,)`` frames still in collision (legs held by the
+            selector whose pose meets the other leg; none expected).
+        """
+        legs = self._checkers[1]
+        bad = legs.in_collision_batch(Q)
+        if not bad.any():
+            return bad, bad
+        idx = np.concatenate([c.q_index for c in self._ankles.values()])
+        good = np.flatnonzero(~bad)
+        still = np.zeros_like(bad)
+        for t in np.flatnonzero(bad):
+            if good.size:
+                k = good[np.argmin(np.abs(good - t))]
+                Q[t, idx] = Q[k, idx]
+            if legs.in_collision(Q[t]):
+                Q[t, idx] = Q_flat[t, idx]
+                still[t] = legs.in_collision(Q[t])
+        return bad, still
+
+
+def _hold_invalid(Q: np.ndarray, invalid: np.ndarray, q_valid: np.ndarray) -> np.ndarray:
+    """Frames of ``Q`` flagged ``invalid`` take the joints of the previous valid frame (``q_valid``
+    before the first), in place; the base is kept. Returns the ``(T,)`` frames held."""
+    previous = q_valid
+    for t in range(Q.shape[0]):
+        if invalid[t]:
+            Q[t, 7:] = previous[7:]
+        else:
+            previous = Q[t]
+    return invalid.copy()
+
+
+def _start(
+    selector: PoseSelector, paths: dict[str, np.ndarray], wanted: dict[str, np.ndarray], q: np.ndarray
+) -> np.ndarray:
+    """The configuration before the first frame: ``q`` with each leg at its first frame's IK pose when that
+    is valid. A standing leg's neutral pose is straight, where the knee's sign is undecided: refining
+    from it can land on the branch with the knee bent backwards and the hip turned half a turn."""
+    out = q.copy()
+    for side, leg in selector.robot.arms.items():
+        swivel = wanted[side][:1] if np.isfinite(wanted[side][0]) else None
+        solution = leg.solve(paths[side][:1], swivel=swivel)
+        if int(solution.status[0]) == 0:
+            candidate = out.copy()
+            candidate[leg.q_index] = solution.q[0]
+            if selector.checker is not None and not selector.checker.arm_in_collision(side, candidate):
+                out = candidate
+    return out
+
+
+def _soles(robot: Robot, feet: dict[str, Foot]) -> dict[str, np.ndarray]:
+    """Per foot, its sole's corners ``(k, 3)`` relative to its ankle point, world axes, at the neutral posture."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_neutral)
+    out = {}
+    for side, foot in feet.items():
+        M = data.oMf[foot.frame_id]
+        out[side] = foot.p_foot_sole @ M.rotation.T + M.translation - data.oMf[foot.ankle_frame_id].translation
+    return out
+
+
+def _quaternions(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(T, 4)`` (x, y, z, w) of rotations ``R (T, 3, 3)``, sign-continuous."""
+    out = np.empty((R.shape[0], 4))
+    for t in range(R.shape[0]):
+        out[t] = pin.Quaternion(R[t]).coeffs()
+        if t and out[t] @ out[t - 1] < 0.0:
+            out[t] = -out[t]
+    return out

@@ -1,0 +1,122 @@
+"""Stance detection: when a demonstrator's foot stands on the ground (height and speed of the foot).
+
+A foot is in stance in a frame where it is low (its ankle and toe within ``height`` of their lowest
+heights in the clip, the ground estimate) and slow (the horizontal speed of the ankle-toe midpoint below
+``speed``, smoothed over a few frames); stance and swing phases shorter than ``min_phase`` are absorbed by
+their neighbours (a foot does not lift for one frame). The rule is the one of most retargeters' contact
+labels (height plus velocity thresholds); its limits: a foot that slides on the ground fast (a
+pivot, a skate) counts as swing, a foot resting on a raised object as swing, and a clip in which the
+feet never touch the ground (a sitting, a jump throughout) has its lowest heights taken for the ground.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+from kinretarget.demonstration import Demonstration
+from kinretarget.errors import InvalidInputError
+
+__all__ = ["DEFAULT_STANCE", "StanceParams", "demonstrator_ground", "detect_stance", "phases"]
+
+
+@dataclass(frozen=True)
+class StanceParams:
+    """The thresholds of :func:`detect_stance`.
+
+    Attributes:
+        height: a foot within this height of its lowest is low [m].
+        speed: a foot slower than this moves too little to be swinging [m/s].
+        min_phase: stance or swing phases shorter than this are absorbed by their neighbours [s].
+        ground_percentile: the percentile of the feet's heights taken as the ground (robust to a few
+            frames of noise below the floor) [%].
+    """
+
+    height: float = 0.05
+    speed: float = 0.35
+    min_phase: float = 0.1
+    ground_percentile: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("height", "speed", "min_phase"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise InvalidInputError(f"StanceParams.{name} must be a positive number, got {value!r}")
+        if not 0.0 <= self.ground_percentile < 50.0:
+            raise InvalidInputError(
+                f"StanceParams.ground_percentile must be in [0, 50) [%], got {self.ground_percentile!r}"
+            )
+
+
+#: The default thresholds.
+DEFAULT_STANCE = StanceParams()
+
+
+def phases(mask: np.ndarray) -> list[tuple[int, int, bool]]:
+    """The runs of equal values of a ``(T,)`` bool mask: ``(start, end, value)`` with ``end`` exclusive."""
+    if mask.size == 0:
+        return []
+    edges = np.flatnonzero(np.diff(mask.astype(np.int8))) + 1
+    starts = np.concatenate([[0], edges])
+    ends = np.concatenate([edges, [mask.size]])
+    return [(int(a), int(b), bool(mask[a])) for a, b in zip(starts, ends, strict=True)]
+
+
+def _absorb_short(mask: np.ndarray, min_frames: int) -> np.ndarray:
+    """``mask`` with runs shorter than ``min_frames`` flipped, shortest first, until none is left (the
+    first and last runs are kept: they may be cut by the clip)."""
+    out = mask.copy()
+    while True:
+        runs = phases(out)
+        inner = [(b - a, a, b) for a, b, _ in runs[1:-1] if b - a < min_frames]
+        if not inner:
+            return out
+        _, a, b = min(inner)
+        out[a:b] = ~out[a:b]
+
+
+def demonstrator_ground(demo: Demonstration, params: StanceParams = DEFAULT_STANCE) -> dict[str, float]:
+    """The demonstrator's ground heights: the low percentile of its ``ankle`` and ``toe`` heights over the
+    clip and both feet [m], keyed ``"ankle"`` and ``"toe"`` (the heights above the floor of those points
+    when the foot stands on it are not known: each point's own lowest is its ground height).
+    """
+    out = {}
+    for part in ("ankle", "toe"):
+        z = np.concatenate([demo[f"{side}_{part}"][:, 2] for side in ("left", "right")])
+        out[part] = float(np.percentile(z, params.ground_percentile))
+    return out
+
+
+def detect_stance(demo: Demonstration, params: StanceParams = DEFAULT_STANCE) -> dict[str, np.ndarray]:
+    """Per foot (``"left"``, ``"right"``), ``(T,)`` True where it is in stance.
+
+    Raises:
+        InvalidInputError: the demonstration has no leg keypoints (``*_ankle``, ``*_toe``).
+    """
+    missing = [f"{s}_{p}" for s in ("left", "right") for p in ("ankle", "toe") if f"{s}_{p}" not in demo.keypoints]
+    if missing:
+        raise InvalidInputError(
+            f"demonstration {demo.source!r} has no {', '.join(missing)}: stance needs the feet; read it with a "
+            "skeleton preset that names the legs (cmu, bandai, mixamo) or map them (left_hip, left_knee, "
+            "left_ankle, left_toe, ...)"
+        )
+    ground = demonstrator_ground(demo, params)
+    T = demo.n_frames
+    dt = float(np.median(np.diff(demo.time))) if T > 1 else 1.0
+    window = max(1, round(0.05 / dt))  # ~50 ms of smoothing of the speed
+    out: dict[str, np.ndarray] = {}
+    for side in ("left", "right"):
+        ankle, toe = demo[f"{side}_ankle"], demo[f"{side}_toe"]
+        low = np.minimum(ankle[:, 2] - ground["ankle"], toe[:, 2] - ground["toe"]) < params.height
+        mid = 0.5 * (ankle[:, :2] + toe[:, :2])
+        if T > 1:
+            v = np.linalg.norm(np.gradient(mid, demo.time, axis=0), axis=1)
+            v = uniform_filter1d(v, window, mode="nearest")
+        else:
+            v = np.zeros(T)
+        stance = low & (v < params.speed)
+        out[side] = _absorb_short(stance, max(1, round(params.min_phase / dt)))
+    return out
