@@ -14,6 +14,7 @@ from conftest import SHARED
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from kinretarget.demonstration import KEYPOINTS
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.io import (
     SKELETONS,
@@ -71,6 +72,7 @@ def test_cmu_clip_known_values(cmu: Demonstration) -> None:
         "right_shoulder",
         "right_elbow",
         "right_wrist",
+        *(f"{side}_{part}" for side in ("left", "right") for part in ("hip", "knee", "ankle", "toe")),
     }
 
 
@@ -315,8 +317,10 @@ def test_c3d_from_real_motion_matches_the_bvh(tmp_path: Path, cmu_short: Demonst
     demo = read_demonstration(path)
     assert demo.skeleton == "plug-in-gait" and demo.frame_rate == pytest.approx(120.0)
     assert not demo.filled.any()
-    # float32 millimetres: well under a millimetre; the reader undid the lab heading
-    for name in cmu_short.names:
+    # float32 millimetres: well under a millimetre; the reader undid the lab heading; Plug-in Gait's upper
+    # body markers give the standard keypoints, not the legs
+    assert set(demo.names) == set(KEYPOINTS)
+    for name in demo.names:
         np.testing.assert_allclose(demo[name], cmu_short[name], atol=1e-5, err_msg=name)
 
 
@@ -403,7 +407,9 @@ def test_csv_is_the_documented_layout(tmp_path: Path, cmu: Demonstration) -> Non
     lines = path.read_text().splitlines()
     header = next(line for line in lines if not line.startswith("#"))
     assert header.startswith("time,pelvis_x,pelvis_y,pelvis_z,torso_x,")
-    assert header.endswith(",right_wrist_x,right_wrist_y,right_wrist_z")
+    # the standard keypoints first, then the legs (LEG_KEYPOINTS)
+    assert ",right_wrist_x,right_wrist_y,right_wrist_z,left_hip_x," in header
+    assert header.endswith(",right_toe_x,right_toe_y,right_toe_z")
     assert len(lines) == 4 + 3
 
 

@@ -284,8 +284,13 @@ def test_a_retargeted_walk_keeps_the_feet_on_the_plan(
     for side, foot in report.feet.items():
         long = [s for s in foot.stances if s.duration > 0.25]
         assert len(long) >= 2  # left 4, right 2 of the demonstrator's 5 and 3
-        for stance in long:  # the long stances are the demonstrator's (a share of 0.78-0.98 of their frames)
-            assert demo_stance[side][stance.first_frame : stance.last_frame + 1].mean() > 0.7
+        # where the demonstrator stands, the simulated foot is on the floor (a sole that eases onto its lock
+        # touches down a little before the demonstrator's stance begins, and a low swing grazes the floor: the
+        # simulated stances are longer, not fewer)
+        on_floor = np.zeros(demo_stance[side].size, dtype=bool)
+        for stance in foot.stances:
+            on_floor[stance.first_frame : stance.last_frame + 1] = True
+        assert on_floor[demo_stance[side]].mean() > 0.9, on_floor[demo_stance[side]].mean()
         for stance in foot.stances:
             # the feet follow the plan within 2 mm on average: the simulation adds at most 23 mm per stance to
             # what the plan itself slides (the retargeter turns a stance foot about the vertical)
