@@ -58,6 +58,7 @@ from typing import Any
 
 import numba
 import numpy as np
+import pinocchio as pin
 from _mink_whole_body import MinkWholeBody, WholeBodyTargets, human_targets
 from _whole_body_metrics import FootGeometry, PositionTarget, foot_geometry, position_errors, summary
 from bench_ik import machine
@@ -210,13 +211,30 @@ def run_both(m: Methods, demo: Demonstration, repeats: int) -> tuple[Run, WholeB
 # -- targets ---------------------------------------------------------------------------------------------
 
 
-def ours_targets(robot: kr.Robot, report: WholeBodyReport) -> dict[str, PositionTarget]:
-    """Ours' own hand targets (the arms' mapped wrist targets, placed by the base) and ankle targets."""
+def _carried(robot: kr.Robot, Q: np.ndarray, joint: int, p: np.ndarray) -> np.ndarray:
+    """Points ``p (T, 3)`` given in the model frame at the neutral posture, carried by joint ``joint``'s
+    motion from there to each configuration of ``Q (T, nq)`` (base at the origin)."""
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, robot.q_neutral)
+    M0_inv = data.oMi[joint].inverse()
+    out = np.empty_like(p)
+    for t in range(Q.shape[0]):
+        q = Q[t].copy()
+        q[:7] = robot.q_neutral[:7]
+        pin.forwardKinematics(robot.model, data, q)
+        out[t] = (data.oMi[joint] * M0_inv).act(p[t])
+    return out
+
+
+def ours_targets(robot: kr.Robot, report: WholeBodyReport, Q: np.ndarray) -> dict[str, PositionTarget]:
+    """Ours' own hand targets (the arms' mapped wrist targets, carried by the torso joints that carry the
+    arm, placed by the base) and ankle targets."""
     tg = report.targets
     out = {}
     for side in SIDES:
         arm = robot.arms[side]
-        p_base = arm.shoulder + report.arms.p_target[side]
+        parent = int(robot.model.parents[arm.joint_ids[0]])
+        p_base = _carried(robot, Q, parent, arm.shoulder + report.arms.p_target[side])
         p_world = tg.p_world_base + np.einsum("tij,tj->ti", tg.R_world_base, p_base)
         out[f"{side}_hand"] = PositionTarget(arm.wrist_frame, p_world)
     for side in SIDES:
@@ -288,7 +306,7 @@ def measure_clip(m: Methods, clip: Clip, repeats: int) -> dict[str, Any]:
     stance = np.stack([report.targets.stance[side] for side in SIDES], axis=1)
     dt = float(np.median(np.diff(demo.time)))
     cross = mink_targets_in_ours_world(m.robot, demo, report, mt)
-    out["ours"] = measure(m, ours, stance, dt, ours_targets(m.robot, report), cross)
+    out["ours"] = measure(m, ours, stance, dt, ours_targets(m.robot, report, ours.Q), cross)
     own = report.summary()
     out["ours"]["own_invalid_frames"] = float(own["invalid_frames"])
     out["ours"]["own_penetration_mm"] = float(own["penetration_mm"])
