@@ -38,7 +38,6 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.arms import shoulder_centre
 from kinretarget.errors import ArmStructureError
 from kinretarget.options import SIDES, Side
 
@@ -51,6 +50,7 @@ from kinretarget.proposal import (
     REVOLUTE_JOINTS,
     TOOL_NAMES,
     axis_line,
+    chain_start,
     checked_sides,
     model_at_neutral,
     named_side,
@@ -210,20 +210,10 @@ def _line_distance(point: np.ndarray, line: tuple[np.ndarray, np.ndarray]) -> fl
 def _window(model: pin.Model, data: pin.Data, revolute: Sequence[int], i: int, pelvis: np.ndarray) -> _Window:
     """Measure and judge the window ``revolute[i : i + 4]`` (three hip joints, the knee) and its ankle."""
     ids = (revolute[i], revolute[i + 1], revolute[i + 2], revolute[i + 3])
-    names = [str(model.names[j]) for j in ids]
-    lines = [axis_line(model, data, j) for j in ids]
-    for k in range(2):
-        if np.linalg.norm(np.cross(lines[k][1], lines[k + 1][1])) < 1e-3:
-            return _Window(i, ids, structural=f"{names[k]} and {names[k + 1]} have parallel axes")
-    try:
-        H, off = shoulder_centre(np.array([p for p, _ in lines[:3]]), np.array([a for _, a in lines[:3]]))
-    except ArmStructureError:
-        return _Window(i, ids, structural="the three axes have no centre")
-    p_k, a_k = lines[3]
-    K = p_k + a_k * float(np.dot(H - p_k, a_k))  # the knee point, as Arm.build finds the elbow
-    thigh = float(np.linalg.norm(K - H))
-    if thigh < 1e-3:
-        return _Window(i, ids, structural=f"the axis of {names[3]} passes through the hip centre: not a knee")
+    start = chain_start(model, data, ids, "hip", "a knee")
+    if isinstance(start, str):
+        return _Window(i, ids, structural=start)
+    names, H, off, K, thigh = start.names, start.centre, start.offset, start.bend, start.upper
     ankle = tuple(revolute[i + 4 : i + 6])
     if not ankle:
         return _Window(i, ids, structural=f"no revolute joint after the knee {names[3]}: no ankle")

@@ -4,7 +4,7 @@ rides a limit)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -82,27 +82,11 @@ def keep_off_limits(
     if moved.size == 0 or margin == 0.0:
         return trajectory, OffLimits(float(margin), (), (), 0.0)
     checker = SelfCollision.build(robot) if checker is None else checker
-    candidate = JointTrajectory(
-        trajectory.time,
-        trajectory.joint_names,
-        P,
-        trajectory.robot,
-        trajectory.arms,
-        trajectory.status,
-        trajectory.base,
-    )
+    candidate = replace(trajectory, positions=P)
     colliding = checker.in_collision_batch(candidate.configurations(robot)[moved])
     kept = moved[colliding]
     P[kept] = trajectory.positions[kept]
-    out = JointTrajectory(
-        trajectory.time,
-        trajectory.joint_names,
-        P,
-        trajectory.robot,
-        trajectory.arms,
-        trajectory.status,
-        trajectory.base,
-    )
+    out = replace(trajectory, positions=P)
     done = moved[~colliding]
     shift = float(np.abs(P - trajectory.positions).max()) if done.size else 0.0
     return out, OffLimits(float(margin), tuple(int(k) for k in done), tuple(int(k) for k in kept), shift)

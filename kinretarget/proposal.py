@@ -21,6 +21,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -40,7 +41,9 @@ __all__ = [
     "REVOLUTE_JOINTS",
     "TOOL_NAMES",
     "ArmProposal",
+    "ChainStart",
     "axis_line",
+    "chain_start",
     "checked_sides",
     "model_at_neutral",
     "named_side",
@@ -172,23 +175,53 @@ def _wrist_frame(model: pin.Model, data: pin.Data, later: Sequence[int], elbow: 
     return hand
 
 
-def _window(model: pin.Model, data: pin.Data, revolute: Sequence[int], i: int, hand: int, torso: np.ndarray) -> _Window:
-    """Measure and judge the window ``revolute[i : i + 4]`` (three shoulder joints, the elbow)."""
-    ids = (revolute[i], revolute[i + 1], revolute[i + 2], revolute[i + 3])
+class ChainStart(NamedTuple):
+    """The first four joints of a limb, measured: three that meet and the one that bends the limb."""
+
+    names: list[str]
+    """The four joints' names."""
+    lines: list[tuple[np.ndarray, np.ndarray]]
+    """Each joint's axis as (a point, a unit direction) at the neutral posture [m]."""
+    centre: np.ndarray
+    """Where the first three axes (nearly) meet (a shoulder's or a hip's centre) [m]."""
+    offset: float
+    """The largest distance of those axes from the centre [m]."""
+    bend: np.ndarray
+    """The point of the fourth axis nearest the centre (an elbow, a knee), as ``Arm.build`` finds it [m]."""
+    upper: float
+    """Its distance from the centre: the upper arm's or the thigh's length [m]."""
+
+
+def chain_start(
+    model: pin.Model, data: pin.Data, ids: Sequence[int], centre_name: str, bend_name: str
+) -> ChainStart | str:
+    """Measure joints ``ids`` (four) as a limb's start, or say why they are none (parallel axes, no centre,
+    a fourth axis through the centre); ``centre_name`` and ``bend_name`` word the reasons."""
     names = [str(model.names[j]) for j in ids]
     lines = [axis_line(model, data, j) for j in ids]
     for k in range(2):
         if np.linalg.norm(np.cross(lines[k][1], lines[k + 1][1])) < 1e-3:
-            return _Window(i, ids, structural=f"{names[k]} and {names[k + 1]} have parallel axes")
+            return f"{names[k]} and {names[k + 1]} have parallel axes"
     try:
-        S, off = shoulder_centre(np.array([p for p, _ in lines[:3]]), np.array([a for _, a in lines[:3]]))
+        C, off = shoulder_centre(np.array([p for p, _ in lines[:3]]), np.array([a for _, a in lines[:3]]))
     except ArmStructureError:
-        return _Window(i, ids, structural="the three axes have no centre")
-    p_e, a_e = lines[3]
-    E = p_e + a_e * float(np.dot(S - p_e, a_e))  # the elbow point, as Arm.build finds it
-    upper = float(np.linalg.norm(E - S))
+        return "the three axes have no centre"
+    p_b, a_b = lines[3]
+    B = p_b + a_b * float(np.dot(C - p_b, a_b))
+    upper = float(np.linalg.norm(B - C))
     if upper < 1e-3:
-        return _Window(i, ids, structural=f"the axis of {names[3]} passes through the shoulder centre: not an elbow")
+        return f"the axis of {names[3]} passes through the {centre_name} centre: not {bend_name}"
+    return ChainStart(names, lines, C, float(off), B, upper)
+
+
+def _window(model: pin.Model, data: pin.Data, revolute: Sequence[int], i: int, hand: int, torso: np.ndarray) -> _Window:
+    """Measure and judge the window ``revolute[i : i + 4]`` (three shoulder joints, the elbow)."""
+    ids = (revolute[i], revolute[i + 1], revolute[i + 2], revolute[i + 3])
+    start = chain_start(model, data, ids, "shoulder", "an elbow")
+    if isinstance(start, str):
+        return _Window(i, ids, structural=start)
+    S, off, E, upper = start.centre, start.offset, start.bend, start.upper
+    p_e = start.lines[3][0]
     wrist = _wrist_frame(model, data, revolute[i + 4 :], p_e, hand)
     forearm = float(np.linalg.norm(data.oMf[wrist].translation - E))
     la = float(np.linalg.norm(p_e - S))
