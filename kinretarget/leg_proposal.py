@@ -52,6 +52,7 @@ from kinretarget.proposal import (
     axis_line,
     chain_start,
     checked_sides,
+    describe_windows,
     model_at_neutral,
     named_side,
     side_of,
@@ -278,15 +279,6 @@ def _choose(model: pin.Model, windows: Sequence[_Window]) -> _Window | str:
     return chosen
 
 
-def _describe(model: pin.Model, windows: Sequence[_Window]) -> str:
-    lines = []
-    for w in windows:
-        names = ", ".join(str(model.names[j]) for j in w.joints[:3])
-        why = w.structural or "; ".join(w.problems) or "plausible"
-        lines.append(f"  ({names}) + knee {model.names[w.joints[3]]}: {why}")
-    return "\n".join(lines)
-
-
 def propose_legs(urdf_path: str | Path, *, sides: str | Sequence[str] = SIDES) -> dict[str, LegProposal]:
     """Propose legs for the URDF at ``urdf_path``: by default a left and a right one.
 
@@ -352,7 +344,7 @@ def _propose_side(
     if isinstance(chosen, str):
         raise ArmStructureError(
             f"{path.name} {side} leg: {chosen} in the chain {names} to {foot_name} (hanging from "
-            f"{model.frames[top].name}):\n{_describe(model, windows)}\n{_HINT}"
+            f"{model.frames[top].name}):\n{describe_windows(model, windows, 'knee')}\n{_HINT}"
         )
     ankle_frame, foot_frame = (
         str(model.frames[_child_link(model, j)].name) for j in (chosen.ankle[0], chosen.ankle[-1])

@@ -21,7 +21,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -42,9 +42,11 @@ __all__ = [
     "TOOL_NAMES",
     "ArmProposal",
     "ChainStart",
+    "TriedWindow",
     "axis_line",
     "chain_start",
     "checked_sides",
+    "describe_windows",
     "model_at_neutral",
     "named_side",
     "propose_arms",
@@ -195,8 +197,7 @@ class ChainStart(NamedTuple):
 def chain_start(
     model: pin.Model, data: pin.Data, ids: Sequence[int], centre_name: str, bend_name: str
 ) -> ChainStart | str:
-    """Measure joints ``ids`` (four) as a limb's start, or say why they are none (parallel axes, no centre,
-    a fourth axis through the centre); ``centre_name`` and ``bend_name`` word the reasons."""
+    """Measure joints ``ids`` (four) as a limb's start, or say why they are none (the names word it)."""
     names = [str(model.names[j]) for j in ids]
     lines = [axis_line(model, data, j) for j in ids]
     for k in range(2):
@@ -288,12 +289,24 @@ def _choose(model: pin.Model, windows: Sequence[_Window]) -> _Window | str:
     return chosen
 
 
-def _describe(model: pin.Model, windows: Sequence[_Window]) -> str:
+class TriedWindow(Protocol):
+    """What :func:`describe_windows` reads of a window tried as a limb's start (read-only)."""
+
+    @property
+    def joints(self) -> tuple[int, int, int, int]: ...
+    @property
+    def structural(self) -> str: ...
+    @property
+    def problems(self) -> tuple[str, ...]: ...
+
+
+def describe_windows(model: pin.Model, windows: Sequence[TriedWindow], bend: str) -> str:
+    """One line per window tried: its first three joints, its ``bend`` joint and why it was refused."""
     lines = []
     for w in windows:
         names = ", ".join(str(model.names[j]) for j in w.joints[:3])
         why = w.structural or "; ".join(w.problems) or "plausible"
-        lines.append(f"  ({names}) + elbow {model.names[w.joints[3]]}: {why}")
+        lines.append(f"  ({names}) + {bend} {model.names[w.joints[3]]}: {why}")
     return "\n".join(lines)
 
 
@@ -421,7 +434,7 @@ def _propose_side(
     if isinstance(chosen, str):
         raise ArmStructureError(
             f"{path.name} {side} arm: {chosen} in the chain {names} (torso: {model.names[torso_joint]}):\n"
-            f"{_describe(model, windows)}\n{_HINT}"
+            f"{describe_windows(model, windows, 'elbow')}\n{_HINT}"
         )
     return ArmProposal(
         side=side,

@@ -227,14 +227,8 @@ class WholeBodyRetargeter:
     def _below_floor(self, side: str, Q: np.ndarray, base_z: np.ndarray) -> np.ndarray:
         """Per frame of ``Q (T, nq)`` (base at the origin, raised by ``base_z (T,)`` [m]), whether a corner
         of the ``side`` sole is deeper than the tolerance below the floor."""
-        foot = self._feet[side]
-        model, data = self._robot.model, self._robot.model.createData()
-        out = np.zeros(Q.shape[0], dtype=bool)
-        for t in range(Q.shape[0]):
-            pin.forwardKinematics(model, data, Q[t])
-            M = pin.updateFramePlacement(model, data, foot.frame_id)
-            lowest = float((foot.p_foot_sole @ M.rotation[2]).min()) + float(M.translation[2]) + float(base_z[t])
-            out[t] = lowest < -_FLOOR_TOLERANCE
+        lowest = foot_paths(self._robot, {side: self._feet[side]}, Q).lowest[side]
+        out: np.ndarray = lowest + base_z < -_FLOOR_TOLERANCE
         return out
 
     def _lift(
