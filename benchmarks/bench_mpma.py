@@ -1,14 +1,16 @@
 """Seed 002's YMCA experiment (§4, Table 1) and the time of one training epoch.
 
-1. Time per YMCA epoch (144 time steps, 4 joints, 4 modules): the kinematic plant (computation only) and
-   the PyBullet plant (hoap, 60 Hz physics), wall and CPU time, the PyBullet epoch split into computation
-   and simulation (wall time in the plant's steps).
+1. Time per epoch of the demonstration (the YMCA: 144 time steps, 4 joints, 4 modules): the kinematic plant
+   (computation only) and the PyBullet plant (the robot, 60 Hz physics), wall and CPU time, the PyBullet
+   epoch split into computation and simulation (wall time in the plant's steps).
 2. Table 1: ``--runs`` seeded trainings per condition (self-organised; predictors pre-trained on the
    context) on the kinematic plant, to the stopping rule or ``--max-epochs``; our figures beside the paper's.
 3. ``--figures DIR``: the λ plot (Fig. 4-5) of each condition's first run, written there.
 
 Run: ``python benchmarks/bench_mpma.py [--runs 20] [--workers 2] [--figures docs/figures/mpma]`` (``--runs 0``:
-the times only).
+the times only). ``--robot talos``, ``--joints full``, ``--data bandai [--gestures ...] [--style ...]
+[--takes ...] [--bandai-root DIR]``: another robot, the full arm, the Bandai gestures (the paper's figures are
+the YMCA's: set beside another demonstration's they are for orientation only).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import argparse
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -27,17 +30,47 @@ from bench_ik import machine
 import kinretarget as kr
 from kinretarget.mpma import (
     CONDITIONS,
+    DEFAULT_GESTURES,
+    DEV_TAKES,
     BulletPlant,
     Condition,
+    Dance,
     KinematicPlant,
     Mpma,
     MpmaParams,
     RunResult,
+    bandai,
     plot_responsibilities,
     run_condition,
     table_1,
     ymca,
 )
+
+#: What a run trains on: robot, data set, joints ("" four, "full", or comma-separated), and the Bandai
+#: gestures, style, takes (comma-separated) and folder ("" the default).
+Setup = tuple[str, str, str, str, str, str, str]
+
+
+@lru_cache(maxsize=4)
+def make_dance(setup: Setup) -> Dance:
+    """The demonstration of ``setup`` (made once per process: the Bandai clips are retargeted)."""
+    robot, data, joints, gestures, style, takes, root = setup
+    model = kr.load_robot(robot)
+    choice: list[str] | str | None = None
+    if joints:
+        choice = joints if joints in ("four", "full") else joints.split(",")
+    if data == "ymca":
+        return ymca(model, choice)
+    if data != "bandai":
+        raise SystemExit(f"--data must be ymca or bandai, got {data!r}")
+    return bandai(
+        model,
+        root or None,
+        gestures=gestures.split(",") if gestures else DEFAULT_GESTURES,
+        style=style,
+        takes=takes.split(",") if takes else DEV_TAKES,
+        joints=choice,
+    )
 
 
 class TimedPlant:
@@ -68,16 +101,17 @@ class TimedPlant:
         self.plant.close()
 
 
-def epoch_times(epochs_kinematic: int = 100, epochs_bullet: int = 5) -> None:
+def epoch_times(setup: Setup, epochs_kinematic: int = 100, epochs_bullet: int = 5) -> None:
     """Print the time of one training epoch on each plant."""
-    robot = kr.load_robot("hoap")
-    dance = ymca(robot)
+    robot = kr.load_robot(setup[0])
+    dance = make_dance(setup)
     params = MpmaParams()
     rng = np.random.default_rng(0)
+    J, C = len(dance.scale.names), dance.context.shape[1]
     for name, n in (("kinematic", epochs_kinematic), ("pybullet", epochs_bullet)):
-        mpma = Mpma(params, 4, 4, rng)
+        mpma = Mpma(params, J, C, rng)
         timed = TimedPlant(BulletPlant(robot, dance.scale.names, params.dt)) if name == "pybullet" else None
-        plant = timed if timed is not None else KinematicPlant(4, params.dt)
+        plant = timed if timed is not None else KinematicPlant(J, params.dt)
         per, cpu = [], []
         for _ in range(n):
             targets = dance.states[1:] + rng.normal(0.0, params.data_noise, dance.states[1:].shape)
@@ -94,10 +128,11 @@ def epoch_times(epochs_kinematic: int = 100, epochs_bullet: int = 5) -> None:
         )
 
 
-def _one(condition: Condition, seed: int, max_epochs: int) -> RunResult:
-    dance = ymca(kr.load_robot("hoap"))
+def _one(condition: Condition, seed: int, max_epochs: int, setup: Setup) -> RunResult:
+    dance = make_dance(setup)
     params = MpmaParams(max_epochs=max_epochs)
-    (result,) = run_condition(condition, dance, lambda: KinematicPlant(4, params.dt), runs=1, seed=seed, params=params)
+    J = len(dance.scale.names)
+    (result,) = run_condition(condition, dance, lambda: KinematicPlant(J, params.dt), runs=1, seed=seed, params=params)
     return result
 
 
@@ -109,30 +144,43 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1, help="processes (the machine has 2 cores)")
     parser.add_argument("--figures", default="", help="write each condition's first λ plot into this folder")
     parser.add_argument("--skip-times", action="store_true", help="only the table")
+    parser.add_argument("--robot", default="hoap", help="a bundled robot (default hoap)")
+    parser.add_argument("--data", default="ymca", help="ymca or bandai (default ymca)")
+    parser.add_argument("--joints", default="", help="four (default), full, or comma-separated joint names")
+    parser.add_argument("--gestures", default="", help="bandai: comma-separated gestures (default the four)")
+    parser.add_argument("--style", default="normal", help="bandai: the style (default normal)")
+    parser.add_argument("--takes", default="", help="bandai: comma-separated takes (default 001,002)")
+    parser.add_argument("--bandai-root", default="", help="bandai: the folder of dataset-2/")
+    parser.add_argument("--bullet-epochs", type=int, default=5, help="PyBullet epochs timed (default 5)")
     args = parser.parse_args()
+    setup: Setup = (args.robot, args.data, args.joints, args.gestures, args.style, args.takes, args.bandai_root)
     print(machine())
+    dance = make_dance(setup)
+    print(f"{args.robot}, {args.data}: {dance.n_steps} time steps, joints {', '.join(dance.scale.names)}")
     if not args.skip_times:
         print("\n| plant | time steps | epochs | ms/epoch (median, wall) | CPU | computation | simulation | fastest |")
         print("|---|---|---|---|---|---|---|---|")
-        epoch_times()
+        epoch_times(setup, epochs_bullet=args.bullet_epochs)
     if args.runs < 1:
         return
     start = time.perf_counter()
-    jobs = [(c, args.seed + k, args.max_epochs) for c in CONDITIONS for k in range(args.runs)]
+    jobs = [(c, args.seed + k, args.max_epochs, setup) for c in CONDITIONS for k in range(args.runs)]
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         done = list(pool.map(_one, *zip(*jobs, strict=True)))
     results: dict[Condition, list[RunResult]] = {c: [] for c in CONDITIONS}
-    for (condition, _, _), result in zip(jobs, done, strict=True):
+    for (condition, *_), result in zip(jobs, done, strict=True):
         results[condition].append(result)
     seconds = time.perf_counter() - start
     epochs = sum(r.epochs for rows in results.values() for r in rows)
-    print(f"\nTable 1 ({args.runs} runs per condition, kinematic plant; {epochs} epochs in {seconds:.0f} s):\n")
+    print(
+        f"\nTable 1 ({args.runs} runs per condition, {args.robot}, {args.data}, kinematic plant; {epochs} epochs in "
+        f"{seconds:.0f} s):\n"
+    )
     print(table_1(results))
     for condition, rows in results.items():
         switches = [int(s) + 1 for r in rows for s in np.flatnonzero(np.diff(r.last.controller))]
         print(f"{condition}: switch steps of all runs' last epochs: {sorted(switches)}")
     if args.figures:
-        dance = ymca(kr.load_robot("hoap"))
         for condition, rows in results.items():
             r = rows[0]
             title = (

@@ -17,6 +17,7 @@ from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameEr
 from kinretarget.mpma import (
     SWITCHES,
     BulletPlant,
+    Dance,
     ElmanBank,
     KinematicPlant,
     Mpma,
@@ -253,3 +254,160 @@ def test_the_command_trains_and_plays(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["mpma", "train", "--out", str(model), "--joints", "a,b,c,d"]) == 2
     assert "unknown joint 'a'" in capsys.readouterr().err
     assert main(["mpma", "train", "--out", str(model), "--plant", "mujoco"]) == 2
+    capsys.readouterr()
+    assert main(["mpma", "train", "--out", str(model), "--data", "bandai", "--bandai-root", str(tmp_path)]) == 2
+    assert "no Bandai-Namco dataset-2" in capsys.readouterr().err
+    assert main(["mpma", "train", "--out", str(model), "--data", "cmu"]) == 2
+    assert "'bandai', 'ymca'" in capsys.readouterr().err
+    assert (
+        main(["mpma", "train", "--robot", "talos", "--joints", "full", "--out", str(model), "--max-epochs", "2"]) == 0
+    )
+    assert read_model(model).dance.scale.names[:4] == kr.load_robot("talos").arms["left"].joint_names
+
+
+# -- talos, the full arm ------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def talos() -> kr.Robot:
+    return kr.load_robot("talos")
+
+
+def test_the_ymca_on_talos_drives_its_sideways_shoulder_and_elbow(talos: kr.Robot) -> None:
+    dance = ymca(talos)
+    assert dance.scale.names == ("arm_left_2_joint", "arm_left_4_joint", "arm_right_2_joint", "arm_right_4_joint")
+    q = dance.scale.angles(dance.states)
+    assert (q >= dance.scale.lower - 1e-12).all() and (q <= dance.scale.upper + 1e-12).all()
+    y = q[40]  # the Y held: both arms up in a V (2.4 rad of elevation), straight; mirrored across the body
+    assert y == pytest.approx([2.4, -0.1, -2.4, -0.1], abs=1e-9)
+    for side, column in (("left", 0), ("right", 2)):  # that shoulder joint raises the wrist above the shoulder
+        arm = talos.arms[side]
+        arm_q = np.zeros(4)
+        arm_q[1], arm_q[3] = y[column], y[column + 1]
+        wrist, _ = arm.forward_fast(arm_q[None])
+        assert (wrist - arm.shoulder)[0, 2] > 0.3 * arm.reach[1], side
+
+
+def test_the_full_arm_holds_the_other_joints_at_neutral(hoap: kr.Robot) -> None:
+    four, full = ymca(hoap), ymca(hoap, "full")
+    names = hoap.arms["left"].joint_names + hoap.arms["right"].joint_names
+    assert full.scale.names == names and full.states.shape == (145, 8)
+    key = [names.index(n) for n in four.scale.names]
+    assert np.allclose(full.states[:, key], four.states, atol=1e-12)
+    others = [k for k in range(8) if k not in key]
+    q = full.scale.angles(full.states)[:, others]
+    assert np.allclose(q, q[0], atol=1e-12) and np.allclose(q[0], 0.0, atol=1e-9)  # hoap's neutral: zero
+    with pytest.raises(InvalidInputError, match="must include"):
+        ymca(hoap, ["left_shoulder_pitch", "left_shoulder_roll", "left_elbow_pitch"])
+    with pytest.raises(UnknownNameError, match="'four', 'full'"):
+        ymca(hoap, "half")
+
+
+@pytest.mark.parametrize(("robot", "joints"), [("hoap", "full"), ("talos", None)])
+def test_a_short_training_on_talos_and_on_the_full_arm_tracks_better(robot: str, joints: str | None) -> None:
+    dance = ymca(kr.load_robot(robot), joints)
+    J = len(dance.scale.names)
+    params = MpmaParams(max_epochs=80)
+    rng = np.random.default_rng(0)
+    training = train(Mpma(params, J, 4, rng), KinematicPlant(J, params.dt), dance, rng, condition="context")
+    assert training.epochs == 80 and training.last.states.shape == (145, J)
+    assert training.pe[-5:].mean() < 0.7 * training.pe[:3].mean(), training.pe[[0, -1]]
+    assert training.last.feedback_ratio < 0.8
+
+
+def test_talos_in_pybullet_follows_the_commanded_velocity_and_trains(talos: kr.Robot) -> None:
+    dance = ymca(talos)
+    u = np.array([0.4, -0.3, -0.4, 0.3])  # [scaled units/s]: the shoulders raise the arms, the elbows straighten
+    plant = BulletPlant(talos, dance.scale.names, 0.1)
+    try:
+        x0 = plant.reset(np.array([0.2, 0.5, 0.8, 0.5]))  # the arms 35° out from the body
+        for _ in range(4):
+            x = plant.step(u)
+        assert np.allclose(x - x0, 4 * 0.1 * u, rtol=0.1, atol=0.01), x - x0
+        # straight arms held out sideways: gravity wants 27 N·m of arm_*_2_joint, its URDF effort limit is 22.3,
+        # so the shoulders sag instead of rising (talos cannot lift its straight arms through the horizontal)
+        x0 = plant.reset(np.array([0.5, 0.5, 0.5, 0.5]))
+        for _ in range(4):
+            x = plant.step(u)
+        assert abs(x[2] - x0[2]) < 0.5 * 0.16 and abs(x[0] - x0[0]) < 0.6 * 0.16, x - x0
+        params = MpmaParams(max_epochs=2)
+        rng = np.random.default_rng(0)
+        training = train(Mpma(params, 4, 4, rng), plant, dance, rng)
+        assert training.epochs == 2 and np.isfinite(training.pe).all()
+        assert training.pe[-1] / (dance.n_steps * 4) < 0.15  # the feedback controller alone: within 0.15 of the range
+    finally:
+        plant.close()
+
+
+# -- the responsibilities as a recogniser ------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def switching_run(hoap: kr.Robot) -> tuple[Mpma, Dance]:
+    """Condition 2, seed 5, 150 epochs: a run where the modules switch (module 1 holds Y, M and A, module 3 the C)."""
+    dance = ymca(hoap)
+    rng = np.random.default_rng(5)
+    mpma = Mpma(MpmaParams(max_epochs=150), 4, 4, rng)
+    train(mpma, KinematicPlant(4, 0.1), dance, rng, condition="context")
+    return mpma, dance
+
+
+def test_each_letter_is_recognised_by_the_module_that_controlled_it(
+    hoap: kr.Robot, switching_run: tuple[Mpma, Dance]
+) -> None:
+    from kinretarget.learner import BehaviourLearner
+    from kinretarget.mpma import MpmaRecognizer, letter_owners
+
+    mpma, dance = switching_run
+    owners = letter_owners(mpma, dance)
+    assert len(set(owners)) >= 2, owners  # the modules switched in this run
+    recogniser = MpmaRecognizer.from_training(hoap, mpma, dance)
+    assert isinstance(recogniser, BehaviourLearner) and recogniser.names == ("Y", "M", "C", "A")
+    assert recogniser.owners == owners
+    for k, (a, b) in enumerate(itertools.pairwise(SWITCHES)):
+        frames = recogniser.frames_of(dance.states[a : b + 1])
+        verdict = recogniser.recognize(frames)
+        assert verdict.module == owners[k], (k, verdict.modules)
+        assert verdict.modules[owners[k]] > 0.9 and not verdict.novel
+        assert verdict.confidences[k] == pytest.approx(verdict.modules[owners[k]])
+        recogniser.reset()
+        for f in frames:  # online, frame by frame: the same verdict at the end
+            recogniser.update(f)
+        assert np.allclose(recogniser.result().modules, verdict.modules, atol=1e-12)
+    recogniser.reset()
+    with pytest.raises(InvalidInputError, match="frames"):
+        recogniser.result()
+
+
+def test_a_movement_unlike_the_dance_is_novel(hoap: kr.Robot, switching_run: tuple[Mpma, Dance]) -> None:
+    from kinretarget.mpma import MpmaRecognizer
+
+    mpma, dance = switching_run
+    recogniser = MpmaRecognizer.from_training(hoap, mpma, dance)
+    t = np.arange(60) * 0.1
+    fast = 0.5 + 0.45 * np.sin(2 * np.pi * 1.5 * t)[:, None] * np.array([1.0, -1.0, -1.0, 1.0])  # 1.5 Hz, all joints
+    verdict = recogniser.recognize(recogniser.frames_of(fast))
+    assert verdict.novel and verdict.recognised is None and verdict.error > verdict.threshold
+
+
+def test_the_recogniser_fits_labelled_performances(hoap: kr.Robot) -> None:
+    from kinretarget.mpma import MpmaRecognizer
+
+    dance = ymca(hoap)
+    recogniser = MpmaRecognizer(hoap, params=MpmaParams(max_epochs=20, pretrain_epochs=50), seed=1)
+    bounds = [*SWITCHES]
+    segments = [recogniser.frames_of(dance.states[a : b + 1]) for a, b in itertools.pairwise(bounds)]
+    again = segments[0] + 0.01  # a second, slightly different Y: a behaviour with two demonstrations
+    assert recogniser.fit([segments[0], segments[1], again], ["Y", "M", "Y"]) == ("Y", "M")
+    assert recogniser.mpma is not None and recogniser.dance is not None
+    assert recogniser.dance.context.shape[1] == 2 and recogniser.recognize(segments[0]).names == ("Y", "M")
+    y_steps = int(recogniser.dance.context[:, 0].sum())
+    assert y_steps == 48 + (5 + 48)  # both Ys first (the second after a blend of 5 steps), then the M
+    recogniser.reset()
+    for f in segments[2]:  # the C, seen online, then learnt: the architecture is trained again on all three
+        recogniser.update(f)
+    recogniser.learn("C", force=True)
+    assert recogniser.names == ("Y", "M", "C") and recogniser.dance.context.shape[1] == 3
+    assert len(recogniser.owners) == 3 and np.isfinite(recogniser.threshold)
+    with pytest.raises(InvalidInputError, match="labelled"):
+        recogniser.fit(segments, None)
+    with pytest.raises(InvalidInputError, match="finite frames"):
+        recogniser.recognize(segments[0][:, :3])
+    with pytest.raises(InvalidInputError, match="whole multiple"):
+        MpmaRecognizer(hoap, frame_rate=25.0)

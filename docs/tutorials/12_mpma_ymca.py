@@ -8,7 +8,12 @@ a feedback controller both corrects the motion and teaches the inverse models. T
 2. trains the architecture briefly on the fast kinematic plant (the paper needs about a thousand epochs
    to meet its stopping rule: ``benchmarks/bench_mpma.py`` runs those) and shows the tracking improve;
 3. writes the model file, reads it back, and dances it on hoap in PyBullet (headless), writing the
-   λ plot of Fig. 4-5 and printing which module controls which letter.
+   λ plot of Fig. 4-5 and printing which module controls which letter;
+4. uses the trained modules as a recogniser (:class:`~kinretarget.mpma.MpmaRecognizer`): shown each letter's
+   movement, which module's forward model explains it best.
+
+The same architecture learns real motion: ``bandai(robot)`` (Bandai-Namco dataset-2 gestures, retargeted;
+``../shared/data`` only) instead of ``ymca(robot)``, and ``ymca(robot, "full")`` drives both whole arms.
 
     python docs/tutorials/12_mpma_ymca.py [OUT_DIR]
 """
@@ -26,6 +31,7 @@ from kinretarget.mpma import (
     KinematicPlant,
     Mpma,
     MpmaParams,
+    MpmaRecognizer,
     execution_report,
     play,
     plot_responsibilities,
@@ -65,6 +71,13 @@ def main(out_dir: Path) -> None:
     for letter, row in report["letters"].items():
         print(f"  {letter}: module {row['module_in_control']} in control for {100 * row['share']:.0f} % of its steps")
     print(f"  wrote {plot_responsibilities(epoch, model.dance, out_dir / 'fig4_lambda.png', 'hoap, 80 epochs')}")
+
+    # 4. the responsibilities as a recogniser: each letter's movement shown (no context), the modules' likelihoods
+    recogniser = MpmaRecognizer.from_training(robot, model.mpma, model.dance)
+    bounds = [*dance.starts, dance.n_steps]
+    for letter, a, b in zip(dance.letters, bounds[:-1], bounds[1:], strict=True):
+        verdict = recogniser.recognize(recogniser.frames_of(dance.states[a : b + 1]))
+        print(f"  shown the {letter}: module {verdict.module + 1} explains it (posterior {verdict.modules.max():.2f})")
 
 
 if __name__ == "__main__":

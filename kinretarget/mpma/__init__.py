@@ -9,7 +9,12 @@ See ``docs/mpma.md``. The parts, each a module:
   epoch (:class:`Mpma`, :func:`responsibilities`, :class:`Epoch`);
 - :mod:`~kinretarget.mpma.plant`: what is controlled: a kinematic plant or the robot in PyBullet
   (:class:`KinematicPlant`, :class:`BulletPlant`, :func:`joint_scale`);
-- :mod:`~kinretarget.mpma.ymca`: the YMCA demonstration (:func:`ymca`, :class:`Dance`);
+- :mod:`~kinretarget.mpma.ymca`: the YMCA demonstration, the joints driven (:func:`ymca`, :class:`Dance`,
+  :func:`arm_joints`: four or the full arm);
+- :mod:`~kinretarget.mpma.bandai`: Bandai dataset-2 gestures retargeted onto the robot as one demonstration
+  (:func:`bandai`);
+- :mod:`~kinretarget.mpma.recognise`: the responsibilities as a recogniser, a
+  :class:`~kinretarget.learner.BehaviourLearner` (:class:`MpmaRecognizer`);
 - :mod:`~kinretarget.mpma.training`: the stopping rule, the two conditions, Table 1 (:func:`train`,
   :func:`run_condition`, :func:`table_1`);
 - :mod:`~kinretarget.mpma.play`, :mod:`~kinretarget.mpma.plots`, :mod:`~kinretarget.mpma.files`: playing
@@ -20,12 +25,14 @@ Importing this package loads numpy and Pinocchio (the robot's joint limits); PyB
 """
 
 from kinretarget.mpma.architecture import Epoch, Mpma, responsibilities
+from kinretarget.mpma.bandai import DEFAULT_GESTURES, DEV_TAKES, bandai, bandai_root
 from kinretarget.mpma.files import ModelFile, read_model, write_model
 from kinretarget.mpma.networks import ElmanBank
 from kinretarget.mpma.params import MpmaParams
 from kinretarget.mpma.plant import BulletPlant, JointScale, KinematicPlant, Plant, joint_scale
 from kinretarget.mpma.play import execution_report, play
 from kinretarget.mpma.plots import plot_responsibilities
+from kinretarget.mpma.recognise import ModuleVerdict, MpmaRecognizer, harness_factory, letter_owners
 from kinretarget.mpma.training import (
     CONDITIONS,
     PAPER_TABLE_1,
@@ -36,10 +43,22 @@ from kinretarget.mpma.training import (
     table_1,
     train,
 )
-from kinretarget.mpma.ymca import LETTERS, SWITCHES, Dance, default_joints, make_dance, ymca
+from kinretarget.mpma.ymca import (
+    JOINT_CHOICES,
+    LETTERS,
+    SWITCHES,
+    Dance,
+    arm_joints,
+    default_joints,
+    make_dance,
+    ymca,
+)
 
 __all__ = [
     "CONDITIONS",
+    "DEFAULT_GESTURES",
+    "DEV_TAKES",
+    "JOINT_CHOICES",
     "LETTERS",
     "PAPER_TABLE_1",
     "SWITCHES",
@@ -51,14 +70,21 @@ __all__ = [
     "JointScale",
     "KinematicPlant",
     "ModelFile",
+    "ModuleVerdict",
     "Mpma",
     "MpmaParams",
+    "MpmaRecognizer",
     "Plant",
     "RunResult",
     "Training",
+    "arm_joints",
+    "bandai",
+    "bandai_root",
     "default_joints",
     "execution_report",
+    "harness_factory",
     "joint_scale",
+    "letter_owners",
     "make_dance",
     "play",
     "plot_responsibilities",
