@@ -42,7 +42,6 @@ Example:
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -50,12 +49,13 @@ import pinocchio as pin
 
 from kinretarget.clearance import shape_points
 from kinretarget.errors import InvalidInputError, RobotModelError, UnknownNameError
-from kinretarget.pair_checker import CollisionPair, PairChecker, broadphase_pays
+from kinretarget.pair_checker import PARALLEL_ROWS, CollisionPair, PairChecker, broadphase_pays, default_threads
 from kinretarget.pair_policy import nearest_carrying_ancestor, srdf_pairs
 from kinretarget.robots import Robot
 from kinretarget.shapes import Shapes, convert_objects, finer_or_equal, fit_capsule
 
 __all__ = [
+    "PARALLEL_ROWS",
     "CollisionPair",
     "SelfCollision",
     "Shapes",
@@ -86,18 +86,6 @@ def sample_configurations(robot: Robot, n: int, seed: int | np.random.Generator 
         if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
             Q[:, i] = rng.uniform(lo, hi, size=n)
     return Q
-
-
-def default_threads() -> int:
-    """The threads of a batch check: ``OMP_NUM_THREADS`` when set (a Dask worker of ``retarget-batch`` sets
-    1: processes share the cores), else the cores this process may run on; read at each call."""
-    value = os.environ.get("OMP_NUM_THREADS", "")
-    if value.isdigit() and int(value) > 0:
-        return int(value)
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return int(os.cpu_count() or 1)
 
 
 class SelfCollision:
@@ -248,7 +236,7 @@ class SelfCollision:
         Args:
             Q: configurations ``(N, nq)``.
             side: check only this arm's pairs (default: every arm).
-            threads: worker threads (default :func:`default_threads`); 1 checks the rows one by one in Python.
+            threads: worker threads (default :func:`default_threads`, one below :data:`PARALLEL_ROWS` rows).
 
         Returns:
             ``(N,)`` booleans.
@@ -262,7 +250,9 @@ class SelfCollision:
             raise InvalidInputError(f"Q must have shape (N, {nq}) for robot {self.robot.name!r}, got {A.shape}")
         if not np.all(np.isfinite(A)):
             raise InvalidInputError("Q contains NaN or infinite values")
-        n_threads = max(1, default_threads() if threads is None else int(threads))
+        if threads is None:
+            threads = default_threads() if A.shape[0] >= PARALLEL_ROWS else 1
+        n_threads = max(1, int(threads))
         return self._checker(side).in_collision_batch(np.ascontiguousarray(A), n_threads)
 
     def colliding_pairs(self, q: np.ndarray | Sequence[float], side: str | None = None) -> list[tuple[str, str]]:

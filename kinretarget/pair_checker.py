@@ -7,6 +7,7 @@ arm's pairs; :class:`LateChecker` defers the exact-mesh pairs, with the distance
 
 from __future__ import annotations
 
+import os
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -16,7 +17,30 @@ import pinocchio as pin
 
 from kinretarget.clearance import PairTable
 
-__all__ = ["CollisionPair", "LateChecker", "PairChecker", "broadphase_pays"]
+__all__ = [
+    "PARALLEL_ROWS",
+    "CollisionPair",
+    "LateChecker",
+    "PairChecker",
+    "broadphase_pays",
+    "default_threads",
+]
+
+#: batches smaller than this are checked on one thread: handing a few rows to a thread pool costs more than
+#: checking them (13 configurations of hoap: 0.25 ms on one thread, 7.6 ms on two with the other core busy)
+PARALLEL_ROWS = 256
+
+
+def default_threads() -> int:
+    """The threads of a batch check: ``OMP_NUM_THREADS`` when set (a Dask worker of ``retarget-batch`` sets
+    1: processes share the cores), else the cores this process may run on; read at each call."""
+    value = os.environ.get("OMP_NUM_THREADS", "")
+    if value.isdigit() and int(value) > 0:
+        return int(value)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return int(os.cpu_count() or 1)
 
 
 @dataclass(frozen=True)

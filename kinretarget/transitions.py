@@ -15,6 +15,8 @@ valid frames). Three small pieces:
 
 The checker is a :class:`~kinretarget.collision.SelfCollision` (by default the one the pose selector uses:
 convex hulls with the robot's margin), so "valid" means the same for frames and for the moves between them.
+:func:`colliding_segments` and :func:`free_path` take any :class:`ConfigurationCheck` (e.g. one that adds
+the scene's objects, :class:`kinretarget.actions.approach.SceneCollision`).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import json
 import math
 import time as _time
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -36,7 +38,19 @@ if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
 
-__all__ = ["TransitionRepair", "colliding_segments", "free_path", "repair_transitions"]
+__all__ = ["ConfigurationCheck", "TransitionRepair", "colliding_segments", "free_path", "repair_transitions"]
+
+
+class ConfigurationCheck(Protocol):
+    """What moves are checked and planned with: the robot, and whether configurations collide."""
+
+    robot: Robot
+
+    def in_collision(self, q: np.ndarray) -> bool:
+        """Whether ``q`` ``(nq,)`` collides."""
+
+    def in_collision_batch(self, Q: np.ndarray) -> np.ndarray:
+        """``(N,)`` whether each row of ``Q`` ``(N, nq)`` collides."""
 
 
 def _interior(Q: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -49,7 +63,7 @@ def _interior(Q: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     return Q[move] + s[:, None] * dQ[move], move
 
 
-def colliding_segments(checker: SelfCollision, Q: np.ndarray, step: float = 0.02) -> np.ndarray:
+def colliding_segments(checker: ConfigurationCheck, Q: np.ndarray, step: float = 0.02) -> np.ndarray:
     """``(T - 1,)`` whether the straight move between consecutive configurations ``Q (T, nq)`` collides.
 
     The frames themselves are not checked (see ``checker.in_collision_batch``); the moves are sampled so
@@ -73,14 +87,14 @@ def colliding_segments(checker: SelfCollision, Q: np.ndarray, step: float = 0.02
     return out
 
 
-def _edge_free(checker: SelfCollision, a: np.ndarray, b: np.ndarray, step: float) -> bool:
+def _edge_free(checker: ConfigurationCheck, a: np.ndarray, b: np.ndarray, step: float) -> bool:
     n = max(math.ceil(float(np.abs(b - a).max()) / step), 1)
     s = np.linspace(0.0, 1.0, n + 1)[1:]
     return not bool(checker.in_collision_batch(a + s[:, None] * (b - a)).any())
 
 
 def free_path(
-    checker: SelfCollision,
+    checker: ConfigurationCheck,
     q_a: np.ndarray,
     q_b: np.ndarray,
     *,
@@ -116,7 +130,7 @@ def free_path(
 
 
 def _free_endpoints(
-    checker: SelfCollision, q_a: np.ndarray, q_b: np.ndarray
+    checker: ConfigurationCheck, q_a: np.ndarray, q_b: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``q_a``, ``q_b`` as arrays and the indices of the coordinates where they differ, checked.
 
@@ -142,7 +156,7 @@ def _free_endpoints(
 
 
 def _rrt_connect(
-    checker: SelfCollision,
+    checker: ConfigurationCheck,
     a: np.ndarray,
     b: np.ndarray,
     differ: np.ndarray,
@@ -204,7 +218,7 @@ def _rrt_connect(
 
 
 def _shortcut(
-    checker: SelfCollision, P: list[np.ndarray], step: float, rng: np.random.Generator, shortcuts: int
+    checker: ConfigurationCheck, P: list[np.ndarray], step: float, rng: np.random.Generator, shortcuts: int
 ) -> np.ndarray:
     """``P`` with ``shortcuts`` random pairs of waypoints joined where the straight move between them is free."""
     for _ in range(shortcuts):

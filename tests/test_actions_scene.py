@@ -160,6 +160,8 @@ def test_the_actions_command_pushes_learns_and_makes_the_requested_push(
     assert len(report["classes"]) == 4 and len(report["pushes"]) == 16
     assert abs(report["request"]["moved"] - 0.03) < 0.25 * 0.03 and report["request"]["direction_error_deg"] < 10
     assert report["calibration"] == {d: [0.0, 1.0] for d in ("forward", "back", "left", "right")}  # not calibrated
+    # from the neutral posture, but for the back pushes whose table reaches under hoap's hanging arm (> 0.19 R)
+    assert report["start"] == "neutral" and report["from_ready_pose"] == ["back 40.0 mm", "back 50.0 mm"]
     assert (tmp_path / "hoap_actions_paths.png").read_bytes()[:4] == b"\x89PNG"
     assert "asked: class" in capsys.readouterr().out
     assert main(["actions", "demo", "--push", "up:0.02", "--out", str(tmp_path)]) == 2

@@ -7,8 +7,9 @@ direction one class whatever the distance, the distance being the action's param
    trajectory is cut where the box moves, covered by Gaussians by arc length, merged into one left-right
    HMM, and the classes come out of the primitive graph; it draws 001 Fig. 2 and Fig. 3;
 2. lets hoap push a box in PyBullet (headless) forward, left and right, learns those pushes as they come,
-3. and asks for a push of a learnt class by a chosen distance: the robot pushes, the box's real
-   displacement is compared with the request.
+3. and asks for a push of a learnt class by a chosen distance: the robot reaches from its neutral
+   posture to the box around the table and pushes, the box's real displacement is compared with the
+   request.
 
     python docs/tutorials/11_push_actions.py [OUT_DIR]
 """
@@ -23,6 +24,7 @@ import numpy as np
 
 import kinretarget as kr
 from kinretarget.actions import ActionLearner, ObjectDemo
+from kinretarget.actions.approach import plan_reach_and_push
 from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
 from kinretarget.actions.push import direction_error, run_push
 from kinretarget.actions.scene import learner_params, push_setup, push_simulation
@@ -61,11 +63,12 @@ def main(out_dir: Path) -> None:
         scene.present(ObjectDemo(records[k].p_world_box, records[k].time))
     print(f"\nhoap pushed the box {len(records)} times ({', '.join(setup.directions)}): {len(scene.classes)} classes")
 
-    # 3. a request: the class of the forward pushes, 36 mm
+    # 3. a request: the class of the forward pushes, 36 mm, from the neutral posture: the arm is planned to
+    # the box around the table (a collision-free path, then the hand's straight lead-in)
     forward = {scene.labels[j] for j, k in enumerate(order) if records[k].direction == "forward"}
     (label,) = forward
     wanted = 0.18 * setup.reach
-    done = run_push(setup, robot, "forward", wanted, selector)
+    done = run_push(setup, robot, "forward", wanted, selector, plan=plan_reach_and_push)
     along = float(done.moved @ setup.direction("forward"))
     off = math.degrees(direction_error(done, setup))
     print(f"asked class {label} for {1000 * wanted:.0f} mm: the box moved {1000 * along:.1f} mm, {off:.1f} deg off")

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import math
 import time as wallclock
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
@@ -23,7 +24,12 @@ if TYPE_CHECKING:
     from kinretarget.sim.world import Simulation
     from kinretarget.trajectory import JointTrajectory
 
-__all__ = ["CALIBRATION_SHARES", "PushRecord", "calibrate", "direction_error", "run_push"]
+__all__ = ["CALIBRATION_SHARES", "PushPlanner", "PushRecord", "calibrate", "direction_error", "run_push"]
+
+#: what plans a push: :func:`~kinretarget.actions.scene.plan_push` (from the ready pose) or
+#: :func:`~kinretarget.actions.approach.plan_reach_and_push` (from the neutral posture); called as
+#: ``plan(setup, robot, direction, distance, selector)``
+PushPlanner: TypeAlias = "Callable[[PushSetup, Robot, str, float, PoseSelector], JointTrajectory]"
 
 #: the calibration's two pushes, in shares of the longest push
 CALIBRATION_SHARES = (0.4, 1.0)
@@ -39,8 +45,9 @@ class PushRecord:
         p_world_box: ``(N, 3)`` the box centre [m]; ``v_world_box``: its velocity [m/s].
         p_world_hand: ``(N, 3)`` the hand point [m] (from the realised joints).
         feasible: what the execution report says (self-collision, limits).
-        clearance: the ready pose's distance to the box [m] (negative: it grazes the box's edge, at most
-            6 mm, see the module docstring).
+        clearance: the first pose's distance to the box [m] (the ready pose's: negative where it grazes the
+            box's edge, at most 6 mm, see :mod:`~kinretarget.actions.scene`; the neutral posture's for a push
+            planned from there).
         wall_time: the simulation's wall-clock time [s].
     """
 
@@ -68,6 +75,7 @@ def run_push(
     distance: float,
     selector: PoseSelector | None = None,
     sim: Simulation | None = None,
+    plan: PushPlanner = plan_push,
 ) -> PushRecord:
     """Plan, then execute a push in PyBullet (DIRECT, fixed base, self-collision on) and record it.
 
@@ -75,6 +83,8 @@ def run_push(
         setup, robot, direction, distance, selector: see :func:`plan_push`.
         sim: the simulation to push in (:func:`push_simulation`; the table and the box are removed after
             the push); default: a new one for this push.
+        plan: the planner (:data:`PushPlanner`); the robot is put at the plan's first pose, then the table
+            and the box are placed.
 
     Raises:
         InvalidInputError: see :func:`plan_push`; a ready pose that touches the box or the table; a ``sim``
@@ -83,7 +93,7 @@ def run_push(
     from kinretarget.poses import PoseSelector
 
     selector = selector if selector is not None else PoseSelector(robot)
-    trajectory = plan_push(setup, robot, direction, distance, selector)
+    trajectory = plan(setup, robot, direction, distance, selector)
     if sim is None:
         with push_simulation(robot) as own:
             return _push_in(own, setup, robot, direction, distance, trajectory)
@@ -159,11 +169,15 @@ def direction_error(record: PushRecord, setup: PushSetup) -> float:
 
 
 def calibrate(
-    setup: PushSetup, robot: Robot, selector: PoseSelector | None = None, sim: Simulation | None = None
+    setup: PushSetup,
+    robot: Robot,
+    selector: PoseSelector | None = None,
+    sim: Simulation | None = None,
+    plan: PushPlanner = plan_push,
 ) -> PushSetup:
     """``setup`` calibrated in the simulation: per direction, two pushes (:data:`CALIBRATION_SHARES` of the
     longest) planned as the setup plans them, and the line through what the box did (``u + v D`` [m] for a
-    push planned for ``D``), which :func:`~kinretarget.actions.scene.plan_push` then inverts. The geometry
+    push planned for ``D``, by ``plan``), which :func:`~kinretarget.actions.scene.plan_push` then inverts. The geometry
     (hand extent, contact shift, stretch) leaves what it cannot see: a gripper's fingers that give under
     the box (talos' right pushes fell 2 cm short whatever their length), the box sliding on after the hand.
 
@@ -177,12 +191,12 @@ def calibrate(
     plain = replace(setup, calibration=dict.fromkeys(setup.directions, (0.0, 1.0)))
     if sim is None:
         with push_simulation(robot) as own:
-            return calibrate(setup, robot, selector, own)
+            return calibrate(setup, robot, selector, own, plan)
     lines: dict[str, tuple[float, float]] = {}
     for direction in setup.directions:
         planned = [share * setup.max_distance for share in CALIBRATION_SHARES]
         moved = [
-            float(run_push(plain, robot, direction, D, selector, sim).moved @ setup.direction(direction))
+            float(run_push(plain, robot, direction, D, selector, sim, plan).moved @ setup.direction(direction))
             for D in planned
         ]
         v = (moved[1] - moved[0]) / (planned[1] - planned[0])

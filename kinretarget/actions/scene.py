@@ -6,8 +6,8 @@ size ``0.125 R`` resting on a thin static table under its whole path; each direc
 position (:func:`push_setup`).
 
 The push starts from a *ready* pose: the hand already behind the box at push height (the robot is put
-there, then the table and the box are placed; approaching from the neutral posture would sweep the hand
-through the table, and planning that approach is another problem). The controlled point is a *hand point*
+there, then the table and the box are placed; :mod:`kinretarget.actions.approach` plans the way there from
+the neutral posture, around the table). The controlled point is a *hand point*
 ``h`` beyond the wrist along the forearm (the wrist target is the hand point minus ``h`` times the forearm
 direction of the previous solution, a few fixed-point passes of the pose selector), so that the hand, not
 the wrist, meets the box. The hand's surface is ahead of that point: the gap measured in PyBullet at the

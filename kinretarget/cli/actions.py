@@ -57,9 +57,10 @@ def _learn_scene(
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from kinretarget.actions import ActionLearner
+    from kinretarget.actions.approach import approachable, plan_reach_and_push
     from kinretarget.actions.plots import plot_covered_paths, plot_primitive_graph
-    from kinretarget.actions.push import calibrate, direction_error, run_push
-    from kinretarget.actions.scene import learner_params, push_setup, push_simulation
+    from kinretarget.actions.push import PushPlanner, calibrate, direction_error, run_push
+    from kinretarget.actions.scene import learner_params, plan_push, push_setup, push_simulation
     from kinretarget.atomic import atomic_write_text
     from kinretarget.cli.common import robot_from_arg
     from kinretarget.poses import PoseSelector
@@ -72,14 +73,29 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     setup.direction(direction)  # an unknown direction is refused before anything runs
     selector = PoseSelector(robot)
     learner = ActionLearner(learner_params(setup))
+    ready: list[str] = []  # the pushes asked from neutral that start from the ready pose
+
+    def planner(d: str, distance: float) -> PushPlanner:
+        """From the neutral posture where asked and the scene allows it (a long back push's table reaches
+        under the hanging arm: that push starts from its ready pose, and is reported)."""
+        if args.start == "neutral" and approachable(setup, robot, d, distance, selector):
+            return plan_reach_and_push
+        if args.start == "neutral":
+            ready.append(f"{d} {1000 * distance:.1f} mm")
+        return plan_push
+
     with push_simulation(robot) as sim:  # one simulation for the whole scene
         records = [
-            run_push(setup, robot, d, share * setup.reach, selector, sim) for d in setup.directions for share in SHARES
+            run_push(setup, robot, d, s * setup.reach, selector, sim, planner(d, s * setup.reach))
+            for d in setup.directions
+            for s in SHARES
         ]
         shown, label = _learn_scene(learner, records, args.seed, direction)
         if args.calibrate:  # two pushes per direction: what the box really does for a planned distance
-            setup = calibrate(setup, robot, selector, sim)
-        record = run_push(setup, robot, direction, wanted, selector, sim)
+            setup = calibrate(setup, robot, selector, sim)  # of the push itself, from its ready pose
+        record = run_push(setup, robot, direction, wanted, selector, sim, planner(direction, wanted))
+    if ready:
+        print(f"from the ready pose (their table reaches under the neutral arm): {', '.join(ready)}")
     along = float(record.moved @ setup.direction(direction))
     error = math.degrees(direction_error(record, setup))
     print(
@@ -89,6 +105,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     request = {"direction": direction, "distance": wanted, "moved": along, "direction_error_deg": error}
     report: dict[str, object] = {"robot": robot.name, "side": setup.side, "classes": list(learner.classes)}
+    report |= {"start": args.start, "from_ready_pose": ready}
     report |= {"pushes": shown, "request": request, "class": label, "calibration": setup.calibration}
     files = [
         plot_covered_paths(learner, out / f"{robot.name}_actions_paths.png"),
@@ -157,6 +174,13 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         action=argparse.BooleanOptionalAction,
         default=True,
         help="demo: calibrate the push distances in the simulation before the request (two pushes per direction)",
+    )
+    p.add_argument(
+        "--start",
+        choices=("neutral", "ready"),
+        default="neutral",
+        help="demo: each push starts at the neutral posture, the hand planned to the box around the table "
+        "(default), or with the robot put at its ready pose behind the box",
     )
     p.add_argument("--out", default="out", help="the folder of the plots and the report (default out/)")
     p.set_defaults(func=_cmd_actions)
