@@ -246,7 +246,7 @@ def test_the_command_refuses_bad_input(
         ([str(tmp_path / "notes.txt")], "not a .txt file"),
         ([str(saved), "--robot", "talos"], "is for robot 'hoap', not 'talos': give --robot hoap"),
         ([str(saved), "--port", "70000"], "port must be 0-65535"),
-        ([str(saved), "--mapping", "usm"], "--mapping and --frames are for a demonstration"),
+        ([str(saved), "--mapping", "usm"], "--mapping, --frames and --body are for a demonstration"),
     ]
     for argv, message in cases:
         assert main(["view", *argv, "--no-block"]) == 2

@@ -4,9 +4,11 @@ One second of the bundled CMU clip is retargeted onto hoap with the normal pipel
 viewer: the skeleton (scaled to hoap's arms) beside hoap's meshes, both hands' paths, the ground, a frame
 slider and play / pause, each arm's status badge and the closest link pairs of the chosen frame. This
 script does not wait for a person: it starts the viewer, moves it to the last frame, reads what the server
-shows, writes the scene as one HTML file that plays offline, and closes. The same from the shell::
+shows, writes the scene as one HTML file that plays offline, and closes; then a third of a second of
+walking retargeted onto g1 with the whole body (legs, floating base). The same from the shell::
 
     kinretarget view kinretarget/data/cmu_13_26.bvh --robot hoap --frames 200 320
+    kinretarget view kinretarget/data/cmu_13_26.bvh --robot g1 --body whole --frames 400 440
 
 Run it with an output folder (needs the view extra: ``pip install 'kinretarget[view]'``):
 
@@ -53,6 +55,14 @@ def main() -> None:
         )
         assert moved > 0.05 and state["skeleton_frame"] == demo.n_frames - 1
     print("5. closed: the server has stopped")
+    walk = read_demonstration(bundled_clip()).slice(400, 440)  # the whole body: legs and a floating base
+    with view(walk, "g1", body="whole", settings=ViewerSettings(port=0, environment_map=False)) as viewer:
+        base = viewer.scene.tracks[0].trajectory.base
+        assert base is not None
+        viewer.set_frame(viewer.scene.n_frames - 1)
+        root = viewer.state()["tracks"]["g1"]["root_position"]
+        print(f"6. g1's whole body: its root link at {np.round(root, 3)} m in the last frame, its base's position")
+        assert np.allclose(root, base[-1, :3], atol=1e-9)
 
 
 if __name__ == "__main__":

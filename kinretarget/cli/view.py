@@ -5,18 +5,19 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-from kinretarget.cli.common import robot_from_arg
-from kinretarget.cli.motion import _print_retargeted, _read_clip, _retargeter
 from kinretarget.errors import InvalidInputError, KinRetargetError
-from kinretarget.options import MAPPINGS, MappingName
+from kinretarget.options import BODIES, MAPPINGS, MappingName
 from kinretarget.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
     from kinretarget.demonstration import Demonstration
     from kinretarget.robots import Robot
     from kinretarget.viewer import Viewer
+
+# what a saved trajectory does not need (retargeting, the batch pipeline, the clip readers) is imported in
+# the functions that need it: `kinretarget view TRAJ.npz` starts sooner
 
 __all__ = ["add_commands"]
 
@@ -52,8 +53,10 @@ def _retargeted(
     path: Path, args: argparse.Namespace, mappings: list[MappingName]
 ) -> tuple[list[tuple[JointTrajectory, Robot]], list[str], Demonstration]:
     """The demonstration retargeted onto every robot with every mapping, the way ``kinretarget retarget``
-    does it (read, retarget, made executable)."""
+    does it (read, retarget, made executable; ``--body whole``: the whole body, as ``--body whole`` there)."""
     from kinretarget.batch.pipeline import read_clip, retarget_demo
+    from kinretarget.cli.common import robot_from_arg
+    from kinretarget.cli.motion import _print_retargeted, _read_clip, _retargeter
 
     if args.frames is not None:
         demo, _ = read_clip(path, args.skeleton, tuple(args.frames))
@@ -64,15 +67,32 @@ def _retargeted(
     for name in args.robot or ["hoap"]:
         robot = robot_from_arg(name)
         for mapping in mappings:
-            clip = retarget_demo(_retargeter(robot, mapping, snap=False, progress=False), demo)
-            _print_retargeted(clip.report, robot, mapping)
-            pairs.append((clip.trajectory, robot))
+            retargeter = _retargeter(robot, mapping, snap=False, progress=False)
+            if args.body == "whole":
+                pairs.append((_whole_body(retargeter, demo), robot))
+            else:
+                clip = retarget_demo(retargeter, demo)
+                _print_retargeted(clip.report, robot, mapping)
+                pairs.append((clip.trajectory, robot))
             labels.append(f"{robot.name} {mapping}" if len(mappings) > 1 else robot.name)
     return pairs, labels, demo
 
 
+def _whole_body(retargeter: Any, demo: Demonstration) -> JointTrajectory:
+    """``demo``'s whole body retargeted (legs, floating base, torso, arms), its summary printed."""
+    from kinretarget.body.retarget import WholeBodyRetargeter
+    from kinretarget.cli.body import _summary_lines
+
+    trajectory, report = WholeBodyRetargeter(retargeter).retarget(demo)
+    for line in _summary_lines(report):
+        print(line)
+    return trajectory
+
+
 def _saved(trajectories: list[JointTrajectory], names: list[str] | None) -> list[tuple[JointTrajectory, Robot]]:
     """Saved trajectories on their robots; ``--robot`` must name the robot each was made for."""
+    from kinretarget.cli.common import robot_from_arg
+
     if names and len(names) not in (1, len(trajectories)):
         raise InvalidInputError(f"{len(names)} --robot for {len(trajectories)} trajectories: give one, or one each")
     pairs = []
@@ -103,11 +123,18 @@ def _start(args: argparse.Namespace) -> Viewer:
             raise InvalidInputError("give one demonstration, or saved trajectories only (each .npz of its own)")
         pairs, labels, demo = _retargeted(demos[0], args, mappings)
     else:
-        if args.mapping or args.frames is not None:
-            raise InvalidInputError("--mapping and --frames are for a demonstration; a saved trajectory is shown whole")
+        if args.mapping or args.frames is not None or args.body is not None:
+            raise InvalidInputError(
+                "--mapping, --frames and --body are for a demonstration; a saved trajectory is shown as it was "
+                "saved (a whole-body one with its base moving)"
+            )
         pairs = _saved([r for r in read if isinstance(r, JointTrajectory)], args.robot)
         labels = [p.stem for p in paths] if len(paths) > 1 else None
-        demo = _read_clip(args.demo, args.skeleton)[0] if args.demo is not None else None
+        demo = None
+        if args.demo is not None:
+            from kinretarget.cli.motion import _read_clip
+
+            demo = _read_clip(args.demo, args.skeleton)[0]
     executed = None
     if args.simulate:
         from kinretarget.viewer import executed_motion
@@ -156,6 +183,12 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     p.add_argument("--robot", action="append", default=None, help="the robot; repeat it for several side by side")
     p.add_argument("--mapping", action="append", choices=MAPPINGS, default=None, help="repeat it to compare mappings")
     p.add_argument("--skeleton", default=None, help="skeleton preset (default: detected from the joint names)")
+    p.add_argument(
+        "--body",
+        choices=BODIES,
+        default=None,
+        help="for a demonstration: retarget the arms (default) or the whole body (legs, floating base)",
+    )
     p.add_argument("--frames", nargs=2, type=int, default=None, metavar=("START", "STOP"), help="a slice of the clip")
     p.add_argument("--demo", default=None, help="with saved trajectories: the demonstration to show beside them")
     p.add_argument("--host", default="127.0.0.1", help="the address to serve on (default: this machine only)")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError
-from kinretarget.options import MappingName
+from kinretarget.options import BODIES, Body, MappingName, choice
 from kinretarget.robots import Robot, load_robot
 from kinretarget.trajectory import JointTrajectory
 from kinretarget.viewer.backend import ViewerMissingError, require_viser
@@ -57,23 +57,48 @@ def _robots(names: Robot | str | Sequence[Robot | str] | None, count: int) -> li
 
 
 def retarget_for_view(
-    demo: Demonstration, robots: Sequence[Robot], mapping: MappingName = "nusm"
+    demo: Demonstration, robots: Sequence[Robot], mapping: MappingName = "nusm", body: Body = "arms"
 ) -> list[JointTrajectory]:
-    """``demo`` retargeted onto each robot with the normal pipeline (``Retargeter`` then
-    ``make_executable``: valid per frame and between frames, retimed to the joints' limits)."""
-    from kinretarget.executable import make_executable
+    """``demo`` retargeted onto each robot with the normal pipeline.
+
+    Args:
+        demo: the demonstration.
+        robots: the robots to retarget onto.
+        mapping: the arms' grid mapping.
+        body: ``"arms"``: ``Retargeter`` then ``make_executable`` (valid per frame and between frames,
+            retimed to the joints' limits); ``"whole"``: ``WholeBodyRetargeter`` (legs, floating base,
+            torso and arms; what ``kinretarget retarget --body whole`` writes).
+
+    Raises:
+        InvalidInputError: ``body="whole"`` for a robot without legs or a clip without leg keypoints.
+    """
     from kinretarget.retarget import Retargeter
 
+    body = choice("body", body, BODIES, "give body='arms' or body='whole'")
     out = []
     for robot in robots:
-        trajectory, _ = Retargeter(robot, mapping=mapping).retarget(demo)
+        arms = Retargeter(robot, mapping=mapping)
+        if body == "whole":
+            from kinretarget.body.retarget import WholeBodyRetargeter
+
+            out.append(WholeBodyRetargeter(arms).retarget(demo)[0])
+            continue
+        from kinretarget.executable import make_executable
+
+        trajectory, _ = arms.retarget(demo)
         out.append(make_executable(trajectory, robot)[0])
     return out
 
 
 def executed_motion(trajectory: JointTrajectory, robot: Robot) -> JointTrajectory:
-    """What ``robot`` really does with ``trajectory`` in PyBullet (position control, the default world):
-    :func:`kinretarget.sim.execute`'s ``realised`` motion, at the trajectory's time stamps."""
+    """What ``robot`` really does with ``trajectory`` in PyBullet (position control, the default world), at
+    the trajectory's time stamps: :func:`kinretarget.sim.execute`'s ``realised`` motion, or for a whole-body
+    trajectory (with a base) :func:`kinretarget.sim.execute_whole_body`'s with the base driven along the plan
+    (``base="kinematic"``: the joints are what PyBullet made of them, the base is the plan's)."""
+    if trajectory.base is not None:
+        from kinretarget.sim import execute_whole_body
+
+        return execute_whole_body(robot, trajectory, base="kinematic", repair_inertia=True).realised
     from kinretarget.sim import Simulation, execute
 
     with Simulation(robot) as sim:
@@ -87,6 +112,7 @@ def view(
     demo: Demonstration | None = None,
     labels: Sequence[str] | None = None,
     mapping: MappingName = "nusm",
+    body: Body = "arms",
     settings: ViewerSettings | None = None,
     spacing: float | None = None,
     export: str | Path | None = None,
@@ -103,6 +129,9 @@ def view(
             ``source`` is shown anyway).
         labels: a name per trajectory in the viewer.
         mapping: the grid mapping of on-the-fly retargeting.
+        body: what on-the-fly retargeting moves: ``"arms"`` or ``"whole"`` (legs and floating base too;
+            the robots need legs, the clip leg keypoints). Saved trajectories are shown as they are (a
+            whole-body one with its base moving).
         settings: server and playback settings.
         spacing: the lateral distance between bodies [m] (default: from the robots' arm lengths).
         export: also write the scene as a self-contained HTML file there (:func:`export_html`).
@@ -114,12 +143,14 @@ def view(
     Raises:
         ViewerMissingError: viser is not installed.
         InvalidInputError: a trajectory for another robot than the one given, no trajectory, a
-            robot count that does not match the trajectories.
+            robot count that does not match the trajectories, ``body="whole"`` for a robot without legs.
+        UnknownNameError: ``body`` is neither ``"arms"`` nor ``"whole"``.
     """
     require_viser()  # before any retargeting: a missing extra is said at once
+    body = choice("body", body, BODIES, "give body='arms' or body='whole'")
     if isinstance(source, Demonstration):
         robots = [r for r in _robots(robot if robot is not None else "hoap", 0) if r is not None]
-        trajectories = retarget_for_view(source, robots, mapping)
+        trajectories = retarget_for_view(source, robots, mapping, body)
         demo = source
     else:
         trajectories = [source] if isinstance(source, JointTrajectory) else list(source)

@@ -1,8 +1,9 @@
 """The viewer's scene model: what every frame shows, computed without a browser or a web server.
 
 A scene is one or more robot tracks (a :class:`~kinretarget.trajectory.JointTrajectory` on its robot,
-placed side by side with a lateral offset) and, optionally, the demonstrator's skeleton (its keypoints
-scaled to the first robot's arm length) beside them. The timeline is the first track's frames; the
+placed side by side with a lateral offset; a whole-body trajectory's floating base moves the robot from
+there) and, optionally, the demonstrator's skeleton (its keypoints scaled to the first robot's arm length,
+or its legs' length beside a whole-body trajectory) beside them. The timeline is the first track's frames; the
 other tracks and the skeleton follow it by *source frame*: the demonstration frame a trajectory frame
 shows (frames that ``make_executable`` inserted, flagged ``DETOUR``, repeat the source frame before them).
 """
@@ -44,7 +45,17 @@ BONES: tuple[tuple[str, str], ...] = (
     ("neck", "right_shoulder"),
     ("right_shoulder", "right_elbow"),
     ("right_elbow", "right_wrist"),
+    ("pelvis", "left_hip"),
+    ("left_hip", "left_knee"),
+    ("left_knee", "left_ankle"),
+    ("left_ankle", "left_toe"),
+    ("pelvis", "right_hip"),
+    ("right_hip", "right_knee"),
+    ("right_knee", "right_ankle"),
+    ("right_ankle", "right_toe"),
 )
+_FEET = ("left_ankle", "left_toe", "right_ankle", "right_toe")
+_LEG_POINTS = tuple(f"{side}_{part}" for side in ("left", "right") for part in ("hip", "knee", "ankle", "toe"))
 
 # the flag that colours an arm, most telling first: a held pose hides the motion, a detour is inserted
 _COLOURS: tuple[tuple[PoseStatus, tuple[int, int, int]], ...] = (
@@ -187,17 +198,41 @@ class Skeleton:
     scale: float
 
     @classmethod
-    def build(cls, demo: Demonstration, robot: Robot, offset: np.ndarray) -> Skeleton:
-        """``demo``'s keypoints scaled to ``robot``'s arm length, its pelvis at frame 0 on ``offset`` [m]."""
-        robot_arm = float(np.mean([a.upper_arm_length + a.forearm_length for a in robot.arms.values()]))
-        demo_arm = float(np.mean([sum(demo.arm_lengths(side)) for side in ("left", "right")]))
-        if not demo_arm > 0.0:
-            raise InvalidInputError(f"{demo.source or 'demonstration'}: its arms have zero length; cannot scale it")
-        scale = robot_arm / demo_arm
+    def build(cls, demo: Demonstration, robot: Robot, offset: np.ndarray, *, ground_z: float | None = None) -> Skeleton:
+        """``demo``'s keypoints scaled to ``robot``, its pelvis at frame 0 on ``offset`` [m].
+
+        Args:
+            demo: the demonstration.
+            robot: the robot it is shown beside.
+            offset: where the pelvis of frame 0 goes ``(3,)`` [m].
+            ground_z: ``None``: scaled by the arms' lengths (an arms-only trajectory). A height [m]: the
+                whole body, scaled by the legs' lengths (as whole-body retargeting scales it), standing
+                on the ground at ``ground_z``: its lowest ankle or toe over the clip on it (``offset``'s
+                height is then not used).
+
+        Raises:
+            InvalidInputError: zero-length arms (legs), or ``ground_z`` for a clip or robot without legs.
+        """
+        if ground_z is None:
+            robot_limb = float(np.mean([a.upper_arm_length + a.forearm_length for a in robot.arms.values()]))
+            demo_limb = float(np.mean([sum(demo.arm_lengths(side)) for side in ("left", "right")]))
+        else:
+            if not robot.legs or any(n not in demo for n in _LEG_POINTS):
+                raise InvalidInputError(
+                    f"{demo.source or 'demonstration'} on {robot.name}: the whole body needs leg keypoints and a "
+                    "robot with legs; show the skeleton scaled by its arms instead"
+                )
+            robot_limb = float(np.mean([leg.upper_arm_length + leg.forearm_length for leg in robot.legs.values()]))
+            demo_limb = _leg_length(demo)
+        if not demo_limb > 0.0:
+            raise InvalidInputError(f"{demo.source or 'demonstration'}: its limbs have zero length; cannot scale it")
+        scale = robot_limb / demo_limb
         names = tuple(demo.names)
         raw = np.stack([demo[n] for n in names], axis=1)
         root = demo["pelvis" if "pelvis" in demo else "torso"][0]
         points = scale * (raw - root) + np.asarray(offset, dtype=float)
+        if ground_z is not None:  # feet on the ground, not the pelvis at the robot's base height
+            points[..., 2] += ground_z - min(float(points[:, names.index(n), 2].min()) for n in _FEET)
         index = {n: i for i, n in enumerate(names)}
         bones = tuple((index[a], index[b]) for a, b in BONES if a in index and b in index)
         return cls(names, points, bones, scale)
@@ -214,6 +249,17 @@ class Skeleton:
     def wrist_paths(self) -> dict[str, np.ndarray]:
         """Per arm, the scaled demonstrator wrist path ``(T, 3)`` [m]."""
         return {s: self.points[:, self.names.index(f"{s}_wrist")] for s in ("left", "right")}
+
+
+def _leg_length(demo: Demonstration) -> float:
+    """The demonstrator's leg length [m]: the median over frames and legs of hip-knee plus knee-ankle (the
+    length :mod:`kinretarget.body.targets` scales by)."""
+    lengths = [
+        np.linalg.norm(demo[f"{s}_knee"] - demo[f"{s}_hip"], axis=1)
+        + np.linalg.norm(demo[f"{s}_ankle"] - demo[f"{s}_knee"], axis=1)
+        for s in ("left", "right")
+    ]
+    return float(np.median(np.concatenate(lengths)))
 
 
 @dataclass(frozen=True)
@@ -315,6 +361,19 @@ def _ground(track: Track) -> float:
     return float(min(m.translation[2] for m in data.oMf))
 
 
+def _skeleton(demo: Demonstration, track: Track, gap: float, ground_z: float) -> Skeleton:
+    """The skeleton ``gap`` [m] to the left (+y) of ``track``'s robot: beside its base of frame 0 and scaled
+    by the legs, feet on the ground, for a whole-body trajectory (with a base) of a robot with legs; else
+    scaled by the arms, its pelvis at the robot's base height."""
+    offset = track.offset + np.array([0.0, gap, 0.0])
+    base = track.trajectory.base
+    if base is None:
+        return Skeleton.build(demo, track.robot, offset)
+    offset = offset + track.robot.T_world_model.act(base[0, :3])
+    whole = bool(track.robot.legs) and all(n in demo for n in _LEG_POINTS)
+    return Skeleton.build(demo, track.robot, offset, ground_z=ground_z if whole else None)
+
+
 def build_scene(
     trajectories: Sequence[tuple[JointTrajectory, Robot]],
     demo: Demonstration | None = None,
@@ -324,8 +383,9 @@ def build_scene(
 ) -> SceneModel:
     """The scene of one or more trajectories (each on its robot) and, optionally, their demonstration.
 
-    The first robot stands at the origin, the others to its right (-y) ``spacing`` apart, the skeleton
-    to its left (+y), scaled to the first robot's arm length.
+    The first robot stands at the origin, the others to its right (-y) ``spacing`` apart (a whole-body
+    trajectory's robot where its base takes it), the skeleton to its left (+y): scaled to the first
+    robot's arm length, or beside a whole-body trajectory to its legs' length with its feet on the ground.
 
     Args:
         trajectories: ``(trajectory, robot)`` pairs; the first one sets the timeline.
@@ -354,7 +414,8 @@ def build_scene(
         Track.build(r, t, str(label), np.array([0.0, -i * gap, 0.0]))
         for i, ((t, r), label) in enumerate(zip(trajectories, labels, strict=True))
     )
-    skeleton = None if demo is None else Skeleton.build(demo, robots[0], np.array([0.0, gap, 0.0]))
+    ground = min(_ground(t) for t in tracks)
+    skeleton = None if demo is None else _skeleton(demo, tracks[0], gap, ground)
     executed = list(executed) if executed is not None else [None] * len(tracks)
     if len(executed) != len(tracks):
         raise InvalidInputError(f"{len(executed)} executions for {len(tracks)} trajectories: give one (or None) each")
@@ -363,4 +424,4 @@ def build_scene(
         for i, (t, real) in enumerate(zip(tracks, executed, strict=True))
         if real is not None
     )
-    return SceneModel(tracks, skeleton, min(_ground(t) for t in tracks), overlays)
+    return SceneModel(tracks, skeleton, ground, overlays)

@@ -1,8 +1,9 @@
 """The viser scene nodes of a :class:`~kinretarget.viewer.model.SceneModel`: created once, updated per frame.
 
 Nothing here decides what a frame shows (the scene model does); these classes only put it on viser
-handles: the robots' URDF meshes (``viser.extras.ViserUrdf``) with their arms drawn over them in the
-colour of their status badge, the skeleton as points and bones, the hand paths, the ground.
+handles: the robots' URDF meshes (the cached scene of :mod:`kinretarget.viewer.meshes`, in the node tree
+``viser.extras.ViserUrdf`` makes, under a root frame at the robot's base) with their arms drawn over them in
+the colour of their status badge, the skeleton as points and bones, the hand paths, the ground.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinretarget.viewer.backend import load_visual_urdf
+from kinretarget.viewer.meshes import VisualMesh, visual_scene
 from kinretarget.viewer.model import SceneModel, Skeleton, Track, TrackFrame
 
 __all__ = [
@@ -86,60 +88,102 @@ def _badge_text(frame: TrackFrame) -> str:
 
 
 class RobotNodes:
-    """One track's robot: its URDF meshes under a root frame at the track's offset, its arms and badge."""
+    """One track's robot: its URDF meshes under a root frame placed at the robot's base (at the track's
+    offset), its arms and its badge.
+
+    Attributes:
+        track: the track shown.
+        visual: the robot's meshes and link tree (:func:`~kinretarget.viewer.meshes.visual_scene`).
+        root: the root frame's handle: the URDF's root link in the scene, moved with a floating base.
+        frames: per URDF joint (``visual``'s order), the handle of its child link's frame, posed in its
+            parent link's frame.
+        shown: the URDF configuration last pushed [rad] (the server-side state the tests read).
+    """
 
     def __init__(self, server: Any, track: Track, index: int, *, ghost: bool = False) -> None:
-        from viser.extras import ViserUrdf
-
-        root = f"/{'executed' if ghost else 'robot'}_{index}"
-        server.scene.add_frame(root, show_axes=False, position=track.offset, wxyz=_wxyz(track.robot.T_world_model))
-        urdf = load_visual_urdf(track.robot)
-        colour = _GHOST_COLOUR if ghost else None  # an execution: one see-through colour over the plan's meshes
-        self.urdf = ViserUrdf(server, urdf, root_node_name=root, mesh_color_override=colour)
+        name = f"/{'executed' if ghost else 'robot'}_{index}"
         self.track = track
-        self.table = configuration_table(track, list(self.urdf.get_actuated_joint_names()))
+        self.visual = visual_scene(track.robot)
         model = track.robot.model
-        # each viser joint frame is a URDF child link relative to its parent link: Pinocchio has both links
-        # as frames, and its forward kinematics is ~100 x faster than yourdfpy's plus viser's setters
-        self._links = urdf_link_pairs(model, urdf)
-        frames = getattr(self.urdf, "_joint_frames", None)  # viser's own handles, in joint_map order
-        joints = list(urdf.joint_map.values())
-        fast = frames is not None and len(frames) == len(self._links) and all(model.existFrame(j.child) for j in joints)
-        self._handles: list[Any] | None = list(frames) if fast and frames is not None else None
         self._data = model.createData()
+        root_link = self.visual.root_link
+        self._root_id = model.getFrameId(root_link) if model.existFrame(root_link) else None
+        self._root_last: np.ndarray | None = None
+        wxyz, position = self._root_pose(track.Q[0])
+        self.root = server.scene.add_frame(name, show_axes=False, position=position, wxyz=wxyz)
+        server.scene.add_frame(f"{name}/visual", show_axes=False)
+        self.frames = [server.scene.add_frame(f"{name}/visual/{node}", show_axes=False) for node in self.visual.nodes]
+        for mesh in self.visual.meshes:
+            _add_mesh(server, f"{name}/visual/{mesh.node}", mesh, _GHOST_COLOUR if ghost else None)
+        self.table = configuration_table(track, list(self.visual.actuated))
+        # each joint frame is a URDF child link relative to its parent link: Pinocchio has both links as
+        # frames, and its forward kinematics is ~100 x faster than yourdfpy's plus viser's setters
+        links = list(zip(self.visual.parents, self.visual.children, strict=True))
+        fast = all(model.existFrame(p) and model.existFrame(c) for p, c in links)
+        self._links = [(model.getFrameId(p), model.getFrameId(c)) for p, c in links] if fast else None
+        self._urdf: Any = None  # yourdfpy's model, loaded only where Pinocchio lacks a link (never, for a URDF)
         self._last: np.ndarray | None = None
         self.shown: np.ndarray | None = None
-        """The URDF configuration last pushed [rad] (the server-side state the tests read)."""
         self.badge: Any = None
         self.arms: Any = None
         if ghost:  # the plan's badge and arm colours say it all
             return
-        arm = max(a.upper_arm_length + a.forearm_length for a in track.robot.arms.values())
-        top = float(track.arm_points[next(iter(track.arm_points))][0, 0, 2]) + 0.8 * arm
-        self.badge = server.scene.add_label(
-            f"/badge_{index}", "", position=(track.offset[0], track.offset[1], top), anchor="bottom-center"
-        )
+        self._arm = max(a.upper_arm_length + a.forearm_length for a in track.robot.arms.values())
+        self.badge = server.scene.add_label(f"/badge_{index}", "", position=self._badge_at(0), anchor="bottom-center")
         points, colours = np.zeros((4, 2, 3), np.float32), np.zeros((4, 2, 3), np.uint8)
-        self.arms = server.scene.add_line_segments(f"/arms_{index}", points, colours, thickness=0.22 * arm)
+        self.arms = server.scene.add_line_segments(f"/arms_{index}", points, colours, thickness=0.22 * self._arm)
 
-    def _set_poses(self, handles: list[Any], q: np.ndarray) -> None:
-        """Set the joint frames whose pose changed since the last frame (the legs of a trajectory that
-        moves the arms stay as they are)."""
-        poses = joint_frame_poses(self.track.robot.model, self._data, self._links, q)
+    def _root_pose(self, q: np.ndarray, *, placed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The root link's pose in the scene at ``q``: a quaternion (w first) and a position [m] (the
+        floating base's pose, or the robot's mounting for a fixed base, moved by the track's offset);
+        ``placed``: the frames of ``self._data`` are already at ``q``."""
+        if self._root_id is None:
+            return _wxyz(self.track.robot.T_world_model), self.track.offset
+        if not placed:
+            pin.framesForwardKinematics(self.track.robot.model, self._data, q)
+        T = self._data.oMf[self._root_id]
+        return _wxyz(T), T.translation + self.track.offset
+
+    def _badge_at(self, frame: int) -> tuple[float, float, float]:
+        """Where the badge stands in ``frame`` [m]: above the robot's base, 0.8 arm lengths above a shoulder."""
+        shoulder_z = float(self.track.arm_points[next(iter(self.track.arm_points))][frame, 0, 2])
+        x, y = (self.track.offset if self.track.trajectory.base is None else self.root.position)[:2]
+        return (float(x), float(y), shoulder_z + 0.8 * self._arm)
+
+    def _set_poses(self, q: np.ndarray, cfg: np.ndarray) -> None:
+        """Set the root and the joint frames whose pose changed since the last frame (the legs of a
+        trajectory that moves the arms stay as they are)."""
+        if self._links is not None:
+            poses = joint_frame_poses(self.track.robot.model, self._data, self._links, q)
+        else:
+            poses = self._urdf_poses(cfg)
+        wxyz, position = self._root_pose(q, placed=self._links is not None)
+        root = np.r_[wxyz, position]
+        if self._root_last is None or np.abs(root - self._root_last).max() > 1e-12:
+            self.root.wxyz, self.root.position = wxyz, position
+            self._root_last = root
         last = self._last
         changed = np.arange(len(poses)) if last is None else np.flatnonzero(np.abs(poses - last).max(axis=1) > 1e-9)
         for k in changed.tolist():
-            handle = handles[k]
+            handle = self.frames[k]
             handle.wxyz, handle.position = poses[k, :4], poses[k, 4:]
         self._last = poses
+
+    def _urdf_poses(self, cfg: np.ndarray) -> np.ndarray:
+        """The joint frames' poses ``(J, 7)`` by yourdfpy (a link Pinocchio does not have as a frame)."""
+        if self._urdf is None:
+            self._urdf = load_visual_urdf(self.track.robot)
+        self._urdf.update_cfg(cfg)
+        poses = np.empty((len(self.frames), 7))
+        for row, (parent, child) in enumerate(zip(self.visual.parents, self.visual.children, strict=True)):
+            T = self._urdf.get_transform(child, parent)
+            poses[row, :4], poses[row, 4:] = pin.Quaternion(T[:3, :3]).coeffs()[[3, 0, 1, 2]], T[:3, 3]
+        return poses
 
     def pose(self, frame: int) -> None:
         """Move the meshes to the track's ``frame``."""
         self.shown = self.table[frame]
-        if self._handles is None:
-            self.urdf.update_cfg(self.shown)
-        else:
-            self._set_poses(self._handles, self.track.Q[frame])
+        self._set_poses(self.track.Q[frame], self.shown)
 
     def show(self, frame: TrackFrame) -> None:
         """Put the track's ``frame`` on the nodes: the meshes, the arms in their badge colours, the badge."""
@@ -149,6 +193,15 @@ class RobotNodes:
         points, colours = arm_segments(frame)
         self.arms.points, self.arms.colors = points, colours
         self.badge.text = _badge_text(frame)
+        if self.track.trajectory.base is not None:  # the badge walks with the robot
+            self.badge.position = self._badge_at(frame.frame)
+
+
+def _add_mesh(server: Any, name: str, mesh: VisualMesh, colour: tuple[float, float, float, float] | None) -> Any:
+    """One visual mesh: its GLB (its own colours), or one see-through colour (RGBA 0-1) over it."""
+    if colour is None:
+        return server.scene.add_glb(name, mesh.glb)
+    return server.scene.add_mesh_simple(name, mesh.vertices, mesh.faces, color=colour[:3], opacity=colour[3])
 
 
 class SkeletonNodes:
@@ -203,20 +256,25 @@ def add_paths(server: Any, scene: SceneModel) -> None:
 
 
 def scene_extent(scene: SceneModel) -> tuple[np.ndarray, float]:
-    """The centre of the scene's bodies ``(3,)`` [m] and its half width [m], for the ground and camera."""
-    ys = [float(t.offset[1]) for t in scene.tracks] + (
-        [float(scene.skeleton.points[0, 0, 1])] if scene.skeleton else []
-    )
-    centre = np.array([0.0, 0.5 * (min(ys) + max(ys)), 0.0])
+    """The centre of the scene's bodies ``(3,)`` [m] and its half width [m], for the ground and camera: every
+    robot's base over the whole clip (a floating base walks) and the skeleton's first keypoint in frame 0."""
+    xy = [t.offset[None, :2] for t in scene.tracks]
+    xy += [t.offset[None, :2] + t.trajectory.base[:, :2] for t in scene.tracks if t.trajectory.base is not None]
+    if scene.skeleton is not None:
+        xy.append(scene.skeleton.points[:1, 0, :2])
+    points = np.concatenate(xy)
+    low, high = points.min(axis=0), points.max(axis=0)
     arm = max(a.upper_arm_length + a.forearm_length for t in scene.tracks for a in t.robot.arms.values())
-    return centre, 0.5 * (max(ys) - min(ys)) + 2.0 * arm
+    return np.array([0.5 * (low[0] + high[0]), 0.5 * (low[1] + high[1]), 0.0]), 0.5 * float(
+        (high - low).max()
+    ) + 2.0 * arm
 
 
 def add_ground(server: Any, scene: SceneModel) -> None:
     """The ground grid under the bodies, and the initial camera: in front, a little above, all in view."""
     centre, half = scene_extent(scene)
     size = 2.0 * half
-    position = (0.0, float(centre[1]), scene.ground_z)
+    position = (float(centre[0]), float(centre[1]), scene.ground_z)
     server.scene.add_grid(
         "/ground", width=size, height=size, plane="xy", position=position, cell_size=size / 20.0, section_size=size / 4
     )

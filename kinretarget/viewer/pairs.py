@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinretarget.collision import SelfCollision
 from kinretarget.errors import InvalidInputError
-from kinretarget.robots import Robot
+
+if TYPE_CHECKING:
+    from kinretarget.collision import SelfCollision
+    from kinretarget.robots import Robot
 
 __all__ = ["ClosestPairs", "PairDistance"]
 
@@ -43,6 +46,8 @@ class ClosestPairs:
     def checker(self) -> SelfCollision:
         """The robot's self-collision checker (built once)."""
         if self._checker is None:
+            from kinretarget.collision import SelfCollision  # coal's models: only when pairs are asked for
+
             self._checker = SelfCollision.build(self.robot)
         return self._checker
 

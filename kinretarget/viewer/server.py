@@ -137,7 +137,11 @@ class Viewer:
         self.controls.frame.on_update(lambda _: self._from_slider())
         self.controls.cells.on_update(lambda _: self.show_cells(bool(self.controls.cells.value)))
         self._cells: list[Any] = []
-        self._show(0, pairs=True)
+        self._pairs_frame: int | None = None  # the frame the panel's closest pairs are of
+        # the pairs need the robots' collision models (coal, convex hulls): built when a browser first
+        # looks, not before the viewer is up
+        server.on_client_connect(lambda _: self._pairs_for_shown())
+        self._show(0, pairs=False)
 
     # -- the frame ---------------------------------------------------------------------------------
     @property
@@ -183,6 +187,13 @@ class Viewer:
             self.controls.status.content = "\n".join(lines)
             if pairs and self.settings.closest_pairs:
                 self.controls.pairs.content = self._pairs_text(frame)
+                self._pairs_frame = frame
+
+    def _pairs_for_shown(self) -> None:
+        """The closest pairs of the frame shown, unless they are on the panel already or it plays."""
+        with self._lock:
+            if self._pairs_frame != self._frame and not self.playing and not self._closed.is_set():
+                self._show(self._frame, pairs=True)
 
     def _pairs_text(self, frame: int) -> str:
         lines = ["**closest link pairs**"]
@@ -201,7 +212,8 @@ class Viewer:
         return out
 
     def state(self) -> dict[str, Any]:
-        """What the server shows now: the frame, per track its URDF configuration [rad] and badges, the
+        """What the server shows now: the frame, per track its URDF configuration [rad], its root link's
+        pose in the scene (``root_position`` [m], ``root_wxyz``: a floating base's pose) and badges, the
         skeleton's keypoints [m] (``None`` without one)."""
         with self._lock:
             frames = self.scene.frame(self._frame)
@@ -212,6 +224,8 @@ class Viewer:
                 "tracks": {
                     tf.label: {
                         "configuration": np.array(nodes.shown),
+                        "root_position": np.array(nodes.root.position),
+                        "root_wxyz": np.array(nodes.root.wxyz),
                         "badges": {s: b.text for s, b in tf.badges.items()},
                     }
                     for nodes, tf in zip(self.robots, frames, strict=True)
