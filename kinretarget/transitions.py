@@ -38,7 +38,14 @@ if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
 
-__all__ = ["ConfigurationCheck", "TransitionRepair", "colliding_segments", "free_path", "repair_transitions"]
+__all__ = [
+    "ConfigurationCheck",
+    "TransitionRepair",
+    "colliding_segments",
+    "edge_free",
+    "free_path",
+    "repair_transitions",
+]
 
 
 class ConfigurationCheck(Protocol):
@@ -87,7 +94,8 @@ def colliding_segments(checker: ConfigurationCheck, Q: np.ndarray, step: float =
     return out
 
 
-def _edge_free(checker: ConfigurationCheck, a: np.ndarray, b: np.ndarray, step: float) -> bool:
+def edge_free(checker: ConfigurationCheck, a: np.ndarray, b: np.ndarray, step: float) -> bool:
+    """Whether the straight move ``a -> b`` is free at samples at most ``step`` [rad] apart (``b`` included)."""
     n = max(math.ceil(float(np.abs(b - a).max()) / step), 1)
     s = np.linspace(0.0, 1.0, n + 1)[1:]
     return not bool(checker.in_collision_batch(a + s[:, None] * (b - a)).any())
@@ -120,7 +128,7 @@ def free_path(
     if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 1:
         raise InvalidInputError(f"max_samples must be a positive integer, got {max_samples!r}")
     a, b, differ = _free_endpoints(checker, q_a, q_b)
-    if differ.size == 0 or _edge_free(checker, a, b, step):
+    if differ.size == 0 or edge_free(checker, a, b, step):
         return np.stack([a, b])
     rng = np.random.default_rng(seed)
     path = _rrt_connect(checker, a, b, differ, step, rng, max_samples)
@@ -188,7 +196,7 @@ def _rrt_connect(
         d = target - nodes[i]
         far = float(np.abs(d).max())
         new = target if far <= reach else nodes[i] + d * (reach / far)
-        if not _edge_free(checker, full(nodes[i]), full(new), step):
+        if not edge_free(checker, full(nodes[i]), full(new), step):
             return -1, False
         trees[k].append(new)
         parents[k].append(i)
@@ -225,7 +233,7 @@ def _shortcut(
         if len(P) <= 2:
             break
         i, j = sorted(rng.choice(len(P), 2, replace=False))
-        if j - i > 1 and _edge_free(checker, P[i], P[j], step):
+        if j - i > 1 and edge_free(checker, P[i], P[j], step):
             P = P[: i + 1] + P[j:]
     return np.stack(P)
 

@@ -15,9 +15,17 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import kinretarget as kr
-from kinretarget.body.ankles import AnkleChain, rotation_pair, solve_ankles
+from kinretarget.body.ankles import AnkleChain, ankle_geometry, foot_placements, rotation_pair, solve_ankles
 from kinretarget.body.feet import robot_feet
-from kinretarget.body.limbs import R_CHAIN_WORLD, body_limbs, leg_chains, legs_view, whole_body_collision
+from kinretarget.body.limbs import (
+    R_CHAIN_WORLD,
+    body_limbs,
+    leg_chains,
+    legs_view,
+    track_batched,
+    whole_body_collision,
+)
+from kinretarget.body.retarget import _quaternions
 from kinretarget.body.stance import StanceParams, demonstrator_ground, detect_stance, phases
 from kinretarget.body.targets import BodyTargets, body_targets, leg_length
 from kinretarget.collision import SelfCollision
@@ -645,3 +653,83 @@ def test_targets_need_legs() -> None:
         body_targets(arms_only, robot("hoap"), soles("hoap"))
     with pytest.raises(InvalidInputError, match="has no legs"):
         body_targets(demo, robot("icub"), soles("hoap"))
+
+
+# -- the batched first pass ----------------------------------------------------------------------------------
+def _leg_paths(name: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """The legs' ankle targets (chain frame) and wanted swivels of :func:`clip`, as the whole body makes them."""
+    r = robot(name)
+    data = r.model.createData()
+    pin.framesForwardKinematics(r.model, data, r.q_neutral)
+    soles = {}
+    for side, foot in robot_feet(r).items():
+        M = data.oMf[foot.frame_id]
+        soles[side] = foot.p_foot_sole @ M.rotation.T + M.translation - data.oMf[foot.ankle_frame_id].translation
+    targets = body_targets(clip(), r, soles)
+    legs = legs_view(r).arms
+    paths = {side: targets.p_base_ankle(side) @ R_CHAIN_WORLD.T for side in SIDES}
+    wanted = {
+        side: elbow_swivel(targets.p_base_knee[side] @ R_CHAIN_WORLD.T, paths[side] - legs[side].shoulder)
+        for side in SIDES
+    }
+    return paths, wanted
+
+
+@pytest.mark.parametrize("name", ["g1", "talos", "hoap"])
+@pytest.mark.parametrize("step", [0.05, 0.01])
+def test_track_batched_is_the_selectors_track(name: str, step: float) -> None:
+    """The batched first pass picks what the selector picks frame by frame: the same statuses, swivels and
+    offsets, the same poses (g1's offset legs: within their refinement's tolerance), with the swivel cap at
+    the whole body's rate and at a tight one (most frames capped)."""
+    r = robot(name)
+    view = legs_view(r)
+    selector = PoseSelector(view, SelfCollision.build(view, margin=0.005), lower_elbow=False, max_swivel_step=step)
+    paths, wanted = _leg_paths(name)
+    T = next(iter(paths.values())).shape[0]
+    rest = np.tile(r.q_neutral, (T, 1))
+    rest[:, r.arms["left"].q_index[0]] = np.linspace(-0.5, 0.5, T)  # the rest is carried frame by frame
+    expected = selector.track(paths, r.q_neutral, swivels=wanted, rest=rest)
+    got = track_batched(selector, paths, r.q_neutral, wanted, rest)
+    np.testing.assert_allclose(got.q, expected.q, atol=1e-9)
+    for side in SIDES:
+        np.testing.assert_array_equal(got.status[side], expected.status[side], err_msg=side)
+        np.testing.assert_allclose(got.swivel[side], expected.swivel[side], atol=1e-9, err_msg=side)
+        np.testing.assert_allclose(got.offset[side], expected.offset[side], atol=1e-9, err_msg=side)
+
+
+@pytest.mark.parametrize("name", LEGGED)
+def test_foot_placements_are_pinocchios(name: str) -> None:
+    """The feet at any ankle angles from the geometry of one pass with the ankles at 0 (products of
+    exponentials, vectorised) are where Pinocchio puts them, for random legs and bases."""
+    r = robot(name)
+    rng = np.random.default_rng(5)
+    T = 40
+    Q = _random_legs(r, "left", T, rng)
+    Q[:, r.legs["right"].q_index] = rng.uniform(-0.5, 0.5, (T, 4))
+    Q[:, :3] = rng.normal(size=(T, 3))
+    geometry = ankle_geometry(r, chains(name), Q)
+    data = r.model.createData()
+    for side, chain in chains(name).items():
+        q_ankle = rng.uniform(chain.lower, chain.upper, (T, 2))
+        R, p = foot_placements(geometry[side], q_ankle)
+        for t in range(T):
+            q = Q[t].copy()
+            q[chain.q_index] = q_ankle[t]
+            pin.framesForwardKinematics(r.model, data, q)
+            np.testing.assert_allclose(R[t], data.oMf[chain.foot_frame_id].rotation, atol=1e-12)
+            np.testing.assert_allclose(p[t], data.oMf[chain.foot_frame_id].translation, atol=1e-12)
+
+
+def test_base_quaternions_are_pinocchios_and_continuous() -> None:
+    """The base's quaternions are ``pin.Quaternion``'s up to the sign, and the sign never flips between frames."""
+    rng = np.random.default_rng(2)
+    yaw = np.cumsum(rng.normal(0.0, 0.5, 500))
+    R = np.stack([_rot(np.array([0.0, 0.0, 1.0]), a) for a in yaw])
+    axes = rng.normal(size=(300, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    R = np.concatenate([R, np.stack([_rot(w, a) for w, a in zip(axes, rng.uniform(-3.0, 3.0, 300), strict=True)])])
+    q = _quaternions(R)
+    for t in range(R.shape[0]):
+        ref = pin.Quaternion(R[t]).coeffs()
+        assert min(np.abs(q[t] - ref).max(), np.abs(q[t] + ref).max()) < 1e-15
+    assert (np.einsum("ti,ti->t", q[1:], q[:-1]) >= 0.0).all()

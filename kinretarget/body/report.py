@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     from kinretarget.body.feet import Foot
     from kinretarget.continuity import PlanReport
 
-__all__ = ["FootPaths", "WholeBodyReport", "foot_paths"]
+__all__ = ["FootPaths", "WholeBodyReport", "foot_paths", "sole_paths"]
 
 _HELD, _ALTERNATIVE = int(PoseStatus.HELD), int(PoseStatus.ALTERNATIVE)
 
@@ -44,15 +44,23 @@ def foot_paths(robot: Robot, feet: Mapping[str, Foot], Q: np.ndarray) -> FootPat
     """The soles of ``feet`` along full configurations ``Q (T, nq)`` (with the base)."""
     model, data = robot.model, robot.model.createData()
     T = Q.shape[0]
-    centre = {side: np.empty((T, 3)) for side in feet}
-    lowest = {side: np.empty(T) for side in feet}
+    R = {side: np.empty((T, 3, 3)) for side in feet}
+    p = {side: np.empty((T, 3)) for side in feet}
     for t in range(T):
         pin.forwardKinematics(model, data, Q[t])
         for side, foot in feet.items():
             M = pin.updateFramePlacement(model, data, foot.frame_id)
-            corners = foot.p_foot_sole @ M.rotation.T + M.translation
-            centre[side][t] = M.rotation @ foot.p_foot_sole_centre + M.translation
-            lowest[side][t] = float(corners[:, 2].min())
+            R[side][t], p[side][t] = M.rotation, M.translation
+    return sole_paths(feet, R, p)
+
+
+def sole_paths(feet: Mapping[str, Foot], R: Mapping[str, np.ndarray], p: Mapping[str, np.ndarray]) -> FootPaths:
+    """The soles of ``feet`` given per side the foot frame's placements ``R (T, 3, 3)``, ``p (T, 3)`` [m]."""
+    centre, lowest = {}, {}
+    for side, foot in feet.items():
+        z = np.einsum("tj,kj->tk", R[side][:, 2, :], foot.p_foot_sole) + p[side][:, 2:3]  # corners' heights
+        lowest[side] = z.min(axis=1)
+        centre[side] = R[side] @ foot.p_foot_sole_centre + p[side]
     return FootPaths(centre, lowest)
 
 

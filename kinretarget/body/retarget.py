@@ -7,10 +7,14 @@
 2. the legs: a :class:`~kinretarget.poses.PoseSelector` of the robot seen with its legs as the limbs
    (:func:`~kinretarget.body.limbs.legs_view`): the ankle on the knee circle, the swivel pointing the
    knee where the demonstrator's points (in stance: along its foot), alternatives on the knee circle where
-   a pose breaks a limit or collides with the other leg or the trunk, held where none is valid;
+   a pose breaks a limit or collides with the other leg or the trunk, held where none is valid; with a
+   batched first pass (:func:`~kinretarget.body.limbs.track_batched`: the same poses, the per-frame
+   selection only where a pose is invalid);
 3. the ankles (:func:`~kinretarget.body.ankles.solve_ankles`): the sole flat in stance, the
    demonstrator's foot pitch in swing; a frame whose ankles made it collide takes the ankles of its
-   nearest valid neighbour (flagged);
+   nearest valid neighbour (flagged); one forward-kinematics pass of the legs
+   (:func:`~kinretarget.body.ankles.ankle_geometry`) gives the ankles, the soles' floor test, the lifts
+   and the feet's paths of the report;
 4. the arms: :class:`~kinretarget.retarget.Retargeter` (grids, pose selection on the elbow circle,
    continuity) with the legs' final poses as the rest of the body, so that the arms are checked against
    the legs (with the arms' margin);
@@ -39,11 +43,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pinocchio as pin
 
-from kinretarget.body.ankles import AnkleChain, solve_ankles
+from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, ankles_for, foot_placements
 from kinretarget.body.balance import balance
 from kinretarget.body.feet import Foot, robot_feet
-from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view
-from kinretarget.body.report import WholeBodyReport, foot_paths
+from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view, track_batched
+from kinretarget.body.report import FootPaths, WholeBodyReport, sole_paths
 from kinretarget.body.stance import StanceParams
 from kinretarget.body.targets import BodyTargets, body_targets
 from kinretarget.collision import SelfCollision
@@ -87,6 +91,7 @@ class WholeBodyRetargeter:
     _feet: dict[str, Foot] = field(init=False, repr=False)
     _ankles: dict[str, AnkleChain] = field(init=False, repr=False)
     _soles: dict[str, np.ndarray] = field(init=False, repr=False)
+    _data: pin.Data = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.arms, Retargeter):
@@ -111,6 +116,7 @@ class WholeBodyRetargeter:
             side: AnkleChain.build(robot, robot.spec.legs[side].ankle_joints, robot.spec.legs[side].foot_frame)
             for side in _SIDES
         }
+        self._data = robot.model.createData()
 
     @property
     def robot(self) -> Robot:
@@ -146,7 +152,7 @@ class WholeBodyRetargeter:
         for joint, angle in targets.torso.items():
             rest[:, robot.model.joints[robot.joint_id(joint)].idx_q] = angle
         legs, plan = self._legs(targets, rest)
-        Q_legs, ankle_error, lifted = self._soles_on_floor(targets, legs.q)
+        Q_legs, ankle_error, lifted, geometry = self._soles_on_floor(targets, legs.q)
         reverted, legs_invalid = self._keep_valid(Q_legs, legs.q)
         # the arms last, checked against the legs' final poses (arm-leg pairs at the arms' margin)
         arm_trajectory, arm_report = self.arms.retarget(demo, Q_legs[0], rest=Q_legs)
@@ -176,7 +182,7 @@ class WholeBodyRetargeter:
             lifted=lifted,
             held=held,
             invalid=invalid & ~held,
-            feet=foot_paths(self._robot, self._feet, Q),
+            feet=self._foot_paths(Q, Q_legs, geometry, targets),
             seconds=seconds,
             balance=balance(self._robot, Q, targets.stance, self._feet),
         )
@@ -195,73 +201,97 @@ class WholeBodyRetargeter:
             for side in _SIDES
         }
         q0 = _start(selector, paths, wanted, Q_arms[0])
-        track = selector.track(paths, q0, swivels=wanted, rest=Q_arms)
+        track = track_batched(selector, paths, q0, wanted, Q_arms)
         if self.continuity is None:
             return track, None
         return self.continuity.plan(selector, paths, track, stamps, q0, wanted)
 
     def _soles_on_floor(
         self, targets: BodyTargets, Q: np.ndarray
-    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, dict[str, AnkleGeometry]]:
         """The ankles of the legs' poses ``Q (T, nq)`` (step 3), and the frames lifted because a sole went
         into the floor (an ankle limit left it tilted; a swing foot turned otherwise than the demonstrator's).
 
         Returns:
             The configurations with the ankles, per foot the normal's error ``(T,)`` [rad], the ``(T,)``
-            frames lifted.
+            frames lifted, and per foot the ankles' geometry of the returned poses (base frame).
         """
         Q = Q.copy()
         error = {}
         lifted = np.zeros(Q.shape[0], dtype=bool)
+        base_z = targets.p_world_base[:, 2]
+        geometry = ankle_geometry(self._robot, self._ankles, Q, self._data)  # the one FK pass of both legs
         for side, chain in self._ankles.items():
             normals = targets.n_base_sole(side)
-            solution = solve_ankles(self._robot, chain, Q, normals)
+            normals /= np.linalg.norm(normals, axis=1)[:, None]
+            solution = ankles_for(chain, geometry[side], normals)
             Q[:, chain.q_index] = solution.q
             error[side] = solution.error
-            tilted = np.flatnonzero(self._below_floor(side, Q, targets.p_world_base[:, 2]))
+            tilted = np.flatnonzero(self._lowest(side, geometry[side], solution.q) + base_z < -_FLOOR_TOLERANCE)
             if tilted.size:
-                lifted[tilted] |= self._lift(side, Q, tilted, targets, normals)
-                error[side][tilted] = solve_ankles(self._robot, chain, Q[tilted], normals[tilted]).error
-        return Q, error, lifted
+                lifted[tilted] |= self._lift(side, Q, tilted, base_z, normals, geometry[side])
+                error[side][tilted] = ankles_for(chain, geometry[side].rows(tilted), normals[tilted]).error
+        return Q, error, lifted, geometry
 
-    def _below_floor(self, side: str, Q: np.ndarray, base_z: np.ndarray) -> np.ndarray:
-        """Per frame of ``Q (T, nq)`` (base at the origin, raised by ``base_z (T,)`` [m]), whether a corner
-        of the ``side`` sole is deeper than the tolerance below the floor."""
-        lowest = foot_paths(self._robot, {side: self._feet[side]}, Q).lowest[side]
-        out: np.ndarray = lowest + base_z < -_FLOOR_TOLERANCE
-        return out
+    def _lowest(self, side: str, g: AnkleGeometry, q: np.ndarray) -> np.ndarray:
+        """Per frame, the height ``(T,)`` [m] of the ``side`` sole's lowest corner (base frame) for the poses of
+        geometry ``g`` at ankle angles ``q (T, 2)``."""
+        R, p = foot_placements(g, q)
+        lowest: np.ndarray = sole_paths({side: self._feet[side]}, {side: R}, {side: p}).lowest[side]
+        return lowest
 
     def _lift(
-        self, side: str, Q: np.ndarray, frames: np.ndarray, targets: BodyTargets, normals: np.ndarray
+        self, side: str, Q: np.ndarray, frames: np.ndarray, base_z: np.ndarray, normals: np.ndarray, g: AnkleGeometry
     ) -> np.ndarray:
         """Frames whose tilted sole goes into the floor: the ankle raised until the lowest corner is on it
         (the heel or the toe lifts, as a person's does), the leg re-solved with its swivel, kept if valid;
-        in place. Returns which of ``frames`` were lifted."""
-        leg, chain, foot = self._selector.robot.arms[side], self._ankles[side], self._feet[side]
-        checker = self._checkers[1]
-        data = self._robot.model.createData()
+        ``Q`` and the geometry ``g`` in place, all frames at once. Returns which of ``frames`` were lifted."""
+        leg, chain = self._selector.robot.arms[side], self._ankles[side]
         out = np.zeros(frames.size, dtype=bool)
-        base_z = targets.p_world_base[:, 2]
-        for k, t in enumerate(frames):
-            q = Q[t].copy()
-            for _ in range(3):  # the shank turns a little as the ankle rises: a few rounds settle it
-                pin.framesForwardKinematics(self._robot.model, data, q)
-                M = data.oMf[foot.frame_id]
-                low = float((foot.p_foot_sole @ M.rotation.T + M.translation)[:, 2].min()) + base_z[t]
-                if low > -_FLOOR_TOLERANCE:
-                    break
-                ankle, _ = leg.forward_fast(q[leg.q_index][None, :])
-                target = ankle + np.array([[-low, 0.0, 0.0]])  # chain +x is the world's up
-                solution = leg.solve(target, previous=q[leg.q_index][None, :])
-                candidate = q.copy()
-                candidate[leg.q_index] = solution.q[0]
-                candidate[chain.q_index] = solve_ankles(self._robot, chain, candidate[None], normals[t : t + 1]).q[0]
-                if int(solution.status[0]) != 0 or checker.in_collision(candidate):
-                    break
-                q = candidate
-                out[k] = True
-            Q[t] = q
+        active = np.arange(frames.size)  # the frames still going down, as indices of ``frames``
+        for _ in range(3):  # the shank turns a little as the ankle rises: a few rounds settle it
+            t = frames[active]
+            low = self._lowest(side, g.rows(t), Q[t][:, chain.q_index]) + base_z[t]
+            down = low <= -_FLOOR_TOLERANCE
+            active, t, low = active[down], t[down], low[down]
+            if not active.size:
+                break
+            q_leg = np.ascontiguousarray(Q[t][:, leg.q_index])
+            ankle, _ = leg.forward_fast(q_leg)
+            ankle[:, 0] -= low  # chain +x is the world's up
+            solution = leg.solve(ankle, previous=q_leg)
+            candidate = Q[t]
+            candidate[:, leg.q_index] = solution.q
+            g_new = ankle_geometry(self._robot, {side: chain}, candidate, self._data)[side]
+            candidate[:, chain.q_index] = ankles_for(chain, g_new, normals[t], continuous=False).q
+            ok = np.flatnonzero(np.asarray(solution.status) == 0)
+            if ok.size:
+                ok = ok[~self._checkers[1].in_collision_batch(candidate[ok])]
+            Q[t[ok]] = candidate[ok]
+            g.put(t[ok], g_new.rows(ok))
+            out[active[ok]] = True
+            active = active[ok]
         return out
+
+    def _foot_paths(
+        self, Q: np.ndarray, Q_legs: np.ndarray, geometry: dict[str, AnkleGeometry], targets: BodyTargets
+    ) -> FootPaths:
+        """The soles along the final ``Q (T, nq)`` from the legs' ``geometry`` (of the poses ``Q_legs``; frames
+        whose legs changed since, the held ones, are measured again), turned and moved with the base."""
+        idx = np.concatenate([self._selector.robot.arms[side].q_index for side in _SIDES])
+        stale = np.flatnonzero((Q[:, idx] != Q_legs[:, idx]).any(axis=1))
+        if stale.size:
+            Q_base = Q[stale].copy()
+            Q_base[:, :7] = self._robot.q_neutral[:7]  # the base frame, as for the legs
+            for side, g in ankle_geometry(self._robot, self._ankles, Q_base, self._data).items():
+                geometry[side].put(stale, g)
+        R_world_base, p_world_base = targets.R_world_base, targets.p_world_base
+        R, p = {}, {}
+        for side, chain in self._ankles.items():
+            R_base, p_base = foot_placements(geometry[side], Q[:, chain.q_index])
+            R[side] = R_world_base @ R_base
+            p[side] = np.einsum("tij,tj->ti", R_world_base, p_base) + p_world_base
+        return sole_paths(self._feet, R, p)
 
     def _keep_valid(self, Q: np.ndarray, Q_flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Frames of ``Q`` the ankles made collide (legs' checker) take the ankle angles of the nearest valid
@@ -330,10 +360,34 @@ def _soles(robot: Robot, feet: dict[str, Foot]) -> dict[str, np.ndarray]:
 
 
 def _quaternions(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(T, 4)`` (x, y, z, w) of rotations ``R (T, 3, 3)``, sign-continuous."""
-    out = np.empty((R.shape[0], 4))
-    for t in range(R.shape[0]):
-        out[t] = pin.Quaternion(R[t]).coeffs()
-        if t and out[t] @ out[t - 1] < 0.0:
-            out[t] = -out[t]
+    """Unit quaternions ``(T, 4)`` (x, y, z, w) of rotations ``R (T, 3, 3)``, sign-continuous (Eigen's rule,
+    as ``pin.Quaternion(R)``, vectorised)."""
+    T = R.shape[0]
+    out = np.empty((T, 4))
+    trace = np.trace(R, axis1=1, axis2=2)
+    pos = trace > 0.0
+    t = np.sqrt(np.where(pos, trace, 0.0) + 1.0)
+    out[:, 3] = 0.5 * t
+    h = 0.5 / t
+    out[:, 0], out[:, 1], out[:, 2] = ((R[:, 2, 1] - R[:, 1, 2]) * h, (R[:, 0, 2] - R[:, 2, 0]) * h,
+                                       (R[:, 1, 0] - R[:, 0, 1]) * h)  # fmt: skip
+    d = np.diagonal(R, axis1=1, axis2=2)
+    i_all = np.where(d[:, 1] > d[:, 0], 1, 0)
+    i_all = np.where(d[:, 2] > d[np.arange(T), i_all], 2, i_all)
+    for i in range(3):  # the largest diagonal entry's axis first where the trace is not positive
+        rows = np.flatnonzero(~pos & (i_all == i))
+        if not rows.size:
+            continue
+        j, k = (i + 1) % 3, (i + 2) % 3
+        M = R[rows]
+        t = np.sqrt(M[:, i, i] - M[:, j, j] - M[:, k, k] + 1.0)
+        h = 0.5 / t
+        out[rows, i] = 0.5 * t
+        out[rows, 3] = (M[:, k, j] - M[:, j, k]) * h
+        out[rows, j] = (M[:, j, i] + M[:, i, j]) * h
+        out[rows, k] = (M[:, k, i] + M[:, i, k]) * h
+    # a frame's sign flips where the signs of the dot products with the previous frames flipped an odd
+    # number of times (the loop's rule: flip where the dot with the previous, flipped, frame is negative)
+    flips = np.concatenate([[0], np.cumsum(np.einsum("ti,ti->t", out[1:], out[:-1]) < 0.0)]) % 2
+    out[flips == 1] *= -1.0
     return out

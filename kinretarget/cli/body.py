@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 from kinretarget.outputs import OutputSet
 
 if TYPE_CHECKING:
+    from kinretarget.body.executable import WholeBodyExecutable
     from kinretarget.body.report import WholeBodyReport
     from kinretarget.demonstration import Demonstration
     from kinretarget.options import MappingName
@@ -17,8 +18,9 @@ if TYPE_CHECKING:
 
 __all__ = ["WHOLE_BODY_SUFFIXES", "retarget_whole_body", "simulate_whole_body", "write_whole_body"]
 
-#: The files of a whole-body clip: trajectory (format 2, with the base), report, joints and balance plots.
-WHOLE_BODY_SUFFIXES = (".npz", ".csv", "_report.json", "_joints.png", "_balance.png")
+#: The files of a whole-body clip: trajectory (format 2, with the base), report, joints and balance plots, and
+#: what making it executable did (when it was made executable).
+WHOLE_BODY_SUFFIXES = (".npz", ".csv", "_report.json", "_joints.png", "_balance.png", "_executable.json")
 
 
 def _joint_groups(robot: Robot) -> dict[str, list[str]]:
@@ -29,9 +31,17 @@ def _joint_groups(robot: Robot) -> dict[str, list[str]]:
 
 
 def write_whole_body(
-    trajectory: JointTrajectory, report: WholeBodyReport, robot: Robot, out: Path, stem: str
+    trajectory: JointTrajectory,
+    report: WholeBodyReport,
+    robot: Robot,
+    out: Path,
+    stem: str,
+    done: WholeBodyExecutable | None = None,
 ) -> OutputSet:
-    """The files of :data:`WHOLE_BODY_SUFFIXES`, written as one set."""
+    """The files of :data:`WHOLE_BODY_SUFFIXES`, written as one set (``_executable.json`` when ``done``)."""
+    import json
+
+    from kinretarget.atomic import atomic_write_text
     from kinretarget.viz import plot_balance, plot_joints
 
     with OutputSet(out, stem) as files:
@@ -40,7 +50,12 @@ def write_whole_body(
         report.save_json(files.path("_report.json"))
         plot_joints(trajectory, robot, files.path("_joints.png"), _joint_groups(robot))
         if report.balance is not None:
-            plot_balance(report.balance, files.path("_balance.png"), time=trajectory.time, title=stem)
+            # the balance is per retargeted frame, at the demonstration's time stamps
+            plot_balance(report.balance, files.path("_balance.png"), time=report.targets.time, title=stem)
+        if done is not None:
+            atomic_write_text(files.path("_executable.json"), json.dumps(done.summary(), indent=1))
+    if done is None:  # a previous run's would describe another trajectory
+        files.final("_executable.json").unlink(missing_ok=True)
     return files
 
 
@@ -64,6 +79,39 @@ def _summary_lines(report: WholeBodyReport) -> list[str]:
     return lines
 
 
+def _executable_lines(done: WholeBodyExecutable) -> list[str]:
+    """What :func:`~kinretarget.body.executable.make_whole_body_executable` did, as printed lines."""
+    m, before, after = done.moves, done.before, done.after
+    limbs = sorted({side for v in m.repaired.values() for side in v})
+    lines = [
+        f"moves between frames: {len(m.colliding)} of {m.moves} collided, {len(m.repaired)} replaced by "
+        f"collision-free detours ({', '.join(limbs) or 'no limb'}; {m.inserted} frames inserted"
+        + (f"; {len(m.stance_kept)} with the stance legs kept on their moves)" if m.stance_kept else ")")
+    ]
+    if m.failed:
+        left = "; ".join(f"move {k}: {', '.join(v)}" for k, v in list(m.failed.items())[:5])
+        lines.append(
+            f"warning: {len(m.failed)} move(s) still collide ({len(m.leg_only)} where only legs in stance collide, "
+            f"which are not moved): {left}" + (" ..." if len(m.failed) > 5 else "")
+        )
+    speed, turn = done.caps
+    lines.append(
+        f"steps above a joint's velocity limit: {before.steps_over} -> {after.steps_over} (at most "
+        f"{before.velocity_ratio:.2f} -> {after.velocity_ratio:.2f} x a limit); base steps above {speed:g} m/s or "
+        f"{turn:g} rad/s: {before.base_steps_over} -> {after.base_steps_over}"
+    )
+    timing = done.retiming
+    if timing is not None:
+        lines.append(
+            f"retimed {before.duration:.2f} s -> {after.duration:.2f} s: {timing.steps_slowed} steps slowed to the "
+            f"velocity limits, the base caps and the effort limits' share (the motion needed up to "
+            f"{timing.effort_ratio[0]:.2f} x {timing.effort_joint}'s effort limit, now {timing.effort_ratio[1]:.2f})"
+        )
+    else:
+        lines.append(f"time stamps kept ({after.duration:.2f} s): the steps above a limit are not slowed")
+    return lines
+
+
 def simulate_whole_body(trajectory: JointTrajectory, robot: Robot, stem: Path) -> bool:
     """Execute with the base driven along the plan, then with a free base; print both summaries and write
     them (``<stem>_execution.json``). Returns whether the kinematic-base execution is feasible."""
@@ -84,9 +132,20 @@ def simulate_whole_body(trajectory: JointTrajectory, robot: Robot, stem: Path) -
 
 
 def retarget_whole_body(
-    demo: Demonstration, source: Path, robot: Robot, out: Path, *, mapping: MappingName, snap: bool, progress: bool
+    demo: Demonstration,
+    source: Path,
+    robot: Robot,
+    out: Path,
+    *,
+    mapping: MappingName,
+    snap: bool,
+    progress: bool,
+    keep_time: bool = False,
+    executable: bool = True,
 ) -> tuple[JointTrajectory, Path]:
-    """Retarget the whole body of ``demo`` onto ``robot``, write the files, print what was done.
+    """Retarget the whole body of ``demo`` onto ``robot``, make it executable
+    (:func:`~kinretarget.body.executable.make_whole_body_executable`: collision-free moves, retimed unless
+    ``keep_time``; skipped unless ``executable``), write the files, print what was done.
 
     Raises:
         InvalidInputError: the robot has no legs or a fixed base, or the clip has no leg keypoints.
@@ -101,8 +160,18 @@ def retarget_whole_body(
     trajectory, report = retargeter.retarget(demo)
     for line in _summary_lines(report):
         print(line)
+    done = None
+    if executable:
+        from kinretarget.body.executable import BodyChecker, make_whole_body_executable
+
+        checker = BodyChecker(robot, leg_margin=retargeter.leg_margin)  # the frames' own checks
+        trajectory, done = make_whole_body_executable(
+            trajectory, robot, checker, stance=report.targets.stance, keep_time=keep_time
+        )
+        for line in _executable_lines(done):
+            print(line)
     stem = f"{source.stem}_{robot.name}_whole"
-    files = write_whole_body(trajectory, report, robot, out, stem)
+    files = write_whole_body(trajectory, report, robot, out, stem, done)
     for suffix in WHOLE_BODY_SUFFIXES:
         if files.final(suffix).exists():
             print(f"  wrote {files.final(suffix)}")

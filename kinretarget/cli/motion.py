@@ -217,7 +217,14 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
         demo, source = _read_clip(args.input, args.skeleton)
         robot = robot_from_arg(args.robot)
         whole, stem = retarget_whole_body(
-            demo, source, robot, out, mapping=args.mapping, snap=args.snap, progress=not args.quiet
+            demo,
+            source,
+            robot,
+            out,
+            mapping=args.mapping,
+            snap=args.snap,
+            progress=not args.quiet,
+            keep_time=args.keep_time,
         )
         if args.simulate:
             simulate_whole_body(whole, robot, stem)
