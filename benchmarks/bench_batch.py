@@ -59,8 +59,11 @@ def _warm(robot: str, mapping: str, dask_worker: object = None) -> int:
     return os.getpid()
 
 
-def on_dask(workers: int, todo: list, out: Path, task: object = None) -> tuple[float, float, list]:
-    """(start + warm-up time [s], run time [s], outcomes) of ``todo`` on a local cluster of ``workers``."""
+def on_dask(
+    workers: int, todo: list, out: Path, task: object = None, chunk: int | None = None
+) -> tuple[float, float, list]:
+    """(start + warm-up time [s], run time [s], outcomes) of ``todo`` on a local cluster of ``workers``, ``chunk``
+    jobs per task (default: ``chunk_size``, as ``retarget_corpus`` cuts them)."""
     from kinretarget.batch import dask_engine as engine
 
     t0 = time.perf_counter()
@@ -68,7 +71,8 @@ def on_dask(workers: int, todo: list, out: Path, task: object = None) -> tuple[f
         client.run(_warm, "hoap", "nusm")
         started = time.perf_counter() - t0
         t1 = time.perf_counter()
-        kwargs = {} if task is None else {"task": task}
+        kwargs: dict[str, object] = {} if task is None else {"task": task}
+        kwargs["chunk"] = engine.chunk_size(len(todo), workers) if chunk is None else chunk
         outcomes = engine.run_futures(client, todo, out, lambda o: None, **kwargs)
         return started, time.perf_counter() - t1, outcomes
 
@@ -78,9 +82,10 @@ def main() -> None:  # long: one measurement after the other, printed as it goes
     parser.add_argument("--clips", type=int, default=0, help="use the first N clips (default: all)")
     parser.add_argument("--plots", action="store_true", help="draw each clip's two plots, as kinretarget retarget")
     parser.add_argument("--tasks", type=int, default=10_000, help="no-op tasks of the scheduler run")
+    parser.add_argument("--chunk", type=int, default=None, help="jobs per Dask task (default: chunk_size)")
     args = parser.parse_args()
     from kinretarget.batch import Job, JobOptions, job_hash
-    from kinretarget.batch.dask_engine import noop_task
+    from kinretarget.batch.dask_engine import chunk_size, noop_task
     from kinretarget.batch.run import run_in_process
     from kinretarget.batch.worker import RobotTools
 
@@ -113,14 +118,15 @@ def main() -> None:  # long: one measurement after the other, printed as it goes
     idle: dict[int, float] = {}
     cpu: dict[int, float] = {}
     for workers in (1, 2):
-        started, t_run, outcomes = on_dask(workers, todo, scratch / f"dask{workers}")
+        started, t_run, outcomes = on_dask(workers, todo, scratch / f"dask{workers}", chunk=args.chunk)
         times[workers] = t_run
         ok = sum(o.status == "done" for o in outcomes)
         # the time the worker was not inside a job: submission, scheduling, transfer, result handling
         idle[workers] = (workers * t_run - sum(o.seconds for o in outcomes)) / len(todo)
         cpu[workers] = sum(o.cpu_seconds for o in outcomes) / len(todo)
         print(
-            f"dask, {workers} worker(s): started and warmed in {started:.1f} s; {ok} done in {t_run:.1f} s: "
+            f"dask, {workers} worker(s), {args.chunk or chunk_size(len(todo), workers)} jobs per task: started and "
+            f"warmed in {started:.1f} s; {ok} done in {t_run:.1f} s: "
             f"{len(todo) / t_run:.2f} clips/s, {frames / t_run:,.0f} frames/s, {t_loop / t_run:.2f}x the loop; "
             f"time outside the jobs {idle[workers] * 1000:.1f} ms per clip and worker"
         )
@@ -138,12 +144,13 @@ def main() -> None:  # long: one measurement after the other, printed as it goes
         f"{2 * loop_cpu / cpu[2]:.2f}x the loop (2 x loop CPU / worker CPU, before scheduling and the last clips)"
     )
     many = [todo[i % len(todo)] for i in range(args.tasks)]
-    started, t_run, outcomes = on_dask(2, many, scratch / "noop", task=noop_task)
-    print(
-        f"scheduler: {len(outcomes):,} no-op tasks carrying real jobs on 2 workers in {t_run:.1f} s: "
-        f"{t_run / len(outcomes) * 1000:.2f} ms per task ({len(outcomes) / t_run:,.0f} tasks/s), "
-        f"{t_run / len(outcomes) / med_retarget:.1%} of the median clip's retargeting"
-    )
+    for chunk in (1, args.chunk or chunk_size(len(many), 2)):
+        started, t_run, outcomes = on_dask(2, many, scratch / "noop", task=noop_task, chunk=chunk)
+        print(
+            f"scheduler: {len(outcomes):,} no-op jobs carrying real jobs on 2 workers, {chunk} per task, in "
+            f"{t_run:.1f} s: {t_run / len(outcomes) * 1000:.2f} ms per job ({len(outcomes) / t_run:,.0f} jobs/s), "
+            f"{t_run / len(outcomes) / med_retarget:.1%} of the median clip's retargeting"
+        )
     print(f"outputs in {scratch}")
 
 

@@ -159,6 +159,28 @@ def _untimed(report: object) -> object:
     return report
 
 
+def test_chunked_tasks_give_each_job_its_own_outcome_and_the_same_outputs(
+    first_run: dict, corpus: Path, cluster: distributed.LocalCluster, tools: RobotTools, tmp_path: Path
+) -> None:
+    from dataclasses import replace
+
+    from kinretarget.batch.dask_engine import MAX_CHUNK, TASKS_PER_WORKER, chunk_size
+
+    # three jobs to a task: a broken clip fails its job, never its chunk's others
+    settings = replace(_settings(cluster), chunk=3)
+    summary = retarget_corpus(corpus, tmp_path, settings, report=None, tools=tools)
+    t = summary.totals()
+    assert (t["jobs"], t["done"], t["failed"]) == (5, 3, 2) and "3 jobs per task" in summary.engine
+    for o in summary.finished:
+        a, b = (JointTrajectory.load(d / f"{o.key}.npz") for d in (tmp_path, first_run["out"]))
+        assert np.array_equal(a.positions, b.positions) and np.array_equal(a.time, b.time)
+    # enough tasks per worker to even out the end, never more than MAX_CHUNK jobs in one
+    assert chunk_size(5, 2) == 1 and chunk_size(193, 2) == 193 // (2 * TASKS_PER_WORKER)
+    assert chunk_size(10_000, 2) == MAX_CHUNK and chunk_size(0, 4) == 1
+    with pytest.raises(InvalidInputError, match="--chunk"):
+        replace(settings, chunk=0)
+
+
 def test_a_second_run_skips_everything_done(
     first_run: dict, corpus: Path, cluster: distributed.LocalCluster, tools: RobotTools
 ) -> None:

@@ -5,6 +5,10 @@ it is missing. Each worker holds its :class:`~kinretarget.batch.worker.RobotTool
 so a robot's grids, collision models and kernels load once per worker process. A worker process that dies
 (killed, out of memory) is restarted by its nanny, and the scheduler gives its jobs to another worker, up
 to ``distributed.scheduler.allowed-failures`` times per job; past that the job fails with the reason.
+
+A task carries a *chunk* of jobs (:func:`chunk_size`): a Dask task costs a few milliseconds of scheduling
+and transfer, 10 % of a short Bandai clip's retargeting, so short clips travel several to a task; each job
+of a chunk still has its own outcome, written outputs and retries (a chunk whose worker died runs again).
 """
 
 from __future__ import annotations
@@ -20,7 +24,17 @@ from distributed import Client, Future, KilledWorker, LocalCluster, Worker, Work
 from kinretarget.batch.jobs import Job, Outcome
 from kinretarget.batch.worker import RobotTools, run_job
 
-__all__ = ["PLUGIN_NAME", "ToolsPlugin", "connect", "noop_task", "retarget_task", "run_futures", "worker_tools"]
+__all__ = [
+    "PLUGIN_NAME",
+    "TASKS_PER_WORKER",
+    "ToolsPlugin",
+    "chunk_size",
+    "connect",
+    "noop_task",
+    "retarget_task",
+    "run_futures",
+    "worker_tools",
+]
 
 PLUGIN_NAME = "kinretarget-robot-tools"
 #: The worker processes' environment: one numba and BLAS thread each, since the engine spreads the clips;
@@ -32,6 +46,21 @@ WORKER_ENV = {
     "MKL_NUM_THREADS": "1",
     "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
 }
+
+
+#: Tasks per worker a batch is cut into at least (:func:`chunk_size`): enough for the last tasks to even out
+#: between workers, few enough that the scheduling cost is shared by several jobs.
+TASKS_PER_WORKER = 8
+#: The most jobs in one task: a long corpus keeps a progress line that moves.
+MAX_CHUNK = 16
+
+Task = Callable[[Job, Path, str], Outcome]
+
+
+def chunk_size(jobs: int, workers: int) -> int:
+    """Jobs per task for ``jobs`` jobs on ``workers`` workers: at least :data:`TASKS_PER_WORKER` tasks per
+    worker, at most :data:`MAX_CHUNK` jobs per task, at least 1."""
+    return max(1, min(MAX_CHUNK, jobs // max(1, workers * TASKS_PER_WORKER)))
 
 
 class ToolsPlugin(WorkerPlugin):
@@ -94,29 +123,35 @@ def connect(workers: int, address: str | None, retries: int) -> Iterator[Client]
         yield client
 
 
+def _run_chunk(task: Task, jobs: Sequence[tuple[Job, str]], out: Path) -> list[Outcome]:
+    """The jobs of one chunk, one after the other, on the worker that runs it."""
+    return [task(job, out, digest) for job, digest in jobs]
+
+
 def run_futures(
     client: Client,
     jobs: Sequence[tuple[Job, str]],
     out: Path,
     on_outcome: Callable[[Outcome], None],
-    task: Callable[[Job, Path, str], Outcome] = retarget_task,
+    task: Task = retarget_task,
+    chunk: int = 1,
 ) -> list[Outcome]:
-    """Submit every ``(job, digest)``, call ``on_outcome`` as each ends; returns the outcomes.
+    """Submit every ``(job, digest)``, ``chunk`` jobs to a task; call ``on_outcome`` for each job as its task
+    ends; returns the outcomes.
 
     A job whose workers kept dying ends ``failed`` with that reason. On ``KeyboardInterrupt`` the jobs not
     yet finished are cancelled and the interrupt is raised again (the caller writes the summary so far).
     """
-    # one map call: the tasks travel to the scheduler in one message, not one round per job
-    futures: list[Future] = client.map(
-        task, [job for job, _ in jobs], [out] * len(jobs), [digest for _, digest in jobs], pure=False
-    )
-    keys: dict[object, Job] = {future.key: job for future, (job, _) in zip(futures, jobs, strict=True)}
+    chunks = [list(jobs[i : i + max(1, chunk)]) for i in range(0, len(jobs), max(1, chunk))]
+    # one map call: the tasks travel to the scheduler in one message, not one round per task
+    futures: list[Future] = client.map(_run_chunk, [task] * len(chunks), chunks, [out] * len(chunks), pure=False)
+    keys: dict[object, list[Job]] = {f.key: [job for job, _ in c] for f, c in zip(futures, chunks, strict=True)}
     outcomes: list[Outcome] = []
     try:
         for future in as_completed(futures):
-            outcome = _outcome(future, keys[future.key])
-            outcomes.append(outcome)
-            on_outcome(outcome)
+            for outcome in _outcomes(future, keys[future.key]):
+                outcomes.append(outcome)
+                on_outcome(outcome)
     finally:
         pending = [f for f in futures if not f.done()]
         if pending:
@@ -124,13 +159,15 @@ def run_futures(
     return outcomes
 
 
-def _outcome(future: Future, job: Job) -> Outcome:
+def _outcomes(future: Future, jobs: list[Job]) -> list[Outcome]:
+    """The outcome of each job of a chunk's task (all failed with the reason when the task itself failed)."""
     try:
         result = future.result()
     except KilledWorker as exc:
-        return Outcome(job.key, "failed", f"its worker died on every try (KilledWorker: {exc})")
+        return [Outcome(job.key, "failed", f"its worker died on every try (KilledWorker: {exc})") for job in jobs]
     except Exception as exc:  # the task itself cannot fail (run_job catches), but its transport can
-        return Outcome(job.key, "failed", f"{type(exc).__name__}: {str(exc).strip()[:200]}")
-    if not isinstance(result, Outcome):
-        return Outcome(job.key, "failed", f"the task returned {type(result).__name__}, not an Outcome")
+        return [Outcome(job.key, "failed", f"{type(exc).__name__}: {str(exc).strip()[:200]}") for job in jobs]
+    if not (isinstance(result, list) and len(result) == len(jobs) and all(isinstance(o, Outcome) for o in result)):
+        what = type(result).__name__
+        return [Outcome(job.key, "failed", f"the task returned {what}, not {len(jobs)} Outcomes") for job in jobs]
     return result

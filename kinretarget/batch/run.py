@@ -41,6 +41,9 @@ class BatchSettings:
     """How often a job whose worker died is tried on another before it fails (local cluster)."""
     engine: bool = True
     """``False``: run the jobs one by one in this process (no Dask needed; the baseline of the benchmark)."""
+    chunk: int | None = None
+    """Jobs per Dask task (default: :func:`~kinretarget.batch.dask_engine.chunk_size`, from the jobs and the
+    workers)."""
 
     def __post_init__(self) -> None:
         if not self.robots:
@@ -49,6 +52,8 @@ class BatchSettings:
             raise InvalidInputError(f"--workers must be at least 1, got {self.workers}")
         if self.retries < 0:
             raise InvalidInputError(f"--retries must be 0 or more, got {self.retries}")
+        if self.chunk is not None and self.chunk < 1:
+            raise InvalidInputError(f"--chunk must be at least 1 job per task, got {self.chunk}")
 
 
 def make_jobs(clips: Sequence[Clip], robots: Sequence[str], options: JobOptions) -> list[Job]:
@@ -137,8 +142,10 @@ def _run_jobs(
         return
     workers = settings.workers or os.cpu_count() or 1
     with engine.connect(workers, settings.address, settings.retries) as client:
-        collect.engine = f"dask, {len(client.scheduler_info()['workers'])} workers"
-        engine.run_futures(client, todo, out, collect)
+        n = len(client.scheduler_info()["workers"])
+        chunk = settings.chunk if settings.chunk is not None else engine.chunk_size(len(todo), n)
+        collect.engine = f"dask, {n} workers, {chunk} jobs per task"
+        engine.run_futures(client, todo, out, collect, chunk=chunk)
 
 
 def retarget_corpus(

@@ -23,6 +23,7 @@ def _cmd_retarget_batch(args: argparse.Namespace) -> int:
         address=args.address,
         retries=args.retries,
         engine=not args.in_process,
+        chunk=args.chunk,
     )
 
     def report(line: str) -> None:
@@ -61,6 +62,9 @@ def add_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     p.add_argument("--out", required=True, help="output folder: <out>/<robot>/<clip>_<robot>.* and summary.json/.md")
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: the machine's cores)")
     p.add_argument("--address", default=None, help="join an existing Dask scheduler (tcp://host:8786)")
+    p.add_argument(
+        "--chunk", type=int, default=None, help="jobs per Dask task (default: from the jobs and workers, at most 16)"
+    )
     p.add_argument("--simulate", action="store_true", help="also execute each trajectory in PyBullet")
     p.add_argument(
         "--retries", type=int, default=3, help="tries of a job on another worker when its worker dies (default 3)"
