@@ -232,6 +232,32 @@ def test_report_figures_agree_with_forward_kinematics(name: str, tmp_path: Path)
     assert data["per_frame"]["invalid"] == [0] * N_FRAMES
 
 
+def test_an_arm_the_first_frame_s_legs_put_in_collision_starts_clear_of_them() -> None:
+    from kinretarget.body.retarget import _arms_clear
+
+    # romeo's left thigh rolled into its hanging hand (as some Bandai clips' first frames do)
+    w = retargeter("romeo")
+    robot, checker = w.robot, w.arms.selector.checker
+    assert checker is not None
+    q = robot.q_neutral.copy()
+    q[robot.model.joints[robot.joint_id("LHipRoll")].idx_q] = 0.2
+    assert checker.arm_in_collision("left", q) and not checker.arm_in_collision("right", q)
+    clear = _arms_clear(checker, q)
+    assert not checker.arm_in_collision("left", clear) and not checker.in_collision(clear)
+    moved = np.flatnonzero(clear != q)
+    # one joint of the left arm, by the smallest step that clears it (0.05 rad steps), inside its limits
+    assert len(moved) == 1 and moved[0] in robot.arms["left"].q_index
+    step = abs(clear[moved[0]] - q[moved[0]])
+    for smaller in np.arange(1, round(step / 0.05)) * 0.05:
+        for i in robot.arms["left"].q_index:
+            for sign in (1.0, -1.0):
+                candidate = q.copy()
+                candidate[i] += sign * smaller
+                inside = robot.model.lowerPositionLimit[i] <= candidate[i] <= robot.model.upperPositionLimit[i]
+                assert not inside or checker.arm_in_collision("left", candidate)
+    np.testing.assert_array_equal(_arms_clear(checker, robot.q_neutral), robot.q_neutral)  # nothing to clear
+
+
 def test_the_arms_retargeter_carries_the_rest_it_is_given() -> None:
     """``Retargeter.retarget(rest=...)``: the arms' trajectory holds each frame's other joints (the legs) as
     given, and its arms are checked against them (none of its frames collides with those legs)."""

@@ -19,9 +19,10 @@
    continuity) with the legs' final poses as the rest of the body, so that the arms are checked against
    the legs (with the arms' margin);
 5. a last check of every frame with both checkers (the arms' and the legs'); a frame that fails takes the
-   previous valid frame's joints (flagged ``held``): none on the bundled clip; where an arm has no valid
-   pose beside a leg from the first frame on (romeo's hanging hand at its thigh on some Bandai clips), the
-   clip holds the neutral posture while the base moves: reported, not hidden.
+   previous valid frame's joints (flagged ``held``): none on the bundled clip. An arm that the first
+   frame's legs put in collision (romeo's hanging hand in its thigh on some Bandai clips) starts from the
+   smallest single-joint move that clears it (:func:`_arms_clear`): from the colliding pose it would hold
+   it, and the clip would hold the neutral posture while the base moved.
 
 The legs are selected frame by frame: the lookahead plan of the arms (``continuity``) can be given, but
 on the legs it chose knee-backward branches on g1 (hip yaw to 2.4 rad) that the frame-by-frame selection
@@ -38,6 +39,7 @@ frame, which assumes a still torso).
 from __future__ import annotations
 
 import time as _time
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -155,7 +157,8 @@ class WholeBodyRetargeter:
         Q_legs, ankle_error, lifted, geometry = self._soles_on_floor(targets, legs.q)
         reverted, legs_invalid = self._keep_valid(Q_legs, legs.q)
         # the arms last, checked against the legs' final poses (arm-leg pairs at the arms' margin)
-        arm_trajectory, arm_report = self.arms.retarget(demo, Q_legs[0], rest=Q_legs)
+        q_start = _arms_clear(self._checkers[0], Q_legs[0])
+        arm_trajectory, arm_report = self.arms.retarget(demo, q_start, rest=Q_legs)
         Q = arm_trajectory.configurations(robot)
         # each pose was checked when it was chosen; a held arm (its last valid pose) meets legs that moved on
         arm_held = np.zeros(T, dtype=bool)
@@ -164,6 +167,7 @@ class WholeBodyRetargeter:
         invalid = legs_invalid.copy()
         if arm_held.any() and self._checkers[0] is not None:
             invalid[arm_held] |= self._checkers[0].in_collision_batch(Q[arm_held])
+            self._clear_held(Q, invalid & arm_held & ~legs_invalid, invalid)
         held = _hold_invalid(Q, invalid, robot.q_neutral)
         Q[:, :3] = targets.p_world_base
         Q[:, 3:7] = _quaternions(targets.R_world_base)
@@ -187,6 +191,23 @@ class WholeBodyRetargeter:
             balance=balance(self._robot, Q, targets.stance, self._feet),
         )
         return trajectory, report
+
+    def _clear_held(self, Q: np.ndarray, frames: np.ndarray, invalid: np.ndarray) -> None:
+        """The held arms of ``frames`` ``(T,)`` (their last valid pose, which the legs have since met) moved
+        clear of the legs (:func:`_arms_clear`), in place; ``invalid`` is updated. A run of such frames keeps
+        the previous frame's cleared arms while they stay valid, so that the arm does not flicker."""
+        arms = np.concatenate([arm.q_index for arm in self._robot.arms.values()])
+        previous: np.ndarray | None = None
+        for t in np.flatnonzero(frames):
+            if previous is not None and frames[t - 1]:
+                kept = Q[t].copy()
+                kept[arms] = previous[arms]
+                if not self.in_collision(kept[None])[0]:
+                    Q[t], invalid[t], previous = kept, False, kept
+                    continue
+            Q[t] = _arms_clear(self._checkers[0], Q[t])
+            invalid[t] = bool(self.in_collision(Q[t : t + 1])[0])
+            previous = Q[t].copy()
 
     def _legs(self, targets: BodyTargets, Q_arms: np.ndarray) -> tuple[TrackResult, PlanReport | None]:
         """The legs' valid poses (step 3) with the arms' configurations ``Q_arms (T, nq)`` as the rest."""
@@ -316,6 +337,39 @@ class WholeBodyRetargeter:
                 Q[t, idx] = Q_flat[t, idx]
                 still[t] = legs.in_collision(Q[t])
         return bad, still
+
+
+#: [rad] the single-joint moves :func:`_arms_clear` tries, smallest first
+_CLEAR_STEPS = np.arange(1, 17) * 0.05
+
+
+def _arms_clear(checker: SelfCollision | None, q: np.ndarray) -> np.ndarray:
+    """``q`` ``(nq,)`` with each arm that collides there (with a leg the first frame put against it: romeo's
+    hanging hand in its thigh) moved clear by the smallest single-joint move of :data:`_CLEAR_STEPS` that
+    is valid, within the joint's limits. The arms start from it: from an arm in collision, and with no valid
+    pose for the demonstrator's hand at its thigh, the arm would hold the colliding pose, and every frame
+    with it (romeo, Bandai ``bye_old_001``: the whole clip)."""
+    if checker is None:
+        return q
+    out = q.copy()
+    for side in checker.robot.arms:
+        if checker.arm_in_collision(side, out):
+            out = next(_clearing_moves(checker, side, out), out)
+    return out
+
+
+def _clearing_moves(checker: SelfCollision, side: str, q: np.ndarray) -> Iterator[np.ndarray]:
+    """The valid configurations ``q`` with one joint of the ``side`` arm moved by a step of
+    :data:`_CLEAR_STEPS` (either way, within its limits), smallest step first."""
+    model = checker.robot.model
+    for step in _CLEAR_STEPS:
+        for i in checker.robot.arms[side].q_index:
+            for sign in (1.0, -1.0):
+                candidate = q.copy()
+                candidate[i] += sign * step
+                inside = model.lowerPositionLimit[i] <= candidate[i] <= model.upperPositionLimit[i]
+                if inside and not checker.arm_in_collision(side, candidate):
+                    yield candidate
 
 
 def _hold_invalid(Q: np.ndarray, invalid: np.ndarray, q_valid: np.ndarray) -> np.ndarray:
