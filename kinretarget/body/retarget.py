@@ -151,7 +151,7 @@ class WholeBodyRetargeter:
         robot = self._robot
         T = demo.n_frames
         rest = np.tile(robot.q_neutral, (T, 1))
-        for joint, angle in targets.torso.items():
+        for joint, angle in (targets.torso | targets.head).items():
             rest[:, robot.model.joints[robot.joint_id(joint)].idx_q] = angle
         legs, plan = self._legs(targets, rest)
         Q_legs, ankle_error, lifted, geometry = self._soles_on_floor(targets, legs.q)

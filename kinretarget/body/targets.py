@@ -18,13 +18,15 @@ the floor under the demonstrator's hips in the first frame, which becomes the wo
 4. **reach**: where an ankle target is beyond its leg's reach, the pelvis is lowered (smoothly, over a
    few frames around the need) until both reach; what is still out of reach (a step wider than the
    robot's legs) is brought onto the reach sphere and flagged.
+5. **head**: the robot's nodding and tilting head joints take the demonstrator's head pitch and roll in
+   its body frame (:func:`~kinretarget.body.head.head_angles`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -32,6 +34,7 @@ from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from kinretarget.arms import Arm
 from kinretarget.body.ankles import joint_axis
+from kinretarget.body.head import head_angles
 from kinretarget.body.stance import DEFAULT_STANCE, StanceParams, demonstrator_ground, detect_stance, phases
 from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError
@@ -63,6 +66,7 @@ class BodyTargets:
         stance: per side ``(T,)`` the demonstrator's stance phases.
         lowered: ``(T,)`` how far the pelvis was lowered so that the legs reach [m].
         out_of_reach: per side ``(T,)`` frames whose ankle target was brought into reach.
+        head: per head joint moved, its angle ``(T,)`` [rad] (:func:`~kinretarget.body.head.head_angles`).
     """
 
     time: np.ndarray
@@ -76,6 +80,7 @@ class BodyTargets:
     stance: dict[str, np.ndarray]
     lowered: np.ndarray
     out_of_reach: dict[str, np.ndarray]
+    head: dict[str, np.ndarray] = field(default_factory=dict)
 
     def p_base_ankle(self, side: str) -> np.ndarray:
         """The ankle target in the base frame ``(T, 3)`` [m]: the leg's IK target in the model frame."""
@@ -422,4 +427,5 @@ def body_targets(
         stance=stance,
         lowered=lowered,
         out_of_reach=out_of_reach,
+        head=head_angles(demo, robot),
     )
