@@ -7,7 +7,10 @@ the frame rate of a 3,000-frame clip.
 2. Playback: the whole bundled clip (3,028 frames at 120 fps) retargeted onto hoap, one headless Chromium
    connected (when there is one), played for ``--seconds`` at speed 1: frames pushed per second against the
    clip's rate, with the default cap (60 pushes/s: frames in between are skipped, the pace is kept) and
-   uncapped (what the machine can push); and the time one frame's update takes on the server.
+   uncapped (what the machine can push); the frames the page drew per second meanwhile (its
+   ``requestAnimationFrame`` callbacks: viser's three.js client renders in them, so a slow software
+   renderer lowers their rate; idle, with nothing moving, they run at the page's refresh); and the time one
+   frame's update takes on the server.
 
 Run: ``python benchmarks/bench_viewer.py [--seconds 8]``.
 """
@@ -62,43 +65,66 @@ def start_times(trajectory: JointTrajectory, folder: Path) -> None:
     )
 
 
-def _browser(stack: ExitStack, url: str, viewer: Viewer) -> bool:
-    """Connect one headless Chromium to ``url``; False when there is none."""
+# counts the page's animation frames (the frames it drew) from when it is evaluated on
+COUNT_FRAMES = "() => { window.krFrames = 0; const tick = () => { window.krFrames++; requestAnimationFrame(tick); };"
+COUNT_FRAMES += " tick(); }"
+
+
+def _browser(stack: ExitStack, url: str, viewer: Viewer) -> Any:
+    """Connect one headless Chromium to ``url``; its page, or None when there is no browser."""
     if not Path(CHROMIUM).is_file():
-        return False
+        return None
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
-        return False
+        return None
     p = stack.enter_context(sync_playwright())
     profile = stack.enter_context(tempfile.TemporaryDirectory())
     context = p.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
     stack.callback(context.close)
-    context.new_page().goto(url)
+    page = context.new_page()
+    page.goto(url)
     end = time.perf_counter() + 60.0
     while not viewer.server.get_clients() and time.perf_counter() < end:
         time.sleep(0.1)
     time.sleep(3.0)  # the page receives the scene (meshes) before playback is timed
-    return bool(viewer.server.get_clients())
+    if not viewer.server.get_clients():
+        return None
+    page.evaluate(COUNT_FRAMES)
+    return page
 
 
 def playback(trajectory: JointTrajectory, robot: kr.Robot, seconds: float, cap: float) -> dict[str, Any]:
-    """Play ``trajectory`` for ``seconds`` with a browser connected; pushes per second."""
+    """Play ``trajectory`` for ``seconds`` with a browser connected: pushes per second, the page's frames
+    drawn per second (and idle, before playback), one frame's update on the server [s]."""
     scene = build_scene([(trajectory, robot)])
     with ExitStack() as stack:
         viewer = stack.enter_context(Viewer(scene, ViewerSettings(max_push_rate=cap, **PLAIN)))  # type: ignore[arg-type]
-        connected = _browser(stack, viewer.url, viewer)
+        page = _browser(stack, viewer.url, viewer)
+        idle, drawn0 = 0.0, 0
+        if page is not None:  # the page's frame rate while nothing moves (viser's client draws on demand)
+            idle0 = page.evaluate("() => window.krFrames")
+            time.sleep(2.0)
+            drawn0 = page.evaluate("() => window.krFrames")
+            idle = (drawn0 - idle0) / 2.0
         viewer.play()
         t0, pushed0 = time.perf_counter(), viewer.pushed
         time.sleep(seconds)
         elapsed, pushed = time.perf_counter() - t0, viewer.pushed - pushed0
+        drawn = page.evaluate("() => window.krFrames") - drawn0 if page is not None else 0
         viewer.pause()
         t0 = time.perf_counter()
         n = 300
         for k in range(n):
             viewer.set_frame(k, pairs=False)
         per_frame = (time.perf_counter() - t0) / n
-    return {"connected": connected, "rate": pushed / elapsed, "per_frame": per_frame}
+    return {
+        "connected": page is not None,
+        "rate": pushed / elapsed,
+        "drawn": drawn / elapsed,
+        "idle": idle,
+        "per_frame": per_frame,
+    }
 
 
 def main() -> None:
@@ -116,7 +142,11 @@ def main() -> None:
         start_times(trajectory, Path(folder))
     for cap in (60.0, 1000.0):
         r = playback(trajectory, robot, args.seconds, cap)
-        client = "1 Chromium connected" if r["connected"] else "no browser connected"
+        client = (
+            f"1 Chromium connected (it drew {r['drawn']:.1f} frames/s; {r['idle']:.0f} animation frames/s idle)"
+            if r["connected"]
+            else "no browser"
+        )
         print(
             f"playback, cap {cap:.0f} pushes/s, {client}: {r['rate']:.1f} frames pushed/s against the clip's "
             f"{trajectory.frame_rate:.0f} fps ({r['rate'] / trajectory.frame_rate:.2f} x; the pace is kept by skipping "

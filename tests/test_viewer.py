@@ -300,8 +300,9 @@ def test_a_port_in_use_is_replaced_by_a_free_one_and_said(hoap: kr.Robot, trajec
 
 
 # -- in a real browser ------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
+def chromium() -> Iterator[Any]:
+    """A headless Chromium's browser context, 800 x 500 (skips the test when playwright or Chromium is missing;
+    tests/test_viewer_whole_body.py's browser test uses it too)."""
     sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests drive Chromium with playwright")
     if not (Path(CHROMIUM).is_file() or shutil.which("chromium")):
         pytest.skip(f"no Chromium at {CHROMIUM}: apt-get install chromium (what .ci/run does) to run the browser tests")
@@ -315,6 +316,11 @@ def browser() -> Iterator[Any]:
         )
         yield context
         context.close()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    yield from chromium()
 
 
 def _screenshot(page: Any) -> np.ndarray:

@@ -1,7 +1,9 @@
 """The browser viewer with whole-body trajectories (a floating base, the legs) and its mesh cache.
 
 The scene is checked through the server's own scene nodes: the robot's root frame and the chain of link
-frames viser sends to the browser, composed, against Pinocchio's forward kinematics of the trajectory.
+frames viser sends to the browser, composed, against Pinocchio's forward kinematics of the trajectory; and
+in headless Chromium (tests/test_viewer.py's browser and pixel helpers; ``KR_WRITE_SCREENSHOTS=1`` writes
+docs/figures/viewer/viewer_whole_body.png).
 """
 
 from __future__ import annotations
@@ -9,11 +11,16 @@ from __future__ import annotations
 import importlib.util
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 import pytest
+
+# the browser helpers of the other viewer tests (pytest puts tests/ on the path: no package to import from)
+from test_viewer import _drawn, _save, _settled, _wait_for, chromium
 
 import kinretarget as kr
 from kinretarget.body.retarget import WholeBodyRetargeter
@@ -149,6 +156,53 @@ def test_the_execution_of_a_whole_body_trajectory_is_drawn_on_its_base(g1: kr.Ro
         np.testing.assert_allclose(ghost.root.position, realised.base[k, :3], atol=1e-6)
         error = np.abs(ghost.track.Q[k, 7:] - scene.tracks[0].Q[60, 7:]).max()
         assert 1e-6 < error < 0.5, f"PyBullet tracks the plan's joints closely but not exactly ({error:.3f} rad)"
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    yield from chromium()
+
+
+@needs_viser
+def test_a_whole_body_scene_renders_and_follows_the_slider_in_chromium(
+    browser: Any, clip: Demonstration, saved: Path
+) -> None:
+    """g1's meshes, legs and moving base drawn in a real page; the page's slider moves the picture and the root."""
+    from kinretarget.viewer import ViewerSettings, view
+
+    trajectory = JointTrajectory.load(saved)
+    assert trajectory.base is not None
+    # software WebGL: no image lighting; no closest pairs (g1's collision models would take seconds)
+    plain = ViewerSettings(port=0, environment_map=False, shadows=False, closest_pairs=0)
+    with view(trajectory, demo=clip, settings=plain) as viewer:
+        page = browser.new_page()
+        try:
+            page.goto(viewer.url)
+            _wait_for(lambda: viewer.server.get_clients(), 60, "the page to connect to the viewer")
+            first = _settled(page, 60)
+            note = page.locator(".mantine-Notification-closeButton")  # viser's note on software WebGL
+            if note.count():  # closed: it covers the robot's head in the 800 x 500 page
+                note.first.click()
+                first = _settled(page, 20)
+            assert _drawn(first) > 0.03 and first[160:, :500].std() > 10, "the canvas shows the scene, not a blank page"
+            root = viewer.state()["tracks"]["g1"]["root_position"]
+            np.testing.assert_allclose(root, trajectory.base[0, :3], atol=1e-6)
+
+            target = trajectory.n_frames - 1  # the page's frame slider, moved to its end with the keyboard
+            thumb = page.get_by_role("slider").nth(1)  # the speed slider comes first
+            assert thumb.get_attribute("aria-valuemax") == str(target)
+            thumb.focus()
+            thumb.press("End")
+            _wait_for(lambda: viewer.frame == target, 10, "the server to get the slider's frame")
+            moved_root = viewer.state()["tracks"]["g1"]["root_position"]
+            np.testing.assert_allclose(moved_root, trajectory.base[target, :3], atol=1e-6)
+            assert np.linalg.norm(moved_root - root) > 0.05, "the floating base moved (8.6 cm in these frames)"
+            moved = _settled(page, 60)
+            changed = (np.abs(moved.astype(int) - first).sum(axis=2) > 30)[160:, :500].mean()
+            assert changed > 0.01, f"the picture changed where the bodies are ({changed:.4f} of the view)"
+            _save(moved, "viewer_whole_body.png")
+        finally:
+            page.close()
 
 
 def test_an_arms_only_skeleton_is_unchanged_beside_a_whole_body_robot(g1: kr.Robot, clip: Demonstration) -> None:
