@@ -45,6 +45,7 @@ __all__ = [
     "edge_free",
     "free_path",
     "repair_transitions",
+    "to_root",
 ]
 
 
@@ -91,6 +92,16 @@ def colliding_segments(checker: ConfigurationCheck, Q: np.ndarray, step: float =
     if samples.shape[0]:
         hit = checker.in_collision_batch(samples)
         out[np.unique(move[hit])] = True
+    return out
+
+
+def to_root(nodes: list[np.ndarray], parents: list[int], i: int) -> list[np.ndarray]:
+    """The nodes of a tree (``parents[i]`` the index of node ``i``'s parent, ``-1`` at the root) from node
+    ``i`` back to the root."""
+    out = []
+    while i >= 0:
+        out.append(nodes[i])
+        i = parents[i]
     return out
 
 
@@ -202,13 +213,6 @@ def _rrt_connect(
         parents[k].append(i)
         return len(trees[k]) - 1, far <= reach
 
-    def branch(k: int, i: int) -> list[np.ndarray]:
-        out = []
-        while i >= 0:
-            out.append(trees[k][i])
-            i = parents[k][i]
-        return out
-
     for n in range(max_samples):
         box = (near_lo, near_hi) if n < max_samples // 2 else (lo, hi)
         x = rng.uniform(*box)
@@ -221,7 +225,10 @@ def _rrt_connect(
             j, reached = extend(1 - k, trees[k][i])
         if j >= 0 and reached:
             ends = {k: i, 1 - k: j}
-            return [full(x) for x in branch(0, ends[0])[::-1] + branch(1, ends[1])[1:]]
+            return [
+                full(x)
+                for x in to_root(trees[0], parents[0], ends[0])[::-1] + to_root(trees[1], parents[1], ends[1])[1:]
+            ]
     return None
 
 

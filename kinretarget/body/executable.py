@@ -39,7 +39,7 @@ from kinretarget.shapes import Shapes
 from kinretarget.status import PoseStatus
 from kinretarget.timing import Retiming, retime
 from kinretarget.trajectory import JointTrajectory
-from kinretarget.transitions import colliding_segments, edge_free
+from kinretarget.transitions import colliding_segments, edge_free, to_root
 
 __all__ = ["BodyChecker", "BodyMoves", "Checker", "Speeds", "WholeBodyExecutable", "base_speeds"]
 __all__ += ["DEFAULT_MAX_BASE_SPEED", "DEFAULT_MAX_BASE_TURN", "make_whole_body_executable"]
@@ -228,13 +228,6 @@ def _detour(checker: Checker, qa: np.ndarray, qb: np.ndarray, free: np.ndarray, 
         d = np.abs(nodes[:, 1:] - x[1:]).max(axis=1)
         return int(np.flatnonzero(ok)[np.argmin(d[ok])])
 
-    def branch(k: int, i: int) -> list[np.ndarray]:
-        out = []
-        while i >= 0:
-            out.append(trees[k][i])
-            i = parents[k][i]
-        return out
-
     for n in range(max_samples):
         box = near if n < max_samples // 2 else (lo, hi)
         x = np.r_[rng.uniform(0.0, 1.0), rng.uniform(*box)]
@@ -251,7 +244,7 @@ def _detour(checker: Checker, qa: np.ndarray, qb: np.ndarray, free: np.ndarray, 
         j = nearest(1 - k, new)
         if j >= 0 and edge_free(checker, q_of(new), q_of(trees[1 - k][j]), step):
             ends = (len(trees[k]) - 1, j) if k == 0 else (j, len(trees[k]) - 1)
-            P = branch(0, ends[0])[::-1] + branch(1, ends[1])
+            P = to_root(trees[0], parents[0], ends[0])[::-1] + to_root(trees[1], parents[1], ends[1])
             for _ in range(40):  # shortcuts: random pairs of waypoints joined where the straight move is free
                 a, b = sorted(int(v) for v in rng.choice(len(P), 2, replace=False))
                 if b - a > 1 and edge_free(checker, q_of(P[a]), q_of(P[b]), step):
