@@ -233,7 +233,7 @@ def test_report_figures_agree_with_forward_kinematics(name: str, tmp_path: Path)
 
 
 def test_an_arm_the_first_frame_s_legs_put_in_collision_starts_clear_of_them() -> None:
-    from kinretarget.body.retarget import _arms_clear
+    from kinretarget.body.holds import arms_clear as _arms_clear
 
     # romeo's left thigh rolled into its hanging hand (as some Bandai clips' first frames do)
     w = retargeter("romeo")
@@ -256,6 +256,34 @@ def test_an_arm_the_first_frame_s_legs_put_in_collision_starts_clear_of_them() -
                 inside = robot.model.lowerPositionLimit[i] <= candidate[i] <= robot.model.upperPositionLimit[i]
                 assert not inside or checker.arm_in_collision("left", candidate)
     np.testing.assert_array_equal(_arms_clear(checker, robot.q_neutral), robot.q_neutral)  # nothing to clear
+
+
+def test_a_held_leg_holds_the_base_and_both_legs_at_the_last_frame_both_were_valid() -> None:
+    from kinretarget.body.holds import hold_lower_body
+    from kinretarget.poses import TrackResult
+
+    w = retargeter("g1")
+    robot = w.robot
+    targets = w.targets(clip())
+    T = targets.time.size
+    rng = np.random.default_rng(0)
+    q = np.tile(robot.q_neutral, (T, 1)) + rng.normal(0.0, 0.01, (T, robot.model.nq))
+    status = {side: np.zeros(T, dtype=np.int32) for side in SIDES}
+    status["left"][[0, 1]] = int(PoseStatus.HELD)  # at the start: nothing to hold to
+    status["right"][10:13] = int(PoseStatus.HELD | PoseStatus.ALTERNATIVE)
+    legs = TrackResult(q, status, {s: np.zeros(T) for s in SIDES}, {s: np.zeros(T) for s in SIDES})
+    held_targets, Q, held = hold_lower_body(targets, legs, robot)
+    assert held.tolist() == [t in (0, 1, 10, 11, 12) for t in range(T)]
+    legs_q = np.concatenate([leg.q_index for leg in robot.legs.values()])
+    for t in (10, 11, 12):
+        np.testing.assert_array_equal(Q[t, legs_q], q[9, legs_q])  # both legs, not only the held one
+        np.testing.assert_array_equal(held_targets.p_world_base[t], targets.p_world_base[9])
+        np.testing.assert_array_equal(held_targets.R_world_base[t], targets.R_world_base[9])
+    others = np.setdiff1d(np.arange(T), [10, 11, 12])
+    np.testing.assert_array_equal(Q[others], q[others])
+    np.testing.assert_array_equal(held_targets.p_world_base[others], targets.p_world_base[others])
+    arms_q = np.concatenate([arm.q_index for arm in robot.arms.values()])
+    np.testing.assert_array_equal(Q[:, arms_q], q[:, arms_q])  # the arms are not the legs' to hold
 
 
 def test_the_arms_retargeter_carries_the_rest_it_is_given() -> None:

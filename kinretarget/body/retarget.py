@@ -21,8 +21,8 @@
 5. a last check of every frame with both checkers (the arms' and the legs'); a frame that fails takes the
    previous valid frame's joints (flagged ``held``): none on the bundled clip. An arm that the first
    frame's legs put in collision (romeo's hanging hand in its thigh on some Bandai clips) starts from the
-   smallest single-joint move that clears it (:func:`_arms_clear`): from the colliding pose it would hold
-   it, and the clip would hold the neutral posture while the base moved.
+   smallest single-joint move that clears it; where a leg has no valid pose, the legs and the base hold
+   the last frame where both legs had one (:mod:`kinretarget.body.holds`).
 
 The legs are selected frame by frame: the lookahead plan of the arms (``continuity``) can be given, but
 on the legs it chose knee-backward branches on g1 (hip yaw to 2.4 rad) that the frame-by-frame selection
@@ -39,7 +39,6 @@ frame, which assumes a still torso).
 from __future__ import annotations
 
 import time as _time
-from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -48,6 +47,7 @@ import pinocchio as pin
 from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, ankles_for, foot_placements
 from kinretarget.body.balance import balance
 from kinretarget.body.feet import Foot, robot_feet
+from kinretarget.body.holds import arms_clear, hold_invalid, hold_lower_body
 from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view, track_batched
 from kinretarget.body.report import FootPaths, WholeBodyReport, sole_paths
 from kinretarget.body.stance import StanceParams
@@ -154,10 +154,12 @@ class WholeBodyRetargeter:
         for joint, angle in (targets.torso | targets.head).items():
             rest[:, robot.model.joints[robot.joint_id(joint)].idx_q] = angle
         legs, plan = self._legs(targets, rest)
-        Q_legs, ankle_error, lifted, geometry = self._soles_on_floor(targets, legs.q)
-        reverted, legs_invalid = self._keep_valid(Q_legs, legs.q)
+        # a held leg holds the base and the other leg with it (report.leg_status says where)
+        targets, Q_selected, _ = hold_lower_body(targets, legs, robot)
+        Q_legs, ankle_error, lifted, geometry = self._soles_on_floor(targets, Q_selected)
+        reverted, legs_invalid = self._keep_valid(Q_legs, Q_selected)
         # the arms last, checked against the legs' final poses (arm-leg pairs at the arms' margin)
-        q_start = _arms_clear(self._checkers[0], Q_legs[0])
+        q_start = arms_clear(self._checkers[0], Q_legs[0])
         arm_trajectory, arm_report = self.arms.retarget(demo, q_start, rest=Q_legs)
         Q = arm_trajectory.configurations(robot)
         # each pose was checked when it was chosen; a held arm (its last valid pose) meets legs that moved on
@@ -168,7 +170,7 @@ class WholeBodyRetargeter:
         if arm_held.any() and self._checkers[0] is not None:
             invalid[arm_held] |= self._checkers[0].in_collision_batch(Q[arm_held])
             self._clear_held(Q, invalid & arm_held & ~legs_invalid, invalid)
-        held = _hold_invalid(Q, invalid, robot.q_neutral)
+        held = hold_invalid(Q, invalid, robot.q_neutral)
         Q[:, :3] = targets.p_world_base
         Q[:, 3:7] = _quaternions(targets.R_world_base)
         seconds = _time.perf_counter() - t0
@@ -194,8 +196,8 @@ class WholeBodyRetargeter:
 
     def _clear_held(self, Q: np.ndarray, frames: np.ndarray, invalid: np.ndarray) -> None:
         """The held arms of ``frames`` ``(T,)`` (their last valid pose, which the legs have since met) moved
-        clear of the legs (:func:`_arms_clear`), in place; ``invalid`` is updated. A run of such frames keeps
-        the previous frame's cleared arms while they stay valid, so that the arm does not flicker."""
+        clear of the legs (:func:`~kinretarget.body.holds.arms_clear`), in place; ``invalid`` is updated. A
+        run of such frames keeps the previous frame's cleared arms while they stay valid (no flicker)."""
         arms = np.concatenate([arm.q_index for arm in self._robot.arms.values()])
         previous: np.ndarray | None = None
         for t in np.flatnonzero(frames):
@@ -205,7 +207,7 @@ class WholeBodyRetargeter:
                 if not self.in_collision(kept[None])[0]:
                     Q[t], invalid[t], previous = kept, False, kept
                     continue
-            Q[t] = _arms_clear(self._checkers[0], Q[t])
+            Q[t] = arms_clear(self._checkers[0], Q[t])
             invalid[t] = bool(self.in_collision(Q[t : t + 1])[0])
             previous = Q[t].copy()
 
@@ -337,51 +339,6 @@ class WholeBodyRetargeter:
                 Q[t, idx] = Q_flat[t, idx]
                 still[t] = legs.in_collision(Q[t])
         return bad, still
-
-
-#: [rad] the single-joint moves :func:`_arms_clear` tries, smallest first
-_CLEAR_STEPS = np.arange(1, 17) * 0.05
-
-
-def _arms_clear(checker: SelfCollision | None, q: np.ndarray) -> np.ndarray:
-    """``q`` ``(nq,)`` with each arm that collides there (with a leg the first frame put against it: romeo's
-    hanging hand in its thigh) moved clear by the smallest single-joint move of :data:`_CLEAR_STEPS` that
-    is valid, within the joint's limits. The arms start from it: from an arm in collision, and with no valid
-    pose for the demonstrator's hand at its thigh, the arm would hold the colliding pose, and every frame
-    with it (romeo, Bandai ``bye_old_001``: the whole clip)."""
-    if checker is None:
-        return q
-    out = q.copy()
-    for side in checker.robot.arms:
-        if checker.arm_in_collision(side, out):
-            out = next(_clearing_moves(checker, side, out), out)
-    return out
-
-
-def _clearing_moves(checker: SelfCollision, side: str, q: np.ndarray) -> Iterator[np.ndarray]:
-    """The valid configurations ``q`` with one joint of the ``side`` arm moved by a step of
-    :data:`_CLEAR_STEPS` (either way, within its limits), smallest step first."""
-    model = checker.robot.model
-    for step in _CLEAR_STEPS:
-        for i in checker.robot.arms[side].q_index:
-            for sign in (1.0, -1.0):
-                candidate = q.copy()
-                candidate[i] += sign * step
-                inside = model.lowerPositionLimit[i] <= candidate[i] <= model.upperPositionLimit[i]
-                if inside and not checker.arm_in_collision(side, candidate):
-                    yield candidate
-
-
-def _hold_invalid(Q: np.ndarray, invalid: np.ndarray, q_valid: np.ndarray) -> np.ndarray:
-    """Frames of ``Q`` flagged ``invalid`` take the joints of the previous valid frame (``q_valid``
-    before the first), in place; the base is kept. Returns the ``(T,)`` frames held."""
-    previous = q_valid
-    for t in range(Q.shape[0]):
-        if invalid[t]:
-            Q[t, 7:] = previous[7:]
-        else:
-            previous = Q[t]
-    return invalid.copy()
 
 
 def _start(
