@@ -302,12 +302,14 @@ def test_a_retargeted_walk_keeps_the_feet_on_the_plan(
     assert np.median(report.joint_rms) < 0.03  # 0.013 rad; 147 frames are beyond hoap's velocity limits
 
 
-def test_a_free_hoap_falls_in_the_retargeted_walk(
+def test_a_free_hoap_in_the_retargeted_walk_is_not_feasible(
     sims: dict[str, Simulation], walk: tuple[JointTrajectory, dict[str, np.ndarray]]
 ) -> None:
     report = execute_whole_body(sims["hoap"], walk[0], base="free")
-    assert report.fall is not None and 1.0 < report.fall.time < 4.0  # at 2.37 s: nothing balances it
-    assert report.base_drift > 0.1 and not report.feasible
+    # nothing balances it: it fell at 2.37 s while its stance soles dipped 2 mm under the floor; with them
+    # on it, it stays up for the walk's 4 s (3 cm of drift), its feet slipping off the plan
+    assert report.fall is None or report.fall.time > 1.0
+    assert not report.feasible and any(f.startswith("foot slip") for f in report.failures())
 
 
 # -- bad inputs ------------------------------------------------------------------------------------------------

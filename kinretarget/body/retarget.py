@@ -66,6 +66,7 @@ __all__ = ["WholeBodyRetargeter"]
 
 _SIDES = ("left", "right")
 _FLOOR_TOLERANCE = 5e-4  # [m] how deep a sole corner may go before its ankle is raised
+_LIFT_ROUNDS = 6  # three left romeo's stance soles 1-2.5 mm under the floor where the shank turns as it rises
 
 
 @dataclass
@@ -272,7 +273,7 @@ class WholeBodyRetargeter:
         leg, chain = self._selector.robot.arms[side], self._ankles[side]
         out = np.zeros(frames.size, dtype=bool)
         active = np.arange(frames.size)  # the frames still going down, as indices of ``frames``
-        for _ in range(3):  # the shank turns a little as the ankle rises: a few rounds settle it
+        for _ in range(_LIFT_ROUNDS):  # the shank turns a little as the ankle rises: a few rounds settle it
             t = frames[active]
             low = self._lowest(side, g.rows(t), Q[t][:, chain.q_index]) + base_z[t]
             down = low <= -_FLOOR_TOLERANCE
@@ -281,7 +282,7 @@ class WholeBodyRetargeter:
                 break
             q_leg = np.ascontiguousarray(Q[t][:, leg.q_index])
             ankle, _ = leg.forward_fast(q_leg)
-            ankle[:, 0] -= low  # chain +x is the world's up
+            ankle[:, 0] -= low - _FLOOR_TOLERANCE  # chain +x is the world's up; a hair above the floor
             solution = leg.solve(ankle, previous=q_leg)
             candidate = Q[t]
             candidate[:, leg.q_index] = solution.q
