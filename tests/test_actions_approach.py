@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import numpy as np
@@ -22,7 +23,7 @@ from kinretarget.actions.approach import (
 from kinretarget.actions.push import PushRecord, run_push
 from kinretarget.actions.scene import PushSetup, plan_push, push_setup, push_simulation
 from kinretarget.collision import SelfCollision
-from kinretarget.errors import InvalidInputError
+from kinretarget.errors import InvalidInputError, UnknownNameError
 from kinretarget.poses import PoseSelector
 from kinretarget.status import PoseStatus
 from kinretarget.transitions import colliding_segments
@@ -137,3 +138,13 @@ def test_a_back_push_whose_table_reaches_the_hanging_arm_is_refused() -> None:
     robot, setup, selector = _hoap()
     with pytest.raises(InvalidInputError, match="neutral arm"):
         plan_reach_and_push(setup, robot, "back", setup.max_distance, selector)
+    q_ready = plan_push(setup, robot, "forward", 0.02, selector).configurations(robot)[0]
+    for distance in (math.nan, -0.01, 2 * setup.max_distance):
+        with pytest.raises(InvalidInputError, match="push distance"):
+            plan_approach(setup, robot, "forward", distance, q_ready, selector)
+    with pytest.raises(InvalidInputError, match="q_ready"):
+        plan_approach(setup, robot, "forward", 0.02, np.full_like(q_ready, np.nan), selector)
+    with pytest.raises(InvalidInputError, match="q_ready"):
+        plan_approach(setup, robot, "forward", 0.02, q_ready[:-1], selector)
+    with pytest.raises(UnknownNameError, match="forward"):
+        plan_approach(setup, robot, "up", 0.02, q_ready, selector)

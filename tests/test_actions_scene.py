@@ -163,6 +163,7 @@ def test_the_actions_command_pushes_learns_and_makes_the_requested_push(
     # from the neutral posture, but for the back pushes whose table reaches under hoap's hanging arm (> 0.19 R)
     assert report["start"] == "neutral" and report["from_ready_pose"] == ["back 40.0 mm", "back 50.0 mm"]
     assert (tmp_path / "hoap_actions_paths.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "hoap_actions_request_joints.png").read_bytes()[:4] == b"\x89PNG"  # the request's joints
     assert "asked: class" in capsys.readouterr().out
     assert main(["actions", "demo", "--push", "up:0.02", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err

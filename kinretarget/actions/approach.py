@@ -61,7 +61,6 @@ LEAD_INS: tuple[tuple[float, float], ...] = (
 #: how much closer than the ready pose the lead-in may come to the table or the box [reach] (the hand's
 #: surface turns as it arrives: 0.1 mm on hoap's forward push; the push itself then comes closer still)
 _DIP = 0.01
-_HAND_PASSES = 6  # as the push's own (scene._poses)
 #: frames of the hand's line from the pre-ready pose to the ready pose, both included (0.4 s at 100 Hz)
 LEAD_IN_FRAMES = 40
 
@@ -227,7 +226,7 @@ def _lead_in(
     """The lead-in from the pre-ready pose to ``q_ready`` ``(nq,)``: configurations ``(L, nq)`` ending at
     ``q_ready`` and the selector's flags ``(L,)``. Solved backwards from the ready pose, so that it joins the
     push on the same elbow branch."""
-    from kinretarget.actions.scene import _minimum_jerk
+    from kinretarget.actions.scene import _minimum_jerk, _poses
 
     arm = robot.arms[setup.side]
     W, E = arm.forward_fast(q_ready[arm.q_index][None])
@@ -235,21 +234,16 @@ def _lead_in(
     ready = W[0] + setup.hand_offset[direction] * u  # the hand point of the push's first frame
     away = -setup.direction(direction) * offset[0] + np.array([0.0, 0.0, offset[1]])
     hand = ready + setup.reach * away * _minimum_jerk(LEAD_IN_FRAMES)  # from the ready pose outwards
-    wrist = hand - setup.hand_offset[direction] * u
     swivel = setup.swivel[direction]
     if math.isnan(swivel):  # the ready pose's own: nearest-previous would let the elbow drift off it
         from kinretarget.ik.refine import swivel_angles
 
         swivel = float(swivel_angles(np.asarray(arm.shoulder)[None], E, W)[0])
-    wanted = {setup.side: np.full(LEAD_IN_FRAMES, swivel)}
-    for _ in range(_HAND_PASSES):  # the forearm direction of the last solution moves the wrist target
-        track = selector.track({setup.side: wrist}, q_ready, wanted)
-        W, E = arm.forward_fast(track.q[:, arm.q_index])
-        wrist = hand - setup.hand_offset[direction] * (W - E) / np.linalg.norm(W - E, axis=1, keepdims=True)
+    q, status = _poses(robot, selector, setup.side, hand, setup.hand_offset[direction], swivel, q_ready, u)
     # the first frame is the ready pose solved again, which the fixed-point passes may leave a few
     # hundredths of a radian off q_ready: q_ready itself ends the lead-in
-    Q = np.concatenate([np.asarray(track.q)[:0:-1], q_ready[None]])
-    flags = np.asarray(track.status[setup.side])
+    Q = np.concatenate([np.asarray(q)[:0:-1], q_ready[None]])
+    flags = np.asarray(status)
     return Q, np.concatenate([flags[:0:-1], flags[:1] * 0])
 
 
@@ -314,8 +308,9 @@ def plan_approach(
         seed: the planner's random seed (the plan is deterministic for a seed).
 
     Raises:
-        InvalidInputError: the table within the margin of the neutral arm (a long back push: its table
-            reaches under the hanging arm), no lead-in (:data:`LEAD_INS`), or no free path.
+        InvalidInputError: a distance out of range, a ``q_ready`` that is not a finite configuration, the
+            table within the margin of the neutral arm (a long back push: its table reaches under the
+            hanging arm), no lead-in (:data:`LEAD_INS`), or no free path.
         UnknownNameError: an unknown direction.
     """
     from kinretarget.poses import PoseSelector
@@ -323,6 +318,11 @@ def plan_approach(
     from kinretarget.transitions import free_path
 
     setup.direction(direction)
+    if not (isinstance(distance, int | float) and 0.0 < distance <= setup.max_distance * (1 + 1e-9)):
+        raise InvalidInputError(f"push distance must be in (0, {setup.max_distance:.4f}] m, got {distance!r}")
+    q_ready = np.asarray(q_ready, dtype=float)
+    if q_ready.shape != (robot.model.nq,) or not np.isfinite(q_ready).all():
+        raise InvalidInputError(f"q_ready must be a finite configuration ({robot.model.nq},) of {robot.name}")
     selector = selector if selector is not None else PoseSelector(robot)
     margin = APPROACH_MARGIN * setup.reach if margin is None else float(margin)
     scene = SceneCollision(_self_check(selector), setup.side, scene_boxes(setup, direction, distance), margin)
@@ -333,9 +333,7 @@ def plan_approach(
             f"{setup.robot}'s neutral arm, within the approach's {margin:.4f} m: push less far, or start from "
             "the ready pose (plan_push)"
         )
-    lead_Q, lead_flags = _choose_lead_in(
-        setup, robot, selector, direction, np.asarray(q_ready, dtype=float), scene, margin
-    )
+    lead_Q, lead_flags = _choose_lead_in(setup, robot, selector, direction, q_ready, scene, margin)
     path = free_path(scene, robot.q_neutral.copy(), lead_Q[0], seed=seed, max_samples=4000)
     if path is None:
         raise InvalidInputError(

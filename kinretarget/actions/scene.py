@@ -309,15 +309,24 @@ def _hand_path(setup: PushSetup, direction: str, travel: float, shift: np.ndarra
 
 
 def _poses(
-    robot: Robot, selector: PoseSelector, side: str, hand: np.ndarray, offset: float, swivel: float
+    robot: Robot,
+    selector: PoseSelector,
+    side: str,
+    hand: np.ndarray,
+    offset: float,
+    swivel: float,
+    q_start: np.ndarray | None = None,
+    forearm: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Configurations ``(T, nq)`` putting the hand point on ``hand (T, 3)`` (the elbow at ``swivel`` [rad]
-    where it is not NaN), and the selector's flags."""
+    where it is not NaN), and the selector's flags; the track starts from ``q_start`` (default neutral),
+    the first wrist targets take the forearm along ``forearm (3,)`` (default down)."""
     arm = robot.arms[side]
-    wrist = hand - offset * np.array([0.0, 0.0, -1.0])
+    q_start = robot.q_neutral if q_start is None else q_start
+    wrist = hand - offset * (np.array([0.0, 0.0, -1.0]) if forearm is None else forearm)
     wanted = {side: np.full(hand.shape[0], swivel)}
     for _ in range(_HAND_PASSES):  # the forearm direction of the last solution moves the wrist target
-        track = selector.track({side: wrist}, robot.q_neutral, wanted)
+        track = selector.track({side: wrist}, q_start, wanted)
         W, E = arm.forward_fast(track.q[:, arm.q_index])
         u = (W - E) / np.linalg.norm(W - E, axis=1, keepdims=True)
         wrist = hand - offset * u

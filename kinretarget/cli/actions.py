@@ -64,6 +64,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from kinretarget.atomic import atomic_write_text
     from kinretarget.cli.common import robot_from_arg
     from kinretarget.poses import PoseSelector
+    from kinretarget.viz import plot_joints
 
     if args.inputs:
         raise InvalidInputError("actions demo takes no INPUT files (actions learn does)")
@@ -93,7 +94,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         shown, label = _learn_scene(learner, records, args.seed, direction)
         if args.calibrate:  # two pushes per direction: what the box really does for a planned distance
             setup = calibrate(setup, robot, selector, sim)  # of the push itself, from its ready pose
-        record = run_push(setup, robot, direction, wanted, selector, sim, planner(direction, wanted))
+        plan = planner(direction, wanted)
+        record = run_push(setup, robot, direction, wanted, selector, sim, plan)
+    requested = plan(setup, robot, direction, wanted, selector)  # the same plan again (seeded), to draw its joints
     if ready:
         print(f"from the ready pose (their table reaches under the neutral arm): {', '.join(ready)}")
     along = float(record.moved @ setup.direction(direction))
@@ -110,6 +113,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     files = [
         plot_covered_paths(learner, out / f"{robot.name}_actions_paths.png"),
         plot_primitive_graph(learner, out / f"{robot.name}_actions_graph.png"),
+        plot_joints(
+            requested,
+            robot,
+            out / f"{robot.name}_actions_request_joints.png",
+            {setup.side: robot.arms[setup.side].joint_names},
+        ),
         atomic_write_text(out / f"{robot.name}_actions.json", json.dumps(report, indent=1) + "\n"),
     ]
     for f in files:
