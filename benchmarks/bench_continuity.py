@@ -50,6 +50,11 @@ from kinretarget.trajectory import Demonstration, JointTrajectory
 BANDAI = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap" / "bandai"
 
 
+#: The frame-by-frame retargeting's speed when issue 12 was filed [frames/s]: the issue's "today's retargeting
+#: time" (``docs/retargeting.md`` at 7918510~1, ``bench_quality.py``, NUSM, the CMU clip and the 193 Bandai clips).
+FILED_FRAMES_PER_S = {"g1": 1785.0, "hoap": 6623.0, "icub": 2717.0, "talos": 1636.0}
+
+
 def held_out(name: str) -> bool:
     """The evaluation part: dataset-2 take 003, and dataset-1 styles other than normal."""
     if name.startswith("dataset-2"):
@@ -218,9 +223,15 @@ def main() -> None:
         baseline = replace(planned, continuity=None)
         if args.cost_only:
             seconds = timing({"none": baseline, "plan": planned}, demos)
+            frames = sum(d.n_frames for d in demos)
+            per_frame = (seconds["plan"] - seconds["none"]) / frames
+            filed = FILED_FRAMES_PER_S.get(name)
+            against = "" if filed is None else f", {per_frame * filed:.0%} of the retargeting time when filed"
             print(
-                f"{name:6} retargeting {seconds['none']:.2f} s without the plan, {seconds['plan']:.2f} s with it: "
-                f"the plan costs {seconds['plan'] / seconds['none'] - 1.0:+.0%}",
+                f"{name:6} retargeting {seconds['none']:.2f} s without the plan ({frames / seconds['none']:,.0f} "
+                f"frames/s), {seconds['plan']:.2f} s with it ({frames / seconds['plan']:,.0f} frames/s): the plan "
+                f"costs {seconds['plan'] / seconds['none'] - 1.0:+.0%} of this run's frame-by-frame time, "
+                f"{per_frame * 1e6:.0f} us per frame{against}",
                 flush=True,
             )
             continue

@@ -226,6 +226,12 @@ class SelfCollision:
         """
         return self._checker(side).in_collision
 
+    def arm_query_batch(self, side: str) -> Callable[[np.ndarray], np.ndarray]:
+        """:meth:`arm_query` of float64 rows ``(N, nq)`` (C-contiguous): true per colliding row. A few dozen rows
+        cost 2-4 times less than as many single queries (g1: 45 against 177 us a row: clearance tables)."""
+        checker = self._checker(side)
+        return lambda Q: checker.in_collision_batch(Q, default_threads() if Q.shape[0] >= PARALLEL_ROWS else 1)
+
     def in_collision(self, q: np.ndarray | Sequence[float]) -> bool:
         """Whether any arm collides at ``q`` ``(nq,)``; stops at the first hit."""
         return self._checkers[BOTH].in_collision(self._q(q))

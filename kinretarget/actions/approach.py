@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -92,6 +93,30 @@ def scene_boxes(setup: PushSetup, direction: str, distance: float) -> tuple[Scen
     return table, SceneBox("box", box.copy(), np.full(3, half))
 
 
+#: Each checker's arm shapes (joint, placement, convex hull) per side: building talos' hulls costs ~0.2 s, and
+#: every push plans with a new :class:`SceneCollision` on the same checker (entries go with their checker).
+_ARM_SHAPES: weakref.WeakKeyDictionary[SelfCollision, dict[str, list[tuple[int, Any, Any]]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _arm_shapes(checker: SelfCollision, side: str) -> list[tuple[int, Any, Any]]:
+    """The collision shapes that move with arm ``side``: (parent joint, placement, convex hull or shape)."""
+    from kinretarget.shapes import convex_hull
+
+    by_side = _ARM_SHAPES.setdefault(checker, {})
+    if side not in by_side:
+        robot = checker.robot
+        first = robot.arms[side].joint_ids[0]
+        moved = {j for j in range(robot.model.njoints) if first in list(robot.model.supports[j])}
+        by_side[side] = [
+            (int(o.parentJoint), o.placement, convex_hull(o.geometry) or o.geometry)
+            for o in robot.collision_model.geometryObjects
+            if o.parentJoint in moved
+        ]
+    return by_side[side]
+
+
 class SceneCollision:
     """Self-collision (the pose selector's check) or one arm's geometry within ``margin`` of a scene box.
 
@@ -114,21 +139,13 @@ class SceneCollision:
     def __init__(self, checker: SelfCollision, side: str, boxes: tuple[SceneBox, ...], margin: float) -> None:
         import coal
 
-        from kinretarget.shapes import convex_hull
-
         if not (math.isfinite(margin) and margin >= 0.0):
             raise InvalidInputError(f"margin must be a finite distance >= 0 [m], got {margin!r}")
         robot = checker.robot
         self.robot = robot
         self.checker = checker
         self.margin = float(margin)
-        first = robot.arms[side].joint_ids[0]
-        moved = {j for j in range(robot.model.njoints) if first in list(robot.model.supports[j])}
-        self._shapes = [
-            (int(o.parentJoint), o.placement, convex_hull(o.geometry) or o.geometry)
-            for o in robot.collision_model.geometryObjects
-            if o.parentJoint in moved
-        ]
+        self._shapes = _arm_shapes(checker, side)
         self._data = robot.model.createData()
         self._boxes = [
             (coal.Box(*(2.0 * b.half)), coal.Transform3s(np.eye(3), np.asarray(b.p_world_centre, dtype=float)))

@@ -73,7 +73,7 @@ def free_path(
     window: WindowCandidates,
     frames: np.ndarray,
     idx: np.ndarray,
-    query: Callable[[np.ndarray], bool],
+    query: Callable[[np.ndarray], np.ndarray],
 ) -> np.ndarray:
     """The ``shortest`` path over ``node (L, K)`` whose nodes are free of self-collision.
 
@@ -87,7 +87,7 @@ def free_path(
         window: the candidates.
         frames: the full configurations the arm's candidates are checked in ``(L, nq)`` [rad].
         idx: the arm's joints in a configuration ``(4,)``.
-        query: true where a configuration ``(nq,)`` collides.
+        query: true per row where configurations ``(N, nq)`` collide (a batch: the new nodes of a path at once).
     """
     rows = np.arange(node.shape[0])
     while True:
@@ -98,7 +98,7 @@ def free_path(
         t_new = rows[new]
         full = frames[t_new].copy()
         full[:, idx] = window.q[t_new, path[new]]
-        hit = np.array([query(row) for row in full], dtype=bool)
+        hit = np.asarray(query(np.ascontiguousarray(full)), dtype=bool)
         window.checked[t_new, path[new]] = True
         window.valid[t_new[hit], path[new][hit]] = False
         node[t_new[hit], path[new][hit]] = np.inf

@@ -268,7 +268,7 @@ class ContinuityPlanner:
         start = q_before if a > 0 else None
         checker = selector.checker
         assert checker is not None  # PoseSelector builds one
-        query = checker.arm_query(side)  # one row at a time: a batch's threads cost more than a few checks
+        query = checker.arm_query_batch(side)
         frames = Q[a:b]
 
         # the steps' costs do not change as collisions are found: computed once for every shortest path
