@@ -362,6 +362,10 @@ def test_batch_equals_single_calls(
     for side in robot.arms:
         arm = np.array([c.arm_in_collision(side, q) for q in Q])
         assert np.array_equal(c.in_collision_batch(Q, side=side), arm)
+        # the unchecked hot-loop queries give the same answers, one row or many
+        one, many = c.arm_query(side), c.arm_query_batch(side)
+        assert np.array_equal(np.array([one(np.ascontiguousarray(q)) for q in Q]), arm)
+        assert np.array_equal(many(np.ascontiguousarray(Q)), arm)
         # an arm collides iff it has a colliding pair; the robot iff an arm does
         assert np.array_equal(arm, np.array([bool(c.colliding_pairs(q, side)) for q in Q]))
         any_arm |= arm
