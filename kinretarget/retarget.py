@@ -211,11 +211,13 @@ class Retargeter:
         paths, elbows = self._body_arms(demo)
         return DemonstratorPaths(paths, {side: elbow_swivel(elbows[side], p) for side, p in paths.items()})
 
-    def _body_arms(self, demo: Demonstration) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    def _body_arms(
+        self, demo: Demonstration, arm_frames: np.ndarray | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Per arm, the scaled ``p_shoulder_wrist (T, 3)`` [m] and the elbow ``p_shoulder_elbow (T, 3)``
-        (unscaled; NaN where the demonstration has no elbow), body frame."""
+        (unscaled; NaN where the demonstration has no elbow), in the body frame or in ``arm_frames``."""
         assert isinstance(self.demonstrator, Robot)  # set in __post_init__
-        R_world_body, _ = demo.body_frames()
+        R_world_body = demo.body_frames()[0] if arm_frames is None else arm_frames
         paths: dict[str, np.ndarray] = {}
         elbows: dict[str, np.ndarray] = {}
         for side in self.arms:
@@ -278,7 +280,12 @@ class Retargeter:
         return time.perf_counter() - t0
 
     def retarget(
-        self, demo: Demonstration, q_start: np.ndarray | None = None, *, rest: np.ndarray | None = None
+        self,
+        demo: Demonstration,
+        q_start: np.ndarray | None = None,
+        *,
+        rest: np.ndarray | None = None,
+        arm_frames: np.ndarray | None = None,
     ) -> tuple[JointTrajectory, RetargetReport]:
         """Retarget one demonstration.
 
@@ -287,12 +294,20 @@ class Retargeter:
             q_start: the robot's configuration before the first frame (default: its neutral posture).
             rest: ``(T, nq)`` the other joints per frame (the legs of a whole-body retargeting), which the
                 arms are checked against and the trajectory carries; default: those of ``q_start``.
+            arm_frames: ``(T, 3, 3)`` the frames ``R_world_frame`` the demonstrator's arms are read in, for a
+                robot whose chest leans (:mod:`kinretarget.body.torso`); default: the demonstrator's upright
+                body frames (:meth:`~kinretarget.demonstration.Demonstration.body_frames`).
 
         Returns:
             The joint trajectory (at the demonstration's time stamps) and the report.
+
+        Raises:
+            InvalidInputError: ``arm_frames`` is not ``(T, 3, 3)``.
         """
         t0 = time.perf_counter()
-        paths, elbows = self._body_arms(demo)
+        if arm_frames is not None and np.shape(arm_frames) != (demo.n_frames, 3, 3):
+            raise InvalidInputError(f"arm_frames must be ({demo.n_frames}, 3, 3), got {np.shape(arm_frames)}")
+        paths, elbows = self._body_arms(demo, arm_frames)
         if self._fitter is not None:
             paths = self._fit(paths, {side: elbow_swivel(elbows[side], p) for side, p in paths.items()})
         mapped = {side: self._maps[side].map(p, snap=self.snap) for side, p in paths.items()}

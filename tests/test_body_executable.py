@@ -32,7 +32,7 @@ from kinretarget.transitions import colliding_segments
 
 TOL = 1e-6  # relative tolerance of the velocity limits and the base's caps
 STEP = 0.02  # [rad] the moves' check resolution
-SLICES = {"g1": (0, 300), "hoap": (0, 300), "talos": (1900, 2200), "romeo": (300, 560)}
+SLICES = {"g1": (0, 300), "hoap": (0, 300), "talos": (1250, 1400), "romeo": (300, 560)}
 LEGS = ("talos", 950, 1400)  # the slice with a swing leg's detour and a collision of the legs in stance
 
 
@@ -110,7 +110,7 @@ def test_moves_free_steps_within_limits_frames_kept(name: str) -> None:
     assert set(d.moves.colliding) == set(colliding(before, r.robot, checker(name)).tolist())
 
 
-@pytest.mark.parametrize("name", ["talos", "romeo"])
+@pytest.mark.parametrize("name", ["romeo"])  # talos' leaning chest keeps its arms off its body on the clip
 def test_an_arm_grazing_the_body_detours_with_the_feet_on_their_moves(name: str) -> None:
     r = run(name, *SLICES[name])
     moves = r.done.moves

@@ -152,6 +152,7 @@ class WholeBodyReport:
             "held_frames": int(self.held.sum()),
             "lifted_frames": int(self.lifted.sum()),
             "leg_continuity": self.leg_plan.summary() if self.leg_plan is not None else None,
+            "torso_lean": self.targets.lean.summary() if self.targets.lean is not None else None,
             "arms": self.arms.summary(),
         }
         if self.balance is not None:

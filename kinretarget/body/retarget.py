@@ -32,8 +32,10 @@ The legs' pairs are checked with their own margin (``leg_margin``): the spec's m
 sized for arms that lag behind their plan in PyBullet, and on g1 its 25 mm keep the convex hull of the hip
 roll link off the pelvis' for any roll beyond 0.1 rad (their meshes are far apart).
 
-The torso and head joints stay at their neutral posture (the arms are retargeted in the upright body
-frame, which assumes a still torso).
+The torso's yaw takes the shoulders' twist, its pitch and roll (where the robot has them) the spine's lean
+(:mod:`kinretarget.body.torso`), and the head the demonstrator's nod and tilt; they are the rest of the
+body the legs and the arms are checked against, and the arms are read in the frame that leans as the
+robot's chest does.
 """
 
 from __future__ import annotations
@@ -161,7 +163,9 @@ class WholeBodyRetargeter:
         reverted, legs_invalid = self._keep_valid(Q_legs, Q_selected)
         # the arms last, checked against the legs' final poses (arm-leg pairs at the arms' margin)
         q_start = arms_clear(self._checkers[0], Q_legs[0])
-        arm_trajectory, arm_report = self.arms.retarget(demo, q_start, rest=Q_legs)
+        lean = targets.lean  # a leaning chest: the arms are read in the frame that leans as the robot's does
+        frames = lean.R_world_arms if lean is not None else None
+        arm_trajectory, arm_report = self.arms.retarget(demo, q_start, rest=Q_legs, arm_frames=frames)
         Q = arm_trajectory.configurations(robot)
         # each pose was checked when it was chosen; a held arm (its last valid pose) meets legs that moved on
         arm_held = np.zeros(T, dtype=bool)

@@ -18,8 +18,11 @@ the floor under the demonstrator's hips in the first frame, which becomes the wo
 4. **reach**: where an ankle target is beyond its leg's reach, the pelvis is lowered (smoothly, over a
    few frames around the need) until both reach; what is still out of reach (a step wider than the
    robot's legs) is brought onto the reach sphere and flagged.
-5. **head**: the robot's nodding and tilting head joints take the demonstrator's head pitch and roll in
-   its body frame (:func:`~kinretarget.body.head.head_angles`).
+5. **lean**: the torso's pitch and roll joints take the lean of the demonstrator's spine in its body frame
+   (:func:`~kinretarget.body.torso.torso_lean`); the arms and the head are then read in the body frame
+   leaning as the robot's chest does (``BodyTargets.lean``).
+6. **head**: the robot's nodding and tilting head joints take the demonstrator's head pitch and roll in
+   its body frame (:func:`~kinretarget.body.head.head_angles`), leaning with the torso where it leans.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from kinretarget.arms import Arm
 from kinretarget.body.ankles import joint_axis
 from kinretarget.body.head import head_angles
 from kinretarget.body.stance import DEFAULT_STANCE, StanceParams, demonstrator_ground, detect_stance, phases
+from kinretarget.body.torso import TorsoLean, chest_head_angles, torso_lean
 from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError
 from kinretarget.robots import Robot
@@ -56,7 +60,8 @@ class BodyTargets:
     Attributes:
         time: ``(T,)`` [s].
         scale: robot leg length / demonstrator leg length.
-        torso: per torso joint moved, its angle ``(T,)`` [rad] (the twist of the shoulders against the hips).
+        torso: per torso joint moved, its angle ``(T,)`` [rad] (the yaw: the twist of the shoulders against
+            the hips; the pitch and roll: the spine's lean).
         R_world_base: ``(T, 3, 3)`` the base's orientation (a turn about z).
         p_world_base: ``(T, 3)`` the base's position [m].
         p_world_ankle: per side ``(T, 3)`` the ankle's target [m].
@@ -67,6 +72,7 @@ class BodyTargets:
         lowered: ``(T,)`` how far the pelvis was lowered so that the legs reach [m].
         out_of_reach: per side ``(T,)`` frames whose ankle target was brought into reach.
         head: per head joint moved, its angle ``(T,)`` [rad] (:func:`~kinretarget.body.head.head_angles`).
+        lean: the torso's lean and the frame the arms are read in (``None``: upright, the body frame).
     """
 
     time: np.ndarray
@@ -81,6 +87,7 @@ class BodyTargets:
     lowered: np.ndarray
     out_of_reach: dict[str, np.ndarray]
     head: dict[str, np.ndarray] = field(default_factory=dict)
+    lean: TorsoLean | None = None
 
     def p_base_ankle(self, side: str) -> np.ndarray:
         """The ankle target in the base frame ``(T, 3)`` [m]: the leg's IK target in the model frame."""
@@ -415,10 +422,11 @@ def body_targets(
     p_world_base = p_world_base - down
     out_of_reach = {k: _into_reach(ankles[k], hip_world[k] - down, legs[k]) for k in _SIDES}
     knees = {k: np.einsum("tji,tj->ti", R, _knee_direction(demo, k, stance[k], _yaw(R))) for k in _SIDES}
+    lean = torso_lean(demo, robot)
     return BodyTargets(
         time=np.asarray(demo.time, dtype=float),
         scale=s,
-        torso=torso,
+        torso=torso | (lean.angles if lean is not None else {}),
         R_world_base=R,
         p_world_base=p_world_base,
         p_world_ankle=ankles,
@@ -427,5 +435,6 @@ def body_targets(
         stance=stance,
         lowered=lowered,
         out_of_reach=out_of_reach,
-        head=head_angles(demo, robot),
+        head=head_angles(demo, robot) if lean is None else chest_head_angles(demo, robot, lean.R_world_arms),
+        lean=lean,
     )
