@@ -1,14 +1,17 @@
 """Seed 002's YMCA experiment (§4, Table 1) and the time of one training epoch.
 
 1. Time per epoch of the demonstration (the YMCA: 144 time steps, 4 joints, 4 modules): the kinematic plant
-   (computation only) and the PyBullet plant (the robot, 60 Hz physics), wall and CPU time, the PyBullet
-   epoch split into computation and simulation (wall time in the plant's steps).
+   (computation only) and the PyBullet plant (the robot, 60 Hz physics) with the reduced body (only the
+   plant's joints movable, the default) and the full body (every joint simulated, the others held by the
+   servo), wall and CPU time, the PyBullet epoch split into computation and simulation (wall time in the
+   plant's steps).
 2. Table 1: ``--runs`` seeded trainings per condition (self-organised; predictors pre-trained on the
-   context) on the kinematic plant, to the stopping rule or ``--max-epochs``; our figures beside the paper's.
+   context) on the ``--plant`` (kinematic, or pybullet: the default reduced body), to the stopping rule or
+   ``--max-epochs``; our figures beside the paper's.
 3. ``--figures DIR``: the λ plot (Fig. 4-5) of each condition's first run, written there.
 
-Run: ``python benchmarks/bench_mpma.py [--runs 20] [--workers 2] [--figures docs/figures/mpma]`` (``--runs 0``:
-the times only). ``--robot talos``, ``--joints full``, ``--data bandai [--gestures ...] [--style ...]
+Run: ``python benchmarks/bench_mpma.py [--runs 20] [--workers 2] [--plant pybullet] [--figures docs/figures/mpma]``
+(``--runs 0``: the times only). ``--robot talos``, ``--joints full``, ``--data bandai [--gestures ...] [--style ...]
 [--takes ...] [--bandai-root DIR]``: another robot, the full arm, the Bandai gestures (the paper's figures are
 the YMCA's: set beside another demonstration's they are for orientation only).
 """
@@ -16,6 +19,7 @@ the YMCA's: set beside another demonstration's they are for orientation only).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -38,6 +42,7 @@ from kinretarget.mpma import (
     KinematicPlant,
     Mpma,
     MpmaParams,
+    Plant,
     RunResult,
     bandai,
     plot_responsibilities,
@@ -52,10 +57,16 @@ Setup = tuple[str, str, str, str, str, str, str]
 
 
 @lru_cache(maxsize=4)
+def robot_of(name: str) -> kr.Robot:
+    """The robot (loaded once per process)."""
+    return kr.load_robot(name)
+
+
+@lru_cache(maxsize=4)
 def make_dance(setup: Setup) -> Dance:
     """The demonstration of ``setup`` (made once per process: the Bandai clips are retargeted)."""
     robot, data, joints, gestures, style, takes, root = setup
-    model = kr.load_robot(robot)
+    model = robot_of(robot)
     choice: list[str] | str | None = None
     if joints:
         choice = joints if joints in ("four", "full") else joints.split(",")
@@ -103,14 +114,20 @@ class TimedPlant:
 
 def epoch_times(setup: Setup, epochs_kinematic: int = 100, epochs_bullet: int = 5) -> None:
     """Print the time of one training epoch on each plant."""
-    robot = kr.load_robot(setup[0])
+    robot = robot_of(setup[0])
     dance = make_dance(setup)
     params = MpmaParams()
     rng = np.random.default_rng(0)
     J, C = len(dance.scale.names), dance.context.shape[1]
-    for name, n in (("kinematic", epochs_kinematic), ("pybullet", epochs_bullet)):
+    plants = (("kinematic", epochs_kinematic), ("pybullet reduced", epochs_bullet), ("pybullet full", epochs_bullet))
+    for name, n in plants:
         mpma = Mpma(params, J, C, rng)
-        timed = TimedPlant(BulletPlant(robot, dance.scale.names, params.dt)) if name == "pybullet" else None
+        body = name.split()[-1]
+        timed = (
+            TimedPlant(BulletPlant(robot, dance.scale.names, params.dt, body=body))  # type: ignore[arg-type]
+            if name != "kinematic"
+            else None
+        )
         plant = timed if timed is not None else KinematicPlant(J, params.dt)
         per, cpu = [], []
         for _ in range(n):
@@ -128,11 +145,23 @@ def epoch_times(setup: Setup, epochs_kinematic: int = 100, epochs_bullet: int = 
         )
 
 
-def _one(condition: Condition, seed: int, max_epochs: int, setup: Setup) -> RunResult:
+def _one(condition: Condition, seed: int, max_epochs: int, setup: Setup, plant: str) -> RunResult:
     dance = make_dance(setup)
     params = MpmaParams(max_epochs=max_epochs)
     J = len(dance.scale.names)
-    (result,) = run_condition(condition, dance, lambda: KinematicPlant(J, params.dt), runs=1, seed=seed, params=params)
+
+    def factory() -> Plant:
+        if plant == "pybullet":
+            return BulletPlant(robot_of(setup[0]), dance.scale.names, params.dt)
+        return KinematicPlant(J, params.dt)
+
+    start = time.process_time()
+    (result,) = run_condition(condition, dance, factory, runs=1, seed=seed, params=params)
+    print(
+        f"{condition} seed {seed}: {result.epochs} epochs, {time.process_time() - start:.0f} s CPU, "
+        f"load {os.getloadavg()[0]:.1f}",
+        flush=True,
+    )
     return result
 
 
@@ -151,9 +180,12 @@ def main() -> None:
     parser.add_argument("--style", default="normal", help="bandai: the style (default normal)")
     parser.add_argument("--takes", default="", help="bandai: comma-separated takes (default 001,002)")
     parser.add_argument("--bandai-root", default="", help="bandai: the folder of dataset-2/")
-    parser.add_argument("--bullet-epochs", type=int, default=5, help="PyBullet epochs timed (default 5)")
+    parser.add_argument("--bullet-epochs", type=int, default=20, help="PyBullet epochs timed (default 20)")
+    parser.add_argument("--plant", default="kinematic", help="Table 1's plant: kinematic (default) or pybullet")
     args = parser.parse_args()
     setup: Setup = (args.robot, args.data, args.joints, args.gestures, args.style, args.takes, args.bandai_root)
+    if args.plant not in ("kinematic", "pybullet"):
+        raise SystemExit(f"--plant must be kinematic or pybullet, got {args.plant!r}")
     print(machine())
     dance = make_dance(setup)
     print(f"{args.robot}, {args.data}: {dance.n_steps} time steps, joints {', '.join(dance.scale.names)}")
@@ -164,7 +196,7 @@ def main() -> None:
     if args.runs < 1:
         return
     start = time.perf_counter()
-    jobs = [(c, args.seed + k, args.max_epochs, setup) for c in CONDITIONS for k in range(args.runs)]
+    jobs = [(c, args.seed + k, args.max_epochs, setup, args.plant) for c in CONDITIONS for k in range(args.runs)]
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         done = list(pool.map(_one, *zip(*jobs, strict=True)))
     results: dict[Condition, list[RunResult]] = {c: [] for c in CONDITIONS}
@@ -173,8 +205,8 @@ def main() -> None:
     seconds = time.perf_counter() - start
     epochs = sum(r.epochs for rows in results.values() for r in rows)
     print(
-        f"\nTable 1 ({args.runs} runs per condition, {args.robot}, {args.data}, kinematic plant; {epochs} epochs in "
-        f"{seconds:.0f} s):\n"
+        f"\nTable 1 ({args.runs} runs per condition, {args.robot}, {args.data}, {args.plant} plant; {epochs} epochs "
+        f"in {seconds:.0f} s, load average now {', '.join(f'{x:.1f}' for x in os.getloadavg())}):\n"
     )
     print(table_1(results))
     for condition, rows in results.items():

@@ -178,23 +178,7 @@ def test_the_context_condition_pretrains_the_predictors(hoap: kr.Robot) -> None:
 
 
 # -- plants ----------------------------------------------------------------------------------------------------
-def test_the_pybullet_plant_moves_the_named_joints_at_the_commanded_velocity(hoap: kr.Robot) -> None:
-    names = ymca(hoap).scale.names
-    u = np.array([0.4, -0.3, -0.4, 0.3])  # [scaled units/s]
-    for gravity in (True, False):
-        plant = BulletPlant(hoap, names, 0.1, gravity=gravity)
-        try:
-            x0 = plant.reset(np.array([0.5, 0.5, 0.5, 0.5]))
-            for _ in range(4):
-                x = plant.step(u)
-            assert np.allclose(x - x0, 4 * 0.1 * u, rtol=0.1, atol=0.005), x - x0
-            if not gravity:  # the joints not named hold their neutral values (under gravity hoap's sag a little)
-                joints = plant.sim.body.joints
-                others = [k for k, n in enumerate(joints.names) if n not in names]
-                held = plant.sim.state.joint_state().positions[others]
-                assert np.abs(held - joints.q_neutral[others]).max() < 0.01
-        finally:
-            plant.close()
+# the PyBullet plant's own tests: tests/test_mpma_plant.py
 
 
 def test_bad_inputs_are_refused_with_clear_errors(hoap: kr.Robot) -> None:
