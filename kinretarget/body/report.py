@@ -20,6 +20,7 @@ from kinretarget.status import PoseStatus
 if TYPE_CHECKING:
     from kinretarget.body.balance import Balance
     from kinretarget.body.feet import Foot
+    from kinretarget.body.hands import HandReport
     from kinretarget.continuity import PlanReport
 
 __all__ = ["FootPaths", "WholeBodyReport", "foot_paths", "sole_paths"]
@@ -86,6 +87,7 @@ class WholeBodyReport:
         feet: the soles' paths.
         seconds: the retargeting's time [s].
         balance: the static balance margin per frame (``None`` if not computed).
+        hands: what the wrists did (``None``: no hand keypoints or no wrist joints).
     """
 
     arms: RetargetReport
@@ -100,6 +102,7 @@ class WholeBodyReport:
     feet: FootPaths
     seconds: float
     balance: Balance | None = None
+    hands: HandReport | None = None
 
     @property
     def n_frames(self) -> int:
@@ -157,6 +160,8 @@ class WholeBodyReport:
         }
         if self.balance is not None:
             out["balance"] = self.balance.summary()
+        if self.hands is not None:
+            out["wrists"] = self.hands.summary()
         return out
 
     def save_json(self, path: str | Path) -> Path:

@@ -49,6 +49,7 @@ import pinocchio as pin
 from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, ankles_for, foot_placements
 from kinretarget.body.balance import balance
 from kinretarget.body.feet import Foot, robot_feet
+from kinretarget.body.hands import retarget_wrists
 from kinretarget.body.holds import arms_clear, hold_invalid, hold_lower_body
 from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view, track_batched
 from kinretarget.body.report import FootPaths, WholeBodyReport, sole_paths
@@ -167,6 +168,7 @@ class WholeBodyRetargeter:
         frames = lean.R_world_arms if lean is not None else None
         arm_trajectory, arm_report = self.arms.retarget(demo, q_start, rest=Q_legs, arm_frames=frames)
         Q = arm_trajectory.configurations(robot)
+        hands = retarget_wrists(demo, robot, Q, self._checkers[0])  # the wrists follow the hands, arms kept valid
         # each pose was checked when it was chosen; a held arm (its last valid pose) meets legs that moved on
         arm_held = np.zeros(T, dtype=bool)
         for side in arm_trajectory.arms:
@@ -196,6 +198,7 @@ class WholeBodyRetargeter:
             feet=self._foot_paths(Q, Q_legs, geometry, targets),
             seconds=seconds,
             balance=balance(self._robot, Q, targets.stance, self._feet),
+            hands=hands,
         )
         return trajectory, report
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -438,8 +438,10 @@ def read_bvh_demonstration(
     Raises:
         MotionFileError: a malformed file, or a skeleton whose joints the file lacks.
     """
-    from kinretarget.io.skeletons import resolve_skeleton
+    from kinretarget.io.skeletons import resolve_skeleton, with_hands
 
     motion = read_bvh(path)
     skel = resolve_skeleton(skeleton, motion.names, scale=scale, up=up, source=str(motion.path))
+    skel, offsets = with_hands(skel, motion.names, motion.parents, motion.offsets)  # the preset's hand keypoints
+    motion = replace(motion, offsets=offsets)
     return skel.convert(motion.names, motion.positions(), motion.times, str(motion.path), face_forward=face_forward)

@@ -11,16 +11,21 @@ from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from types import MappingProxyType
 
+import numpy as np
+
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.io.skeleton import MAPPING_HINT, NameTables, Skeleton, find_name, name_tables, shown_names
 
 __all__ = [
+    "HAND_KEYPOINTS",
+    "HAND_SHARE",
     "SKELETONS",
     "Skeleton",
     "detect_skeleton",
     "get_skeleton",
     "list_skeletons",
     "resolve_skeleton",
+    "with_hands",
 ]
 
 
@@ -149,6 +154,58 @@ def _plug_in_gait() -> Skeleton:
 SKELETONS: Mapping[str, Skeleton] = MappingProxyType(
     {s.name: s for s in sorted((_bandai(), _cmu(), _mixamo(), _plug_in_gait()), key=lambda s: s.name)}
 )
+
+
+#: Per preset, the hand keypoints a file adds where it has their joints (optional: a file without finger
+#: joints is read as before, and detection does not need them): ``*_hand_tip`` the hand's end, ``*_thumb``
+#: the thumb's end. CMU: the index finger's end site (6.3 cm from the wrist on the bundled clip) and the
+#: thumb's end site; Bandai: the hand's end site (zero length in most files: see :data:`HAND_SHARE`);
+#: Mixamo: the middle finger's root and the thumb's second joint.
+HAND_KEYPOINTS: Mapping[str, Mapping[str, tuple[str, ...]]] = MappingProxyType(
+    {
+        "cmu": {
+            "left_hand_tip": ("LeftHandIndex1_end",),
+            "right_hand_tip": ("RightHandIndex1_end",),
+            "left_thumb": ("LThumb_end",),
+            "right_thumb": ("RThumb_end",),
+        },
+        "bandai": {"left_hand_tip": ("Hand_L_end",), "right_hand_tip": ("Hand_R_end",)},
+        "mixamo": {
+            "left_hand_tip": ("mixamorig:LeftHandMiddle1",),
+            "right_hand_tip": ("mixamorig:RightHandMiddle1",),
+            "left_thumb": ("mixamorig:LeftHandThumb2",),
+            "right_thumb": ("mixamorig:RightHandThumb2",),
+        },
+    }
+)
+#: A hand tip read from an end site of zero length (most Bandai files) is put this share of the forearm
+#: (the hand joint's own offset) along the hand's bone: the BVH rest pose has the hand along the forearm,
+#: so the hand joint's rotation turns it as it turns the hand; 0.74 is the hand's length over the forearm's
+#: (0.108 and 0.146 of the stature, Drillis and Contini). Only its direction is used.
+HAND_SHARE = 0.74
+
+
+def with_hands(
+    skeleton: Skeleton, names: Sequence[str], parents: Sequence[int], offsets: np.ndarray
+) -> tuple[Skeleton, np.ndarray]:
+    """``skeleton`` with the hand keypoints of its preset (:data:`HAND_KEYPOINTS`) that a BVH file of joints
+    ``names`` (their ``parents`` and ``offsets (J, 3)``) has all the joints of, and the offsets with those of
+    their end sites that have zero length put :data:`HAND_SHARE` of their joint's offset along it. A mapping,
+    or a preset without hands: both unchanged."""
+    preset = SKELETONS.get(skeleton.name)
+    extra = HAND_KEYPOINTS.get(skeleton.name, {}) if preset and preset.keypoints == skeleton.keypoints else {}
+    tables = name_tables(names)
+    found = {k: v for k, v in extra.items() if all(find_name(n, tables) is not None for n in v)}
+    if not found:
+        return skeleton, offsets
+    out = np.array(offsets, dtype=float)
+    for sources in found.values():
+        for n in sources:
+            j = find_name(n, tables)
+            parent = parents[j] if j is not None else -1
+            if n.endswith("_end") and parent >= 0 and not np.any(out[j]):
+                out[j] = HAND_SHARE * out[parent]  # the parent's frame turns it (a rest pose along the bone)
+    return replace(skeleton, keypoints={**skeleton.keypoints, **found}), out
 
 
 def list_skeletons() -> list[str]:
