@@ -28,6 +28,7 @@ from kinretarget.io import (
     read_c3d_markers,
     read_demonstration,
 )
+from kinretarget.io.skeletons import HAND_KEYPOINTS
 
 BUNDLED = bundled_clip()
 BANDAI = SHARED / "data" / "mocap" / "bandai"
@@ -73,6 +74,7 @@ def test_cmu_clip_known_values(cmu: Demonstration) -> None:
         "right_elbow",
         "right_wrist",
         *(f"{side}_{part}" for side in ("left", "right") for part in ("hip", "knee", "ankle", "toe")),
+        *(f"{side}_{part}" for side in ("left", "right") for part in ("hand_tip", "thumb")),  # HAND_KEYPOINTS
     }
 
 
@@ -129,8 +131,10 @@ def test_mapping_equals_the_preset(cmu: Demonstration) -> None:
     mapping = {k: v[0] for k, v in SKELETONS["cmu"].keypoints.items()}
     custom = read_demonstration(BUNDLED, mapping, scale=SKELETONS["cmu"].scale, up="y")
     assert custom.skeleton == "custom"
-    for name in cmu.names:
+    for name in custom.names:
         np.testing.assert_array_equal(custom[name], cmu[name])
+    # a mapping names what it reads: the preset's hand keypoints come with the preset alone
+    assert set(cmu.names) - set(custom.names) == set(HAND_KEYPOINTS["cmu"])
 
 
 def test_mapping_needs_units_and_required_keypoints() -> None:
@@ -407,9 +411,10 @@ def test_csv_is_the_documented_layout(tmp_path: Path, cmu: Demonstration) -> Non
     lines = path.read_text().splitlines()
     header = next(line for line in lines if not line.startswith("#"))
     assert header.startswith("time,pelvis_x,pelvis_y,pelvis_z,torso_x,")
-    # the standard keypoints first, then the legs (LEG_KEYPOINTS)
+    # the standard keypoints first, then the legs (LEG_KEYPOINTS), then the others by name (the hands)
     assert ",right_wrist_x,right_wrist_y,right_wrist_z,left_hip_x," in header
-    assert header.endswith(",right_toe_x,right_toe_y,right_toe_z")
+    assert ",right_toe_x,right_toe_y,right_toe_z,left_hand_tip_x," in header
+    assert header.endswith(",right_thumb_x,right_thumb_y,right_thumb_z")
     assert len(lines) == 4 + 3
 
 

@@ -44,7 +44,7 @@ import math
 
 import numpy as np
 
-from kinretarget.demonstration import SIDES, Demonstration
+from kinretarget.demonstration import KEYPOINTS, LEG_KEYPOINTS, SIDES, Demonstration
 from kinretarget.errors import InvalidInputError
 
 __all__ = [
@@ -113,9 +113,15 @@ def _leading_run(mask: np.ndarray) -> int:
     return int(mask.shape[0]) if mask.all() else int(np.argmin(mask))
 
 
+def _body(demo: Demonstration) -> list[np.ndarray]:
+    """The body's keypoints (:data:`KEYPOINTS`, :data:`LEG_KEYPOINTS`) the clip has: a hand tip or another
+    extra point turns on its own (a waving hand's tip moves 6 cm a frame at 30 fps) and would hide the jump."""
+    return [demo[k] for k in (*KEYPOINTS, *LEG_KEYPOINTS) if k in demo.keypoints]
+
+
 def _steps(demo: Demonstration) -> np.ndarray:
-    """``(T - 1,)`` the largest displacement [m] of a keypoint from each frame to the next."""
-    p = np.stack(list(demo.keypoints.values()), axis=1)  # (T, K, 3)
+    """``(T - 1,)`` the largest displacement [m] of a body keypoint from each frame to the next."""
+    p = np.stack(_body(demo), axis=1)  # (T, K, 3)
     steps: np.ndarray = np.linalg.norm(np.diff(p, axis=0), axis=2).max(axis=1)
     return steps
 
@@ -142,7 +148,7 @@ def calibration_frames(demo: Demonstration) -> int:
     if n_t == 0 or n_t == T:
         return 0
     p_root = demo["pelvis" if "pelvis" in demo else "torso"][:n_t, None]
-    p_body = np.stack([v[:n_t] for v in demo.keypoints.values()], axis=1) - p_root  # (n_t, K, 3) [m]
+    p_body = np.stack([v[:n_t] for v in _body(demo)], axis=1) - p_root  # (n_t, K, 3) [m]
     still = (np.linalg.norm(p_body - p_body[0], axis=2) <= HOLD_TOLERANCE).all(axis=1)
     n_still = _leading_run(still)
     held = float(demo.time[n_still - 1] - demo.time[0]) if n_still else -math.inf
