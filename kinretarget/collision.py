@@ -226,10 +226,13 @@ class SelfCollision:
         """
         return self._checker(side).in_collision
 
-    def arm_query_batch(self, side: str) -> Callable[[np.ndarray], np.ndarray]:
-        """:meth:`arm_query` of float64 rows ``(N, nq)`` (C-contiguous): true per colliding row. A few dozen rows
-        cost 2-4 times less than as many single queries (g1: 45 against 177 us a row: clearance tables)."""
-        checker = self._checker(side)
+    def arm_query_batch(self, side: str, moved_by: int | None = None) -> Callable[[np.ndarray], np.ndarray]:
+        """:meth:`arm_query` of float64 rows ``(N, nq)`` (C-contiguous): true per colliding row (a few dozen cost
+        2-4x less than single queries); ``moved_by``: only the pairs with a geometry this joint (an id) moves."""
+        checker, model, objects = self._checker(side), self.robot.model, self.robot.collision_model.geometryObjects
+        if moved_by is not None:
+            moved = [moved_by in list(model.supports[o.parentJoint]) for o in objects]
+            checker = checker.subset(lambda p: moved[p.geom_a] or moved[p.geom_b])
         return lambda Q: checker.in_collision_batch(Q, default_threads() if Q.shape[0] >= PARALLEL_ROWS else 1)
 
     def in_collision(self, q: np.ndarray | Sequence[float]) -> bool:

@@ -8,7 +8,7 @@ arm's pairs; :class:`LateChecker` defers the exact-mesh pairs, with the distance
 from __future__ import annotations
 
 import os
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 import coal
@@ -106,6 +106,7 @@ class PairChecker:
             self.pairs.append(pair)
         own = pair_margins or {}
         self.margins = [float(own.get(p, margin)) for p in self.pairs]
+        self._built = (list(pairs), dict(own), set(late))  # what :meth:`subset` builds from
         self.geom_data = self._new_geom_data()
         self.margin = margin
         self._manager: pin.BroadPhaseManager_DynamicAABBTreeCollisionManager | None = None
@@ -124,6 +125,14 @@ class PairChecker:
                 PairChecker(model, first, margin, broadphase, pair_margins),
                 LateChecker(model, last, margin, own),
             )
+
+    def subset(self, keep: Callable[[CollisionPair], bool]) -> PairChecker:
+        """The checker of the pairs ``keep`` accepts: the same shapes, margins and late pairs."""
+        triples, own, late = self._built
+        mine = [t for t in triples if keep(t[0])]
+        return PairChecker(
+            self.model, mine, self.margin, broadphase_pays(mine), own, [p for p, *_ in mine if p in late]
+        )
 
     def _new_geom_data(self) -> pin.GeometryData:
         geom_data = self.geom_model.createData()

@@ -451,3 +451,26 @@ def test_batch_checks_take_their_threads_from_omp_num_threads(monkeypatch: pytes
     for unset in ("", "0", "two"):
         monkeypatch.setenv("OMP_NUM_THREADS", unset)
         assert default_threads() == len(os.sched_getaffinity(0))
+
+
+@pytest.mark.parametrize("name", ["g1", "talos"])
+def test_a_query_of_the_pairs_a_joint_moves(name: str, robot_of: Callable[[str], kr.Robot]) -> None:
+    # the wrist's query (body/hands.py): exactly the colliding pairs with a geometry the wrist joint moves
+    from kinretarget.body.hands import wrist_chain
+
+    robot = robot_of(name)
+    c = SelfCollision.build(robot)
+    chain = wrist_chain(robot, "left")
+    assert chain is not None
+    joint = robot.model.getJointId(chain.names[0])
+    moved = {
+        str(robot.model.frames[o.parentFrame].name)
+        for o in robot.collision_model.geometryObjects
+        if joint in list(robot.model.supports[o.parentJoint])
+    }
+    Q = sample_configurations(robot, 200, seed=5)
+    got = c.arm_query_batch("left", moved_by=joint)(np.ascontiguousarray(Q))
+    want = np.array([any(a in moved or b in moved for a, b in c.colliding_pairs(q, "left")) for q in Q])
+    full = np.array([c.arm_in_collision("left", q) for q in Q])
+    assert np.array_equal(got, want)
+    assert want.any() and (full & ~want).any()  # some hits are the wrist's, some are not

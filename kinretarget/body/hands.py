@@ -382,8 +382,12 @@ def _keep_valid(
     idx = chain.idx_q
     Q_try = Q.copy()
     Q_try[:, idx] = wanted
-    bad = checker.in_collision_batch(Q_try, side=chain.side) if checker is not None else np.zeros(len(Q), bool)
-    if checker is None or not bad.any():
+    # the rest of the arm was checked at its pose: only the pairs with a geometry the wrist moves can change
+    query = (
+        None if checker is None else checker.arm_query_batch(chain.side, checker.robot.model.getJointId(chain.names[0]))
+    )
+    bad = query(Q_try) if query is not None else np.zeros(len(Q), bool)
+    if checker is None or query is None or not bad.any():
         Q[:, idx] = wanted
         return np.zeros(Q.shape[0], dtype=bool)
     step = np.concatenate([[0.0], np.diff(time)])[:, None] * chain.velocity
@@ -395,7 +399,7 @@ def _keep_valid(
         bad = np.zeros(Q.shape[0], dtype=bool)
         if moved.size:
             Q_try[:, idx] = back
-            bad[moved] = checker.in_collision_batch(Q_try[moved], side=chain.side)
+            bad[moved] = query(np.ascontiguousarray(Q_try[moved]))
         target = back
         if not bad.any():
             break
