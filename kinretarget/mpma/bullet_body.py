@@ -138,12 +138,11 @@ def _composite(parts: list[tuple[pin.SE3, tuple[float, np.ndarray, np.ndarray]]]
     element = etree.Element("inertial")
     com = np.zeros(3)
     tensor = np.zeros((3, 3))
-    if mass > 0.0:
-        centres = [(T.act(c), m, T.rotation @ inertia @ T.rotation.T) for T, (m, c, inertia) in parts]
-        com = sum(m * c for c, m, _ in centres) / mass
-        for c, m, inertia in centres:  # the parallel axis theorem about the composite centre of mass
-            d = c - com
-            tensor += inertia + m * (float(d @ d) * np.eye(3) - np.outer(d, d))
+    if mass > 0.0:  # Pinocchio's spatial inertias: placed, then summed (the parallel axis theorem)
+        total = pin.Inertia.Zero()
+        for T, (m, c, inertia) in parts:
+            total += T.act(pin.Inertia(m, c, inertia))
+        com, tensor = total.lever, total.inertia
     etree.SubElement(element, "origin", xyz=" ".join(repr(float(x)) for x in com), rpy="0 0 0")
     etree.SubElement(element, "mass", value=repr(float(mass)))
     keys = {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2), "izz": (2, 2)}
