@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
+from scipy.spatial.transform import Rotation
 
 from kinretarget.body.ankles import joint_axis
 from kinretarget.body.head import LIMIT_MARGIN
@@ -55,9 +56,7 @@ _ROLL_AXIS = 0.9  # |cos| of the angle between a joint axis and the forearm for 
 
 def _rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotations ``(T, 3, 3)`` by ``angle (T,)`` [rad] about the unit ``axis (3,)``."""
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    out: np.ndarray = np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    out: np.ndarray = Rotation.from_rotvec(np.outer(angle, axis)).as_matrix()
     return out
 
 

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 from scipy.ndimage import gaussian_filter1d
+from scipy.spatial.transform import Rotation
 
 from kinretarget.body.ankles import joint_axis
 from kinretarget.body.head import LIMIT_MARGIN, head_joints
@@ -163,10 +164,8 @@ def demonstrator_spine(demo: Demonstration) -> np.ndarray | None:
 
 
 def _turn(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotations ``(T, 3, 3)`` by ``angle (T,)`` [rad] about the unit ``axis (3,)`` (Rodrigues)."""
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    out: np.ndarray = np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    """Rotations ``(T, 3, 3)`` by ``angle (T,)`` [rad] about the unit ``axis (3,)``."""
+    out: np.ndarray = Rotation.from_rotvec(np.outer(angle, axis)).as_matrix()
     return out
 
 
