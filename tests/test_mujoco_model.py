@@ -29,6 +29,7 @@ from kinretarget.mujoco_model import (
     build_mujoco_model,
     build_mujoco_model_with_report,
 )
+from kinretarget.urdf.inertia import CARRIED_SHARE
 
 SHARE = Path(str(importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share")))
 ROBOTS = SHARE / "example-robot-data" / "robots"
@@ -394,12 +395,17 @@ def test_degenerate_inertias_are_repaired(tmp_path: Path) -> None:
     assert report.zero_inertials == ["sensor"] and model.body("sensor").mass[0] == 0.0
 
 
-def test_human_virtual_links_get_a_tiny_inertia(built: Builder) -> None:
+def test_human_virtual_links_get_a_hundredth_of_the_upper_arm(built: Builder) -> None:
+    """Both intermediate links of the shoulder carry the upper arm (1.8 kg, smallest moment 0.00268 kg m^2
+    about its long axis in example-robot-data's human.urdf): each gets 1 % of it."""
     model, report = built("human")
     repaired = {entry.split(":")[0] for entry in report.repaired_inertias}
-    assert "left_upperarm_virtual" in repaired
-    assert model.body("left_upperarm_virtual").mass[0] == pytest.approx(REPAIRED_MASS)
-    assert model.body("left_upperarm").mass[0] > 0.1  # real links keep their mass
+    assert {"left_upperarm_virtual", "left_upperarm_virtual_2"} <= repaired
+    upperarm = model.body("left_upperarm")
+    assert upperarm.mass[0] == pytest.approx(1.8)  # real links keep their mass
+    for name in ("left_upperarm_virtual", "left_upperarm_virtual_2"):
+        assert model.body(name).mass[0] == pytest.approx(CARRIED_SHARE * 1.8)
+        np.testing.assert_allclose(model.body(name).inertia, CARRIED_SHARE * upperarm.inertia.min(), rtol=1e-9)
 
 
 # --- errors ------------------------------------------------------------------------------------------

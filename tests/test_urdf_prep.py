@@ -28,6 +28,7 @@ from kinretarget.urdf.inertia import (
     REPAIRED_INERTIA,
     REPAIRED_MASS,
     TRIANGLE_MARGIN,
+    carried_inertials,
     inertial_defect,
     repair_inertial,
 )
@@ -37,10 +38,25 @@ ROBOTS = list_robots()
 ATOL = 1e-9
 
 
-def _repair_bound(n_links: int, reach: float = 1.0) -> float:
-    """The most the repair of ``n_links`` links within ``reach`` [m] of their joint changes an entry of
-    its 6x6 spatial inertia: a mass of REPAIRED_MASS [kg] there, and a moment of REPAIRED_INERTIA."""
-    return n_links * (REPAIRED_MASS * (1.0 + reach) ** 2 + 3 * REPAIRED_INERTIA) + ATOL
+def _repair_bound(repaired: list[tuple[float, float]], reach: float = 1.0) -> float:
+    """The most the repair of links within ``reach`` [m] of their joint changes an entry of its 6x6 spatial
+    inertia, given each repaired link's ``(mass [kg], largest principal moment [kg m^2])`` as simulated."""
+    return sum(mass * (1.0 + reach) ** 2 + 3 * moment for mass, moment in repaired) + ATOL
+
+
+def _urdf_mass_properties(path: Path) -> dict[str, tuple[float, float]]:
+    """``{link: (mass, largest principal moment)}`` of every link with an ``<inertial>`` in a URDF file."""
+    out = {}
+    for link in etree.parse(str(path)).getroot().iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        i = {k: float(v) for k, v in inertial.find("inertia").attrib.items()}
+        tensor = np.array(
+            [[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]]
+        )
+        out[link.get("name")] = (float(inertial.find("mass").get("value")), float(np.linalg.eigvalsh(tensor)[-1]))
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -76,14 +92,16 @@ def _pinocchio(path: Path, free_base: bool) -> pin.Model:
     )
 
 
-def _repaired_per_joint(model: pin.Model, repaired: tuple[str, ...] | list[str]) -> dict[int, int]:
-    """How many repaired links each joint of ``model`` carries."""
+def _repaired_per_joint(
+    model: pin.Model, repaired: tuple[str, ...] | list[str], simulated: Callable[[str], tuple[float, float]]
+) -> dict[int, list[tuple[float, float]]]:
+    """The repaired links each joint of ``model`` carries: their ``simulated(link)`` mass and largest moment."""
     names = [entry.split(":")[0] for entry in repaired]
-    counts: dict[int, int] = {}
+    per_joint: dict[int, list[tuple[float, float]]] = {}
     for name in names:
         joint = model.frames[model.getFrameId(name, pin.FrameType.BODY)].parentJoint
-        counts[joint] = counts.get(joint, 0) + 1
-    return counts
+        per_joint.setdefault(joint, []).append(simulated(name))
+    return per_joint
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -104,7 +122,7 @@ def test_the_pybullet_urdf_is_the_robot_pinocchio_reads(prepared: Callable, name
         np.testing.assert_allclose(a.placement.homogeneous, b.placement.homogeneous, atol=ATOL, err_msg=a.name)
     for limit in ("lowerPositionLimit", "upperPositionLimit", "velocityLimit", "effortLimit"):
         np.testing.assert_allclose(getattr(ours, limit), getattr(theirs, limit), atol=ATOL, err_msg=limit)
-    repaired = _repaired_per_joint(theirs, prep.repaired_inertias)
+    repaired = _repaired_per_joint(theirs, prep.repaired_inertias, _urdf_mass_properties(prep.path).__getitem__)
     for j in range(ours.njoints):
         atol = _repair_bound(repaired[j]) if j in repaired else ATOL
         np.testing.assert_allclose(
@@ -150,7 +168,9 @@ def test_the_mujoco_model_is_the_robot_pinocchio_reads(name: str) -> None:
         bodies.setdefault(frame.parentJoint, []).append(body)
         np.testing.assert_allclose(mj_data.xpos[body], data.oMf[fid].translation, atol=ATOL, err_msg=frame.name)
         np.testing.assert_allclose(mj_data.xmat[body].reshape(3, 3), data.oMf[fid].rotation, atol=ATOL)
-    repaired = _repaired_per_joint(model, report.repaired_inertias)
+    repaired = _repaired_per_joint(
+        model, report.repaired_inertias, lambda name: (float(mj.body(name).mass[0]), float(mj.body(name).inertia.max()))
+    )
     for j in range(1, model.njoints):
         if model.names[j] != "root_joint":
             joint = mj.joint(model.names[j])
@@ -290,6 +310,36 @@ def test_the_inertia_rule(mass: float | None, tensor: np.ndarray | None, moving:
     if defect == "mass":
         assert inertial.mass == (REPAIRED_MASS if moving else 0.0)
         np.testing.assert_allclose(inertial.inertia, tensor)
+
+
+def test_a_massless_link_gets_a_hundredth_of_the_nearest_sound_link_it_carries() -> None:
+    """A three-axis joint's two virtual links (no <inertial>) carry an arm through each other; a massless
+    finger tip carries nothing, so it gets the floor values."""
+    import yourdfpy
+
+    def joint(name: str, parent: str, child: str) -> yourdfpy.Joint:
+        return yourdfpy.Joint(name=name, type="revolute", parent=parent, child=child, axis=np.array([0, 0, 1.0]))
+
+    arm = yourdfpy.Inertial(mass=2.0, inertia=np.diag([0.004, 0.02, 0.021]))
+    light = yourdfpy.Inertial(mass=0.5, inertia=np.diag([0.001, 0.001, 0.001]))
+    links = [yourdfpy.Link(name=n) for n in ("base", "v1", "v2", "tip")]
+    links += [yourdfpy.Link(name="arm", inertial=arm), yourdfpy.Link(name="side", inertial=light)]
+    joints = [joint("j1", "base", "v1"), joint("j2", "v1", "v2"), joint("j3", "v2", "arm"), joint("j4", "v1", "side")]
+    joints.append(joint("j5", "arm", "tip"))
+    robot = yourdfpy.Robot(name="r", links=links, joints=joints)
+    moving = {"v1", "v2", "arm", "side", "tip"}
+    carried = carried_inertials(robot, {"v1", "v2", "tip"}, moving)
+    assert carried["v2"] is arm  # the nearest sound link
+    assert carried["v1"] is light  # nearer than the arm (one joint against two)
+    assert "tip" not in carried
+    by_name = {link.name: link for link in robot.links}
+    for name in ("v1", "v2", "tip"):
+        repair_inertial(by_name[name], moving=True, carried=carried.get(name))
+        assert inertial_defect(by_name[name], moving=True) is None
+    expected = {"v1": (0.005, 1e-5), "v2": (0.02, 4e-5), "tip": (REPAIRED_MASS, REPAIRED_INERTIA)}
+    for name, (mass, moment) in expected.items():
+        assert by_name[name].inertial.mass == pytest.approx(mass, rel=1e-12)
+        np.testing.assert_allclose(by_name[name].inertial.inertia, np.eye(3) * moment, rtol=1e-12)
 
 
 def test_the_flat_plate_is_on_the_boundary_of_both_simulators(tmp_path: Path) -> None:

@@ -35,6 +35,7 @@ from kinretarget.caches import CacheFolder, cache_folder, cache_root
 from kinretarget.errors import FileWriteError, RobotModelError
 from kinretarget.urdf.document import UrdfDocument
 from kinretarget.urdf.inertia import (
+    CARRIED_SHARE,
     MIN_MASS,
     MIN_PRINCIPAL_INERTIA,
     REPAIRED_INERTIA,
@@ -145,8 +146,9 @@ def prepare_urdf(
         free_base: the root link moves (it then needs a mass: PyBullet makes a massless base static).
         repair_inertia: instead of refusing the model, repair the links whose mass properties break the
             rule of :mod:`kinretarget.urdf.inertia` (:func:`inertial_defect`): moving links without mass or
-            inertia get :data:`REPAIRED_MASS` [kg] and :data:`REPAIRED_INERTIA` [kg m^2], tensors PyBullet
-            would zero are made physical.
+            inertia get a hundredth of the link they carry (:data:`CARRIED_SHARE`; at least
+            :data:`REPAIRED_MASS` [kg] and :data:`REPAIRED_INERTIA` [kg m^2]), tensors PyBullet would zero
+            are made physical.
         visuals: keep the visual elements (for the GUI); otherwise they are dropped, which also skips
             their meshes.
         cache_dir: folder for the URDF and the converted meshes (default :func:`default_cache_dir`); a folder
@@ -203,7 +205,8 @@ def _refusal(robot_name: str, defects: dict[str, str], free_root: str | None) ->
         f"robot {robot_name!r}: {len(defects)} links have mass properties PyBullet does not simulate faithfully "
         f"(a moving link without <inertial> becomes a 1 kg body, a bad tensor is zeroed): {listed}.{base_note} "
         "Give these links a real <inertial> in the URDF, or pass repair_inertia=True to give massless moving "
-        f"links {REPAIRED_MASS:g} kg and {REPAIRED_INERTIA:g} kg m^2 and make bad tensors physical (listed in "
+        f"links {CARRIED_SHARE:.0%} of the mass and inertia of the link they carry (at least {REPAIRED_MASS:g} kg "
+        f"and {REPAIRED_INERTIA:g} kg m^2) and make bad tensors physical (listed in "
         "Simulation.model.repaired_inertias)."
     )
 

@@ -25,13 +25,23 @@ The rule (:func:`inertial_defect`):
 
 The repair (:func:`repair_inertial`), changing as little as possible and keeping the centre of mass:
 
-* a moving link without ``<inertial>`` gets :data:`REPAIRED_MASS` and :data:`REPAIRED_INERTIA` on the
-  diagonal, at the link's origin;
-* a bad mass becomes :data:`REPAIRED_MASS` on a moving link, 0 on a welded one;
-* a tensor that is not finite or not positive definite becomes :data:`REPAIRED_INERTIA` on the diagonal;
+* a moving link without ``<inertial>`` gets a mass and a tensor (on the diagonal, at the link's origin)
+  of :data:`CARRIED_SHARE` of the link it carries (:func:`carried_inertials`: the nearest link below it
+  whose mass properties follow the rule; the mass, and the smallest principal moment), and at least
+  :data:`REPAIRED_MASS` and :data:`REPAIRED_INERTIA`;
+* a bad mass becomes that mass on a moving link, 0 on a welded one;
+* a tensor that is not finite or not positive definite becomes that tensor;
 * a positive-definite tensor that only breaks the triangle inequality keeps its axes and largest moment,
   and its two smaller moments are raised by the same amount, just enough to satisfy it with a margin of
   ``1e-5 C``.
+
+Why a share of the carried link: the links without mass properties are mostly the intermediate links of a
+two- or three-axis joint (the human model's shoulders, icub's hips and wrists). With a near-zero inertia
+there, the joint-space inertia matrix is singular where two of the joint's axes align (gimbal lock), and
+PyBullet's motors then throw the middle joint round (measured: the human model's ``right_shoulder_Y``
+swung to pi at ``right_shoulder_X`` = 1.51 rad, on 7 of 194 clips with 1e-5 kg and 1e-8 kg m^2; none with
+1 % of the upper arm). A hundredth of the carried link keeps the matrix as well conditioned as a real
+ball joint's and changes the robot's mass by about as much.
 
 A welded link without ``<inertial>`` is no defect, but neither simulator reads it as Pinocchio does (massless):
 :func:`zero_welded_inertials` gives it an explicit zero one.
@@ -56,11 +66,13 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "CARRIED_SHARE",
     "MIN_MASS",
     "MIN_PRINCIPAL_INERTIA",
     "REPAIRED_INERTIA",
     "REPAIRED_MASS",
     "TRIANGLE_MARGIN",
+    "carried_inertials",
     "inertia_defects",
     "inertial_defect",
     "repair_inertial",
@@ -79,10 +91,13 @@ TRIANGLE_MARGIN = 1e-12
 of either simulator's own check."""
 
 REPAIRED_MASS = 1e-5
-"""Mass given to a moving link whose mass is missing or too small [kg]."""
+"""The least mass given to a moving link whose mass is missing or too small [kg]."""
 
 REPAIRED_INERTIA = 1e-8
-"""Principal moment given to a link whose inertia is missing or not physical [kg m^2]."""
+"""The least principal moment given to a link whose inertia is missing or not physical [kg m^2]."""
+
+CARRIED_SHARE = 0.01
+"""The share of the carried link's mass and smallest principal moment a repaired link gets."""
 
 _REPAIR_MARGIN = 1e-5  # the repaired triangle's slack, relative to C: far above any check's rounding
 
@@ -142,29 +157,65 @@ def inertial_defect(link: yourdfpy.Link, *, moving: bool = True) -> str | None:
     return ", ".join(reasons) if reasons else None
 
 
-def repair_inertial(link: yourdfpy.Link, *, moving: bool) -> None:
+def repair_inertial(link: yourdfpy.Link, *, moving: bool, carried: yourdfpy.Inertial | None = None) -> None:
     """Give a link mass properties that follow the rule, changing as little as possible (in place).
 
     See this module's docstring for what is changed; the inertial's origin is kept.
+
+    Args:
+        link: the yourdfpy link.
+        moving: the link moves with a joint (or is a free base).
+        carried: the mass properties of the link it carries (:func:`carried_inertials`), None if it
+            carries none: the repair then gives :data:`REPAIRED_MASS` and :data:`REPAIRED_INERTIA`.
     """
     import yourdfpy
 
+    mass, moment = REPAIRED_MASS, REPAIRED_INERTIA
+    if carried is not None:
+        mass = max(mass, CARRIED_SHARE * _mass(carried))
+        moment = max(moment, CARRIED_SHARE * float(np.linalg.eigvalsh(_tensor(carried))[0]))
     inertial = link.inertial
     if inertial is None:
         inertial = link.inertial = yourdfpy.Inertial()
     if _mass_is_bad(_mass(inertial), moving):
-        inertial.mass = REPAIRED_MASS if moving else 0.0
+        inertial.mass = mass if moving else 0.0
     tensor = _tensor(inertial)
     problem = _tensor_problem(tensor, moving)
     if problem is None:
         return
     if "triangle" not in problem:
-        inertial.inertia = np.eye(3) * REPAIRED_INERTIA
+        inertial.inertia = np.eye(3) * moment
         return
     moments, axes = np.linalg.eigh(tensor)
     deficit = (moments[2] - moments[0] - moments[1]) + _REPAIR_MARGIN * moments[2]
     moments[:2] += 0.5 * deficit
     inertial.inertia = axes @ np.diag(moments) @ axes.T
+
+
+def carried_inertials(robot: yourdfpy.Robot, names: Set[str], moving: Set[str]) -> dict[str, yourdfpy.Inertial]:
+    """``{link: inertial}`` for each link in ``names``: the nearest link below it whose mass properties follow
+    the rule and are not zero (the heaviest where several are as near), if any."""
+    children: dict[str, list[str]] = {}
+    for joint in robot.joints:
+        children.setdefault(joint.parent, []).append(joint.child)
+    links = {link.name: link for link in robot.links}
+    found = {}
+    for name in names:
+        level = children.get(name, [])
+        while level:
+            sound = [
+                links[c].inertial
+                for c in level
+                if links[c].inertial is not None
+                and inertial_defect(links[c], moving=c in moving) is None
+                and _mass(links[c].inertial) > 0.0
+                and np.any(_tensor(links[c].inertial) != 0.0)
+            ]
+            if sound:
+                found[name] = max(sound, key=_mass)
+                break
+            level = [g for c in level for g in children.get(c, [])]
+    return found
 
 
 def inertia_defects(robot: yourdfpy.Robot, moving: Set[str]) -> dict[str, str]:
@@ -180,15 +231,16 @@ def inertia_defects(robot: yourdfpy.Robot, moving: Set[str]) -> dict[str, str]:
 def repair_inertias(
     robot: yourdfpy.Robot, defects: Mapping[str, str], moving: Set[str], urdf_path: Path
 ) -> tuple[str, ...]:
-    """Repair the links named in ``defects`` (in place, :func:`repair_inertial`).
+    """Repair the links named in ``defects`` (in place, :func:`repair_inertial` with what each carries).
 
     Returns:
         ``"<link>: <defect>"`` for each, in the file's order.
     """
+    carried = carried_inertials(robot, set(defects), moving)
     repaired = []
     for link in robot.links:
         if link.name in defects:
-            repair_inertial(link, moving=link.name in moving)
+            repair_inertial(link, moving=link.name in moving, carried=carried.get(link.name))
             repaired.append(f"{link.name}: {defects[link.name]}")
     if repaired:
         logger.info("%s: repaired the mass properties of %d links: %s", urdf_path, len(repaired), "; ".join(repaired))
