@@ -95,6 +95,22 @@ def test_retarget_and_simulate_commands(tmp_path: Path, capsys: pytest.CaptureFi
     assert "missing.bvh" in capsys.readouterr().err
 
 
+def test_simulate_refuses_a_massless_link_and_repairs_it_when_asked(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The human model's shoulders are three joints on links without <inertial>: PyBullet would make each a
+    1 kg body, so the command refuses it and names the option; with it, the trajectory is executed."""
+    demo = read_demonstration(bundled_clip()).slice(0, 60, 2)
+    clip = demo.save(tmp_path / "clip.npz")
+    assert main(["retarget", str(clip), "--robot", "human", "--out", str(tmp_path), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["simulate", str(tmp_path / "clip_human.npz"), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "left_upperarm_virtual (no <inertial>)" in err and "--repair-inertia" in err and err.count("\n") == 1
+    assert main(["simulate", str(tmp_path / "clip_human.npz"), "--out", str(tmp_path), "--repair-inertia"]) == 0
+    assert json.loads((tmp_path / "clip_human_execution.json").read_text())["feasible"] is True
+
+
 def test_an_internal_fault_is_one_clear_line(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

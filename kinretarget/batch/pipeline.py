@@ -126,7 +126,14 @@ def write_retargeted(
 
 
 def execute_trajectory(
-    trajectory: JointTrajectory, robot: Robot, stem: Path, *, mode: ControlMode, gui: bool = False, slow: bool = False
+    trajectory: JointTrajectory,
+    robot: Robot,
+    stem: Path,
+    *,
+    mode: ControlMode,
+    gui: bool = False,
+    slow: bool = False,
+    repair_inertia: bool = False,
 ) -> tuple[Execution, Retiming | None, OutputSet]:
     """Execute in PyBullet and write the execution report and plot (``<stem>_execution.json`` / ``.png``).
 
@@ -136,7 +143,9 @@ def execute_trajectory(
         stem: the output path without suffix (its folder and file-name start).
         mode: the joint control (``"position"`` or ``"pd"``).
         gui: show PyBullet's window.
-        slow: retime the trajectory to the velocity and half the effort limits first.
+        slow: retime the trajectory to the velocity and effort limits first (:func:`kinretarget.timing.retime`).
+        repair_inertia: repair the links whose mass properties PyBullet would not simulate faithfully
+            (:class:`~kinretarget.sim.Simulation`) instead of refusing the robot.
 
     Returns:
         The execution, the retiming (``slow`` only) and the output set written.
@@ -148,7 +157,7 @@ def execute_trajectory(
         from kinretarget.timing import retime
 
         trajectory, timing = retime(trajectory, robot)
-    with Simulation(robot, base="fixed", self_collision=True, gui=gui) as sim:
+    with Simulation(robot, base="fixed", self_collision=True, gui=gui, repair_inertia=repair_inertia) as sim:
         controller = controller_for(mode, sim)
         execution = execute(sim, trajectory, controller)
     with OutputSet(stem.parent, f"{stem.name}_execution") as files:

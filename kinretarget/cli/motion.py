@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -186,21 +186,32 @@ def _retarget_files(
 
 
 def _retiming_line(timing: Retiming) -> str:
+    from kinretarget.timing import DEFAULT_EFFORT_FRACTION
+
     static = f"; {len(timing.static_frames)} frames need more for gravity alone" if timing.static_frames else ""
     return (
         f"retimed {timing.duration_before:.2f} s -> {timing.duration_after:.2f} s: {timing.steps_slowed} steps slowed "
-        f"to the velocity limits and half the effort limits (the motion needed up to {timing.effort_ratio[0]:.2f} x "
-        f"{timing.effort_joint}'s effort, now {timing.effort_ratio[1]:.2f}){static}"
+        f"to the velocity limits and {DEFAULT_EFFORT_FRACTION:.0%} of the effort limits (the motion needed up to "
+        f"{timing.effort_ratio[0]:.2f} x {timing.effort_joint}'s effort, now {timing.effort_ratio[1]:.2f}){static}"
     )
 
 
 def simulate_trajectory(
-    trajectory: JointTrajectory, robot: Robot, stem: Path, *, mode: ControlMode, gui: bool, slow: bool
+    trajectory: JointTrajectory,
+    robot: Robot,
+    stem: Path,
+    *,
+    mode: ControlMode,
+    gui: bool,
+    slow: bool,
+    repair_inertia: bool = False,
 ) -> bool:
     """Execute in PyBullet, write the execution report and plot; print the feasibility summary."""
     from kinretarget.batch.pipeline import execute_trajectory
 
-    execution, timing, files = execute_trajectory(trajectory, robot, stem, mode=mode, gui=gui, slow=slow)
+    execution, timing, files = execute_trajectory(
+        trajectory, robot, stem, mode=mode, gui=gui, slow=slow, repair_inertia=repair_inertia
+    )
     if timing is not None and timing.steps_slowed:
         print(_retiming_line(timing))
     print(execution.summary())
@@ -240,7 +251,7 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
         retime=not args.keep_time,
     )
     if args.simulate:
-        simulate_trajectory(trajectory, robot_from_arg(args.robot), stem, mode=args.mode, gui=args.gui, slow=args.slow)
+        simulate_trajectory(trajectory, robot_from_arg(args.robot), stem, **_simulation_settings(args))
     return 0
 
 
@@ -249,7 +260,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     robot = robot_from_arg(args.robot or trajectory.robot)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     stem = Path(args.out) / Path(args.trajectory).stem
-    simulate_trajectory(trajectory, robot, stem, mode=args.mode, gui=args.gui, slow=args.slow)
+    simulate_trajectory(trajectory, robot, stem, **_simulation_settings(args))
     return 0
 
 
@@ -320,11 +331,22 @@ def _add_retarget(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     p.set_defaults(func=_cmd_retarget)
 
 
+def _simulation_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The keyword arguments of :func:`simulate_trajectory` from :func:`_simulation_options`' options."""
+    return {"mode": args.mode, "gui": args.gui, "slow": args.slow, "repair_inertia": args.repair_inertia}
+
+
 def _simulation_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mode", choices=["position", "pd"], default="position", help="joint control in PyBullet")
     p.add_argument("--gui", action="store_true", help="show PyBullet's window")
     p.add_argument(
         "--slow",
         action="store_true",
-        help="slow the steps too fast or too forceful for a joint (velocity, half the effort limits)",
+        help="slow the steps too fast or too forceful for a joint (velocity, three quarters of the effort limits)",
+    )
+    p.add_argument(
+        "--repair-inertia",
+        action="store_true",
+        help="give links without mass properties a hundredth of the link they carry (the human model, romeo, "
+        "icub) instead of refusing the robot",
     )

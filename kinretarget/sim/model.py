@@ -204,7 +204,8 @@ def _refusal(robot_name: str, defects: dict[str, str], free_root: str | None) ->
     return RobotModelError(
         f"robot {robot_name!r}: {len(defects)} links have mass properties PyBullet does not simulate faithfully "
         f"(a moving link without <inertial> becomes a 1 kg body, a bad tensor is zeroed): {listed}.{base_note} "
-        "Give these links a real <inertial> in the URDF, or pass repair_inertia=True to give massless moving "
+        "Give these links a real <inertial> in the URDF, or pass repair_inertia=True (the command line: "
+        "--repair-inertia) to give massless moving "
         f"links {CARRIED_SHARE:.0%} of the mass and inertia of the link they carry (at least {REPAIRED_MASS:g} kg "
         f"and {REPAIRED_INERTIA:g} kg m^2) and make bad tensors physical (listed in "
         "Simulation.model.repaired_inertias)."

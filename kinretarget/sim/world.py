@@ -126,9 +126,9 @@ class Simulation:
                 links (PyBullet's default), links joined through geometry-less links, the pairs the robot's
                 SRDF disables, and pairs closer than ``touching_distance`` at the neutral posture.
             gui: open PyBullet's GUI instead of the headless (DIRECT) engine.
-            repair_inertia: give moving links without mass or inertia a tiny one and make inertia tensors
-                PyBullet would zero physical (see :func:`~kinretarget.sim.model.prepare_urdf`), instead of
-                refusing the model.
+            repair_inertia: give moving links without mass or inertia a hundredth of the link they carry and
+                make inertia tensors PyBullet would zero physical (see :func:`~kinretarget.sim.model.prepare_urdf`),
+                instead of refusing the model.
             ground: add a ground plane; default: for a free base, or when ``ground_height`` is given.
             ground_height: the ground plane's height [m]; default: touching the robot's lowest collision shape
                 at the neutral posture.
