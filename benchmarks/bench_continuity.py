@@ -13,17 +13,17 @@ selection (``Retargeter(continuity=None)``, the baseline, measured in the same r
 
 Evaluation data: dataset-2 takes 003 and the dataset-1 styles other than ``normal`` are the held-out part
 (the planner's settings were chosen on dataset-2 ``wave-both-hands`` takes 001-002 and the CMU clip); the
-``--split eval`` option reports that part alone.
+``--split eval`` option reports that part alone (``--split dev``: the rest, where settings are chosen).
 
 With ``--simulate``, every clip is then made executable as ``kinretarget retarget`` makes it
 (:func:`~kinretarget.executable.make_executable`: jumps left bridged, a margin kept from the position
-limits, collision-free moves between frames, retimed to the velocity limits and half the effort limits;
+limits, collision-free moves between frames, retimed to the velocity limits and three quarters of the effort limits;
 the baseline without the plan: collision-free moves, retimed to the velocity limits) and executed in
 PyBullet (fixed base, position control, self-collision on): clips feasible, the worst joint RMS and
 largest joint error [rad], contacts and limit violations, and how much longer the motion is than the
 demonstration.
 
-Run: ``python benchmarks/bench_continuity.py [--robots hoap g1 talos icub romeo human] [--split all|eval]
+Run: ``python benchmarks/bench_continuity.py [--robots hoap g1 talos icub romeo human] [--split all|eval|dev]
 [--simulate | --simulate-only] [--clips N]``.
 """
 
@@ -63,10 +63,13 @@ def held_out(name: str) -> bool:
 
 
 def clips(split: str) -> list[Demonstration]:
+    """The CMU clip and the Bandai clips of ``split``: ``all``, ``eval`` (:func:`held_out`, without the CMU
+    clip) or ``dev`` (the rest: where settings are chosen)."""
     out = [] if split == "eval" else [read_demonstration(bundled_clip())]
     if BANDAI.is_dir():
         files = sorted(BANDAI.glob("dataset-*/*.bvh"))
-        out += [read_demonstration(f) for f in files if split == "all" or held_out(f.stem)]
+        keep = {"all": lambda f: True, "eval": lambda f: held_out(f.stem), "dev": lambda f: not held_out(f.stem)}[split]
+        out += [read_demonstration(f) for f in files if keep(f)]
     return out
 
 
@@ -194,7 +197,7 @@ def simulate(robot: kr.Robot, rt: Retargeter, demos: list[Demonstration], execut
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", nargs="+", default=["hoap", "g1", "talos", "icub", "romeo", "human"])
-    parser.add_argument("--split", choices=["all", "eval"], default="all")
+    parser.add_argument("--split", choices=["all", "eval", "dev"], default="all")
     parser.add_argument("--simulate", action="store_true", help="also execute every planned clip in PyBullet")
     parser.add_argument("--clips", type=int, default=None, help="only the first N clips (a quick check)")
     parser.add_argument("--simulate-only", action="store_true", help="only the PyBullet part (implies --simulate)")

@@ -13,7 +13,7 @@ Printed per robot and setting: clips feasible, contacts, limit violations, worst
 and largest joint error [rad], and how long the motions last against the demonstrations.
 
 Run: ``python benchmarks/bench_executable.py [--robots hoap g1] [--efforts 0.25 0.5 1.0]
-[--bridges 0.5 1.0] [--holds 0.8 none] [--split all|eval] [--clips N] [--no-baseline]``.
+[--bridges 0.5 1.0] [--holds 0.8 none] [--split all|eval|dev] [--clips N] [--no-baseline]``.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def main() -> None:
     parser.add_argument("--bridges", nargs="+", type=float, default=[0.5])
     parser.add_argument("--holds", nargs="+", default=["0.8"], help="hold_fraction values, or none")
     parser.add_argument("--no-baseline", action="store_true", help="skip the velocity-only baseline")
-    parser.add_argument("--split", choices=["all", "eval"], default="all")
+    parser.add_argument("--split", choices=["all", "eval", "dev"], default="all")
     parser.add_argument("--clips", type=int, default=None, help="only the first N clips (a quick check)")
     args = parser.parse_args()
     print(f"machine: {machine()}")

@@ -25,7 +25,7 @@ from kinretarget.bridges import JumpBridges, bridge_jumps
 from kinretarget.errors import InvalidInputError
 from kinretarget.holding import Holding, hold_against_gravity
 from kinretarget.off_limits import OffLimits, keep_off_limits
-from kinretarget.timing import Retiming, retime
+from kinretarget.timing import DEFAULT_EFFORT_FRACTION, Retiming, retime
 from kinretarget.transitions import TransitionRepair, repair_transitions
 
 if TYPE_CHECKING:
@@ -54,7 +54,7 @@ def make_executable(
     checker: SelfCollision | None = None,
     *,
     margin: float = 0.03,
-    effort_fraction: float = 0.5,
+    effort_fraction: float = DEFAULT_EFFORT_FRACTION,
     bridge_fraction: float = 0.5,
     hold_fraction: float | None = 0.8,
     keep_time: bool = False,

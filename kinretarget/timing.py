@@ -5,9 +5,9 @@ one no actuator can produce: a G1 arm may turn at 37 rad/s by its URDF, but not 
 a frame on 25 N m, and the torso that holds it is pushed off its own posture by the reaction. :func:`retime`
 bounds the joint torques the motion needs as well.
 
-The torques are those of the fixed-base robot following the trajectory as the executor plays it (linear
-between frames, at rest before the first frame and after the last): at frame ``k`` the velocity is the mean
-of the two steps around it and the acceleration their difference over the mean of their durations, and
+The torques are those of the fixed-base robot following the trajectory as the executor plays it (the
+curve of :mod:`kinretarget.interpolation`: C1, monotone between frames, at rest before the first frame and
+after the last): at frame ``k`` the curve's velocity and the larger of its one-sided accelerations, and
 
     tau_k = RNEA(q_k, v_k, a_k) = M(q_k) a_k + C(q_k, v_k) v_k + g(q_k)
 
@@ -19,7 +19,9 @@ around frame ``k`` is stretched by
     s_k = sqrt(max_j |tau_kj - g_kj| / (fraction * effort_j - |g_kj|))
 
 where that exceeds 1, spread over a few steps on both sides so that the stretch itself does not accelerate
-the joints, and the torques computed again until every frame is inside the bound. Gravity does not change
+the joints, and the torques computed again until every frame is inside the bound. A step in which the
+curve is faster than the velocity bound (it can reach 1.5 times the step's mean speed, between two frames
+at rest) is stretched by the ratio in the same passes. Gravity does not change
 with timing: a pose whose gravity torque alone needs more than :data:`STATIC_SHARE` of the bound is reported,
 and its motion is bounded by the rest of the full effort limit instead (at least a tenth of the bound).
 """
@@ -33,10 +35,25 @@ import numpy as np
 import pinocchio as pin
 
 from kinretarget.errors import InvalidInputError
+from kinretarget.interpolation import rates
 from kinretarget.robots import Robot
 from kinretarget.trajectory import JointTrajectory
 
-__all__ = ["STATIC_SHARE", "Retiming", "effort_limited_joints", "joint_torques", "min_jerk", "retime"]
+__all__ = [
+    "DEFAULT_EFFORT_FRACTION",
+    "STATIC_SHARE",
+    "Retiming",
+    "effort_limited_joints",
+    "joint_torques",
+    "min_jerk",
+    "retime",
+]
+
+#: The share of each effort limit a retimed motion may need; the rest is left to the controller to correct
+#: errors. Chosen on the development clips once the executor played the curve the retiming bounds
+#: (:mod:`kinretarget.interpolation`): at 0.75 G1 and iCub were as feasible in PyBullet as at 0.5 (96 of 96
+#: and 94 of 96 clips) and G1's motions 12 % shorter; at 1.0 iCub's wrists overshot their limits.
+DEFAULT_EFFORT_FRACTION = 0.75
 
 #: A frame is *static* where a joint's gravity torque alone needs more than this share of the effort bound:
 #: there timing is not what makes the motion infeasible, and the motion's own torque is bounded by the rest
@@ -116,10 +133,12 @@ class _Dynamics:
             [pin.computeGeneralizedGravity(model, self.data, q)[self.rows] for q in self.Q]
         ).reshape(self.Q.shape[0], self.rows.size)
 
-    def torques(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per frame, the torque ``(T, m)`` and its gravity part ``(T, m)`` [N m] of the limited joints."""
+    def torques(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per frame, the torque ``(T, m)`` and its gravity part ``(T, m)`` [N m] of the limited joints, and
+        per step the peak speed of each joint of the trajectory ``(T-1, n)`` [rad/s]."""
         T = time.size
-        V, A = _frame_rates(time, self.P)
+        played = rates(time, self.P)
+        V, A = played.velocity, played.acceleration
         model, data, nv = self.robot.model, self.data, self.robot.model.nv
         tau = np.empty((T, self.rows.size))
         v, a = np.zeros(nv), np.zeros(nv)
@@ -127,22 +146,7 @@ class _Dynamics:
             v[self.v_cols] = V[k]
             a[self.v_cols] = A[k]
             tau[k] = pin.rnea(model, data, self.Q[k], v, a)[self.rows]
-        return tau, self.gravity
-
-
-def _frame_rates(time: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Velocities and accelerations ``(T, n)`` at the frames of a motion played linearly between them, at
-    rest before the first frame and after the last."""
-    n = P.shape[1]
-    if time.size < 2:
-        return np.zeros((time.size, n)), np.zeros((time.size, n))
-    h = np.diff(time)
-    u = np.diff(P, axis=0) / h[:, None]  # the velocity of each step
-    u_ext = np.vstack([np.zeros((1, n)), u, np.zeros((1, n))])
-    h_ext = np.concatenate([[h[0]], h, [h[-1]]])
-    V = 0.5 * (u_ext[:-1] + u_ext[1:])
-    A = (u_ext[1:] - u_ext[:-1]) / (0.5 * (h_ext[:-1] + h_ext[1:]))[:, None]
-    return V, A
+        return tau, self.gravity, played.peak_speed
 
 
 def joint_torques(trajectory: JointTrajectory, robot: Robot) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
@@ -156,7 +160,7 @@ def joint_torques(trajectory: JointTrajectory, robot: Robot) -> tuple[tuple[str,
         InvalidInputError: the trajectory is for another robot or does not fit its joints.
     """
     dyn = _Dynamics(robot, trajectory)
-    tau, _ = dyn.torques(trajectory.time)
+    tau = dyn.torques(trajectory.time)[0]
     return dyn.names, tau, np.abs(tau) / dyn.effort
 
 
@@ -165,7 +169,7 @@ def retime(
     robot: Robot,
     *,
     velocity_fraction: float = 1.0,
-    effort_fraction: float = 0.5,
+    effort_fraction: float = DEFAULT_EFFORT_FRACTION,
     spread: int = 3,
     max_iterations: int = 30,
 ) -> tuple[JointTrajectory, Retiming]:
@@ -205,10 +209,11 @@ def retime(
     h0 = np.diff(trajectory.time)
     h = h0 * np.maximum(1.0, steps.ratio / velocity_fraction)
     bound = effort_fraction * dyn.effort
-    tau, grav = dyn.torques(trajectory.time)
+    speed = velocity_fraction * robot.velocity_limits(trajectory.joint_names)
+    tau, grav, _ = dyn.torques(trajectory.time)
     effort_before, joint_before = _largest_share(tau, dyn)
     static = (np.abs(grav) > STATIC_SHARE * bound).any(axis=1)
-    h, tau, iterations = _stretch_steps(dyn, trajectory.time[0], h, bound, spread, max_iterations)
+    h, tau, iterations = _stretch_steps(dyn, trajectory.time[0], h, (bound, speed), spread, max_iterations)
     retimed = JointTrajectory(
         _stamps(trajectory.time[0], h),
         trajectory.joint_names,
@@ -252,29 +257,38 @@ def _largest_share(tau: np.ndarray, dyn: _Dynamics) -> tuple[float, str]:
 
 
 def _stretch_steps(
-    dyn: _Dynamics, t0: float, h: np.ndarray, bound: np.ndarray, spread: int, max_iterations: int
+    dyn: _Dynamics,
+    t0: float,
+    h: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray],
+    spread: int,
+    max_iterations: int,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Step durations ``h (T-1,)`` [s] stretched until every frame's torque is inside ``bound (m,)`` [N m]
-    (module docstring): local stretches spread over ``spread`` steps on each side, at most
-    ``max_iterations`` passes, then the rest by slowing everything uniformly. Returns the durations, the
-    torques ``(T, m)`` [N m] at them and the passes made."""
+    """Step durations ``h (T-1,)`` [s] stretched until every frame's torque is inside the effort bound ``(m,)``
+    [N m] and every step's peak speed inside the speed bound ``(n,)`` [rad/s] of ``bounds`` (module
+    docstring): local stretches spread over ``spread`` steps on each side, at most ``max_iterations``
+    passes, then the rest by slowing everything uniformly. Returns the durations, the torques ``(T, m)``
+    [N m] at them and the passes made."""
+    bound, speed = bounds
     settled = False
     iterations = 0
     while True:
-        tau, grav = dyn.torques(_stamps(t0, h))
+        tau, grav, peak = dyn.torques(_stamps(t0, h))
         s = _stretch(tau, grav, bound, dyn.effort)
-        if s.max() <= 1.0 + 1e-3:
+        fast = (peak / speed).max(axis=1) if peak.size else np.ones(0)
+        if s.max() <= 1.0 + 1e-3 and (fast.size == 0 or fast.max() <= 1.0 + 1e-3):
             settled = True
         if settled or iterations == max_iterations:
             break
         iterations += 1
         seg = np.maximum(s[:-1], s[1:])  # a step carries the stretch of both its frames
-        h = h * (_running_max(seg, spread) if spread else seg)
+        # a speed is the step's own: stretching it is enough, unlike a torque, which its neighbours share
+        h = h * np.maximum(_running_max(seg, spread) if spread else seg, fast)
     if not settled:
         # The local stretches did not settle: slowing everything by the rest divides every dynamic torque
-        # by its square, which meets the bound.
-        h = h * float(s.max())
-        tau, _ = dyn.torques(_stamps(t0, h))
+        # by its square and every speed by it, which meets both bounds.
+        h = h * max(float(s.max()), float(fast.max()) if fast.size else 1.0, 1.0)
+        tau = dyn.torques(_stamps(t0, h))[0]
     return h, tau, iterations
 
 

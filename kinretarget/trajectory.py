@@ -19,6 +19,7 @@ import numpy as np
 from kinretarget.demonstration import KEYPOINTS, RESERVED, SIDES, Demonstration, facing_rotation, missing_keypoints
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.formats import read_joint_trajectory_fields, write_joint_trajectory_file
+from kinretarget.interpolation import steps_within_speeds
 from kinretarget.joint_steps import JointSteps
 from kinretarget.status import POSE_STATUS_BITS, PoseStatus, flag_names
 from kinretarget.timeseries import check_time, first_frames, frame_rate
@@ -370,13 +371,18 @@ class JointTrajectory:
         return float(r.max()) if r.size else 0.0
 
     def retimed_to_limits(self, robot: Robot, fraction: float = 1.0) -> JointTrajectory:
-        """The same poses, each step slowed only as much as it must be so that no joint steps faster than
-        ``fraction`` of its velocity limit; steps that already do keep their duration."""
+        """The same poses, each step slowed only as much as it must be so that no joint moves faster than
+        ``fraction`` of its velocity limit, on the curve the executor plays between frames
+        (:mod:`kinretarget.interpolation`: a step between two rests peaks at 1.5 times its mean speed);
+        steps that already do keep their duration."""
         if not (math.isfinite(fraction) and fraction > 0.0):
             raise InvalidInputError(f"fraction must be a positive number, got {fraction}")
         if self.n_frames < 2:
             return self
-        dt = np.diff(self.time) * np.maximum(1.0, self._step_ratios(robot) / fraction)
+        stepped = self.time[0] + np.concatenate(
+            [[0.0], np.cumsum(np.diff(self.time) * np.maximum(1.0, self._step_ratios(robot) / fraction))]
+        )
+        dt = steps_within_speeds(stepped, self.positions, fraction * robot.velocity_limits(self.joint_names))
         time = self.time[0] + np.concatenate([[0.0], np.cumsum(dt)])
         return JointTrajectory(time, self.joint_names, self.positions, self.robot, self.arms, self.status, self.base)
 

@@ -20,6 +20,7 @@ from kinretarget.poses import PoseSelector
 from kinretarget.retarget import Retargeter
 from kinretarget.robots import DEFAULT_VELOCITY_LIMIT
 from kinretarget.status import PoseStatus
+from kinretarget.timing import DEFAULT_EFFORT_FRACTION
 from kinretarget.trajectory import JointTrajectory
 
 BANDAI = SHARED / "data" / "mocap" / "bandai"
@@ -79,7 +80,8 @@ def test_joint_steps_find_the_one_fast_step(robots: dict[str, kr.Robot]) -> None
     assert summary["frames_above_limit"] == 1 and summary["max_step_rad"] == pytest.approx(0.5, abs=1e-12)
     retimed = traj.retimed_to_limits(robot)
     assert retimed.steps(robot).above().size == 0
-    assert retimed.time[4] - retimed.time[3] == pytest.approx(0.5 / 6.0, rel=1e-9)
+    # a step between two rests peaks at 1.5 times its mean speed on the played curve (kinretarget.interpolation)
+    assert retimed.time[4] - retimed.time[3] == pytest.approx(1.5 * 0.5 / 6.0, rel=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -313,7 +315,7 @@ def test_planned_tracks_are_valid_and_flag_every_jump_left(robots, name: str, co
     assert done.retiming is not None
     static = np.zeros(out.n_frames, dtype=bool)
     static[list(done.retiming.static_frames)] = True
-    assert joint_torques(out, robot)[2][~static].max(initial=0.0) <= 0.5 * (1.0 + 2e-3)
+    assert joint_torques(out, robot)[2][~static].max(initial=0.0) <= DEFAULT_EFFORT_FRACTION * (1.0 + 2e-3)
 
 
 @pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
@@ -351,14 +353,14 @@ def test_real_clips_that_flipped(robots: dict[str, kr.Robot], name: str, clip: s
     assert done.retiming is not None
     static = np.zeros(executable.n_frames, dtype=bool)
     static[list(done.retiming.static_frames)] = True
-    assert joint_torques(executable, robot)[2][~static].max(initial=0.0) <= 0.5 * (1.0 + 2e-3)
+    assert joint_torques(executable, robot)[2][~static].max(initial=0.0) <= DEFAULT_EFFORT_FRACTION * (1.0 + 2e-3)
     assert invalid_frames(robot, SelfCollision.build(robot), executable.configurations(robot)) == 0
 
 
 @pytest.mark.skipif(not BANDAI.is_dir(), reason="../shared/data (the Bandai gestures) is not beside this checkout")
 def test_g1_waving_is_executed_once_timed_to_its_efforts(robots: dict[str, kr.Robot]) -> None:
     """G1 waving both hands: retimed to the velocity limits alone, its arms whirl faster than 25 N m can
-    stop them and overshoot the shoulder limits in PyBullet; made executable, the wave is followed."""
+    stop them and fall 0.7 rad behind the plan in PyBullet; made executable, the wave is followed."""
     from kinretarget.bridges import bridge_jumps
     from kinretarget.executable import make_executable
     from kinretarget.sim import PositionControl, Simulation, execute
@@ -373,9 +375,9 @@ def test_g1_waving_is_executed_once_timed_to_its_efforts(robots: dict[str, kr.Ro
         before = execute(sim, velocity_only, PositionControl())
         sim.reset()
         after = execute(sim, executable, PositionControl())
-    assert not before.feasible and before.limit_violations
+    assert float(before.joint_max.max()) > 0.5  # [rad]
     assert after.feasible, after.summary()
-    assert float(after.joint_max.max()) < 0.2  # [rad]
+    assert float(after.joint_max.max()) < 0.1  # [rad]
 
 
 def test_nearest_turn_unwraps_only_where_the_limits_allow_another_turn() -> None:

@@ -28,7 +28,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("robot description", ("specs", "urdf", "mujoco_model")),
     ("ik", ("ik",)),
     ("robot and arms", ("arms", "y_up", "model_checks", "robots", "proposal", "leg_proposal")),
-    ("motion data", ("timeseries", "demonstration", "joint_steps", "trajectory", "io")),
+    ("motion data", ("timeseries", "interpolation", "demonstration", "joint_steps", "trajectory", "io")),
     ("self-collision", ("pair_policy", "clearance", "shapes", "pair_checker", "collision")),
     ("valid poses", ("poses",)),
     ("reachable grids", ("grids",)),

@@ -53,6 +53,7 @@ from kinretarget.sim import (
     prepare_urdf,
 )
 from kinretarget.sim.control import PD_FREQUENCY
+from kinretarget.timing import DEFAULT_EFFORT_FRACTION, retime
 from kinretarget.trajectory import JointTrajectory
 
 BANDAI = SHARED / "data" / "mocap" / "bandai"
@@ -230,8 +231,45 @@ def test_the_human_model_is_refused_with_the_links_and_the_fix(tmp_path: Path) -
     with Simulation(robot, repair_inertia=True, cache_dir=tmp_path) as sim:
         assert len(sim.model.repaired_inertias) == 19
         assert any("repair_inertia=True" in note for note in sim.notes)
-        j = sim.body.link_index("left_upperleg_virtual")
-        assert pb.getDynamicsInfo(sim.body.id, j, physicsClientId=sim.client)[0] < 1e-4
+        virtual, upperleg = (sim.body.link_index(n) for n in ("left_upperleg_virtual", "left_upperleg"))
+        mass = pb.getDynamicsInfo(sim.body.id, virtual, physicsClientId=sim.client)[0]
+        # a hundredth of the upper leg it carries (CARRIED_SHARE), far from PyBullet's 1 kg
+        assert mass == pytest.approx(0.01 * pb.getDynamicsInfo(sim.body.id, upperleg, physicsClientId=sim.client)[0])
+
+
+def test_a_light_wrist_holds_while_the_shoulder_steps_from_rest_to_rest() -> None:
+    """iCub's wrists have 0.45-0.65 N m. A shoulder step of 0.6 rad in one frame between two rests, retimed
+    to its efforts, used to be played linearly: the velocity changed in no time at both frames, and
+    the wrist pitch (held at 0) and the shoulder were 0.05 rad off. Played on the C1 curve the retiming
+    bounds (kinretarget.interpolation), every joint follows within 0.02 rad."""
+    robot = _robot("icub")
+    T = 121
+    Q = np.tile(robot.q_neutral, (T, 1))
+    Q[60:, robot.model.joints[robot.model.getJointId("r_shoulder_yaw")].idx_q] += 0.6
+    traj = JointTrajectory.from_configurations(robot, np.arange(T) / 120.0, Q, np.zeros((T, 2), dtype=np.int32))
+    slow, report = retime(traj, robot)
+    assert report.effort_joint == "r_wrist_pitch" and report.effort_ratio[1] <= DEFAULT_EFFORT_FRACTION * (1 + 2e-3)
+    with Simulation(robot, base="fixed", self_collision=True, repair_inertia=True) as sim:
+        ex = execute(sim, slow, PositionControl())
+        worst = {sim.body.joints.names[k]: round(float(ex.joint_max[k]), 3) for k in np.argsort(-ex.joint_max)[:3]}
+    assert ex.feasible, (ex.contacts, ex.limit_violations)
+    assert ex.joint_max.max() < 0.02, worst
+
+
+def test_the_human_shoulder_follows_a_swing_near_gimbal_lock() -> None:
+    """At ``right_shoulder_X`` = 1.5 rad the shoulder's Z and Y axes nearly align. With its two virtual links
+    at 1e-5 kg and 1e-8 kg m^2 (the former repair) PyBullet threw ``right_shoulder_Y`` 1.5 rad off this
+    swing; with a hundredth of the upper arm each, it follows within 0.1 rad."""
+    robot = _robot("human")
+    names = ("right_shoulder_Z", "right_shoulder_X", "right_shoulder_Y", "right_elbow_Z")
+    t = np.linspace(0.0, 4.0, 241)
+    swing = 0.8 * np.sin(2 * np.pi * np.clip((t - 1.0) / 3.0, 0.0, 1.0))
+    q = np.stack([swing, 1.5 * np.clip(t, 0.0, 1.0), -swing, np.full_like(t, 0.5)], axis=1)
+    traj = JointTrajectory(time=t, joint_names=names, positions=q, robot="human", arms=("right",))
+    with Simulation(robot, base="fixed", self_collision=True, repair_inertia=True) as sim:
+        ex = execute(sim, traj, PositionControl())
+    assert ex.feasible, (ex.contacts, ex.limit_violations)
+    assert ex.joint_max.max() < 0.1, dict(zip(names, ex.joint_max.round(3), strict=True))
 
 
 def test_package_uris_and_ascii_stl_are_rewritten_for_pybullet(tmp_path: Path) -> None:

@@ -10,9 +10,10 @@ from hypothesis import strategies as st
 
 import kinretarget as kr
 from kinretarget.errors import InvalidInputError
+from kinretarget.interpolation import rates
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter
-from kinretarget.timing import STATIC_SHARE, joint_torques, retime
+from kinretarget.timing import DEFAULT_EFFORT_FRACTION, STATIC_SHARE, joint_torques, retime
 from kinretarget.trajectory import JointTrajectory
 
 
@@ -63,13 +64,16 @@ def test_slowing_a_motion_by_s_divides_its_dynamic_torque_by_s_squared(robots, n
     np.testing.assert_allclose(tau_slow - g, (tau - g) / scale**2, atol=1e-7 * (1.0 + np.abs(tau - g).max()))
 
 
-def test_retimed_motion_stays_inside_half_the_efforts_and_the_velocity_limits(g1_wave, robots) -> None:
+def test_retimed_motion_stays_inside_its_share_of_the_efforts_and_the_velocity_limits(g1_wave, robots) -> None:
     robot = robots["g1"]
     _, _, share = joint_torques(g1_wave, robot)
     assert share.max() > 1.0  # at the demonstration's pace G1's joints cannot produce it
     out, report = retime(g1_wave, robot)
     _, _, after = joint_torques(out, robot)
-    assert after.max() <= 0.5 * (1.0 + 2e-3)
+    assert after.max() <= DEFAULT_EFFORT_FRACTION * (1.0 + 2e-3)
+    # on the curve the executor plays, not only from frame to frame, no joint is faster than its limit
+    peak = rates(out.time, out.positions).peak_speed / robot.velocity_limits(out.joint_names)
+    assert peak.max() <= 1.0 + 2e-3
     assert report.effort_ratio[0] == pytest.approx(share.max()) and report.effort_ratio[1] == pytest.approx(after.max())
     assert out.steps(robot).ratio.max() <= 1.0 + 1e-9
     np.testing.assert_array_equal(out.positions, g1_wave.positions)  # the same poses
@@ -91,9 +95,12 @@ def test_a_motion_inside_the_limits_keeps_its_timing(robots: dict[str, kr.Robot]
 
 
 def test_a_smaller_effort_share_takes_longer(g1_wave, robots) -> None:
+    """While no pose is static: below a share of about 0.35 gravity alone takes 90 % of some bounds, and
+    those frames may use the rest of the full limit instead (STATIC_SHARE)."""
     robot = robots["g1"]
-    durations = [retime(g1_wave, robot, effort_fraction=f)[1].duration_after for f in (1.0, 0.5, 0.25)]
-    assert durations[0] < durations[1] < durations[2]
+    reports = [retime(g1_wave, robot, effort_fraction=f)[1] for f in (1.0, 0.75, 0.5)]
+    assert all(report.static_frames == () for report in reports)
+    assert reports[0].duration_after < reports[1].duration_after < reports[2].duration_after
 
 
 @pytest.mark.parametrize(
@@ -129,11 +136,12 @@ def test_where_gravity_alone_takes_the_bound_the_motion_may_use_the_rest_of_the_
     data = robot.model.createData()
     gravity = np.array([pin.computeGeneralizedGravity(robot.model, data, q)[rows] for q in out.configurations(robot)])
     g = np.abs(gravity)
-    heavy = g > STATIC_SHARE * 0.5 * effort
+    heavy = g > STATIC_SHARE * DEFAULT_EFFORT_FRACTION * effort
     static = heavy.any(axis=1)
     assert static.any() and report.static_frames == tuple(np.flatnonzero(static).tolist())
-    assert share[~static].max(initial=0.0) <= 0.5 * (1.0 + 2e-3)
-    room = np.where(heavy, np.maximum(effort - g, 0.05 * effort), 0.5 * effort - g)
+    assert share[~static].max(initial=0.0) <= DEFAULT_EFFORT_FRACTION * (1.0 + 2e-3)
+    bound = DEFAULT_EFFORT_FRACTION * effort
+    room = np.where(heavy, np.maximum(effort - g, 0.1 * bound), bound - g)
     assert np.all(np.abs(tau - gravity) <= room * (1.0 + 2e-3) + 1e-9)
 
 
@@ -145,7 +153,7 @@ def test_make_executable_runs_the_steps_in_order_and_each_one_holds(g1_wave, rob
     out, done = make_executable(g1_wave, robot)
     assert done.retiming is not None and done.retiming.static_frames == ()
     assert out.steps(robot).ratio.max() <= 1.0 + 1e-9
-    assert joint_torques(out, robot)[2].max() <= 0.5 * (1.0 + 2e-3)
+    assert joint_torques(out, robot)[2].max() <= DEFAULT_EFFORT_FRACTION * (1.0 + 2e-3)
     Q = out.configurations(robot)
     assert not SelfCollision.build(robot).in_collision_batch(Q).any()
     for arm in robot.arms.values():

@@ -15,6 +15,7 @@ from hypothesis.extra import numpy as hnp
 
 import kinretarget as kr
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
+from kinretarget.interpolation import rates
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.io.arrays import atomic_write
 from kinretarget.status import PoseStatus
@@ -495,5 +496,9 @@ def test_retimed_to_limits_slows_only_the_fast_steps() -> None:
     np.testing.assert_array_equal(fast.positions, traj.positions)
     dt_old, dt_new = np.diff(traj.time), np.diff(fast.time)
     np.testing.assert_allclose(np.delete(dt_new, 19), np.delete(dt_old, 19), rtol=1e-12)  # untouched
-    assert fast.speed_ratio(robot) == pytest.approx(0.5)
+    # on the played curve the step between two rests peaks at 1.5 times its mean speed: that peak is at half
+    # the limit, the mean at a third of it
+    peak = rates(fast.time, fast.positions).peak_speed / robot.velocity_limits(fast.joint_names)
+    assert peak.max() == pytest.approx(0.5, rel=1e-6)
+    assert fast.speed_ratio(robot) == pytest.approx(0.5 / 1.5, rel=1e-6)
     assert dt_new[19] > dt_old[19]

@@ -37,7 +37,7 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.robots import Robot
 from kinretarget.shapes import Shapes
 from kinretarget.status import PoseStatus
-from kinretarget.timing import Retiming, retime
+from kinretarget.timing import DEFAULT_EFFORT_FRACTION, Retiming, retime
 from kinretarget.trajectory import JointTrajectory
 from kinretarget.transitions import colliding_segments, edge_free, to_root
 
@@ -383,7 +383,7 @@ def make_whole_body_executable(
     checker: Checker | None = None,
     *,
     stance: Stance | None = None,
-    effort_fraction: float = 0.5,
+    effort_fraction: float = DEFAULT_EFFORT_FRACTION,
     max_base_speed: float = DEFAULT_MAX_BASE_SPEED,
     max_base_turn: float = DEFAULT_MAX_BASE_TURN,
     keep_time: bool = False,

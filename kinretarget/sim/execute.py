@@ -1,11 +1,11 @@
 """Execute a joint trajectory in a :class:`~kinretarget.sim.world.Simulation` and report what the body did.
 
 The motion is played as seed 004 §5.4.1 does it: a smooth interpolation (minimum jerk) from the current
-state to the trajectory's first pose, a short hold there, the trajectory itself (linear between its
-samples, its slope as the desired velocity), then optionally a minimum-jerk return to the neutral posture.
-Joints the trajectory does not name hold their neutral values throughout. The plan of every physics step
-is :mod:`kinretarget.sim.plan`'s; the loop commands the bound controller, steps the world and reads the
-robot's state (``sim.state``) after every step.
+state to the trajectory's first pose, a short hold there, the trajectory itself (played between its
+samples as :mod:`kinretarget.interpolation` says, its derivative as the desired velocity), then optionally
+a minimum-jerk return to the neutral posture. Joints the trajectory does not name hold their neutral
+values throughout. The plan of every physics step is :mod:`kinretarget.sim.plan`'s; the loop commands the
+bound controller, steps the world and reads the robot's state (``sim.state``) after every step.
 
 The result is an :class:`~kinretarget.sim.report.Execution` (:mod:`kinretarget.sim.report`): joint and
 hand errors against the plan, contacts, limit violations, a fall.

@@ -5,8 +5,9 @@ its stamps (a :class:`Target`: the joints it does not name held at their neutral
 holds the desired joint state at the end of every physics step and where its phases end; it also says which
 trajectory frame plays at a step (see :mod:`kinretarget.sim.execute` for the rule). :func:`plan_execution`
 builds it for a simulation: a minimum-jerk approach from the current state to the first pose (around the
-body where the straight move collides), a hold, the trajectory linear between its stamps with its slope as
-the desired velocity, and a minimum-jerk return to neutral.
+body where the straight move collides), a hold, the trajectory played between its stamps as
+:mod:`kinretarget.interpolation` says (a monotone C1 curve, its derivative the desired velocity), and a
+minimum-jerk return to neutral.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinretarget.errors import InvalidInputError, UnknownNameError
+from kinretarget.interpolation import play
 from kinretarget.sim.events import PHASES, Phase
 from kinretarget.timing import min_jerk
 
@@ -196,17 +198,11 @@ def waypoints(sim: Simulation, checker: SelfCollision | None, a: np.ndarray, b: 
 
 
 def _trajectory_steps(t: np.ndarray, Qd: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and velocities ``(steps, n)`` of ``Qd`` linear between its stamps, at every step after ``t[0]``."""
+    """Positions and velocities ``(steps, n)`` of ``Qd`` played between its stamps
+    (:func:`kinretarget.interpolation.play`), at every step after ``t[0]``."""
     n_traj = math.ceil((t[-1] - t[0]) / h - 1e-9)
     t_steps = t[0] + np.arange(1, n_traj + 1) * h
-    q_traj = interp_rows(t, Qd, t_steps)
-    if t.size > 1:
-        slope = np.diff(Qd, axis=0) / np.diff(t)[:, None]
-        segment = np.clip(np.searchsorted(t, t_steps, side="left") - 1, 0, t.size - 2)
-        v_traj = np.where((t_steps <= t[-1])[:, None], slope[segment], 0.0)
-    else:
-        v_traj = np.zeros_like(q_traj)
-    return q_traj, v_traj
+    return play(t, Qd, t_steps)
 
 
 def build_plan(
@@ -221,7 +217,8 @@ def build_plan(
     return_duration: float,
 ) -> Plan:
     """Minimum jerk from ``q0`` to ``Qd[0]`` (along ``approach_path``, whose ends they are), a hold, ``Qd``
-    linear between its stamps ``t`` [s], minimum jerk to neutral (along ``return_path``), at steps of ``h`` [s].
+    played between its stamps ``t`` [s] (:func:`kinretarget.interpolation.play`), minimum jerk to neutral
+    (along ``return_path``), at steps of ``h`` [s].
 
     Args:
         approach_path, return_path: waypoints ``(K, n)`` of the approach and of the return.
