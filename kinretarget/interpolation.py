@@ -6,7 +6,7 @@ asks for what it takes to follow, which the arms' motors have and a light wrist'
 0.45-0.65 N m, were thrown 0.2 rad past their limits by a shoulder that started a 0.67 rad step from rest).
 Each joint is instead played as a piecewise cubic Hermite curve through the frames:
 
-* at every interior frame its velocity is the PCHIP slope (Fritsch and Carlson's monotone slopes, as
+* at every interior frame its velocity is the PCHIP slope (Fritsch and Butland's monotone slopes, as
   ``scipy.interpolate.PchipInterpolator`` computes them): zero where the joint turns back or stops,
   otherwise a weighted harmonic mean of the two steps' slopes;
 * at the first and the last frame it is at rest, as the executor holds the robot there;
@@ -19,7 +19,7 @@ retiming needs (the velocities at the frames, both one-sided accelerations and e
 
 The path between two frames is not the straight segment in joint space that the collision checks between
 frames sample: each joint moves monotonically between its two values, but not in proportion to the others.
-The difference is bounded by the step itself (a few hundredths of a radian at the retimed speeds).
+The difference is bounded by the step itself: the path stays in the box of the step's two frames.
 """
 
 from __future__ import annotations
