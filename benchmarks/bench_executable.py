@@ -12,7 +12,7 @@ limits), measured in the same run.
 Printed per robot and setting: clips feasible, contacts, limit violations, worst joint RMS (median, max)
 and largest joint error [rad], and how long the motions last against the demonstrations.
 
-Run: ``python benchmarks/bench_executable.py [--robots hoap g1] [--efforts 0.25 0.5 1.0]
+Run: ``python benchmarks/bench_executable.py [--robots hoap g1] [--efforts 0.25 0.5 0.75 1.0]
 [--bridges 0.5 1.0] [--holds 0.8 none] [--split all|eval|dev] [--clips N] [--no-baseline]``.
 """
 
@@ -36,7 +36,7 @@ from kinretarget.transitions import repair_transitions
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", nargs="+", default=["hoap", "g1"])
-    parser.add_argument("--efforts", nargs="+", type=float, default=[0.25, 0.5, 1.0])
+    parser.add_argument("--efforts", nargs="+", type=float, default=[0.25, 0.5, 0.75, 1.0])
     parser.add_argument("--bridges", nargs="+", type=float, default=[0.5])
     parser.add_argument("--holds", nargs="+", default=["0.8"], help="hold_fraction values, or none")
     parser.add_argument("--no-baseline", action="store_true", help="skip the velocity-only baseline")
