@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Rates", "frame_velocities", "play", "rates", "steps_within_speeds"]
+__all__ = ["Rates", "frame_velocities", "play", "rates", "stamps", "steps_within_speeds"]
 
 
 def frame_velocities(time: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -111,6 +111,12 @@ def play(time: np.ndarray, P: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np
     return q, v
 
 
+def stamps(t0: float, h: np.ndarray) -> np.ndarray:
+    """Time stamps ``(len(h) + 1,)`` [s] from ``t0`` [s] and step durations ``h`` [s]."""
+    out: np.ndarray = t0 + np.concatenate([[0.0], np.cumsum(h)])
+    return out
+
+
 def steps_within_speeds(time: np.ndarray, P: np.ndarray, speed: np.ndarray, passes: int = 20) -> np.ndarray:
     """Step durations ``(T-1,)`` [s], each at least its own, for which no joint's peak speed on the curve
     exceeds ``speed (n,)`` [rad/s].
@@ -120,9 +126,9 @@ def steps_within_speeds(time: np.ndarray, P: np.ndarray, speed: np.ndarray, pass
     """
     h = np.diff(time)
     for _ in range(passes):
-        ratio = (rates(np.concatenate([[0.0], np.cumsum(h)]), P).peak_speed / speed).max(axis=1, initial=0.0)
+        ratio = (rates(stamps(0.0, h), P).peak_speed / speed).max(axis=1, initial=0.0)
         if ratio.max(initial=0.0) <= 1.0 + 1e-6:
             return h
         h = h * np.maximum(ratio, 1.0)
-    ratio = (rates(np.concatenate([[0.0], np.cumsum(h)]), P).peak_speed / speed).max(initial=0.0)
+    ratio = (rates(stamps(0.0, h), P).peak_speed / speed).max(initial=0.0)
     return h * max(1.0, float(ratio))

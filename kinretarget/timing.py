@@ -35,7 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from kinretarget.errors import InvalidInputError
-from kinretarget.interpolation import rates
+from kinretarget.interpolation import rates, stamps
 from kinretarget.robots import Robot
 from kinretarget.trajectory import JointTrajectory
 
@@ -215,7 +215,7 @@ def retime(
     static = (np.abs(grav) > STATIC_SHARE * bound).any(axis=1)
     h, tau, iterations = _stretch_steps(dyn, trajectory.time[0], h, (bound, speed), spread, max_iterations)
     retimed = JointTrajectory(
-        _stamps(trajectory.time[0], h),
+        stamps(trajectory.time[0], h),
         trajectory.joint_names,
         trajectory.positions,
         trajectory.robot,
@@ -273,7 +273,7 @@ def _stretch_steps(
     settled = False
     iterations = 0
     while True:
-        tau, grav, peak = dyn.torques(_stamps(t0, h))
+        tau, grav, peak = dyn.torques(stamps(t0, h))
         s = _stretch(tau, grav, bound, dyn.effort)
         fast = (peak / speed).max(axis=1) if peak.size else np.ones(0)
         if s.max() <= 1.0 + 1e-3 and (fast.size == 0 or fast.max() <= 1.0 + 1e-3):
@@ -288,7 +288,7 @@ def _stretch_steps(
         # The local stretches did not settle: slowing everything by the rest divides every dynamic torque
         # by its square and every speed by it, which meets both bounds.
         h = h * max(float(s.max()), float(fast.max()) if fast.size else 1.0, 1.0)
-        tau = dyn.torques(_stamps(t0, h))[0]
+        tau = dyn.torques(stamps(t0, h))[0]
     return h, tau, iterations
 
 
@@ -310,10 +310,6 @@ def _running_max(x: np.ndarray, width: int) -> np.ndarray:
     padded = np.pad(x, width, mode="edge")
     windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * width + 1)
     return windows.max(axis=1)
-
-
-def _stamps(t0: float, h: np.ndarray) -> np.ndarray:
-    return t0 + np.concatenate([[0.0], np.cumsum(h)])
 
 
 def min_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,7 @@ import numpy as np
 from kinretarget.demonstration import KEYPOINTS, RESERVED, SIDES, Demonstration, facing_rotation, missing_keypoints
 from kinretarget.errors import InvalidInputError, MotionFileError, UnknownNameError
 from kinretarget.formats import read_joint_trajectory_fields, write_joint_trajectory_file
-from kinretarget.interpolation import steps_within_speeds
+from kinretarget.interpolation import stamps, steps_within_speeds
 from kinretarget.joint_steps import JointSteps
 from kinretarget.status import POSE_STATUS_BITS, PoseStatus, flag_names
 from kinretarget.timeseries import check_time, first_frames, frame_rate
@@ -379,11 +379,9 @@ class JointTrajectory:
             raise InvalidInputError(f"fraction must be a positive number, got {fraction}")
         if self.n_frames < 2:
             return self
-        stepped = self.time[0] + np.concatenate(
-            [[0.0], np.cumsum(np.diff(self.time) * np.maximum(1.0, self._step_ratios(robot) / fraction))]
-        )
+        stepped = stamps(self.time[0], np.diff(self.time) * np.maximum(1.0, self._step_ratios(robot) / fraction))
         dt = steps_within_speeds(stepped, self.positions, fraction * robot.velocity_limits(self.joint_names))
-        time = self.time[0] + np.concatenate([[0.0], np.cumsum(dt)])
+        time = stamps(self.time[0], dt)
         return JointTrajectory(time, self.joint_names, self.positions, self.robot, self.arms, self.status, self.base)
 
     def slowed_to_limits(self, robot: Robot, fraction: float = 1.0) -> JointTrajectory:
