@@ -28,7 +28,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kinretarget.errors import InvalidInputError
+from kinretarget.timeseries import check_time
+
 __all__ = ["Rates", "frame_velocities", "play", "rates", "stamps", "steps_within_speeds"]
+
+
+def _checked(time: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``time (T,)`` strictly increasing and finite, ``P (T, n)`` finite; else :class:`InvalidInputError`."""
+    t = check_time(time, "played curve")
+    values = np.asarray(P, dtype=float)
+    if values.ndim != 2 or values.shape[0] != t.size:
+        raise InvalidInputError(f"played curve: joint values must have shape ({t.size}, n), got {values.shape}")
+    if not np.isfinite(values).all():
+        raise InvalidInputError("played curve: joint values must be finite (NaN or infinite values found)")
+    return t, values
 
 
 def frame_velocities(time: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -37,7 +51,11 @@ def frame_velocities(time: np.ndarray, P: np.ndarray) -> np.ndarray:
     Args:
         time: strictly increasing stamps ``(T,)`` [s].
         P: joint values ``(T, n)`` [rad].
+
+    Raises:
+        InvalidInputError: stamps not strictly increasing, values of another shape, or not finite.
     """
+    time, P = _checked(time, P)
     if time.size < 3:
         return np.zeros_like(P, dtype=float)
     from scipy.interpolate import PchipInterpolator  # here: scipy.interpolate loads scipy.spatial (slow start)
@@ -66,7 +84,9 @@ class Rates:
 
 
 def rates(time: np.ndarray, P: np.ndarray) -> Rates:
-    """The curve's velocities, accelerations and peak speeds (see :class:`Rates`) for frames ``P (T, n)``."""
+    """The curve's velocities, accelerations and peak speeds (see :class:`Rates`) for frames ``P (T, n)``
+    at ``time (T,)`` [s] (checked as in :func:`frame_velocities`)."""
+    time, P = _checked(time, P)
     n = P.shape[1]
     if time.size < 2:
         zero = np.zeros((time.size, n))
@@ -98,7 +118,12 @@ def play(time: np.ndarray, P: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np
         time: strictly increasing stamps ``(T,)`` [s].
         P: joint values ``(T, n)`` [rad].
         t: the times to sample [s].
+
+    Raises:
+        InvalidInputError: as :func:`frame_velocities`.
     """
+    time, P = _checked(time, P)
+    t = np.asarray(t, dtype=float)
     if time.size < 2:
         return np.repeat(P[:1], t.size, axis=0), np.zeros((t.size, P.shape[1]))
     from scipy.interpolate import CubicHermiteSpline

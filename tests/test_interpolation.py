@@ -6,10 +6,12 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from kinretarget.errors import InvalidInputError
 from kinretarget.interpolation import frame_velocities, play, rates, steps_within_speeds
 
 SAMPLES = 128  # per step, for the checks against the curve itself
@@ -101,3 +103,18 @@ def test_stretched_steps_keep_every_peak_speed_inside_the_bound(
     assert np.all(h >= np.diff(time) * (1 - 1e-12))  # no step is made shorter
     peak = rates(np.concatenate([[0.0], np.cumsum(h)]), P).peak_speed
     assert peak.max(initial=0.0) <= limit * (1 + 1e-6)
+
+
+@pytest.mark.parametrize(
+    ("time", "P", "match"),
+    [
+        (np.array([0.0, 0.1, 0.1]), np.zeros((3, 1)), "frames"),  # a stamp not after the one before
+        (np.array([0.0, np.nan, 0.2]), np.zeros((3, 1)), "NaN"),
+        (np.array([0.0, 0.1, 0.2]), np.zeros((2, 1)), r"shape \(3, n\)"),
+        (np.array([0.0, 0.1, 0.2]), np.array([[0.0], [np.nan], [1.0]]), "finite"),
+    ],
+)
+def test_bad_frames_are_refused_with_what_is_wrong(time: np.ndarray, P: np.ndarray, match: str) -> None:
+    for call in (lambda: rates(time, P), lambda: play(time, P, np.array([0.05])), lambda: frame_velocities(time, P)):
+        with pytest.raises(InvalidInputError, match=match):
+            call()
