@@ -10,7 +10,9 @@ by frame selection would jump. :func:`make_executable` then
 2. keeps the arm joints a margin inside their position limits (:func:`kinretarget.off_limits.keep_off_limits`);
 3. replaces every straight move between frames that grazes the body by a collision-free detour
    (:func:`kinretarget.transitions.repair_transitions`);
-4. slows the steps that are too fast or too forceful for a joint (:func:`kinretarget.timing.retime`).
+4. slows the steps that are too fast or too forceful for a joint (:func:`kinretarget.timing.retime`);
+5. splits every move whose played curve (not its straight segment) grazes the body, and retimes again
+   (:func:`kinretarget.played_moves.free_played_moves`).
 
 ``kinretarget retarget`` runs exactly this; each step is also a function of its own.
 """
@@ -18,13 +20,14 @@ by frame selection would jump. :func:`make_executable` then
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from kinretarget.bridges import JumpBridges, bridge_jumps
 from kinretarget.errors import InvalidInputError
 from kinretarget.holding import Holding, hold_against_gravity
 from kinretarget.off_limits import OffLimits, keep_off_limits
+from kinretarget.played_moves import PlayedMoves, free_played_moves
 from kinretarget.timing import DEFAULT_EFFORT_FRACTION, Retiming, retime
 from kinretarget.transitions import TransitionRepair, repair_transitions
 
@@ -39,13 +42,14 @@ __all__ = ["Executable", "make_executable"]
 @dataclass(frozen=True)
 class Executable:
     """What :func:`make_executable` did, step by step (``retiming`` is None when the time was kept,
-    ``holding`` when ``hold_fraction`` was None)."""
+    ``holding`` when ``hold_fraction`` was None; ``retiming`` covers the retiming after ``played`` too)."""
 
     holding: Holding | None
     bridges: JumpBridges
     off_limits: OffLimits
     moves: TransitionRepair
     retiming: Retiming | None
+    played: PlayedMoves
 
 
 def make_executable(
@@ -98,7 +102,30 @@ def make_executable(
     trajectory, bridges = bridge_jumps(trajectory, robot, checker, fraction=bridge_fraction)
     trajectory, off = keep_off_limits(trajectory, robot, checker, margin=margin)
     trajectory, moves = repair_transitions(trajectory, robot, checker)
-    timing = None
+    timings: list[Retiming] = []
+
+    def timed(trajectory: JointTrajectory) -> JointTrajectory:
+        retimed, timing = retime(trajectory, robot, effort_fraction=effort_fraction)
+        timings.append(timing)
+        return retimed
+
     if not keep_time:
-        trajectory, timing = retime(trajectory, robot, effort_fraction=effort_fraction)
-    return trajectory, Executable(holding, bridges, off, moves, timing)
+        trajectory = timed(trajectory)
+    trajectory, played = free_played_moves(trajectory, robot, checker, retimer=None if keep_time else timed)
+    timing = _joined(timings[0], timings[-1]) if timings else None
+    return trajectory, Executable(holding, bridges, off, moves, timing, played)
+
+
+def _joined(first: Retiming, last: Retiming) -> Retiming:
+    """One report of retimings made one after the other: from ``first``'s input to ``last``'s output."""
+    if first is last:
+        return first
+    return replace(
+        last,
+        duration_before=first.duration_before,
+        steps_slowed=first.steps_slowed,
+        velocity_ratio=(first.velocity_ratio[0], last.velocity_ratio[1]),
+        effort_ratio=(first.effort_ratio[0], last.effort_ratio[1]),
+        effort_joint=first.effort_joint,
+        iterations=first.iterations + last.iterations,
+    )

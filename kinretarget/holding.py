@@ -42,8 +42,9 @@ if TYPE_CHECKING:
     from kinretarget.arms import Arm
     from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
+    from kinretarget.transitions import ConfigurationCheck
 
-__all__ = ["Holding", "gravity_shares", "hold_against_gravity"]
+__all__ = ["Holdable", "Holding", "gravity_shares", "hold_against_gravity"]
 
 _GRAVITY = int(PoseStatus.GRAVITY)
 _CHUNK = 8  # wrist points solved together
@@ -133,6 +134,37 @@ def gravity_shares(robot: Robot, Q: np.ndarray, sides: tuple[str, ...] | None = 
         Per side ``(T,)`` shares (1: a joint needs its whole effort limit to hold the pose).
     """
     return _Chains(robot, tuple(robot.arms) if sides is None else sides).shares(Q)
+
+
+class Holdable:
+    """A :class:`~kinretarget.transitions.ConfigurationCheck` that also refuses what the arms cannot hold: a
+    configuration collides under ``checker``, or gravity alone takes more than ``fraction`` of an effort
+    limit in an arm's chain. A move planned with it passes only through poses a slow motion can hold
+    (talos' arm raised sideways to the horizontal needs 27 N m of its shoulder roll's 22 N m).
+
+    Attributes:
+        robot: the checker's robot.
+        fraction: the share of the effort limits gravity may take, in (0, 1].
+    """
+
+    def __init__(self, checker: ConfigurationCheck, fraction: float = 0.8) -> None:
+        if not (isinstance(fraction, int | float) and math.isfinite(fraction) and 0.0 < fraction <= 1.0):
+            raise InvalidInputError(f"fraction must be in (0, 1], got {fraction!r}")
+        self.robot = checker.robot
+        self.fraction = float(fraction)
+        self._checker = checker
+        self._chains = _Chains(checker.robot, tuple(checker.robot.arms))
+
+    def in_collision(self, q: np.ndarray) -> bool:
+        """Whether ``q`` ``(nq,)`` collides or cannot be held."""
+        return bool(self.in_collision_batch(np.asarray(q, dtype=float)[None, :])[0])
+
+    def in_collision_batch(self, Q: np.ndarray) -> np.ndarray:
+        """``(N,)`` whether each row of ``Q`` ``(N, nq)`` collides or cannot be held."""
+        hit = np.asarray(self._checker.in_collision_batch(Q), dtype=bool)
+        for share in self._chains.shares(Q).values():
+            hit = hit | (share > self.fraction)
+        return hit
 
 
 def _wrist_points(p: np.ndarray, down: np.ndarray, angles: np.ndarray, scales: np.ndarray) -> np.ndarray:

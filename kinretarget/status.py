@@ -38,7 +38,7 @@ class PoseStatus(enum.IntFlag):
     CLAMPED = 4  #: the target was out of reach and was moved onto the reachable shell
     LOWERED = 8  #: the pose was valid and the elbow moved to the lower neighbouring swivel
     JUMPED = 16  #: the swivel had to change by more than ``max_swivel_step`` since the previous frame
-    DETOUR = 32  #: an inserted frame: a collision-free move's (:mod:`kinretarget.transitions`) or a bridged jump's
+    DETOUR = 32  #: an inserted frame: a detour (:mod:`kinretarget.transitions`), a bridged jump or a split move
     PLANNED = 64  #: the pose comes from the lookahead plan of :mod:`kinretarget.continuity`, not frame by frame
     GRAVITY = 128  #: the pose could not be held against gravity within the effort limits: :mod:`kinretarget.holding`
 

@@ -121,24 +121,27 @@ def free_path(
     seed: int = 0,
     max_samples: int = 2000,
     shortcuts: int = 40,
+    also: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """A collision-free path ``(K, nq)`` from ``q_a`` to ``q_b`` (both included), or None if none was found.
 
     RRT-Connect (two trees grown towards random samples and each other, steps of at most 0.25 rad) in the
-    1-dof joints where ``q_a`` and ``q_b`` differ, inside their position limits; the other coordinates stay
-    as they are. Every edge is checked at ``step`` [rad]; the path is then shortcut (``shortcuts`` random
-    pairs of waypoints joined when the straight move between them is free). Samples are drawn first in the
-    box around the two configurations widened by 0.5 rad, then (after half of ``max_samples``) anywhere
-    inside the limits. Deterministic for a ``seed``.
+    1-dof joints where ``q_a`` and ``q_b`` differ and those of ``also`` (indices into ``q``: e.g. an elbow
+    that may bend on the way though both ends keep it), inside their position limits; the other
+    coordinates stay as they are. Every edge is checked at ``step`` [rad]; the path is then shortcut
+    (``shortcuts`` random pairs of waypoints joined when the straight move between them is free). Samples
+    are drawn first in the box around the two configurations widened by 0.5 rad, then (after half of
+    ``max_samples``) anywhere inside the limits. Deterministic for a ``seed``.
 
     Raises:
         InvalidInputError: configurations not ``(nq,)``, a coordinate other than a 1-dof joint's that
-            differs, an endpoint in collision, bad ``step`` or ``max_samples``.
+            differs or is in ``also``, an index of ``also`` outside ``q``, an endpoint in collision, bad
+            ``step`` or ``max_samples``.
     """
     step = positive("step", step, "rad")
     if isinstance(max_samples, bool) or not isinstance(max_samples, int) or max_samples < 1:
         raise InvalidInputError(f"max_samples must be a positive integer, got {max_samples!r}")
-    a, b, differ = _free_endpoints(checker, q_a, q_b)
+    a, b, differ = _free_endpoints(checker, q_a, q_b, also)
     if differ.size == 0 or edge_free(checker, a, b, step):
         return np.stack([a, b])
     rng = np.random.default_rng(seed)
@@ -149,9 +152,10 @@ def free_path(
 
 
 def _free_endpoints(
-    checker: ConfigurationCheck, q_a: np.ndarray, q_b: np.ndarray
+    checker: ConfigurationCheck, q_a: np.ndarray, q_b: np.ndarray, also: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``q_a``, ``q_b`` as arrays and the indices of the coordinates where they differ, checked.
+    """``q_a``, ``q_b`` as arrays and the indices of the coordinates that may move (where they differ, and
+    ``also``), checked.
 
     Raises:
         InvalidInputError: see :func:`free_path`.
@@ -166,6 +170,11 @@ def _free_endpoints(
         if n == 1:
             one_dof[i] = True
     differ = np.flatnonzero(a != b)
+    if also is not None and differ.size:
+        extra = np.asarray(also, dtype=np.intp)
+        if extra.ndim != 1 or ((extra < 0) | (extra >= nq)).any():
+            raise InvalidInputError(f"also must be indices of configuration coordinates in [0, {nq})")
+        differ = np.union1d(differ, extra)
     if (~one_dof[differ]).any():
         raise InvalidInputError("q_a and q_b differ in coordinates that are not 1-dof joints (a moving base?)")
     for name, q in (("q_a", a), ("q_b", b)):

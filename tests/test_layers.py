@@ -36,6 +36,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         "motion assembly",
         (
             "transitions",
+            "played_moves",
             "timing",
             "holding",
             "continuity",

@@ -558,7 +558,7 @@ def test_an_observer_sees_every_physics_step_on_the_trajectory_clock() -> None:
             seen.append((step, t))
             joints.append(q.copy())
 
-        execute(sim, traj, approach=0.5, hold=0.1, return_duration=0.5, on_step=record)
+        execution = execute(sim, traj, approach=0.5, hold=0.1, return_duration=0.5, on_step=record)
         q_last, _ = sim.state.joint_state()
     steps = np.array([s for s, _ in seen])
     times = np.array([t for _, t in seen])
@@ -567,7 +567,9 @@ def test_an_observer_sees_every_physics_step_on_the_trajectory_clock() -> None:
     np.testing.assert_array_equal(steps, np.arange(1, steps.size + 1))  # every step, once, in order
     np.testing.assert_allclose(np.diff(times), sim.time_step, rtol=1e-9)
     assert times[0] < 0.0 < traj.time[-1] < times[-1]  # the approach before the trajectory, the return after
-    assert times[-1] == pytest.approx(traj.time[-1] + 0.5, abs=2 * sim.time_step)
+    back = execution.settings["return_duration"]  # 0.5 s or longer: paced by the velocity limits
+    assert back >= 0.5 - sim.time_step
+    assert times[-1] == pytest.approx(traj.time[-1] + back, abs=2 * sim.time_step)
 
 
 # ------------------------------------------------------------------------------------------------ spring-damper

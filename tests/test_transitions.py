@@ -91,6 +91,9 @@ def test_free_path_refuses_bad_ends(hoap: kr.Robot, checker: SelfCollision) -> N
         free_path(checker, q[:3], q)
     straight = free_path(checker, q, q)
     assert straight is not None and straight.shape == (2, hoap.model.nq)
+    qa, qb = _blocked_pairs(hoap, checker, 1)[0]
+    with pytest.raises(InvalidInputError, match="also"):
+        free_path(checker, qa, qb, also=np.array([hoap.model.nq]))
 
 
 def test_repair_replaces_only_the_colliding_moves(hoap: kr.Robot, checker: SelfCollision) -> None:

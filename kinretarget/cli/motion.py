@@ -141,6 +141,13 @@ def _print_made_executable(report: RetargetReport, done: Executable) -> None:
         )
     if done.retiming is not None and done.retiming.steps_slowed:
         print(_retiming_line(done.retiming))
+    played = done.played
+    if played.grazing:
+        left = f"; {len(played.left)} NOT (their straight move collides too)" if played.left else ""
+        print(
+            f"moves as played between frames: {len(played.grazing)} grazed the body, split onto their straight "
+            f"moves ({played.inserted} frames inserted, {played.rounds} rounds){left}"
+        )
 
 
 def _write_retargeted(

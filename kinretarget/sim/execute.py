@@ -212,10 +212,11 @@ def execute(
         trajectory: a :class:`~kinretarget.trajectory.JointTrajectory` (or anything with ``time``,
             ``joint_names``, ``positions`` and ``robot``); joints are matched by name.
         controller: the control mode (default :class:`~kinretarget.sim.control.PositionControl`).
-        approach: duration of the minimum-jerk move from the current state to the first pose [s].
+        approach: duration of the minimum-jerk move from the current state to the first pose [s]; longer
+            where a joint would pass :data:`~kinretarget.sim.plan.MOVE_SPEED_SHARE` of its velocity limit.
         hold: time held at the first pose before the trajectory starts [s].
         return_to_neutral: end with a minimum-jerk move back to the neutral posture.
-        return_duration: duration of that move [s].
+        return_duration: duration of that move [s]; longer as the approach.
         contact_tolerance: penetrations up to this depth are not reported [m].
         limit_tolerance: excursions beyond a joint limit up to this are not reported [rad].
         fall_height: a free base that drops more than this has fallen [m].

@@ -7,7 +7,9 @@ trajectory frame plays at a step (see :mod:`kinretarget.sim.execute` for the rul
 builds it for a simulation: a minimum-jerk approach from the current state to the first pose (around the
 body where the straight move collides), a hold, the trajectory played between its stamps as
 :mod:`kinretarget.interpolation` says (a monotone C1 curve, its derivative the desired velocity), and a
-minimum-jerk return to neutral.
+minimum-jerk return to neutral. The approach and the return take the time they are given, or longer where a
+joint would pass :data:`MOVE_SPEED_SHARE` of its velocity limit (:func:`paced_duration`): talos' arm turned
+2 rad in the default second, at 4.7 rad/s, lagged 0.09 rad behind and brushed its gripper on the base.
 """
 
 from __future__ import annotations
@@ -28,7 +30,27 @@ if TYPE_CHECKING:
     from kinretarget.sim.report import TrajectoryLike
     from kinretarget.sim.world import Simulation
 
-__all__ = ["Plan", "Target", "build_plan", "interp_rows", "plan_execution", "target_of", "waypoints"]
+__all__ = [
+    "MOVE_HOLD_SHARE",
+    "MOVE_SPEED_SHARE",
+    "Plan",
+    "Target",
+    "build_plan",
+    "interp_rows",
+    "paced_duration",
+    "plan_execution",
+    "target_of",
+    "waypoints",
+]
+
+#: The share of a joint's velocity limit the approach and the return may reach (the bridges' default too).
+MOVE_SPEED_SHARE = 0.5
+
+#: The share of an effort limit gravity alone may take along the approach and the return (as
+#: :func:`kinretarget.executable.make_executable` holds the frames).
+MOVE_HOLD_SHARE = 0.8
+
+_MIN_JERK_PEAK = 1.875  # the minimum-jerk profile's peak speed over its mean speed
 
 
 def _check_trajectory(sim: Simulation, trajectory: TrajectoryLike) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
@@ -177,24 +199,46 @@ def _min_jerk_segment(path: np.ndarray, steps: int, h: float) -> tuple[np.ndarra
     return q, direction * (ds * total / max(steps * h, h))[:, None]
 
 
+def paced_duration(path: np.ndarray, speed: np.ndarray, at_least: float) -> float:
+    """The duration [s] of a minimum-jerk move along ``path (K, n)`` (timed as :func:`build_plan` times it)
+    in which no joint passes ``speed (n,)`` [rad/s]; at least ``at_least`` [s]."""
+    seg = np.abs(np.diff(path, axis=0))
+    lengths = seg.max(axis=1)
+    total = float(lengths.sum())
+    if total == 0.0:
+        return at_least
+    # on segment i joint j moves at seg_ij / length_i of the speed along the path, which peaks at
+    # _MIN_JERK_PEAK * total / duration
+    share = (seg / np.where(lengths > 0.0, lengths, 1.0)[:, None]).max(axis=0)
+    return max(at_least, float((_MIN_JERK_PEAK * total * share / speed).max()))
+
+
 def waypoints(sim: Simulation, checker: SelfCollision | None, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Joint values ``(K, n)`` from ``a`` to ``b``: the straight move, or where it collides (``checker``) a
-    collision-free path (:func:`kinretarget.transitions.free_path`) if one is found."""
+    """Joint values ``(K, n)`` from ``a`` to ``b``: the straight move, or where it collides (``checker``) or
+    passes poses the arms cannot hold (:class:`~kinretarget.holding.Holdable` at :data:`MOVE_HOLD_SHARE`) a
+    path (:func:`kinretarget.transitions.free_path`) that does not, if one is found; else one that is only
+    collision-free."""
     straight = np.stack([a, b])
     if checker is None or np.array_equal(a, b):
         return straight
+    from kinretarget.holding import Holdable
     from kinretarget.transitions import colliding_segments, free_path
 
     joints = sim.body.joints
     Q = np.tile(sim.robot.q_neutral, (2, 1))
     joints.set_in_configuration(Q, straight)
-    try:
-        if not colliding_segments(checker, Q)[0]:
-            return straight
-        path = free_path(checker, Q[0], Q[1])
-    except InvalidInputError:  # an end in collision, or a continuous joint that moves: the straight move
-        return straight
-    return straight if path is None else joints.joints_from_configuration(path)
+    # a holdable path may bend an arm on the way (an elbow folded while the shoulder lifts) that both ends keep
+    arms = np.concatenate([arm.q_index for arm in sim.robot.arms.values()])
+    for check, also in ((Holdable(checker, MOVE_HOLD_SHARE), arms), (checker, None)):
+        try:
+            if not colliding_segments(check, Q)[0]:
+                return straight
+            path = free_path(check, Q[0], Q[1], also=also)
+        except InvalidInputError:  # an end refused, or a continuous joint that moves: the next check
+            continue
+        if path is not None:
+            return joints.joints_from_configuration(path)
+    return straight
 
 
 def _trajectory_steps(t: np.ndarray, Qd: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -254,15 +298,18 @@ def plan_execution(
         checker: where the straight approach or return collides under it, they go around (None: straight).
         t: the trajectory's stamps ``(T,)`` [s].
         Qd: every joint's desired value at the stamps ``(T, n)`` [rad].
-        approach, hold: the approach's and the hold's durations [s].
-        return_duration: the return to neutral's duration [s]; None: no return.
+        approach, hold: the approach's shortest and the hold's durations [s].
+        return_duration: the return to neutral's shortest duration [s]; None: no return.
     """
     q0 = sim.state.joint_state().positions
+    speed = MOVE_SPEED_SHARE * sim.robot.velocity_limits(sim.body.joints.names)
     if return_duration is None:
         back = np.stack([Qd[-1], Qd[-1]])
     else:
         back = waypoints(sim, checker, Qd[-1], sim.body.joints.q_neutral)
+        return_duration = paced_duration(back, speed, return_duration)
     there = waypoints(sim, checker, q0, Qd[0])
+    approach = paced_duration(there, speed, approach)
     return build_plan(
         there,
         back,
