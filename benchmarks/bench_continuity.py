@@ -127,6 +127,25 @@ def timing(rts: dict[str, Retargeter], demos: list[Demonstration], repeats: int 
     return total
 
 
+def deviations(planned: Retargeter, baseline: Retargeter, demos: list[Demonstration]) -> dict[str, np.ndarray]:
+    """The swivel's deviation from the demonstrator's [deg] on every frame and arm, without and with the plan,
+    split by where the plan acted: ``inside`` the frames of its windows and ``outside`` them (there the
+    plan changes a pose only where the selection resumed after a window)."""
+    out: dict[str, list[np.ndarray]] = {f"{k}_{w}": [] for k in ("none", "plan") for w in ("inside", "outside")}
+    for demo in demos:
+        runs = {"none": baseline.retarget(demo)[1], "plan": planned.retarget(demo)[1]}
+        plan = runs["plan"].plan
+        for side in runs["plan"].swivel_wanted:
+            inside = np.zeros(demo.n_frames, dtype=bool)
+            for a, b in plan.windows.get(side, []) if plan is not None else []:
+                inside[a:b] = True
+            for label, report in runs.items():
+                d = np.degrees(np.abs(report.swivel_deviation()[side]))
+                for where, mask in (("inside", inside), ("outside", ~inside)):
+                    out[f"{label}_{where}"].append(d[mask & np.isfinite(d)])
+    return {k: np.concatenate(v) if v else np.zeros(0) for k, v in out.items()}
+
+
 def _jumps(robot: kr.Robot, traj: JointTrajectory, report: RetargetReport) -> int:
     """Jumps of a trajectory made without a plan, by the planner's own definition."""
     from kinretarget.continuity import ContinuityPlanner, arm_jumps
@@ -203,6 +222,9 @@ def main() -> None:
     parser.add_argument("--simulate-only", action="store_true", help="only the PyBullet part (implies --simulate)")
     parser.add_argument("--no-baseline", action="store_true", help="in PyBullet, only the planned clips")
     parser.add_argument("--cost-only", action="store_true", help="only the plan's cost (retargeting time)")
+    parser.add_argument(
+        "--deviation-only", action="store_true", help="only the swivel deviation, inside and outside the windows"
+    )
     parser.add_argument("--max-step", type=float, default=None, help="the planner's max_step [rad]")
     parser.add_argument("--deviation-weight", type=float, default=None, help="the planner's deviation_weight")
     args = parser.parse_args()
@@ -237,6 +259,20 @@ def main() -> None:
                 f"{per_frame * 1e6:.0f} us per frame{against}",
                 flush=True,
             )
+            continue
+        if args.deviation_only:
+            dev = deviations(planned, baseline, demos)
+            for where in ("inside", "outside"):
+                cells = []
+                for label in ("none", "plan"):
+                    d = dev[f"{label}_{where}"]
+                    cells.append(f"{np.median(d):.1f} / {np.percentile(d, 95):.1f}" if d.size else "-")
+                n = dev[f"plan_{where}"].size
+                print(
+                    f"{name:6} deviation [deg] {where:7} the windows ({n:6d} arm-frames): median / p95 "
+                    f"{cells[0]} without the plan, {cells[1]} with it",
+                    flush=True,
+                )
             continue
         if not args.simulate_only:
             rows = {"none": measure(robot, baseline, demos, exact), "plan": measure(robot, planned, demos, exact)}

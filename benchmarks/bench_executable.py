@@ -10,7 +10,8 @@ in PyBullet (fixed base, position control, self-collision). The baseline is the 
 velocity limits only (jumps bridged and moves repaired, but no torque bound and no margin from the position
 limits), measured in the same run.
 Printed per robot and setting: clips feasible, contacts, limit violations, worst joint RMS (median, max)
-and largest joint error [rad], and how long the motions last against the demonstrations.
+and largest joint error [rad], and how long the motions last against the demonstrations; then each clip
+that failed, with its first contact or limit violation.
 
 Run: ``python benchmarks/bench_executable.py [--robots hoap g1] [--efforts 0.25 0.5 0.75 1.0]
 [--bridges 0.5 1.0] [--holds 0.8 none] [--split all|eval|dev] [--clips N] [--no-baseline]``.
@@ -29,7 +30,7 @@ from kinretarget.bridges import bridge_jumps
 from kinretarget.errors import RobotModelError
 from kinretarget.executable import make_executable
 from kinretarget.retarget import Retargeter
-from kinretarget.sim import PositionControl, Simulation, execute
+from kinretarget.sim import Execution, PositionControl, Simulation, execute
 from kinretarget.transitions import repair_transitions
 
 
@@ -70,7 +71,8 @@ def main() -> None:
             for label, effort, bridge, hold in settings:
                 feasible = contacts = violations = 0
                 rms, worst, motion_time = [], [], 0.0
-                for plan in plans:
+                failures: list[str] = []
+                for demo, plan in zip(demos, plans, strict=True):
                     if effort is None:
                         traj = bridge_jumps(plan, robot, checker)[0]
                         traj = repair_transitions(traj, robot, checker)[0].retimed_to_limits(robot)
@@ -86,6 +88,8 @@ def main() -> None:
                     violations += len(ex.limit_violations)
                     rms.append(float(ex.joint_rms.max()))
                     worst.append(float(ex.joint_max.max()))
+                    if not ex.feasible:
+                        failures.append(_failure(demo.source, ex))
                 print(
                     f"{name:6} {label:36} {feasible:4d} / {len(plans)} feasible, {contacts:4d} contacts, "
                     f"{violations:4d} limit violations; worst joint RMS median {np.median(rms):.4f} max "
@@ -93,7 +97,23 @@ def main() -> None:
                     "the demonstrations",
                     flush=True,
                 )
+                for line in failures:
+                    print(f"         {line}")
         print()
+
+
+def _failure(source: str, ex: Execution) -> str:
+    """One line for a clip that failed: its name and its first contact or limit violation."""
+    clip = source.rsplit("/", 1)[-1]
+    if ex.contacts:
+        c = ex.contacts[0]
+        what = f"{len(ex.contacts)} contacts, first {c.link_a}/{c.link_b} {c.penetration * 1e3:.3f} mm in the {c.phase}"
+    elif ex.limit_violations:
+        v = ex.limit_violations[0]
+        what = f"{len(ex.limit_violations)} limit violations, first {v.joint} {v.value - v.limit:+.3f} rad"
+    else:
+        what = "a fall"
+    return f"{clip}: {what}"
 
 
 if __name__ == "__main__":

@@ -28,7 +28,8 @@ class JumpBridges:
 
     Attributes:
         bridged: the frames (of the input) whose incoming jump became a smooth move.
-        planned: of those, the ones whose straight move collided and that follow a collision-free path.
+        planned: of those, the ones whose straight move collided (or passed poses the arms cannot hold) and
+            that follow another path.
         failed: jumps left as they were (no collision-free path found).
         inserted: frames inserted.
         added_time: how much longer the trajectory became [s].
@@ -49,11 +50,15 @@ def bridge_jumps(
     fraction: float = 0.5,
     step: float = 0.02,
     seed: int = 0,
+    hold_fraction: float | None = None,
 ) -> tuple[JointTrajectory, JumpBridges]:
     """``trajectory`` with each jump that no plan avoided (a frame flagged ``JUMPED``) made a smooth move.
 
     The move from the frame before follows the straight line in joint space, or, where that collides, a
-    collision-free path (:func:`kinretarget.transitions.free_path`), timed by a minimum-jerk profile whose
+    collision-free path (:func:`kinretarget.transitions.free_path`); with ``hold_fraction``, where it
+    passes poses the arms cannot hold, a path through holdable ones
+    (:func:`kinretarget.holding.holdable_path`: talos' arm lifted through the horizontal stalled there,
+    1.7 rad below the plan). It is timed by a minimum-jerk profile whose
     peak speed is ``fraction`` of the joints' velocity limits: it starts and ends at rest, so a controller
     can follow it (a jump retimed to a constant speed at the limit makes the arm overshoot). The move's
     frames are inserted, flagged ``DETOUR``; the frames after it are delayed by the time it adds.
@@ -65,16 +70,19 @@ def bridge_jumps(
         fraction: peak speed as a share of the velocity limits, in ``(0, 1]``.
         step: collision check resolution [rad].
         seed: the path planner's seed.
+        hold_fraction: the share of the effort limits gravity may take along a move (None: not checked).
 
     Raises:
-        InvalidInputError: a trajectory of another robot; a bad ``fraction``.
+        InvalidInputError: a trajectory of another robot; a bad ``fraction`` or ``hold_fraction``.
     """
     from kinretarget.collision import SelfCollision
+    from kinretarget.holding import holdable_path
     from kinretarget.transitions import free_path
 
     trajectory.check_robot(robot)
-    if not (isinstance(fraction, int | float) and 0.0 < fraction <= 1.0):
-        raise InvalidInputError(f"fraction must be in (0, 1], got {fraction!r}")
+    for label, value in (("fraction", fraction), ("hold_fraction", 1.0 if hold_fraction is None else hold_fraction)):
+        if not (isinstance(value, int | float) and 0.0 < value <= 1.0):
+            raise InvalidInputError(f"{label} must be in (0, 1], got {value!r}")
     frames = np.flatnonzero((trajectory.status & _JUMPED).any(axis=1))
     frames = frames[frames > 0]
     if frames.size == 0:
@@ -88,7 +96,10 @@ def bridge_jumps(
     bridged, planned, failed = [], [], []
     for f in frames:
         try:
-            path = free_path(checker, Q[f - 1], Q[f], step=step, seed=seed + int(f))
+            if hold_fraction is None:
+                path = free_path(checker, Q[f - 1], Q[f], step=step, seed=seed + int(f))
+            else:
+                path = holdable_path(checker, Q[f - 1], Q[f], fraction=hold_fraction, step=step, seed=seed + int(f))
         except InvalidInputError:  # an end frame in collision (not a selector's frame): leave it
             path = None
         if path is None:

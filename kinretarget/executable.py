@@ -99,7 +99,9 @@ def make_executable(
     holding = None
     if hold_fraction is not None:
         trajectory, holding = hold_against_gravity(trajectory, robot, checker, fraction=hold_fraction)
-    trajectory, bridges = bridge_jumps(trajectory, robot, checker, fraction=bridge_fraction)
+    trajectory, bridges = bridge_jumps(
+        trajectory, robot, checker, fraction=bridge_fraction, hold_fraction=hold_fraction
+    )
     trajectory, off = keep_off_limits(trajectory, robot, checker, margin=margin)
     trajectory, moves = repair_transitions(trajectory, robot, checker)
     timings: list[Retiming] = []

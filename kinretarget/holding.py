@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from kinretarget.robots import Robot
     from kinretarget.transitions import ConfigurationCheck
 
-__all__ = ["Holdable", "Holding", "gravity_shares", "hold_against_gravity"]
+__all__ = ["Holdable", "Holding", "gravity_shares", "hold_against_gravity", "holdable_path"]
 
 _GRAVITY = int(PoseStatus.GRAVITY)
 _CHUNK = 8  # wrist points solved together
@@ -165,6 +165,33 @@ class Holdable:
         for share in self._chains.shares(Q).values():
             hit = hit | (share > self.fraction)
         return hit
+
+
+def holdable_path(
+    checker: ConfigurationCheck,
+    q_a: np.ndarray,
+    q_b: np.ndarray,
+    *,
+    fraction: float = 0.8,
+    step: float = 0.02,
+    seed: int = 0,
+) -> np.ndarray | None:
+    """A path ``(K, nq)`` from ``q_a`` to ``q_b`` (both included), free under ``checker``, through poses the
+    arms can hold (:class:`Holdable` at ``fraction``; the arms' joints may move on the way, an elbow folded
+    while the shoulder lifts) where one is found, else only collision-free; None if neither is found
+    (:func:`kinretarget.transitions.free_path`).
+
+    Raises:
+        InvalidInputError: as :func:`~kinretarget.transitions.free_path` (an end in collision).
+    """
+    from kinretarget.transitions import free_path
+
+    arms = np.concatenate([arm.q_index for arm in checker.robot.arms.values()])
+    try:
+        path = free_path(Holdable(checker, fraction), q_a, q_b, step=step, seed=seed, also=arms)
+    except InvalidInputError:  # an end the arms cannot hold (or in collision: refused again below)
+        path = None
+    return path if path is not None else free_path(checker, q_a, q_b, step=step, seed=seed)
 
 
 def _wrist_points(p: np.ndarray, down: np.ndarray, angles: np.ndarray, scales: np.ndarray) -> np.ndarray:

@@ -221,24 +221,19 @@ def waypoints(sim: Simulation, checker: SelfCollision | None, a: np.ndarray, b: 
     straight = np.stack([a, b])
     if checker is None or np.array_equal(a, b):
         return straight
-    from kinretarget.holding import Holdable
-    from kinretarget.transitions import colliding_segments, free_path
+    from kinretarget.holding import Holdable, holdable_path
+    from kinretarget.transitions import colliding_segments
 
     joints = sim.body.joints
     Q = np.tile(sim.robot.q_neutral, (2, 1))
     joints.set_in_configuration(Q, straight)
-    # a holdable path may bend an arm on the way (an elbow folded while the shoulder lifts) that both ends keep
-    arms = np.concatenate([arm.q_index for arm in sim.robot.arms.values()])
-    for check, also in ((Holdable(checker, MOVE_HOLD_SHARE), arms), (checker, None)):
-        try:
-            if not colliding_segments(check, Q)[0]:
-                return straight
-            path = free_path(check, Q[0], Q[1], also=also)
-        except InvalidInputError:  # an end refused, or a continuous joint that moves: the next check
-            continue
-        if path is not None:
-            return joints.joints_from_configuration(path)
-    return straight
+    try:
+        if not colliding_segments(Holdable(checker, MOVE_HOLD_SHARE), Q)[0]:
+            return straight
+        path = holdable_path(checker, Q[0], Q[1], fraction=MOVE_HOLD_SHARE)
+    except InvalidInputError:  # an end in collision, or a continuous joint that moves: the straight move
+        return straight
+    return straight if path is None else joints.joints_from_configuration(path)
 
 
 def _trajectory_steps(t: np.ndarray, Qd: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
