@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -178,3 +179,29 @@ def test_wrist_points_turn_in_the_vertical_plane_and_keep_their_distance_shares(
     # and no point is turned farther than the largest turn
     cos = (points @ p) / (np.linalg.norm(points, axis=1) * np.linalg.norm(p))
     assert np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max() <= 60.0 + 1e-6
+
+
+def test_a_bridge_over_the_horizontal_passes_only_holdable_poses(robots: dict[str, kr.Robot]) -> None:
+    """talos' right arm jumping from its side to overhead: the straight bridge lifts it through the
+    horizontal, which its shoulder roll (22 N m) cannot hold (27 N m); with ``hold_fraction`` the bridge
+    goes through poses that need at most that share (the elbow bends on the way), and ends where it did."""
+    from kinretarget.bridges import bridge_jumps
+    from kinretarget.holding import Holdable
+
+    robot = robots["talos"]
+    checker = SelfCollision.build(robot)
+    up = robot.q_neutral.copy()
+    up[robot.model.joints[robot.joint_id("arm_right_2_joint")].idx_q] = -2.85
+    status = np.array([[0, 0], [0, int(PoseStatus.JUMPED)]], dtype=np.int32)
+    traj = JointTrajectory.from_configurations(robot, [0.0, 0.1], np.stack([robot.q_neutral, up]), status)
+    straight, _ = bridge_jumps(traj, robot, checker)
+    held, report = bridge_jumps(traj, robot, checker, hold_fraction=0.8)
+    assert chain_shares(robot, "right", straight.configurations(robot)).max() > 1.0
+    Q = held.configurations(robot)
+    assert report.bridged == (1,) and report.planned == (1,)
+    np.testing.assert_allclose(Q[-1], up, atol=1e-12)
+    dense = np.concatenate([a + np.linspace(0.0, 1.0, 20)[:, None] * (b - a) for a, b in itertools.pairwise(Q)])
+    assert chain_shares(robot, "right", dense).max() <= 0.8 + 0.02
+    assert not Holdable(checker).in_collision_batch(Q).any()
+    with pytest.raises(InvalidInputError, match="hold_fraction"):
+        bridge_jumps(traj, robot, checker, hold_fraction=1.5)
