@@ -19,7 +19,16 @@ from kinretarget.formats import write_demonstration_file
 from kinretarget.options import Side
 from kinretarget.timeseries import check_time, first_frames, frame_rate
 
-__all__ = ["KEYPOINTS", "LEG_KEYPOINTS", "RESERVED", "SIDES", "Demonstration", "facing_rotation", "missing_keypoints"]
+__all__ = [
+    "KEYPOINTS",
+    "LEG_KEYPOINTS",
+    "RESERVED",
+    "SIDES",
+    "Demonstration",
+    "facing_rotation",
+    "missing_keypoints",
+    "unit_rows",
+]
 
 #: The standard keypoint names, in their canonical order.
 KEYPOINTS: tuple[str, ...] = (
@@ -67,9 +76,11 @@ def facing_rotation(p_left_shoulder: np.ndarray, p_right_shoulder: np.ndarray) -
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    """Each row of ``v (T, 3)`` divided by its length."""
-    out: np.ndarray = v / np.linalg.norm(v, axis=-1, keepdims=True)
+def unit_rows(v: np.ndarray) -> np.ndarray:
+    """Each row (last axis) of ``v`` divided by its length; NaN where a row is zero (no warning): every
+    comparison with it is then False."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out: np.ndarray = v / np.linalg.norm(v, axis=-1, keepdims=True)
     return out
 
 
@@ -387,9 +398,9 @@ class Demonstration:
         """
         base = self["pelvis"] if "pelvis" in self.keypoints else self["torso"]
         top = self["neck"] if "neck" in self.keypoints else self["head"]
-        z = _unit(top - base)
+        z = unit_rows(top - base)
         y = self["left_shoulder"] - self["right_shoulder"]
-        y = _unit(y - np.sum(y * z, axis=1, keepdims=True) * z)
+        y = unit_rows(y - np.sum(y * z, axis=1, keepdims=True) * z)
         R_world_chest: np.ndarray = np.stack([np.cross(y, z), y, z], axis=-1)
         return R_world_chest
 

@@ -40,6 +40,7 @@ from scipy.spatial.transform import Rotation
 
 from kinretarget.body.ankles import joint_axis
 from kinretarget.body.head import LIMIT_MARGIN
+from kinretarget.demonstration import unit_rows
 
 if TYPE_CHECKING:
     from kinretarget.collision import SelfCollision
@@ -57,12 +58,6 @@ _ROLL_AXIS = 0.9  # |cos| of the angle between a joint axis and the forearm for 
 def _rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotations ``(T, 3, 3)`` by ``angle (T,)`` [rad] about the unit ``axis (3,)``."""
     out: np.ndarray = Rotation.from_rotvec(np.outer(angle, axis)).as_matrix()
-    return out
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out: np.ndarray = v / np.linalg.norm(v, axis=-1, keepdims=True)
     return out
 
 
@@ -144,7 +139,7 @@ def wrist_chain(robot: Robot, side: str) -> WristChain | None:
     wf = model.getFrameId(robot.spec.arms[side].wrist_frame)
     data = model.createData()
     pin.framesForwardKinematics(model, data, robot.q_neutral)
-    forearm = _unit(data.oMf[wf].translation - data.oMi[elbow].translation)
+    forearm = unit_rows(data.oMf[wf].translation - data.oMi[elbow].translation)
     idx_q = np.array([model.joints[c].idx_q for c in chain])
     axes = np.array([joint_axis(model, c) for c in chain])
     world_axes = [data.oMi[c].rotation @ a for c, a in zip(chain, axes, strict=True)]
@@ -175,11 +170,11 @@ def forearm_frames(shoulder: np.ndarray, elbow: np.ndarray, wrist: np.ndarray) -
     """The forearm frames ``(T, 3, 3)`` (columns x, y, z: see the module) of points ``(T, 3)`` [m]; NaN where
     the arm is straight (the elbow angle's sine under 0.05) or a segment has no length."""
     upper, fore = elbow - shoulder, wrist - elbow
-    x = _unit(fore)
+    x = unit_rows(fore)
     normal = np.cross(upper, fore)
     with np.errstate(invalid="ignore", divide="ignore"):
         sine = np.linalg.norm(normal, axis=1) / (np.linalg.norm(upper, axis=1) * np.linalg.norm(fore, axis=1))
-    z = _unit(normal)
+    z = unit_rows(normal)
     z[~(sine > _STRAIGHT)] = np.nan
     out: np.ndarray = np.stack([x, np.cross(z, x), z], axis=2)
     return out
@@ -228,13 +223,13 @@ def _solve_direction(chain: WristChain, target: np.ndarray, q0: np.ndarray, free
     q = q0.copy()
     eps = 1e-6
     for _ in range(_STEPS):
-        d = _unit(chain.hand_direction(q))
+        d = unit_rows(chain.hand_direction(q))
         r = d - target
         J = np.empty((q.shape[0], 3, free.size))
         for n, i in enumerate(free):
             dq = q.copy()
             dq[:, i] += eps
-            J[:, :, n] = (_unit(chain.hand_direction(dq)) - d) / eps
+            J[:, :, n] = (unit_rows(chain.hand_direction(dq)) - d) / eps
         JT = np.transpose(J, (0, 2, 1))
         step = np.linalg.solve(JT @ J + _DAMPING * np.eye(free.size), -(JT @ r[:, :, None]))[:, :, 0]
         q[:, free] = np.clip(q[:, free] + step, chain.lower[free], chain.upper[free])
@@ -293,10 +288,10 @@ def wanted_wrists(
     ``(T, 3)`` in the elbow frame (NaN: none), the demonstrator's bend ``(T,)`` [rad] and the frames solved."""
     side = chain.side
     F_d = forearm_frames(demo[f"{side}_shoulder"], demo[f"{side}_elbow"], demo[f"{side}_wrist"])
-    c_d = _unit(np.einsum("tji,tj->ti", F_d, demo[f"{side}_hand_tip"] - demo[f"{side}_wrist"]))
+    c_d = unit_rows(np.einsum("tji,tj->ti", F_d, demo[f"{side}_hand_tip"] - demo[f"{side}_wrist"]))
     T, k = c_d.shape[0], len(chain.names)
     neutral = np.tile(chain.neutral, (T, 1))
-    h0 = np.einsum("tij,tj->ti", arm.R_world_elbow, _unit(chain.hand_direction(neutral)))
+    h0 = np.einsum("tij,tj->ti", arm.R_world_elbow, unit_rows(chain.hand_direction(neutral)))
     c0 = np.einsum("tji,tj->ti", arm.F, h0)  # the robot's straight hand in its forearm frame
     c_r = np.einsum("tij,tj->ti", _align(c0), c_d)
     target = np.einsum("tji,tj->ti", arm.R_world_elbow, np.einsum("tij,tj->ti", arm.F, c_r))
@@ -316,14 +311,14 @@ def wanted_wrists(
     q = q0
     if ok.any():
         first = _solve_direction(chain, target[ok], q0[ok], free)
-        e1 = np.linalg.norm(_unit(chain.hand_direction(first)) - target[ok], axis=1)
+        e1 = np.linalg.norm(unit_rows(chain.hand_direction(first)) - target[ok], axis=1)
         again = np.flatnonzero(e1 > 1e-6)[1:]  # not reached (a limit, or a poor start): from the previous frame
         if again.size:
             warm = first[again - 1]
             if chain.roll >= 0:
                 warm[:, chain.roll] = first[again, chain.roll]  # the roll is the thumb's, not solved
             second = _solve_direction(chain, target[ok][again], warm, free)
-            e2 = np.linalg.norm(_unit(chain.hand_direction(second)) - target[ok][again], axis=1)
+            e2 = np.linalg.norm(unit_rows(chain.hand_direction(second)) - target[ok][again], axis=1)
             first[again] = np.where((e2 < e1[again] - 1e-9)[:, None], second, first[again])
         q = q0.copy()
         q[ok] = first
@@ -426,6 +421,6 @@ def retarget_wrists(
     for side, chain in chains.items():
         wanted, target, bend[side], ok = wanted_wrists(demo, chain, arms[side])
         fell[side] = _keep_valid(Q, chain, wanted, time, checker)
-        d = _unit(chain.hand_direction(Q[:, chain.idx_q]))
+        d = unit_rows(chain.hand_direction(Q[:, chain.idx_q]))
         error[side] = np.where(ok, np.arccos(np.clip(np.einsum("ti,ti->t", d, target), -1.0, 1.0)), np.nan)
     return HandReport({s: c.names for s, c in chains.items()}, bend, error, fell)

@@ -44,7 +44,7 @@ import math
 
 import numpy as np
 
-from kinretarget.demonstration import KEYPOINTS, LEG_KEYPOINTS, SIDES, Demonstration
+from kinretarget.demonstration import KEYPOINTS, LEG_KEYPOINTS, SIDES, Demonstration, unit_rows
 from kinretarget.errors import InvalidInputError
 
 __all__ = [
@@ -71,12 +71,6 @@ MIN_HOLD = 0.5  # [s] a held T-pose: still for at least this long
 HOLD_TOLERANCE = 0.05  # [m] still: every keypoint (relative to the pelvis) within this of the first frame
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out: np.ndarray = v / np.linalg.norm(v, axis=-1, keepdims=True)
-    return out  # NaN where v is zero: every comparison with it is False, so such a frame is no pose
-
-
 def calibration_pose(demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
     """Per frame, whether the demonstrator stands in a T-pose, and in a T- or an A-pose: two ``(T,)`` masks.
 
@@ -86,14 +80,14 @@ def calibration_pose(demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
     """
     y_body = demo["left_shoulder"] - demo["right_shoulder"]
     y_body[:, 2] = 0.0
-    y_body = _unit(y_body)  # horizontal, from the right to the left shoulder
+    y_body = unit_rows(y_body)  # horizontal, from the right to the left shoulder
     x_body = np.stack([y_body[:, 1], -y_body[:, 0], np.zeros(demo.n_frames)], axis=1)  # y × z: forward
     t_pose = np.ones(demo.n_frames, dtype=bool)
     ta_pose = np.ones(demo.n_frames, dtype=bool)
     for side, outward in zip(SIDES, (1.0, -1.0), strict=True):
         p_shoulder, p_elbow, p_wrist = (demo[f"{side}_{part}"] for part in ("shoulder", "elbow", "wrist"))
-        cos_bend = np.einsum("ti,ti->t", _unit(p_elbow - p_shoulder), _unit(p_wrist - p_elbow))
-        arm = _unit(p_wrist - p_shoulder)
+        cos_bend = np.einsum("ti,ti->t", unit_rows(p_elbow - p_shoulder), unit_rows(p_wrist - p_elbow))
+        arm = unit_rows(p_wrist - p_shoulder)
         sin_elevation = arm[:, 2]
         sin_forward = np.einsum("ti,ti->t", arm, x_body)
         sideways = outward * np.einsum("ti,ti->t", arm, y_body) > 0.0
