@@ -221,15 +221,13 @@ def waypoints(sim: Simulation, checker: SelfCollision | None, a: np.ndarray, b: 
     straight = np.stack([a, b])
     if checker is None or np.array_equal(a, b):
         return straight
-    from kinretarget.holding import Holdable, holdable_path
-    from kinretarget.transitions import colliding_segments
+    from kinretarget.holding import holdable_path
 
     joints = sim.body.joints
     Q = np.tile(sim.robot.q_neutral, (2, 1))
     joints.set_in_configuration(Q, straight)
     try:
-        if not colliding_segments(Holdable(checker, MOVE_HOLD_SHARE), Q)[0]:
-            return straight
+        # the straight move itself where it is free and holdable (free_path checks it first)
         path = holdable_path(checker, Q[0], Q[1], fraction=MOVE_HOLD_SHARE)
     except InvalidInputError:  # an end in collision, or a continuous joint that moves: the straight move
         return straight
