@@ -204,6 +204,7 @@ def test_learn_then_recognize(segments: dict[str, Path], tmp_path: Path, capsys:
     confidences = [float(r[1]) for r in rows]
     assert confidences == sorted(confidences, reverse=True) and confidences[0] == pytest.approx(1.0, abs=5e-4)
     assert any(line.startswith("recognised 's2'") for line in out)
+    assert out[0].endswith("gesture rule: nearest exemplar)")  # cells: 003's rule
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in png.parent.iterdir()] == ["s2.png"]  # no temporary file left
 
@@ -229,6 +230,20 @@ def test_learn_and_recognize_with_paths(
     # online: a line at 25, 50, 75 and 100 % of the performance at least, the last one the final verdict
     online = [line.split() for line in out if line.startswith("  ") and "%" in line]
     assert len(online) >= 4 and online[-1][2] == "100.0" and online[-1][4] == "s4", online
+
+
+def test_recognize_learns_its_gesture_rule_from_tagged_performers(
+    segments: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rep_file = tmp_path / "tagged.npz"
+    base = ["learn", "--robot", "hoap", "--repertoire", str(rep_file)]
+    for clip, name, who in (("s0", "a", "ann"), ("s2", "a", "bob"), ("s4", "b", "ann"), ("s6", "b", "bob")):
+        assert main([*base, str(segments[clip]), "--name", name, "--performer", who]) == 0
+    capsys.readouterr()
+    assert main(["recognize", str(segments["s2"]), "--repertoire", str(rep_file)]) == 0
+    out = _lines(capsys)[0]
+    assert "gesture rule: learnt across performers" in out[0], out[0]
+    assert any(line.startswith("recognised 'a'") for line in out), out
 
 
 def test_learn_adds_exemplars_of_a_known_gesture_and_replace_forgets_them(

@@ -8,6 +8,9 @@ so a gesture performed 30 % larger and a few centimetres higher was taken for an
 and scaled by their own spread, directions of motion, and each arm weighted by how much it moves. It
 keeps several exemplars per gesture, by several performers, and calls a performance novel from how far
 apart the known performers of each gesture already are (:class:`~kinretarget.recognition.SpreadRule`).
+Which gesture the distances point at is decided by a rule learnt from how the performers' exemplars lie to
+one another (:class:`~kinretarget.recognition.CrossPerformerDiscriminant`), fitted whenever a gesture is
+taught.
 
 This tutorial uses the bundled CMU clip 13_26 ("direct traffic, wave"): four 3-second stretches of it
 are the gestures. Two "performers" teach them: the clip as recorded, and the same motion performed
@@ -15,7 +18,7 @@ smaller, lower and faster. A third performer, 60 % larger, 6 cm higher and slowe
 003's point-by-point comparison and by the default: both still name these four well-separated gestures,
 but 003's best confidence falls from 1 to about a third, near its 0.25 limit, while the default's
 distances stay within the thresholds its two teachers set (on real performers 003's comparison fails:
-33-45 % across styles, against 80-98 % for the default). A stretch never taught must be called novel,
+33-45 % across styles, against 81-98 % for the default). A stretch never taught must be called novel,
 and one performance is followed frame by frame. Real performers and the measured figures (14 gestures, 19
 styles, two robots, against tslearn, aeon and hmmlearn baselines): ``docs/recognition_experiment.md``.
 
@@ -86,6 +89,8 @@ def main(out_dir: Path) -> None:
         repertoire(), features=RawFeatures(), normalisation="path", novelty=ConfidenceRule()
     )  # 003's comparison, for contrast
     print(f"taught {robot.name} {len(default.names)} gestures by {len(teachers)} performers: {default.names}")
+    # two performers per gesture: the gesture rule has rows to learn from (with one it is the nearest exemplar)
+    assert not default.correction.is_identity, "two performers per gesture should give a learnt gesture rule"
 
     # 2. the newcomer performs every gesture
     counts = {"003 point by point": 0, "default": 0}

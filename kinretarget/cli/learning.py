@@ -98,7 +98,7 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     print(
         f"{Path(args.input).name}: {obs.report.n_frames} frames -> {obs.behaviour.n_frames} "
         f"{repertoire.encoding.value} elements on {repertoire.robot}; {len(repertoire.labels)} gestures "
-        f"({len(repertoire)} exemplars; tau {verdict.tau:.3f})"
+        f"({len(repertoire)} exemplars; tau {verdict.tau:.3f}; gesture rule: {_rule(recognizer)})"
     )
     width = max(len("gesture"), *(len(n) for n in verdict.names))
     print(f"  {'gesture'.ljust(width)}  confidence  distance")
@@ -112,6 +112,13 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"  wrote {plot_confidences(recognizer, obs, args.plot)}")
     return 0
+
+
+def _rule(recognizer: Recognizer) -> str:
+    """How the gesture is chosen: the learnt correction (confidences from corrected distances) or the nearest."""
+    if recognizer.correction.is_identity:
+        return "nearest exemplar"
+    return "learnt across performers"
 
 
 def _print_online(recognizer: Recognizer, sequence: np.ndarray, times: np.ndarray) -> None:

@@ -8,6 +8,8 @@ See ``docs/recognition.md``. The pieces, from the bottom:
   (:mod:`~kinretarget.recognition.dtw_kernels`);
 - :mod:`~kinretarget.recognition.repertoire`: :class:`Repertoire` and its ``.npz`` file format;
 - :mod:`~kinretarget.recognition.novelty`: when a performance is new (:class:`SpreadRule`, :class:`ConfidenceRule`);
+- :mod:`~kinretarget.recognition.discriminant`: which gesture the distances point at, learnt across performers
+  (:class:`CrossPerformerDiscriminant`, :class:`NearestExemplar`);
 - :mod:`~kinretarget.recognition.recognizer`: :class:`Recognizer` (confidences, novelty, learning);
 - :mod:`~kinretarget.recognition.frontend`: :class:`FrontEnd`, demonstrations retargeted into behaviours.
 """
@@ -23,6 +25,7 @@ from kinretarget.recognition.behaviour import (
     paths_frames,
     shoulder_frame_paths,
 )
+from kinretarget.recognition.discriminant import CrossPerformerDiscriminant, DistanceCorrection, NearestExemplar
 from kinretarget.recognition.dtw import DtwResult, DtwTrace, OnlineDtw, dtw_distance, pairwise_distances
 from kinretarget.recognition.features import Features, RawFeatures, StyleFeatures, default_features
 from kinretarget.recognition.frontend import DEFAULT_RATE, FrontEnd, Observation, behaviour_from_report, grid_id
@@ -40,11 +43,14 @@ __all__ = [
     "FORMAT_VERSION",
     "Behaviour",
     "ConfidenceRule",
+    "CrossPerformerDiscriminant",
+    "DistanceCorrection",
     "DtwResult",
     "DtwTrace",
     "Encoding",
     "Features",
     "FrontEnd",
+    "NearestExemplar",
     "Observation",
     "OnlineDtw",
     "RawFeatures",

@@ -60,7 +60,8 @@ class Recognition:
         names: the known gestures (behaviour labels), sorted.
         distances: ``(n,)`` normalised DTW distances [m] to each gesture's nearest exemplar (full or
             open-end, see ``complete``).
-        confidences: ``(n,)`` in ``[0, 1]``.
+        confidences: ``(n,)`` in ``[0, 1]``, of the distances as the recognizer's gesture rule corrects them
+            (:mod:`~kinretarget.recognition.discriminant`; the distances themselves for the nearest exemplar).
         best: the behaviour with the highest confidence (``None`` for an empty repertoire).
         novel: whether the performance is none of the gestures (:mod:`kinretarget.recognition.novelty`).
         margin: highest minus second-highest confidence (the highest alone for one behaviour; 0 for none).

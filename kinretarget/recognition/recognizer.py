@@ -7,7 +7,9 @@ directions of motion with the arms weighted by how much each moves (:class:`Styl
 recognition work across performers); for grid cells, the cell centres themselves (:class:`RawFeatures`,
 003's comparison). DTW (:mod:`kinretarget.recognition.dtw`) gives a normalised distance to every
 exemplar (by default divided by the two lengths' sum for paths, by the path length for cells), and a
-gesture's distance :math:`d_i` is that of its nearest exemplar.
+gesture's distance :math:`d_i` is that of its nearest exemplar. A rule of :mod:`~.discriminant`, fitted
+whenever the repertoire changes, corrects them before the confidences below are taken: for paths, learnt
+from how different performers' exemplars lie (:class:`CrossPerformerDiscriminant`); for cells, none.
 
 Confidence. For gesture ``i``,
 
@@ -25,8 +27,9 @@ both ends aligned, so that a behaviour that is a prefix of another (raising a ha
 mistaken for it.
 
 Novelty (003 §5.4): a rule of :mod:`kinretarget.recognition.novelty`, calibrated on the repertoire
-whenever it changes: for paths, a distance threshold per gesture scaled by how far apart its exemplars
-are (:class:`SpreadRule`); for cells, 003's "no confidence stands out" (:class:`ConfidenceRule`).
+whenever it changes, on the distances as measured (not corrected): for paths, a distance threshold per
+gesture scaled by how far apart its exemplars are (:class:`SpreadRule`); for cells, 003's "no confidence
+stands out" (:class:`ConfidenceRule`).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from kinretarget.recognition.confidence import (
     confidences_of,
     repertoire_tau,
 )
+from kinretarget.recognition.discriminant import CrossPerformerDiscriminant, GestureRule, NearestExemplar
 from kinretarget.recognition.dtw import DtwTrace, Metric, Normalisation, OnlineDtw, check_frame
 from kinretarget.recognition.exemplars import ExemplarDistances
 from kinretarget.recognition.features import FeatureMap, default_features
@@ -77,9 +81,11 @@ class Recognizer:
         normalisation: ``"lengths"`` or ``"path"``; ``None``: lengths for paths, path for cells.
         skip_repeats: ignore an observed frame equal to the previous one (self-transitions); default true
             for a cells repertoire, so a raw stream of cell centres can be fed frame by frame.
+        gesture_rule: which gesture the distances point at (:mod:`~kinretarget.recognition.discriminant`);
+            ``None``: :class:`CrossPerformerDiscriminant` for paths, :class:`NearestExemplar` for cells.
 
     Raises:
-        InvalidInputError: a bad band or tau.
+        InvalidInputError: a bad band, tau or gesture rule.
         UnknownNameError: a metric or normalisation not among :mod:`~kinretarget.recognition.dtw`'s.
     """
 
@@ -94,6 +100,7 @@ class Recognizer:
         features: FeatureMap | None = None,
         normalisation: Normalisation | None = None,
         skip_repeats: bool | None = None,
+        gesture_rule: GestureRule | None = None,
     ) -> None:
         if not isinstance(repertoire, Repertoire):
             raise InvalidInputError(f"a Recognizer needs a Repertoire, got {type(repertoire).__name__}")
@@ -104,6 +111,13 @@ class Recognizer:
         self.band = band
         self.metric: Metric = metric
         self.novelty: NoveltyRule = novelty if novelty is not None else (ConfidenceRule() if cells else SpreadRule())
+        if gesture_rule is not None and not callable(getattr(gesture_rule, "fit", None)):
+            raise InvalidInputError(
+                f"gesture_rule must be a rule with a fit method (CrossPerformerDiscriminant(), NearestExemplar()), "
+                f"got {gesture_rule!r}"
+            )
+        default_rule = NearestExemplar() if cells else CrossPerformerDiscriminant()
+        self.gesture_rule: GestureRule = gesture_rule if gesture_rule is not None else default_rule
         self._features_fixed = features
         self.normalisation: Normalisation = normalisation or ("path" if cells else "lengths")
         self.skip_repeats = cells if skip_repeats is None else bool(skip_repeats)
@@ -143,9 +157,9 @@ class Recognizer:
         self._pairwise: np.ndarray | None = None
         pairwise = self.pairwise
         self.tau = self._tau_fixed if self._tau_fixed is not None else repertoire_tau(pairwise, A, self._gesture_of)
-        self._judge: Judge = self.novelty.calibrate(
-            pairwise, self._gesture_of, len(self.names), self.tau, self._performer_of
-        )
+        known = (pairwise, self._gesture_of, len(self.names), self.tau, self._performer_of)
+        self._judge: Judge = self.novelty.calibrate(*known)
+        self.correction = self.gesture_rule.fit(*known)
         self._revision = rep.revision
         self._observed: list[np.ndarray] = []
         self._conf = np.zeros(len(self.names))
@@ -206,7 +220,7 @@ class Recognizer:
         self._observed.append(x)
         fx, wx = self._stream.update(x)
         d = self._by_gesture(self._dtw.update(fx, wx))
-        self._conf = confidences_of(d, self.tau)
+        self._conf = confidences_of(self.correction.apply(d), self.tau)
         return self._conf.copy()
 
     @property
@@ -239,7 +253,7 @@ class Recognizer:
         return self.names[int(np.argmax(self._conf))]
 
     def _verdict(self, distances: np.ndarray, complete: bool) -> Recognition:
-        conf = confidences_of(distances, self.tau)
+        conf = confidences_of(self.correction.apply(distances), self.tau)
         if conf.size == 0:
             return Recognition(self.names, distances, conf, None, True, 0.0, complete, self.tau)
         order = np.argsort(-conf, kind="stable")
@@ -426,7 +440,7 @@ class Recognizer:
         out = np.full((open_trace.shape[0], len(self.names)), np.inf)
         for c in range(len(self.names)):
             out[:, c] = open_trace[:, self._gesture_of == c].min(axis=1)
-        return confidences_of(out, self.tau)
+        return confidences_of(self.correction.apply(out), self.tau)
 
     def _sync(self) -> None:
         if self._revision != self.repertoire.revision:
