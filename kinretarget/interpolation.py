@@ -20,6 +20,9 @@ retiming needs (the velocities at the frames, both one-sided accelerations and e
 The path between two frames is not the straight segment in joint space that the collision checks between
 frames sample: each joint moves monotonically between its two values, but not in proportion to the others.
 The difference is bounded by the step itself: the path stays in the box of the step's two frames.
+
+A floating base is played apart from the joints: its position linearly between frames, its orientation by
+slerp (:func:`base_between`; the whole-body executor does the same).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import numpy as np
 from kinretarget.errors import InvalidInputError
 from kinretarget.timeseries import check_time
 
-__all__ = ["Rates", "frame_velocities", "play", "rates", "stamps", "steps_within_speeds"]
+__all__ = ["Rates", "base_between", "frame_velocities", "play", "rates", "stamps", "steps_within_speeds"]
 
 
 def _checked(time: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -157,3 +160,18 @@ def steps_within_speeds(time: np.ndarray, P: np.ndarray, speed: np.ndarray, pass
         h = h * np.maximum(ratio, 1.0)
     ratio = (rates(stamps(0.0, h), P).peak_speed / speed).max(initial=0.0)
     return h * max(1.0, float(ratio))
+
+
+def base_between(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Base poses ``(K, 7)`` at shares ``s (K,)`` of the moves from poses ``a`` to ``b`` (``(7,)`` or ``(K, 7)``:
+    position [m], unit quaternion ``x y z w``): the position linear, the orientation by slerp, the shorter way."""
+    s = np.asarray(s, dtype=float)
+    a, b = (np.broadcast_to(np.asarray(x, dtype=float), (s.size, 7)) for x in (a, b))
+    p = a[:, :3] + s[:, None] * (b[:, :3] - a[:, :3])
+    qa, qb = a[:, 3:], b[:, 3:]
+    qb = np.where((np.sum(qa * qb, axis=1) < 0.0)[:, None], -qb, qb)
+    theta = np.arccos(np.clip(np.sum(qa * qb, axis=1), -1.0, 1.0))
+    # slerp's weights sin(x theta) / sin(theta), written with sinc: the same formula for theta -> 0
+    w0, w1 = (x * np.sinc(x * theta / np.pi) / np.sinc(theta / np.pi) for x in (1.0 - s, s))
+    q = w0[:, None] * qa + w1[:, None] * qb
+    return np.hstack([p, q / np.linalg.norm(q, axis=1, keepdims=True)])

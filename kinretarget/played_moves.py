@@ -12,7 +12,9 @@ the curve's velocity at the middle frame (a weighted harmonic mean of the two). 
 ``FRACTIONS`` of a straight move therefore keep the curve *on* the segment between them, whatever the
 time stamps (the retiming may change them afterwards): only the first and the last quarter may leave it,
 each inside the box of a quarter of the step. A move whose curve still grazes after the timing is redone
-is split again; each round shrinks what may leave the segment four times.
+is split again; each round shrinks what may leave the segment four times. It is the last step of both
+:func:`kinretarget.executable.make_executable` and the whole body's ``make_whole_body_executable`` (whose
+floating base the executor plays apart from the joints: an inserted frame carries it at its share).
 """
 
 from __future__ import annotations
@@ -26,13 +28,12 @@ import numpy as np
 
 from kinretarget.checks import positive
 from kinretarget.errors import InvalidInputError
-from kinretarget.interpolation import play, rates
+from kinretarget.interpolation import base_between, play, rates
 from kinretarget.status import PoseStatus
 from kinretarget.trajectory import JointTrajectory
 from kinretarget.transitions import ConfigurationCheck, colliding_segments
 
 if TYPE_CHECKING:
-    from kinretarget.collision import SelfCollision
     from kinretarget.robots import Robot
 
 __all__ = ["FRACTIONS", "PlayedMoves", "colliding_played_moves", "free_played_moves", "split_moves"]
@@ -75,18 +76,16 @@ def colliding_played_moves(checker: ConfigurationCheck, trajectory: JointTraject
 def split_moves(trajectory: JointTrajectory, moves: np.ndarray) -> JointTrajectory:
     """``trajectory`` with frames inserted at :data:`FRACTIONS` of each move in ``moves`` (move ``k``: frame
     ``k`` to ``k + 1``), on its straight segment and at the same shares of its time, with the end frame's
-    status plus :attr:`~kinretarget.status.PoseStatus.DETOUR`.
+    status plus :attr:`~kinretarget.status.PoseStatus.DETOUR`; a floating base at the same shares of its
+    own move (:func:`~kinretarget.interpolation.base_between`: where the executor plays it).
 
     Raises:
-        InvalidInputError: a move index outside the trajectory, or a trajectory with a base pose (only
-            joint trajectories of a fixed base are split).
+        InvalidInputError: a move index outside the trajectory.
     """
     moves = np.unique(np.asarray(moves, dtype=np.int64))
     T = trajectory.n_frames
     if moves.size and (moves[0] < 0 or moves[-1] > T - 2):
         raise InvalidInputError(f"moves must be indices in [0, {T - 2}] (the trajectory has {T} frames)")
-    if trajectory.base is not None and moves.size:
-        raise InvalidInputError("split_moves splits joint trajectories; this one carries a base pose")
     share = np.asarray(FRACTIONS)
     # new frames at position k + share for every split move k: one sort puts them in place
     key = np.concatenate([np.arange(T, dtype=float), (moves[:, None] + share[None, :]).ravel()])
@@ -98,6 +97,9 @@ def split_moves(trajectory: JointTrajectory, moves: np.ndarray) -> JointTrajecto
     status = trajectory.status
     if status.size:
         status = np.concatenate([status, status[k + 1] | int(PoseStatus.DETOUR)])[order]
+    base = trajectory.base
+    if base is not None:
+        base = np.concatenate([base, base_between(base[k], base[k + 1], s)])[order]
     return JointTrajectory(
         np.concatenate([t, inserted_t])[order],
         trajectory.joint_names,
@@ -105,7 +107,7 @@ def split_moves(trajectory: JointTrajectory, moves: np.ndarray) -> JointTrajecto
         trajectory.robot,
         trajectory.arms,
         status,
-        None,
+        base,
     )
 
 
@@ -137,7 +139,7 @@ class PlayedMoves:
 def free_played_moves(
     trajectory: JointTrajectory,
     robot: Robot,
-    checker: SelfCollision | None = None,
+    checker: ConfigurationCheck | None = None,
     *,
     retimer: Callable[[JointTrajectory], JointTrajectory] | None = None,
     step: float = 0.02,
@@ -149,7 +151,8 @@ def free_played_moves(
         trajectory: a trajectory of ``robot`` whose straight moves are free
             (:func:`kinretarget.transitions.repair_transitions`).
         robot: its robot.
-        checker: the collision checker (default: ``SelfCollision.build(robot)``, the pose selector's).
+        checker: the collision checker (default: ``SelfCollision.build(robot)``, the pose selector's; a whole
+            body's: :class:`~kinretarget.body.executable.BodyChecker`).
         retimer: redoes the timing after frames were inserted (e.g. :func:`kinretarget.timing.retime`); None
             keeps the inserted frames at their shares of the step's time.
         step: check resolution [rad].
@@ -173,6 +176,8 @@ def free_played_moves(
     while left.size and done < rounds:
         # a move whose straight segment collides cannot be straightened onto it
         ends = trajectory.configurations(robot)[np.stack([left, left + 1], axis=1).ravel()]
+        if trajectory.base is not None:
+            ends[:, :7] = robot.q_neutral[:7]  # checked where the played samples are: the base at the origin
         splittable = left[~colliding_segments(checker, ends, step)[0::2]]
         if not splittable.size:
             break

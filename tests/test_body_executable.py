@@ -15,15 +15,17 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
+from conftest import SHARED
 
 import kinretarget as kr
 from kinretarget.body.executable import BodyChecker, WholeBodyExecutable, base_speeds, make_whole_body_executable
 from kinretarget.body.limbs import whole_body_collision
 from kinretarget.body.retarget import WholeBodyRetargeter
 from kinretarget.cli import main
-from kinretarget.cli.body import retarget_whole_body
+from kinretarget.cli.body import _executable_lines, retarget_whole_body
 from kinretarget.errors import InvalidInputError
 from kinretarget.io import bundled_clip, read_demonstration
+from kinretarget.played_moves import colliding_played_moves
 from kinretarget.retarget import Retargeter
 from kinretarget.shapes import Shapes
 from kinretarget.status import PoseStatus
@@ -34,6 +36,7 @@ TOL = 1e-6  # relative tolerance of the velocity limits and the base's caps
 STEP = 0.02  # [rad] the moves' check resolution
 SLICES = {"g1": (0, 300), "hoap": (0, 300), "talos": (1250, 1400), "romeo": (300, 560)}
 LEGS = ("talos", 950, 1400)  # the slice with a swing leg's detour and a collision of the legs in stance
+BANDAI = SHARED / "data" / "mocap" / "bandai"
 
 
 class Run(NamedTuple):
@@ -96,7 +99,10 @@ def test_moves_free_steps_within_limits_frames_kept(name: str) -> None:
     assert colliding(after, r.robot, checker(name)).size == 0
     # the input frames, their joints and their base, at new (later or equal) times
     keep = originals(after)
-    assert keep.size == before.n_frames and after.n_frames == before.n_frames + r.done.moves.inserted
+    assert keep.size == before.n_frames
+    assert after.n_frames == before.n_frames + r.done.moves.inserted + r.done.played.inserted
+    # and no move as the executor plays it (the joints' curve, not the straight segment)
+    assert not colliding_played_moves(checker(name), after).any() and r.done.played.ok
     cols = [after.joint_names.index(n) for n in before.joint_names]
     np.testing.assert_array_equal(after.positions[keep][:, cols], before.positions)
     np.testing.assert_array_equal(after.base[keep], before.base)
@@ -175,6 +181,36 @@ def test_legs_in_stance_are_reported_and_a_swing_leg_detours() -> None:
     # without stance flags every leg counts as in stance: the swing legs' moves are reported, not repaired
     _, blind = make_whole_body_executable(r.before, r.robot, checker(LEGS[0]), keep_time=True)
     assert not blind.moves.stance_known and set(leg_moves) <= set(blind.moves.leg_only)
+
+
+def test_moves_whose_played_curve_grazes_are_split_onto_their_straight_move() -> None:
+    r = run(*LEGS)
+    played, check = r.done.played, checker(LEGS[0])
+    assert played.grazing and played.rounds >= 1 and played.inserted >= 2
+    # what still grazes as played is a move whose straight segment collides too (the legs in stance), reported
+    still = set(np.flatnonzero(colliding_played_moves(check, r.after)).tolist())
+    assert still == set(played.left) and still <= set(colliding(r.after, r.robot, check).tolist())
+    # the inserted frames carry the base at their share of its move: the base's path as played is unchanged
+    assert r.after.base is not None
+    split = np.flatnonzero((r.after.status & int(PoseStatus.DETOUR)).max(axis=1) > 0)
+    for k in split[(split > 0) & (split < r.after.n_frames - 1)][:8]:
+        a, b = r.after.base[k - 1], r.after.base[k + 1]
+        if np.abs(b[:3] - a[:3]).max() > 1e-6:
+            s = (r.after.base[k, :3] - a[:3]) @ (b[:3] - a[:3]) / float((b[:3] - a[:3]) @ (b[:3] - a[:3]))
+            np.testing.assert_allclose(r.after.base[k, :3], a[:3] + s * (b[:3] - a[:3]), atol=1e-9)
+    lines = _executable_lines(r.done)
+    assert any(line.startswith(f"moves as played between frames: {len(played.grazing)} grazed") for line in lines)
+
+
+@pytest.mark.skipif(not BANDAI.is_dir(), reason=f"Bandai-Namco motion data not found at {BANDAI} (read-only, CC BY-NC)")
+def test_a_grazing_move_near_contact_is_split_whatever_the_base() -> None:
+    # g1's punch_normal_002: a move whose straight segment is free only just; checked with the base where it
+    # stood, it read as colliding and was left unsplit. Self-collision does not depend on the base.
+    demo = read_demonstration(BANDAI / "dataset-1" / "dataset-1_punch_normal_002.bvh")
+    trajectory, report = WholeBodyRetargeter(Retargeter(robot("g1"), progress=False)).retarget(demo)
+    after, done = make_whole_body_executable(trajectory, robot("g1"), checker("g1"), stance=report.targets.stance)
+    assert done.played.grazing and not done.played.left and done.ok
+    assert not colliding_played_moves(checker("g1"), after).any()
 
 
 def test_the_base_caps_bind() -> None:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from kinretarget.errors import InvalidInputError
-from kinretarget.interpolation import frame_velocities, play, rates, steps_within_speeds
+from kinretarget.interpolation import base_between, frame_velocities, play, rates, steps_within_speeds
 
 SAMPLES = 128  # per step, for the checks against the curve itself
 
@@ -118,3 +118,26 @@ def test_bad_frames_are_refused_with_what_is_wrong(time: np.ndarray, P: np.ndarr
     for call in (lambda: rates(time, P), lambda: play(time, P, np.array([0.05])), lambda: frame_velocities(time, P)):
         with pytest.raises(InvalidInputError, match=match):
             call()
+
+
+def _angle(qa: np.ndarray, qb: np.ndarray) -> float:
+    return 2.0 * float(np.arccos(min(1.0, abs(float(qa @ qb)))))
+
+
+unit_quaternions = arrays(float, 4, elements=st.floats(-1.0, 1.0)).filter(lambda q: float(np.linalg.norm(q)) > 0.1)
+
+
+@settings(max_examples=100, deadline=None)
+@given(unit_quaternions, unit_quaternions, arrays(float, 3, elements=st.floats(-2.0, 2.0)), st.floats(0.0, 1.0))
+def test_the_base_is_played_linearly_and_by_slerp(qa: np.ndarray, qb: np.ndarray, p: np.ndarray, s: float) -> None:
+    a = np.concatenate([np.zeros(3), qa / np.linalg.norm(qa)])
+    b = np.concatenate([p, qb / np.linalg.norm(qb)])
+    out = base_between(a, b, np.array([0.0, s, 1.0]))
+    np.testing.assert_allclose(out[:, :3], [a[:3], s * b[:3], b[:3]], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(out[:, 3:], axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(out[0, 3:], a[3:], atol=1e-9)
+    assert _angle(out[2, 3:], b[3:]) < 1e-6  # b itself or -b: the same rotation
+    # on the shorter arc, in proportion to s
+    total = _angle(a[3:], b[3:])
+    assert _angle(a[3:], out[1, 3:]) == pytest.approx(s * total, abs=1e-6)
+    assert _angle(out[1, 3:], b[3:]) == pytest.approx((1.0 - s) * total, abs=1e-6)

@@ -71,6 +71,18 @@ def test_a_split_move_is_played_on_its_segment_whatever_the_timing(
     assert share.min() >= FRACTIONS[0] - 1e-9 and share.max() <= FRACTIONS[-1] + 1e-9
 
 
+def test_a_split_move_carries_the_base_at_its_share() -> None:
+    base = np.array([[0.0, 0.0, 0.7, 0.0, 0.0, 0.0, 1.0], [0.4, 0.0, 0.7, 0.0, 0.0, np.sin(0.5), np.cos(0.5)]])
+    no_arms = np.zeros((2, 0), np.int32)
+    traj = JointTrajectory(np.array([0.0, 0.2]), ("j0",), np.array([[0.0], [1.0]]), "test", (), no_arms, base)
+    split = split_moves(traj, np.array([0]))
+    assert split.base is not None and split.n_frames == 4
+    np.testing.assert_allclose(split.base[[0, -1]], base)
+    np.testing.assert_allclose(split.base[1:3, 0], 0.4 * np.asarray(FRACTIONS), atol=1e-12)
+    yaw = 2.0 * np.arctan2(split.base[1:3, 5], split.base[1:3, 6])  # the turn about z, 1 rad in all
+    np.testing.assert_allclose(yaw, np.asarray(FRACTIONS), atol=1e-12)
+
+
 def test_split_moves_refuses_moves_outside_the_trajectory() -> None:
     traj = _trajectory(np.array([0.0, 0.1, 0.2]), np.zeros((3, 2)))
     with pytest.raises(InvalidInputError, match=r"\[0, 1\]"):

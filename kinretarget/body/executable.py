@@ -14,6 +14,9 @@ counterpart of :func:`kinretarget.executable.make_executable`, :func:`make_whole
    ``max_base_turn`` [rad/s], then retimes (:func:`kinretarget.timing.retime`: velocity and effort limits
    of the joints). Retiming only lengthens steps, so the base caps still hold after it; the base is
    re-stamped with the poses' new times.
+3. checks the moves as the executor plays them (each joint on the curve of :mod:`kinretarget.interpolation`,
+   not the straight segment) and splits those that graze onto their straight move, retiming again
+   (:func:`kinretarget.played_moves.free_played_moves`; the base at the same shares of its own move).
 
 Detours are planned in the colliding limbs' joints and the move's share ``s`` (increasing along a detour):
 RRT-Connect, edges checked at ``step`` [rad], then shortcut. :func:`kinretarget.transitions.free_path` moves
@@ -34,6 +37,8 @@ from kinretarget.body.limbs import body_limbs, legs_view
 from kinretarget.checks import positive
 from kinretarget.collision import SelfCollision
 from kinretarget.errors import InvalidInputError
+from kinretarget.interpolation import base_between
+from kinretarget.played_moves import PlayedMoves, free_played_moves
 from kinretarget.robots import Robot
 from kinretarget.shapes import Shapes
 from kinretarget.status import PoseStatus
@@ -135,8 +140,10 @@ class WholeBodyExecutable:
         moves: the moves and their repair.
         before, after: the steps against the limits, of the input and of the result.
         caps: the base's largest linear [m/s] and angular [rad/s] speed.
-        retiming: the joints' retiming (None when the time was kept).
+        retiming: the joints' retiming (None when the time was kept), the last one made.
         step: the collision check's resolution [rad]; ``seconds``: wall time [s].
+        played: the moves as the executor plays them, split where they grazed the body
+            (:func:`~kinretarget.played_moves.free_played_moves`).
     """
 
     moves: BodyMoves
@@ -146,18 +153,20 @@ class WholeBodyExecutable:
     retiming: Retiming | None
     step: float
     seconds: float
+    played: PlayedMoves
 
     @property
     def ok(self) -> bool:
-        """Whether every move is free and no step is above a limit or cap."""
-        return not self.moves.failed and self.after.steps_over == 0 and self.after.base_steps_over == 0
+        """Whether every move is free, as a straight move and as played, and no step is above a limit or cap."""
+        free = not self.moves.failed and self.played.ok
+        return free and self.after.steps_over == 0 and self.after.base_steps_over == 0
 
     def summary(self) -> dict[str, Any]:
         """The figures as plain values (for the JSON report)."""
         out: dict[str, Any] = {"moves": asdict(self.moves), "before": self.before._asdict()}
         out.update(after=self.after._asdict(), max_base_speed_m_s=self.caps[0], max_base_turn_rad_s=self.caps[1])
         out.update(retiming=None if self.retiming is None else self.retiming.summary(), step_rad=self.step)
-        return out | {"seconds": self.seconds}
+        return out | {"played": asdict(self.played), "seconds": self.seconds}
 
 
 def base_speeds(time: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -170,18 +179,6 @@ def base_speeds(time: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndar
     # 4 atan2(|a - b|, |a + b|) is the angle between unit quaternions, accurate also for small angles
     angle = 4.0 * np.arctan2(np.linalg.norm(a - b, axis=1), np.linalg.norm(a + b, axis=1))
     return linear, angle / h
-
-
-def _base_between(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Base poses ``(K, 7)`` at shares ``s (K,)`` of the move from pose ``a`` to ``b`` ``(7,)``: the position
-    linear, the orientation by slerp (the shorter way)."""
-    p = a[:3] + s[:, None] * (b[:3] - a[:3])
-    qa, qb = a[3:], b[3:] if a[3:] @ b[3:] >= 0.0 else -b[3:]
-    theta = math.acos(min(1.0, float(qa @ qb)))
-    # slerp's weights sin(x theta) / sin(theta), written with sinc: the same formula for theta -> 0
-    w = [x * np.sinc(x * theta / math.pi) / np.sinc(theta / math.pi) for x in (1.0 - s, s)]
-    q = w[0][:, None] * qa + w[1][:, None] * qb
-    return np.hstack([p, q / np.linalg.norm(q, axis=1, keepdims=True)])
 
 
 def _limb_q(robot: Robot, side: str) -> np.ndarray:
@@ -307,7 +304,7 @@ def _repair_moves(
         s, inner = path[1:-1, 0], path[1:-1, 1:]
         blocks.append((time[last : k + 1], Q[last : k + 1], base[last : k + 1], status[last : k + 1]))
         s_inner = np.repeat(status[k + 1 : k + 2] | int(PoseStatus.DETOUR), s.size, axis=0)
-        blocks.append((time[k] + s * (time[k + 1] - time[k]), inner, _base_between(base[k], base[k + 1], s), s_inner))
+        blocks.append((time[k] + s * (time[k + 1] - time[k]), inner, base_between(base[k], base[k + 1], s), s_inner))
         last = k + 1
     blocks.append((time[last:], Q[last:], base[last:], status[last:]))
     time_out, Q_out, base_out, status_out = (np.concatenate([b[i] for b in blocks]) for i in range(4))
@@ -409,8 +406,8 @@ def make_whole_body_executable(
         max_samples: the planner's samples per detour.
 
     Returns:
-        The trajectory (the input frames with the input base, at new times; detour waypoints between
-        them) and the :class:`WholeBodyExecutable` report.
+        The trajectory (the input frames with the input base, at new times; detour waypoints and the
+        frames that split grazing played moves between them) and the :class:`WholeBodyExecutable` report.
 
     Raises:
         InvalidInputError: a trajectory of another robot or without a base, a fixed-base robot, a
@@ -426,8 +423,16 @@ def make_whole_body_executable(
         raise InvalidInputError(f"max_samples must be a positive integer, got {max_samples!r}")
     checker = BodyChecker(robot) if checker is None else checker
     out, moves = _repair_moves(trajectory, robot, checker, stance, _Plan(step, int(seed), max_samples))
-    timing = None
+    timings: list[Retiming] = []
+
+    def retimed(tr: JointTrajectory) -> JointTrajectory:
+        tr, timing = retime(_capped(tr, *caps), robot, effort_fraction=effort_fraction)
+        timings.append(timing)
+        return tr
+
     if not keep_time:
-        out, timing = retime(_capped(out, *caps), robot, effort_fraction=effort_fraction)
+        out = retimed(out)
+    out, played = free_played_moves(out, robot, checker, retimer=None if keep_time else retimed, step=step)
     before, after = _speeds(trajectory, robot, caps), _speeds(out, robot, caps)
-    return out, WholeBodyExecutable(moves, before, after, caps, timing, step, _time.perf_counter() - t0)
+    timing = timings[-1] if timings else None
+    return out, WholeBodyExecutable(moves, before, after, caps, timing, step, _time.perf_counter() - t0, played)

@@ -109,6 +109,13 @@ def _executable_lines(done: WholeBodyExecutable) -> list[str]:
         )
     else:
         lines.append(f"time stamps kept ({after.duration:.2f} s): the steps above a limit are not slowed")
+    played = done.played
+    if played.grazing:
+        left = f"; {len(played.left)} NOT (their straight move collides too)" if played.left else ""
+        lines.append(
+            f"moves as played between frames: {len(played.grazing)} grazed the body, split onto their straight "
+            f"moves ({played.inserted} frames inserted, {played.rounds} rounds){left}"
+        )
     return lines
 
 
