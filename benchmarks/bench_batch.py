@@ -11,8 +11,10 @@ only; else the bundled CMU clip cut into 2 s pieces):
 - the scheduler's own overhead at scale: 10,000 no-op tasks carrying the real jobs (``noop_task``);
 - ``--rounds`` interleaved rounds of the loop, the loop with one-thread collision batches, 2 workers and the
   machine's own two-process ceiling (a pure-Python loop alone and two copies at once, :func:`machine_ceiling`),
-  and the same jobs in two plain processes at once without any engine (:func:`two_plain_processes`):
-  this machine's speed drifts by +-15-30 % within minutes, so the ratios are taken within a round.
+  and the same jobs in two plain processes at once without any engine (:func:`two_plain_processes`), and on 2
+  Dask workers started without a nanny (:func:`connect_without_nannies`, a probe: the engine keeps its
+  nannies, which restart a worker that dies): this machine's speed drifts by +-15-30 % within minutes, so the
+  ratios are taken within a round.
 
 Goals (issue 21): >= 1.8x the loop's throughput with 2 workers; overhead <= 5 % of a median Bandai clip.
 
@@ -26,6 +28,8 @@ import os
 import statistics
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
@@ -64,14 +68,15 @@ def _warm(robot: str, mapping: str, dask_worker: object = None) -> int:
 
 
 def on_dask(
-    workers: int, todo: list, out: Path, task: object = None, chunk: int | None = None
+    workers: int, todo: list, out: Path, task: object = None, chunk: int | None = None, connect: object = None
 ) -> tuple[float, float, list]:
     """(start + warm-up time [s], run time [s], outcomes) of ``todo`` on a local cluster of ``workers``, ``chunk``
-    jobs per task (default: ``chunk_size``, as ``retarget_corpus`` cuts them)."""
+    jobs per task (default: ``chunk_size``, as ``retarget_corpus`` cuts them); ``connect``: the cluster
+    (default: the engine's, ``dask_engine.connect``)."""
     from kinretarget.batch import dask_engine as engine
 
     t0 = time.perf_counter()
-    with engine.connect(workers, None, retries=3) as client:
+    with (connect or engine.connect)(workers, None, retries=3) as client:  # type: ignore[operator]
         client.run(_warm, "hoap", "nusm")
         started = time.perf_counter() - t0
         t1 = time.perf_counter()
@@ -79,6 +84,35 @@ def on_dask(
         kwargs["chunk"] = engine.chunk_size(len(todo), workers) if chunk is None else chunk
         outcomes = engine.run_futures(client, todo, out, lambda o: None, **kwargs)
         return started, time.perf_counter() - t1, outcomes
+
+
+@contextmanager
+def connect_without_nannies(workers: int, address: str | None, retries: int) -> Iterator[object]:
+    """``dask_engine.connect``'s local cluster, its workers started as plain ``dask worker --no-nanny``
+    processes (the same environment and plugin); nothing restarts a worker that dies."""
+    import subprocess
+    import sys
+
+    from distributed import Client, LocalCluster
+
+    from kinretarget.batch import dask_engine as engine
+
+    cluster = LocalCluster(n_workers=0, processes=True, dashboard_address=":0")
+    env = os.environ | engine.WORKER_ENV | {"PYTHONPATH": str(Path(__file__).resolve().parent)}
+    command = [sys.executable, "-m", "distributed.cli.dask_worker", cluster.scheduler_address, "--no-nanny"]
+    command += ["--nthreads", "1", "--no-dashboard"]
+    quiet = subprocess.DEVNULL
+    procs = [subprocess.Popen(command, env=env, stdout=quiet, stderr=quiet) for _ in range(workers)]
+    with cluster, Client(cluster) as client:
+        try:
+            client.wait_for_workers(workers)
+            client.register_plugin(engine.ToolsPlugin(), name=engine.PLUGIN_NAME)
+            yield client
+        finally:
+            client.retire_workers(close_workers=True)
+            for proc in procs:
+                proc.kill()
+                proc.wait()
 
 
 def _loop(todo: list, out: Path, tools: object, one_thread: bool) -> tuple[float, list]:
@@ -176,9 +210,10 @@ def rounds(todo: list, scratch: Path, tools: object, n_rounds: int, chunk: int |
         t_loop, loop = _loop(todo, scratch / f"loop{r}", tools, one_thread=False)
         t_one, one = _loop(todo, scratch / f"one{r}", tools, one_thread=True)
         started, t_two, two = on_dask(2, todo, scratch / f"dask2-{r}", chunk=chunk)
+        _, t_bare, _ = on_dask(2, todo, scratch / f"bare{r}", chunk=chunk, connect=connect_without_nannies)
         t_plain, cpu_plain = two_plain_processes(todo, scratch / f"plain{r}")
         ceiling = machine_ceiling()
-        row = {"loop": t_loop, "one": t_one, "two": t_two, "start": started, "ceiling": ceiling}
+        row = {"loop": t_loop, "one": t_one, "two": t_two, "bare": t_bare, "start": started, "ceiling": ceiling}
         row |= {"plain": t_plain, "cpu_plain": cpu_plain}
         row |= {"cpu_loop": _cpu(loop), "cpu_one": _cpu(one), "cpu_two": _cpu(two)}
         results.append(row)
@@ -186,7 +221,8 @@ def rounds(todo: list, scratch: Path, tools: object, n_rounds: int, chunk: int |
             f"round {r + 1}: loop {t_loop:.1f} s ({row['cpu_loop'] * 1000:.0f} ms CPU per clip), one-thread loop "
             f"{t_one:.1f} s ({row['cpu_one'] * 1000:.0f} ms), 2 workers ({chunk or chunk_size(len(todo), 2)} jobs per "
             f"task) {t_two:.1f} s ({row['cpu_two'] * 1000:.0f} ms; started in {started:.1f} s): "
-            f"{t_loop / t_two:.2f}x the loop, {t_one / t_two:.2f}x the one-thread loop; two plain processes "
+            f"{t_loop / t_two:.2f}x the loop, {t_one / t_two:.2f}x the one-thread loop; without nannies "
+            f"{t_bare:.1f} s, {t_loop / t_bare:.2f}x the loop; two plain processes "
             f"{t_plain:.1f} s ({cpu_plain * 1000:.0f} ms), {t_loop / t_plain:.2f}x the loop; "
             f"the pure-Python two-process ceiling now {ceiling:.2f}x"
         )
@@ -253,6 +289,12 @@ def main() -> None:  # long: one measurement after the other, printed as it goes
         f"the machine's two-process ceiling (a pure-Python loop alone and two copies at once): median "
         f"{statistics.median(ceilings):.2f}x ({', '.join(f'{x:.2f}' for x in ceilings)}); 2 workers / loop / ceiling: "
         f"median {statistics.median(r['loop'] / r['two'] / r['ceiling'] for r in results):.0%}"
+    )
+    bare = sorted(r["loop"] / r["bare"] for r in results)
+    print(
+        f"2 workers without nannies (a probe): median {statistics.median(bare):.2f}x the loop "
+        f"({', '.join(f'{x:.2f}' for x in bare)}); over the engine's 2 workers in the same round: median "
+        f"{statistics.median(r['two'] / r['bare'] for r in results):.2f}x"
     )
     plain = sorted(r["loop"] / r["plain"] for r in results)
     print(
