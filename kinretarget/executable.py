@@ -20,7 +20,7 @@ by frame selection would jump. :func:`make_executable` then
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from kinretarget.bridges import JumpBridges, bridge_jumps
@@ -114,20 +114,5 @@ def make_executable(
     if not keep_time:
         trajectory = timed(trajectory)
     trajectory, played = free_played_moves(trajectory, robot, checker, retimer=None if keep_time else timed)
-    timing = _joined(timings[0], timings[-1]) if timings else None
+    timing = timings[0].then(timings[-1]) if timings else None
     return trajectory, Executable(holding, bridges, off, moves, timing, played)
-
-
-def _joined(first: Retiming, last: Retiming) -> Retiming:
-    """One report of retimings made one after the other: from ``first``'s input to ``last``'s output."""
-    if first is last:
-        return first
-    return replace(
-        last,
-        duration_before=first.duration_before,
-        steps_slowed=first.steps_slowed,
-        velocity_ratio=(first.velocity_ratio[0], last.velocity_ratio[1]),
-        effort_ratio=(first.effort_ratio[0], last.effort_ratio[1]),
-        effort_joint=first.effort_joint,
-        iterations=first.iterations + last.iterations,
-    )

@@ -29,7 +29,7 @@ and its motion is bounded by the rest of the full effort limit instead (at least
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -84,6 +84,21 @@ class Retiming:
     effort_joint: str
     static_frames: tuple[int, ...]
     iterations: int
+
+    def then(self, last: Retiming) -> Retiming:
+        """One report of this retiming followed by ``last`` (made on its output): from this one's input to
+        ``last``'s output (a trajectory retimed again after frames were inserted)."""
+        if last is self:
+            return self
+        return replace(
+            last,
+            duration_before=self.duration_before,
+            steps_slowed=self.steps_slowed,
+            velocity_ratio=(self.velocity_ratio[0], last.velocity_ratio[1]),
+            effort_ratio=(self.effort_ratio[0], last.effort_ratio[1]),
+            effort_joint=self.effort_joint,
+            iterations=self.iterations + last.iterations,
+        )
 
     def summary(self) -> dict[str, object]:
         """The figures as plain numbers (for the JSON report)."""

@@ -103,6 +103,19 @@ def test_a_smaller_effort_share_takes_longer(g1_wave, robots) -> None:
     assert reports[0].duration_after < reports[1].duration_after < reports[2].duration_after
 
 
+def test_two_retimings_in_a_row_report_as_one_from_the_first_input_to_the_last_output(g1_wave, robots) -> None:
+    robot = robots["g1"]
+    once, first = retime(g1_wave, robot, effort_fraction=1.0)
+    twice, last = retime(once, robot, effort_fraction=0.5)
+    both = first.then(last)
+    assert both.duration_before == first.duration_before and both.duration_after == last.duration_after
+    assert both.duration_after == pytest.approx(float(np.ptp(twice.time)))
+    assert both.velocity_ratio == (first.velocity_ratio[0], last.velocity_ratio[1])
+    assert both.effort_ratio == (first.effort_ratio[0], last.effort_ratio[1])
+    assert both.effort_joint == first.effort_joint
+    assert both.iterations == first.iterations + last.iterations and first.then(first) is first
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [

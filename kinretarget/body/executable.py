@@ -140,7 +140,7 @@ class WholeBodyExecutable:
         moves: the moves and their repair.
         before, after: the steps against the limits, of the input and of the result.
         caps: the base's largest linear [m/s] and angular [rad/s] speed.
-        retiming: the joints' retiming (None when the time was kept), the last one made.
+        retiming: the joints' retiming (None when the time was kept), the one after ``played`` included.
         step: the collision check's resolution [rad]; ``seconds``: wall time [s].
         played: the moves as the executor plays them, split where they grazed the body
             (:func:`~kinretarget.played_moves.free_played_moves`).
@@ -434,5 +434,5 @@ def make_whole_body_executable(
         out = retimed(out)
     out, played = free_played_moves(out, robot, checker, retimer=None if keep_time else retimed, step=step)
     before, after = _speeds(trajectory, robot, caps), _speeds(out, robot, caps)
-    timing = timings[-1] if timings else None
+    timing = timings[0].then(timings[-1]) if timings else None
     return out, WholeBodyExecutable(moves, before, after, caps, timing, step, _time.perf_counter() - t0, played)
