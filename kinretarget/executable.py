@@ -28,7 +28,7 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.holding import Holding, hold_against_gravity
 from kinretarget.off_limits import OffLimits, keep_off_limits
 from kinretarget.played_moves import PlayedMoves, free_played_moves
-from kinretarget.timing import DEFAULT_EFFORT_FRACTION, Retiming, retime
+from kinretarget.timing import DEFAULT_EFFORT_FRACTION, Retimer, Retiming
 from kinretarget.transitions import TransitionRepair, repair_transitions
 
 if TYPE_CHECKING:
@@ -104,15 +104,8 @@ def make_executable(
     )
     trajectory, off = keep_off_limits(trajectory, robot, checker, margin=margin)
     trajectory, moves = repair_transitions(trajectory, robot, checker)
-    timings: list[Retiming] = []
-
-    def timed(trajectory: JointTrajectory) -> JointTrajectory:
-        retimed, timing = retime(trajectory, robot, effort_fraction=effort_fraction)
-        timings.append(timing)
-        return retimed
-
+    timed = Retimer(robot, effort_fraction)
     if not keep_time:
         trajectory = timed(trajectory)
     trajectory, played = free_played_moves(trajectory, robot, checker, retimer=None if keep_time else timed)
-    timing = timings[0].then(timings[-1]) if timings else None
-    return trajectory, Executable(holding, bridges, off, moves, timing, played)
+    return trajectory, Executable(holding, bridges, off, moves, timed.report, played)

@@ -29,6 +29,7 @@ and its motion is bounded by the rest of the full effort limit instead (at least
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -42,6 +43,7 @@ from kinretarget.trajectory import JointTrajectory
 __all__ = [
     "DEFAULT_EFFORT_FRACTION",
     "STATIC_SHARE",
+    "Retimer",
     "Retiming",
     "effort_limited_joints",
     "joint_torques",
@@ -249,6 +251,41 @@ def retime(
         static_frames=tuple(int(k) for k in np.flatnonzero(static)),
         iterations=iterations,
     )
+
+
+class Retimer:
+    """:func:`retime` as one step that may run several times (again after frames were inserted), keeping one
+    report: ``Retimer(robot, effort_fraction)(trajectory)``; :attr:`report` covers every call.
+
+    Args:
+        robot: the robot the trajectories are retimed for.
+        effort_fraction: as :func:`retime`.
+        prepare: applied to each trajectory before it is retimed (e.g. a cap of the base's speed).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        effort_fraction: float = DEFAULT_EFFORT_FRACTION,
+        prepare: Callable[[JointTrajectory], JointTrajectory] | None = None,
+    ) -> None:
+        self.robot = robot
+        self.effort_fraction = effort_fraction
+        self.prepare = prepare
+        self._made: list[Retiming] = []
+
+    def __call__(self, trajectory: JointTrajectory) -> JointTrajectory:
+        """``trajectory`` retimed (after ``prepare``)."""
+        if self.prepare is not None:
+            trajectory = self.prepare(trajectory)
+        out, timing = retime(trajectory, self.robot, effort_fraction=self.effort_fraction)
+        self._made.append(timing)
+        return out
+
+    @property
+    def report(self) -> Retiming | None:
+        """The retimings made, as one (:meth:`Retiming.then`); None before any."""
+        return self._made[0].then(self._made[-1]) if self._made else None
 
 
 def _check_settings(velocity_fraction: float, effort_fraction: float, spread: int, max_iterations: int) -> None:

@@ -13,7 +13,7 @@ from kinretarget.errors import InvalidInputError
 from kinretarget.interpolation import rates
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter
-from kinretarget.timing import DEFAULT_EFFORT_FRACTION, STATIC_SHARE, joint_torques, retime
+from kinretarget.timing import DEFAULT_EFFORT_FRACTION, STATIC_SHARE, Retimer, joint_torques, retime
 from kinretarget.trajectory import JointTrajectory
 
 
@@ -114,6 +114,14 @@ def test_two_retimings_in_a_row_report_as_one_from_the_first_input_to_the_last_o
     assert both.effort_ratio == (first.effort_ratio[0], last.effort_ratio[1])
     assert both.effort_joint == first.effort_joint
     assert both.iterations == first.iterations + last.iterations and first.then(first) is first
+    # the same as one step that runs twice
+    timed = Retimer(robot, 1.0)
+    assert timed.report is None
+    np.testing.assert_array_equal(timed(g1_wave).time, once.time)
+    assert timed.report == first
+    timed.effort_fraction = 0.5
+    np.testing.assert_array_equal(timed(once).time, twice.time)
+    assert timed.report == both
 
 
 @pytest.mark.parametrize(

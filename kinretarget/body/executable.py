@@ -42,7 +42,7 @@ from kinretarget.played_moves import PlayedMoves, free_played_moves
 from kinretarget.robots import Robot
 from kinretarget.shapes import Shapes
 from kinretarget.status import PoseStatus
-from kinretarget.timing import DEFAULT_EFFORT_FRACTION, Retiming, retime
+from kinretarget.timing import DEFAULT_EFFORT_FRACTION, Retimer, Retiming
 from kinretarget.trajectory import JointTrajectory
 from kinretarget.transitions import colliding_segments, edge_free, to_root
 
@@ -423,16 +423,10 @@ def make_whole_body_executable(
         raise InvalidInputError(f"max_samples must be a positive integer, got {max_samples!r}")
     checker = BodyChecker(robot) if checker is None else checker
     out, moves = _repair_moves(trajectory, robot, checker, stance, _Plan(step, int(seed), max_samples))
-    timings: list[Retiming] = []
-
-    def retimed(tr: JointTrajectory) -> JointTrajectory:
-        tr, timing = retime(_capped(tr, *caps), robot, effort_fraction=effort_fraction)
-        timings.append(timing)
-        return tr
-
+    retimed = Retimer(robot, effort_fraction, prepare=lambda tr: _capped(tr, *caps))
     if not keep_time:
         out = retimed(out)
     out, played = free_played_moves(out, robot, checker, retimer=None if keep_time else retimed, step=step)
     before, after = _speeds(trajectory, robot, caps), _speeds(out, robot, caps)
-    timing = timings[0].then(timings[-1]) if timings else None
-    return out, WholeBodyExecutable(moves, before, after, caps, timing, step, _time.perf_counter() - t0, played)
+    seconds = _time.perf_counter() - t0
+    return out, WholeBodyExecutable(moves, before, after, caps, retimed.report, step, seconds, played)
