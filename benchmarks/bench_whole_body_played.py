@@ -6,8 +6,9 @@ is retargeted whole-body (:class:`~kinretarget.body.retarget.WholeBodyRetargeter
 played curve and splits the grazing ones onto their straight move). Printed per robot, summed over the clips:
 
 - moves, and those whose played curve collided under the whole-body checker (``played.grazing``: before
-  the split) and still does (``played.left``: after), with how many of those collide as straight moves too
-  (the ``leg_only`` moves: legs in stance, reported and not repaired);
+  the split) and still does (``played.left``: after), with how many of those collide as straight moves too;
+- the straight moves repaired by a detour of a standing leg that the frames do not hold still
+  (``moves.stance_detours``) and those left colliding where only standing legs collide (``moves.leg_only``);
 - the same after, under exact meshes at zero margin (``whole_body_collision(robot, Shapes.MESH, 0.0)``);
 - frames inserted, clips not ``ok``, and the time of ``make_whole_body_executable`` [s].
 
@@ -64,7 +65,8 @@ def measure(robot: kr.Robot, demos: list) -> dict[str, float]:
     """The sums over ``demos`` of one robot (module docstring)."""
     retargeter = WholeBodyRetargeter(Retargeter(robot, progress=False))
     checker, exact = BodyChecker(robot), _Exact(robot)
-    tot = dict.fromkeys(("moves", "grazing", "left", "straight", "exact_after", "inserted", "not_ok"), 0)
+    keys = ("moves", "grazing", "left", "straight", "exact_after", "inserted", "not_ok", "stance_detours", "leg_only")
+    tot = dict.fromkeys(keys, 0)
     seconds = 0.0
     for demo in demos:
         trajectory, report = retargeter.retarget(demo)
@@ -79,6 +81,8 @@ def measure(robot: kr.Robot, demos: list) -> dict[str, float]:
         tot["exact_after"] += int(colliding_played_moves(exact, out).sum())
         tot["inserted"] += played.inserted
         tot["not_ok"] += int(not done.ok)
+        tot["stance_detours"] += len(done.moves.stance_detours)
+        tot["leg_only"] += len(done.moves.leg_only)
     return {**tot, "seconds": seconds}
 
 
@@ -94,9 +98,10 @@ def main() -> None:
         r = measure(kr.load_robot(name), demos)
         print(
             f"{name}: {r['moves']:,} moves; played moves colliding under the whole-body checker {r['grazing']} "
-            f"before the split, {r['left']} after ({r['straight']} of them collide as straight moves too: the "
-            f"leg-only moves); under exact meshes after: {r['exact_after']}; {r['inserted']} frames inserted; "
-            f"{r['not_ok']} clips not ok; make_whole_body_executable {r['seconds']:.1f} s",
+            f"before the split, {r['left']} after ({r['straight']} of them collide as straight moves too); "
+            f"straight moves repaired by a standing leg's detour {r['stance_detours']}, left colliding with only "
+            f"standing legs {r['leg_only']}; under exact meshes after: {r['exact_after']}; {r['inserted']} frames "
+            f"inserted; {r['not_ok']} clips not ok; make_whole_body_executable {r['seconds']:.1f} s",
             flush=True,
         )
 

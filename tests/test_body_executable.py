@@ -4,8 +4,8 @@ limits and the base's caps, the input frames and base kept at new times, a stanc
 report's figures, bad input, and ``kinretarget retarget --body whole``.
 
 The slices are those where retargeted moves collide: an arm grazes the body (talos near frame 2045 of the
-clip, romeo near 422), talos' legs touch (near 1301, both feet in stance: reported, not repaired) and its
-left leg in swing does (near 1010)."""
+clip, romeo near 422), talos' legs touch (near 1301, the right foot lifting off: that leg detours, its sole
+kept up) and its left leg in swing does (near 1010)."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from conftest import SHARED
 import kinretarget as kr
 from kinretarget.body.executable import BodyChecker, WholeBodyExecutable, base_speeds, make_whole_body_executable
 from kinretarget.body.limbs import whole_body_collision
+from kinretarget.body.loose_legs import BELOW, FOOT_STILL, SoleCheck
 from kinretarget.body.retarget import WholeBodyRetargeter
 from kinretarget.cli import main
 from kinretarget.cli.body import _executable_lines, retarget_whole_body
@@ -35,7 +36,7 @@ from kinretarget.transitions import colliding_segments
 TOL = 1e-6  # relative tolerance of the velocity limits and the base's caps
 STEP = 0.02  # [rad] the moves' check resolution
 SLICES = {"g1": (0, 300), "hoap": (0, 300), "talos": (1250, 1400), "romeo": (300, 560)}
-LEGS = ("talos", 950, 1400)  # the slice with a swing leg's detour and a collision of the legs in stance
+LEGS = ("talos", 950, 1400)  # the slice with a swing leg's detour and a lifting-off leg's
 BANDAI = SHARED / "data" / "mocap" / "bandai"
 
 
@@ -160,27 +161,69 @@ def _limb_columns(robot: kr.Robot, side: str) -> np.ndarray:
     )
 
 
-def test_legs_in_stance_are_reported_and_a_swing_leg_detours() -> None:
+def _leg_states(r: Run, k: int, stance: dict[str, np.ndarray]) -> dict[str, str]:
+    """Each leg's state in input move ``k`` of ``r`` under ``stance`` flags (``SoleCheck.states``)."""
+    Q = r.before.configurations(r.robot)
+    return SoleCheck(r.robot).states(Q[k], Q[k + 1], {side: (bool(f[k]), bool(f[k + 1])) for side, f in stance.items()})
+
+
+def test_a_standing_leg_detours_only_where_the_frames_move_its_foot_and_keeps_its_sole_up() -> None:
     r = run(*LEGS)
-    moves, stance = r.done.moves, r.stance
-    assert moves.stance_known and moves.leg_only and not r.done.ok
-
-    def swings(side: str, k: int) -> bool:
-        return not (stance[side[:-4]][k] or stance[side[:-4]][k + 1])
-
-    # a leg in stance is not moved off its move: where only such legs collide, the move is reported with them
-    for k in moves.leg_only:
-        assert moves.failed[k] and all(side.endswith("_leg") and not swings(side, k) for side in moves.failed[k])
-    # a leg in the air detours
-    leg_moves = [k for k, limbs in moves.repaired.items() if all(side.endswith("_leg") for side in limbs)]
-    assert leg_moves and all(swings(side, k) for k in leg_moves for side in moves.repaired[k])
-    # what is left colliding is what the report says
-    keep = originals(r.after)
-    left = {int(np.searchsorted(keep, k, side="right")) - 1 for k in colliding(r.after, r.robot, checker(LEGS[0]))}
-    assert left == set(moves.failed)
-    # without stance flags every leg counts as in stance: the swing legs' moves are reported, not repaired
+    moves, soles = r.done.moves, SoleCheck(r.robot)
+    assert moves.stance_known and not moves.failed and r.done.ok
+    # near 1301 the legs touch: the right foot lifts off, so that leg is loose and detours (the left stands still)
+    assert moves.stance_detours and set(moves.stance_detours) <= set(moves.repaired)
+    assert any(
+        line.startswith(f"  {len(moves.stance_detours)} of them by a standing leg")
+        for line in _executable_lines(r.done)
+    )
+    keep, Q = originals(r.after), r.after.configurations(r.robot)
+    for k, limbs in moves.repaired.items():
+        states = _leg_states(r, k, r.stance)
+        assert all(states[side] != "still" for side in limbs if side.endswith("_leg")), (k, states)
+        loose = tuple(side for side in limbs if states.get(side) == "loose")
+        assert bool(loose) == (k in moves.stance_detours)
+        # along the detour (the result's waypoints, the base included) a loose sole stays up
+        for side in loose:
+            z = np.stack([soles.corners(q, side[:-4])[:, 2] for q in Q[keep[k] : keep[k + 1] + 1]])
+            assert np.all(z[1:-1] >= np.minimum(np.minimum(z[0], z[-1]), 0.0) - BELOW - 1e-4)
+    # a swing leg detours too
+    assert any(_leg_states(r, k, r.stance)[side] == "swing" for k, limbs in moves.repaired.items() for side in limbs)
+    # without stance flags every leg counts as standing: a leg detours only where the frames move its foot
     _, blind = make_whole_body_executable(r.before, r.robot, checker(LEGS[0]), keep_time=True)
-    assert not blind.moves.stance_known and set(leg_moves) <= set(blind.moves.leg_only)
+    standing = {side: np.ones(r.before.n_frames, dtype=bool) for side in r.stance}
+    assert not blind.moves.stance_known and blind.moves.repaired
+    for k, limbs in blind.moves.repaired.items():
+        assert all(_leg_states(r, k, standing)[side] == "loose" for side in limbs if side.endswith("_leg"))
+    for k in blind.moves.leg_only:  # what is reported: only legs that stand collide
+        assert all(side.endswith("_leg") for side in blind.moves.failed[k])
+
+
+def test_sole_check_tells_still_loose_and_swing_legs_and_a_detour_into_the_floor() -> None:
+    rob = robot("talos")
+    soles, q = SoleCheck(rob), rob.q_neutral.copy()
+    lift = q.copy()
+    lift[2] += 2 * FOOT_STILL  # the whole body 1 cm up: both soles move
+    assert soles.states(q, q, {"left": (True, True), "right": (False, False)}) == {
+        "left_leg": "still",
+        "right_leg": "swing",
+    }
+    assert soles.states(q, q, {"left": (True, False), "right": (True, True)})["left_leg"] == "loose"
+    assert soles.states(q, lift, {"left": (True, True), "right": (True, True)}) == {
+        "left_leg": "loose",
+        "right_leg": "loose",
+    }
+    # the base's pose moves the corners: 1 cm up is 1 cm up
+    up = soles.corners(lift, "left") - soles.corners(q, "left")
+    np.testing.assert_allclose(up, np.tile([0.0, 0.0, 2 * FOOT_STILL], (len(up), 1)), atol=1e-12)
+    # on a detour of the move q -> lift a sole may go down to the lower end, less BELOW, not to the floor's
+    bounds = soles.bounds(q, lift, ("left_leg",))
+    z = soles.corners(q, "left")[:, 2]
+    np.testing.assert_allclose(bounds["left"], np.minimum(z, 0.0) - BELOW, atol=1e-12)
+    sink, dip = q.copy(), q.copy()
+    sink[2] -= 2 * BELOW  # a waypoint 2 mm lower than both ends
+    dip[2] -= BELOW / 2
+    assert soles.above(np.stack([q, lift, dip]), bounds) and not soles.above(np.stack([q, sink]), bounds)
 
 
 def test_moves_whose_played_curve_grazes_are_split_onto_their_straight_move() -> None:

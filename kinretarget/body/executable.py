@@ -9,7 +9,10 @@ counterpart of :func:`kinretarget.executable.make_executable`, :func:`make_whole
    legs' margin) by a collision-free detour of the limbs that collide. The rest of the body (torso, the
    other limbs, a stance leg) and the floating base go on along their straight move, at the same share of
    the interval: a stance foot stays where the frames put it. A leg in swing in both frames may detour
-   too; a move where only a stance leg collides is left as it is and reported (``leg_only``);
+   too; as a last resort, so may a standing leg that the frames do not hold still (:mod:`~kinretarget.body.
+   loose_legs`: lifting off, touching down, or its sole moved by the frames), on a detour that keeps its sole
+   up (``stance_detours``). A move where only legs standing still collide is left as it is and reported
+   (``leg_only``);
 2. slows the steps where the base moves faster than ``max_base_speed`` [m/s] or turns faster than
    ``max_base_turn`` [rad/s], then retimes (:func:`kinretarget.timing.retime`: velocity and effort limits
    of the joints). Retiming only lengthens steps, so the base caps still hold after it; the base is
@@ -27,13 +30,15 @@ from __future__ import annotations
 
 import math
 import time as _time
-from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, replace
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass
 from typing import Any, NamedTuple, TypeAlias, cast
 
 import numpy as np
 
+from kinretarget.body.base_speeds import Speeds, base_speeds, capped, speeds
 from kinretarget.body.limbs import body_limbs, legs_view
+from kinretarget.body.loose_legs import SoleCheck, densified, with_base
 from kinretarget.checks import positive
 from kinretarget.collision import SelfCollision
 from kinretarget.errors import InvalidInputError
@@ -54,6 +59,7 @@ DEFAULT_MAX_BASE_SPEED = 1.5
 #: The base's largest angular speed by default [rad/s]: a quick turn (the CMU clip's pelvis: up to 5.7 in a step).
 DEFAULT_MAX_BASE_TURN = 3.0
 _REACH = 0.25  # [rad] the largest step a detour's tree grows by (free_path's)
+_SWING, _LOOSE = ("swing",), ("swing", "loose")  # the limbs a detour may move: arms are "swing"
 _MIN_SHARE = 1e-3  # the least share of a move between two waypoints: their time stamps must differ
 
 
@@ -90,6 +96,8 @@ class BodyChecker:
         return checker.in_collision_batch(Q, side=limb)
 
 
+#: A test of ``[s, q]`` rows ``(K, 1 + nq)``: a move's shares and configurations (the base at the origin).
+Rows: TypeAlias = Callable[[np.ndarray], bool]
 #: What the repair checks with: any whole-body checker whose sides are the limbs.
 Checker: TypeAlias = "SelfCollision | BodyChecker"
 #: Per leg (``left``, ``right``), ``(T,)`` whether its foot stands on the ground in each frame.
@@ -106,9 +114,11 @@ class BodyMoves:
         stance_kept: repaired moves where a leg in stance kept its straight move (only the other limbs
             detoured: the foot stays on the ground).
         failed: per move left colliding, the limbs that collide in it.
-        leg_only: the moves of ``failed`` where only legs in stance collide (no limb may detour).
+        leg_only: the moves of ``failed`` where only legs in stance collide.
         stance_known: whether stance flags were given (without them every leg counts as in stance).
         inserted: waypoints inserted.
+        stance_detours: repaired moves where a loose leg in stance detoured, its sole kept up
+            (:mod:`~kinretarget.body.loose_legs`).
     """
 
     moves: int
@@ -119,17 +129,7 @@ class BodyMoves:
     leg_only: tuple[int, ...]
     stance_known: bool
     inserted: int
-
-
-class Speeds(NamedTuple):
-    """A trajectory's steps against the limits."""
-
-    steps_over: int  # joint steps above a velocity limit
-    base_steps_over: int  # steps whose base moves or turns faster than a cap
-    velocity_ratio: float  # the largest share of a joint's velocity limit
-    base_speed: float  # the base's largest linear speed [m/s]
-    base_turn: float  # the base's largest angular speed [rad/s]
-    duration: float  # [s]
+    stance_detours: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -169,18 +169,6 @@ class WholeBodyExecutable:
         return out | {"played": asdict(self.played), "seconds": self.seconds}
 
 
-def base_speeds(time: np.ndarray, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per step ``(T-1,)``: the base's linear speed [m/s] and angular speed [rad/s] (the rotation angle
-    between consecutive orientations over the step's duration)."""
-    h = np.diff(time)
-    linear = np.linalg.norm(np.diff(base[:, :3], axis=0), axis=1) / h
-    a, b = base[:-1, 3:], base[1:, 3:]
-    b = np.where((np.sum(a * b, axis=1) < 0.0)[:, None], -b, b)
-    # 4 atan2(|a - b|, |a + b|) is the angle between unit quaternions, accurate also for small angles
-    angle = 4.0 * np.arctan2(np.linalg.norm(a - b, axis=1), np.linalg.norm(a + b, axis=1))
-    return linear, angle / h
-
-
 def _limb_q(robot: Robot, side: str) -> np.ndarray:
     """The configuration indices of the 1-dof joints a limb (checker side) moves: its chain and all after."""
     limb = robot.legs[side[:-4]] if side.endswith("_leg") else robot.arms[side.removesuffix("_arm")]
@@ -197,10 +185,13 @@ class _Plan(NamedTuple):
     max_samples: int
 
 
-def _detour(checker: Checker, qa: np.ndarray, qb: np.ndarray, free: np.ndarray, plan: _Plan) -> np.ndarray | None:
+def _detour(
+    checker: Checker, qa: np.ndarray, qb: np.ndarray, free: np.ndarray, plan: _Plan, up: Rows | None = None
+) -> np.ndarray | None:
     """A free path from ``qa`` to ``qb`` (both valid) on which the coordinates ``free`` detour and the others
     follow their straight move: the waypoints' shares of the move ``(K,)`` (0 to 1, strictly increasing) and
-    their configurations as ``(K, 1 + nq)`` columns ``[s, q]``; None if none was found."""
+    their configurations as ``(K, 1 + nq)`` columns ``[s, q]``; None if none was found. ``up``: whether
+    ``[s, q]`` rows keep the loose soles up, checked along every edge too."""
     step, max_samples = plan.step, plan.max_samples
     rng = np.random.default_rng(plan.seed)
     model = checker.robot.model
@@ -213,6 +204,15 @@ def _detour(checker: Checker, qa: np.ndarray, qb: np.ndarray, free: np.ndarray, 
         q = qa + x[0] * dq
         q[free] = x[1:]
         return q
+
+    # a loose leg's detour runs close by the other leg: its edges are checked at half the step, so that
+    # the frames split into them later (played moves) do not fall between the samples onto a contact
+    fine = step if up is None else step / 2
+
+    def edge_ok(xa: np.ndarray, xb: np.ndarray) -> bool:
+        if not edge_free(checker, q_of(xa), q_of(xb), fine):
+            return False
+        return up is None or up(densified(np.stack([np.r_[xa[0], q_of(xa)], np.r_[xb[0], q_of(xb)]]), step))
 
     trees = ([np.r_[0.0, qa[free]]], [np.r_[1.0, qb[free]]])
     parents: tuple[list[int], list[int]] = ([-1], [-1])
@@ -234,17 +234,17 @@ def _detour(checker: Checker, qa: np.ndarray, qb: np.ndarray, free: np.ndarray, 
             continue
         far = float(np.abs(q_of(x) - q_of(trees[k][i])).max())  # [rad]
         new = x if far <= _REACH else trees[k][i] + (x - trees[k][i]) * (_REACH / far)
-        if abs(new[0] - trees[k][i][0]) < _MIN_SHARE / 10 or not edge_free(checker, q_of(trees[k][i]), q_of(new), step):
+        if abs(new[0] - trees[k][i][0]) < _MIN_SHARE / 10 or not edge_ok(trees[k][i], new):
             continue
         trees[k].append(new)
         parents[k].append(i)
         j = nearest(1 - k, new)
-        if j >= 0 and edge_free(checker, q_of(new), q_of(trees[1 - k][j]), step):
+        if j >= 0 and edge_ok(new, trees[1 - k][j]):
             ends = (len(trees[k]) - 1, j) if k == 0 else (j, len(trees[k]) - 1)
             P = to_root(trees[0], parents[0], ends[0])[::-1] + to_root(trees[1], parents[1], ends[1])
             for _ in range(40):  # shortcuts: random pairs of waypoints joined where the straight move is free
                 a, b = sorted(int(v) for v in rng.choice(len(P), 2, replace=False))
-                if b - a > 1 and edge_free(checker, q_of(P[a]), q_of(P[b]), step):
+                if b - a > 1 and edge_ok(P[a], P[b]):
                     P = P[: a + 1] + P[b:]
                 if len(P) <= 2:
                     break
@@ -253,23 +253,29 @@ def _detour(checker: Checker, qa: np.ndarray, qb: np.ndarray, free: np.ndarray, 
 
 
 def _plan_move(
-    checker: Checker, robot: Robot, qa: np.ndarray, qb: np.ndarray, swing: Mapping[str, bool], plan: _Plan
-) -> tuple[np.ndarray | None, tuple[str, ...], tuple[str, ...]]:
-    """A detour for the colliding move ``qa -> qb`` (configurations at the origin): its ``[s, q]`` waypoints
+    checker: Checker, robot: Robot, ends: tuple[np.ndarray, np.ndarray], legs: Mapping[str, str], plan: _Plan,
+    soles_up: Callable[[tuple[str, ...]], Rows],
+) -> tuple[np.ndarray | None, tuple[str, ...], tuple[str, ...]]:  # fmt: skip
+    """A detour for the colliding move ``ends`` ``qa -> qb`` (configurations at the origin): its ``[s, q]`` waypoints
     (None if none was found), the limbs that collide inside the move, and the limbs that detoured (or were
-    tried; none: only legs in stance collide). First the colliding arms and swing legs, then every arm and
-    swing leg."""
+    tried first). ``legs``: per leg side, ``"swing"``, ``"loose"`` or ``"still"``. First the colliding arms
+    and swing legs, then every arm and swing leg, then also the loose legs, on a detour that keeps their
+    soles up (``soles_up(those legs)``: the test of ``[s, q]`` rows)."""
+    qa, qb = ends
     n = max(math.ceil(float(np.abs(qb - qa).max()) / plan.step), 2)
     samples = qa + (np.arange(1, n) / n)[:, None] * (qb - qa)
     limbs = tuple(side for side in checker.sides if checker.in_collision_batch(samples, side=side).any())
-    may = tuple(side for side in limbs if not side.endswith("_leg") or swing[side])
-    every = tuple(side for side in checker.sides if not side.endswith("_leg") or swing[side])
-    tries = [] if not may else [may] if set(every) == set(may) else [may, every]
+    tries: list[tuple[str, ...]] = []
+    for among, allowed in ((limbs, _SWING), (checker.sides, _SWING), (limbs, _LOOSE), (checker.sides, _LOOSE)):
+        movers = tuple(side for side in among if legs.get(side, "swing") in allowed)
+        if set(movers) & set(limbs) and all(set(movers) != set(t) for t in tries):  # it moves a colliding limb
+            tries.append(movers)
     if not tries or checker.in_collision(qa) or checker.in_collision(qb):  # an end frame collides: no detour
         return None, limbs, tries[0] if tries else ()
     for movers in tries:
         free = np.unique(np.concatenate([_limb_q(robot, side) for side in movers]))
-        path = _detour(checker, qa, qb, free, plan)
+        loose = tuple(side for side in movers if legs.get(side) == "loose")
+        path = _detour(checker, qa, qb, free, plan, soles_up(loose) if loose else None)
         if path is not None:
             return path, limbs, movers
     return None, limbs, tries[0]
@@ -287,19 +293,31 @@ def _repair_moves(
     bad = np.flatnonzero(colliding_segments(cast("SelfCollision", checker), Q, plan.step))
     repaired: dict[int, tuple[str, ...]] = {}
     failed: dict[int, tuple[str, ...]] = {}
-    kept, leg_only = [], []
+    kept, leg_only, loose_moves = [], [], []
     blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # time, Q, base, status
     time, status, last = trajectory.time, trajectory.status, 0
+    soles: SoleCheck | None = None  # made when a move collides
     for k in (int(v) for v in bad):
-        swing = {f"{side}_leg": not (s[k] or s[k + 1]) for side, s in stance.items()}
-        path, limbs, movers = _plan_move(checker, robot, Q[k], Q[k + 1], swing, plan._replace(seed=plan.seed + k))
+        soles = soles or SoleCheck(robot)
+        ends = with_base(np.stack([np.r_[0.0, Q[k]], np.r_[1.0, Q[k + 1]]]), base[k], base[k + 1])
+        legs = soles.states(ends[0], ends[1], {side: (bool(s[k]), bool(s[k + 1])) for side, s in stance.items()})
+
+        def soles_up(sides: tuple[str, ...], k: int = k, ends: np.ndarray = ends, soles: SoleCheck = soles) -> Rows:
+            bounds = soles.bounds(ends[0], ends[1], sides)
+            return lambda rows: soles.above(with_base(rows, base[k], base[k + 1]), bounds)
+
+        path, limbs, movers = _plan_move(
+            checker, robot, (Q[k], Q[k + 1]), legs, plan._replace(seed=plan.seed + k), soles_up
+        )
         if path is None:
             failed[k] = limbs
-            if not movers:
+            if all(side.endswith("_leg") and legs[side] != "swing" for side in limbs):
                 leg_only.append(k)
             continue
         repaired[k] = movers
-        if any(not (side in movers or swing[side]) for side in swing):
+        if any(legs.get(side) == "loose" for side in movers):
+            loose_moves.append(k)
+        if any(not (side in movers or legs[side] == "swing") for side in legs):
             kept.append(k)
         s, inner = path[1:-1, 0], path[1:-1, 1:]
         blocks.append((time[last : k + 1], Q[last : k + 1], base[last : k + 1], status[last : k + 1]))
@@ -315,7 +333,8 @@ def _repair_moves(
         tuple(int(k) for k in bad),
         out.n_frames - trajectory.n_frames,
     )
-    return out, BodyMoves(n, colliding, repaired, tuple(kept), failed, tuple(leg_only), flags is not None, inserted)
+    info = (tuple(kept), failed, tuple(leg_only), flags is not None, inserted, tuple(loose_moves))
+    return out, BodyMoves(n, colliding, repaired, *info)
 
 
 def _checked_stance(stance: Stance | None, robot: Robot, T: int) -> dict[str, np.ndarray]:
@@ -350,28 +369,6 @@ def _check_input(trajectory: JointTrajectory, robot: Robot, checker: Checker | N
         raise InvalidInputError(
             f"the checker is for robot {checker.robot.name!r}, not {robot.name!r}: build it with BodyChecker(robot)"
         )
-
-
-def _capped(trajectory: JointTrajectory, max_speed: float, max_turn: float) -> JointTrajectory:
-    """``trajectory`` with each step lengthened until its base moves within ``max_speed`` [m/s] and turns
-    within ``max_turn`` [rad/s]; the other steps keep their duration."""
-    assert trajectory.base is not None  # checked by the caller
-    linear, angular = base_speeds(trajectory.time, trajectory.base)
-    h = np.diff(trajectory.time) * np.maximum(1.0, np.maximum(linear / max_speed, angular / max_turn))
-    return replace(trajectory, time=trajectory.time[0] + np.concatenate([[0.0], np.cumsum(h)]))
-
-
-def _speeds(trajectory: JointTrajectory, robot: Robot, caps: tuple[float, float]) -> Speeds:
-    """The steps of a trajectory (with a base) against the joints' velocity limits and the base's ``caps``."""
-    assert trajectory.base is not None  # checked by the caller
-    duration = float(trajectory.time[-1] - trajectory.time[0])
-    if trajectory.n_frames < 2:
-        return Speeds(0, 0, 0.0, 0.0, 0.0, duration)
-    ratio = trajectory.steps(robot).ratio
-    linear, angular = base_speeds(trajectory.time, trajectory.base)
-    over = (linear > caps[0] * (1.0 + 1e-9)) | (angular > caps[1] * (1.0 + 1e-9))
-    top, steps = float(ratio.max(initial=0.0)), int((ratio > 1.0 + 1e-9).sum())
-    return Speeds(steps, int(over.sum()), top, float(linear.max()), float(angular.max()), duration)
 
 
 def make_whole_body_executable(
@@ -423,10 +420,10 @@ def make_whole_body_executable(
         raise InvalidInputError(f"max_samples must be a positive integer, got {max_samples!r}")
     checker = BodyChecker(robot) if checker is None else checker
     out, moves = _repair_moves(trajectory, robot, checker, stance, _Plan(step, int(seed), max_samples))
-    retimed = Retimer(robot, effort_fraction, prepare=lambda tr: _capped(tr, *caps))
+    retimed = Retimer(robot, effort_fraction, prepare=lambda tr: capped(tr, *caps))
     if not keep_time:
         out = retimed(out)
     out, played = free_played_moves(out, robot, checker, retimer=None if keep_time else retimed, step=step)
-    before, after = _speeds(trajectory, robot, caps), _speeds(out, robot, caps)
+    before, after = speeds(trajectory, robot, caps), speeds(out, robot, caps)
     seconds = _time.perf_counter() - t0
     return out, WholeBodyExecutable(moves, before, after, caps, retimed.report, step, seconds, played)

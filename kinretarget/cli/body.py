@@ -88,11 +88,16 @@ def _executable_lines(done: WholeBodyExecutable) -> list[str]:
         f"collision-free detours ({', '.join(limbs) or 'no limb'}; {m.inserted} frames inserted"
         + (f"; {len(m.stance_kept)} with the stance legs kept on their moves)" if m.stance_kept else ")")
     ]
+    if m.stance_detours:
+        lines.append(
+            f"  {len(m.stance_detours)} of them by a standing leg the frames do not hold still (lifting off, "
+            "touching down or its sole moved), its sole kept above the floor and the lower end"
+        )
     if m.failed:
         left = "; ".join(f"move {k}: {', '.join(v)}" for k, v in list(m.failed.items())[:5])
         lines.append(
             f"warning: {len(m.failed)} move(s) still collide ({len(m.leg_only)} where only legs in stance collide, "
-            f"which are not moved): {left}" + (" ..." if len(m.failed) > 5 else "")
+            f"which move only where the frames move their feet): {left}" + (" ..." if len(m.failed) > 5 else "")
         )
     speed, turn = done.caps
     lines.append(

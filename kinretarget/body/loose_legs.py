@@ -1,0 +1,87 @@
+"""Which legs standing in a colliding move may still detour, and whether a detour keeps their soles up.
+
+:func:`kinretarget.body.executable.make_whole_body_executable` never moves a leg whose foot stands still
+through a move: its foot stays where the frames put it. A leg is *loose* in a move when the frames do not
+hold its foot still anyway: it stands at only one end (lifting off or touching down), or its sole's corners
+move by more than :data:`FOOT_STILL` between the two frames (an ankle that tilts the sole in stance, a held
+leg let go). A loose leg detours only as a last resort, when no detour of the arms and swing legs is found,
+and only on a detour that keeps each of its sole's corners no lower than the lower of the two frames' (and
+than the floor, ``z = 0``), within :data:`BELOW`, along its edges.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from kinretarget.body.feet import Foot, robot_feet
+from kinretarget.interpolation import base_between
+from kinretarget.robots import Robot
+
+__all__ = ["BELOW", "FOOT_STILL", "SoleCheck", "densified", "with_base"]
+
+#: How far a sole's corners may move between two frames for its foot to count as standing still [m].
+FOOT_STILL = 0.005
+#: How far under its bound a sole's corner may pass on a detour [m]: the reports' threshold of a foot
+#: below the floor (docs/whole_body.md counts frames more than 1 mm under it).
+BELOW = 1e-3
+
+
+class SoleCheck:
+    """The soles' corners in the world at whole-body configurations (the base included) of ``robot``."""
+
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        self.feet: dict[str, Foot] = robot_feet(robot)
+        self._data = robot.model.createData()
+
+    def corners(self, q: np.ndarray, side: str) -> np.ndarray:
+        """The ``side`` sole's corners ``(k, 3)`` in the world [m] at ``q`` ``(nq,)``."""
+        foot = self.feet[side]
+        pin.framesForwardKinematics(self.robot.model, self._data, q)
+        return foot.p_world_sole(self._data.oMf[foot.frame_id])
+
+    def states(self, qa: np.ndarray, qb: np.ndarray, stands: Mapping[str, tuple[bool, bool]]) -> dict[str, str]:
+        """Per leg, as a checker side (``"left_leg"``), in the move ``qa -> qb``: ``"swing"`` (its foot is
+        down at neither end), ``"loose"`` or ``"still"`` (module docstring); ``stands``: per leg (``"left"``),
+        whether its foot stands at ``qa`` and at ``qb``."""
+        out = {}
+        for side, (a, b) in stands.items():
+            moved = a != b or float(np.abs(self.corners(qa, side) - self.corners(qb, side)).max()) > FOOT_STILL
+            out[f"{side}_leg"] = "swing" if not (a or b) else "loose" if moved else "still"
+        return out
+
+    def bounds(self, qa: np.ndarray, qb: np.ndarray, sides: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Per side of ``sides`` (checker sides, ``"left_leg"``), the lowest each sole corner may go on a detour
+        of the move ``qa -> qb`` [m]: the lower of its two ends' heights and the floor's, less :data:`BELOW`."""
+        out = {}
+        for side in (s.removesuffix("_leg") for s in sides):
+            z = np.minimum(self.corners(qa, side)[:, 2], self.corners(qb, side)[:, 2])
+            out[side] = np.minimum(z, 0.0) - BELOW
+        return out
+
+    def above(self, Q: np.ndarray, bounds: Mapping[str, np.ndarray]) -> bool:
+        """Whether at every configuration of ``Q (K, nq)`` each sole corner is at or above its bound."""
+        return all(np.all(self.corners(q, side)[:, 2] >= bound) for side, bound in bounds.items() for q in Q)
+
+
+def densified(path: np.ndarray, step: float) -> np.ndarray:
+    """``[s, q]`` waypoints ``(K, 1 + nq)`` with each straight edge cut into pieces of at most ``step`` [rad]
+    in every joint (the ends kept; columns 1-7, the base at the origin, do not move): a sole checked at
+    these points is checked along the edges."""
+    rows = [path[:1]]
+    for a, b in itertools.pairwise(path):
+        n = max(int(np.ceil(float(np.abs(b[8:] - a[8:]).max(initial=0.0)) / step)), 1)
+        rows.append(a + (np.arange(1, n + 1) / n)[:, None] * (b - a))
+    return np.concatenate(rows)
+
+
+def with_base(path: np.ndarray, base_a: np.ndarray, base_b: np.ndarray) -> np.ndarray:
+    """Configurations ``(K, nq)`` of ``[s, q]`` waypoints ``(K, 1 + nq)`` whose base is at the origin, with the
+    base put back at each waypoint's share ``s`` of its move from ``base_a`` to ``base_b`` ``(7,)``."""
+    out = path[:, 1:].copy()
+    out[:, :7] = base_between(base_a, base_b, path[:, 0])
+    return out
