@@ -299,3 +299,25 @@ def test_importing_the_batch_loads_no_engine() -> None:
     code = "import sys, kinretarget.batch.run; print(sorted({'dask', 'distributed'} & set(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def _settings_seen() -> tuple[str, str, bool]:
+    import dask
+
+    return (
+        str(dask.config.get("distributed.admin.tick.interval")),
+        str(dask.config.get("distributed.worker.memory.monitor-interval")),
+        bool(dask.config.get("distributed.worker.profile.enabled")),
+    )
+
+
+def test_the_local_cluster_runs_quieter_monitors_and_no_work_stealing() -> None:
+    from kinretarget.batch.dask_engine import LOCAL_CONFIG, connect
+
+    with connect(1, None, retries=1) as client:
+        # the workers read the settings from their environment; the scheduler and nannies from LOCAL_CONFIG
+        assert set(client.run(_settings_seen).values()) == {("1s", "1s", False)}
+        assert "stealing" not in client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.extensions))
+        nannies = list(client.cluster.workers.values())  # type: ignore[union-attr]
+        assert [n.memory_manager.memory_monitor_interval for n in nannies] == [1.0]
+    assert LOCAL_CONFIG["distributed.scheduler.work-stealing"] is False

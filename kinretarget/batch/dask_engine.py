@@ -25,6 +25,7 @@ from kinretarget.batch.jobs import Job, Outcome
 from kinretarget.batch.worker import RobotTools, run_job
 
 __all__ = [
+    "LOCAL_CONFIG",
     "PLUGIN_NAME",
     "TASKS_PER_WORKER",
     "ToolsPlugin",
@@ -37,14 +38,31 @@ __all__ = [
 ]
 
 PLUGIN_NAME = "kinretarget-robot-tools"
+#: The local cluster's Dask settings. Its scheduler and nannies live in the calling process, on the same
+#: cores as the workers: the event loop's tick, the system monitor and the nanny's memory poll wake less
+#: often (20 ms, 500 ms, 100 ms by default), and no work stealing (the scheduler queues the tasks and hands
+#: them out as workers free up). A nanny hands its own configuration to the worker it starts (over the
+#: environment's), so the workers' settings are here too: no statistical profiler (it samples the running
+#: job's Python stack every 10 ms). Measured in docs/batch.md.
+LOCAL_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.scheduler.work-stealing": False,
+}
 #: The worker processes' environment: one numba and BLAS thread each, since the engine spreads the clips;
-#: and no statistical profiler (it samples the running job's Python stack every 10 ms, a cost on every clip).
+#: and :data:`LOCAL_CONFIG`'s worker settings, for a worker started without a nanny (``dask worker
+#: --no-nanny``), which reads its configuration from the environment alone.
 WORKER_ENV = {
     "NUMBA_NUM_THREADS": "1",
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
     "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
+    "DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL": "1s",
+    "DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL": "5s",
+    "DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL": "1s",
 }
 
 
@@ -110,7 +128,7 @@ def connect(workers: int, address: str | None, retries: int) -> Iterator[Client]
             # each worker makes its own on its first job (worker_tools)
             yield client
         return
-    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+    with dask.config.set({**LOCAL_CONFIG, "distributed.scheduler.allowed-failures": retries}):
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
