@@ -17,10 +17,12 @@ With ``--baselines``, on the same features (``StyleFeatures(reach).transform``,
 - a Gaussian HMM per gesture (hmmlearn; 6 left-right states, diagonal covariances, transitions fixed at 0.8 stay
   / 0.2 advance, means and covariances learnt; the highest log-likelihood per frame wins).
 
-A baseline whose library is missing is reported as not installed (``pip install kinretarget[bench]``). Run::
+A baseline whose library is missing is reported as not installed (``pip install kinretarget[bench]``). With
+``--strength S ...``, the Recognizer also with ``CrossPerformerDiscriminant(S)`` for each ``S`` (and
+``--nearest``: with ``NearestExemplar()``), the sweep that chose the default strength on the dev part. Run::
 
     python benchmarks/bench_recognition_styles.py [--robots hoap talos] [--part eval [dev]] [--baselines] [--sequences]
-        [--out docs/figures/recognition_benchmark] [--data DIR] [--cache DIR]
+        [--strength S ...] [--nearest] [--out docs/figures/recognition_benchmark] [--data DIR] [--cache DIR]
 
 Writes ``results_<part>.json`` and ``.md`` (every figure; Recognizer / baseline ratios of the same run) and one
 PNG of confusion matrices per robot, part and learner into ``--out``.
@@ -46,7 +48,7 @@ from bench_ik import machine
 from kinretarget.atomic import atomic_write_text
 from kinretarget.errors import InvalidInputError
 from kinretarget.learner import BehaviourLearner
-from kinretarget.recognition import Repertoire, StyleFeatures
+from kinretarget.recognition import Recognizer, Repertoire, StyleFeatures
 from kinretarget.recognition.benchmark import (
     BenchmarkResult,
     bandai_performances,
@@ -54,6 +56,7 @@ from kinretarget.recognition.benchmark import (
     markdown_table,
     plot_confusions,
 )
+from kinretarget.recognition.discriminant import CrossPerformerDiscriminant, GestureRule, NearestExemplar
 from kinretarget.robots import load_robot
 from kinretarget.sequences import HierarchyParams, LearnerParams, MovementSequences, PrimitiveParams, arm_primitives
 
@@ -188,6 +191,12 @@ def installed(module: str) -> bool:
     return True
 
 
+def rules(args: argparse.Namespace) -> dict[str, GestureRule]:
+    """The Recognizer's other gesture rules asked for (``--strength``, ``--nearest``), by result name."""
+    out: dict[str, GestureRule] = {f"Recognizer, strength {s:g}": CrossPerformerDiscriminant(s) for s in args.strength}
+    return out | ({"Recognizer, nearest exemplar": NearestExemplar()} if args.nearest else {})
+
+
 def run(robot: str, parts: Sequence[str], args: argparse.Namespace) -> tuple[list[BenchmarkResult], dict[str, str]]:
     """Every learner on ``robot`` for each part; the baselines not installed, with why."""
     start = time.perf_counter()
@@ -200,6 +209,14 @@ def run(robot: str, parts: Sequence[str], args: argparse.Namespace) -> tuple[lis
         start = time.perf_counter()
         results.append(evaluate(performances, template, part))
         print(f"  {part}: Recognizer in {time.perf_counter() - start:.0f} s", flush=True)
+        for name, rule in rules(args).items():
+            start = time.perf_counter()
+
+            def with_rule(rep: Repertoire, rule: GestureRule = rule) -> BehaviourLearner:
+                return Recognizer(rep, gesture_rule=rule)
+
+            results.append(evaluate(performances, template, part, with_rule, name))
+            print(f"  {part}: {name} in {time.perf_counter() - start:.0f} s", flush=True)
         if args.sequences:
             start = time.perf_counter()
             results.append(evaluate(joints, template, part, movement_sequences, "MovementSequences"))
@@ -224,7 +241,7 @@ def ratios(results: Sequence[BenchmarkResult]) -> list[str]:
     rows.append("|---|---|---|---|---|---|---|---|---|")
     for r in results:
         ours = next(o for o in results if o.learner == "Recognizer" and (o.robot, o.part) == (r.robot, r.part))
-        if r is ours:
+        if r.learner.startswith("Recognizer"):  # ours, and ours with another rule
             continue
         cells = [ours.figures[k] / v if (v := r.figures[k]) else None for k in ("P1", "P1 d2", "P2", "P2 d2")]  # type: ignore[operator]
         cells += [(ours.seconds[k] or 0) / (r.seconds[k] or 1) for k in ("learn", "recognise")]
@@ -274,6 +291,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--part", nargs="+", choices=["dev", "eval"], default=["eval"], help="the parts tested")
     parser.add_argument("--baselines", action="store_true", help="also the tslearn, aeon and hmmlearn baselines")
     parser.add_argument("--sequences", action="store_true", help="also seed 000's MovementSequences (joint space)")
+    parser.add_argument("--strength", nargs="*", type=float, default=[], help="also these gesture-rule strengths")
+    parser.add_argument("--nearest", action="store_true", help="also the nearest-exemplar gesture rule")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "recognition_benchmark")
     parser.add_argument("--data", type=Path, default=BANDAI, help="the Bandai folder (dataset-1/, dataset-2/)")
     parser.add_argument("--cache", type=Path, default=None, help="cache root (default: the kinretarget cache)")

@@ -182,6 +182,25 @@ def test_a_learner_with_one_answer_scores_the_chance_figures() -> None:
     assert np.array(r.confusions["novelty"]).tolist() == [[0, 3, 0, 0], [3, 0, 0, 0], [3, 0, 0, 0]]
 
 
+class _NovelWithoutWave(_OneAnswer):
+    """Novel exactly when it was not taught ``wave``: which gestures each novelty test withholds shows."""
+
+    def result(self, *, complete: bool = True) -> _Verdict:
+        return _Verdict(self.names, np.eye(len(self.names))[0], self.names[0], "wave" not in self.names, complete)
+
+
+def test_look_alikes_are_withheld_together() -> None:
+    r = evaluate(_synthetic(), TEMPLATE, "eval", _NovelWithoutWave, "probe", look_alikes=[("circle", "wave")])  # type: ignore[arg-type]
+    # alone: only wave's own 3 eval tests (of 9) lack wave; with circle and wave a pair, circle's 3 too
+    assert r.figures["novelty hit"] == pytest.approx(3 / 9)
+    assert r.figures["novelty hit, look-alikes out"] == pytest.approx(6 / 9)
+    # rows circle, push, wave (labels sorted); push is answered circle, the first name taught; last column novel
+    assert np.array(r.confusions["novelty, look-alikes out"]).tolist() == [[0, 0, 0, 3], [3, 0, 0, 0], [0, 0, 0, 3]]
+    assert evaluate(_synthetic(), TEMPLATE, "eval", look_alikes=()).figures["novelty hit, look-alikes out"] is None
+    with pytest.raises(InvalidInputError, match="pairs of two gestures"):
+        evaluate(_synthetic(), TEMPLATE, "eval", look_alikes=[("circle", "circle")])
+
+
 def test_a_learner_without_the_online_protocols_gets_none() -> None:
     r = evaluate(_synthetic(), TEMPLATE, "dev", online=False, novelty=False)
     assert r.part == "dev" and r.counts["P1"] == 27 - 9 - 3  # neither eval nor the exemplars
@@ -219,6 +238,13 @@ def test_bad_input_is_refused_with_what_to_do(tmp_path: Path) -> None:
         GesturePerformance("wave", "normal", "001", 3, np.zeros((5, 2, 3)))
     with pytest.raises(MotionFileError, match="dataset-1/ and dataset-2/"):
         find_bandai_clips(tmp_path)
+
+
+def test_look_alikes_pair_a_gesture_of_each_dataset() -> None:
+    from kinretarget.recognition.bandai import D2_GESTURES, GESTURES, LOOK_ALIKES
+
+    assert LOOK_ALIKES and all(a in GESTURES and b in D2_GESTURES and a not in D2_GESTURES for a, b in LOOK_ALIKES)
+    assert len(set(LOOK_ALIKES)) == len(LOOK_ALIKES)
 
 
 # ------------------------------------------------------------------------------------------- the real clips

@@ -27,6 +27,7 @@ __all__ = [
     "D2_GESTURES",
     "EVAL_D1_STYLES",
     "GESTURES",
+    "LOOK_ALIKES",
     "PERFORMANCE_KINDS",
     "GesturePerformance",
     "PerformanceKind",
@@ -42,6 +43,16 @@ D1_STYLES: tuple[str, ...] = ("active", "angry", "childish", "chimpira", "femini
 D1_STYLES += ("musical", "not-confident", "old", "proud", "sad", "tired")
 # the study's draw (angry, childish, feminine, masculinity, sad), kept so that its eval part stays unseen
 EVAL_D1_STYLES = tuple(sorted(np.random.default_rng(2024).choice(D1_STYLES, 5, replace=False).tolist()))
+#: Pairs of one dataset-1 and one dataset-2 gesture that look alike, by other actors: the same motion under two
+#: names (the first three), or one inside the other (a right hand raised, and waved: ``bye``). Chosen on the
+#: development part: a withheld gesture of the pair is taken for the other in most of its performances (11,
+#: 13, 9 and 8 of 13 on hoap). The benchmark's novelty protocol also withholds them together.
+LOOK_ALIKES: tuple[tuple[str, str], ...] = (
+    ("bye", "wave-right-hand"),
+    ("byebye", "wave-both-hands"),
+    ("respond", "raise-up-left-hand"),
+    ("bye", "raise-up-right-hand"),
+)
 _SOLE_TAKES = ("call", "punch", "slash", "respond")  # dataset-1 gestures performed in the normal style only
 # v2: the joint values of every frame beside the wrist paths (v1 files are rebuilt)
 _CACHE_FORMAT, _CACHE_VERSION = "kinretarget-recognition-benchmark", 2

@@ -10,7 +10,9 @@ eval part (:attr:`GesturePerformance.part`); an answer is the most confident ges
 - P3: each P2 test streamed (``update``, ``result(complete=False)``): accuracy at 25/50/75/100 % of it, and
   at its end (``result(complete=True)``);
 - novelty: per P2 case, each tested gesture withheld in turn: the share of its performances called novel
-  (hit rate); the share of known performances called novel (false alarms).
+  (hit rate); the share of known performances called novel (false alarms); and the hit rate when each is
+  withheld together with its look-alikes (``look_alikes``, default :data:`~kinretarget.recognition.bandai.LOOK_ALIKES`:
+  gestures a rule that recognises a motion as what it looks like takes for each other).
 
 The performances and the dev / eval split: :mod:`kinretarget.recognition.bandai` (re-exported here).
 """
@@ -32,6 +34,7 @@ from kinretarget.learner import BehaviourLearner
 from kinretarget.recognition.bandai import (
     EVAL_D1_STYLES,
     GESTURES,
+    LOOK_ALIKES,
     GesturePerformance,
     bandai_performances,
     find_bandai_clips,
@@ -52,7 +55,8 @@ __all__ = [
 FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 #: The keys of :attr:`BenchmarkResult.figures`, in table order.
 FIGURES = ("P1", "P1 d2", "P2", "P2 d2", *(f"P3 {100 * f:.0f} %" for f in FRACTIONS), "P3 final", "P3 50 %/final")
-FIGURES += ("novelty hit", "novelty false alarm")
+NOVELTY_FIGURES = ("novelty hit", "novelty false alarm", "novelty hit, look-alikes out")
+FIGURES += NOVELTY_FIGURES
 NOVEL = "novel"  # the answer column of the performances called novel
 
 LearnerFactory = Callable[[Repertoire], BehaviourLearner]
@@ -95,7 +99,8 @@ class BenchmarkResult:
     ``P2``, ``withheld``, ``known``; ``frames`` streamed), ``seconds`` (``learn`` a P2 case, ``recognise`` a
     performance: means; an online update: ``frame`` median, ``frame p99``), ``p2_styles`` (each P2 case's
     accuracy), ``confusions`` (``P1``, ``P2``, ``P3 50 %``: true gesture x answer counts in ``labels`` order;
-    ``novelty``: the withheld gestures' performances, a last column ``novel``)."""
+    ``novelty`` and ``novelty, look-alikes out``: the withheld gestures' performances, a last column
+    ``novel``)."""
 
     learner: str
     robot: str
@@ -131,16 +136,16 @@ def markdown_table(results: Sequence[BenchmarkResult]) -> str:
     """One row per result: accuracies [%] (all / dataset 2), P3, novelty [%], timings [s, ms]."""
 
     def pct(r: BenchmarkResult, *keys: str) -> str:
-        return " / ".join("n/a" if (v := r.figures[k]) is None else f"{100 * v:.1f}" for k in keys)
+        return " / ".join("n/a" if (v := r.figures.get(k)) is None else f"{100 * v:.1f}" for k in keys)
 
     head = "| robot | part | learner | P1 all / d2 | P2 all / d2 | P3 25 / 50 / 75 / 100 % | P3 final | 50 %/final "
-    head += "| novelty hit / FA | learn [s] | recognise [ms] | frame [ms] (p99) |"
+    head += "| novelty hit / FA / hit, look-alikes out | learn [s] | recognise [ms] | frame [ms] (p99) |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in results:
         ratio, s = r.figures["P3 50 %/final"], r.seconds
         frame = "n/a" if s["frame"] is None else f"{1000 * s['frame']:.2f} ({1000 * (s['frame p99'] or 0):.2f})"
         cells = [r.robot, r.part, r.learner, pct(r, "P1", "P1 d2"), pct(r, "P2", "P2 d2"), pct(r, *FIGURES[4:8])]
-        cells += [pct(r, "P3 final"), "n/a" if ratio is None else f"{ratio:.2f}", pct(r, *FIGURES[-2:])]
+        cells += [pct(r, "P3 final"), "n/a" if ratio is None else f"{ratio:.2f}", pct(r, *NOVELTY_FIGURES)]
         cells += [f"{s['learn'] or 0:.3f}", f"{1000 * (s['recognise'] or 0):.2f}", frame]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -196,19 +201,21 @@ def _stream(learner: BehaviourLearner, tests: Performances, frame_times: list[fl
 
 
 def _withheld(
-    learner: BehaviourLearner, repertoire: Repertoire, refit: Callable[[Performances], BehaviourLearner], case: Case
-) -> list[tuple[str, str]]:
-    """``(gesture, answer or novel)`` of each test with its gesture withheld from the training: a learner that
-    keeps its exemplars in its ``repertoire`` (a Recognizer) forgets them and gets the same Behaviour objects
-    back, so that it reuses the distances it knows; any other is fitted again."""
+    learner: BehaviourLearner, repertoire: Repertoire, refit: Callable[[Performances], BehaviourLearner], case: Case,
+    together: Mapping[str, frozenset[str]] | None = None,
+) -> list[tuple[str, str]]:  # fmt: skip
+    """``(gesture, answer or novel)`` of each test with its gesture (and ``together[gesture]``) withheld from the
+    training: a learner that keeps its exemplars in its ``repertoire`` (a Recognizer) forgets them and gets the
+    same Behaviour objects back, so that it reuses the distances it knows; any other is fitted again."""
     out: list[tuple[str, str]] = []
     for g in dict.fromkeys(p.gesture for p in case.tests):
         tests = [p for p in case.tests if p.gesture == g]
-        rest = [p for p in case.training if p.gesture != g]
+        out_of = {g} | (together or {}).get(g, frozenset())
+        rest = [p for p in case.training if p.gesture not in out_of]
         if not rest:
             continue  # nothing else is known: no verdict to give
         if getattr(learner, "repertoire", None) is repertoire:
-            removed = [repertoire.remove(b.name) for b in list(repertoire) if b.label == g]
+            removed = [repertoire.remove(b.name) for b in list(repertoire) if b.label in out_of]
             try:
                 learner.reset()
                 verdicts = [learner.recognize(p.sequence) for p in tests]
@@ -222,17 +229,33 @@ def _withheld(
     return out
 
 
+def partners(look_alikes: Sequence[tuple[str, str]]) -> dict[str, frozenset[str]]:
+    """Each gesture of ``look_alikes`` (pairs) -> the gestures it is paired with."""
+    out: dict[str, set[str]] = {}
+    for pair in look_alikes:
+        if len(pair) != 2 or pair[0] == pair[1]:
+            raise InvalidInputError(f"look-alikes are pairs of two gestures, got {pair!r}")
+        a, b = pair
+        out.setdefault(a, set()).add(b)
+        out.setdefault(b, set()).add(a)
+    return {g: frozenset(v) for g, v in out.items()}
+
+
 def evaluate(
     performances: Performances, template: Repertoire, part: str = "eval", factory: LearnerFactory | None = None,
     name: str | None = None, *, online: bool = True, novelty: bool = True,
+    look_alikes: Sequence[tuple[str, str]] = LOOK_ALIKES,
 ) -> BenchmarkResult:  # fmt: skip
     """The protocols (module docstring) on ``performances`` of both parts (P2 fits dev ones) of the learners
     ``factory`` makes on empty repertoires like ``template`` (the robot, its arms and reach); ``part``: the one
-    tested; ``name``: default the learner's class name; ``online``, ``novelty``: run P3, the novelty protocol.
-    Raises InvalidInputError: a bad part, no test in it, or a template that is not an empty repertoire.
+    tested; ``name``: default the learner's class name; ``online``, ``novelty``: run P3, the novelty protocol;
+    ``look_alikes``: pairs of gestures also withheld together (``()``: that figure is not measured).
+    Raises InvalidInputError: a bad part, no test in it, a template that is not an empty repertoire, or a
+    look-alike that is not a pair.
     """
     if not isinstance(template, Repertoire) or len(template):
         raise InvalidInputError(f"template must be an empty Repertoire (the robot's, reach set), got {template!r}")
+    together = partners(look_alikes)
     if factory is None:
         from kinretarget.recognition.recognizer import Recognizer
 
@@ -241,6 +264,7 @@ def evaluate(
     p1, cases = p1_case(performances, part), p2_cases(performances, part)
     said: dict[str, list[list[str]]] = {}
     withheld: list[tuple[str, str]] = []
+    apart: list[tuple[str, str]] = []  # withheld with their look-alikes
     known: list[bool] = []
     times: dict[str, list[float]] = {"learn": [], "recognise": [], "frame": []}
     for case in (p1, *cases):
@@ -258,17 +282,20 @@ def evaluate(
             for key, answers in zip(FIGURES[4:9], _stream(learner, case.tests, times["frame"]), strict=True):
                 said.setdefault(key, []).append(answers)
         if novelty:
-            withheld += _withheld(learner, repertoire, lambda rest: _fit(make, template, rest)[0], case)
+            refit: Callable[[Performances], BehaviourLearner] = lambda rest: _fit(make, template, rest)[0]  # noqa: E731
+            withheld += _withheld(learner, repertoire, refit, case)
+            if together:
+                apart += _withheld(learner, repertoire, refit, case, together)
     who = (name or type(learner).__name__, template.robot, part)
-    return _result(who, (p1, cases), said, (withheld, known), times)
+    return _result(who, (p1, cases), said, (withheld, apart, known), times)
 
 
 def _result(
     who: tuple[str, str, str], splits: tuple[Case, list[Case]], said: Mapping[str, list[list[str]]],
-    novelty: tuple[list[tuple[str, str]], list[bool]], times: Mapping[str, list[float]],
+    novelty: tuple[list[tuple[str, str]], list[tuple[str, str]], list[bool]], times: Mapping[str, list[float]],
 ) -> BenchmarkResult:  # fmt: skip
     """The result of :func:`evaluate`'s answers ``{protocol: per case, per test}``."""
-    (p1, cases), (withheld, known), frame = splits, novelty, times["frame"]
+    (p1, cases), (withheld, apart, known), frame = splits, novelty, times["frame"]
     have = {p.gesture for c in (p1, *cases) for p in (*c.training, *c.tests)}
     labels = tuple(sorted(have, key=lambda g: (GESTURES.index(g) if g in GESTURES else len(GESTURES), g)))
     figures: dict[str, float | None] = dict.fromkeys(FIGURES)
@@ -287,6 +314,9 @@ def _result(
         figures["novelty hit"] = sum(a == NOVEL for _, a in withheld) / len(withheld)
         figures["novelty false alarm"] = sum(known) / len(known)
         confusions["novelty"] = _confusion(withheld, labels, True)
+    if apart:
+        figures["novelty hit, look-alikes out"] = sum(a == NOVEL for _, a in apart) / len(apart)
+        confusions["novelty, look-alikes out"] = _confusion(apart, labels, True)
     counts = {"P1": len(p1.tests), "P2": sum(len(c.tests) for c in cases), "withheld": len(withheld)}
     counts |= {"known": len(known) if withheld else 0, "frames": len(frame)}
     seconds: dict[str, float | None] = {k: float(np.mean(times[k])) for k in ("learn", "recognise")}
