@@ -315,7 +315,7 @@ def test_the_local_cluster_runs_quieter_monitors_and_no_work_stealing() -> None:
     from kinretarget.batch.dask_engine import LOCAL_CONFIG, connect
 
     with connect(1, None, retries=1) as client:
-        # the workers read the settings from their environment; the scheduler and nannies from LOCAL_CONFIG
+        # a nanny hands its configuration to its worker over the environment: LOCAL_CONFIG reaches both
         assert set(client.run(_settings_seen).values()) == {("1s", "1s", False)}
         assert "stealing" not in client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.extensions))
         nannies = list(client.cluster.workers.values())  # type: ignore[union-attr]
