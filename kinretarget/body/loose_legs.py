@@ -75,7 +75,7 @@ def densified(path: np.ndarray, step: float) -> np.ndarray:
     rows = [path[:1]]
     for a, b in itertools.pairwise(path):
         n = max(int(np.ceil(float(np.abs(b[8:] - a[8:]).max(initial=0.0)) / step)), 1)
-        rows.append(a + (np.arange(1, n + 1) / n)[:, None] * (b - a))
+        rows += [a + (np.arange(1, n) / n)[:, None] * (b - a), b[None]]  # b itself: the waypoints kept exactly
     return np.concatenate(rows)
 
 
