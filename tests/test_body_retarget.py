@@ -259,7 +259,7 @@ def test_an_arm_the_first_frame_s_legs_put_in_collision_starts_clear_of_them() -
 
 
 def test_a_held_leg_holds_the_base_and_both_legs_at_the_last_frame_both_were_valid() -> None:
-    from kinretarget.body.holds import hold_lower_body
+    from kinretarget.body.holds import MIN_FREE_RUN, hold_lower_body
     from kinretarget.poses import TrackResult
 
     w = retargeter("g1")
@@ -269,17 +269,20 @@ def test_a_held_leg_holds_the_base_and_both_legs_at_the_last_frame_both_were_val
     rng = np.random.default_rng(0)
     q = np.tile(robot.q_neutral, (T, 1)) + rng.normal(0.0, 0.01, (T, robot.model.nq))
     status = {side: np.zeros(T, dtype=np.int32) for side in SIDES}
-    status["left"][[0, 1]] = int(PoseStatus.HELD)  # at the start: nothing to hold to
+    status["left"][[0, 1]] = int(PoseStatus.HELD)  # at the start: the first free frame after it is held
     status["right"][10:13] = int(PoseStatus.HELD | PoseStatus.ALTERNATIVE)
+    status["right"][14:17] = int(PoseStatus.HELD)  # frame 13 alone between holds: too short to hold
+    assert MIN_FREE_RUN > 1
     legs = TrackResult(q, status, {s: np.zeros(T) for s in SIDES}, {s: np.zeros(T) for s in SIDES})
     held_targets, Q, held = hold_lower_body(targets, legs, robot)
-    assert held.tolist() == [t in (0, 1, 10, 11, 12) for t in range(T)]
+    assert held.tolist() == [t in (0, 1, *range(10, 17)) for t in range(T)]
     legs_q = np.concatenate([leg.q_index for leg in robot.legs.values()])
-    for t in (10, 11, 12):
-        np.testing.assert_array_equal(Q[t, legs_q], q[9, legs_q])  # both legs, not only the held one
-        np.testing.assert_array_equal(held_targets.p_world_base[t], targets.p_world_base[9])
-        np.testing.assert_array_equal(held_targets.R_world_base[t], targets.R_world_base[9])
-    others = np.setdiff1d(np.arange(T), [10, 11, 12])
+    for frames, anchor in (((0, 1), 2), (range(10, 17), 9)):
+        for t in frames:
+            np.testing.assert_array_equal(Q[t, legs_q], q[anchor, legs_q])  # both legs, not only the held one
+            np.testing.assert_array_equal(held_targets.p_world_base[t], targets.p_world_base[anchor])
+            np.testing.assert_array_equal(held_targets.R_world_base[t], targets.R_world_base[anchor])
+    others = np.setdiff1d(np.arange(T), [0, 1, *range(10, 17)])
     np.testing.assert_array_equal(Q[others], q[others])
     np.testing.assert_array_equal(held_targets.p_world_base[others], targets.p_world_base[others])
     arms_q = np.concatenate([arm.q_index for arm in robot.arms.values()])

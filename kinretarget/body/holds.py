@@ -1,7 +1,8 @@
 """What the whole body does where a limb has no valid pose (issue 19 §2).
 
 - :func:`hold_lower_body`: where a leg has no valid pose on its knee circle (the selector holds its last
-  valid pose), the legs *and the base* hold the last frame where both legs were valid. Holding the leg's
+  valid pose), the legs *and the base* hold the last frame where both legs were valid (at the clip's
+  start, the first; a short run of valid frames between holds is held too). Holding the leg's
   joints alone while the base moved on put its foot up to 0.1 m into the floor (talos, romeo: Bandai
   ``guide_happy_001``, ``slash_normal_002``); with the base held both feet stay where they stood.
 - :func:`arms_clear`: an arm in collision with a leg is moved clear by the smallest single-joint move.
@@ -24,7 +25,7 @@ if TYPE_CHECKING:
     from kinretarget.poses import TrackResult
     from kinretarget.robots import Robot
 
-__all__ = ["CLEAR_STEPS", "arms_clear", "clearing_moves", "hold_invalid", "hold_lower_body"]
+__all__ = ["CLEAR_STEPS", "MIN_FREE_RUN", "arms_clear", "clearing_moves", "hold_invalid", "hold_lower_body"]
 
 
 def hold_lower_body(
@@ -33,7 +34,10 @@ def hold_lower_body(
     """The targets with the base held, and the legs' configurations ``(T, nq)`` with both legs held, where a
     leg is held by its selector (at the last frame where neither was); and those ``(T,)`` frames.
 
-    A run of held frames at the clip's start has nothing to hold to and is left as it is.
+    A run of fewer than :data:`MIN_FREE_RUN` frames where neither leg is held, between held frames (or
+    between the clip's start and held frames), is held too: a leg that only just finds a pose is a poor
+    frame to hold. A run of held frames at the clip's start takes the first frame after it (the robot waits
+    there). A clip held throughout is left as it is.
     """
     T = legs.q.shape[0]
     held = np.zeros(T, dtype=bool)
@@ -42,9 +46,11 @@ def hold_lower_body(
     Q = np.array(legs.q, dtype=float)
     if not held.any():
         return targets, Q, held
+    held = _short_gaps_held(held)
     legs_q = np.concatenate([leg.q_index for leg in robot.legs.values()])
     R, p = targets.R_world_base.copy(), targets.p_world_base.copy()
-    last = -1
+    free = np.flatnonzero(~held)
+    last = int(free[0]) if free.size else -1  # the run at the start holds the first free frame after it
     for t in range(T):
         if not held[t]:
             last = t
@@ -52,6 +58,21 @@ def hold_lower_body(
             Q[t, legs_q] = Q[last, legs_q]
             R[t], p[t] = R[last], p[last]
     return replace(targets, R_world_base=R, p_world_base=p), Q, held
+
+
+#: The fewest frames in a row where neither leg is held for :func:`hold_lower_body` to hold one of them.
+MIN_FREE_RUN = 3
+
+
+def _short_gaps_held(held: np.ndarray) -> np.ndarray:
+    """``held (T,)`` with each run of free frames shorter than :data:`MIN_FREE_RUN` that ends in a held frame
+    (it starts at the clip's start or after a held frame) counted as held."""
+    out = held.copy()
+    edges = np.flatnonzero(np.diff(np.r_[1, held.astype(np.int8), 1]))  # where held and free alternate
+    for start, stop in zip(edges[0::2], edges[1::2], strict=True):  # free runs [start, stop)
+        if stop < held.size and stop - start < MIN_FREE_RUN:
+            out[start:stop] = True
+    return out
 
 
 #: [rad] the single-joint moves :func:`arms_clear` tries, smallest first
