@@ -321,3 +321,14 @@ def test_the_local_cluster_runs_quieter_monitors_and_no_work_stealing() -> None:
         nannies = list(client.cluster.workers.values())  # type: ignore[union-attr]
         assert [n.memory_manager.memory_monitor_interval for n in nannies] == [1.0]
     assert LOCAL_CONFIG["distributed.scheduler.work-stealing"] is False
+
+
+def test_a_worker_without_a_nanny_reads_the_same_settings_from_its_environment() -> None:
+    from kinretarget.batch.dask_engine import LOCAL_CONFIG, WORKER_ENV
+
+    code = "import dask, distributed, json, sys; print(json.dumps({k: dask.config.get(k) for k in sys.argv[1:]}))"
+    env = {**os.environ, **WORKER_ENV}
+    out = subprocess.run(
+        [sys.executable, "-c", code, *LOCAL_CONFIG], env=env, capture_output=True, text=True, check=True
+    )
+    assert json.loads(out.stdout) == LOCAL_CONFIG

@@ -52,17 +52,15 @@ LOCAL_CONFIG = {
     "distributed.scheduler.work-stealing": False,
 }
 #: The worker processes' environment: one numba and BLAS thread each, since the engine spreads the clips;
-#: and :data:`LOCAL_CONFIG`'s worker settings, for a worker started without a nanny (``dask worker
-#: --no-nanny``), which reads its configuration from the environment alone.
+#: and :data:`LOCAL_CONFIG` spelt as Dask reads it from the environment, for a worker started without a
+#: nanny (``dask worker --no-nanny``), which reads its configuration from the environment alone.
 WORKER_ENV = {
     "NUMBA_NUM_THREADS": "1",
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
-    "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",
-    "DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL": "1s",
-    "DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL": "5s",
-    "DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL": "1s",
+    # Dask's spelling of a setting in the environment: DASK_, dots as "__", dashes as "_", upper case
+    **{"DASK_" + k.replace(".", "__").replace("-", "_").upper(): str(v) for k, v in LOCAL_CONFIG.items()},
 }
 
 
