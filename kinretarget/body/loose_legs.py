@@ -40,32 +40,40 @@ class SoleCheck:
 
     def corners(self, q: np.ndarray, side: str) -> np.ndarray:
         """The ``side`` sole's corners ``(k, 3)`` in the world [m] at ``q`` ``(nq,)``."""
-        foot = self.feet[side]
+        return self.all_corners(q, (side,))[side]
+
+    def all_corners(self, q: np.ndarray, sides: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Per side of ``sides``, its sole's corners ``(k, 3)`` in the world [m] at ``q`` ``(nq,)``: one
+        forward-kinematics pass for them all."""
         pin.framesForwardKinematics(self.robot.model, self._data, q)
-        return foot.p_world_sole(self._data.oMf[foot.frame_id])
+        return {side: self.feet[side].p_world_sole(self._data.oMf[self.feet[side].frame_id]) for side in sides}
 
     def states(self, qa: np.ndarray, qb: np.ndarray, stands: Mapping[str, tuple[bool, bool]]) -> dict[str, str]:
         """Per leg, as a checker side (``"left_leg"``), in the move ``qa -> qb``: ``"swing"`` (its foot is
         down at neither end), ``"loose"`` or ``"still"`` (module docstring); ``stands``: per leg (``"left"``),
         whether its foot stands at ``qa`` and at ``qb``."""
+        ca, cb = self.all_corners(qa, tuple(stands)), self.all_corners(qb, tuple(stands))
         out = {}
         for side, (a, b) in stands.items():
-            moved = a != b or float(np.abs(self.corners(qa, side) - self.corners(qb, side)).max()) > FOOT_STILL
+            moved = a != b or float(np.abs(ca[side] - cb[side]).max()) > FOOT_STILL
             out[f"{side}_leg"] = "swing" if not (a or b) else "loose" if moved else "still"
         return out
 
     def bounds(self, qa: np.ndarray, qb: np.ndarray, sides: tuple[str, ...]) -> dict[str, np.ndarray]:
         """Per side of ``sides`` (checker sides, ``"left_leg"``), the lowest each sole corner may go on a detour
         of the move ``qa -> qb`` [m]: the lower of its two ends' heights and the floor's, less :data:`BELOW`."""
-        out = {}
-        for side in (s.removesuffix("_leg") for s in sides):
-            z = np.minimum(self.corners(qa, side)[:, 2], self.corners(qb, side)[:, 2])
-            out[side] = np.minimum(z, 0.0) - BELOW
-        return out
+        feet = tuple(s.removesuffix("_leg") for s in sides)
+        ca, cb = self.all_corners(qa, feet), self.all_corners(qb, feet)
+        return {side: np.minimum(np.minimum(ca[side][:, 2], cb[side][:, 2]), 0.0) - BELOW for side in feet}
 
     def above(self, Q: np.ndarray, bounds: Mapping[str, np.ndarray]) -> bool:
         """Whether at every configuration of ``Q (K, nq)`` each sole corner is at or above its bound."""
-        return all(np.all(self.corners(q, side)[:, 2] >= bound) for side, bound in bounds.items() for q in Q)
+        feet = tuple(bounds)
+        for q in Q:
+            corners = self.all_corners(q, feet)
+            if any(np.any(corners[side][:, 2] < bounds[side]) for side in feet):
+                return False
+        return True
 
 
 def densified(path: np.ndarray, step: float) -> np.ndarray:
