@@ -1,9 +1,14 @@
-"""Whole-body soles under the floor: the frames where a sole corner goes more than 1 mm into it, per robot.
+"""Whole-body soles and the floor: the frames where a sole corner goes more than 1 mm into it, per robot.
 
 Every clip (the bundled CMU clip and the Bandai gestures in ``../shared/data``, read in place; ``--split``) is
-retargeted whole-body (:class:`~kinretarget.body.retarget.WholeBodyRetargeter`); its report's soles
-(``report.feet.lowest``: per frame the height of each sole's lowest corner) give, per robot, the clips and
-frames with a corner more than ``--depth`` [mm] under the floor, and the deepest, with the worst clips.
+retargeted whole-body (:class:`~kinretarget.body.retarget.WholeBodyRetargeter`). Its report gives per frame
+the height of each sole's lowest corner (``report.feet.lowest``) and the base's raise (``report.raised``,
+:mod:`kinretarget.body.floor`: the base up where a sole would stay in the floor). Per robot the script
+prints the clips and frames with a corner more than ``--depth`` [mm] under the floor, the deepest, the worst
+clips; and the price of the raise: the stance frames whose sole is more than ``--float-height`` (5 mm, the
+library's ``FLOAT_HEIGHT``) over the floor
+(:meth:`~kinretarget.body.report.WholeBodyReport.floating`), the frames raised by more than 1 mm and the
+largest raise. It also runs on a checkout from before the raise (``PYTHONPATH``), whose raise is 0.
 
 Run: ``python benchmarks/bench_floor.py [--robots g1 talos romeo hoap] [--split all|eval|dev] [--depth 1]``.
 """
@@ -27,21 +32,35 @@ def main() -> None:
     parser.add_argument("--robots", nargs="+", default=["g1", "talos", "romeo", "hoap"])
     parser.add_argument("--split", choices=["all", "eval", "dev"], default="all")
     parser.add_argument("--depth", type=float, default=1.0, help="[mm] how deep a corner counts as under")
+    parser.add_argument(
+        "--float-height", type=float, default=5.0, help="[mm] (FLOAT_HEIGHT) a stance sole this high floats"
+    )
     args = parser.parse_args()
     demos = clips(args.split)
     print(f"machine: {machine()}; {len(demos)} clips, split {args.split}; corners more than {args.depth:g} mm under")
     for name in args.robots:
         retargeter = WholeBodyRetargeter(Retargeter(kr.load_robot(name), progress=False))
         rows = []
+        raised, top, floating = 0, 0.0, 0
         for demo in demos:
             _, report = retargeter.retarget(demo)
-            lowest = np.min(np.stack(list(report.feet.lowest.values())), axis=0)  # [m] per frame
+            soles = np.stack(list(report.feet.lowest.values()))  # [m] per sole and frame
+            lowest = soles.min(axis=0)
+            floating += int((np.stack(list(report.targets.stance.values())) & (soles > args.float_height / 1000)).sum())
+            raise_ = getattr(report, "raised", np.zeros(demo.n_frames))  # a checkout from before the raise
+            raised += int((raise_ > 1e-3).sum())
+            top = max(top, float(raise_.max(initial=0.0)))
             under = int((lowest < -args.depth / 1000).sum())
             if under:
                 rows.append((float(-lowest.min()) * 1000, Path(demo.source).stem, under, demo.n_frames))
         rows.sort(reverse=True)
         deepest = rows[0][0] if rows else 0.0
-        print(f"{name}: {len(rows)} clips, {sum(r[2] for r in rows)} frames; deepest {deepest:.1f} mm", flush=True)
+        print(
+            f"{name}: {len(rows)} clips, {sum(r[2] for r in rows)} frames under; deepest {deepest:.1f} mm; stance"
+            f" frames floating (> {args.float_height:g} mm) {floating}; base raised by more than 1 mm in"
+            f" {raised} frames, at most {1000 * top:.1f} mm",
+            flush=True,
+        )
         for depth, clip, under, frames in rows[:5]:
             print(f"  {depth:6.1f} mm  {clip}: {under} of {frames} frames")
 

@@ -19,7 +19,7 @@ import pytest
 import kinretarget as kr
 from kinretarget.body.feet import SOLE_TOLERANCE, Foot, robot_feet
 from kinretarget.body.limbs import whole_body_collision
-from kinretarget.body.report import WholeBodyReport
+from kinretarget.body.report import FLOAT_HEIGHT, WholeBodyReport
 from kinretarget.body.retarget import WholeBodyRetargeter
 from kinretarget.body.stance import phases
 from kinretarget.demonstration import KEYPOINTS, LEG_KEYPOINTS, Demonstration
@@ -122,6 +122,7 @@ def test_stance_ankles_stay_where_the_stance_began(name: str) -> None:
         np.testing.assert_allclose(p[lifted, :2], targets[lifted, :2], atol=1e-3)
 
 
+# no corner goes under (floor_raise lifts the base where one would); in stance the sole is on the floor within
 # the sole tolerance: the soles themselves are read to within SOLE_TOLERANCE (3 mm) of flat from the collision
 # meshes (feet.py), and a tilted swing foot is lifted for the demonstrator's foot heading while the robot's foot
 # turns with its own hip, which moves its lowest corner by a few tenths of a mm
@@ -131,7 +132,7 @@ def test_no_sole_corner_goes_below_the_floor(name: str) -> None:
     r = run(name)
     for side in SIDES:
         lowest = r.corners[side][:, :, 2].min(axis=1)
-        assert lowest.min() > -SOLE_TOLERANCE, (side, int(lowest.argmin()), lowest.min())
+        assert lowest.min() > -1e-9, (side, int(lowest.argmin()), lowest.min())  # the base raise's bound
         # in stance the sole is on the floor, not above it
         stance = r.report.targets.stance[side]
         assert np.abs(lowest[stance]).max() < SOLE_TOLERANCE, side
@@ -222,6 +223,11 @@ def test_report_figures_agree_with_forward_kinematics(name: str, tmp_path: Path)
     legs = np.concatenate([report.leg_status[s] for s in SIDES])
     assert summary["leg_share_held"] == pytest.approx(np.mean(legs & int(PoseStatus.HELD) != 0))
     assert summary["pelvis_lowered_mm"]["max"] == pytest.approx(1000.0 * targets.lowered.max())
+    assert summary["base_raised_mm"]["max"] == pytest.approx(1000.0 * report.raised.max(initial=0.0))
+    assert (report.raised >= 0).all() and report.raised.shape == (N_FRAMES,)
+    for side in SIDES:
+        up = targets.stance[side] & (r.corners[side][:, :, 2].min(axis=1) > FLOAT_HEIGHT)
+        assert summary["stance_floating"]["frames"][side] == int(up.sum())
     assert summary["scale"] == targets.scale and 0.1 < targets.scale < 1.2
     assert summary["arms"]["frames"] == N_FRAMES
     assert 0.0 <= summary["balance"]["supported"] <= 1.0

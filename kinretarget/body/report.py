@@ -23,9 +23,11 @@ if TYPE_CHECKING:
     from kinretarget.body.hands import HandReport
     from kinretarget.continuity import PlanReport
 
-__all__ = ["FootPaths", "WholeBodyReport", "foot_paths", "sole_paths"]
+__all__ = ["FLOAT_HEIGHT", "FootPaths", "WholeBodyReport", "foot_paths", "sole_paths"]
 
 _HELD, _ALTERNATIVE = int(PoseStatus.HELD), int(PoseStatus.ALTERNATIVE)
+#: A stance sole whose lowest corner is higher than this is counted as floating [m].
+FLOAT_HEIGHT = 0.005
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,8 @@ class WholeBodyReport:
         ankles_reverted: ``(T,)`` frames whose ankles were taken from a neighbour to stay free of collision.
         lifted: ``(T,)`` frames whose ankle was raised because an ankle limit left the sole tilted into the
             floor (a heel or toe lifts).
+        raised: ``(T,)`` how far the base was raised so that no sole is in the floor [m]
+            (:mod:`kinretarget.body.floor`; ``targets`` and ``feet`` include it).
         held: ``(T,)`` frames whose whole body held the previous valid frame's joints (the arms' and the
             legs' poses, valid each, collided with each other).
         invalid: ``(T,)`` frames found in self-collision (should be none): every frame under the legs'
@@ -97,6 +101,7 @@ class WholeBodyReport:
     ankle_error: dict[str, np.ndarray]
     ankles_reverted: np.ndarray
     lifted: np.ndarray
+    raised: np.ndarray
     held: np.ndarray
     invalid: np.ndarray
     feet: FootPaths
@@ -127,6 +132,11 @@ class WholeBodyReport:
         """The deepest a sole corner goes below the ground over the clip [m] (0 if never)."""
         return float(max(0.0, -min(float(v.min()) for v in self.feet.lowest.values())))
 
+    def floating(self, above: float = FLOAT_HEIGHT) -> dict[str, int]:
+        """Per foot, the stance frames whose sole's lowest corner is more than ``above`` [m] over the floor
+        (a stance foot the base raise lifted with it, or one its leg could not bring down)."""
+        return {side: int((s & (self.feet.lowest[side] > above)).sum()) for side, s in self.targets.stance.items()}
+
     def summary(self) -> dict[str, Any]:
         """The report's figures as plain numbers."""
         T = self.n_frames
@@ -141,6 +151,11 @@ class WholeBodyReport:
             "stance_share": {side: float(s.mean()) for side, s in self.targets.stance.items()},
             "skating_mm_per_stance_frame": {side: 1000.0 * v for side, v in self.skating().items()},
             "penetration_mm": 1000.0 * self.penetration(),
+            "base_raised_mm": {
+                "max": 1000.0 * float(self.raised.max(initial=0.0)),
+                "frames_over_1_mm": int((self.raised > 1e-3).sum()),  # below: the soles' own tolerance
+            },
+            "stance_floating": {"above_mm": 1000.0 * FLOAT_HEIGHT, "frames": self.floating()},
             "pelvis_lowered_mm": {
                 "max": 1000.0 * float(self.targets.lowered.max()),
                 "share": float((self.targets.lowered > 1e-6).mean()),

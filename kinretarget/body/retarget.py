@@ -14,7 +14,8 @@
    demonstrator's foot pitch in swing; a frame whose ankles made it collide takes the ankles of its
    nearest valid neighbour (flagged); one forward-kinematics pass of the legs
    (:func:`~kinretarget.body.ankles.ankle_geometry`) gives the ankles, the soles' floor test, the lifts
-   and the feet's paths of the report;
+   and the feet's paths of the report; where a sole is still in the floor the base goes up, and a leg
+   that would leave the floor reaches down (:mod:`kinretarget.body.floor`);
 4. the arms: :class:`~kinretarget.retarget.Retargeter` (grids, pose selection on the elbow circle,
    continuity) with the legs' final poses as the rest of the body, so that the arms are checked against
    the legs (with the arms' margin);
@@ -22,7 +23,9 @@
    previous valid frame's joints (flagged ``held``): none on the bundled clip. An arm that the first
    frame's legs put in collision (romeo's hanging hand in its thigh on some Bandai clips) starts from the
    smallest single-joint move that clears it; where a leg has no valid pose, the legs and the base hold
-   the last frame where both legs had one (:mod:`kinretarget.body.holds`).
+   the last frame where both legs had one (:mod:`kinretarget.body.holds`). Whatever sole these steps
+   left in the floor raises the base once more, the joints unchanged
+   (:func:`~kinretarget.body.floor.floor_raise`): no sole corner is below the floor in any frame.
 
 The legs are selected frame by frame: the lookahead plan of the arms (``continuity``) can be given, but
 on the legs it chose knee-backward branches on g1 (hip yaw to 2.4 rad) that the frame-by-frame selection
@@ -49,6 +52,7 @@ import pinocchio as pin
 from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, ankles_for, foot_placements
 from kinretarget.body.balance import balance
 from kinretarget.body.feet import Foot, robot_feet
+from kinretarget.body.floor import FLOOR_TOLERANCE, SoleFloor, floor_raise
 from kinretarget.body.hands import retarget_wrists
 from kinretarget.body.holds import arms_clear, hold_invalid, hold_lower_body
 from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view, track_batched
@@ -68,8 +72,7 @@ from kinretarget.trajectory import JointTrajectory
 __all__ = ["WholeBodyRetargeter"]
 
 _SIDES = ("left", "right")
-_FLOOR_TOLERANCE = 5e-4  # [m] how deep a sole corner may go before its ankle is raised
-_LIFT_ROUNDS = 6  # three left romeo's stance soles 1-2.5 mm under the floor where the shank turns as it rises
+_UP = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass
@@ -98,6 +101,7 @@ class WholeBodyRetargeter:
     _ankles: dict[str, AnkleChain] = field(init=False, repr=False)
     _soles: dict[str, np.ndarray] = field(init=False, repr=False)
     _data: pin.Data = field(init=False, repr=False)
+    _floor: SoleFloor = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.arms, Retargeter):
@@ -123,6 +127,7 @@ class WholeBodyRetargeter:
             for side in _SIDES
         }
         self._data = robot.model.createData()
+        self._floor = SoleFloor(robot, legs, self._ankles, self._feet, checker, self._data)
 
     @property
     def robot(self) -> Robot:
@@ -162,6 +167,10 @@ class WholeBodyRetargeter:
         targets, Q_selected, _ = hold_lower_body(targets, legs, robot)
         Q_legs, ankle_error, lifted, geometry = self._soles_on_floor(targets, Q_selected)
         reverted, legs_invalid = self._keep_valid(Q_legs, Q_selected)
+        # a sole still in the floor raises the base, and a leg it would lift off reaches down (body.floor)
+        normals = {side: _unit(targets.n_base_sole(side)) for side in _SIDES}
+        raised = self._floor.reach_down(Q_legs, geometry, targets.p_world_base[:, 2], normals, targets.time)
+        targets = replace(targets, p_world_base=targets.p_world_base + raised[:, None] * _UP)
         # the arms last, checked against the legs' final poses (arm-leg pairs at the arms' margin)
         q_start = arms_clear(self._checkers[0], Q_legs[0])
         lean = targets.lean  # a leaning chest: the arms are read in the frame that leans as the robot's does
@@ -178,6 +187,18 @@ class WholeBodyRetargeter:
             invalid[arm_held] |= self._checkers[0].in_collision_batch(Q[arm_held])
             self._clear_held(Q, invalid & arm_held & ~legs_invalid, invalid)
         held = hold_invalid(Q, invalid, robot.q_neutral)
+        feet = self._foot_paths(Q, Q_legs, geometry, targets)
+        # what the arms' and the held frames left in the floor: the base alone goes up, the joints (so the
+        # frames' validity) unchanged, the whole raise still within the raise speed
+        residual = np.maximum(0.0, -np.min(np.stack(list(feet.lowest.values())), axis=0))
+        total = floor_raise({"base": -(raised + residual)}, targets.time)
+        extra, raised = total - raised, total
+        if extra.any():
+            targets = replace(targets, p_world_base=targets.p_world_base + extra[:, None] * _UP)
+            feet = FootPaths(
+                {s: p + extra[:, None] * _UP for s, p in feet.p_world_sole.items()},
+                {s: low + extra for s, low in feet.lowest.items()},
+            )
         Q[:, :3] = targets.p_world_base
         Q[:, 3:7] = _quaternions(targets.R_world_base)
         seconds = _time.perf_counter() - t0
@@ -195,7 +216,8 @@ class WholeBodyRetargeter:
             lifted=lifted,
             held=held,
             invalid=invalid & ~held,
-            feet=self._foot_paths(Q, Q_legs, geometry, targets),
+            feet=feet,
+            raised=raised,
             seconds=seconds,
             balance=balance(self._robot, Q, targets.stance, self._feet),
             hands=hands,
@@ -253,56 +275,15 @@ class WholeBodyRetargeter:
         base_z = targets.p_world_base[:, 2]
         geometry = ankle_geometry(self._robot, self._ankles, Q, self._data)  # the one FK pass of both legs
         for side, chain in self._ankles.items():
-            normals = targets.n_base_sole(side)
-            normals /= np.linalg.norm(normals, axis=1)[:, None]
+            normals = _unit(targets.n_base_sole(side))
             solution = ankles_for(chain, geometry[side], normals)
             Q[:, chain.q_index] = solution.q
             error[side] = solution.error
-            tilted = np.flatnonzero(self._lowest(side, geometry[side], solution.q) + base_z < -_FLOOR_TOLERANCE)
+            tilted = np.flatnonzero(self._floor.lowest(side, geometry[side], solution.q) + base_z < -FLOOR_TOLERANCE)
             if tilted.size:
-                lifted[tilted] |= self._lift(side, Q, tilted, base_z, normals, geometry[side])
+                lifted[tilted] |= self._floor.lift(side, Q, tilted, base_z, normals, geometry[side])
                 error[side][tilted] = ankles_for(chain, geometry[side].rows(tilted), normals[tilted]).error
         return Q, error, lifted, geometry
-
-    def _lowest(self, side: str, g: AnkleGeometry, q: np.ndarray) -> np.ndarray:
-        """Per frame, the height ``(T,)`` [m] of the ``side`` sole's lowest corner (base frame) for the poses of
-        geometry ``g`` at ankle angles ``q (T, 2)``."""
-        R, p = foot_placements(g, q)
-        lowest: np.ndarray = sole_paths({side: self._feet[side]}, {side: R}, {side: p}).lowest[side]
-        return lowest
-
-    def _lift(
-        self, side: str, Q: np.ndarray, frames: np.ndarray, base_z: np.ndarray, normals: np.ndarray, g: AnkleGeometry
-    ) -> np.ndarray:
-        """Frames whose tilted sole goes into the floor: the ankle raised until the lowest corner is on it
-        (the heel or the toe lifts, as a person's does), the leg re-solved with its swivel, kept if valid;
-        ``Q`` and the geometry ``g`` in place, all frames at once. Returns which of ``frames`` were lifted."""
-        leg, chain = self._selector.robot.arms[side], self._ankles[side]
-        out = np.zeros(frames.size, dtype=bool)
-        active = np.arange(frames.size)  # the frames still going down, as indices of ``frames``
-        for _ in range(_LIFT_ROUNDS):  # the shank turns a little as the ankle rises: a few rounds settle it
-            t = frames[active]
-            low = self._lowest(side, g.rows(t), Q[t][:, chain.q_index]) + base_z[t]
-            down = low <= -_FLOOR_TOLERANCE
-            active, t, low = active[down], t[down], low[down]
-            if not active.size:
-                break
-            q_leg = np.ascontiguousarray(Q[t][:, leg.q_index])
-            ankle, _ = leg.forward_fast(q_leg)
-            ankle[:, 0] -= low - _FLOOR_TOLERANCE  # chain +x is the world's up; a hair above the floor
-            solution = leg.solve(ankle, previous=q_leg)
-            candidate = Q[t]
-            candidate[:, leg.q_index] = solution.q
-            g_new = ankle_geometry(self._robot, {side: chain}, candidate, self._data)[side]
-            candidate[:, chain.q_index] = ankles_for(chain, g_new, normals[t], continuous=False).q
-            ok = np.flatnonzero(np.asarray(solution.status) == 0)
-            if ok.size:
-                ok = ok[~self._checkers[1].in_collision_batch(candidate[ok])]
-            Q[t[ok]] = candidate[ok]
-            g.put(t[ok], g_new.rows(ok))
-            out[active[ok]] = True
-            active = active[ok]
-        return out
 
     def _foot_paths(
         self, Q: np.ndarray, Q_legs: np.ndarray, geometry: dict[str, AnkleGeometry], targets: BodyTargets
@@ -375,6 +356,12 @@ def _soles(robot: Robot, feet: dict[str, Foot]) -> dict[str, np.ndarray]:
     for side, foot in feet.items():
         M = data.oMf[foot.frame_id]
         out[side] = foot.p_foot_sole @ M.rotation.T + M.translation - data.oMf[foot.ankle_frame_id].translation
+    return out
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v (T, 3)`` scaled to unit length."""
+    out: np.ndarray = v / np.linalg.norm(v, axis=1)[:, None]
     return out
 
 

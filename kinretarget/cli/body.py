@@ -63,11 +63,16 @@ def _summary_lines(report: WholeBodyReport) -> list[str]:
     s = report.summary()
     skate = ", ".join(f"{side} {v:.2f}" for side, v in s["skating_mm_per_stance_frame"].items())
     stance = ", ".join(f"{side} {v:.0%}" for side, v in s["stance_share"].items())
+    raised = s["base_raised_mm"]
+    floating = ", ".join(f"{side} {v}" for side, v in s["stance_floating"]["frames"].items())
     lines = [
         f"whole body in {report.seconds:.2f} s ({report.frames_per_second:,.0f} frames/s): scale {s['scale']:.3f}, "
         f"stance {stance}; frames in self-collision {s['invalid_frames']}, held {s['held_frames']}",
         f"feet: skating {skate} mm per stance frame, deepest below the floor {s['penetration_mm']:.1f} mm; pelvis "
         f"lowered in {s['pelvis_lowered_mm']['share']:.0%} of frames (at most {s['pelvis_lowered_mm']['max']:.0f} mm)",
+        f"floor: base raised by over 1 mm in {raised['frames_over_1_mm']} frames (at most {raised['max']:.0f} mm) "
+        f"so that no sole goes in; stance frames with the sole over {s['stance_floating']['above_mm']:.0f} mm up: "
+        f"{floating}",
         f"legs: alternatives on the knee circle {s['leg_share_alternative']:.1%}, held {s['leg_share_held']:.1%}",
     ]
     if "balance" in s:
