@@ -31,7 +31,11 @@ baseline does not use stance):
 - speed: frames per second of the retargeting calls only (robot loading, building the retargeters, the
   checkers and the warm-up are excluded): ours ``WholeBodyRetargeter.retarget`` (its report included), mink
   ``human_targets`` plus ``MinkWholeBody.solve``; and the ratio fps(ours) / fps(mink) (goal: ours >= 500 fps
-  and >= 10x the baseline).
+  and >= 10x the baseline);
+- the guarantee's least cost: one batched check of every frame ours returns, with ours' own checkers
+  (``WholeBodyRetargeter.in_collision``, timed apart from the retargeting), as frames checked per second;
+  ``checked fps / mink fps`` caps the ratio of any retargeter that checks each frame it returns once with
+  these checkers (it does not count choosing the poses, the moves, the ankles or the report).
 
 Figures are pooled over the clips of each part: the CMU clip; Bandai development (takes 001-002, the takes
 the project develops on; all of dataset-1 is take 001-002) and Bandai evaluation (take 003: dataset-2 only).
@@ -155,6 +159,7 @@ class Run:
     Q: np.ndarray
     seconds: float
     core_seconds: float
+    check_seconds: float = math.nan  # ours: one batched check of every returned frame with ours' checkers
 
 
 def build(name: str) -> Methods:
@@ -185,7 +190,10 @@ def run_ours(m: Methods, demo: Demonstration) -> tuple[Run, WholeBodyReport]:
     t0 = time.perf_counter()
     trajectory, report = m.ours.retarget(demo)
     Q = trajectory.configurations(m.robot)
-    return Run(Q, time.perf_counter() - t0, report.seconds), report
+    seconds = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    m.ours.in_collision(Q)  # the least the guarantee costs: certifying the frames, not choosing them
+    return Run(Q, seconds, report.seconds, time.perf_counter() - t1), report
 
 
 def run_mink(m: Methods, demo: Demonstration) -> tuple[Run, WholeBodyTargets]:
@@ -202,7 +210,12 @@ def run_both(m: Methods, demo: Demonstration, repeats: int) -> tuple[Run, WholeB
     mink, targets = run_mink(m, demo)
     for _ in range(repeats - 1):
         again, _ = run_ours(m, demo)
-        ours = Run(ours.Q, min(ours.seconds, again.seconds), min(ours.core_seconds, again.core_seconds))
+        ours = Run(
+            ours.Q,
+            min(ours.seconds, again.seconds),
+            min(ours.core_seconds, again.core_seconds),
+            min(ours.check_seconds, again.check_seconds),
+        )
         again, _ = run_mink(m, demo)
         mink = Run(mink.Q, min(mink.seconds, again.seconds), min(mink.core_seconds, again.core_seconds))
     return ours, report, mink, targets
@@ -312,6 +325,7 @@ def measure_clip(m: Methods, clip: Clip, repeats: int) -> dict[str, Any]:
     out["ours"]["own_penetration_mm"] = float(own["penetration_mm"])
     out["ours"]["held_frames"] = float(own["held_frames"])
     out["ours"]["leg_scale"] = float(report.targets.scale)
+    out["ours"]["check_seconds"] = ours.check_seconds
     out["mink"] = measure(m, mink, stance, dt, mt.position_targets())
     out["mink"]["stance_agreement"] = float(np.mean(mt.stance == stance))
     out["mink"]["leg_scale"] = float(mt.leg_scale)
@@ -350,6 +364,8 @@ def pool(rows: list[dict[str, float]]) -> dict[str, float]:
             out[f"{limb}_error_max_m"] = max(r[f"{side}_{limb}_error_max_m"] for r in rows for side in SIDES)
     seconds, core = sum(r["seconds"] for r in rows), sum(r["core_seconds"] for r in rows)
     out["seconds"], out["fps"], out["core_fps"] = seconds, out["frames"] / seconds, out["frames"] / core
+    if "check_seconds" in rows[0]:
+        out["check_fps"] = out["frames"] / sum(r["check_seconds"] for r in rows)
     return out
 
 
@@ -373,6 +389,7 @@ ROWS = (
     ("max joint speed / URDF limit", "speed_ratio_max", 1.0, "{:.2f}"),
     ("moves over a speed limit [%]", "speed_over_limit_moves_share", 100.0, "{:.2f}"),
     ("frames per second", "fps", 1.0, "{:.0f}"),
+    ("frames checked per second (ours' checkers)", "check_fps", 1.0, "{:.0f}"),
 )
 
 
@@ -393,6 +410,9 @@ def table(name: str, pooled: dict[str, dict[str, dict[str, float]]]) -> list[str
         lines.append(f"{label:38}" + "".join(cells))
     ratio = "".join(f"{pooled[p]['ours']['fps'] / pooled[p]['mink']['fps']:>21.1f}x" for p in parts)
     lines.append(f"{'fps ratio ours / mink':38}" + ratio)
+    # a retargeter that checks each frame it returns once, with these checkers, is at most this fast
+    cap = "".join(f"{pooled[p]['ours']['check_fps'] / pooled[p]['mink']['fps']:>21.1f}x" for p in parts)
+    lines.append(f"{'ratio cap: checked fps / mink fps':38}" + cap)
     return lines
 
 

@@ -8,7 +8,7 @@ arm's pairs; :class:`LateChecker` defers the exact-mesh pairs, with the distance
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Collection, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import coal
@@ -78,7 +78,10 @@ class PairChecker:
 
     ``late`` pairs (exact meshes among hulls: ~100 us each near contact, against ~1 us for a hull pair) are
     tested in the yes/no checks only where the other pairs found nothing: most colliding configurations are
-    then decided without them (PR2: 1.5-1.9x fewer microseconds per configuration).
+    then decided without them (PR2: 1.5-1.9x fewer microseconds per configuration). Each comes with the
+    convex hulls of its two meshes, tested first: where the hulls are apart by the margin, so are the
+    meshes (g1's arm query: 34 -> 2x us per configuration, its one late pair 14 -> 1 us where the hulls are
+    apart).
     """
 
     def __init__(
@@ -88,9 +91,11 @@ class PairChecker:
         margin: float,
         broadphase: bool,
         pair_margins: Mapping[CollisionPair, float] | None = None,
-        late: Collection[CollisionPair] = (),
+        late: Mapping[CollisionPair, tuple[pin.GeometryObject, pin.GeometryObject] | None] | None = None,
     ) -> None:
-        """``margin`` [m] for every pair but those of ``pair_margins`` (smaller ones, near at neutral)."""
+        """``margin`` [m] for every pair but those of ``pair_margins`` (smaller ones, near at neutral); ``late``:
+        the pairs deferred, each with the hulls containing its two geometries (``None``: none)."""
+        late = dict(late or {})
         self.model = model
         self.data = model.createData()
         self.geom_model = pin.GeometryModel()
@@ -106,7 +111,7 @@ class PairChecker:
             self.pairs.append(pair)
         own = pair_margins or {}
         self.margins = [float(own.get(p, margin)) for p in self.pairs]
-        self._built = (list(pairs), dict(own), set(late))  # what :meth:`subset` builds from
+        self._built = (list(pairs), dict(own), late)  # what :meth:`subset` builds from
         self.geom_data = self._new_geom_data()
         self.margin = margin
         self._manager: pin.BroadPhaseManager_DynamicAABBTreeCollisionManager | None = None
@@ -123,7 +128,7 @@ class PairChecker:
             last = [t for t in pairs if t[0] in late]
             self._stages = (
                 PairChecker(model, first, margin, broadphase, pair_margins),
-                LateChecker(model, last, margin, own),
+                LateChecker(model, last, margin, own, late),
             )
 
     def subset(self, keep: Callable[[CollisionPair], bool]) -> PairChecker:
@@ -131,7 +136,7 @@ class PairChecker:
         triples, own, late = self._built
         mine = [t for t in triples if keep(t[0])]
         return PairChecker(
-            self.model, mine, self.margin, broadphase_pays(mine), own, [p for p, *_ in mine if p in late]
+            self.model, mine, self.margin, broadphase_pays(mine), own, {p: late[p] for p, *_ in mine if p in late}
         )
 
     def _new_geom_data(self) -> pin.GeometryData:
@@ -179,8 +184,10 @@ class PairChecker:
 
 
 class LateChecker:
-    """The exact-mesh pairs of a staged check, one by one; in batches each is skipped where its clearance
-    table (:class:`kinretarget.clearance.PairTable`) proves it free. Same answers as checking them all."""
+    """The exact-mesh pairs of a staged check, one by one, each after its hulls: where the hulls are apart
+    (by the pair's margin) the meshes they contain are too, and in batches a pair is also skipped where its
+    clearance table (:class:`kinretarget.clearance.PairTable`) proves it free. Same answers as checking the
+    meshes alone."""
 
     def __init__(
         self,
@@ -188,22 +195,32 @@ class LateChecker:
         pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]],
         margin: float,
         pair_margins: Mapping[CollisionPair, float],
+        hulls: Mapping[CollisionPair, tuple[pin.GeometryObject, pin.GeometryObject] | None],
     ) -> None:
         self.pairs = [p for p, _, _ in pairs]
         self._exact = [PairChecker(model, [t], margin, False, pair_margins) for t in pairs]
+        self._hulls = [
+            PairChecker(model, [(p, *h)], margin, False, pair_margins) if (h := hulls.get(p)) is not None else None
+            for p, _, _ in pairs
+        ]
         self.tables = [PairTable.build(model, a, b, float(pair_margins.get(p, margin))) for p, a, b in pairs]
 
     def in_collision(self, q: np.ndarray) -> bool:
         # one configuration at a time the tables do not pay: numpy's per-call overhead (~30 us) and the nodes
         # a scattered sequence fills cost more than the exact checks they spare (iCub: 622 against 115 us)
-        return any(exact.in_collision(q) for exact in self._exact)
+        for hull, exact in zip(self._hulls, self._exact, strict=True):
+            if (hull is None or hull.in_collision(q)) and exact.in_collision(q):
+                return True
+        return False
 
     def in_collision_batch(self, Q: np.ndarray, threads: int) -> np.ndarray:
         hit = np.zeros(Q.shape[0], dtype=bool)
-        for table, exact in zip(self.tables, self._exact, strict=True):
+        for table, hull, exact in zip(self.tables, self._hulls, self._exact, strict=True):
             rows = np.flatnonzero(~hit)
             if table is not None and rows.size:
                 rows = rows[~table.certified_free(Q[rows])]
+            if hull is not None and rows.size:
+                rows = rows[hull.in_collision_batch(np.ascontiguousarray(Q[rows]), threads)]
             if rows.size:
                 hit[rows] = exact.in_collision_batch(np.ascontiguousarray(Q[rows]), threads)
         return hit

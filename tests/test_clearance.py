@@ -117,6 +117,28 @@ def test_pr2_staged_tabled_checks_answer_as_every_pair_tested(pr2: tuple[kr.Robo
         assert np.array_equal(singles, expected[:100])
 
 
+@pytest.mark.parametrize("name", ["pr2", "g1"])
+def test_hulls_never_hide_a_mesh_contact_and_spare_exact_checks_on_g1(
+    name: str, pr2: tuple[kr.Robot, SelfCollision], robots: dict[str, kr.Robot]
+) -> None:
+    robot, checker = pr2 if name == "pr2" else (robots["g1"], SelfCollision.build(robots["g1"]))
+    stages = checker._checkers["left"]._stages
+    assert stages is not None, "the checker must keep exact-mesh pairs for last"
+    late = stages[1]
+    Q = arm_configurations(robot, "left", 1500, seed=6)
+    contacts = 0
+    for hull, exact in zip(late._hulls, late._exact, strict=True):
+        assert hull is not None, f"every {name} mesh of a late pair has a hull"
+        hull_hit = hull.in_collision_batch(Q, 1)
+        mesh_hit = np.array([exact.in_collision(q) for q in Q])
+        contacts += int(mesh_hit.sum())
+        assert not (mesh_hit & ~hull_hit).any(), "the hulls contain the meshes: a mesh contact is a hull contact"
+        assert np.array_equal([hull.in_collision(q) for q in Q[:50]], hull_hit[:50])
+        if name == "g1":  # its shoulder roll link's hull is off the torso's in over half of the arm's range
+            assert (~hull_hit).mean() > 0.5
+    assert contacts >= 10, "the sample must hold mesh contacts for this to test anything"
+
+
 def test_pr2_tables_prove_most_free_configurations_and_never_a_colliding_one(
     pr2: tuple[kr.Robot, SelfCollision],
 ) -> None:
