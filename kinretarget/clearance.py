@@ -27,7 +27,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["PairTable", "shape_points"]
+__all__ = ["PairTable", "object_points", "shape_points"]
 
 _EPS = 1e-5  # [m] a certified pair is at least this far beyond its margin (coal's own tolerances)
 _SLACK = 2e-3  # [m] at most this displacement per joint between a configuration and its node
@@ -76,7 +76,7 @@ class _Axis:
     rate: float  # R_j: largest displacement of a link point relative to the other link [m per unit]
 
 
-def _points(obj: pin.GeometryObject) -> tuple[np.ndarray, float] | None:
+def object_points(obj: pin.GeometryObject) -> tuple[np.ndarray, float] | None:
     """Points of ``obj`` in its parent joint's frame ``(n, 3)`` [m] and a pad [m]: every point of the shape
     is within the pad of the points' hull. ``None`` for shapes without either (a half-space, ...)."""
     pad = 0.0
@@ -258,7 +258,7 @@ class PairTable:
         path = sorted((set(model.supports[ja]) ^ set(model.supports[jb])) - {0})
         if not path or len(path) > _MAX_JOINTS:
             return None
-        shape_a, shape_b = _points(obj_a), _points(obj_b)
+        shape_a, shape_b = object_points(obj_a), object_points(obj_b)
         if shape_a is None or shape_b is None:
             return None
         shapes = {ja: shape_a, jb: shape_b}

@@ -132,6 +132,38 @@ def test_soles_match_the_urdf_geometry(legged: dict) -> None:
         assert abs(z - data.oMf[robot.frame_id(sole_frame)].translation[2]) < slack
 
 
+@pytest.mark.parametrize("name", LEGGED)
+def test_the_foot_s_lowest_point_is_its_geometry_s_however_it_turns(legged: dict, name: str) -> None:
+    """Foot.lowest against the collision geometry placed by Pinocchio: every mesh vertex (talos, romeo),
+    a sphere's centre less its radius (g1), a box's corners (hoap), over random turns of the foot."""
+    robot, feet = legged[name]
+    foot = feet["left"]
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, robot.q_neutral)
+    T_world_foot = data.oMf[foot.frame_id]
+    joint = model.frames[foot.frame_id].parentJoint
+    objects = [o for o in robot.collision_model.geometryObjects if o.parentJoint == joint]
+    rng = np.random.default_rng(7)
+    R = np.stack([pin.exp3(rng.normal(scale=0.6, size=3)) for _ in range(40)])
+    p = rng.normal(scale=0.1, size=(40, 3))
+    lowest = foot.lowest(R, p)
+    for t in range(40):
+        T = pin.SE3(R[t], p[t]) * T_world_foot.inverse()  # moves the foot frame from neutral to (R, p)
+        z = []
+        for o in objects:
+            M = T * data.oMi[o.parentJoint] * o.placement
+            g = o.geometry
+            if isinstance(g, coal.BVHModelBase):
+                z.append(float((np.asarray(g.vertices()) @ M.rotation.T + M.translation)[:, 2].min()))
+            elif isinstance(g, coal.Sphere):
+                z.append(float(M.translation[2] - g.radius))
+            elif isinstance(g, coal.Box):
+                corners = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * g.halfSide
+                z.append(float((corners @ M.rotation.T + M.translation)[:, 2].min()))
+        assert z, "the foot must carry a mesh, a sphere or a box for this to test anything"
+        assert lowest[t] == pytest.approx(min(z), abs=1e-9), t
+
+
 def _geometry(robot: kr.Robot, side: str, shape: coal.CollisionGeometry, placement: pin.SE3, k: int = 0):
     frame_id = robot.frame_id(robot.spec.legs[side].foot_frame)
     joint = robot.model.frames[frame_id].parentJoint

@@ -59,6 +59,7 @@ class Run(NamedTuple):
     hip: dict[str, np.ndarray]  # (T, 3) the legs' hip centres
     corners: dict[str, np.ndarray]  # (T, k, 3) sole corners
     centre: dict[str, np.ndarray]  # (T, 3) sole centres
+    lowest: dict[str, np.ndarray]  # (T,) the lowest point of each foot's collision geometry
     R_base: np.ndarray  # (T, 3, 3)
 
 
@@ -76,6 +77,7 @@ def run(name: str) -> Run:
     hip = {s: np.empty((T, 3)) for s in SIDES}
     corners = {s: np.empty((T, len(feet[s].p_foot_sole), 3)) for s in SIDES}
     centre = {s: np.empty((T, 3)) for s in SIDES}
+    lowest = {s: np.empty(T) for s in SIDES}
     R_base = np.empty((T, 3, 3))
     for t in range(T):
         pin.framesForwardKinematics(model, data, Q[t])
@@ -89,7 +91,9 @@ def run(name: str) -> Run:
             hip[s][t] = M_base.act(leg.shoulder)
             corners[s][t] = foot.p_world_sole(M_foot)
             centre[s][t] = M_foot.act(foot.p_foot_sole_centre)
-    return Run(trajectory, report, Q, feet, ankle, knee, hip, corners, centre, R_base)
+            points = foot.p_foot_points @ M_foot.rotation.T + M_foot.translation
+            lowest[s][t] = float((points[:, 2] - foot.pads).min())
+    return Run(trajectory, report, Q, feet, ankle, knee, hip, corners, centre, lowest, R_base)
 
 
 def _stance_phases(r: Run, side: str) -> list[tuple[int, int]]:
@@ -122,7 +126,7 @@ def test_stance_ankles_stay_where_the_stance_began(name: str) -> None:
         np.testing.assert_allclose(p[lifted, :2], targets[lifted, :2], atol=1e-3)
 
 
-# no corner goes under (floor_raise lifts the base where one would); in stance the sole is on the floor within
+# no point of a foot goes under (floor_raise lifts the base where one would); in stance the sole is on the floor within
 # the sole tolerance: the soles themselves are read to within SOLE_TOLERANCE (3 mm) of flat from the collision
 # meshes (feet.py), and a tilted swing foot is lifted for the demonstrator's foot heading while the robot's foot
 # turns with its own hip, which moves its lowest corner by a few tenths of a mm
@@ -131,8 +135,8 @@ def test_stance_ankles_stay_where_the_stance_began(name: str) -> None:
 def test_no_sole_corner_goes_below_the_floor(name: str) -> None:
     r = run(name)
     for side in SIDES:
+        assert r.lowest[side].min() > -1e-9, side  # no point of the foot's geometry: the base raise's bound
         lowest = r.corners[side][:, :, 2].min(axis=1)
-        assert lowest.min() > -1e-9, (side, int(lowest.argmin()), lowest.min())  # the base raise's bound
         # in stance the sole is on the floor, not above it
         stance = r.report.targets.stance[side]
         assert np.abs(lowest[stance]).max() < SOLE_TOLERANCE, side
@@ -216,8 +220,8 @@ def test_report_figures_agree_with_forward_kinematics(name: str, tmp_path: Path)
         assert summary["skating_mm_per_stance_frame"][side] == pytest.approx(1000.0 * step[both].mean(), abs=1e-6)
         assert summary["stance_share"][side] == pytest.approx(stance.mean())
         np.testing.assert_allclose(report.feet.p_world_sole[side], r.centre[side], atol=1e-9)
-        np.testing.assert_allclose(report.feet.lowest[side], r.corners[side][:, :, 2].min(axis=1), atol=1e-9)
-    deepest = min(float(r.corners[s][:, :, 2].min()) for s in SIDES)
+        np.testing.assert_allclose(report.feet.lowest[side], r.lowest[side], atol=1e-9)
+    deepest = min(float(r.lowest[s].min()) for s in SIDES)
     assert summary["penetration_mm"] == pytest.approx(1000.0 * max(0.0, -deepest), abs=1e-6)
     assert summary["invalid_frames"] == 0 and summary["held_frames"] == int(report.held.sum())
     legs = np.concatenate([report.leg_status[s] for s in SIDES])
@@ -226,7 +230,7 @@ def test_report_figures_agree_with_forward_kinematics(name: str, tmp_path: Path)
     assert summary["base_raised_mm"]["max"] == pytest.approx(1000.0 * report.raised.max(initial=0.0))
     assert (report.raised >= 0).all() and report.raised.shape == (N_FRAMES,)
     for side in SIDES:
-        up = targets.stance[side] & (r.corners[side][:, :, 2].min(axis=1) > FLOAT_HEIGHT)
+        up = targets.stance[side] & (r.lowest[side] > FLOAT_HEIGHT)
         assert summary["stance_floating"]["frames"][side] == int(up.sum())
     assert summary["scale"] == targets.scale and 0.1 < targets.scale < 1.2
     assert summary["arms"]["frames"] == N_FRAMES

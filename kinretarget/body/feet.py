@@ -18,11 +18,13 @@ Curved surfaces count their lowest points only, so that a rounded sole is not wi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import contextlib
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
+from kinretarget.clearance import object_points
 from kinretarget.errors import InvalidInputError, RobotModelError
 from kinretarget.robots import Robot
 
@@ -49,6 +51,11 @@ class Foot:
             seen from above at the neutral posture; they lie in the sole plane.
         ankle_height: [m] height of the ankle frame's origin above the sole plane at the neutral posture.
         p_foot_sole_centre: ``(3,)`` the polygon's centroid (of its area) in the foot frame [m].
+        p_foot_points: ``(m, 3)`` points of the foot's whole collision geometry in the foot frame [m] (each
+            mesh's convex hull vertices, a box's corners, a sphere's or capsule's centres), which, each
+            grown by its pad, contain that geometry: its lowest point, however the foot turns, is that of
+            :meth:`lowest`.
+        pads: ``(m,)`` each point's pad [m] (a sphere's or capsule's radius, else 0).
     """
 
     side: str
@@ -58,12 +65,26 @@ class Foot:
     p_foot_sole: np.ndarray
     ankle_height: float
     p_foot_sole_centre: np.ndarray
+    p_foot_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    pads: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def size(self) -> tuple[float, float]:
         """The sole's extent along the foot frame's x (length) and y (width) [m]."""
         extent = self.p_foot_sole.max(axis=0) - self.p_foot_sole.min(axis=0)
         return float(extent[0]), float(extent[1])
+
+    def lowest(self, R_world_foot: np.ndarray, p_world_foot: np.ndarray) -> np.ndarray:
+        """Per placement of the foot frame (``R (T, 3, 3)``, ``p (T, 3)`` [m]), the height ``(T,)`` [m] of the
+        lowest point of the foot's collision geometry (of its sole's corners for a foot built without
+        :attr:`p_foot_points`: they lie in the sole plane, up to ``SOLE_TOLERANCE`` below the geometry)."""
+        z_axis = R_world_foot[:, 2, :]  # each point's height is the frame's z row applied to it
+        if len(self.pads):
+            z = (np.einsum("tj,kj->tk", z_axis, self.p_foot_points) - self.pads).min(axis=1)
+        else:
+            z = np.einsum("tj,kj->tk", z_axis, self.p_foot_sole).min(axis=1)
+        out: np.ndarray = z + p_world_foot[:, 2]
+        return out
 
     def p_world_sole(self, T_world_foot: pin.SE3) -> np.ndarray:
         """The sole's corners ``(k, 3)`` in the world [m] for the foot frame's placement ``T_world_foot``."""
@@ -138,9 +159,35 @@ def _foot(robot: Robot, data: pin.Data, side: str, frame: str, ankle_frame: str,
         )
     p_foot_sole = in_foot(corners)
     centre = in_foot(_centroid(corners)[None, :])[0]
-    for a in (p_foot_sole, centre):
+    points, pads = _hull_points(geoms, data, T_world_foot)
+    for a in (p_foot_sole, centre, points, pads):
         a.setflags(write=False)
-    return Foot(side, frame, frame_id, ankle_id, p_foot_sole, ankle_height, centre)
+    return Foot(side, frame, frame_id, ankle_id, p_foot_sole, ankle_height, centre, points, pads)
+
+
+def _hull_points(
+    geoms: list[pin.GeometryObject], data: pin.Data, T_world_foot: pin.SE3
+) -> tuple[np.ndarray, np.ndarray]:
+    """The foot frame's points ``(m, 3)`` and pads ``(m,)`` [m] of ``geoms`` (:attr:`Foot.p_foot_points`);
+    a shape without a finite point set (a half-space) is left out: its sole points still bound it."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    T_foot_world = T_world_foot.inverse()
+    points, pads = [], []
+    for g in geoms:
+        found = object_points(g)
+        if found is None:
+            continue
+        local, pad = found
+        if len(local) > 16:  # a mesh: its lowest point is a vertex of its hull
+            with contextlib.suppress(QhullError, ValueError):  # flat or degenerate: keep every point
+                local = local[ConvexHull(local).vertices]
+        T_foot_joint = T_foot_world * data.oMi[g.parentJoint]
+        points.append(local @ T_foot_joint.rotation.T + T_foot_joint.translation)
+        pads.append(np.full(len(local), pad))
+    if not points:
+        return np.zeros((0, 3)), np.zeros(0)
+    return np.concatenate(points), np.concatenate(pads)
 
 
 def _foot_geometry(robot: Robot, frame_id: int) -> list[pin.GeometryObject]:

@@ -36,7 +36,8 @@ class FootPaths:
 
     Attributes:
         p_world_sole: per side ``(T, 3)`` the sole's centre [m].
-        lowest: per side ``(T,)`` the height of the sole's lowest corner [m] (below 0: in the ground).
+        lowest: per side ``(T,)`` the height of the foot's lowest point [m], its whole collision geometry
+            (:meth:`~kinretarget.body.feet.Foot.lowest`; below 0: in the ground).
     """
 
     p_world_sole: dict[str, np.ndarray]
@@ -61,8 +62,7 @@ def sole_paths(feet: Mapping[str, Foot], R: Mapping[str, np.ndarray], p: Mapping
     """The soles of ``feet`` given per side the foot frame's placements ``R (T, 3, 3)``, ``p (T, 3)`` [m]."""
     centre, lowest = {}, {}
     for side, foot in feet.items():
-        z = np.einsum("tj,kj->tk", R[side][:, 2, :], foot.p_foot_sole) + p[side][:, 2:3]  # corners' heights
-        lowest[side] = z.min(axis=1)
+        lowest[side] = foot.lowest(R[side], p[side])
         centre[side] = R[side] @ foot.p_foot_sole_centre + p[side]
     return FootPaths(centre, lowest)
 
