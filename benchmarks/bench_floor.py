@@ -1,10 +1,10 @@
-"""Whole-body soles and the floor: the frames where a sole corner goes more than 1 mm into it, per robot.
+"""Whole-body feet and the floor: the frames where a foot goes more than 1 mm into it, per robot.
 
 Every clip (the bundled CMU clip and the Bandai gestures in ``../shared/data``, read in place; ``--split``) is
 retargeted whole-body (:class:`~kinretarget.body.retarget.WholeBodyRetargeter`). Its report gives per frame
-the height of each sole's lowest corner (``report.feet.lowest``) and the base's raise (``report.raised``,
+the height of each foot's lowest point (``report.feet.lowest``: its whole collision geometry) and the base's raise (``report.raised``,
 :mod:`kinretarget.body.floor`: the base up where a sole would stay in the floor). Per robot the script
-prints the clips and frames with a corner more than ``--depth`` [mm] under the floor, the deepest, the worst
+prints the clips and frames with a foot more than ``--depth`` [mm] under the floor, the deepest, the worst
 clips; and the price of the raise: the stance frames whose sole is more than ``--float-height`` (5 mm, the
 library's ``FLOAT_HEIGHT``) over the floor
 (:meth:`~kinretarget.body.report.WholeBodyReport.floating`), the frames raised by more than 1 mm and the
@@ -31,13 +31,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", nargs="+", default=["g1", "talos", "romeo", "hoap"])
     parser.add_argument("--split", choices=["all", "eval", "dev"], default="all")
-    parser.add_argument("--depth", type=float, default=1.0, help="[mm] how deep a corner counts as under")
+    parser.add_argument("--depth", type=float, default=1.0, help="[mm] how deep a foot counts as under")
     parser.add_argument(
         "--float-height", type=float, default=5.0, help="[mm] (FLOAT_HEIGHT) a stance sole this high floats"
     )
     args = parser.parse_args()
     demos = clips(args.split)
-    print(f"machine: {machine()}; {len(demos)} clips, split {args.split}; corners more than {args.depth:g} mm under")
+    print(f"machine: {machine()}; {len(demos)} clips, split {args.split}; feet more than {args.depth:g} mm under")
     for name in args.robots:
         retargeter = WholeBodyRetargeter(Retargeter(kr.load_robot(name), progress=False))
         rows = []
