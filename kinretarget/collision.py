@@ -179,13 +179,9 @@ class SelfCollision:
         checkers: dict[str, PairChecker] = {}
         for side in [*robot.arms, BOTH]:
             mine = [triple(p) for p in kept if side == BOTH or side in (arm_of[p.geom_a], arm_of[p.geom_b])]
-            hulls = shape_objects.get(Shapes.CONVEX, {})
-            late = {  # the exact meshes among coarser shapes, each with its hulls (where qhull gave them) first
-                p: (hulls[p.geom_a], hulls[p.geom_b]) if p.geom_a in hulls and p.geom_b in hulls else None
-                for p, *_ in mine
-                if choice[p] is Shapes.MESH and shapes is not Shapes.MESH
-            }
-            checkers[side] = PairChecker(model, mine, margin, broadphase_pays(mine), pair_margins, late)
+            late = [p for p, *_ in mine if choice[p] is Shapes.MESH and shapes is not Shapes.MESH]
+            hulls = shape_objects.get(Shapes.CONVEX)  # a late mesh pair's hulls are tested before it
+            checkers[side] = PairChecker(model, mine, margin, broadphase_pays(mine), pair_margins, late, hulls)
         return cls(robot, shapes, margin, checkers, notes, removed, fallback, pair_margins)
 
     # -- queries ----------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ arm's pairs; :class:`LateChecker` defers the exact-mesh pairs, with the distance
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 import coal
@@ -91,11 +91,13 @@ class PairChecker:
         margin: float,
         broadphase: bool,
         pair_margins: Mapping[CollisionPair, float] | None = None,
-        late: Mapping[CollisionPair, tuple[pin.GeometryObject, pin.GeometryObject] | None] | None = None,
+        late: Collection[CollisionPair] = (),
+        hulls: Mapping[int, pin.GeometryObject] | None = None,
     ) -> None:
         """``margin`` [m] for every pair but those of ``pair_margins`` (smaller ones, near at neutral); ``late``:
-        the pairs deferred, each with the hulls containing its two geometries (``None``: none)."""
-        late = dict(late or {})
+        the pairs deferred; ``hulls``: by geometry index, the convex hulls that contain the late pairs'
+        geometries (a pair without both is tested without them)."""
+        hulls = dict(hulls or {})
         self.model = model
         self.data = model.createData()
         self.geom_model = pin.GeometryModel()
@@ -111,7 +113,7 @@ class PairChecker:
             self.pairs.append(pair)
         own = pair_margins or {}
         self.margins = [float(own.get(p, margin)) for p in self.pairs]
-        self._built = (list(pairs), dict(own), late)  # what :meth:`subset` builds from
+        self._built = (list(pairs), dict(own), set(late), hulls)  # what :meth:`subset` builds from
         self.geom_data = self._new_geom_data()
         self.margin = margin
         self._manager: pin.BroadPhaseManager_DynamicAABBTreeCollisionManager | None = None
@@ -128,15 +130,15 @@ class PairChecker:
             last = [t for t in pairs if t[0] in late]
             self._stages = (
                 PairChecker(model, first, margin, broadphase, pair_margins),
-                LateChecker(model, last, margin, own, late),
+                LateChecker(model, last, margin, own, hulls),
             )
 
     def subset(self, keep: Callable[[CollisionPair], bool]) -> PairChecker:
         """The checker of the pairs ``keep`` accepts: the same shapes, margins and late pairs."""
-        triples, own, late = self._built
+        triples, own, late, hulls = self._built
         mine = [t for t in triples if keep(t[0])]
         return PairChecker(
-            self.model, mine, self.margin, broadphase_pays(mine), own, {p: late[p] for p, *_ in mine if p in late}
+            self.model, mine, self.margin, broadphase_pays(mine), own, [p for p, *_ in mine if p in late], hulls
         )
 
     def _new_geom_data(self) -> pin.GeometryData:
@@ -195,12 +197,14 @@ class LateChecker:
         pairs: Sequence[tuple[CollisionPair, pin.GeometryObject, pin.GeometryObject]],
         margin: float,
         pair_margins: Mapping[CollisionPair, float],
-        hulls: Mapping[CollisionPair, tuple[pin.GeometryObject, pin.GeometryObject] | None],
+        hulls: Mapping[int, pin.GeometryObject],
     ) -> None:
         self.pairs = [p for p, _, _ in pairs]
         self._exact = [PairChecker(model, [t], margin, False, pair_margins) for t in pairs]
         self._hulls = [
-            PairChecker(model, [(p, *h)], margin, False, pair_margins) if (h := hulls.get(p)) is not None else None
+            PairChecker(model, [(p, hulls[p.geom_a], hulls[p.geom_b])], margin, False, pair_margins)
+            if p.geom_a in hulls and p.geom_b in hulls
+            else None
             for p, _, _ in pairs
         ]
         self.tables = [PairTable.build(model, a, b, float(pair_margins.get(p, margin))) for p, a, b in pairs]

@@ -17,19 +17,20 @@ foot left above the floor where its leg could not reach down (reported as floati
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
 from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, ankles_for, foot_placements
 from kinretarget.body.feet import Foot
-from kinretarget.body.report import sole_paths
+from kinretarget.body.report import FootPaths, sole_paths
+from kinretarget.body.targets import BodyTargets
 from kinretarget.collision import SelfCollision
 from kinretarget.errors import InvalidInputError
 from kinretarget.robots import Robot
 
-__all__ = ["FLOOR_TOLERANCE", "RAISE_SPEED", "SoleFloor", "floor_raise"]
+__all__ = ["FLOOR_TOLERANCE", "RAISE_SPEED", "SoleFloor", "floor_raise", "raised_further"]
 
 #: How fast the raise may grow or shrink [m/s]: a person's brisk rise from a squat.
 RAISE_SPEED = 0.5
@@ -73,6 +74,26 @@ def floor_raise(lowest: Mapping[str, np.ndarray], time: np.ndarray, max_speed: f
     after = np.maximum.accumulate((need - c)[::-1])[::-1] + c
     out: np.ndarray = np.maximum(np.maximum(before, after), need)  # exactly the need where it is the peak
     return out
+
+
+def raised_further(
+    targets: BodyTargets, feet: FootPaths, raised: np.ndarray
+) -> tuple[BodyTargets, FootPaths, np.ndarray]:
+    """The base raised further wherever ``feet`` (the final frames' feet, placed by ``targets``' base, which
+    ``raised (T,)`` [m] already lifted) are still in the floor; the joints are not touched, and the whole raise
+    stays within :data:`RAISE_SPEED`.
+
+    Returns:
+        The targets and the feet with the base raised, and the whole raise ``(T,)`` [m].
+    """
+    residual = np.maximum(0.0, -np.min(np.stack(list(feet.lowest.values())), axis=0))
+    total = floor_raise({"base": -(raised + residual)}, targets.time)
+    extra = total - raised
+    if not extra.any():
+        return targets, feet, total
+    up = extra[:, None] * np.array([0.0, 0.0, 1.0])
+    moved = FootPaths({s: p + up for s, p in feet.p_world_sole.items()}, {s: z + extra for s, z in feet.lowest.items()})
+    return replace(targets, p_world_base=targets.p_world_base + up), moved, total
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@
    smallest single-joint move that clears it; where a leg has no valid pose, the legs and the base hold
    the last frame where both legs had one (:mod:`kinretarget.body.holds`). Whatever sole these steps
    left in the floor raises the base once more, the joints unchanged
-   (:func:`~kinretarget.body.floor.floor_raise`): no sole corner is below the floor in any frame.
+   (:func:`~kinretarget.body.floor.floor_raise`): no point of a foot is below the floor in any frame.
 
 The legs are selected frame by frame: the lookahead plan of the arms (``continuity``) can be given, but
 on the legs it chose knee-backward branches on g1 (hip yaw to 2.4 rad) that the frame-by-frame selection
@@ -52,7 +52,7 @@ import pinocchio as pin
 from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, ankles_for, foot_placements
 from kinretarget.body.balance import balance
 from kinretarget.body.feet import Foot, robot_feet
-from kinretarget.body.floor import FLOOR_TOLERANCE, SoleFloor, floor_raise
+from kinretarget.body.floor import FLOOR_TOLERANCE, SoleFloor, raised_further
 from kinretarget.body.hands import retarget_wrists
 from kinretarget.body.holds import arms_clear, hold_invalid, hold_lower_body
 from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view, track_batched
@@ -187,18 +187,8 @@ class WholeBodyRetargeter:
             invalid[arm_held] |= self._checkers[0].in_collision_batch(Q[arm_held])
             self._clear_held(Q, invalid & arm_held & ~legs_invalid, invalid)
         held = hold_invalid(Q, invalid, robot.q_neutral)
-        feet = self._foot_paths(Q, Q_legs, geometry, targets)
-        # what the arms' and the held frames left in the floor: the base alone goes up, the joints (so the
-        # frames' validity) unchanged, the whole raise still within the raise speed
-        residual = np.maximum(0.0, -np.min(np.stack(list(feet.lowest.values())), axis=0))
-        total = floor_raise({"base": -(raised + residual)}, targets.time)
-        extra, raised = total - raised, total
-        if extra.any():
-            targets = replace(targets, p_world_base=targets.p_world_base + extra[:, None] * _UP)
-            feet = FootPaths(
-                {s: p + extra[:, None] * _UP for s, p in feet.p_world_sole.items()},
-                {s: low + extra for s, low in feet.lowest.items()},
-            )
+        # what the arms and the held frames left in the floor raises the base alone: the frames stay as valid
+        targets, feet, raised = raised_further(targets, self._foot_paths(Q, Q_legs, geometry, targets), raised)
         Q[:, :3] = targets.p_world_base
         Q[:, 3:7] = _quaternions(targets.R_world_base)
         seconds = _time.perf_counter() - t0
