@@ -80,8 +80,8 @@ class PairChecker:
     tested in the yes/no checks only where the other pairs found nothing: most colliding configurations are
     then decided without them (PR2: 1.5-1.9x fewer microseconds per configuration). Each comes with the
     convex hulls of its two meshes, tested first: where the hulls are apart by the margin, so are the
-    meshes (g1's arm query: 34 -> 2x us per configuration, its one late pair 14 -> 1 us where the hulls are
-    apart).
+    meshes (g1's left arm query: 34 -> 23 us per configuration on the CMU clip's frames, its one late pair
+    14 -> 5 us).
     """
 
     def __init__(

@@ -3,10 +3,10 @@
 :class:`SoleFloor` holds what the whole-body retargeter needs to keep the soles out of the floor:
 
 - :meth:`SoleFloor.lift`: a sole that an ankle limit leaves tilted into the floor has its ankle raised until
-  its lowest corner is on it (the heel or the toe lifts, as a person's does);
+  its lowest point is on it (the heel or the toe lifts, as a person's does);
 - :meth:`SoleFloor.reach_down`: where a sole is still in the floor (an ankle at its limit in a deep lunge
   whose raised ankle has no valid leg pose, a leg held by its selector), the base goes up by what the
-  deepest corner needs (:func:`floor_raise`: ramps at most :data:`RAISE_SPEED`), and each leg the raise
+  deepest point needs (:func:`floor_raise`: ramps at most :data:`RAISE_SPEED`), and each leg the raise
   would lift off the floor reaches down by as much, where a valid pose does.
 
 The retargeter ends with :func:`floor_raise` on the final frames: the base alone, the joints unchanged, so
@@ -34,20 +34,20 @@ __all__ = ["FLOOR_TOLERANCE", "RAISE_SPEED", "SoleFloor", "floor_raise", "raised
 
 #: How fast the raise may grow or shrink [m/s]: a person's brisk rise from a squat.
 RAISE_SPEED = 0.5
-#: How deep a sole corner may go before its ankle is raised, and how far a leg must be lifted off the floor
+#: How deep a foot may go before its ankle is raised, and how far a leg must be lifted off the floor
 #: before it reaches down [m].
 FLOOR_TOLERANCE = 5e-4
 _LIFT_ROUNDS = 6  # three left romeo's stance soles 1-2.5 mm under the floor where the shank turns as it rises
 
 
 def floor_raise(lowest: Mapping[str, np.ndarray], time: np.ndarray, max_speed: float = RAISE_SPEED) -> np.ndarray:
-    """How far to raise the base per frame so that no sole corner is below the floor.
+    """How far to raise the base per frame so that no foot is below the floor.
 
     The result is the smallest raise that is at least what each frame needs and changes by at most
     ``max_speed`` times each step's duration (the slope-limited upper envelope of the need).
 
     Args:
-        lowest: per sole ``(T,)`` the height of its lowest corner [m] (below 0: in the floor).
+        lowest: per foot ``(T,)`` the height of its lowest point [m] (below 0: in the floor).
         time: ``(T,)`` increasing time stamps [s].
         max_speed: the raise's largest rate of change [m/s], positive.
 
@@ -117,8 +117,8 @@ class SoleFloor:
     data: pin.Data
 
     def lowest(self, side: str, g: AnkleGeometry, q: np.ndarray) -> np.ndarray:
-        """Per frame, the height ``(T,)`` [m] of the ``side`` sole's lowest corner (base frame) for the poses of
-        geometry ``g`` at ankle angles ``q (T, 2)``."""
+        """Per frame, the height ``(T,)`` [m] of the ``side`` foot's lowest point (base frame;
+        :meth:`~kinretarget.body.feet.Foot.lowest`) for the poses of geometry ``g`` at ankle angles ``q (T, 2)``."""
         R, p = foot_placements(g, q)
         lowest: np.ndarray = sole_paths({side: self.feet[side]}, {side: R}, {side: p}).lowest[side]
         return lowest
@@ -146,7 +146,7 @@ class SoleFloor:
     def lift(
         self, side: str, Q: np.ndarray, frames: np.ndarray, base_z: np.ndarray, normals: np.ndarray, g: AnkleGeometry
     ) -> np.ndarray:
-        """Frames whose tilted sole goes into the floor: the ankle raised until the lowest corner is on it,
+        """Frames whose tilted sole goes into the floor: the ankle raised until the lowest point is on it,
         kept if valid; ``Q (T, nq)`` and the geometry ``g`` in place, all frames at once.
 
         Returns:

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 __all__ = ["FLOAT_HEIGHT", "FootPaths", "WholeBodyReport", "foot_paths", "sole_paths"]
 
 _HELD, _ALTERNATIVE = int(PoseStatus.HELD), int(PoseStatus.ALTERNATIVE)
-#: A stance sole whose lowest corner is higher than this is counted as floating [m].
+#: A stance foot whose lowest point is higher than this is counted as floating [m].
 FLOAT_HEIGHT = 0.005
 
 
@@ -129,11 +129,11 @@ class WholeBodyReport:
         return out
 
     def penetration(self) -> float:
-        """The deepest a sole corner goes below the ground over the clip [m] (0 if never)."""
+        """The deepest a foot (its collision geometry) goes below the ground over the clip [m] (0 if never)."""
         return float(max(0.0, -min(float(v.min()) for v in self.feet.lowest.values())))
 
     def floating(self, above: float = FLOAT_HEIGHT) -> dict[str, int]:
-        """Per foot, the stance frames whose sole's lowest corner is more than ``above`` [m] over the floor
+        """Per foot, the stance frames whose lowest point is more than ``above`` [m] over the floor
         (a stance foot the base raise lifted with it, or one its leg could not bring down)."""
         return {side: int((s & (self.feet.lowest[side] > above)).sum()) for side, s in self.targets.stance.items()}
 
