@@ -183,9 +183,9 @@ def test_a_standing_leg_detours_only_where_the_frames_move_its_foot_and_keeps_it
         assert all(states[side] != "still" for side in limbs if side.endswith("_leg")), (k, states)
         loose = tuple(side for side in limbs if states.get(side) == "loose")
         assert bool(loose) == (k in moves.stance_detours)
-        # along the detour (the result's waypoints, the base included) a loose sole stays up
-        for side in loose:
-            z = np.stack([soles.corners(q, side[:-4])[:, 2] for q in Q[keep[k] : keep[k + 1] + 1]])
+        # along the detour (the result's waypoints, the base included) a leg that moves keeps its foot up
+        for side in (side[:-4] for side in limbs if side.endswith("_leg")):
+            z = np.stack([soles.heights(q, (side,))[side] for q in Q[keep[k] : keep[k + 1] + 1]])
             assert np.all(z[1:-1] >= np.minimum(np.minimum(z[0], z[-1]), 0.0) - BELOW - 1e-4)
     # a swing leg detours too
     assert any(_leg_states(r, k, r.stance)[side] == "swing" for k, limbs in moves.repaired.items() for side in limbs)
@@ -216,9 +216,12 @@ def test_sole_check_tells_still_loose_and_swing_legs_and_a_detour_into_the_floor
     # the base's pose moves the corners: 1 cm up is 1 cm up
     up = soles.corners(lift, "left") - soles.corners(q, "left")
     np.testing.assert_allclose(up, np.tile([0.0, 0.0, 2 * FOOT_STILL], (len(up), 1)), atol=1e-12)
-    # on a detour of the move q -> lift a sole may go down to the lower end, less BELOW, not to the floor's
+    # on a detour of the move q -> lift a foot may go down to the lower end, less BELOW, not to the floor's;
+    # its points are its whole geometry's, the lowest of them as low as the sole's lowest corner
     bounds = soles.bounds(q, lift, ("left_leg",))
-    z = soles.corners(q, "left")[:, 2]
+    z = soles.heights(q, ("left",))["left"]
+    assert z.size > len(soles.corners(q, "left"))
+    assert z.min() == pytest.approx(soles.corners(q, "left")[:, 2].min(), abs=1e-9)
     np.testing.assert_allclose(bounds["left"], np.minimum(z, 0.0) - BELOW, atol=1e-12)
     sink, dip = q.copy(), q.copy()
     sink[2] -= 2 * BELOW  # a waypoint 2 mm lower than both ends

@@ -10,9 +10,9 @@ counterpart of :func:`kinretarget.executable.make_executable`, :func:`make_whole
    other limbs, a stance leg) and the floating base go on along their straight move, at the same share of
    the interval: a stance foot stays where the frames put it. A leg in swing in both frames may detour
    too; as a last resort, so may a standing leg that the frames do not hold still (:mod:`~kinretarget.body.
-   loose_legs`: lifting off, touching down, or its sole moved by the frames), on a detour that keeps its sole
-   up (``stance_detours``). A move where only legs standing still collide is left as it is and reported
-   (``leg_only``);
+   loose_legs`: lifting off, touching down, or its sole moved by the frames; ``stance_detours``). A leg's
+   detour, swing or loose, keeps its foot out of the floor along its edges. A move where only legs standing
+   still collide is left as it is and reported (``leg_only``);
 2. slows the steps where the base moves faster than ``max_base_speed`` [m/s] or turns faster than
    ``max_base_turn`` [rad/s], then retimes (:func:`kinretarget.timing.retime`: velocity and effort limits
    of the joints). Retiming only lengthens steps, so the base caps still hold after it; the base is
@@ -186,12 +186,19 @@ class _Plan(NamedTuple):
 
 
 def _detour(
-    checker: Checker, qa: np.ndarray, qb: np.ndarray, free: np.ndarray, plan: _Plan, up: Rows | None = None
+    checker: Checker,
+    qa: np.ndarray,
+    qb: np.ndarray,
+    free: np.ndarray,
+    plan: _Plan,
+    up: Rows | None = None,
+    close: bool = False,
 ) -> np.ndarray | None:
     """A free path from ``qa`` to ``qb`` (both valid) on which the coordinates ``free`` detour and the others
     follow their straight move: the waypoints' shares of the move ``(K,)`` (0 to 1, strictly increasing) and
     their configurations as ``(K, 1 + nq)`` columns ``[s, q]``; None if none was found. ``up``: whether
-    ``[s, q]`` rows keep the loose soles up, checked along every edge too."""
+    ``[s, q]`` rows keep the moving legs' feet up, checked along every edge too; ``close``: a loose leg
+    moves (its edges are checked at half the step)."""
     step, max_samples = plan.step, plan.max_samples
     rng = np.random.default_rng(plan.seed)
     model = checker.robot.model
@@ -207,7 +214,7 @@ def _detour(
 
     # a loose leg's detour runs close by the other leg: its edges are checked at half the step, so that
     # the frames split into them later (played moves) do not fall between the samples onto a contact
-    fine = step if up is None else step / 2
+    fine = step / 2 if close else step
 
     def edge_ok(xa: np.ndarray, xb: np.ndarray) -> bool:
         if not edge_free(checker, q_of(xa), q_of(xb), fine):
@@ -274,8 +281,9 @@ def _plan_move(
         return None, limbs, tries[0] if tries else ()
     for movers in tries:
         free = np.unique(np.concatenate([_limb_q(robot, side) for side in movers]))
-        loose = tuple(side for side in movers if legs.get(side) == "loose")
-        path = _detour(checker, qa, qb, free, plan, soles_up(loose) if loose else None)
+        moving_legs = tuple(side for side in movers if side in legs)  # swing or loose: no foot under the floor
+        close = any(legs[side] == "loose" for side in moving_legs)
+        path = _detour(checker, qa, qb, free, plan, soles_up(moving_legs) if moving_legs else None, close)
         if path is not None:
             return path, limbs, movers
     return None, limbs, tries[0]

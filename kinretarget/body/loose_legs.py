@@ -4,9 +4,9 @@
 through a move: its foot stays where the frames put it. A leg is *loose* in a move when the frames do not
 hold its foot still anyway: it stands at only one end (lifting off or touching down), or its sole's corners
 move by more than :data:`FOOT_STILL` between the two frames (an ankle that tilts the sole in stance, a held
-leg let go). A loose leg detours only as a last resort, when no detour of the arms and swing legs is found,
-and only on a detour that keeps each of its sole's corners no lower than the lower of the two frames' (and
-than the floor, ``z = 0``), within :data:`BELOW`, along its edges.
+leg let go). A loose leg detours only as a last resort, when no detour of the arms and swing legs is found.
+Any leg's detour (swing or loose) keeps each point of its foot's collision geometry no lower than the lower
+of the two frames' (and than the floor, ``z = 0``), within :data:`BELOW`, along its edges.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ __all__ = ["BELOW", "FOOT_STILL", "SoleCheck", "densified", "with_base"]
 
 #: How far a sole's corners may move between two frames for its foot to count as standing still [m].
 FOOT_STILL = 0.005
-#: How far under its bound a sole's corner may pass on a detour [m]: the reports' threshold of a foot
+#: How far under its bound a point of a foot may pass on a detour [m]: the reports' threshold of a foot
 #: below the floor (docs/whole_body.md counts frames more than 1 mm under it).
 BELOW = 1e-3
 
@@ -59,19 +59,35 @@ class SoleCheck:
             out[f"{side}_leg"] = "swing" if not (a or b) else "loose" if moved else "still"
         return out
 
+    def heights(self, q: np.ndarray, sides: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Per side of ``sides``, the lowest height ``(m,)`` [m] of each piece of its foot's collision geometry
+        at ``q`` (:attr:`~kinretarget.body.feet.Foot.p_foot_points` less their pads; the sole's corners for a
+        foot without them)."""
+        pin.framesForwardKinematics(self.robot.model, self._data, q)
+        out = {}
+        for side in sides:
+            foot = self.feet[side]
+            M = self._data.oMf[foot.frame_id]
+            if len(foot.pads):
+                out[side] = foot.p_foot_points @ M.rotation[2] + M.translation[2] - foot.pads
+            else:
+                out[side] = foot.p_world_sole(M)[:, 2]
+        return out
+
     def bounds(self, qa: np.ndarray, qb: np.ndarray, sides: tuple[str, ...]) -> dict[str, np.ndarray]:
-        """Per side of ``sides`` (checker sides, ``"left_leg"``), the lowest each sole corner may go on a detour
-        of the move ``qa -> qb`` [m]: the lower of its two ends' heights and the floor's, less :data:`BELOW`."""
+        """Per side of ``sides`` (checker sides, ``"left_leg"``), the lowest each point of its foot
+        (:meth:`heights`) may go on a detour of the move ``qa -> qb`` [m]: the lower of its two ends' heights
+        and the floor's, less :data:`BELOW`."""
         feet = tuple(s.removesuffix("_leg") for s in sides)
-        ca, cb = self.all_corners(qa, feet), self.all_corners(qb, feet)
-        return {side: np.minimum(np.minimum(ca[side][:, 2], cb[side][:, 2]), 0.0) - BELOW for side in feet}
+        ha, hb = self.heights(qa, feet), self.heights(qb, feet)
+        return {side: np.minimum(np.minimum(ha[side], hb[side]), 0.0) - BELOW for side in feet}
 
     def above(self, Q: np.ndarray, bounds: Mapping[str, np.ndarray]) -> bool:
-        """Whether at every configuration of ``Q (K, nq)`` each sole corner is at or above its bound."""
+        """Whether at every configuration of ``Q (K, nq)`` each point of the feet is at or above its bound."""
         feet = tuple(bounds)
         for q in Q:
-            corners = self.all_corners(q, feet)
-            if any(np.any(corners[side][:, 2] < bounds[side]) for side in feet):
+            heights = self.heights(q, feet)
+            if any(np.any(heights[side] < bounds[side]) for side in feet):
                 return False
         return True
 
