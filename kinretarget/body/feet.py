@@ -86,6 +86,14 @@ class Foot:
         out: np.ndarray = z + p_world_foot[:, 2]
         return out
 
+    def heights(self, T_world_foot: pin.SE3) -> np.ndarray:
+        """The lowest height ``(m,)`` [m] of each piece of the foot's geometry (:attr:`p_foot_points` less its
+        pad; the sole's corners for a foot without them) for the foot frame's placement ``T_world_foot``."""
+        if not len(self.pads):
+            return self.p_world_sole(T_world_foot)[:, 2]
+        out: np.ndarray = self.p_foot_points @ T_world_foot.rotation[2] + T_world_foot.translation[2] - self.pads
+        return out
+
     def p_world_sole(self, T_world_foot: pin.SE3) -> np.ndarray:
         """The sole's corners ``(k, 3)`` in the world [m] for the foot frame's placement ``T_world_foot``."""
         return self.p_foot_sole @ T_world_foot.rotation.T + T_world_foot.translation

@@ -60,19 +60,10 @@ class SoleCheck:
         return out
 
     def heights(self, q: np.ndarray, sides: tuple[str, ...]) -> dict[str, np.ndarray]:
-        """Per side of ``sides``, the lowest height ``(m,)`` [m] of each piece of its foot's collision geometry
-        at ``q`` (:attr:`~kinretarget.body.feet.Foot.p_foot_points` less their pads; the sole's corners for a
-        foot without them)."""
+        """Per side of ``sides``, the heights ``(m,)`` [m] of its foot's geometry at ``q`` ``(nq,)``
+        (:meth:`~kinretarget.body.feet.Foot.heights`)."""
         pin.framesForwardKinematics(self.robot.model, self._data, q)
-        out = {}
-        for side in sides:
-            foot = self.feet[side]
-            M = self._data.oMf[foot.frame_id]
-            if len(foot.pads):
-                out[side] = foot.p_foot_points @ M.rotation[2] + M.translation[2] - foot.pads
-            else:
-                out[side] = foot.p_world_sole(M)[:, 2]
-        return out
+        return {side: self.feet[side].heights(self._data.oMf[self.feet[side].frame_id]) for side in sides}
 
     def bounds(self, qa: np.ndarray, qb: np.ndarray, sides: tuple[str, ...]) -> dict[str, np.ndarray]:
         """Per side of ``sides`` (checker sides, ``"left_leg"``), the lowest each point of its foot

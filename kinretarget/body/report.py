@@ -81,7 +81,7 @@ class WholeBodyReport:
         ankles_reverted: ``(T,)`` frames whose ankles were taken from a neighbour to stay free of collision.
         lifted: ``(T,)`` frames whose ankle was raised because an ankle limit left the sole tilted into the
             floor (a heel or toe lifts).
-        raised: ``(T,)`` how far the base was raised so that no sole is in the floor [m]
+        raised: ``(T,)`` how far the base was raised so that no foot is in the floor [m]
             (:mod:`kinretarget.body.floor`; ``targets`` and ``feet`` include it).
         held: ``(T,)`` frames whose whole body held the previous valid frame's joints (the arms' and the
             legs' poses, valid each, collided with each other).

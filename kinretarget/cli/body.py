@@ -71,7 +71,7 @@ def _summary_lines(report: WholeBodyReport) -> list[str]:
         f"feet: skating {skate} mm per stance frame, deepest below the floor {s['penetration_mm']:.1f} mm; pelvis "
         f"lowered in {s['pelvis_lowered_mm']['share']:.0%} of frames (at most {s['pelvis_lowered_mm']['max']:.0f} mm)",
         f"floor: base raised by over 1 mm in {raised['frames_over_1_mm']} frames (at most {raised['max']:.0f} mm) "
-        f"so that no sole goes in; stance frames with the sole over {s['stance_floating']['above_mm']:.0f} mm up: "
+        f"so that no foot goes in; stance frames with the foot over {s['stance_floating']['above_mm']:.0f} mm up: "
         f"{floating}",
         f"legs: alternatives on the knee circle {s['leg_share_alternative']:.1%}, held {s['leg_share_held']:.1%}",
     ]
