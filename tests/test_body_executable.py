@@ -229,6 +229,26 @@ def test_sole_check_tells_still_loose_and_swing_legs_and_a_detour_into_the_floor
     assert soles.above(np.stack([q, lift, dip]), bounds) and not soles.above(np.stack([q, sink]), bounds)
 
 
+def test_a_leg_swung_through_the_floor_on_its_straight_move_is_found_and_detoured_above_it() -> None:
+    rob = robot("talos")
+    soles, leg = SoleCheck(rob), rob.legs["left"]
+    q = rob.q_neutral.copy()
+    q[:7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    q[rob.legs["right"].q_index[2]] = -1.2  # the right leg held up and forward throughout (its hip pitch)
+    base = np.tile(q[:7], (2, 1))
+    ends = np.stack([q, q])
+    ends[0, leg.q_index[2]], ends[1, leg.q_index[2]] = -0.9, 0.6  # the left leg swung from front to back
+    straight = soles.heights(q, ("left",))["left"].min()  # its foot with the leg straight down, base at 0
+    low_end = min(soles.heights(e, ("left",))["left"].min() for e in ends)
+    base[:, 2] = -0.5 * (straight + low_end)  # the ends above the floor, the leg straight down below it
+    ends[:, :7] = rob.q_neutral[:7]
+    found = soles.dipping(ends, base, 0.02)
+    assert found == {0: ("left_leg",)}, found
+    # the same swing with the base high enough: nothing is found
+    base[:, 2] = -straight + 0.01
+    assert soles.dipping(ends, base, 0.02) == {}
+
+
 def test_moves_whose_played_curve_grazes_are_split_onto_their_straight_move() -> None:
     r = run(*LEGS)
     played, check = r.done.played, checker(LEGS[0])
@@ -257,6 +277,14 @@ def test_a_grazing_move_near_contact_is_split_whatever_the_base() -> None:
     after, done = make_whole_body_executable(trajectory, robot("g1"), checker("g1"), stance=report.targets.stance)
     assert done.played.grazing and not done.played.left and done.ok
     assert not colliding_played_moves(checker("g1"), after).any()
+    # its legs jump through the floor on some straight moves: each is replaced by a detour with the feet up
+    into = done.moves.into_floor
+    assert into and set(into) <= set(done.moves.repaired)
+    soles, Q = SoleCheck(robot("g1")), after.configurations(robot("g1"))
+    assert min(float(h.min()) for q in Q for h in soles.heights(q, ("left", "right")).values()) > -BELOW - 5e-4
+    assert any(
+        line.startswith(f"  {len(into)} move(s) whose leg jumps through the floor") for line in _executable_lines(done)
+    )
 
 
 def test_the_base_caps_bind() -> None:

@@ -119,6 +119,8 @@ class BodyMoves:
         inserted: waypoints inserted.
         stance_detours: repaired moves where a loose leg in stance detoured, its sole kept up
             (:mod:`~kinretarget.body.loose_legs`).
+        into_floor: moves whose straight move put a foot into the floor (a leg's joints jumping,
+            :meth:`~kinretarget.body.loose_legs.SoleCheck.dipping`): repaired or failed as colliding ones.
     """
 
     moves: int
@@ -130,6 +132,7 @@ class BodyMoves:
     stance_known: bool
     inserted: int
     stance_detours: tuple[int, ...] = ()
+    into_floor: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -261,7 +264,7 @@ def _detour(
 
 def _plan_move(
     checker: Checker, robot: Robot, ends: tuple[np.ndarray, np.ndarray], legs: Mapping[str, str], plan: _Plan,
-    soles_up: Callable[[tuple[str, ...]], Rows],
+    soles_up: Callable[[tuple[str, ...]], Rows], into_floor: tuple[str, ...] = (),
 ) -> tuple[np.ndarray | None, tuple[str, ...], tuple[str, ...]]:  # fmt: skip
     """A detour for the colliding move ``ends`` ``qa -> qb`` (configurations at the origin): its ``[s, q]`` waypoints
     (None if none was found), the limbs that collide inside the move, and the limbs that detoured (or were
@@ -272,6 +275,7 @@ def _plan_move(
     n = max(math.ceil(float(np.abs(qb - qa).max()) / plan.step), 2)
     samples = qa + (np.arange(1, n) / n)[:, None] * (qb - qa)
     limbs = tuple(side for side in checker.sides if checker.in_collision_batch(samples, side=side).any())
+    limbs = tuple(dict.fromkeys((*limbs, *into_floor)))  # a leg whose foot goes into the floor must move too
     tries: list[tuple[str, ...]] = []
     for among, allowed in ((limbs, _SWING), (checker.sides, _SWING), (limbs, _LOOSE), (checker.sides, _LOOSE)):
         movers = tuple(side for side in among if legs.get(side, "swing") in allowed)
@@ -298,24 +302,29 @@ def _repair_moves(
     Q = trajectory.configurations(robot)
     base = Q[:, :7].copy()
     Q[:, :7] = robot.q_neutral[:7]  # self-collision does not depend on the base: checked at the origin
+    soles = SoleCheck(robot)
     bad = np.flatnonzero(colliding_segments(cast("SelfCollision", checker), Q, plan.step))
+    dips, colliding_moves, into_floor = soles.dipping(Q, base, plan.step), set(bad.tolist()), []
     repaired: dict[int, tuple[str, ...]] = {}
     failed: dict[int, tuple[str, ...]] = {}
     kept, leg_only, loose_moves = [], [], []
     blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # time, Q, base, status
     time, status, last = trajectory.time, trajectory.status, 0
-    soles: SoleCheck | None = None  # made when a move collides
-    for k in (int(v) for v in bad):
-        soles = soles or SoleCheck(robot)
+    for k in sorted(colliding_moves | set(dips)):
         ends = with_base(np.stack([np.r_[0.0, Q[k]], np.r_[1.0, Q[k + 1]]]), base[k], base[k + 1])
         legs = soles.states(ends[0], ends[1], {side: (bool(s[k]), bool(s[k + 1])) for side, s in stance.items()})
+        into = tuple(side for side in dips.get(k, ()) if legs[side] != "still")  # a still leg keeps its move
+        if into:
+            into_floor.append(k)
+        elif k not in colliding_moves:
+            continue
 
         def soles_up(sides: tuple[str, ...], k: int = k, ends: np.ndarray = ends, soles: SoleCheck = soles) -> Rows:
             bounds = soles.bounds(ends[0], ends[1], sides)
             return lambda rows: soles.above(with_base(rows, base[k], base[k + 1]), bounds)
 
         path, limbs, movers = _plan_move(
-            checker, robot, (Q[k], Q[k + 1]), legs, plan._replace(seed=plan.seed + k), soles_up
+            checker, robot, (Q[k], Q[k + 1]), legs, plan._replace(seed=plan.seed + k), soles_up, into
         )
         if path is None:
             failed[k] = limbs
@@ -341,7 +350,7 @@ def _repair_moves(
         tuple(int(k) for k in bad),
         out.n_frames - trajectory.n_frames,
     )
-    info = (tuple(kept), failed, tuple(leg_only), flags is not None, inserted, tuple(loose_moves))
+    info = (tuple(kept), failed, tuple(leg_only), flags is not None, inserted, tuple(loose_moves), tuple(into_floor))
     return out, BodyMoves(n, colliding, repaired, *info)
 
 

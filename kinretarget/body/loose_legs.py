@@ -21,13 +21,16 @@ from kinretarget.body.feet import Foot, robot_feet
 from kinretarget.interpolation import base_between
 from kinretarget.robots import Robot
 
-__all__ = ["BELOW", "FOOT_STILL", "SoleCheck", "densified", "with_base"]
+__all__ = ["BELOW", "DIP_JUMP", "FOOT_STILL", "SoleCheck", "densified", "with_base"]
 
 #: How far a sole's corners may move between two frames for its foot to count as standing still [m].
 FOOT_STILL = 0.005
 #: How far under its bound a point of a foot may pass on a detour [m]: the reports' threshold of a foot
 #: below the floor (docs/whole_body.md counts frames more than 1 mm under it).
 BELOW = 1e-3
+#: A leg whose joints change by more than this in a move [rad] is sampled along it for a foot in the floor:
+#: under it a leg's own motion keeps its foot within ~L θ² / 8 (0.3 mm for a 1 m leg) of its chord.
+DIP_JUMP = 0.05
 
 
 class SoleCheck:
@@ -72,6 +75,23 @@ class SoleCheck:
         feet = tuple(s.removesuffix("_leg") for s in sides)
         ha, hb = self.heights(qa, feet), self.heights(qb, feet)
         return {side: np.minimum(np.minimum(ha[side], hb[side]), 0.0) - BELOW for side in feet}
+
+    def dipping(self, Q: np.ndarray, base: np.ndarray, step: float) -> dict[int, tuple[str, ...]]:
+        """Per move ``k`` (frame ``k`` to ``k + 1``) of ``Q (T, nq)`` (the base at the origin, its poses in
+        ``base (T, 7)``), the legs (checker sides, ``"left_leg"``) whose foot goes under its :meth:`bounds` on
+        the straight move, sampled at ``step`` [rad]; only the legs whose joints change by more than
+        :data:`DIP_JUMP` are sampled (a leg let go after a hold, a jump between branches)."""
+        out: dict[int, tuple[str, ...]] = {}
+        jumps = {side: np.abs(np.diff(Q[:, leg.q_index], axis=0)).max(axis=1) for side, leg in self.robot.legs.items()}
+        for k in np.flatnonzero(np.any(np.stack(list(jumps.values())) > DIP_JUMP, axis=0)).tolist():
+            rows = with_base(densified(np.stack([np.r_[0.0, Q[k]], np.r_[1.0, Q[k + 1]]]), step), base[k], base[k + 1])
+            bounds = self.bounds(
+                rows[0], rows[-1], tuple(f"{s}_leg" for s, jump in jumps.items() if jump[k] > DIP_JUMP)
+            )
+            low = tuple(f"{side}_leg" for side in bounds if not self.above(rows[1:-1], {side: bounds[side]}))
+            if low:
+                out[k] = low
+        return out
 
     def above(self, Q: np.ndarray, bounds: Mapping[str, np.ndarray]) -> bool:
         """Whether at every configuration of ``Q (K, nq)`` each point of the feet is at or above its bound."""

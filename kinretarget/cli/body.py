@@ -98,10 +98,17 @@ def _executable_lines(done: WholeBodyExecutable) -> list[str]:
             f"  {len(m.stance_detours)} of them by a standing leg the frames do not hold still (lifting off, "
             "touching down or its sole moved), its sole kept above the floor and the lower end"
         )
+    if m.into_floor:
+        fixed = sum(1 for k in m.into_floor if k in m.repaired)
+        lines.append(
+            f"  {len(m.into_floor)} move(s) whose leg jumps through the floor on its straight move; {fixed} "
+            "replaced by a detour that keeps the foot up"
+        )
     if m.failed:
         left = "; ".join(f"move {k}: {', '.join(v)}" for k, v in list(m.failed.items())[:5])
         lines.append(
-            f"warning: {len(m.failed)} move(s) still collide ({len(m.leg_only)} where only legs in stance collide, "
+            f"warning: {len(m.failed)} move(s) still collide or go into the floor ({len(m.leg_only)} where only legs "
+            "in stance do, "
             f"which move only where the frames move their feet): {left}" + (" ..." if len(m.failed) > 5 else "")
         )
     speed, turn = done.caps
