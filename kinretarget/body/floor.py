@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, ankles_for, foot_placements
 from kinretarget.body.feet import Foot
-from kinretarget.body.report import FootPaths, sole_paths
+from kinretarget.body.report import FootPaths
 from kinretarget.body.targets import BodyTargets
 from kinretarget.collision import SelfCollision
 from kinretarget.errors import InvalidInputError
@@ -119,9 +119,7 @@ class SoleFloor:
     def lowest(self, side: str, g: AnkleGeometry, q: np.ndarray) -> np.ndarray:
         """Per frame, the height ``(T,)`` [m] of the ``side`` foot's lowest point (base frame;
         :meth:`~kinretarget.body.feet.Foot.lowest`) for the poses of geometry ``g`` at ankle angles ``q (T, 2)``."""
-        R, p = foot_placements(g, q)
-        lowest: np.ndarray = sole_paths({side: self.feet[side]}, {side: R}, {side: p}).lowest[side]
-        return lowest
+        return self.feet[side].lowest(*foot_placements(g, q))
 
     def _moved(
         self, side: str, Q: np.ndarray, t: np.ndarray, dz: np.ndarray, normals: np.ndarray

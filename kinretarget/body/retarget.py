@@ -61,7 +61,7 @@ from kinretarget.body.stance import StanceParams
 from kinretarget.body.targets import BodyTargets, body_targets
 from kinretarget.collision import SelfCollision
 from kinretarget.continuity import ContinuityPlanner, PlanReport
-from kinretarget.demonstration import Demonstration
+from kinretarget.demonstration import Demonstration, unit_rows
 from kinretarget.errors import InvalidInputError
 from kinretarget.poses import PoseSelector, TrackResult
 from kinretarget.retarget import Retargeter, elbow_swivel
@@ -168,7 +168,7 @@ class WholeBodyRetargeter:
         Q_legs, ankle_error, lifted, geometry = self._soles_on_floor(targets, Q_selected)
         reverted, legs_invalid = self._keep_valid(Q_legs, Q_selected)
         # a sole still in the floor raises the base, and a leg it would lift off reaches down (body.floor)
-        normals = {side: _unit(targets.n_base_sole(side)) for side in _SIDES}
+        normals = {side: unit_rows(targets.n_base_sole(side)) for side in _SIDES}
         raised = self._floor.reach_down(Q_legs, geometry, targets.p_world_base[:, 2], normals, targets.time)
         targets = replace(targets, p_world_base=targets.p_world_base + raised[:, None] * _UP)
         # the arms last, checked against the legs' final poses (arm-leg pairs at the arms' margin)
@@ -265,7 +265,7 @@ class WholeBodyRetargeter:
         base_z = targets.p_world_base[:, 2]
         geometry = ankle_geometry(self._robot, self._ankles, Q, self._data)  # the one FK pass of both legs
         for side, chain in self._ankles.items():
-            normals = _unit(targets.n_base_sole(side))
+            normals = unit_rows(targets.n_base_sole(side))
             solution = ankles_for(chain, geometry[side], normals)
             Q[:, chain.q_index] = solution.q
             error[side] = solution.error
@@ -346,12 +346,6 @@ def _soles(robot: Robot, feet: dict[str, Foot]) -> dict[str, np.ndarray]:
     for side, foot in feet.items():
         M = data.oMf[foot.frame_id]
         out[side] = foot.p_foot_sole @ M.rotation.T + M.translation - data.oMf[foot.ankle_frame_id].translation
-    return out
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    """Rows of ``v (T, 3)`` scaled to unit length."""
-    out: np.ndarray = v / np.linalg.norm(v, axis=1)[:, None]
     return out
 
 
