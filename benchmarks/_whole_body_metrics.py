@@ -8,6 +8,7 @@ retargeter and the mink baseline (``_mink_whole_body.py``) are measured by the s
 - :func:`collision_move_share`: share of moves (frame ``t`` to ``t + 1``) in self-collision, each checked at
   its two ends and at ``steps`` interpolated configurations (``pin.interpolate``: the base moves on SE(3));
 - :func:`foot_skating`: horizontal slip of the foot frames between consecutive stance frames [mm per frame];
+- :func:`floor_sliding`: horizontal travel of a foot on the floor outside stance (a dragged sole) [mm];
 - :func:`ground_penetration`: depth of the lowest point of the feet's collision geometry below ``z = 0`` [m];
 - :func:`position_errors`: distance of frame points from their targets [m];
 - :func:`joint_limit_violations`, :func:`joint_speed_ratios`: against the URDF's position and velocity limits;
@@ -36,6 +37,7 @@ __all__ = [
     "PositionTarget",
     "collision_frame_share",
     "collision_move_share",
+    "floor_sliding",
     "foot_geometry",
     "foot_skating",
     "frame_points",
@@ -52,6 +54,7 @@ __all__ = [
 
 _LIMIT_TOL = 1e-6  # [rad] or [m] a joint value this far past its limit is not counted as a violation
 _PENETRATION_TOL = 1e-3  # [m] frames with a foot deeper than this count as penetrating in summary()
+_ON_FLOOR = 2e-3  # [m] a foot whose lowest point is this low touches the floor, for floor_sliding()
 
 
 # -- configurations and frames ----------------------------------------------------------------------
@@ -291,6 +294,33 @@ def foot_skating(p_world_foot: npt.ArrayLike, stance: npt.ArrayLike) -> float:
     return float(slip[both].mean() * 1e3)
 
 
+def floor_sliding(
+    p_world_foot: npt.ArrayLike, z_world_lowest: npt.ArrayLike, stance: npt.ArrayLike, on_floor: float = _ON_FLOOR
+) -> np.ndarray:
+    """Horizontal travel of each foot frame over the moves ``(t - 1, t)`` in which the foot's lowest point is
+    within ``on_floor`` of the floor at both ends and the foot is not in stance at both [mm] ``(n_feet,)``.
+
+    :func:`foot_skating` measures the slip of a planted foot; this measures a sole dragged over the floor
+    between plantings (a foot the demonstrator shuffles, that a retargeter does not lift).
+
+    Args:
+        p_world_foot: the robot's foot frame positions ``(T, n_feet, 3)`` [m].
+        z_world_lowest: ``(T, n_feet)`` heights of the feet's lowest points [m] (:func:`lowest_foot_points`).
+        stance: ``(T, n_feet)`` booleans (the human's).
+        on_floor: the height still touching the floor [m].
+    """
+    P = np.asarray(p_world_foot, dtype=float)
+    z = np.asarray(z_world_lowest, dtype=float)
+    S = np.asarray(stance, dtype=bool)
+    if S.shape != P.shape[:2] or z.shape != P.shape[:2]:
+        raise ValueError(f"stance and z_world_lowest must have shape {P.shape[:2]}, got {S.shape} and {z.shape}")
+    low = z <= on_floor
+    dragged = low[1:] & low[:-1] & ~(S[1:] & S[:-1])
+    step = np.linalg.norm(np.diff(P[:, :, :2], axis=0), axis=2)
+    out: np.ndarray = (step * dragged).sum(axis=0) * 1e3
+    return out
+
+
 # -- targets and limits -----------------------------------------------------------------------------
 
 
@@ -389,7 +419,9 @@ def summary(
     out["collision_moves_share"] = collision_move_share(checker, A, steps_per_move) if len(A) > 1 else 0.0
     p_world_feet = frame_points(robot, A, [f.frame for f in feet])
     out["skating_mm_per_stance_frame"] = foot_skating(p_world_feet, stance)
-    depth = ground_penetration(robot, A, feet)
+    z_lowest = lowest_foot_points(robot, A, feet)
+    out["floor_sliding_mm"] = float(floor_sliding(p_world_feet, z_lowest, stance).sum())
+    depth = np.maximum(0.0, -z_lowest.min(axis=1))
     out["penetration_max_m"] = float(depth.max())
     out["penetration_mean_m"] = float(depth.mean())
     out["penetration_frames_share"] = float(np.mean(depth > _PENETRATION_TOL))

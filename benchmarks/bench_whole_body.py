@@ -16,6 +16,9 @@ baseline does not use stance):
   (``whole_body_collision(robot, Shapes.MESH, 0.0)``), a move checked at its ends and 4 interior
   configurations (goal 0); frames past a URDF position limit;
 - foot skating: horizontal slip of the foot frames between consecutive stance frames [mm per stance frame];
+- feet slid on the floor: horizontal travel of a foot frame over the moves in which the foot's lowest point
+  is within 2 mm of the floor at both ends and the foot is not in stance at both, per second of clip [mm/s]
+  (a sole dragged between two stances; skating measures only the planted foot);
 - ground penetration: depth of the lowest point of the feet's collision geometry below z = 0 (goal 0);
 - hand and foot position error after scaling, each method against ITS OWN targets: ours' hands against the
   mapped (NUSM) wrist targets of its arms, its ankle frames against ``report.targets.p_world_ankle`` (feet
@@ -296,6 +299,7 @@ def measure(
     out["seconds"], out["core_seconds"] = run.seconds, run.core_seconds
     out["stance_pairs"] = float(np.count_nonzero(stance[1:] & stance[:-1]))
     out["stance_share"] = float(stance.mean())
+    out["floor_sliding_mm_per_s"] = out["floor_sliding_mm"] / (len(run.Q) * dt)
     b = balance(m.robot, run.Q, {side: stance[:, i] for i, side in enumerate(SIDES)}, m.soles)
     margin = b.margin[b.supported]
     out["balance_supported_frames"] = float(margin.size)
@@ -336,6 +340,9 @@ def measure_clip(m: Methods, clip: Clip, repeats: int) -> dict[str, Any]:
 # -- pooling and printing ----------------------------------------------------------------------------------
 
 
+_SLID = "floor_sliding_mm_per_s"  # pooled by frames: a clip's seconds are its frames times one dt
+
+
 def _weighted(rows: list[dict[str, float]], key: str, weight: str) -> float:
     w = np.array([r[weight] for r in rows])
     return float(np.dot([r[key] for r in rows], w) / w.sum()) if w.sum() > 0 else math.nan
@@ -347,7 +354,7 @@ def pool(rows: list[dict[str, float]]) -> dict[str, float]:
     for r in rows:
         r["moves"] = r["frames"] - 1.0
     out = {"clips": float(len(rows)), "frames": float(sum(r["frames"] for r in rows))}
-    for key in ("collision_frames_share", "limit_violation_frames_share", "penetration_frames_share"):
+    for key in ("collision_frames_share", "limit_violation_frames_share", "penetration_frames_share", _SLID):
         out[key] = _weighted(rows, key, "frames")
     for key in ("collision_moves_share", "speed_over_limit_moves_share"):
         out[key] = _weighted(rows, key, "moves")
@@ -375,6 +382,7 @@ ROWS = (
     ("invalid moves, exact meshes [%]", "collision_moves_share", 100.0, "{:.2f}"),
     ("frames past a position limit [%]", "limit_violation_frames_share", 100.0, "{:.2f}"),
     ("foot skating [mm/stance frame]", "skating_mm_per_stance_frame", 1.0, "{:.2f}"),
+    ("feet slid on the floor, swing [mm/s]", _SLID, 1.0, "{:.1f}"),
     ("penetration max [mm]", "penetration_max_m", 1000.0, "{:.1f}"),
     ("frames penetrating > 1 mm [%]", "penetration_frames_share", 100.0, "{:.2f}"),
     ("hand error, own targets mean [mm]", "hand_error_mean_m", 1000.0, "{:.1f}"),

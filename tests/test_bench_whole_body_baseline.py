@@ -224,6 +224,23 @@ def test_skating_of_a_foot_sliding_one_cm_per_frame() -> None:
     assert metrics.foot_skating(P, np.ones((4, 1), dtype=bool)) == pytest.approx(7.0 / 3.0, abs=1e-9)
 
 
+def test_floor_sliding_counts_only_a_foot_on_the_floor_outside_stance() -> None:
+    """A robot gliding 1 cm per frame on the floor: every move of a foot not in stance counts 10 mm; stance
+    moves, a lifted end or a bad shape do not."""
+    r = robot("talos")
+    Q = np.repeat(_standing("talos")[None], 6, axis=0)
+    Q[:, 0] += 0.01 * np.arange(6)
+    p_world_feet = metrics.frame_points(r, Q, [f.frame for f in feet("talos")])
+    z_lowest = metrics.lowest_foot_points(r, Q, feet("talos"))
+    stance = np.zeros((6, 2), dtype=bool)
+    stance[:3, 0] = True  # the left foot's moves (0, 1), (1, 2) are stance; (2, 3) leaves it, so it counts
+    np.testing.assert_allclose(metrics.floor_sliding(p_world_feet, z_lowest, stance), [30.0, 50.0], atol=1e-9)
+    z_lowest[4, 1] = 0.01  # the right foot lifts at frame 4: moves (3, 4) and (4, 5) drop out
+    np.testing.assert_allclose(metrics.floor_sliding(p_world_feet, z_lowest, stance), [30.0, 30.0], atol=1e-9)
+    with pytest.raises(ValueError, match="shape"):
+        metrics.floor_sliding(p_world_feet, z_lowest[:, :1], stance)
+
+
 def test_stance_flags_from_height_and_speed() -> None:
     P = np.zeros((5, 1, 3))
     P[:, 0, 2] = [0.0, 0.0, 0.1, 0.0, 0.0]

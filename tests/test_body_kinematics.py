@@ -26,7 +26,7 @@ from kinretarget.body.limbs import (
     whole_body_collision,
 )
 from kinretarget.body.retarget import _quaternions
-from kinretarget.body.stance import StanceParams, demonstrator_ground, detect_stance, phases
+from kinretarget.body.stance import StanceParams, demonstrator_ground, detect_stance, phases, swing_lift
 from kinretarget.body.targets import BodyTargets, body_targets, leg_length
 from kinretarget.collision import SelfCollision
 from kinretarget.demonstration import KEYPOINTS, LEG_KEYPOINTS, Demonstration
@@ -521,6 +521,36 @@ def test_stance_does_not_depend_on_where_the_clip_stands(shift: tuple[float, flo
     a, b = detect_stance(demo), detect_stance(moved)
     for side in SIDES:
         assert (a[side] == b[side]).all()
+
+
+@given(st.lists(st.booleans(), min_size=1, max_size=80), st.floats(0.0, 0.05))
+def test_swing_lift_is_a_smooth_bump_in_each_swing_and_nothing_in_stance(values: list[bool], height: float) -> None:
+    """0 in stance; in each swing phase of n frames within [0, height], symmetric, its top within
+    height sin^2(pi / (2 (n + 1))) of height, its ends and every step at most height pi / (n + 1) (the
+    bump's steepest slope): no jump at the phase's edges; and nothing at all for a foot with no stance."""
+    stance = np.array(values, dtype=bool)
+    lift = swing_lift(stance, height)
+    assert lift.shape == stance.shape and np.isfinite(lift).all()
+    if not stance.any():
+        assert (lift == 0.0).all()
+        return
+    assert (lift[stance] == 0.0).all()
+    for a, b, on in phases(stance):
+        if on:
+            continue
+        n, bump = b - a, lift[a:b]
+        assert (bump >= 0.0).all() and (bump <= height + 1e-15).all()
+        np.testing.assert_allclose(bump, bump[::-1], atol=1e-15)
+        assert bump.max() >= height * (1.0 - math.sin(math.pi / (2 * (n + 1))) ** 2) - 1e-15
+        edges = np.concatenate([[0.0], bump, [0.0]])
+        assert np.abs(np.diff(edges)).max() <= height * math.pi / (n + 1) + 1e-15
+
+
+def test_swing_lift_refuses_a_negative_height() -> None:
+    stance = np.array([True, False, False, True])
+    for bad in (-0.01, math.nan, math.inf):
+        with pytest.raises(InvalidInputError, match="swing clearance must be a height >= 0"):
+            swing_lift(stance, bad)
 
 
 @given(st.lists(st.booleans(), max_size=60))

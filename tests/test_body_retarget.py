@@ -19,9 +19,9 @@ import pytest
 import kinretarget as kr
 from kinretarget.body.feet import SOLE_TOLERANCE, Foot, robot_feet
 from kinretarget.body.limbs import whole_body_collision
-from kinretarget.body.report import FLOAT_HEIGHT, WholeBodyReport
+from kinretarget.body.report import DRAG_HEIGHT, FLOAT_HEIGHT, WholeBodyReport
 from kinretarget.body.retarget import WholeBodyRetargeter
-from kinretarget.body.stance import phases
+from kinretarget.body.stance import SWING_CLEARANCE, phases
 from kinretarget.demonstration import KEYPOINTS, LEG_KEYPOINTS, Demonstration
 from kinretarget.errors import InvalidInputError
 from kinretarget.grids import GridSpec, PairSpec
@@ -143,6 +143,29 @@ def test_no_sole_corner_goes_below_the_floor(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", LEGGED)
+def test_a_swinging_foot_clears_the_floor_mid_swing(name: str) -> None:
+    """In every swing phase between two stances the foot (its whole collision geometry) is at least most of
+    the scaled clearance above the floor mid-swing (the clip's feet slide on the ground between stances:
+    without the clearance some mid-swing frames are under 1 mm), and the ankle targets keep it above."""
+    r = run(name)
+    clearance = r.report.targets.scale * SWING_CLEARANCE
+    for side in SIDES:
+        runs = phases(r.report.targets.stance[side])
+        inner = [(a, b) for i, (a, b, on) in enumerate(runs) if not on and 0 < i < len(runs) - 1]
+        assert len(inner) >= 2, runs
+        for a, b in inner:
+            assert r.lowest[side][(a + b - 1) // 2] > 0.8 * clearance, (side, a, b)
+        h = r.feet[side].ankle_height
+        mid = [(a + b - 1) // 2 for a, b in inner]
+        assert (r.report.targets.p_world_ankle[side][mid, 2] >= h + 0.99 * clearance).all(), side
+
+
+def test_a_negative_swing_clearance_is_refused() -> None:
+    with pytest.raises(InvalidInputError, match="swing clearance must be a height >= 0"):
+        WholeBodyRetargeter(Retargeter(kr.load_robot("hoap"), progress=False), swing_clearance=-0.01)
+
+
+@pytest.mark.parametrize("name", LEGGED)
 def test_base_is_upright_and_where_the_targets_put_it(name: str) -> None:
     r = run(name)
     base = r.trajectory.base
@@ -219,6 +242,12 @@ def test_report_figures_agree_with_forward_kinematics(name: str, tmp_path: Path)
         step = np.linalg.norm(np.diff(r.centre[side][:, :2], axis=0), axis=1)
         assert summary["skating_mm_per_stance_frame"][side] == pytest.approx(1000.0 * step[both].mean(), abs=1e-6)
         assert summary["stance_share"][side] == pytest.approx(stance.mean())
+        slid = sum(
+            float(step[t - 1])
+            for t in range(1, N_FRAMES)
+            if max(r.lowest[side][t - 1], r.lowest[side][t]) <= DRAG_HEIGHT and not (stance[t - 1] and stance[t])
+        )
+        assert summary["dragged_mm"][side] == pytest.approx(1000.0 * slid, abs=1e-6)
         np.testing.assert_allclose(report.feet.p_world_sole[side], r.centre[side], atol=1e-9)
         np.testing.assert_allclose(report.feet.lowest[side], r.lowest[side], atol=1e-9)
     deepest = min(float(r.lowest[s].min()) for s in SIDES)

@@ -23,11 +23,13 @@ if TYPE_CHECKING:
     from kinretarget.body.hands import HandReport
     from kinretarget.continuity import PlanReport
 
-__all__ = ["FLOAT_HEIGHT", "FootPaths", "WholeBodyReport", "foot_paths", "sole_paths"]
+__all__ = ["DRAG_HEIGHT", "FLOAT_HEIGHT", "FootPaths", "WholeBodyReport", "foot_paths", "sole_paths"]
 
 _HELD, _ALTERNATIVE = int(PoseStatus.HELD), int(PoseStatus.ALTERNATIVE)
 #: A stance foot whose lowest point is higher than this is counted as floating [m].
 FLOAT_HEIGHT = 0.005
+#: A foot outside stance whose lowest point is this low touches the floor: its moves count as dragged [m].
+DRAG_HEIGHT = 0.002
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,18 @@ class WholeBodyReport:
             out[side] = float(step[both].mean()) if both.any() else 0.0
         return out
 
+    def dragged(self, below: float = DRAG_HEIGHT) -> dict[str, float]:
+        """Per foot, the horizontal travel of the sole over the moves ``(t - 1, t)`` it makes on the floor
+        (lowest point at most ``below`` [m] high at both ends) outside stance [m]: a sole slid over the floor
+        between two stances (a shuffle the swing clearance did not lift)."""
+        out = {}
+        for side, stance in self.targets.stance.items():
+            low = self.feet.lowest[side] <= below
+            moves = low[1:] & low[:-1] & ~(stance[1:] & stance[:-1])
+            step = np.linalg.norm(np.diff(self.feet.p_world_sole[side][:, :2], axis=0), axis=1)
+            out[side] = float(step[moves].sum())
+        return out
+
     def penetration(self) -> float:
         """The deepest a foot (its collision geometry) goes below the ground over the clip [m] (0 if never)."""
         return float(max(0.0, -min(float(v.min()) for v in self.feet.lowest.values())))
@@ -150,6 +164,7 @@ class WholeBodyReport:
             "invalid_frames": int(self.invalid.sum()),
             "stance_share": {side: float(s.mean()) for side, s in self.targets.stance.items()},
             "skating_mm_per_stance_frame": {side: 1000.0 * v for side, v in self.skating().items()},
+            "dragged_mm": {side: 1000.0 * v for side, v in self.dragged().items()},
             "penetration_mm": 1000.0 * self.penetration(),
             "base_raised_mm": {
                 "max": 1000.0 * float(self.raised.max(initial=0.0)),

@@ -57,7 +57,7 @@ from kinretarget.body.hands import retarget_wrists
 from kinretarget.body.holds import arms_clear, hold_invalid, hold_lower_body
 from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view, track_batched
 from kinretarget.body.report import FootPaths, WholeBodyReport, sole_paths
-from kinretarget.body.stance import StanceParams
+from kinretarget.body.stance import SWING_CLEARANCE, StanceParams, swing_lift
 from kinretarget.body.targets import BodyTargets, body_targets
 from kinretarget.collision import SelfCollision
 from kinretarget.continuity import ContinuityPlanner, PlanReport
@@ -86,10 +86,14 @@ class WholeBodyRetargeter:
         leg_margin: the safety distance of the pairs a leg moves [m].
         max_swivel_speed: the knee swivel's largest change per second unless it must change more [rad/s].
         continuity: the lookahead plan of the legs (``None``: frame by frame).
+        swing_clearance: the least height of a swinging sole above the floor mid-swing, in the
+            demonstrator's metres, scaled with the legs (:func:`~kinretarget.body.stance.swing_lift`; 0: none)
+            [m].
     """
 
     arms: Retargeter
     stance: StanceParams = field(default_factory=StanceParams)
+    swing_clearance: float = SWING_CLEARANCE
     alternatives: int = 20
     leg_margin: float = 0.005
     max_swivel_speed: float = 6.0
@@ -110,6 +114,7 @@ class WholeBodyRetargeter:
                 f"WholeBodyRetargeter(Retargeter(load_robot('g1'))), got {self.arms!r}"
             )
         robot = self.arms.imitator
+        swing_lift(np.zeros(0, dtype=bool), self.swing_clearance)  # its check, before anything is built
         if robot.spec.base != "free":
             raise InvalidInputError(
                 f"robot {robot.name!r} has a fixed base: whole-body retargeting moves a floating base; retarget "
@@ -144,7 +149,7 @@ class WholeBodyRetargeter:
 
     def targets(self, demo: Demonstration) -> BodyTargets:
         """The base and ankle targets of ``demo`` (step 2)."""
-        return body_targets(demo, self._robot, self._soles, stance_params=self.stance)
+        return body_targets(demo, self._robot, self._soles, stance_params=self.stance, clearance=self.swing_clearance)
 
     def retarget(self, demo: Demonstration) -> tuple[JointTrajectory, WholeBodyReport]:
         """Retarget the whole body of one demonstration.

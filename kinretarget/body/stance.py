@@ -7,6 +7,10 @@ their neighbours (a foot does not lift for one frame). The rule is the one of mo
 labels (height plus velocity thresholds); its limits: a foot that slides on the ground fast (a
 pivot, a skate) counts as swing, a foot resting on a raised object as swing, and a clip in which the
 feet never touch the ground (a sitting, a jump throughout) has its lowest heights taken for the ground.
+
+:func:`swing_lift` is the least height a robot's foot keeps above the floor in swing: a foot that the
+demonstrator slides along the ground between two stances (a shuffle, a pivot the detector calls swing)
+steps instead of dragging its sole over the floor.
 """
 
 from __future__ import annotations
@@ -20,7 +24,8 @@ from scipy.ndimage import uniform_filter1d
 from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError
 
-__all__ = ["DEFAULT_STANCE", "StanceParams", "demonstrator_ground", "detect_stance", "phases"]
+__all__ = ["DEFAULT_STANCE", "SWING_CLEARANCE", "StanceParams", "demonstrator_ground", "detect_stance", "phases"]
+__all__ += ["stance_distance", "swing_lift"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +58,10 @@ class StanceParams:
 
 #: The default thresholds.
 DEFAULT_STANCE = StanceParams()
+
+#: The least height of a swinging foot above the floor, mid-swing, in the demonstrator's metres [m] (scaled
+#: to the robot with its legs): a walker's minimum toe clearance is 1-2 cm.
+SWING_CLEARANCE = 0.02
 
 
 def phases(mask: np.ndarray) -> list[tuple[int, int, bool]]:
@@ -119,4 +128,44 @@ def detect_stance(demo: Demonstration, params: StanceParams = DEFAULT_STANCE) ->
             v = np.zeros(T)
         stance = low & (v < params.speed)
         out[side] = _absorb_short(stance, max(1, round(params.min_phase / dt)))
+    return out
+
+
+def swing_lift(stance: np.ndarray, height: float) -> np.ndarray:
+    """The least height ``(T,)`` [m] a foot keeps above the floor, frame by frame: 0 in stance; in each swing
+    phase a bump ``height sin^2(pi u)``, ``u`` rising from 0 to 1 over the frames around the phase (0 and
+    with no slope at its ends, ``height`` mid-phase). A foot with no stance in the clip gets none (its
+    ground is only a guess, :func:`detect_stance`).
+
+    Args:
+        stance: ``(T,)`` the foot's stance flags.
+        height: the bump's height [m], at least 0.
+
+    Raises:
+        InvalidInputError: ``height`` is negative or not finite.
+    """
+    if not (math.isfinite(height) and height >= 0.0):
+        raise InvalidInputError(f"the swing clearance must be a height >= 0 [m], got {height!r}")
+    stance = np.asarray(stance, dtype=bool)
+    out = np.zeros(stance.size)
+    if not stance.any():
+        return out
+    for a, b, on in phases(stance):
+        if not on:
+            u = np.arange(1, b - a + 1) / (b - a + 1)
+            out[a:b] = height * np.sin(np.pi * u) ** 2
+    return out
+
+
+def stance_distance(stance: np.ndarray) -> np.ndarray:
+    """Per frame, how many frames away the nearest stance frame is (0 in stance; large if none)."""
+    T = stance.size
+    idx = np.arange(T)
+    if not stance.any():
+        return np.full(T, T, dtype=float)
+    on = np.flatnonzero(stance)
+    k = np.clip(np.searchsorted(on, idx), 1, on.size) - 1
+    before = np.abs(idx - on[k])
+    after = np.abs(on[np.minimum(k + 1, on.size - 1)] - idx)
+    out: np.ndarray = np.minimum(before, after).astype(float)
     return out

@@ -14,7 +14,9 @@ the floor under the demonstrator's hips in the first frame, which becomes the wo
 3. **ankles**: likewise; never below the robot's ankle height (the foot's sole on the floor). During a
    stance phase (:func:`~kinretarget.body.stance.detect_stance`) the ankle target is locked where the
    phase began, at the ankle height: the foot does not slide; after the phase the target returns to the
-   demonstration's over ``blend`` seconds.
+   demonstration's over ``blend`` seconds. In swing the sole keeps at least
+   :func:`~kinretarget.body.stance.swing_lift` above the floor (``clearance``, scaled): a foot the
+   demonstrator drags along the ground between two stances steps instead.
 4. **reach**: where an ankle target is beyond its leg's reach, the pelvis is lowered (smoothly, over a
    few frames around the need) until both reach; what is still out of reach (a step wider than the
    robot's legs) is brought onto the reach sphere and flagged.
@@ -38,7 +40,16 @@ from scipy.ndimage import maximum_filter1d, uniform_filter1d
 from kinretarget.arms import Arm
 from kinretarget.body.ankles import joint_axis
 from kinretarget.body.head import head_angles
-from kinretarget.body.stance import DEFAULT_STANCE, StanceParams, demonstrator_ground, detect_stance, phases
+from kinretarget.body.stance import (
+    DEFAULT_STANCE,
+    SWING_CLEARANCE,
+    StanceParams,
+    demonstrator_ground,
+    detect_stance,
+    phases,
+    stance_distance,
+    swing_lift,
+)
 from kinretarget.body.torso import TorsoLean, chest_head_angles, torso_lean
 from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError
@@ -198,20 +209,6 @@ def _locked(p: np.ndarray, stance: np.ndarray, z_ground: float, blend: int) -> n
     return out
 
 
-def _stance_distance(stance: np.ndarray) -> np.ndarray:
-    """Per frame, how many frames away the nearest stance frame is (0 in stance; large if none)."""
-    T = stance.size
-    idx = np.arange(T)
-    if not stance.any():
-        return np.full(T, T, dtype=float)
-    on = np.flatnonzero(stance)
-    k = np.clip(np.searchsorted(on, idx), 1, on.size) - 1
-    before = np.abs(idx - on[k])
-    after = np.abs(on[np.minimum(k + 1, on.size - 1)] - idx)
-    out: np.ndarray = np.minimum(before, after).astype(float)
-    return out
-
-
 def _sole_normals(demo: Demonstration, side: str, stance: np.ndarray, blend: int) -> np.ndarray:
     """The sole normal per frame: up in stance; in swing tilted by the demonstrator's foot pitch (the
     ankle-to-toe line against its median in stance) about the foot's horizontal side axis, eased in and
@@ -220,7 +217,7 @@ def _sole_normals(demo: Demonstration, side: str, stance: np.ndarray, blend: int
     horizontal = np.linalg.norm(f[:, :2], axis=1)
     pitch = np.arctan2(-f[:, 2], np.maximum(horizontal, 1e-9))
     rest = float(np.median(pitch[stance])) if stance.any() else float(np.median(pitch))
-    x = np.minimum(_stance_distance(stance) / max(blend, 1), 1.0)
+    x = np.minimum(stance_distance(stance) / max(blend, 1), 1.0)
     phi = (pitch - rest) * x * x * (3.0 - 2.0 * x)  # smoothstep: 0 in stance, 1 from blend frames away
     forward = f[:, :2] / np.maximum(horizontal, 1e-9)[:, None]
     n = np.zeros((f.shape[0], 3))
@@ -372,6 +369,7 @@ def body_targets(
     *,
     stance_params: StanceParams = DEFAULT_STANCE,
     blend: float = 0.1,
+    clearance: float = SWING_CLEARANCE,
 ) -> BodyTargets:
     """The robot's base and ankle targets for ``demo`` (see the module's steps).
 
@@ -382,9 +380,11 @@ def body_targets(
             in world axes at the neutral posture (flat: the ankle height is minus their z).
         stance_params: the stance detection's thresholds.
         blend: how long a foot takes to return to the demonstration after a stance [s].
+        clearance: the least height of a swinging sole above the floor mid-swing, in the demonstrator's
+            metres (scaled with the legs; 0: none) [m].
 
     Raises:
-        InvalidInputError: the demonstration or the robot has no legs.
+        InvalidInputError: the demonstration or the robot has no legs; ``clearance`` is negative.
     """
     _check_legs(demo)
     ankle_height = {k: float(-np.asarray(p_ankle_sole[k])[:, 2].min()) for k in _SIDES}
@@ -413,8 +413,9 @@ def body_targets(
         n_base = np.einsum("tji,tj->ti", R, normals[k])  # the corners are in the base's axes
         lift = _tilted_lift(n_base, np.asarray(p_ankle_sole[k], dtype=float))
         ankles[k] = _locked(swing[k], stance[k], ankle_height[k], frames)
-        # never below the floor: a flat sole at the ankle height, a tilted one higher (its toe or heel)
-        ankles[k][:, 2] = np.maximum(ankles[k][:, 2], lift)
+        # never below the floor: a flat sole at the ankle height, a tilted one higher (its toe or heel); in
+        # swing at least the clearance higher
+        ankles[k][:, 2] = np.maximum(ankles[k][:, 2], lift + swing_lift(stance[k], s * clearance))
     reach = {k: _REACH_SHARE * _reach(legs[k])[1] for k in _SIDES}
     hip_world = {k: p_world_base + np.einsum("tij,j->ti", R, c[k]) for k in _SIDES}
     lowered = _lowering({k: ankles[k] - hip_world[k] for k in _SIDES}, reach, dt)

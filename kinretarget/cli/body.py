@@ -65,6 +65,7 @@ def _summary_lines(report: WholeBodyReport) -> list[str]:
     stance = ", ".join(f"{side} {v:.0%}" for side, v in s["stance_share"].items())
     raised = s["base_raised_mm"]
     floating = ", ".join(f"{side} {v}" for side, v in s["stance_floating"]["frames"].items())
+    dragged = ", ".join(f"{side} {v:.0f}" for side, v in s["dragged_mm"].items())
     lines = [
         f"whole body in {report.seconds:.2f} s ({report.frames_per_second:,.0f} frames/s): scale {s['scale']:.3f}, "
         f"stance {stance}; frames in self-collision {s['invalid_frames']}, held {s['held_frames']}",
@@ -72,7 +73,7 @@ def _summary_lines(report: WholeBodyReport) -> list[str]:
         f"lowered in {s['pelvis_lowered_mm']['share']:.0%} of frames (at most {s['pelvis_lowered_mm']['max']:.0f} mm)",
         f"floor: base raised by over 1 mm in {raised['frames_over_1_mm']} frames (at most {raised['max']:.0f} mm) "
         f"so that no foot goes in; stance frames with the foot over {s['stance_floating']['above_mm']:.0f} mm up: "
-        f"{floating}",
+        f"{floating}; soles slid on the floor outside stance: {dragged} mm",
         f"legs: alternatives on the knee circle {s['leg_share_alternative']:.1%}, held {s['leg_share_held']:.1%}",
     ]
     if "balance" in s:
