@@ -523,13 +523,17 @@ def test_stance_does_not_depend_on_where_the_clip_stands(shift: tuple[float, flo
         assert (a[side] == b[side]).all()
 
 
-@given(st.lists(st.booleans(), min_size=1, max_size=80), st.floats(0.0, 0.05))
-def test_swing_lift_is_a_smooth_bump_in_each_swing_and_nothing_in_stance(values: list[bool], height: float) -> None:
-    """0 in stance; in each swing phase of n frames within [0, height], symmetric, its top within
-    height sin^2(pi / (2 (n + 1))) of height, its ends and every step at most height pi / (n + 1) (the
-    bump's steepest slope): no jump at the phase's edges; and nothing at all for a foot with no stance."""
+@given(st.lists(st.booleans(), min_size=1, max_size=80), st.floats(0.0, 0.05), st.integers(1, 12))
+def test_swing_lift_is_a_smooth_plateau_in_each_swing_and_nothing_in_stance(
+    values: list[bool], height: float, rise: int
+) -> None:
+    """0 in stance; in each swing phase of n frames within [0, height], symmetric, at height from ``rise``
+    frames after its start to ``rise`` before its end, its top at least height s((n/2) / r) (s the
+    smoothstep, r = min(rise, (n + 1) / 2): the top reached by a short phase), every step at most
+    1.5 height / r (the smoothstep's steepest slope) including those off and onto the floor; and nothing at
+    all for a foot with no stance."""
     stance = np.array(values, dtype=bool)
-    lift = swing_lift(stance, height)
+    lift = swing_lift(stance, height, rise)
     assert lift.shape == stance.shape and np.isfinite(lift).all()
     if not stance.any():
         assert (lift == 0.0).all()
@@ -539,18 +543,23 @@ def test_swing_lift_is_a_smooth_bump_in_each_swing_and_nothing_in_stance(values:
         if on:
             continue
         n, bump = b - a, lift[a:b]
+        r = min(rise, (n + 1) / 2)
         assert (bump >= 0.0).all() and (bump <= height + 1e-15).all()
         np.testing.assert_allclose(bump, bump[::-1], atol=1e-15)
-        assert bump.max() >= height * (1.0 - math.sin(math.pi / (2 * (n + 1))) ** 2) - 1e-15
+        np.testing.assert_allclose(bump[rise - 1 : n - rise + 1], height, rtol=1e-12)
+        x = min(1.0, (n // 2 + n % 2) / r)
+        assert bump.max() >= height * x * x * (3.0 - 2.0 * x) - 1e-15
         edges = np.concatenate([[0.0], bump, [0.0]])
-        assert np.abs(np.diff(edges)).max() <= height * math.pi / (n + 1) + 1e-15
+        assert np.abs(np.diff(edges)).max() <= 1.5 * height / r + 1e-15
 
 
-def test_swing_lift_refuses_a_negative_height() -> None:
+def test_swing_lift_refuses_a_negative_height_or_no_rise() -> None:
     stance = np.array([True, False, False, True])
     for bad in (-0.01, math.nan, math.inf):
         with pytest.raises(InvalidInputError, match="swing clearance must be a height >= 0"):
-            swing_lift(stance, bad)
+            swing_lift(stance, bad, 3)
+    with pytest.raises(InvalidInputError, match="at least 1 frame"):
+        swing_lift(stance, 0.02, 0)
 
 
 @given(st.lists(st.booleans(), max_size=60))

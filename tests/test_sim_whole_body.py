@@ -292,13 +292,13 @@ def test_a_retargeted_walk_keeps_the_feet_on_the_plan(
             on_floor[stance.first_frame : stance.last_frame + 1] = True
         assert on_floor[demo_stance[side]].mean() > 0.9, on_floor[demo_stance[side]].mean()
         for stance in foot.stances:
-            # the simulation adds at most 26 mm per stance to what the plan itself slides (the retargeter turns
-            # a stance foot about the vertical)
-            assert stance.slip < stance.planned_slip + 0.04
+            # the simulation adds at most 37 mm per stance to what the plan itself slides (the retargeter turns
+            # a stance foot about the vertical; a sole set down from its swing clearance slides on landing)
+            assert stance.slip < stance.planned_slip + 0.045
         slip, planned = sum(s.slip for s in foot.stances), sum(s.planned_slip for s in foot.stances)
-        # left 153 mm (planned 113), right 177 (119); before the swing clearance 233 (216) and 224 (192)
+        # left 120 mm (planned 81), right 158 (92); before the swing clearance 233 (216) and 224 (192)
         assert planned < slip < planned + 0.08
-    assert max(s.planned_slip for foot in report.feet.values() for s in foot.stances) > 0.04  # 48 mm
+    assert max(s.planned_slip for foot in report.feet.values() for s in foot.stances) > 0.025  # 33 mm
     assert not report.feasible and report.failures()[0].startswith("foot slip")
     assert np.median(report.joint_rms) < 0.03  # 0.013 rad; 147 frames are beyond hoap's velocity limits
 

@@ -86,9 +86,9 @@ class WholeBodyRetargeter:
         leg_margin: the safety distance of the pairs a leg moves [m].
         max_swivel_speed: the knee swivel's largest change per second unless it must change more [rad/s].
         continuity: the lookahead plan of the legs (``None``: frame by frame).
-        swing_clearance: the least height of a swinging sole above the floor mid-swing, in the
-            demonstrator's metres, scaled with the legs (:func:`~kinretarget.body.stance.swing_lift`; 0: none)
-            [m].
+        swing_clearance: the least height of a swinging sole above the floor (once it has risen, over
+            :data:`~kinretarget.body.stance.SWING_RISE`), in the demonstrator's metres, scaled with the legs
+            (:func:`~kinretarget.body.stance.swing_lift`; 0: none) [m].
     """
 
     arms: Retargeter
@@ -114,7 +114,7 @@ class WholeBodyRetargeter:
                 f"WholeBodyRetargeter(Retargeter(load_robot('g1'))), got {self.arms!r}"
             )
         robot = self.arms.imitator
-        swing_lift(np.zeros(0, dtype=bool), self.swing_clearance)  # its check, before anything is built
+        swing_lift(np.zeros(0, dtype=bool), self.swing_clearance, 1)  # its check, before anything is built
         if robot.spec.base != "free":
             raise InvalidInputError(
                 f"robot {robot.name!r} has a fixed base: whole-body retargeting moves a floating base; retarget "

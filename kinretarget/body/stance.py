@@ -8,9 +8,10 @@ labels (height plus velocity thresholds); its limits: a foot that slides on the 
 pivot, a skate) counts as swing, a foot resting on a raised object as swing, and a clip in which the
 feet never touch the ground (a sitting, a jump throughout) has its lowest heights taken for the ground.
 
-:func:`swing_lift` is the least height a robot's foot keeps above the floor in swing: a foot that the
-demonstrator slides along the ground between two stances (a shuffle, a pivot the detector calls swing)
-steps instead of dragging its sole over the floor.
+:func:`swing_lift` is the least height a robot's foot keeps above the floor in swing, reached
+:data:`SWING_RISE` after the foot leaves its stance: a foot that the demonstrator slides along the ground
+between two stances (a shuffle, a pivot the detector calls swing) steps instead of dragging its sole over
+the floor.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError
 
 __all__ = ["DEFAULT_STANCE", "SWING_CLEARANCE", "StanceParams", "demonstrator_ground", "detect_stance", "phases"]
-__all__ += ["stance_distance", "swing_lift"]
+__all__ += ["SWING_RISE", "stance_distance", "swing_lift"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,8 @@ DEFAULT_STANCE = StanceParams()
 #: The least height of a swinging foot above the floor, mid-swing, in the demonstrator's metres [m] (scaled
 #: to the robot with its legs): a walker's minimum toe clearance is 1-2 cm.
 SWING_CLEARANCE = 0.02
+#: How long a foot takes to rise to the swing clearance after a stance, and to come down before one [s].
+SWING_RISE = 0.05
 
 
 def phases(mask: np.ndarray) -> list[tuple[int, int, bool]]:
@@ -131,29 +134,34 @@ def detect_stance(demo: Demonstration, params: StanceParams = DEFAULT_STANCE) ->
     return out
 
 
-def swing_lift(stance: np.ndarray, height: float) -> np.ndarray:
+def swing_lift(stance: np.ndarray, height: float, rise: int) -> np.ndarray:
     """The least height ``(T,)`` [m] a foot keeps above the floor, frame by frame: 0 in stance; in each swing
-    phase a bump ``height sin^2(pi u)``, ``u`` rising from 0 to 1 over the frames around the phase (0 and
-    with no slope at its ends, ``height`` mid-phase). A foot with no stance in the clip gets none (its
-    ground is only a guess, :func:`detect_stance`).
+    phase ``height``, reached from each end of the phase by a smoothstep over ``rise`` frames (over half the
+    phase if it is shorter), so that the sole leaves the floor as it eases off its lock (no jump, no slope at
+    the ends). A foot with no stance in the clip gets none (its ground is only a guess, :func:`detect_stance`).
 
     Args:
         stance: ``(T,)`` the foot's stance flags.
         height: the bump's height [m], at least 0.
+        rise: the frames the foot takes to rise to ``height``, at least 1.
 
     Raises:
-        InvalidInputError: ``height`` is negative or not finite.
+        InvalidInputError: ``height`` is negative or not finite, or ``rise`` is under 1.
     """
     if not (math.isfinite(height) and height >= 0.0):
         raise InvalidInputError(f"the swing clearance must be a height >= 0 [m], got {height!r}")
+    if rise < 1:
+        raise InvalidInputError(f"the swing's rise must be at least 1 frame, got {rise!r}")
     stance = np.asarray(stance, dtype=bool)
     out = np.zeros(stance.size)
     if not stance.any():
         return out
     for a, b, on in phases(stance):
         if not on:
-            u = np.arange(1, b - a + 1) / (b - a + 1)
-            out[a:b] = height * np.sin(np.pi * u) ** 2
+            i = np.arange(1, b - a + 1)
+            ramp = min(float(rise), (b - a + 1) / 2.0)
+            x = np.minimum(1.0, np.minimum(i, b - a + 1 - i) / ramp)
+            out[a:b] = height * x * x * (3.0 - 2.0 * x)
     return out
 
 

@@ -43,6 +43,7 @@ from kinretarget.body.head import head_angles
 from kinretarget.body.stance import (
     DEFAULT_STANCE,
     SWING_CLEARANCE,
+    SWING_RISE,
     StanceParams,
     demonstrator_ground,
     detect_stance,
@@ -380,8 +381,8 @@ def body_targets(
             in world axes at the neutral posture (flat: the ankle height is minus their z).
         stance_params: the stance detection's thresholds.
         blend: how long a foot takes to return to the demonstration after a stance [s].
-        clearance: the least height of a swinging sole above the floor mid-swing, in the demonstrator's
-            metres (scaled with the legs; 0: none) [m].
+        clearance: the least height of a swinging sole above the floor once it has risen, in the
+            demonstrator's metres (scaled with the legs; 0: none) [m].
 
     Raises:
         InvalidInputError: the demonstration or the robot has no legs; ``clearance`` is negative.
@@ -402,6 +403,7 @@ def body_targets(
         demo, R, s, 0.5 * (c["left"] + c["right"]), ground, float(np.mean(list(ankle_height.values())))
     )
     frames = max(1, round(blend / dt))
+    rise = max(1, round(SWING_RISE / dt))
     # the leg vectors scaled from the robot's own hips: its feet keep its hip width, not the person's
     swing = {
         k: p_world_base + np.einsum("tij,j->ti", R, c[k]) + s * (demo[f"{k}_ankle"] - demo[f"{k}_hip"]) for k in _SIDES
@@ -415,7 +417,7 @@ def body_targets(
         ankles[k] = _locked(swing[k], stance[k], ankle_height[k], frames)
         # never below the floor: a flat sole at the ankle height, a tilted one higher (its toe or heel); in
         # swing at least the clearance higher
-        ankles[k][:, 2] = np.maximum(ankles[k][:, 2], lift + swing_lift(stance[k], s * clearance))
+        ankles[k][:, 2] = np.maximum(ankles[k][:, 2], lift + swing_lift(stance[k], s * clearance, rise))
     reach = {k: _REACH_SHARE * _reach(legs[k])[1] for k in _SIDES}
     hip_world = {k: p_world_base + np.einsum("tij,j->ti", R, c[k]) for k in _SIDES}
     lowered = _lowering({k: ankles[k] - hip_world[k] for k in _SIDES}, reach, dt)
