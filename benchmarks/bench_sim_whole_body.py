@@ -28,23 +28,23 @@ Printed per run: the real-time factor of the physics loop, the deepest foot pene
 slip of a stance [mm], the largest joint error [rad], and for the free base whether and when it fell and
 its drift from the planned base [mm].
 
-Measured with ``--motions --clip`` (the whole bundled clip, 25.5 s simulated per run; 2 shared cores, load 2-3),
-kinematic base / free base; slip: the largest of a stance (medians left/right), and what the plan slides there:
+Measured with ``--clip --motions`` (the whole bundled clip, 25.2 s simulated per run; 2 cores, load 1.2-1.7;
+2026-12-25, with the swing clearance of :func:`~kinretarget.body.stance.swing_lift`), kinematic base / free
+base; self-contacts: episodes; slip: the largest of a stance with the kinematic base (medians left/right),
+and the largest the plan itself slides there:
 
-| robot | RT factor   | penetr. | slip [mm] (planned) | joint error: max, median RMS  | self-contacts   | free base    |
-|-------|-------------|---------|---------------------|-------------------------------|-----------------|--------------|
-| g1    | 1.0x / 1.2x | 1.3 mm  | 224 (80/55) (160)   | 2.71 rad (r. shoulder), 0.008 | 0               | falls 1.13 s |
-| talos | 1.3x / 1.4x | 2.7 mm  | 185 (64/54) (141)   | 3.38 rad (arm_left_3), 0.022  | 26 (grippers)   | falls 0.77 s |
-| romeo | 0.6x / 0.6x | 6.4 mm  | 442 (99/100) (94)   | 4.02 rad (LElbowRoll), 0.014  | 39 (fingers)    | falls 1.22 s |
-| hoap  | 2.8x / 2.9x | 1.4 mm  | 130 (26/38) (148)   | 3.15 rad (l. shoulder), 0.020 | 1 (0.01 mm)     | falls 2.47 s |
+| robot | RT factor     | penetr. | slip [mm] (planned) | joint error max        | self-contacts | free base    |
+|-------|---------------|---------|---------------------|------------------------|---------------|--------------|
+| g1    | 4.6x / 4.5x   | 1.2 mm  | 108 (42/44) (55)    | 2.71 rad (r. shoulder) | 1 / 92        | falls 1.44 s |
+| talos | 3.9x / 4.1x   | 5.1 mm  | 294 (58/68) (184)   | 2.26 rad               | 12 / 16       | falls 0.81 s |
+| romeo | 2.8x / 2.6x   | 6.9 mm  | 313 (98/98) (459)   | 4.02 rad               | 34 / 478      | falls 1.27 s |
+| hoap  | 14.7x / 13.3x | 0.9 mm  | 104 (28/32) (77)    | 3.17 rad (l. shoulder) | 1 / 89        | falls 3.52 s |
 
-None is feasible. The slip is mostly the plan's: the retargeter holds a stance foot's position (to 1-13 mm)
-but turns it about the vertical with the demonstrator's foot (g1's right foot 60 degrees back and forth in one
-2.1 s stance), and a swing foot grazes the ground. The largest joint errors are one-frame jumps of an arm in
-the plan (g1: 2.3 rad in 1/120 s); 31 (g1), 1424 (hoap), 2232 (talos), 2987 (romeo) of the 3028 frames ask for
-more than a velocity limit. Romeo's plan tilts a foot's corner up to 16 mm below ``z = 0`` (its collision
-meshes). Limit violations: g1's ankle rolls (0.26 rad) pushed beyond by the ground, hoap's hip yaws (0.5 rad).
-No free base balances (nothing controls it): each falls within the first 2.5 s.
+None is feasible. Before the swing clearance (the same day) the largest slips were g1 288, talos 287, romeo
+274, hoap 177 mm, most of it the plan's: a swing foot slid along the ground with the demonstrator's. What the
+plan still slides is a stance foot turned about the vertical with the demonstrator's foot, and a sole rolling
+on its toe or heel (talos' right foot, romeo). The largest joint errors are one-frame jumps of an arm in the
+plan. No free base balances (nothing controls it): each falls within the first 3.6 s.
 
 Run: ``python benchmarks/bench_sim_whole_body.py [--robots g1 talos romeo hoap] [--depth 0.5] [--no-self-collision]
 [--clip [BVH]] [--frames A B] [--motions [stand squat lift]] [--summary]``.

@@ -47,7 +47,8 @@ s = report.summary()
 print(
     f"2. {demo.n_frames} frames, scale {s['scale']:.3f}, stance left {s['stance_share']['left']:.0%} right "
     f"{s['stance_share']['right']:.0%}; skating {s['skating_mm_per_stance_frame']['left']:.2f} / "
-    f"{s['skating_mm_per_stance_frame']['right']:.2f} mm per stance frame, deepest below the floor "
+    f"{s['skating_mm_per_stance_frame']['right']:.2f} mm per stance frame, soles slid on the floor in swing "
+    f"{s['dragged_mm']['left']:.0f} / {s['dragged_mm']['right']:.0f} mm, deepest below the floor "
     f"{s['penetration_mm']:.1f} mm; balance inside {s['balance']['inside']:.0%} of supported frames"
 )
 
