@@ -10,7 +10,10 @@ keypoints, as the baseline the whole-body retargeter is compared with in the sam
    pelvis and feet, medium on the hands, as GMR's tables), a small :class:`mink.PostureTask`, a
    :class:`mink.ConfigurationLimit`, a few QP steps per frame warm-started from the previous frame
    (GMR's rule: step while the task error drops by more than 1 mm, at most 10 steps), and returns
-   Pinocchio-order configurations (:class:`QposMap` converts MuJoCo's ``qpos``).
+   Pinocchio-order configurations (:class:`QposMap` converts MuJoCo's ``qpos``). GMR runs two such stages
+   per frame, its first table's tasks and then its second's; this baseline runs one, with the second
+   table's weights (:class:`TaskWeights`), so it takes fewer QP steps per frame than GMR: it is the faster
+   of the two, and a ratio against it understates one against GMR.
 
 Scaling (:func:`human_targets`). One length ratio ``s = robot leg / human leg`` (hip centre - knee - ankle,
 the human's median over the clip) scales the body about the world origin, ``S(p) = s p + dz e_z``, as GMR
