@@ -10,6 +10,8 @@ from functools import cache
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import kinretarget as kr
 from kinretarget.body.hands import forearm_frames, retarget_wrists, wrist_chain
@@ -152,6 +154,27 @@ def test_random_reachable_hand_directions_are_reproduced(robots: dict[str, kr.Ro
             assert report is not None
             assert np.all(report.error[side] < BEND_TOLERANCE), np.degrees(report.error[side]).max()
             assert np.all(Q[:, chain.idx_q] >= chain.lower - 1e-12) and np.all(Q[:, chain.idx_q] <= chain.upper + 1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(name=st.sampled_from(["g1", "talos", "romeo"]), side=st.sampled_from(SIDES), seed=st.integers(0, 2**31 - 1))
+def test_the_batched_hand_direction_is_pinocchios(robots: dict[str, kr.Robot], name: str, side: str, seed: int) -> None:
+    """WristChain.hand_direction (Rodrigues, batched) against Pinocchio's forward kinematics, in the elbow
+    joint's frame, at random wrist angles inside the limits."""
+    robot = robots[name]
+    chain = wrist_chain(robot, side)
+    assert chain is not None
+    rng = np.random.default_rng(seed)
+    q_wrist = rng.uniform(chain.lower, chain.upper, (6, len(chain.names)))
+    Q = np.tile(robot.q_neutral, (6, 1))
+    Q[:, chain.idx_q] = q_wrist
+    model, data = robot.model, robot.model.createData()
+    want = []
+    for q in Q:
+        pin.framesForwardKinematics(model, data, q)
+        v_world = data.oMi[robot.joint_id(chain.names[-1])].act(chain.p_hand) - data.oMf[chain.wrist_frame].translation
+        want.append(data.oMi[chain.elbow].rotation.T @ v_world)
+    np.testing.assert_allclose(chain.hand_direction(q_wrist), np.array(want), atol=1e-12)
 
 
 @cache

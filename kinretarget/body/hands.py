@@ -36,7 +36,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
-from scipy.spatial.transform import Rotation
 
 from kinretarget.body.ankles import joint_axis
 from kinretarget.body.head import LIMIT_MARGIN
@@ -55,9 +54,18 @@ _STRAIGHT = 0.05  # sin of the elbow angle under which the elbow plane is undefi
 _ROLL_AXIS = 0.9  # |cos| of the angle between a joint axis and the forearm for a roll joint
 
 
-def _rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotations ``(T, 3, 3)`` by ``angle (T,)`` [rad] about the unit ``axis (3,)``."""
-    out: np.ndarray = Rotation.from_rotvec(np.outer(angle, axis)).as_matrix()
+def _rodrigues_terms(R_parent: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """``R_parent @ Rot(axis, q) = A + cos(q) B + sin(q) C`` (Rodrigues): ``[A | B | C]`` as ``(3, 9)``, ``axis``
+    a unit vector. One matrix product per joint and frame then serves the whole batch."""
+    aa = np.outer(axis, axis)
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.concatenate([R_parent @ aa, R_parent @ (np.eye(3) - aa), R_parent @ cross], axis=1)
+
+
+def _rows(R: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``R (T, 3, 3) @ M`` for one ``M`` ``(3,)`` or ``(3, m)``, as a single product over all rows."""
+    T = R.shape[0]
+    out: np.ndarray = (R.reshape(3 * T, 3) @ M).reshape(T, 3, *M.shape[1:])
     return out
 
 
@@ -108,12 +116,14 @@ class WristChain:
         p = np.zeros((T, 3))
         wrist = np.broadcast_to(self.p_wrist, (T, 3)) if self.wrist_joint < 0 else None
         for i in range(len(self.names)):
-            p = p + R @ self.p_parent[i]
-            R = R @ self.R_parent[i] @ _rotations(self.axes[i], q[:, i])
+            p = p + _rows(R, self.p_parent[i])
+            RABC = _rows(R, _rodrigues_terms(self.R_parent[i], self.axes[i]))
+            c, s = np.cos(q[:, i])[:, None, None], np.sin(q[:, i])[:, None, None]
+            R = RABC[:, :, 0:3] + c * RABC[:, :, 3:6] + s * RABC[:, :, 6:9]
             if i == self.wrist_joint:
-                wrist = p + R @ self.p_wrist
+                wrist = p + _rows(R, self.p_wrist)
         assert wrist is not None
-        out: np.ndarray = p + R @ self.p_hand - wrist
+        out: np.ndarray = p + _rows(R, self.p_hand) - wrist
         return out
 
 
