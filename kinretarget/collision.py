@@ -33,8 +33,7 @@ Note: coal detects mesh-mesh collisions by triangle intersection, so a mesh enti
 without crossing its surface is not a MESH collision (a hull or a capsule does see it).
 
 Example:
-    >>> robot = kr.load_robot("talos")
-    >>> checker = SelfCollision.build(robot, Shapes.CAPSULE)
+    >>> checker = SelfCollision.build(kr.load_robot("talos"), Shapes.CAPSULE)
     >>> checker.arm_in_collision("left", q)        # bool, q (nq,)
     >>> checker.colliding_pairs(q)                 # [("arm_left_5_link", "torso_2_link"), ...]
 """
@@ -68,7 +67,6 @@ __all__ = [
 BOTH = "both"  # key of the checker over the pairs of every arm
 
 
-# -- helpers --------------------------------------------------------------------------------------------
 def sample_configurations(robot: Robot, n: int, seed: int | np.random.Generator | None = 0) -> np.ndarray:
     """Random in-limit configurations ``(n, nq)``: every one-dof joint uniform within its limits.
 
@@ -127,8 +125,8 @@ class SelfCollision:
         self.removed = removed
         self.fallback = fallback
         self._checkers = checkers
+        self._subsets: dict[tuple[str, int], PairChecker] = {}  # arm_query_batch's, by (side, moved_by)
 
-    # -- construction -----------------------------------------------------------------------------------
     @classmethod
     def exact(cls, robot: Robot) -> SelfCollision:
         """The exact checker: collision meshes, zero margin (what the guarantees are tested against)."""
@@ -184,7 +182,6 @@ class SelfCollision:
             checkers[side] = PairChecker(model, mine, margin, broadphase_pays(mine), pair_margins, late, hulls)
         return cls(robot, shapes, margin, checkers, notes, removed, fallback, pair_margins)
 
-    # -- queries ----------------------------------------------------------------------------------------
     def _q(self, q: np.ndarray | Sequence[float]) -> np.ndarray:
         nq = self.robot.model.nq
         if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (nq,):
@@ -230,10 +227,13 @@ class SelfCollision:
     def arm_query_batch(self, side: str, moved_by: int | None = None) -> Callable[[np.ndarray], np.ndarray]:
         """:meth:`arm_query` of float64 rows ``(N, nq)`` (C-contiguous): true per colliding row (a few dozen cost
         2-4x less than single queries); ``moved_by``: only the pairs with a geometry this joint (an id) moves."""
-        checker, model, objects = self._checker(side), self.robot.model, self.robot.collision_model.geometryObjects
+        checker = self._checker(side)
         if moved_by is not None:
-            moved = [moved_by in list(model.supports[o.parentJoint]) for o in objects]
-            checker = checker.subset(lambda p: moved[p.geom_a] or moved[p.geom_b])
+            if (side, moved_by) not in self._subsets:  # kept: a subset's checker costs milliseconds to build
+                model, objects = self.robot.model, self.robot.collision_model.geometryObjects
+                moved = [moved_by in list(model.supports[o.parentJoint]) for o in objects]
+                self._subsets[side, moved_by] = checker.subset(lambda p: moved[p.geom_a] or moved[p.geom_b])
+            checker = self._subsets[side, moved_by]
         return lambda Q: checker.in_collision_batch(Q, default_threads() if Q.shape[0] >= PARALLEL_ROWS else 1)
 
     def in_collision(self, q: np.ndarray | Sequence[float]) -> bool:

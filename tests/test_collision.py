@@ -474,3 +474,6 @@ def test_a_query_of_the_pairs_a_joint_moves(name: str, robot_of: Callable[[str],
     full = np.array([c.arm_in_collision("left", q) for q in Q])
     assert np.array_equal(got, want)
     assert want.any() and (full & ~want).any()  # some hits are the wrist's, some are not
+    assert np.array_equal(c.arm_query_batch("left", moved_by=joint)(np.ascontiguousarray(Q)), got)  # kept
+    elbow = c.arm_query_batch("left", moved_by=chain.elbow)(np.ascontiguousarray(Q))
+    assert np.all(elbow >= got) and (elbow & ~got).any()  # kept by joint: the elbow moves the forearm too

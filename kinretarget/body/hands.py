@@ -42,6 +42,8 @@ from kinretarget.body.head import LIMIT_MARGIN
 from kinretarget.demonstration import unit_rows
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     from kinretarget.collision import SelfCollision
     from kinretarget.demonstration import Demonstration
     from kinretarget.robots import Robot
@@ -413,16 +415,18 @@ def _keep_valid(
 
 
 def retarget_wrists(
-    demo: Demonstration, robot: Robot, Q: np.ndarray, checker: SelfCollision | None
+    demo: Demonstration,
+    robot: Robot,
+    Q: np.ndarray,
+    checker: SelfCollision | None,
+    wrists: Mapping[str, WristChain | None] | None = None,
 ) -> HandReport | None:
     """The wrists of ``demo``'s hands put into the whole-body configurations ``Q (T, nq)`` (neutral wrists,
     arms selected) in place, each arm kept free of collision under ``checker`` (see the module); ``None``
-    (``Q`` unchanged) where the demonstration has no hand tips or the robot no wrist joints."""
-    chains = {}
-    for side in robot.arms:
-        chain = wrist_chain(robot, side)
-        if chain is not None and f"{side}_hand_tip" in demo.keypoints:
-            chains[side] = chain
+    (``Q`` unchanged) where the demonstration has no hand tips or the robot no wrist joints. ``wrists``: per
+    arm, :func:`wrist_chain` of ``robot``, built once by a caller of many clips (default: built here)."""
+    built = wrists if wrists is not None else {side: wrist_chain(robot, side) for side in robot.arms}
+    chains = {s: c for s, c in built.items() if c is not None and f"{s}_hand_tip" in demo.keypoints}
     if not chains:
         return None
     arms = _robot_arms(robot, chains, Q)

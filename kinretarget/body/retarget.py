@@ -53,7 +53,7 @@ from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, a
 from kinretarget.body.balance import balance
 from kinretarget.body.feet import Foot, robot_feet
 from kinretarget.body.floor import FLOOR_TOLERANCE, SoleFloor, raised_further
-from kinretarget.body.hands import retarget_wrists
+from kinretarget.body.hands import WristChain, retarget_wrists, wrist_chain
 from kinretarget.body.holds import arms_clear, hold_invalid, hold_lower_body
 from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view, track_batched
 from kinretarget.body.report import FootPaths, WholeBodyReport, sole_paths
@@ -106,6 +106,7 @@ class WholeBodyRetargeter:
     _soles: dict[str, np.ndarray] = field(init=False, repr=False)
     _data: pin.Data = field(init=False, repr=False)
     _floor: SoleFloor = field(init=False, repr=False)
+    _wrists: dict[str, WristChain | None] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.arms, Retargeter):
@@ -133,6 +134,7 @@ class WholeBodyRetargeter:
         }
         self._data = robot.model.createData()
         self._floor = SoleFloor(robot, legs, self._ankles, self._feet, checker, self._data)
+        self._wrists = {side: wrist_chain(robot, side) for side in robot.arms}
 
     @property
     def robot(self) -> Robot:
@@ -182,7 +184,7 @@ class WholeBodyRetargeter:
         frames = lean.R_world_arms if lean is not None else None
         arm_trajectory, arm_report = self.arms.retarget(demo, q_start, rest=Q_legs, arm_frames=frames)
         Q = arm_trajectory.configurations(robot)
-        hands = retarget_wrists(demo, robot, Q, self._checkers[0])  # the wrists follow the hands, arms kept valid
+        hands = retarget_wrists(demo, robot, Q, self._checkers[0], self._wrists)  # arms kept valid
         # each pose was checked when it was chosen; a held arm (its last valid pose) meets legs that moved on
         arm_held = np.zeros(T, dtype=bool)
         for side in arm_trajectory.arms:
