@@ -32,6 +32,7 @@ wrist.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -111,6 +112,11 @@ class WristChain:
     shoulder: int
     wrist_frame: int
 
+    @cached_property
+    def _terms(self) -> np.ndarray:
+        """Per joint, its :func:`_rodrigues_terms` ``(k, 3, 9)`` (constants of the chain)."""
+        return np.array([_rodrigues_terms(R, a) for R, a in zip(self.R_parent, self.axes, strict=True)])
+
     def hand_direction(self, q: np.ndarray) -> np.ndarray:
         """The wrist → hand point vectors ``(T, 3)`` [m] in the elbow joint's frame at wrist angles ``q (T, k)``."""
         T = q.shape[0]
@@ -119,7 +125,7 @@ class WristChain:
         wrist = np.broadcast_to(self.p_wrist, (T, 3)) if self.wrist_joint < 0 else None
         for i in range(len(self.names)):
             p = p + _rows(R, self.p_parent[i])
-            RABC = _rows(R, _rodrigues_terms(self.R_parent[i], self.axes[i]))
+            RABC = _rows(R, self._terms[i])
             c, s = np.cos(q[:, i])[:, None, None], np.sin(q[:, i])[:, None, None]
             R = RABC[:, :, 0:3] + c * RABC[:, :, 3:6] + s * RABC[:, :, 6:9]
             if i == self.wrist_joint:
