@@ -5,6 +5,7 @@ velocity limits on the four legged robots."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cache
 
 import numpy as np
@@ -16,7 +17,7 @@ from hypothesis import strategies as st
 import kinretarget as kr
 from kinretarget.body.hands import forearm_frames, retarget_wrists, wrist_chain
 from kinretarget.body.retarget import WholeBodyRetargeter
-from kinretarget.demonstration import Demonstration
+from kinretarget.demonstration import Demonstration, unit_rows
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter
 
@@ -175,6 +176,29 @@ def test_the_batched_hand_direction_is_pinocchios(robots: dict[str, kr.Robot], n
         v_world = data.oMi[robot.joint_id(chain.names[-1])].act(chain.p_hand) - data.oMf[chain.wrist_frame].translation
         want.append(data.oMi[chain.elbow].rotation.T @ v_world)
     np.testing.assert_allclose(chain.hand_direction(q_wrist), np.array(want), atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(name=st.sampled_from(["g1", "talos", "romeo"]), side=st.sampled_from(SIDES), seed=st.integers(0, 2**31 - 1))
+def test_the_hand_directions_jacobian_is_their_derivative(
+    robots: dict[str, kr.Robot], name: str, side: str, seed: int
+) -> None:
+    """WristChain.unit_direction_jacobian against central differences of the unit hand direction; also with
+    the wrist frame moved 3 cm off the joints' axes (on these robots it is on them, where a joint turning
+    the wrist point with the hand or not makes no difference)."""
+    found = wrist_chain(robots[name], side)
+    assert found is not None
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(found.lower, found.upper, (6, len(found.names)))
+    for chain in (found, replace(found, p_wrist=found.p_wrist + 0.03 * unit_rows(rng.normal(size=(1, 3)))[0])):
+        u, J = chain.unit_direction_jacobian(q)
+        np.testing.assert_allclose(np.linalg.norm(u, axis=1), 1.0, atol=1e-12)
+        h = 1e-6
+        for i in range(len(chain.names)):
+            dq = np.zeros_like(q)
+            dq[:, i] = h
+            plus, minus = (unit_rows(chain.hand_direction(q + s * dq)) for s in (1.0, -1.0))
+            np.testing.assert_allclose(J[:, :, i], (plus - minus) / (2 * h), atol=1e-7)
 
 
 @cache

@@ -119,20 +119,43 @@ class WristChain:
 
     def hand_direction(self, q: np.ndarray) -> np.ndarray:
         """The wrist → hand point vectors ``(T, 3)`` [m] in the elbow joint's frame at wrist angles ``q (T, k)``."""
-        T = q.shape[0]
+        return self._walk(q, jacobian=False)[0]
+
+    def unit_direction_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The unit hand directions ``(T, 3)`` (:meth:`hand_direction`, normalised) and their derivatives by
+        the wrist angles ``(T, 3, k)`` [1/rad]: a joint turns the hand point about its axis, and the wrist
+        point with it when the wrist frame is on or beyond it."""
+        v, J = self._walk(q, jacobian=True)
+        n = np.linalg.norm(v, axis=1)
+        u = v / n[:, None]
+        # d(v / |v|) = (I - u u^T) dv / |v|
+        J_u = (J - u[:, :, None] * np.einsum("ti,tik->tk", u, J)[:, None, :]) / n[:, None, None]
+        return u, J_u
+
+    def _walk(self, q: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The wrist → hand vectors ``(T, 3)`` and, if ``jacobian``, their derivatives ``(T, 3, k)`` (else empty)."""
+        T, k = q.shape[0], len(self.names)
         R = np.broadcast_to(np.eye(3), (T, 3, 3))
         p = np.zeros((T, 3))
         wrist = np.broadcast_to(self.p_wrist, (T, 3)) if self.wrist_joint < 0 else None
-        for i in range(len(self.names)):
+        origins, axes = [], []
+        for i in range(k):
             p = p + _rows(R, self.p_parent[i])
             RABC = _rows(R, self._terms[i])
             c, s = np.cos(q[:, i])[:, None, None], np.sin(q[:, i])[:, None, None]
             R = RABC[:, :, 0:3] + c * RABC[:, :, 3:6] + s * RABC[:, :, 6:9]
             if i == self.wrist_joint:
                 wrist = p + _rows(R, self.p_wrist)
+            if jacobian:  # a joint's origin and axis do not move with its own angle
+                origins.append(p)
+                axes.append(_rows(R, self.axes[i]))
         assert wrist is not None
-        out: np.ndarray = p + _rows(R, self.p_hand) - wrist
-        return out
+        hand = p + _rows(R, self.p_hand)
+        v: np.ndarray = hand - wrist
+        J = np.empty((T, 3, k if jacobian else 0))
+        for i in range(J.shape[2]):  # the wrist point turns with the joints up to its own
+            J[:, :, i] = np.cross(axes[i], v if i <= self.wrist_joint else hand - origins[i])
+        return v, J
 
 
 def wrist_chain(robot: Robot, side: str) -> WristChain | None:
@@ -237,17 +260,12 @@ def _robot_arms(robot: Robot, chains: dict[str, WristChain], Q: np.ndarray) -> d
 
 def _solve_direction(chain: WristChain, target: np.ndarray, q0: np.ndarray, free: np.ndarray) -> np.ndarray:
     """Damped Gauss-Newton on the joints ``free`` for hand directions ``target (T, 3)`` (unit, elbow frame)
-    from ``q0 (T, k)``, each step clipped to the limits; numerical Jacobians of the vectorised kinematics."""
+    from ``q0 (T, k)``, each step clipped to the limits (:meth:`WristChain.unit_direction_jacobian`)."""
     q = q0.copy()
-    eps = 1e-6
     for _ in range(_STEPS):
-        d = unit_rows(chain.hand_direction(q))
+        d, J_all = chain.unit_direction_jacobian(q)
         r = d - target
-        J = np.empty((q.shape[0], 3, free.size))
-        for n, i in enumerate(free):
-            dq = q.copy()
-            dq[:, i] += eps
-            J[:, :, n] = (unit_rows(chain.hand_direction(dq)) - d) / eps
+        J = J_all[:, :, free]
         JT = np.transpose(J, (0, 2, 1))
         step = np.linalg.solve(JT @ J + _DAMPING * np.eye(free.size), -(JT @ r[:, :, None]))[:, :, 0]
         q[:, free] = np.clip(q[:, free] + step, chain.lower[free], chain.upper[free])
