@@ -15,8 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import kinretarget as kr
-from kinretarget.body.hands import forearm_frames, retarget_wrists, wrist_chain
+from kinretarget.body.hands import forearm_frames, retarget_wrists
 from kinretarget.body.retarget import WholeBodyRetargeter
+from kinretarget.body.wrists import wrist_chain
 from kinretarget.demonstration import Demonstration, unit_rows
 from kinretarget.io import bundled_clip, read_demonstration
 from kinretarget.retarget import Retargeter

@@ -456,7 +456,7 @@ def test_batch_checks_take_their_threads_from_omp_num_threads(monkeypatch: pytes
 @pytest.mark.parametrize("name", ["g1", "talos"])
 def test_a_query_of_the_pairs_a_joint_moves(name: str, robot_of: Callable[[str], kr.Robot]) -> None:
     # the wrist's query (body/hands.py): exactly the colliding pairs with a geometry the wrist joint moves
-    from kinretarget.body.hands import wrist_chain
+    from kinretarget.body.wrists import wrist_chain
 
     robot = robot_of(name)
     c = SelfCollision.build(robot)

@@ -53,12 +53,13 @@ from kinretarget.body.ankles import AnkleChain, AnkleGeometry, ankle_geometry, a
 from kinretarget.body.balance import balance
 from kinretarget.body.feet import Foot, robot_feet
 from kinretarget.body.floor import FLOOR_TOLERANCE, SoleFloor, raised_further
-from kinretarget.body.hands import WristChain, retarget_wrists, wrist_chain
+from kinretarget.body.hands import retarget_wrists
 from kinretarget.body.holds import arms_clear, hold_invalid, hold_lower_body
 from kinretarget.body.limbs import R_CHAIN_WORLD, legs_view, track_batched
 from kinretarget.body.report import FootPaths, WholeBodyReport, sole_paths
 from kinretarget.body.stance import SWING_CLEARANCE, StanceParams, swing_lift
 from kinretarget.body.targets import BodyTargets, body_targets
+from kinretarget.body.wrists import WristChain, wrist_chain
 from kinretarget.collision import SelfCollision
 from kinretarget.continuity import ContinuityPlanner, PlanReport
 from kinretarget.demonstration import Demonstration, unit_rows
