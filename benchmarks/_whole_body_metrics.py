@@ -28,6 +28,7 @@ import numpy.typing as npt
 import pinocchio as pin
 from scipy.spatial import ConvexHull, QhullError
 
+from kinretarget.body.report import DRAG_HEIGHT, floor_travel
 from kinretarget.clearance import shape_points
 from kinretarget.collision import SelfCollision
 from kinretarget.robots import Robot
@@ -54,7 +55,6 @@ __all__ = [
 
 _LIMIT_TOL = 1e-6  # [rad] or [m] a joint value this far past its limit is not counted as a violation
 _PENETRATION_TOL = 1e-3  # [m] frames with a foot deeper than this count as penetrating in summary()
-_ON_FLOOR = 2e-3  # [m] a foot whose lowest point is this low touches the floor, for floor_sliding()
 
 
 # -- configurations and frames ----------------------------------------------------------------------
@@ -295,13 +295,14 @@ def foot_skating(p_world_foot: npt.ArrayLike, stance: npt.ArrayLike) -> float:
 
 
 def floor_sliding(
-    p_world_foot: npt.ArrayLike, z_world_lowest: npt.ArrayLike, stance: npt.ArrayLike, on_floor: float = _ON_FLOOR
+    p_world_foot: npt.ArrayLike, z_world_lowest: npt.ArrayLike, stance: npt.ArrayLike, on_floor: float = DRAG_HEIGHT
 ) -> np.ndarray:
     """Horizontal travel of each foot frame over the moves ``(t - 1, t)`` in which the foot's lowest point is
     within ``on_floor`` of the floor at both ends and the foot is not in stance at both [mm] ``(n_feet,)``.
 
     :func:`foot_skating` measures the slip of a planted foot; this measures a sole dragged over the floor
-    between plantings (a foot the demonstrator shuffles, that a retargeter does not lift).
+    between plantings (a foot the demonstrator shuffles, that a retargeter does not lift), by the library's
+    :func:`kinretarget.body.report.floor_travel` (as :meth:`WholeBodyReport.dragged`).
 
     Args:
         p_world_foot: the robot's foot frame positions ``(T, n_feet, 3)`` [m].
@@ -314,10 +315,7 @@ def floor_sliding(
     S = np.asarray(stance, dtype=bool)
     if S.shape != P.shape[:2] or z.shape != P.shape[:2]:
         raise ValueError(f"stance and z_world_lowest must have shape {P.shape[:2]}, got {S.shape} and {z.shape}")
-    low = z <= on_floor
-    dragged = low[1:] & low[:-1] & ~(S[1:] & S[:-1])
-    step = np.linalg.norm(np.diff(P[:, :, :2], axis=0), axis=2)
-    out: np.ndarray = (step * dragged).sum(axis=0) * 1e3
+    out: np.ndarray = floor_travel(P, z, S, on_floor) * 1e3
     return out
 
 

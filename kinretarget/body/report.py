@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from kinretarget.body.hands import HandReport
     from kinretarget.continuity import PlanReport
 
-__all__ = ["DRAG_HEIGHT", "FLOAT_HEIGHT", "FootPaths", "WholeBodyReport", "foot_paths", "sole_paths"]
+__all__ = ["DRAG_HEIGHT", "FLOAT_HEIGHT", "FootPaths", "WholeBodyReport", "floor_travel", "foot_paths", "sole_paths"]
 
 _HELD, _ALTERNATIVE = int(PoseStatus.HELD), int(PoseStatus.ALTERNATIVE)
 #: A stance foot whose lowest point is higher than this is counted as floating [m].
@@ -67,6 +67,28 @@ def sole_paths(feet: Mapping[str, Foot], R: Mapping[str, np.ndarray], p: Mapping
         lowest[side] = foot.lowest(R[side], p[side])
         centre[side] = R[side] @ foot.p_foot_sole_centre + p[side]
     return FootPaths(centre, lowest)
+
+
+def floor_travel(
+    p_world: np.ndarray, z_lowest: np.ndarray, stance: np.ndarray, below: float = DRAG_HEIGHT
+) -> np.ndarray:
+    """The horizontal travel [m] of feet over the moves ``(t - 1, t)`` in which a foot's lowest point is at most
+    ``below`` [m] high at both ends and the foot is not in stance at both: a sole dragged over the floor.
+
+    Args:
+        p_world: a point of each foot ``(T, ..., 3)`` [m] (its sole centre, its frame).
+        z_lowest: ``(T, ...)`` the heights of the feet's lowest points [m].
+        stance: ``(T, ...)`` the feet's stance flags.
+
+    Returns:
+        ``(...)`` the travel of each foot [m].
+    """
+    low = np.asarray(z_lowest) <= below
+    S = np.asarray(stance, dtype=bool)
+    moves = low[1:] & low[:-1] & ~(S[1:] & S[:-1])
+    step = np.linalg.norm(np.diff(np.asarray(p_world)[..., :2], axis=0), axis=-1)
+    out: np.ndarray = (step * moves).sum(axis=0)
+    return out
 
 
 @dataclass(frozen=True)
@@ -134,13 +156,11 @@ class WholeBodyReport:
         """Per foot, the horizontal travel of the sole over the moves ``(t - 1, t)`` it makes on the floor
         (lowest point at most ``below`` [m] high at both ends) outside stance [m]: a sole slid over the floor
         between two stances (a shuffle the swing clearance did not lift)."""
-        out = {}
-        for side, stance in self.targets.stance.items():
-            low = self.feet.lowest[side] <= below
-            moves = low[1:] & low[:-1] & ~(stance[1:] & stance[:-1])
-            step = np.linalg.norm(np.diff(self.feet.p_world_sole[side][:, :2], axis=0), axis=1)
-            out[side] = float(step[moves].sum())
-        return out
+        f = self.feet
+        return {
+            side: float(floor_travel(f.p_world_sole[side], f.lowest[side], s, below))
+            for side, s in self.targets.stance.items()
+        }
 
     def penetration(self) -> float:
         """The deepest a foot (its collision geometry) goes below the ground over the clip [m] (0 if never)."""

@@ -26,7 +26,7 @@ from kinretarget.demonstration import Demonstration
 from kinretarget.errors import InvalidInputError
 
 __all__ = ["DEFAULT_STANCE", "SWING_CLEARANCE", "StanceParams", "demonstrator_ground", "detect_stance", "phases"]
-__all__ += ["SWING_RISE", "stance_distance", "swing_lift"]
+__all__ += ["SWING_RISE", "smoothstep", "stance_distance", "swing_lift"]
 
 
 @dataclass(frozen=True)
@@ -134,6 +134,13 @@ def detect_stance(demo: Demonstration, params: StanceParams = DEFAULT_STANCE) ->
     return out
 
 
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    """``3 x² - 2 x³`` of ``x`` in [0, 1]: from 0 to 1 with no slope at either end (a foot easing between
+    stance and swing)."""
+    out: np.ndarray = x * x * (3.0 - 2.0 * x)
+    return out
+
+
 def swing_lift(stance: np.ndarray, height: float, rise: int) -> np.ndarray:
     """The least height ``(T,)`` [m] a foot keeps above the floor, frame by frame: 0 in stance; in each swing
     phase ``height``, reached from each end of the phase by a smoothstep over ``rise`` frames (over half the
@@ -161,7 +168,7 @@ def swing_lift(stance: np.ndarray, height: float, rise: int) -> np.ndarray:
             i = np.arange(1, b - a + 1)
             ramp = min(float(rise), (b - a + 1) / 2.0)
             x = np.minimum(1.0, np.minimum(i, b - a + 1 - i) / ramp)
-            out[a:b] = height * x * x * (3.0 - 2.0 * x)
+            out[a:b] = height * smoothstep(x)
     return out
 
 

@@ -48,6 +48,7 @@ from kinretarget.body.stance import (
     demonstrator_ground,
     detect_stance,
     phases,
+    smoothstep,
     stance_distance,
     swing_lift,
 )
@@ -219,7 +220,7 @@ def _sole_normals(demo: Demonstration, side: str, stance: np.ndarray, blend: int
     pitch = np.arctan2(-f[:, 2], np.maximum(horizontal, 1e-9))
     rest = float(np.median(pitch[stance])) if stance.any() else float(np.median(pitch))
     x = np.minimum(stance_distance(stance) / max(blend, 1), 1.0)
-    phi = (pitch - rest) * x * x * (3.0 - 2.0 * x)  # smoothstep: 0 in stance, 1 from blend frames away
+    phi = (pitch - rest) * smoothstep(x)  # 0 in stance, 1 from blend frames away
     forward = f[:, :2] / np.maximum(horizontal, 1e-9)[:, None]
     n = np.zeros((f.shape[0], 3))
     n[:, :2] = np.sin(phi)[:, None] * forward
